@@ -1,0 +1,542 @@
+//! The multi-agent environment trait every simulator adapter implements, with PettingZoo
+//! Parallel semantics, and [`VecEnv`], which steps many environments in parallel threads.
+//!
+//! Semantics, in PettingZoo's words:
+//! - an env has a fixed list of *possible agents*; each has its own observation and action space;
+//! - `reset(seed)` starts an episode and gives an observation to every agent that starts in it;
+//! - `step(actions)` takes one action per *active* agent and gives each of them an observation,
+//!   a reward, and two flags: `terminated` (the episode ended for it inside the MDP: no bootstrap)
+//!   and `truncated` (it was cut off from outside, e.g. a time limit: its observation is the final
+//!   observation, to bootstrap from);
+//! - an agent whose `terminated` or `truncated` flag is set leaves and never comes back in that
+//!   episode; the episode is over when no agent is active.
+//!
+//! Actions travel as flat `f32` slices, `action_width` numbers per agent: a box action is its
+//! vector, a discrete action is its index stored as an `f32` (exact below 2^24). This keeps the
+//! step loop free of allocation and maps directly onto the worker protocol of Python adapters.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Errors of an environment or of the runner.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// An action is outside the agent's action space.
+    #[error("env {env}: agent {agent}: invalid action: {detail}")]
+    InvalidAction {
+        /// Environment name.
+        env: String,
+        /// Agent name.
+        agent: String,
+        /// What is wrong with it.
+        detail: String,
+    },
+    /// The env broke one of the trait's rules (an agent came back, a wrong observation size, ...).
+    #[error("env {env}: protocol violation: {detail}")]
+    Protocol {
+        /// Environment name.
+        env: String,
+        /// What happened.
+        detail: String,
+    },
+    /// The simulator itself failed.
+    #[error("env {env}: simulator failed{}: {message}", agent.as_ref().map(|a| format!(" (agent {a})")).unwrap_or_default())]
+    Simulator {
+        /// Environment name.
+        env: String,
+        /// The agent concerned, when known.
+        agent: Option<String>,
+        /// The simulator's message.
+        message: String,
+    },
+    /// Bad configuration for an env.
+    #[error("env {env}: invalid configuration: {detail}")]
+    Config {
+        /// Environment name.
+        env: String,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, EnvError>;
+
+/// An observation or action space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Space {
+    /// A box of `low.len()` real numbers, each within its bounds (bounds may be infinite).
+    Box {
+        /// Lower bounds, one per dimension.
+        low: Vec<f32>,
+        /// Upper bounds, one per dimension.
+        high: Vec<f32>,
+    },
+    /// One of `n` choices, `0..n`.
+    Discrete {
+        /// Number of choices.
+        n: usize,
+    },
+}
+
+impl Space {
+    /// A box with the same bounds in every dimension.
+    pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
+        Space::Box {
+            low: vec![low; dim],
+            high: vec![high; dim],
+        }
+    }
+
+    /// Numbers one value of this space takes in a flat buffer (a discrete value takes one).
+    pub fn width(&self) -> usize {
+        match self {
+            Space::Box { low, .. } => low.len(),
+            Space::Discrete { .. } => 1,
+        }
+    }
+
+    /// Whether `value` (flat, [`Space::width`] numbers) lies in the space.
+    pub fn contains(&self, value: &[f32]) -> bool {
+        match self {
+            Space::Box { low, high } => {
+                value.len() == low.len()
+                    && value
+                        .iter()
+                        .zip(low.iter().zip(high))
+                        .all(|(v, (l, h))| *v >= *l && *v <= *h)
+            }
+            Space::Discrete { n } => {
+                value.len() == 1 && value[0] >= 0.0 && value[0].fract() == 0.0 && (value[0] as usize) < *n
+            }
+        }
+    }
+}
+
+/// What an env is: its agents and their spaces. Must not change during the env's life.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvSpec {
+    /// Short name used in messages and recordings, e.g. `navigation`.
+    pub name: String,
+    /// Names of the possible agents; an agent's index in this list is its slot everywhere.
+    pub agents: Vec<String>,
+    /// Observation space of each possible agent.
+    pub observation_spaces: Vec<Space>,
+    /// Action space of each possible agent.
+    pub action_spaces: Vec<Space>,
+}
+
+impl EnvSpec {
+    /// Number of possible agents.
+    pub fn num_agents(&self) -> usize {
+        self.agents.len()
+    }
+
+    /// The observation width shared by all agents, or an error if they differ (the shared actor
+    /// and the critic need one width).
+    pub fn shared_observation_width(&self) -> Result<usize> {
+        shared_width(&self.name, "observation", &self.observation_spaces)
+    }
+
+    /// The action space shared by all agents, or an error if they differ.
+    pub fn shared_action_space(&self) -> Result<&Space> {
+        let first = self.action_spaces.first().ok_or_else(|| EnvError::Protocol {
+            env: self.name.clone(),
+            detail: "the env has no agents".into(),
+        })?;
+        if let Some(i) = self.action_spaces.iter().position(|s| s != first) {
+            return Err(EnvError::Protocol {
+                env: self.name.clone(),
+                detail: format!(
+                    "agent {} has another action space than agent {}; parameter sharing needs one",
+                    self.agents[i], self.agents[0]
+                ),
+            });
+        }
+        Ok(first)
+    }
+}
+
+fn shared_width(env: &str, what: &str, spaces: &[Space]) -> Result<usize> {
+    let first = spaces.first().map(Space::width).ok_or_else(|| EnvError::Protocol {
+        env: env.into(),
+        detail: "the env has no agents".into(),
+    })?;
+    if spaces.iter().any(|s| s.width() != first) {
+        return Err(EnvError::Protocol {
+            env: env.into(),
+            detail: format!("agents have {what} spaces of different widths"),
+        });
+    }
+    Ok(first)
+}
+
+/// One agent's part of a reset or step result.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AgentStep {
+    /// The agent took part in this step (it was active before it). Inactive slots carry no data.
+    pub active: bool,
+    /// Its observation after the step; for a truncated agent this is the final observation.
+    pub obs: Vec<f32>,
+    /// Its reward for the step (0 after a reset).
+    pub reward: f32,
+    /// Its episode ended inside the MDP; it leaves.
+    pub terminated: bool,
+    /// Its episode was cut off (time limit); it leaves; bootstrap from `obs`.
+    pub truncated: bool,
+}
+
+impl AgentStep {
+    /// Whether the agent leaves after this step.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// The result of a reset or step, one [`AgentStep`] per possible agent.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Transition {
+    /// Per possible agent, in [`EnvSpec::agents`] order.
+    pub agents: Vec<AgentStep>,
+}
+
+impl Transition {
+    /// A transition with `n` inactive slots.
+    pub fn with_agents(n: usize) -> Self {
+        Transition {
+            agents: vec![AgentStep::default(); n],
+        }
+    }
+
+    /// True when no agent is active any more after this step.
+    pub fn episode_over(&self) -> bool {
+        self.agents.iter().all(|a| !a.active || a.done())
+    }
+}
+
+/// A multi-agent environment with PettingZoo Parallel semantics (see the crate docs).
+///
+/// Every env owns its random number generator: `reset(Some(seed))` reseeds it, `reset(None)`
+/// continues it, so the same seeds give the same episodes whatever thread runs the env.
+pub trait MultiAgentEnv: Send {
+    /// The env's agents and spaces.
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts an episode, writing each starting agent's observation into `out`
+    /// (resized by the env to one slot per possible agent).
+    fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> Result<()>;
+
+    /// Applies one action per active agent (`actions` holds `action_width` numbers per possible
+    /// agent; inactive agents' numbers are ignored) and writes the result into `out`.
+    fn step(&mut self, actions: &[f32], out: &mut Transition) -> Result<()>;
+}
+
+/// Checks a transition against the rules of the trait; used by [`VecEnv`] and the
+/// conformance tests. `was_active` holds which agents were active before the step.
+pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -> Result<()> {
+    let protocol = |detail: String| EnvError::Protocol {
+        env: spec.name.clone(),
+        detail,
+    };
+    if out.agents.len() != spec.num_agents() {
+        return Err(protocol(format!(
+            "{} agent slots returned, {} possible agents",
+            out.agents.len(),
+            spec.num_agents()
+        )));
+    }
+    for (k, a) in out.agents.iter().enumerate() {
+        if a.active && !was_active[k] {
+            return Err(protocol(format!(
+                "agent {} came back after it left the episode",
+                spec.agents[k]
+            )));
+        }
+        if a.active && a.obs.len() != spec.observation_spaces[k].width() {
+            return Err(protocol(format!(
+                "agent {}: observation of width {}, its space has {}",
+                spec.agents[k],
+                a.obs.len(),
+                spec.observation_spaces[k].width()
+            )));
+        }
+        if a.active && a.obs.iter().any(|v| !v.is_finite()) {
+            return Err(protocol(format!(
+                "agent {}: observation is not finite",
+                spec.agents[k]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// One env of a [`VecEnv`] with its last results.
+#[derive(Debug, Clone, Default)]
+pub struct EnvSlot {
+    /// The last step's result (after a reset: the reset's result).
+    pub last: Transition,
+    /// Set when the last step ended the episode and the env was reset: the new episode's start.
+    pub reset: Option<Transition>,
+    /// Which agents are active now (before the next step).
+    pub active: Vec<bool>,
+    /// Steps taken in the current episode.
+    pub episode_steps: usize,
+}
+
+impl EnvSlot {
+    /// The observations agents act on next: those of the new episode if one just started.
+    pub fn current(&self) -> &Transition {
+        self.reset.as_ref().unwrap_or(&self.last)
+    }
+}
+
+/// Steps `E` environments in parallel threads and resets each when its episode is over.
+pub struct VecEnv {
+    envs: Vec<Box<dyn MultiAgentEnv>>,
+    slots: Vec<EnvSlot>,
+    spec: EnvSpec,
+    action_width: usize,
+}
+
+impl std::fmt::Debug for VecEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VecEnv")
+            .field("spec", &self.spec)
+            .field("num_envs", &self.envs.len())
+            .finish()
+    }
+}
+
+impl VecEnv {
+    /// Wraps environments that must all have the same spec.
+    pub fn new(envs: Vec<Box<dyn MultiAgentEnv>>) -> Result<Self> {
+        let first = envs.first().ok_or_else(|| EnvError::Config {
+            env: "vec".into(),
+            detail: "at least one env is needed".into(),
+        })?;
+        let spec = first.spec().clone();
+        if let Some(i) = envs.iter().position(|e| e.spec() != &spec) {
+            return Err(EnvError::Protocol {
+                env: spec.name.clone(),
+                detail: format!("env {i} has another spec than env 0"),
+            });
+        }
+        let action_width = shared_width(&spec.name, "action", &spec.action_spaces)?;
+        let slots = vec![EnvSlot::default(); envs.len()];
+        Ok(VecEnv {
+            envs,
+            slots,
+            spec,
+            action_width,
+        })
+    }
+
+    /// The shared spec.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Always false: a `VecEnv` holds at least one env.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// Numbers per agent action.
+    pub fn action_width(&self) -> usize {
+        self.action_width
+    }
+
+    /// The envs' last results.
+    pub fn slots(&self) -> &[EnvSlot] {
+        &self.slots
+    }
+
+    /// Resets env `e` with `seeds[e]`.
+    pub fn reset_all(&mut self, seeds: &[u64]) -> Result<()> {
+        let spec = &self.spec;
+        self.envs
+            .par_iter_mut()
+            .zip(self.slots.par_iter_mut())
+            .zip(seeds.par_iter())
+            .with_min_len(4)
+            .try_for_each(|((env, slot), seed)| reset_slot(spec, env.as_mut(), slot, Some(*seed)))
+    }
+
+    /// Steps every env; `actions` holds `num_agents * action_width` numbers per env. An env whose
+    /// episode ends is reset (continuing its own RNG) and its new start is in [`EnvSlot::reset`].
+    pub fn step(&mut self, actions: &[f32]) -> Result<()> {
+        let per_env = self.spec.num_agents() * self.action_width;
+        if actions.len() != per_env * self.envs.len() {
+            return Err(EnvError::Protocol {
+                env: self.spec.name.clone(),
+                detail: format!(
+                    "{} action numbers given, {} expected",
+                    actions.len(),
+                    per_env * self.envs.len()
+                ),
+            });
+        }
+        let spec = &self.spec;
+        self.envs
+            .par_iter_mut()
+            .zip(self.slots.par_iter_mut())
+            .zip(actions.par_chunks(per_env))
+            .with_min_len(4)
+            .try_for_each(|((env, slot), act)| {
+                env.step(act, &mut slot.last)?;
+                check_transition(spec, &slot.active, &slot.last)?;
+                slot.episode_steps += 1;
+                for (alive, a) in slot.active.iter_mut().zip(&slot.last.agents) {
+                    *alive = a.active && !a.done();
+                }
+                if slot.active.iter().any(|a| *a) {
+                    slot.reset = None;
+                    Ok(())
+                } else {
+                    let mut start = slot.reset.take().unwrap_or_default();
+                    env.reset(None, &mut start)?;
+                    finish_reset(spec, slot, start)
+                }
+            })
+    }
+}
+
+fn reset_slot(
+    spec: &EnvSpec,
+    env: &mut dyn MultiAgentEnv,
+    slot: &mut EnvSlot,
+    seed: Option<u64>,
+) -> Result<()> {
+    env.reset(seed, &mut slot.last)?;
+    let start = std::mem::take(&mut slot.last);
+    finish_reset(spec, slot, start)?;
+    slot.last = slot.reset.take().unwrap_or_default();
+    Ok(())
+}
+
+fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result<()> {
+    check_transition(spec, &vec![true; spec.num_agents()], &start)?;
+    if !start.agents.iter().any(|a| a.active) {
+        return Err(EnvError::Protocol {
+            env: spec.name.clone(),
+            detail: "reset started an episode with no active agent".into(),
+        });
+    }
+    slot.active = start.agents.iter().map(|a| a.active).collect();
+    slot.episode_steps = 0;
+    slot.reset = Some(start);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two agents; agent 1 terminates at step 2, agent 0 is truncated at step 4.
+    struct Toy {
+        spec: EnvSpec,
+        t: usize,
+        comeback: bool,
+    }
+
+    impl Toy {
+        fn new(comeback: bool) -> Self {
+            Toy {
+                spec: EnvSpec {
+                    name: "toy".into(),
+                    agents: vec!["a".into(), "b".into()],
+                    observation_spaces: vec![Space::uniform_box(1, -10.0, 10.0); 2],
+                    action_spaces: vec![Space::Discrete { n: 2 }; 2],
+                },
+                t: 0,
+                comeback,
+            }
+        }
+    }
+
+    impl MultiAgentEnv for Toy {
+        fn spec(&self) -> &EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, _seed: Option<u64>, out: &mut Transition) -> Result<()> {
+            self.t = 0;
+            *out = Transition::with_agents(2);
+            for a in &mut out.agents {
+                a.active = true;
+                a.obs = vec![0.0];
+            }
+            Ok(())
+        }
+        fn step(&mut self, actions: &[f32], out: &mut Transition) -> Result<()> {
+            self.t += 1;
+            let t = self.t;
+            *out = Transition::with_agents(2);
+            out.agents[0] = AgentStep {
+                active: true,
+                obs: vec![t as f32],
+                reward: actions[0],
+                terminated: false,
+                truncated: t == 4,
+            };
+            if t <= 2 || self.comeback {
+                out.agents[1] = AgentStep {
+                    active: true,
+                    obs: vec![-(t as f32)],
+                    reward: actions[1],
+                    terminated: t == 2,
+                    truncated: false,
+                };
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn vec_env_tracks_leaving_agents_and_resets() {
+        let mut v = VecEnv::new(vec![Box::new(Toy::new(false)), Box::new(Toy::new(false))]).unwrap();
+        v.reset_all(&[1, 2]).unwrap();
+        assert_eq!(v.slots()[0].active, vec![true, true]);
+        for t in 1..=4 {
+            v.step(&[1.0, 0.0, 0.0, 1.0]).unwrap();
+            let s = &v.slots()[0];
+            match t {
+                1 => assert_eq!(s.active, vec![true, true]),
+                2 | 3 => assert_eq!(s.active, vec![true, false]),
+                _ => {
+                    assert!(s.last.agents[0].truncated);
+                    assert_eq!(s.last.agents[0].obs, vec![4.0]);
+                    let start = s.reset.as_ref().unwrap();
+                    assert_eq!(start.agents[0].obs, vec![0.0]);
+                    assert_eq!(s.active, vec![true, true]);
+                    assert_eq!(s.current().agents[1].obs, vec![0.0]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_agent_that_comes_back_is_an_error() {
+        let mut v = VecEnv::new(vec![Box::new(Toy::new(true))]).unwrap();
+        v.reset_all(&[1]).unwrap();
+        v.step(&[0.0, 0.0]).unwrap();
+        v.step(&[0.0, 0.0]).unwrap();
+        let err = v.step(&[0.0, 0.0]).unwrap_err().to_string();
+        assert!(err.contains("agent b came back"), "{err}");
+    }
+
+    #[test]
+    fn spaces_check_membership() {
+        assert!(Space::Discrete { n: 5 }.contains(&[4.0]));
+        assert!(!Space::Discrete { n: 5 }.contains(&[5.0]));
+        assert!(!Space::Discrete { n: 5 }.contains(&[1.5]));
+        let b = Space::uniform_box(2, -1.0, 1.0);
+        assert!(b.contains(&[0.5, -1.0]));
+        assert!(!b.contains(&[1.5, 0.0]));
+        assert_eq!(b.width(), 2);
+    }
+}

@@ -1,0 +1,392 @@
+//! The paper's cooperative navigation (a variant of the multi-agent particle env's
+//! `simple_spread`), exactly as `shared/spec/environments.md` section 1 describes it.
+//!
+//! N agents and N landmarks; agent i owns landmark i. Reward of agent i per step:
+//! `-|p_i - l_i| - #{a : |p_a - p_i| < 2r}`, where the count includes agent i itself unless
+//! `count_self_collision` is off. Episodes are truncated after `max_steps` steps.
+
+use crate::{NativeError, Result};
+use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Space, Transition};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Configuration of the cooperative navigation env.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NavigationConfig {
+    /// Number of agents, and of landmarks (one each). At least 1.
+    pub agents: usize,
+    /// Steps per episode before truncation.
+    pub max_steps: usize,
+    /// Count the agent itself in its collision penalty (the paper's reward; adds -1 per
+    /// agent-step). Switch off to count only other agents.
+    pub count_self_collision: bool,
+    /// Agent radius (world units). Two agents collide when closer than twice this.
+    pub agent_radius: f32,
+    /// Half-width of the square agents and landmarks start in (world units).
+    pub spawn_half_width: f32,
+    /// Force per unit action direction (world units / s^2 for unit mass).
+    pub sensitivity: f32,
+    /// Integration step (s).
+    pub dt: f32,
+    /// Fraction of velocity lost per step (0..1).
+    pub damping: f32,
+    /// Stiffness of the soft contact force between overlapping agents.
+    pub contact_force: f32,
+    /// Softness of the contact force (world units).
+    pub contact_margin: f32,
+}
+
+impl Default for NavigationConfig {
+    fn default() -> Self {
+        NavigationConfig {
+            agents: 3,
+            max_steps: 25,
+            count_self_collision: true,
+            agent_radius: 0.07,
+            spawn_half_width: 1.0,
+            sensitivity: 5.0,
+            dt: 0.1,
+            damping: 0.25,
+            contact_force: 100.0,
+            contact_margin: 1e-3,
+        }
+    }
+}
+
+impl NavigationConfig {
+    /// Checks ranges; the error names the field.
+    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let bad = |f: &str, m: &str| Err((f.to_string(), m.to_string()));
+        if self.agents == 0 || self.agents > 64 {
+            return bad("agents", "must be between 1 and 64");
+        }
+        if self.max_steps == 0 {
+            return bad("max_steps", "must be at least 1");
+        }
+        if !(self.agent_radius > 0.0) {
+            return bad("agent_radius", "must be positive");
+        }
+        if !(self.spawn_half_width > 0.0) {
+            return bad("spawn_half_width", "must be positive");
+        }
+        if !(self.dt > 0.0) {
+            return bad("dt", "must be positive");
+        }
+        if !(0.0..1.0).contains(&self.damping) {
+            return bad("damping", "must be in [0, 1)");
+        }
+        if !(self.contact_margin > 0.0) {
+            return bad("contact_margin", "must be positive");
+        }
+        if !(self.sensitivity >= 0.0) || !(self.contact_force >= 0.0) {
+            return bad("sensitivity", "sensitivity and contact_force must be >= 0");
+        }
+        Ok(())
+    }
+}
+
+/// Number of discrete actions: no-op, -x, +x, -y, +y.
+pub const NAVIGATION_ACTIONS: usize = 5;
+
+/// The world state, public so tests and recordings can construct and read it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavigationState {
+    /// Agent positions.
+    pub pos: Vec<[f32; 2]>,
+    /// Agent velocities.
+    pub vel: Vec<[f32; 2]>,
+    /// Landmark positions; landmark i belongs to agent i.
+    pub landmarks: Vec<[f32; 2]>,
+    /// Steps taken in this episode.
+    pub t: usize,
+}
+
+/// The cooperative navigation env.
+#[derive(Debug, Clone)]
+pub struct Navigation {
+    config: NavigationConfig,
+    spec: EnvSpec,
+    rng: ChaCha8Rng,
+    state: NavigationState,
+}
+
+impl Navigation {
+    /// Creates the env; it needs a `reset` before stepping.
+    pub fn new(config: NavigationConfig) -> Result<Self> {
+        config
+            .validate()
+            .map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        let n = config.agents;
+        let obs_dim = observation_width(n);
+        let spec = EnvSpec {
+            name: "navigation".into(),
+            agents: (0..n).map(|i| format!("agent_{i}")).collect(),
+            observation_spaces: vec![Space::uniform_box(obs_dim, f32::NEG_INFINITY, f32::INFINITY); n],
+            action_spaces: vec![Space::Discrete { n: NAVIGATION_ACTIONS }; n],
+        };
+        Ok(Navigation {
+            state: NavigationState {
+                pos: vec![[0.0; 2]; n],
+                vel: vec![[0.0; 2]; n],
+                landmarks: vec![[0.0; 2]; n],
+                t: 0,
+            },
+            config,
+            spec,
+            rng: ChaCha8Rng::seed_from_u64(0),
+        })
+    }
+
+    /// The current world state.
+    pub fn state(&self) -> &NavigationState {
+        &self.state
+    }
+
+    /// Replaces the world state (tests, replays).
+    pub fn set_state(&mut self, state: NavigationState) {
+        self.state = state;
+    }
+
+    /// Agent `i`'s observation (width `4 + 2N + 4(N-1)`): own velocity, own position, each
+    /// landmark minus own position, each other agent's position minus own, each other agent's
+    /// communication channel (2 numbers, always zero: agents are silent).
+    pub fn observe(&self, i: usize, out: &mut Vec<f32>) {
+        let s = &self.state;
+        let p = s.pos[i];
+        out.clear();
+        out.extend_from_slice(&s.vel[i]);
+        out.extend_from_slice(&p);
+        for l in &s.landmarks {
+            out.extend_from_slice(&[l[0] - p[0], l[1] - p[1]]);
+        }
+        for (j, q) in s.pos.iter().enumerate() {
+            if j != i {
+                out.extend_from_slice(&[q[0] - p[0], q[1] - p[1]]);
+            }
+        }
+        out.extend(std::iter::repeat_n(0.0, 2 * (s.pos.len() - 1)));
+    }
+
+    /// Agent `i`'s reward in the current state: minus its distance to its landmark, minus the
+    /// number of agents within collision distance (itself included when configured).
+    pub fn reward(&self, i: usize) -> f32 {
+        let s = &self.state;
+        let collide = 2.0 * self.config.agent_radius;
+        let collisions = s
+            .pos
+            .iter()
+            .enumerate()
+            .filter(|(j, q)| (*j != i || self.config.count_self_collision) && dist(**q, s.pos[i]) < collide)
+            .count();
+        -dist(s.pos[i], s.landmarks[i]) - collisions as f32
+    }
+
+    /// Advances the physics one step with the agents' discrete actions.
+    pub fn advance(&mut self, actions: &[usize]) {
+        let c = &self.config;
+        let n = self.state.pos.len();
+        let mut force = vec![[0.0f32; 2]; n];
+        for (f, a) in force.iter_mut().zip(actions) {
+            *f = match a {
+                1 => [-c.sensitivity, 0.0],
+                2 => [c.sensitivity, 0.0],
+                3 => [0.0, -c.sensitivity],
+                4 => [0.0, c.sensitivity],
+                _ => [0.0, 0.0],
+            };
+        }
+        // Soft contact between every pair of agents (landmarks do not collide).
+        let s = &mut self.state;
+        let min_dist = 2.0 * c.agent_radius;
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = [s.pos[a][0] - s.pos[b][0], s.pos[a][1] - s.pos[b][1]];
+                let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if dist <= 0.0 {
+                    continue;
+                }
+                let k = c.contact_margin;
+                let penetration = softplus(-(dist - min_dist) / k) * k;
+                let scale = c.contact_force * penetration / dist;
+                for (axis, delta) in d.iter().enumerate() {
+                    force[a][axis] += scale * delta;
+                    force[b][axis] -= scale * delta;
+                }
+            }
+        }
+        for i in 0..n {
+            for axis in 0..2 {
+                let v = s.vel[i][axis] * (1.0 - c.damping) + force[i][axis] * c.dt;
+                s.vel[i][axis] = v;
+                s.pos[i][axis] += v * c.dt;
+            }
+        }
+        s.t += 1;
+    }
+}
+
+/// Observation width for `n` agents.
+pub fn observation_width(n: usize) -> usize {
+    4 + 2 * n + 4 * (n - 1)
+}
+
+fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// `log(1 + e^x)` without overflow.
+fn softplus(x: f32) -> f32 {
+    if x > 20.0 { x } else { x.exp().ln_1p() }
+}
+
+impl MultiAgentEnv for Navigation {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        let w = self.config.spawn_half_width;
+        let n = self.config.agents;
+        let draw = |rng: &mut ChaCha8Rng| [rng.random_range(-w..w), rng.random_range(-w..w)];
+        self.state.pos = (0..n).map(|_| draw(&mut self.rng)).collect();
+        self.state.landmarks = (0..n).map(|_| draw(&mut self.rng)).collect();
+        self.state.vel = vec![[0.0; 2]; n];
+        self.state.t = 0;
+        out.agents.resize(n, AgentStep::default());
+        for (i, a) in out.agents.iter_mut().enumerate() {
+            a.active = true;
+            a.reward = 0.0;
+            a.terminated = false;
+            a.truncated = false;
+            self.observe(i, &mut a.obs);
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
+        let n = self.config.agents;
+        let mut discrete = [0usize; 64];
+        for (i, a) in actions.iter().take(n).enumerate() {
+            if !(Space::Discrete { n: NAVIGATION_ACTIONS }).contains(&[*a]) {
+                return Err(macrpo_env::EnvError::InvalidAction {
+                    env: self.spec.name.clone(),
+                    agent: self.spec.agents[i].clone(),
+                    detail: format!("{a} is not one of 0..{NAVIGATION_ACTIONS}"),
+                });
+            }
+            discrete[i] = *a as usize;
+        }
+        self.advance(&discrete[..n]);
+        let truncated = self.state.t >= self.config.max_steps;
+        out.agents.resize(n, AgentStep::default());
+        for i in 0..n {
+            let reward = self.reward(i);
+            let a = &mut out.agents[i];
+            a.active = true;
+            a.reward = reward;
+            a.terminated = false;
+            a.truncated = truncated;
+            // Split borrow: observe writes into the slot's buffer.
+            let mut obs = std::mem::take(&mut a.obs);
+            self.observe(i, &mut obs);
+            out.agents[i].obs = obs;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env_with(state: NavigationState, count_self: bool) -> Navigation {
+        let mut e = Navigation::new(NavigationConfig {
+            count_self_collision: count_self,
+            ..Default::default()
+        })
+        .unwrap();
+        e.set_state(state);
+        e
+    }
+
+    fn hand_state() -> NavigationState {
+        NavigationState {
+            pos: vec![[0.0, 0.0], [0.1, 0.0], [0.5, 0.5]],
+            vel: vec![[0.2, -0.1], [0.0, 0.0], [0.0, 0.0]],
+            landmarks: vec![[0.3, 0.4], [1.0, 0.0], [0.5, 0.5]],
+            t: 0,
+        }
+    }
+
+    #[test]
+    fn observation_layout() {
+        let e = env_with(hand_state(), true);
+        let mut o = Vec::new();
+        e.observe(1, &mut o);
+        let want = [
+            0.0, 0.0, // own velocity
+            0.1, 0.0, // own position
+            0.2, 0.4, 0.9, 0.0, 0.4, 0.5, // landmarks minus own position
+            -0.1, 0.0, 0.4, 0.5, // other agents (0, 2) minus own position
+            0.0, 0.0, 0.0, 0.0, // silent communication
+        ];
+        assert_eq!(o.len(), 18);
+        for (a, b) in o.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{o:?}");
+        }
+        e.observe(0, &mut o);
+        assert_eq!(&o[..4], &[0.2, -0.1, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn rewards_and_collision_counts() {
+        // Agents 0 and 1 are 0.1 apart (< 0.14): both collide; agent 2 is alone and on its landmark.
+        let e = env_with(hand_state(), true);
+        assert!((e.reward(0) - (-0.5 - 2.0)).abs() < 1e-6); // |(0.3,0.4)| = 0.5, self + agent 1
+        assert!((e.reward(1) - (-0.9 - 2.0)).abs() < 1e-6);
+        assert!((e.reward(2) - (-1.0)).abs() < 1e-6); // only itself
+        let e = env_with(hand_state(), false);
+        assert!((e.reward(0) - (-0.5 - 1.0)).abs() < 1e-6);
+        assert!((e.reward(2) - 0.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn physics_of_one_step() {
+        // Agent 2 alone, at rest, pushes +x: v = 5 * 0.1 = 0.5, x += 0.05.
+        let mut e = env_with(hand_state(), true);
+        e.advance(&[0, 0, 2]);
+        let s = e.state();
+        assert!((s.vel[2][0] - 0.5).abs() < 1e-6);
+        assert!((s.pos[2][0] - 0.55).abs() < 1e-6);
+        // Agent 0 no-op: velocity damped by 0.25 (contact with agent 1 is negligible at 0.1 > 0.14? no:
+        // 0.1 < 0.14, so they push apart along x).
+        let penetration = softplus(-(0.1 - 0.14) / 1e-3) * 1e-3; // ~0.04
+        let f = 100.0 * penetration; // along -x for agent 0
+        assert!((s.vel[0][0] - (0.2 * 0.75 - f * 0.1)).abs() < 1e-4, "{:?}", s.vel[0]);
+        assert!((s.vel[0][1] - (-0.1 * 0.75)).abs() < 1e-6);
+        assert!((s.vel[1][0] - f * 0.1).abs() < 1e-4);
+    }
+
+    #[test]
+    fn episode_truncates_after_max_steps_and_same_seed_same_episode() {
+        let mut e = Navigation::new(NavigationConfig::default()).unwrap();
+        let mut out = Transition::default();
+        e.reset(Some(7), &mut out).unwrap();
+        let first = out.clone();
+        for t in 1..=25 {
+            e.step(&[1.0, 2.0, 3.0], &mut out).unwrap();
+            assert_eq!(out.agents[0].truncated, t == 25);
+            assert!(!out.agents[0].terminated);
+        }
+        let mut again = Transition::default();
+        e.reset(Some(7), &mut again).unwrap();
+        assert_eq!(first, again);
+        let err = e.step(&[7.0, 0.0, 0.0], &mut out).unwrap_err().to_string();
+        assert!(err.contains("agent_0"), "{err}");
+    }
+}
