@@ -1,0 +1,310 @@
+//! The joint advantage and returns of the paper, eq. 3-6, for one env's rollout.
+//!
+//! Data are `[T][N]` arrays flattened as `t * N + k`. An agent that is not active at a step
+//! (it left the episode early) is masked out of every sum. `next_value` is `V(o_{t+1}^k)`:
+//! the critic's value at that agent's next slot, or at its final observation when it was
+//! truncated or the rollout ended, and 0 when it terminated (no bootstrap).
+
+/// Eq. 4: the beta-weighted mean `(own + beta * sum_{j != i} other_j) / N`, used for the mean
+/// reward `r_bar_t` and the mean bootstrap value `V_bar(o_T^i)`.
+pub fn eq4_weighted_mean(own: f64, others_sum: f64, beta: f64, n: f64) -> f64 {
+    (own + beta * others_sum) / n
+}
+
+/// Eq. 6: `delta_t^i = (1/N) [ td_i + beta * sum_{j != i} td_j ]` with the one-step TD errors
+/// `td_j = r_t^j + gamma V(o_{t+1}^j) - V(o_t^j)`.
+pub fn eq6_delta(td_own: f64, td_others_sum: f64, beta: f64, n: f64) -> f64 {
+    (td_own + beta * td_others_sum) / n
+}
+
+/// Eq. 5: `A_t = delta_t + (gamma lambda) delta_{t+1} + ...`, computed backwards over one
+/// agent's steps. `continues[t]` says whether step `t + 1` belongs to the same episode segment.
+pub fn eq5_advantage(deltas: &[f64], continues: &[bool], gamma_lambda: f64) -> Vec<f64> {
+    let mut out = vec![0.0; deltas.len()];
+    let mut next = 0.0;
+    for t in (0..deltas.len()).rev() {
+        let carried = if continues[t] { next } else { 0.0 };
+        out[t] = deltas[t] + gamma_lambda * carried;
+        next = out[t];
+    }
+    out
+}
+
+/// Eq. 3: `R_t = r_bar_t + gamma r_bar_{t+1} + ... + gamma^k V_bar(o_T)`, backwards over one
+/// agent's steps. Where `continues[t]` is false the segment ends and `tail[t]` is the bootstrap
+/// (the eq. 4 mean of the final values, or 0 when the agent terminated).
+pub fn eq3_discounted_return(mean_rewards: &[f64], continues: &[bool], tail: &[f64], gamma: f64) -> Vec<f64> {
+    let mut out = vec![0.0; mean_rewards.len()];
+    let mut next = 0.0;
+    for t in (0..mean_rewards.len()).rev() {
+        let after = if continues[t] { next } else { tail[t] };
+        out[t] = mean_rewards[t] + gamma * after;
+        next = out[t];
+    }
+    out
+}
+
+/// One env's rollout as the advantage sees it (all `[T * N]`, flattened `t * N + k`).
+#[derive(Debug, Clone, Copy)]
+pub struct EnvSteps<'a> {
+    /// Possible agents N.
+    pub agents: usize,
+    /// `r_t^k`.
+    pub rewards: &'a [f32],
+    /// `V(o_t^k)`.
+    pub values: &'a [f32],
+    /// `V(o_{t+1}^k)`, or the final observation's value, or 0 after termination.
+    pub next_values: &'a [f32],
+    /// Agent k acted at step t.
+    pub active: &'a [bool],
+    /// Agent k terminated at step t (no bootstrap).
+    pub terminated: &'a [bool],
+    /// Agent k acts again at step t + 1 of the same episode inside this rollout.
+    pub continues: &'a [bool],
+}
+
+/// How agents' information is combined.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Combination {
+    /// Weight of the other agents (beta of eq. 4, 6).
+    pub beta: f64,
+    /// The divisor N of eq. 4, 6. Single-agent GAE is `beta = 0, divisor = 1`.
+    pub divisor: f64,
+}
+
+impl Combination {
+    /// The paper's combination for N agents.
+    pub fn macrpo(beta: f64, agents: usize) -> Self {
+        Combination {
+            beta,
+            divisor: agents as f64,
+        }
+    }
+
+    /// Single-agent PPO GAE (the NIC ablations).
+    pub fn independent() -> Self {
+        Combination {
+            beta: 0.0,
+            divisor: 1.0,
+        }
+    }
+}
+
+/// Advantages (eq. 5 over eq. 6) and discounted returns (eq. 3 over eq. 4) of every active
+/// agent-step of one env; inactive slots get 0. Returns `(advantages, returns)`.
+pub fn joint_advantage_and_returns(
+    steps: EnvSteps<'_>,
+    combination: Combination,
+    gamma: f64,
+    gae_lambda: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = steps.agents;
+    let len = steps.rewards.len();
+    let t_len = len / n;
+    let Combination { beta, divisor } = combination;
+    let at = |t: usize, k: usize| t * n + k;
+    let mut advantages = vec![0.0f32; len];
+    let mut returns = vec![0.0f32; len];
+    // Sums over the active agents of each step, so each agent's "others" is sum - own.
+    let mut td_sum = vec![0.0f64; t_len];
+    let mut reward_sum = vec![0.0f64; t_len];
+    let mut next_value_sum = vec![0.0f64; t_len];
+    let td = |i: usize| {
+        steps.rewards[i] as f64 + gamma * steps.next_values[i] as f64 - steps.values[i] as f64
+    };
+    for t in 0..t_len {
+        for k in 0..n {
+            let i = at(t, k);
+            if steps.active[i] {
+                td_sum[t] += td(i);
+                reward_sum[t] += steps.rewards[i] as f64;
+                next_value_sum[t] += steps.next_values[i] as f64;
+            }
+        }
+    }
+    for k in 0..n {
+        let idx: Vec<usize> = (0..t_len).map(|t| at(t, k)).filter(|&i| steps.active[i]).collect();
+        if idx.is_empty() {
+            continue;
+        }
+        let mut deltas = Vec::with_capacity(idx.len());
+        let mut mean_rewards = Vec::with_capacity(idx.len());
+        let mut tails = Vec::with_capacity(idx.len());
+        let mut continues = Vec::with_capacity(idx.len());
+        for &i in &idx {
+            let t = i / n;
+            let own_td = td(i);
+            deltas.push(eq6_delta(own_td, td_sum[t] - own_td, beta, divisor));
+            let own_r = steps.rewards[i] as f64;
+            mean_rewards.push(eq4_weighted_mean(own_r, reward_sum[t] - own_r, beta, divisor));
+            let own_v = steps.next_values[i] as f64;
+            tails.push(if steps.terminated[i] {
+                0.0
+            } else {
+                eq4_weighted_mean(own_v, next_value_sum[t] - own_v, beta, divisor)
+            });
+            continues.push(steps.continues[i]);
+        }
+        let adv = eq5_advantage(&deltas, &continues, gamma * gae_lambda);
+        let ret = eq3_discounted_return(&mean_rewards, &continues, &tails, gamma);
+        for (j, &i) in idx.iter().enumerate() {
+            advantages[i] = adv[j] as f32;
+            returns[i] = ret[j] as f32;
+        }
+    }
+    (advantages, returns)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: &[f32], b: &[f64]) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((*x as f64 - y).abs() < 1e-5, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn eq4_and_eq6_by_hand() {
+        assert_eq!(eq4_weighted_mean(1.0, 3.0, 0.5, 2.0), 1.25);
+        assert_eq!(eq6_delta(-0.5, 1.0, 1.0, 3.0), 0.5 / 3.0);
+        assert_eq!(eq6_delta(-0.5, 1.0, 0.0, 3.0), -0.5 / 3.0);
+    }
+
+    #[test]
+    fn eq5_and_eq3_restart_at_segment_ends() {
+        // deltas 1, 2 | 4 with gamma*lambda 0.5: A = 1 + 0.5*2 = 2, 2, 4.
+        let a = eq5_advantage(&[1.0, 2.0, 4.0], &[true, false, false], 0.5);
+        assert_eq!(a, vec![2.0, 2.0, 4.0]);
+        // rewards 1, 1 | 2, tails 10 (truncated) and 0; gamma 0.9: R1 = 1 + 9 = 10, R0 = 1 + 9 = 10.
+        let r = eq3_discounted_return(&[1.0, 1.0, 2.0], &[true, false, false], &[0.0, 10.0, 0.0], 0.9);
+        assert!((r[1] - 10.0).abs() < 1e-12 && (r[0] - 10.0).abs() < 1e-12 && r[2] == 2.0);
+    }
+
+    /// Two agents, two steps, truncated after step 1 (bootstrap from the final values).
+    /// r = [[1, 3], [2, 0]], V = [[0.5, 1], [1, 2]], V_final = [4, 6], gamma 0.5, lambda 1.
+    fn two_agents_truncated() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<bool>) {
+        let rewards = vec![1.0, 3.0, 2.0, 0.0];
+        let values = vec![0.5, 1.0, 1.0, 2.0];
+        let next_values = vec![1.0, 2.0, 4.0, 6.0];
+        (
+            rewards,
+            values,
+            next_values,
+            vec![true; 4],
+            vec![false; 4],
+            vec![true, true, false, false],
+        )
+    }
+
+    #[test]
+    fn n2_beta_0_half_1_truncated_bootstraps() {
+        let (r, v, nv, act, term, cont) = two_agents_truncated();
+        let steps = EnvSteps {
+            agents: 2,
+            rewards: &r,
+            values: &v,
+            next_values: &nv,
+            active: &act,
+            terminated: &term,
+            continues: &cont,
+        };
+        // td: t0: a0 = 1 + 0.5*1 - 0.5 = 1, a1 = 3 + 1 - 1 = 3; t1: a0 = 2 + 2 - 1 = 3, a1 = 0 + 3 - 2 = 1.
+        for (beta, adv, ret) in [
+            // beta 0: delta = td/2. A0 = [0.5 + 0.5*1.5, 1.5] = [1.25, 1.5]; A1 = [1.5 + 0.5*0.5, 0.5].
+            // returns: rbar = r/2, tail = Vfinal/2: a0 t1 = 1 + 0.5*2 = 2, t0 = 0.5 + 0.5*2 = 1.5;
+            // a1 t1 = 0 + 0.5*3 = 1.5, t0 = 1.5 + 0.75 = 2.25.
+            (0.0, [1.25, 1.75, 1.5, 0.5], [1.5, 2.25, 2.0, 1.5]),
+            // beta 0.5: delta t0 a0 = (1 + 1.5)/2 = 1.25, a1 = (3 + 0.5)/2 = 1.75;
+            // t1 a0 = (3 + 0.5)/2 = 1.75, a1 = (1 + 1.5)/2 = 1.25. A = t0 + 0.5 t1.
+            // rbar t0: a0 (1 + 1.5)/2 = 1.25, a1 (3 + 0.5)/2 = 1.75; t1: a0 1, a1 0.5.
+            // tails: a0 (4 + 3)/2 = 3.5, a1 (6 + 2)/2 = 4. R t1: a0 1 + 1.75 = 2.75, a1 0.5 + 2 = 2.5.
+            // R t0: a0 1.25 + 1.375 = 2.625, a1 1.75 + 1.25 = 3.
+            (0.5, [1.25 + 0.875, 1.75 + 0.625, 1.75, 1.25], [2.625, 3.0, 2.75, 2.5]),
+            // beta 1: both agents share delta (sum)/2: t0 2, t1 2 -> A t0 3, t1 2.
+            // rbar t0 2, t1 1; tail 5. R t1 = 1 + 2.5 = 3.5, R t0 = 2 + 1.75 = 3.75.
+            (1.0, [3.0, 3.0, 2.0, 2.0], [3.75, 3.75, 3.5, 3.5]),
+        ] {
+            let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(beta, 2), 0.5, 1.0);
+            close(&a, &adv);
+            close(&rt, &ret);
+        }
+    }
+
+    #[test]
+    fn terminated_does_not_bootstrap() {
+        let (r, v, mut nv, act, mut term, cont) = two_agents_truncated();
+        term[2] = true;
+        term[3] = true;
+        nv[2] = 0.0;
+        nv[3] = 0.0;
+        let steps = EnvSteps {
+            agents: 2,
+            rewards: &r,
+            values: &v,
+            next_values: &nv,
+            active: &act,
+            terminated: &term,
+            continues: &cont,
+        };
+        // beta 1, gamma 0.5, lambda 1: td t1: a0 = 2 - 1 = 1, a1 = 0 - 2 = -2 -> delta -0.5 each.
+        // t0 deltas as before: 2. A t0 = 2 - 0.25 = 1.75. Returns: R t1 = 1, R t0 = 2 + 0.5 = 2.5.
+        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(1.0, 2), 0.5, 1.0);
+        close(&a, &[1.75, 1.75, -0.5, -0.5]);
+        close(&rt, &[2.5, 2.5, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn n3_with_an_agent_that_finishes_first() {
+        // Three agents, two steps. Agent 2 terminates at step 0 (inactive at step 1); agents 0 and
+        // 1 are truncated after step 1. gamma 1, lambda 1, beta 1, N = 3.
+        // r = [[1, 2, 3], [1, 1, -]], V = [[0, 0, 1], [1, 2, -]], next: [[1, 2, 0], [3, 3, -]].
+        let r = vec![1.0, 2.0, 3.0, 1.0, 1.0, 0.0];
+        let v = vec![0.0, 0.0, 1.0, 1.0, 2.0, 0.0];
+        let nv = vec![1.0, 2.0, 0.0, 3.0, 3.0, 0.0];
+        let act = vec![true, true, true, true, true, false];
+        let term = vec![false, false, true, false, false, false];
+        let cont = vec![true, true, false, false, false, false];
+        let steps = EnvSteps {
+            agents: 3,
+            rewards: &r,
+            values: &v,
+            next_values: &nv,
+            active: &act,
+            terminated: &term,
+            continues: &cont,
+        };
+        // td t0 = [2, 4, 2] (sum 8) -> delta 8/3 each; td t1 = [3, 2] (sum 5; agent 2 masked) -> 5/3.
+        // A: a0, a1 at t0 = 8/3 + 5/3 = 13/3; a2 at t0 = 8/3 (it does not continue); t1 = 5/3.
+        // Returns: rbar t0 = 6/3 = 2 for all; t1 = 2/3. Tails at t1: (3 + 3)/3 = 2 for a0, a1.
+        // R t1 = 2/3 + 2 = 8/3; R t0 (a0, a1) = 2 + 8/3 = 14/3; a2 terminated: R = 2.
+        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(1.0, 3), 1.0, 1.0);
+        close(&a, &[13.0 / 3.0, 13.0 / 3.0, 8.0 / 3.0, 5.0 / 3.0, 5.0 / 3.0, 0.0]);
+        close(&rt, &[14.0 / 3.0, 14.0 / 3.0, 2.0, 8.0 / 3.0, 8.0 / 3.0, 0.0]);
+        // beta 0.5: delta t0 a0 = (2 + 0.5*6)/3 = 5/3, a1 = (4 + 0.5*4)/3 = 2, a2 = (2 + 0.5*6)/3 = 5/3;
+        // t1 a0 = (3 + 1)/3 = 4/3, a1 = (2 + 1.5)/3 = 7/6.
+        let (a, _) = joint_advantage_and_returns(steps, Combination::macrpo(0.5, 3), 1.0, 1.0);
+        close(&a, &[5.0 / 3.0 + 4.0 / 3.0, 2.0 + 7.0 / 6.0, 5.0 / 3.0, 4.0 / 3.0, 7.0 / 6.0, 0.0]);
+    }
+
+    #[test]
+    fn independent_is_single_agent_gae() {
+        let (r, v, nv, act, term, cont) = two_agents_truncated();
+        let steps = EnvSteps {
+            agents: 2,
+            rewards: &r,
+            values: &v,
+            next_values: &nv,
+            active: &act,
+            terminated: &term,
+            continues: &cont,
+        };
+        // td as above; A a0 = [1 + 0.5*3, 3], a1 = [3 + 0.5, 1]; R a0 t1 = 2 + 2 = 4, t0 = 1 + 2 = 3;
+        // a1 t1 = 0 + 3 = 3, t0 = 3 + 1.5 = 4.5.
+        let (a, rt) = joint_advantage_and_returns(steps, Combination::independent(), 0.5, 1.0);
+        close(&a, &[2.5, 3.5, 3.0, 1.0]);
+        close(&rt, &[3.0, 4.5, 4.0, 3.0]);
+    }
+}

@@ -1,0 +1,248 @@
+//! The algorithm's configuration: the `[algorithm]` section of a scenario file.
+
+use serde::{Deserialize, Serialize};
+
+/// The paper's ablations (section 5.2). Each one is a choice of network and of how much
+/// information the advantage and the critic combine across agents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Feed-forward actor and critic, single-agent GAE.
+    FfNic,
+    /// Feed-forward actor and critic, the combined advantage of eq. 3-6.
+    FfIca,
+    /// LSTM actor and critic, single-agent GAE, one critic sequence per agent.
+    LstmNic,
+    /// LSTM actor and critic, eq. 3-6, one critic sequence per agent.
+    LstmIca,
+    /// The full method: LSTM actor, eq. 3-6, LSTM critic over the meta-trajectory.
+    #[default]
+    LstmIcf,
+}
+
+impl Variant {
+    /// Whether actor and critic have an LSTM (else a Linear layer of the same width).
+    pub fn recurrent(self) -> bool {
+        matches!(self, Variant::LstmNic | Variant::LstmIca | Variant::LstmIcf)
+    }
+
+    /// Whether the advantage combines agents (eq. 3-6) rather than single-agent GAE.
+    pub fn combines_advantage(self) -> bool {
+        !matches!(self, Variant::FfNic | Variant::LstmNic)
+    }
+
+    /// Whether the critic reads the meta-trajectory (one hidden state per env carried across
+    /// agents) rather than one sequence per agent.
+    pub fn meta_trajectory(self) -> bool {
+        matches!(self, Variant::LstmIcf)
+    }
+}
+
+/// Learning-rate schedule over iterations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// The learning rate stays at its initial value.
+    #[default]
+    Constant,
+    /// Cosine from the initial value to `lr_final` over `lr_horizon` iterations, then constant.
+    Cosine,
+}
+
+/// What the critic reads at each meta-step, beside the acting agent's observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CriticInput {
+    /// The acting agent's observation only.
+    #[default]
+    Observation,
+    /// The observation and the agent's previous action (one-hot when discrete, zero at start).
+    ObservationAndPreviousAction,
+}
+
+/// Target the critic regresses on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReturnTarget {
+    /// The discounted return of eq. 3 with the weighted rewards and bootstrap of eq. 4.
+    #[default]
+    Discounted,
+    /// The lambda-return: advantage (eq. 5) plus the value estimate.
+    Lambda,
+}
+
+/// Hyperparameters of MACRPO. Defaults are the paper's navigation column (appendix A).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AlgorithmConfig {
+    /// Which ablation to train (`ff-nic`, `ff-ica`, `lstm-nic`, `lstm-ica`, `lstm-icf`).
+    pub variant: Variant,
+    /// Weight of the other agents' rewards and values in eq. 4 and 6, in [0, 1].
+    pub beta: f64,
+    /// Actor hidden width (units of the Linear and LSTM layers).
+    pub actor_hidden: usize,
+    /// Critic hidden width.
+    pub critic_hidden: usize,
+    /// Training windows per minibatch (actor windows; the critic's are split into as many batches).
+    pub batch_windows: usize,
+    /// Discount factor gamma, in [0, 1].
+    pub gamma: f64,
+    /// GAE lambda, in [0, 1].
+    pub gae_lambda: f64,
+    /// PPO ratio clip epsilon, > 0.
+    pub clip: f64,
+    /// Passes over the iteration's data.
+    pub epochs: usize,
+    /// Global gradient-norm limit of each network (L2 norm), > 0.
+    pub max_grad_norm: f64,
+    /// Entropy bonus coefficient c in eq. 7.
+    pub entropy_coef: f64,
+    /// Initial Adam learning rate of the actor.
+    pub actor_lr: f64,
+    /// Initial Adam learning rate of the critic.
+    pub critic_lr: f64,
+    /// Learning-rate schedule (`constant` or `cosine`).
+    pub lr_schedule: LrSchedule,
+    /// Final learning rate of the cosine schedule.
+    pub lr_final: f64,
+    /// Iterations the cosine schedule spans (the original code: 601 for navigation).
+    pub lr_horizon: usize,
+    /// Length of a truncated-BPTT training window, in steps (the critic's: meta-steps).
+    pub sequence_length: usize,
+    /// Randomise the agent order of the meta-trajectory once per rollout (only when N > 2).
+    pub randomize_agent_order: bool,
+    /// What the critic reads.
+    pub critic_input: CriticInput,
+    /// Critic regression target.
+    pub return_target: ReturnTarget,
+    /// Normalise advantages per minibatch (off in the paper).
+    pub normalize_advantages: bool,
+    /// Clip the value update like PPO2 does, with this epsilon (0 = off, the paper's choice).
+    pub value_clip: f64,
+    /// Initial log standard deviation of a Gaussian policy.
+    pub initial_log_std: f64,
+}
+
+impl Default for AlgorithmConfig {
+    fn default() -> Self {
+        AlgorithmConfig {
+            variant: Variant::LstmIcf,
+            beta: 1.0,
+            actor_hidden: 128,
+            critic_hidden: 128,
+            batch_windows: 1500,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            epochs: 10,
+            max_grad_norm: 1.0,
+            entropy_coef: 0.01,
+            actor_lr: 5e-3,
+            critic_lr: 5e-3,
+            lr_schedule: LrSchedule::Cosine,
+            lr_final: 1e-5,
+            lr_horizon: 601,
+            sequence_length: 3,
+            randomize_agent_order: true,
+            critic_input: CriticInput::Observation,
+            return_target: ReturnTarget::Discounted,
+            normalize_advantages: false,
+            value_clip: 0.0,
+            initial_log_std: 0.0,
+        }
+    }
+}
+
+impl AlgorithmConfig {
+    /// Checks every range; the error is `(field, message)`.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        fn unit(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err((field, format!("must be in [0, 1], got {v}")))
+            }
+        }
+        fn positive(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err((field, format!("must be a positive number, got {v}")))
+            }
+        }
+        fn at_least_one(field: &'static str, v: usize) -> Result<(), (&'static str, String)> {
+            if v >= 1 {
+                Ok(())
+            } else {
+                Err((field, "must be at least 1".to_string()))
+            }
+        }
+        unit("beta", self.beta)?;
+        unit("gamma", self.gamma)?;
+        unit("gae_lambda", self.gae_lambda)?;
+        at_least_one("actor_hidden", self.actor_hidden)?;
+        at_least_one("critic_hidden", self.critic_hidden)?;
+        at_least_one("batch_windows", self.batch_windows)?;
+        at_least_one("epochs", self.epochs)?;
+        at_least_one("sequence_length", self.sequence_length)?;
+        at_least_one("lr_horizon", self.lr_horizon)?;
+        positive("clip", self.clip)?;
+        positive("max_grad_norm", self.max_grad_norm)?;
+        positive("actor_lr", self.actor_lr)?;
+        positive("critic_lr", self.critic_lr)?;
+        positive("lr_final", self.lr_final)?;
+        if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
+            return Err(("entropy_coef", format!("must be >= 0, got {}", self.entropy_coef)));
+        }
+        if !(self.value_clip >= 0.0 && self.value_clip.is_finite()) {
+            return Err(("value_clip", format!("must be >= 0, got {}", self.value_clip)));
+        }
+        if !self.initial_log_std.is_finite() || self.initial_log_std.abs() > 10.0 {
+            return Err(("initial_log_std", "must be within [-10, 10]".to_string()));
+        }
+        Ok(())
+    }
+
+    /// The learning-rate multiplier-free value at `iteration` (0-based) for an initial `lr`.
+    pub fn learning_rate(&self, lr: f64, iteration: usize) -> f64 {
+        match self.lr_schedule {
+            LrSchedule::Constant => lr,
+            LrSchedule::Cosine => {
+                let progress = (iteration as f64 / self.lr_horizon as f64).min(1.0);
+                self.lr_final + 0.5 * (lr - self.lr_final) * (1.0 + (std::f64::consts::PI * progress).cos())
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cosine_schedule_ends_at_final_rate() {
+        let c = AlgorithmConfig::default();
+        assert_eq!(c.learning_rate(5e-3, 0), 5e-3);
+        assert!((c.learning_rate(5e-3, 601) - 1e-5).abs() < 1e-12);
+        assert!((c.learning_rate(5e-3, 10_000) - 1e-5).abs() < 1e-12);
+        let mid = c.learning_rate(5e-3, 300);
+        assert!(mid < 2.6e-3 && mid > 2.4e-3);
+    }
+
+    #[test]
+    fn variants_switch_the_right_parts() {
+        assert!(Variant::LstmIcf.meta_trajectory() && Variant::LstmIcf.recurrent());
+        assert!(!Variant::LstmIca.meta_trajectory() && Variant::LstmIca.combines_advantage());
+        assert!(!Variant::FfNic.recurrent() && !Variant::FfNic.combines_advantage());
+        assert!(!Variant::FfIca.recurrent() && Variant::FfIca.combines_advantage());
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let c = AlgorithmConfig {
+            beta: 1.5,
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().0, "beta");
+    }
+}

@@ -1,0 +1,190 @@
+//! Action distributions of the actor: categorical over logits, or a Gaussian with a
+//! state-independent trainable log-std (no squashing; the env clips).
+
+use crate::{CoreError, Result};
+use candle_core::{D, Tensor};
+use macrpo_env::Space;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+const LOG_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// The actor's output head.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionHead {
+    /// `n` logits, sampled categorically, argmax at evaluation.
+    Categorical {
+        /// Number of actions.
+        n: usize,
+    },
+    /// `dim` means; standard deviation `exp(log_std)`; the mean at evaluation.
+    Gaussian {
+        /// Action dimensions.
+        dim: usize,
+    },
+}
+
+impl ActionHead {
+    /// The head for an action space.
+    pub fn for_space(space: &Space) -> Result<Self> {
+        match space {
+            Space::Discrete { n } if *n >= 1 => Ok(ActionHead::Categorical { n: *n }),
+            Space::Box { low, .. } if !low.is_empty() => Ok(ActionHead::Gaussian { dim: low.len() }),
+            other => Err(CoreError::Config {
+                field: "env action space".into(),
+                msg: format!("unsupported action space {other:?}"),
+            }),
+        }
+    }
+
+    /// Outputs of the actor network (logits or means).
+    pub fn outputs(self) -> usize {
+        match self {
+            ActionHead::Categorical { n } => n,
+            ActionHead::Gaussian { dim } => dim,
+        }
+    }
+
+    /// Numbers one action takes in a flat buffer.
+    pub fn action_width(self) -> usize {
+        match self {
+            ActionHead::Categorical { .. } => 1,
+            ActionHead::Gaussian { dim } => dim,
+        }
+    }
+
+    /// Log-probabilities `[R]` and entropies `[R]` of `actions` (`[R, width]`, discrete as
+    /// indices) under the network outputs `[R, outputs]`.
+    pub fn log_prob_entropy(self, outputs: &Tensor, actions: &Tensor, log_std: Option<&Tensor>) -> Result<(Tensor, Tensor)> {
+        match self {
+            ActionHead::Categorical { .. } => {
+                let lsm = candle_nn::ops::log_softmax(outputs, D::Minus1)?;
+                let idx = actions.to_dtype(candle_core::DType::U32)?;
+                let logp = lsm.gather(&idx, 1)?.squeeze(1)?;
+                let entropy = (lsm.exp()? * &lsm)?.sum(1)?.neg()?;
+                Ok((logp, entropy))
+            }
+            ActionHead::Gaussian { .. } => {
+                let log_std = log_std.ok_or_else(|| CoreError::Config {
+                    field: "log_std".into(),
+                    msg: "a Gaussian head needs its log-std".into(),
+                })?;
+                let z = actions.broadcast_sub(outputs)?.broadcast_div(&log_std.exp()?)?;
+                let per_dim = ((z.sqr()? * -0.5)?.broadcast_sub(log_std)? - 0.5 * LOG_2PI)?;
+                let logp = per_dim.sum(1)?;
+                let ent = (log_std + (0.5 + 0.5 * LOG_2PI))?.sum_all()?;
+                let entropy = ent.broadcast_as(logp.shape())?.contiguous()?;
+                Ok((logp, entropy))
+            }
+        }
+    }
+
+    /// Picks an action from one agent's outputs into `action` and returns its log-probability.
+    /// `deterministic` takes the argmax or the mean.
+    pub fn sample<R: Rng>(self, outputs: &[f32], log_std: &[f32], deterministic: bool, rng: &mut R, action: &mut [f32]) -> f32 {
+        match self {
+            ActionHead::Categorical { .. } => {
+                let max = outputs.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                let total: f64 = outputs.iter().map(|l| ((l - max) as f64).exp()).sum();
+                let log_z = max as f64 + total.ln();
+                let choice = if deterministic {
+                    argmax(outputs)
+                } else {
+                    let u: f64 = rng.random::<f64>() * total;
+                    let mut acc = 0.0;
+                    let mut pick = outputs.len() - 1;
+                    for (i, l) in outputs.iter().enumerate() {
+                        acc += ((l - max) as f64).exp();
+                        if u < acc {
+                            pick = i;
+                            break;
+                        }
+                    }
+                    pick
+                };
+                action[0] = choice as f32;
+                (outputs[choice] as f64 - log_z) as f32
+            }
+            ActionHead::Gaussian { .. } => {
+                let mut logp = 0.0f64;
+                for ((a, mu), ls) in action.iter_mut().zip(outputs).zip(log_std) {
+                    let z: f64 = if deterministic { 0.0 } else { StandardNormal.sample(rng) };
+                    *a = (*mu as f64 + z * (*ls as f64).exp()) as f32;
+                    logp += -0.5 * z * z - *ls as f64 - 0.5 * LOG_2PI;
+                }
+                logp as f32
+            }
+        }
+    }
+
+    /// A uniformly random action (the random-policy baseline): uniform over the discrete
+    /// choices, or uniform in `[-1, 1]` per dimension.
+    pub fn random<R: Rng>(self, rng: &mut R, action: &mut [f32]) {
+        match self {
+            ActionHead::Categorical { n } => action[0] = rng.random_range(0..n) as f32,
+            ActionHead::Gaussian { .. } => action.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0)),
+        }
+    }
+}
+
+fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, x) in v.iter().enumerate() {
+        if *x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+    use rand::SeedableRng;
+
+    #[test]
+    fn categorical_log_prob_and_entropy_by_hand() {
+        let dev = Device::Cpu;
+        // logits [0, ln 3] -> p = [0.25, 0.75]
+        let out = Tensor::new(&[[0.0f64, 3.0f64.ln()]], &dev).unwrap();
+        let act = Tensor::new(&[[1.0f64]], &dev).unwrap();
+        let (lp, ent) = ActionHead::Categorical { n: 2 }.log_prob_entropy(&out, &act, None).unwrap();
+        let lp = lp.to_vec1::<f64>().unwrap()[0];
+        let ent = ent.to_vec1::<f64>().unwrap()[0];
+        assert!((lp - 0.75f64.ln()).abs() < 1e-12);
+        assert!((ent - -(0.25 * 0.25f64.ln() + 0.75 * 0.75f64.ln())).abs() < 1e-12);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut a = [0.0];
+        let lp = ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], true, &mut rng, &mut a);
+        assert_eq!(a[0], 1.0);
+        assert!((lp - 0.75f32.ln()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn gaussian_log_prob_and_entropy_by_hand() {
+        let dev = Device::Cpu;
+        let out = Tensor::new(&[[0.5f64, -1.0]], &dev).unwrap();
+        let act = Tensor::new(&[[1.5f64, -1.0]], &dev).unwrap();
+        let log_std = Tensor::new(&[0.0f64, 2.0f64.ln()], &dev).unwrap();
+        let (lp, ent) = ActionHead::Gaussian { dim: 2 }.log_prob_entropy(&out, &act, Some(&log_std)).unwrap();
+        // dim 0: z = 1, std 1: -0.5 - 0.5 ln 2pi; dim 1: z = 0, std 2: -ln 2 - 0.5 ln 2pi.
+        let want = -0.5 - LOG_2PI - 2.0f64.ln();
+        assert!((lp.to_vec1::<f64>().unwrap()[0] - want).abs() < 1e-12);
+        let want_ent = 2.0 * (0.5 + 0.5 * LOG_2PI) + 2.0f64.ln();
+        assert!((ent.to_vec1::<f64>().unwrap()[0] - want_ent).abs() < 1e-12);
+    }
+
+    #[test]
+    fn categorical_sampling_follows_probabilities() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut counts = [0usize; 2];
+        let mut a = [0.0];
+        for _ in 0..4000 {
+            ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], false, &mut rng, &mut a);
+            counts[a[0] as usize] += 1;
+        }
+        let frac = counts[1] as f64 / 4000.0;
+        assert!((frac - 0.75).abs() < 0.03, "{frac}");
+    }
+}

@@ -1,0 +1,535 @@
+//! The PPO update: minibatches of windows, the clipped surrogate with entropy bonus (eq. 7),
+//! the value loss (eq. 8), global grad-norm clipping and Adam, separately for actor and critic.
+
+use crate::config::AlgorithmConfig;
+use crate::nn::{LstmState, Net, Param};
+use crate::policy::ActionHead;
+use crate::rollout::{Rollout, Window, action_input_width, shuffled};
+use crate::{CoreError, Result};
+use candle_core::{DType, Device, Tensor, Var};
+use rand_chacha::ChaCha8Rng;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Adam with PyTorch's defaults (betas 0.9, 0.999, eps 1e-8, no weight decay). Written here
+/// rather than taken from candle because candle's optimizer keeps its moments private, and a
+/// checkpoint must hold them.
+#[derive(Debug)]
+pub struct Adam {
+    params: Vec<Param>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Steps taken.
+    pub step: u64,
+    /// Current learning rate.
+    pub lr: f64,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPS: f64 = 1e-8;
+
+impl Adam {
+    /// Zero moments for `params`.
+    pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
+        let m = params.iter().map(|p| p.var.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(Adam {
+            v: m.clone(),
+            m,
+            params,
+            step: 0,
+            lr,
+        })
+    }
+
+    /// The parameters it updates.
+    pub fn params(&self) -> &[Param] {
+        &self.params
+    }
+
+    /// One update with `grads` (same order as the parameters).
+    pub fn apply(&mut self, grads: &[Tensor]) -> Result<()> {
+        self.step += 1;
+        let t = self.step as i32;
+        let c1 = 1.0 - BETA1.powi(t);
+        let c2 = 1.0 - BETA2.powi(t);
+        for (j, (p, g)) in self.params.iter().zip(grads).enumerate() {
+            let m = ((&self.m[j] * BETA1)? + (g * (1.0 - BETA1))?)?;
+            let v = ((&self.v[j] * BETA2)? + (g.sqr()? * (1.0 - BETA2))?)?;
+            let denom = ((&v / c2)?.sqrt()? + EPS)?;
+            let update = ((&m / c1)? / denom)?;
+            p.var.set(&(p.var.as_tensor() - (update * self.lr)?)?)?;
+            self.m[j] = m;
+            self.v[j] = v;
+        }
+        Ok(())
+    }
+
+    /// The moments as named tensors (`{prefix}.{param}.m` and `.v`).
+    pub fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        for (j, p) in self.params.iter().enumerate() {
+            out.push((format!("{prefix}.{}.m", p.name), self.m[j].clone()));
+            out.push((format!("{prefix}.{}.v", p.name), self.v[j].clone()));
+        }
+        out
+    }
+
+    /// Restores the moments from named tensors written by [`Adam::state`].
+    pub fn load_state(&mut self, prefix: &str, get: &dyn Fn(&str) -> Result<Tensor>) -> Result<()> {
+        for j in 0..self.params.len() {
+            let name = &self.params[j].name;
+            let m = get(&format!("{prefix}.{name}.m"))?;
+            let v = get(&format!("{prefix}.{name}.v"))?;
+            if m.dims() != self.m[j].dims() || v.dims() != self.v[j].dims() {
+                return Err(CoreError::Checkpoint(format!("optimizer state `{prefix}.{name}` has the wrong shape")));
+            }
+            self.m[j] = m.to_dtype(self.m[j].dtype())?;
+            self.v[j] = v.to_dtype(self.v[j].dtype())?;
+        }
+        Ok(())
+    }
+}
+
+/// Gradients of `loss` for `params` (zeros where a parameter got none).
+pub fn gradients(loss: &Tensor, params: &[Param]) -> Result<Vec<Tensor>> {
+    let store = loss.backward()?;
+    params
+        .iter()
+        .map(|p| match store.get(p.var.as_tensor()) {
+            Some(g) => Ok(g.clone()),
+            None => Ok(p.var.as_tensor().zeros_like()?),
+        })
+        .collect()
+}
+
+/// Scales `grads` so their global L2 norm is at most `max_norm` (PyTorch's
+/// `clip_grad_norm_`, with its 1e-6 guard). Returns the norm before clipping.
+pub fn clip_global_norm(grads: &mut [Tensor], max_norm: f64) -> Result<f64> {
+    let mut sq = 0.0f64;
+    for g in grads.iter() {
+        sq += g.sqr()?.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+    }
+    let norm = sq.sqrt();
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        for g in grads.iter_mut() {
+            *g = (&*g * coef)?;
+        }
+    }
+    Ok(norm)
+}
+
+fn masked_mean(x: &Tensor, mask: &Tensor, count: f64) -> Result<Tensor> {
+    Ok(((x * mask)?.sum_all()? / count)?)
+}
+
+/// Eq. 7 as a loss to minimise: `-(E[min(rho A, clip(rho, 1-eps, 1+eps) A)] + c E[S])` over
+/// the unmasked steps, `rho = exp(logp - old_logp)`. Returns (loss, surrogate, entropy mean).
+pub fn eq7_actor_loss(
+    log_probs: &Tensor,
+    old_log_probs: &Tensor,
+    advantages: &Tensor,
+    entropy: &Tensor,
+    mask: &Tensor,
+    clip: f64,
+    entropy_coef: f64,
+) -> Result<(Tensor, Tensor, Tensor)> {
+    let count = mask.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?.max(1.0);
+    let ratio = (log_probs - old_log_probs)?.exp()?;
+    let unclipped = (&ratio * advantages)?;
+    let clipped = (ratio.clamp(1.0 - clip, 1.0 + clip)? * advantages)?;
+    let surrogate = masked_mean(&unclipped.minimum(&clipped)?, mask, count)?;
+    let ent = masked_mean(entropy, mask, count)?;
+    let loss = ((&surrogate + (&ent * entropy_coef)?)? * -1.0)?;
+    Ok((loss, surrogate, ent))
+}
+
+/// Eq. 8: `E[(V(o_t) - V_targ)^2]` over the unmasked steps; with `value_clip > 0`, PPO2's
+/// clipped form `max((V - R)^2, (V_old + clip(V - V_old, ±c) - R)^2)`.
+pub fn eq8_critic_loss(values: &Tensor, targets: &Tensor, old_values: &Tensor, mask: &Tensor, value_clip: f64) -> Result<Tensor> {
+    let count = mask.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?.max(1.0);
+    let err = (values - targets)?.sqr()?;
+    let err = if value_clip > 0.0 {
+        let clipped = (old_values + (values - old_values)?.clamp(-value_clip, value_clip)?)?;
+        err.maximum(&(clipped - targets)?.sqr()?)?
+    } else {
+        err
+    };
+    masked_mean(&err, mask, count)
+}
+
+/// A minibatch of windows as tensors.
+#[derive(Debug)]
+pub struct Batch {
+    /// One `[B, width]` input per window step.
+    pub inputs: Vec<Tensor>,
+    /// The state at each window's start.
+    pub state: LstmState,
+    /// `[B * L]`, 1 for real steps, 0 for padding (row `b * L + t`).
+    pub mask: Tensor,
+    /// Host copy of the mask.
+    pub mask_host: Vec<f32>,
+}
+
+/// Builds inputs, start states and mask of `windows` (ids into `all`).
+fn batch_common(
+    all: &[Window],
+    states: &[f32],
+    windows: &[usize],
+    seq_len: usize,
+    width: usize,
+    hidden: usize,
+    net: &Net,
+    row: &mut dyn FnMut(usize, &mut [f32]),
+) -> Result<Batch> {
+    let b = windows.len();
+    let dev = net.device();
+    let dt = net.dtype();
+    let mut inputs = Vec::with_capacity(seq_len);
+    let mut mask = vec![0.0f32; b * seq_len];
+    let mut x = vec![0.0f32; b * width];
+    for t in 0..seq_len {
+        x.iter_mut().for_each(|v| *v = 0.0);
+        for (j, &w) in windows.iter().enumerate() {
+            if let Some(&i) = all[w].steps.get(t) {
+                row(i, &mut x[j * width..(j + 1) * width]);
+                mask[j * seq_len + t] = 1.0;
+            }
+        }
+        inputs.push(Tensor::from_slice(&x, (b, width), dev)?.to_dtype(dt)?);
+    }
+    let mut h = Vec::with_capacity(b * hidden);
+    let mut c = Vec::with_capacity(b * hidden);
+    for &w in windows {
+        let s = &states[w * 2 * hidden..(w + 1) * 2 * hidden];
+        h.extend_from_slice(&s[..hidden]);
+        c.extend_from_slice(&s[hidden..]);
+    }
+    let state = LstmState {
+        h: Tensor::from_vec(h, (b, hidden), dev)?.to_dtype(dt)?,
+        c: Tensor::from_vec(c, (b, hidden), dev)?.to_dtype(dt)?,
+    };
+    Ok(Batch {
+        inputs,
+        state,
+        mask: Tensor::from_slice(&mask, b * seq_len, dev)?.to_dtype(dt)?,
+        mask_host: mask,
+    })
+}
+
+/// Per-step values gathered for a batch, `[B * L]`, zero on padding.
+fn gather(all: &[Window], windows: &[usize], seq_len: usize, f: impl Fn(usize) -> f32) -> Vec<f32> {
+    let mut out = vec![0.0f32; windows.len() * seq_len];
+    for (j, &w) in windows.iter().enumerate() {
+        for (t, &i) in all[w].steps.iter().enumerate() {
+            out[j * seq_len + t] = f(i);
+        }
+    }
+    out
+}
+
+/// Averages of one iteration's update.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpdateStats {
+    /// Mean actor loss.
+    pub actor_loss: f64,
+    /// Mean critic loss.
+    pub critic_loss: f64,
+    /// Mean policy entropy.
+    pub entropy: f64,
+    /// Mean approximate KL, `E[old_logp - logp]`.
+    pub approx_kl: f64,
+    /// Fraction of steps whose ratio was clipped.
+    pub clip_fraction: f64,
+    /// Mean actor gradient norm before clipping.
+    pub actor_grad_norm: f64,
+    /// Mean critic gradient norm before clipping.
+    pub critic_grad_norm: f64,
+    /// Minibatch updates done.
+    pub minibatches: usize,
+}
+
+/// Actor, critic and their optimizers.
+#[derive(Debug)]
+pub struct Learner {
+    /// The shared actor.
+    pub actor: Net,
+    /// Gaussian log-std (None for categorical heads).
+    pub log_std: Option<Var>,
+    /// The centralized critic.
+    pub critic: Net,
+    /// Action head.
+    pub head: ActionHead,
+    /// The actor's optimizer.
+    pub actor_opt: Adam,
+    /// The critic's optimizer.
+    pub critic_opt: Adam,
+    /// Observation width.
+    pub obs_dim: usize,
+}
+
+impl Learner {
+    /// Fresh networks for `obs_dim` observations and `head`, seeded.
+    pub fn new(cfg: &AlgorithmConfig, obs_dim: usize, head: ActionHead, seed: u64, dtype: DType) -> Result<Self> {
+        let dev = Device::Cpu;
+        let recurrent = cfg.variant.recurrent();
+        let actor = Net::new(seed, obs_dim, cfg.actor_hidden, head.outputs(), recurrent, 1.0, dtype, &dev)?;
+        let critic_in = match cfg.critic_input {
+            crate::config::CriticInput::Observation => obs_dim,
+            crate::config::CriticInput::ObservationAndPreviousAction => obs_dim + action_input_width(head),
+        };
+        let critic = Net::new(seed.wrapping_add(1), critic_in, cfg.critic_hidden, 1, recurrent, 1.0, dtype, &dev)?;
+        let log_std = match head {
+            ActionHead::Gaussian { dim } => {
+                Some(Var::from_tensor(&Tensor::full(cfg.initial_log_std, dim, &dev)?.to_dtype(dtype)?)?)
+            }
+            ActionHead::Categorical { .. } => None,
+        };
+        let mut actor_params = actor.params();
+        if let Some(ls) = &log_std {
+            actor_params.push(Param {
+                name: "log_std".into(),
+                var: ls.clone(),
+            });
+        }
+        let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
+        let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
+        Ok(Learner {
+            actor,
+            log_std,
+            critic,
+            head,
+            actor_opt,
+            critic_opt,
+            obs_dim,
+        })
+    }
+
+    /// The Gaussian log-std on the host (empty for categorical).
+    pub fn log_std_host(&self) -> Result<Vec<f32>> {
+        match &self.log_std {
+            Some(v) => Ok(v.as_tensor().to_dtype(DType::F32)?.to_vec1()?),
+            None => Ok(Vec::new()),
+        }
+    }
+
+    /// The actor loss of a set of actor windows (building the batch from the rollout).
+    pub fn actor_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
+        let l = cfg.sequence_length;
+        let d = r.obs_dim;
+        let batch = batch_common(
+            &r.actor_windows,
+            &r.actor_states,
+            windows,
+            l,
+            d,
+            self.actor.hidden(),
+            &self.actor,
+            &mut |i, out| out.copy_from_slice(&r.obs[i * d..(i + 1) * d]),
+        )?;
+        let dev = self.actor.device();
+        let dt = self.actor.dtype();
+        let aw = r.action_width;
+        let mut actions = vec![0.0f32; windows.len() * l * aw];
+        for (j, &w) in windows.iter().enumerate() {
+            for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
+                actions[(j * l + t) * aw..(j * l + t + 1) * aw].copy_from_slice(&r.actions[i * aw..(i + 1) * aw]);
+            }
+        }
+        let old = gather(&r.actor_windows, windows, l, |i| r.log_probs[i]);
+        let mut adv = gather(&r.actor_windows, windows, l, |i| r.advantages[i]);
+        if cfg.normalize_advantages {
+            normalize(&mut adv, &batch.mask_host);
+        }
+        let out = self.actor.window(&batch.inputs, &batch.state)?;
+        let act = Tensor::from_vec(actions, (windows.len() * l, aw), dev)?.to_dtype(dt)?;
+        let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
+        let (logp, ent) = self.head.log_prob_entropy(&out, &act, log_std)?;
+        let old_t = Tensor::from_vec(old.clone(), windows.len() * l, dev)?.to_dtype(dt)?;
+        let adv_t = Tensor::from_vec(adv, windows.len() * l, dev)?.to_dtype(dt)?;
+        let (loss, _, entropy) = eq7_actor_loss(&logp, &old_t, &adv_t, &ent, &batch.mask, cfg.clip, cfg.entropy_coef)?;
+        // Diagnostics on the host.
+        let lp: Vec<f32> = logp.to_dtype(DType::F32)?.to_vec1()?;
+        let (mut kl, mut clipped, mut count) = (0.0f64, 0.0f64, 0.0f64);
+        for ((m, new), old) in batch.mask_host.iter().zip(&lp).zip(&old) {
+            if *m > 0.0 {
+                let diff = (*old - *new) as f64;
+                kl += diff;
+                if ((-diff).exp() - 1.0).abs() > cfg.clip {
+                    clipped += 1.0;
+                }
+                count += 1.0;
+            }
+        }
+        let count = count.max(1.0);
+        let stats = [
+            loss.to_dtype(DType::F64)?.to_scalar::<f64>()?,
+            entropy.to_dtype(DType::F64)?.to_scalar::<f64>()?,
+            kl / count,
+            clipped / count,
+        ];
+        Ok((loss, stats))
+    }
+
+    /// The critic loss of a set of critic windows.
+    pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
+        let l = cfg.sequence_length;
+        let width = r.critic_width(cfg.critic_input, action_input_width(self.head));
+        let head = self.head;
+        let batch = batch_common(
+            &r.critic_windows,
+            &r.critic_states,
+            windows,
+            l,
+            width,
+            self.critic.hidden(),
+            &self.critic,
+            &mut |i, out| r.critic_row(i, cfg.critic_input, head, out),
+        )?;
+        let dev = self.critic.device();
+        let dt = self.critic.dtype();
+        let targets = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
+        let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
+        let v = self.critic.window(&batch.inputs, &batch.state)?.squeeze(1)?;
+        let targets = Tensor::from_vec(targets, windows.len() * l, dev)?.to_dtype(dt)?;
+        let old = Tensor::from_vec(old, windows.len() * l, dev)?.to_dtype(dt)?;
+        eq8_critic_loss(&v, &targets, &old, &batch.mask, cfg.value_clip)
+    }
+
+    /// K epochs of minibatch updates over the rollout's windows at the given learning rates.
+    /// Returns `None` when `stop` is raised between two minibatches.
+    pub fn update(
+        &mut self,
+        r: &Rollout,
+        cfg: &AlgorithmConfig,
+        rng: &mut ChaCha8Rng,
+        lr: (f64, f64),
+        stop: &AtomicBool,
+    ) -> Result<Option<UpdateStats>> {
+        self.actor_opt.lr = lr.0;
+        self.critic_opt.lr = lr.1;
+        let batches = r.actor_windows.len().div_ceil(cfg.batch_windows).max(1);
+        let mut s = UpdateStats::default();
+        for _ in 0..cfg.epochs {
+            let a_order = shuffled(r.actor_windows.len(), rng);
+            let c_order = shuffled(r.critic_windows.len(), rng);
+            let a_size = a_order.len().div_ceil(batches);
+            let c_size = c_order.len().div_ceil(batches).max(1);
+            for (a_ids, c_ids) in a_order.chunks(a_size).zip(c_order.chunks(c_size)) {
+                if stop.load(Ordering::SeqCst) {
+                    return Ok(None);
+                }
+                let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
+                let mut g = gradients(&loss, self.actor_opt.params())?;
+                s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
+                self.actor_opt.apply(&g)?;
+                let vloss = self.critic_loss(r, c_ids, cfg)?;
+                let mut g = gradients(&vloss, self.critic_opt.params())?;
+                s.critic_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
+                self.critic_opt.apply(&g)?;
+                s.actor_loss += st[0];
+                s.entropy += st[1];
+                s.approx_kl += st[2];
+                s.clip_fraction += st[3];
+                s.critic_loss += vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+                s.minibatches += 1;
+            }
+        }
+        let m = s.minibatches.max(1) as f64;
+        for v in [
+            &mut s.actor_loss,
+            &mut s.critic_loss,
+            &mut s.entropy,
+            &mut s.approx_kl,
+            &mut s.clip_fraction,
+            &mut s.actor_grad_norm,
+            &mut s.critic_grad_norm,
+        ] {
+            *v /= m;
+        }
+        Ok(Some(s))
+    }
+}
+
+fn normalize(adv: &mut [f32], mask: &[f32]) {
+    let n: f64 = mask.iter().map(|m| *m as f64).sum();
+    if n < 2.0 {
+        return;
+    }
+    let mean: f64 = adv.iter().zip(mask).map(|(a, m)| (*a * *m) as f64).sum::<f64>() / n;
+    let var: f64 = adv.iter().zip(mask).map(|(a, m)| *m as f64 * (*a as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let std = var.sqrt() + 1e-8;
+    for (a, m) in adv.iter_mut().zip(mask) {
+        *a = if *m > 0.0 { ((*a as f64 - mean) / std) as f32 } else { 0.0 };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(v: &[f64]) -> Tensor {
+        Tensor::new(v, &Device::Cpu).unwrap()
+    }
+
+    #[test]
+    fn eq7_by_hand() {
+        // ratios e^0 = 1, e^ln2 = 2 (clipped to 1.2 with A > 0), e^-ln2 = 0.5 with A < 0 (min picks
+        // clipped 0.8 * -1 = -0.8); the last step is masked.
+        let logp = t(&[0.0, 2f64.ln(), -(2f64.ln()), 5.0]);
+        let old = t(&[0.0, 0.0, 0.0, 0.0]);
+        let adv = t(&[1.0, 1.0, -1.0, 100.0]);
+        let ent = t(&[1.0, 2.0, 3.0, 100.0]);
+        let mask = t(&[1.0, 1.0, 1.0, 0.0]);
+        let (loss, sur, e) = eq7_actor_loss(&logp, &old, &adv, &ent, &mask, 0.2, 0.01).unwrap();
+        let want_sur = (1.0 + 1.2 - 0.8) / 3.0;
+        assert!((sur.to_scalar::<f64>().unwrap() - want_sur).abs() < 1e-12);
+        assert!((e.to_scalar::<f64>().unwrap() - 2.0).abs() < 1e-12);
+        assert!((loss.to_scalar::<f64>().unwrap() + want_sur + 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn eq8_by_hand() {
+        let v = t(&[1.0, 2.0, 0.0]);
+        let r = t(&[0.0, 4.0, 9.0]);
+        let old = t(&[1.5, 1.0, 0.0]);
+        let mask = t(&[1.0, 1.0, 0.0]);
+        let plain = eq8_critic_loss(&v, &r, &old, &mask, 0.0).unwrap();
+        assert!((plain.to_scalar::<f64>().unwrap() - (1.0 + 4.0) / 2.0).abs() < 1e-12);
+        // clip 0.2: step 0: V_clip = 1.3 -> (1.3)^2 = 1.69 > 1; step 1: V_clip = 1.2 -> 7.84 > 4.
+        let clipped = eq8_critic_loss(&v, &r, &old, &mask, 0.2).unwrap();
+        assert!((clipped.to_scalar::<f64>().unwrap() - (1.69 + 7.84) / 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn adam_matches_pytorch_first_steps() {
+        // torch.optim.Adam([p], lr=0.1) on p = [1.0, -2.0] with grads [0.5, -1.0] then [0.1, 0.2]:
+        // step 1 moves each coordinate by lr * sign(g) = [0.9, -1.9]; step 2 (by hand):
+        // m = [0.095, -0.07], v = [0.00025985, 0.00103996]; mhat = m / 0.19, vhat = v / 0.001999.
+        let var = Var::from_tensor(&t(&[1.0, -2.0])).unwrap();
+        let mut opt = Adam::new(vec![Param { name: "p".into(), var: var.clone() }], 0.1).unwrap();
+        opt.apply(&[t(&[0.5, -1.0])]).unwrap();
+        let p1 = var.as_tensor().to_vec1::<f64>().unwrap();
+        assert!((p1[0] - 0.9).abs() < 1e-6 && (p1[1] + 1.9).abs() < 1e-6);
+        opt.apply(&[t(&[0.1, 0.2])]).unwrap();
+        let p2 = var.as_tensor().to_vec1::<f64>().unwrap();
+        let step = |m: f64, v: f64| 0.1 * (m / 0.19) / ((v / 0.001999).sqrt() + 1e-8);
+        let m = [0.9 * 0.05 + 0.1 * 0.1, 0.9 * -0.1 + 0.1 * 0.2];
+        let v = [0.999 * 0.00025 + 0.001 * 0.01, 0.999 * 0.001 + 0.001 * 0.04];
+        assert!((p2[0] - (p1[0] - step(m[0], v[0]))).abs() < 1e-9);
+        assert!((p2[1] - (p1[1] - step(m[1], v[1]))).abs() < 1e-9);
+    }
+
+    #[test]
+    fn grad_norm_clip_scales_to_the_limit() {
+        let mut g = vec![t(&[3.0]), t(&[4.0])];
+        let n = clip_global_norm(&mut g, 1.0).unwrap();
+        assert!((n - 5.0).abs() < 1e-12);
+        let a = g[0].to_vec1::<f64>().unwrap()[0];
+        let b = g[1].to_vec1::<f64>().unwrap()[0];
+        assert!(((a * a + b * b).sqrt() - 1.0).abs() < 1e-6);
+        let mut small = vec![t(&[0.3])];
+        clip_global_norm(&mut small, 1.0).unwrap();
+        assert_eq!(small[0].to_vec1::<f64>().unwrap()[0], 0.3);
+    }
+}

@@ -1,0 +1,734 @@
+//! Rollout storage, collection with the actor, the critic's pass over the meta-trajectory,
+//! and the truncated-BPTT training windows.
+//!
+//! Every array is indexed by the flat agent-step index `(e * T + t) * N + k` (env e, step t,
+//! agent k). A training window is up to `L` consecutive steps of one sequence inside one episode
+//! segment, with the recurrent state stored at its first step (after the episode-start reset);
+//! a window shorter than `L` (end of a segment) is padded and masked when batched.
+
+use crate::advantage::{Combination, EnvSteps, joint_advantage_and_returns};
+use crate::config::{AlgorithmConfig, CriticInput};
+use crate::nn::{LstmState, Net};
+use crate::policy::ActionHead;
+use crate::{CoreError, Result};
+use candle_core::Tensor;
+use macrpo_env::VecEnv;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+/// A training window: flat indices of its steps (at most `L`), in order.
+#[derive(Debug, Clone, Default)]
+pub struct Window {
+    /// Flat agent-step indices.
+    pub steps: Vec<usize>,
+}
+
+/// A value to read at a final observation (truncation or rollout end), not a training step.
+#[derive(Debug, Clone)]
+pub struct Peek {
+    /// Flat index of the step whose next value this is.
+    pub at: usize,
+    /// The critic's input for the final observation.
+    pub input: Vec<f32>,
+}
+
+/// One iteration's data.
+#[derive(Debug, Clone, Default)]
+pub struct Rollout {
+    /// Envs E.
+    pub envs: usize,
+    /// Steps T per env.
+    pub steps: usize,
+    /// Possible agents N.
+    pub agents: usize,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width (1 for discrete).
+    pub action_width: usize,
+    /// Observations `[E*T*N, obs_dim]` (zeros where inactive).
+    pub obs: Vec<f32>,
+    /// Actions taken `[E*T*N, action_width]`.
+    pub actions: Vec<f32>,
+    /// Log-probabilities of the actions under the collecting policy.
+    pub log_probs: Vec<f32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// Agent acted at this step.
+    pub active: Vec<bool>,
+    /// Agent terminated at this step.
+    pub terminated: Vec<bool>,
+    /// Agent was truncated at this step (time limit; not the rollout end).
+    pub truncated: Vec<bool>,
+    /// Agent acts at the next step of the same episode inside this rollout.
+    pub continues: Vec<bool>,
+    /// `[E*T]`: the env started an episode at this step.
+    pub episode_start: Vec<bool>,
+    /// Final observations to value (truncations and the rollout end).
+    pub peeks: Vec<Peek>,
+    /// The actor's windows, one sequence per (env, agent).
+    pub actor_windows: Vec<Window>,
+    /// Actor state at each window's start: `h` then `c`, `2 * H` numbers per window.
+    pub actor_states: Vec<f32>,
+    /// The critic's windows, over the meta-trajectory or per agent.
+    pub critic_windows: Vec<Window>,
+    /// Critic state at each critic window's start, `2 * Hc` numbers per window.
+    pub critic_states: Vec<f32>,
+    /// `V(o_t^k)`.
+    pub values: Vec<f32>,
+    /// `V(o_{t+1}^k)` (0 after termination).
+    pub next_values: Vec<f32>,
+    /// Eq. 5 advantages.
+    pub advantages: Vec<f32>,
+    /// Eq. 3 returns (or lambda-returns).
+    pub returns: Vec<f32>,
+    /// Sums of all agents' rewards of the training episodes that ended in this rollout.
+    pub episode_scores: Vec<f32>,
+    /// Per env, the agent order of the meta-trajectory.
+    pub agent_order: Vec<Vec<usize>>,
+}
+
+impl Rollout {
+    /// Flat index of (env, step, agent).
+    pub fn index(&self, e: usize, t: usize, k: usize) -> usize {
+        (e * self.steps + t) * self.agents + k
+    }
+
+    /// Width of a critic input row.
+    pub fn critic_width(&self, input: CriticInput, action_inputs: usize) -> usize {
+        match input {
+            CriticInput::Observation => self.obs_dim,
+            CriticInput::ObservationAndPreviousAction => self.obs_dim + action_inputs,
+        }
+    }
+
+    /// Writes the critic's input row for step `i` into `out` (`obs` then, if configured, the
+    /// agent's previous action in this episode, one-hot for discrete heads).
+    pub fn critic_row(&self, i: usize, input: CriticInput, head: ActionHead, out: &mut [f32]) {
+        let d = self.obs_dim;
+        out[..d].copy_from_slice(&self.obs[i * d..(i + 1) * d]);
+        if input == CriticInput::ObservationAndPreviousAction {
+            let t = (i / self.agents) % self.steps;
+            let e = i / (self.agents * self.steps);
+            let first = t == 0 || self.episode_start[e * self.steps + t];
+            let rest = &mut out[d..];
+            rest.iter_mut().for_each(|v| *v = 0.0);
+            if !first {
+                encode_action(head, &self.actions[(i - self.agents) * self.action_width..][..self.action_width], rest);
+            }
+        }
+    }
+}
+
+/// Writes an action as critic input: one-hot for discrete, the vector for continuous.
+pub fn encode_action(head: ActionHead, action: &[f32], out: &mut [f32]) {
+    match head {
+        ActionHead::Categorical { n } => {
+            let a = action[0] as usize;
+            if a < n {
+                out[a] = 1.0;
+            }
+        }
+        ActionHead::Gaussian { .. } => out.copy_from_slice(action),
+    }
+}
+
+/// Numbers an action takes as critic input.
+pub fn action_input_width(head: ActionHead) -> usize {
+    head.outputs()
+}
+
+/// The actor as the rollout uses it.
+#[derive(Debug)]
+pub struct ActorRef<'a> {
+    /// The actor network.
+    pub net: &'a Net,
+    /// Its head.
+    pub head: ActionHead,
+    /// The Gaussian log-std (empty for categorical).
+    pub log_std: Vec<f32>,
+}
+
+/// Actor recurrent states of every (env, agent), kept on the host between steps.
+#[derive(Debug, Clone)]
+pub struct HostState {
+    /// `[rows, H]`.
+    pub h: Vec<f32>,
+    /// `[rows, H]`.
+    pub c: Vec<f32>,
+    /// Width H.
+    pub hidden: usize,
+}
+
+impl HostState {
+    /// Zeros for `rows` sequences.
+    pub fn zeros(rows: usize, hidden: usize) -> Self {
+        HostState {
+            h: vec![0.0; rows * hidden],
+            c: vec![0.0; rows * hidden],
+            hidden,
+        }
+    }
+
+    /// Zeroes row `r` (episode start).
+    pub fn reset_row(&mut self, r: usize) {
+        let hd = self.hidden;
+        self.h[r * hd..(r + 1) * hd].iter_mut().for_each(|v| *v = 0.0);
+        self.c[r * hd..(r + 1) * hd].iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// As tensors.
+    pub fn to_tensors(&self, net: &Net) -> Result<LstmState> {
+        let rows = self.h.len() / self.hidden;
+        let h = Tensor::from_slice(&self.h, (rows, self.hidden), net.device())?.to_dtype(net.dtype())?;
+        let c = Tensor::from_slice(&self.c, (rows, self.hidden), net.device())?.to_dtype(net.dtype())?;
+        Ok(LstmState { h, c })
+    }
+
+    /// Copies tensors back.
+    pub fn load(&mut self, s: &LstmState) -> Result<()> {
+        self.h = s.h.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+        self.c = s.c.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+        Ok(())
+    }
+}
+
+/// Runs the actor on one batch of observations (`rows x obs_dim`) from `state`; returns the
+/// outputs row-major and advances `state`.
+pub fn actor_forward(net: &Net, obs: &[f32], rows: usize, state: &mut HostState) -> Result<Vec<f32>> {
+    let x = Tensor::from_slice(obs, (rows, obs.len() / rows), net.device())?.to_dtype(net.dtype())?;
+    let (y, s) = net.step(&x, &state.to_tensors(net)?)?;
+    state.load(&s)?;
+    Ok(y.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?)
+}
+
+/// Collects `steps` steps of every env of `vec` with the actor (sampling from `rng`).
+/// The envs must have been reset; the actor state starts at zero with each episode.
+pub fn collect(
+    vec: &mut VecEnv,
+    actor: &ActorRef<'_>,
+    steps: usize,
+    seq_len: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Rollout> {
+    let spec = vec.spec().clone();
+    let n = spec.num_agents();
+    let e_count = vec.len();
+    let obs_dim = spec.shared_observation_width()?;
+    let aw = actor.head.action_width();
+    let hd = actor.net.hidden();
+    let total = e_count * steps * n;
+    let mut r = Rollout {
+        envs: e_count,
+        steps,
+        agents: n,
+        obs_dim,
+        action_width: aw,
+        obs: vec![0.0; total * obs_dim],
+        actions: vec![0.0; total * aw],
+        log_probs: vec![0.0; total],
+        rewards: vec![0.0; total],
+        active: vec![false; total],
+        terminated: vec![false; total],
+        truncated: vec![false; total],
+        continues: vec![false; total],
+        episode_start: vec![false; e_count * steps],
+        ..Default::default()
+    };
+    let rows = e_count * n;
+    let mut state = HostState::zeros(rows, hd);
+    let mut seg_pos = vec![0usize; rows];
+    let mut open_window = vec![usize::MAX; rows];
+    let mut batch = vec![0.0f32; rows * obs_dim];
+    let mut actions = vec![0.0f32; rows * aw];
+    let mut scores = vec![0.0f32; e_count];
+    for t in 0..steps {
+        for e in 0..e_count {
+            let slot = &vec.slots()[e];
+            let start = t == 0 || slot.reset.is_some();
+            r.episode_start[e * steps + t] = start;
+            let cur = slot.current();
+            for k in 0..n {
+                let row = e * n + k;
+                let i = r.index(e, t, k);
+                let active = slot.active[k];
+                r.active[i] = active;
+                if start {
+                    state.reset_row(row);
+                    seg_pos[row] = 0;
+                }
+                let dst = &mut batch[row * obs_dim..(row + 1) * obs_dim];
+                if active {
+                    dst.copy_from_slice(&cur.agents[k].obs);
+                    r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(dst);
+                    if seg_pos[row] % seq_len == 0 {
+                        open_window[row] = r.actor_windows.len();
+                        r.actor_windows.push(Window::default());
+                        r.actor_states.extend_from_slice(&state.h[row * hd..(row + 1) * hd]);
+                        r.actor_states.extend_from_slice(&state.c[row * hd..(row + 1) * hd]);
+                    }
+                    r.actor_windows[open_window[row]].steps.push(i);
+                    seg_pos[row] += 1;
+                } else {
+                    dst.iter_mut().for_each(|v| *v = 0.0);
+                }
+            }
+        }
+        let out = actor_forward(actor.net, &batch, rows, &mut state)?;
+        let width = actor.head.outputs();
+        for row in 0..rows {
+            let (e, k) = (row / n, row % n);
+            let i = r.index(e, t, k);
+            let act = &mut actions[row * aw..(row + 1) * aw];
+            if r.active[i] {
+                r.log_probs[i] = actor.head.sample(&out[row * width..(row + 1) * width], &actor.log_std, false, rng, act);
+                r.actions[i * aw..(i + 1) * aw].copy_from_slice(act);
+            } else {
+                act.iter_mut().for_each(|a| *a = 0.0);
+            }
+        }
+        vec.step(&actions)?;
+        for e in 0..e_count {
+            let slot = &vec.slots()[e];
+            for k in 0..n {
+                let i = r.index(e, t, k);
+                if !r.active[i] {
+                    continue;
+                }
+                let a = &slot.last.agents[k];
+                r.rewards[i] = a.reward;
+                scores[e] += a.reward;
+                r.terminated[i] = a.terminated;
+                r.truncated[i] = a.truncated && !a.terminated;
+                let last_step = t + 1 == steps;
+                r.continues[i] = !a.done() && !last_step;
+                if r.truncated[i] || (last_step && !a.done()) {
+                    r.peeks.push(Peek {
+                        at: i,
+                        input: a.obs.clone(),
+                    });
+                }
+            }
+            if slot.reset.is_some() {
+                r.episode_scores.push(scores[e]);
+                scores[e] = 0.0;
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// One item of a critic sequence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Item {
+    /// A training step (flat index); `reset` zeroes the state first.
+    Real { i: usize, reset: bool },
+    /// A final observation (peek id); `chained` continues from the previous peek of the same
+    /// virtual meta-step instead of from the sequence's state.
+    Peek { p: usize, chained: bool },
+}
+
+/// Builds the critic's sequences: per env over the meta-trajectory (agents in `order` within
+/// each step, final observations as a virtual last meta-step that does not change the carried
+/// state), or per (env, agent).
+fn critic_sequences(r: &Rollout, meta: bool) -> Vec<Vec<Item>> {
+    let n = r.agents;
+    let mut peeks_at: std::collections::HashMap<usize, Vec<usize>> = std::collections::HashMap::new();
+    for (p, peek) in r.peeks.iter().enumerate() {
+        peeks_at.entry(peek.at).or_default().push(p);
+    }
+    let mut seqs = Vec::new();
+    let groups: Vec<(usize, Vec<usize>)> = if meta {
+        (0..r.envs).map(|e| (e, r.agent_order[e].clone())).collect()
+    } else {
+        (0..r.envs).flat_map(|e| (0..n).map(move |k| (e, vec![k]))).collect()
+    };
+    for (e, agents) in groups {
+        let mut items = Vec::with_capacity(r.steps * agents.len() + 8);
+        for t in 0..r.steps {
+            let mut reset = r.episode_start[e * r.steps + t];
+            for &k in &agents {
+                let i = r.index(e, t, k);
+                if r.active[i] {
+                    items.push(Item::Real { i, reset });
+                    reset = false;
+                }
+            }
+            let mut chained = false;
+            for &k in &agents {
+                if let Some(ps) = peeks_at.get(&r.index(e, t, k)) {
+                    for &p in ps {
+                        items.push(Item::Peek { p, chained });
+                        chained = true;
+                    }
+                }
+            }
+        }
+        seqs.push(items);
+    }
+    seqs
+}
+
+/// Computes values, next values, critic windows with their start states, then the
+/// advantages and returns of eq. 3-6.
+pub fn evaluate_critic_and_advantages(r: &mut Rollout, critic: &Net, head: ActionHead, cfg: &AlgorithmConfig) -> Result<()> {
+    let meta = cfg.variant.meta_trajectory();
+    let input = cfg.critic_input;
+    let cw = r.critic_width(input, action_input_width(head));
+    let seqs = critic_sequences(r, meta);
+    let hd = critic.hidden();
+    let total = r.envs * r.steps * r.agents;
+    r.values = vec![0.0; total];
+    let mut peek_values = vec![0.0f32; r.peeks.len()];
+    // Windows: L consecutive real items inside an episode segment.
+    let l = cfg.sequence_length;
+    let mut window_at: Vec<Vec<Option<usize>>> = Vec::with_capacity(seqs.len());
+    r.critic_windows.clear();
+    for items in &seqs {
+        let mut marks = vec![None; items.len()];
+        let mut pos = 0usize;
+        for (s, item) in items.iter().enumerate() {
+            if let Item::Real { i, reset } = *item {
+                if reset {
+                    pos = 0;
+                }
+                if pos % l == 0 {
+                    marks[s] = Some(r.critic_windows.len());
+                    r.critic_windows.push(Window::default());
+                }
+                if let Some(w) = r.critic_windows.last_mut() {
+                    w.steps.push(i);
+                }
+                pos += 1;
+            }
+        }
+        window_at.push(marks);
+    }
+    r.critic_states = vec![0.0; r.critic_windows.len() * 2 * hd];
+    let mut row = vec![0.0f32; cw];
+    let fill = |r: &Rollout, item: Item, row: &mut [f32]| match item {
+        Item::Real { i, .. } => r.critic_row(i, input, head, row),
+        Item::Peek { p, .. } => {
+            let peek = &r.peeks[p];
+            row[..r.obs_dim].copy_from_slice(&peek.input);
+            if input == CriticInput::ObservationAndPreviousAction {
+                row[r.obs_dim..].iter_mut().for_each(|v| *v = 0.0);
+                let aw = r.action_width;
+                encode_action(head, &r.actions[peek.at * aw..(peek.at + 1) * aw], &mut row[r.obs_dim..]);
+            }
+        }
+    };
+    if !cfg.variant.recurrent() {
+        // Feed-forward: every input at once, in chunks.
+        let items: Vec<Item> = seqs.iter().flatten().copied().collect();
+        for chunk in items.chunks(8192) {
+            let mut x = vec![0.0f32; chunk.len() * cw];
+            for (j, item) in chunk.iter().enumerate() {
+                fill(r, *item, &mut row);
+                x[j * cw..(j + 1) * cw].copy_from_slice(&row);
+            }
+            let xt = Tensor::from_slice(&x, (chunk.len(), cw), critic.device())?.to_dtype(critic.dtype())?;
+            let (v, _) = critic.step(&xt, &critic.zero_state(chunk.len())?)?;
+            let v: Vec<f32> = v.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+            for (item, value) in chunk.iter().zip(v) {
+                match *item {
+                    Item::Real { i, .. } => r.values[i] = value,
+                    Item::Peek { p, .. } => peek_values[p] = value,
+                }
+            }
+        }
+    } else {
+        recurrent_values(r, critic, &seqs, &window_at, cw, &mut peek_values, fill)?;
+    }
+    // Next values.
+    let n = r.agents;
+    r.next_values = vec![0.0; total];
+    for i in 0..total {
+        if r.active[i] && r.continues[i] {
+            r.next_values[i] = r.values[i + n];
+        }
+    }
+    for (p, peek) in r.peeks.iter().enumerate() {
+        r.next_values[peek.at] = peek_values[p];
+    }
+    // Eq. 3-6, env by env.
+    let combination = if cfg.variant.combines_advantage() {
+        Combination::macrpo(cfg.beta, n)
+    } else {
+        Combination::independent()
+    };
+    r.advantages = vec![0.0; total];
+    r.returns = vec![0.0; total];
+    let per_env = r.steps * n;
+    for e in 0..r.envs {
+        let span = e * per_env..(e + 1) * per_env;
+        let steps = EnvSteps {
+            agents: n,
+            rewards: &r.rewards[span.clone()],
+            values: &r.values[span.clone()],
+            next_values: &r.next_values[span.clone()],
+            active: &r.active[span.clone()],
+            terminated: &r.terminated[span.clone()],
+            continues: &r.continues[span.clone()],
+        };
+        let (adv, ret) = joint_advantage_and_returns(steps, combination, cfg.gamma, cfg.gae_lambda);
+        r.advantages[span.clone()].copy_from_slice(&adv);
+        match cfg.return_target {
+            crate::config::ReturnTarget::Discounted => r.returns[span].copy_from_slice(&ret),
+            crate::config::ReturnTarget::Lambda => {
+                for (j, i) in span.enumerate() {
+                    r.returns[i] = adv[j] + r.values[i];
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The recurrent critic's pass: all sequences side by side, one batched step per item.
+fn recurrent_values(
+    r: &mut Rollout,
+    critic: &Net,
+    seqs: &[Vec<Item>],
+    window_at: &[Vec<Option<usize>>],
+    cw: usize,
+    peek_values: &mut [f32],
+    fill: impl Fn(&Rollout, Item, &mut [f32]),
+) -> Result<()> {
+    let b = seqs.len();
+    let hd = critic.hidden();
+    let len = seqs.iter().map(Vec::len).max().unwrap_or(0);
+    let dev = critic.device().clone();
+    let dt = critic.dtype();
+    let mut main = critic.zero_state(b)?;
+    let mut scratch = critic.zero_state(b)?;
+    let mut x = vec![0.0f32; b * cw];
+    let mut row = vec![0.0f32; cw];
+    let mask = |v: &[f32]| -> Result<Tensor> { Ok(Tensor::from_slice(v, (b, 1), &dev)?.to_dtype(dt)?) };
+    let blend = |from: &Tensor, to: &Tensor, m: &Tensor| -> Result<Tensor> { Ok((from + to.sub(from)?.broadcast_mul(m)?)?) };
+    let (mut keep, mut from_scratch, mut real, mut peek) = (vec![1.0f32; b], vec![0.0f32; b], vec![0.0f32; b], vec![0.0f32; b]);
+    for s in 0..len {
+        let mut any_reset = false;
+        let mut any_scratch = false;
+        for (q, items) in seqs.iter().enumerate() {
+            let item = items.get(s).copied();
+            keep[q] = 1.0;
+            from_scratch[q] = 0.0;
+            real[q] = 0.0;
+            peek[q] = 0.0;
+            match item {
+                Some(it @ Item::Real { reset, .. }) => {
+                    fill(r, it, &mut row);
+                    if reset {
+                        keep[q] = 0.0;
+                        any_reset = true;
+                    }
+                    real[q] = 1.0;
+                }
+                Some(it @ Item::Peek { chained, .. }) => {
+                    fill(r, it, &mut row);
+                    if chained {
+                        from_scratch[q] = 1.0;
+                        any_scratch = true;
+                    }
+                    peek[q] = 1.0;
+                }
+                None => row.iter_mut().for_each(|v| *v = 0.0),
+            }
+            x[q * cw..(q + 1) * cw].copy_from_slice(&row);
+        }
+        if any_reset {
+            let m = mask(&keep)?;
+            main = LstmState {
+                h: main.h.broadcast_mul(&m)?,
+                c: main.c.broadcast_mul(&m)?,
+            };
+        }
+        // Window starts: the state after the reset, before this item.
+        let starts: Vec<(usize, usize)> =
+            (0..b).filter_map(|q| window_at[q].get(s).copied().flatten().map(|w| (q, w))).collect();
+        if !starts.is_empty() {
+            let h: Vec<f32> = main.h.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+            let c: Vec<f32> = main.c.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+            for (q, w) in starts {
+                let dst = &mut r.critic_states[w * 2 * hd..(w + 1) * 2 * hd];
+                dst[..hd].copy_from_slice(&h[q * hd..(q + 1) * hd]);
+                dst[hd..].copy_from_slice(&c[q * hd..(q + 1) * hd]);
+            }
+        }
+        let src = if any_scratch {
+            let m = mask(&from_scratch)?;
+            LstmState {
+                h: blend(&main.h, &scratch.h, &m)?,
+                c: blend(&main.c, &scratch.c, &m)?,
+            }
+        } else {
+            main.clone()
+        };
+        let xt = Tensor::from_slice(&x, (b, cw), &dev)?.to_dtype(dt)?;
+        let (v, new) = critic.step(&xt, &src)?;
+        let mr = mask(&real)?;
+        main = LstmState {
+            h: blend(&main.h, &new.h, &mr)?,
+            c: blend(&main.c, &new.c, &mr)?,
+        };
+        if peek.iter().any(|p| *p > 0.0) {
+            let mp = mask(&peek)?;
+            scratch = LstmState {
+                h: blend(&scratch.h, &new.h, &mp)?,
+                c: blend(&scratch.c, &new.c, &mp)?,
+            };
+        }
+        let v: Vec<f32> = v.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+        for (q, items) in seqs.iter().enumerate() {
+            match items.get(s) {
+                Some(Item::Real { i, .. }) => r.values[*i] = v[q],
+                Some(Item::Peek { p, .. }) => peek_values[*p] = v[q],
+                None => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Draws the meta-trajectory's agent order of each env: random when `randomize` and N > 2,
+/// else 0..N.
+pub fn agent_orders(envs: usize, agents: usize, randomize: bool, rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
+    (0..envs)
+        .map(|_| {
+            let mut order: Vec<usize> = (0..agents).collect();
+            if randomize && agents > 2 {
+                order.shuffle(rng);
+            }
+            order
+        })
+        .collect()
+}
+
+/// Shuffles `0..count` with `rng`.
+pub fn shuffled(count: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..count).collect();
+    v.shuffle(rng);
+    v
+}
+
+/// Checks that a rollout has data to train on.
+pub fn ensure_trainable(r: &Rollout) -> Result<()> {
+    if r.actor_windows.is_empty() || r.critic_windows.is_empty() {
+        return Err(CoreError::Config {
+            field: "run.steps_per_iteration".into(),
+            msg: "the rollout produced no training windows".into(),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_rollout() -> Rollout {
+        // 1 env, 4 steps, 3 agents; an episode starts at t = 0 and t = 2; agent 1 leaves after t = 0.
+        let (e, t, n) = (1, 4, 3);
+        let total = e * t * n;
+        let mut r = Rollout {
+            envs: e,
+            steps: t,
+            agents: n,
+            obs_dim: 1,
+            action_width: 1,
+            obs: (0..total).map(|i| i as f32).collect(),
+            actions: vec![0.0; total],
+            log_probs: vec![0.0; total],
+            rewards: vec![0.0; total],
+            active: vec![true; total],
+            terminated: vec![false; total],
+            truncated: vec![false; total],
+            continues: vec![true; total],
+            episode_start: vec![true, false, true, false],
+            agent_order: vec![vec![2, 0, 1]],
+            ..Default::default()
+        };
+        r.active[4] = false; // agent 1 at t = 1
+        r.terminated[1] = true;
+        r.continues[1] = false;
+        for k in 0..3 {
+            r.truncated[3 + k] = k != 1;
+            r.continues[3 + k] = false;
+            r.continues[9 + k] = false;
+        }
+        r.peeks = vec![
+            Peek { at: 3, input: vec![100.0] },
+            Peek { at: 5, input: vec![102.0] },
+        ];
+        r
+    }
+
+    #[test]
+    fn meta_trajectory_follows_agent_order_and_resets_at_episode_start() {
+        let r = tiny_rollout();
+        let seqs = critic_sequences(&r, true);
+        assert_eq!(seqs.len(), 1);
+        let want = vec![
+            Item::Real { i: 2, reset: true },
+            Item::Real { i: 0, reset: false },
+            Item::Real { i: 1, reset: false },
+            Item::Real { i: 5, reset: false },
+            Item::Real { i: 3, reset: false },
+            // agent 1 left: no slot; then the truncated agents' final observations, in order.
+            Item::Peek { p: 1, chained: false },
+            Item::Peek { p: 0, chained: true },
+            Item::Real { i: 8, reset: true },
+            Item::Real { i: 6, reset: false },
+            Item::Real { i: 7, reset: false },
+            Item::Real { i: 11, reset: false },
+            Item::Real { i: 9, reset: false },
+            Item::Real { i: 10, reset: false },
+        ];
+        assert_eq!(seqs[0], want);
+        let per_agent = critic_sequences(&r, false);
+        assert_eq!(per_agent.len(), 3);
+        assert_eq!(
+            per_agent[1],
+            vec![Item::Real { i: 1, reset: true }, Item::Real { i: 7, reset: true }, Item::Real { i: 10, reset: false }]
+        );
+    }
+
+    #[test]
+    fn critic_windows_stay_inside_segments() {
+        let mut r = tiny_rollout();
+        let critic = Net::new(0, 1, 4, 1, true, 1.0, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
+        let cfg = AlgorithmConfig {
+            sequence_length: 2,
+            ..Default::default()
+        };
+        evaluate_critic_and_advantages(&mut r, &critic, ActionHead::Categorical { n: 2 }, &cfg).unwrap();
+        let w: Vec<Vec<usize>> = r.critic_windows.iter().map(|w| w.steps.clone()).collect();
+        assert_eq!(w, vec![vec![2, 0], vec![1, 5], vec![3], vec![8, 6], vec![7, 11], vec![9, 10]]);
+        // Windows that start an episode start from the zero state.
+        let hd = 4;
+        assert!(r.critic_states[..2 * hd].iter().all(|v| *v == 0.0));
+        assert!(r.critic_states[3 * 2 * hd..4 * 2 * hd].iter().all(|v| *v == 0.0));
+        assert!(r.critic_states[2 * hd..2 * 2 * hd].iter().any(|v| *v != 0.0));
+        // The peeks give the truncated agents' next values; the terminated agent bootstraps 0.
+        assert!(r.next_values[3] != 0.0 && r.next_values[5] != 0.0);
+        assert_eq!(r.next_values[1], 0.0);
+        // A continuing agent's next value is its value at the next step.
+        assert_eq!(r.next_values[0], r.values[3]);
+    }
+
+    #[test]
+    fn orders_are_random_only_above_two_agents() {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let two = agent_orders(10, 2, true, &mut rng);
+        assert!(two.iter().all(|o| o == &vec![0, 1]));
+        let five = agent_orders(20, 5, true, &mut rng);
+        assert!(five.iter().any(|o| o != &vec![0, 1, 2, 3, 4]));
+        for o in &five {
+            let mut s = o.clone();
+            s.sort();
+            assert_eq!(s, vec![0, 1, 2, 3, 4]);
+        }
+        let fixed = agent_orders(3, 5, false, &mut rng);
+        assert!(fixed.iter().all(|o| o == &vec![0, 1, 2, 3, 4]));
+    }
+}

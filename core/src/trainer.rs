@@ -1,0 +1,422 @@
+//! One MACRPO run: iterations of rollout, critic pass and advantage, PPO update, evaluation;
+//! checkpoints that resume bit for bit.
+//!
+//! Every iteration starts all training envs from a fresh reset with seeds drawn from the run's
+//! RNG, so the run's whole state is the networks, the optimizers, the iteration counter and that
+//! RNG: a resumed run continues exactly as an uninterrupted one.
+
+use crate::checkpoint::{self, CheckpointMeta, FORMAT_VERSION};
+use crate::config::AlgorithmConfig;
+use crate::policy::ActionHead;
+use crate::ppo::{Learner, UpdateStats};
+use crate::rollout::{self, ActorRef, HostState, actor_forward};
+use crate::{CoreError, Result};
+use candle_core::{DType, Tensor};
+use macrpo_env::{MultiAgentEnv, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// The `[run]` section of a scenario: how much to collect, for how long, where to write.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Parallel training envs E.
+    pub envs: usize,
+    /// Steps T each env runs per iteration.
+    pub steps_per_iteration: usize,
+    /// Iterations to train.
+    pub iterations: usize,
+    /// Seed of everything random in the run.
+    pub seed: u64,
+    /// Evaluation episodes after each iteration (0 = no evaluation).
+    pub eval_episodes: usize,
+    /// Evaluate every this many iterations (the last one always).
+    pub eval_every: usize,
+    /// Directory the run directory is created in (relative to the working directory).
+    pub output_dir: String,
+    /// Name of the run directory; empty = scenario name plus a timestamp.
+    pub name: String,
+    /// Threads for env stepping (0 = one per core).
+    pub threads: usize,
+    /// Threads for tensor maths (0 = one per core). Same threads, same results.
+    pub tensor_threads: usize,
+    /// Checkpoints kept in the run directory (the newest ones; at least 1).
+    pub keep_checkpoints: usize,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            envs: 20,
+            steps_per_iteration: 2500,
+            iterations: 601,
+            seed: 1,
+            eval_episodes: 100,
+            eval_every: 1,
+            output_dir: "runs".into(),
+            name: String::new(),
+            threads: 0,
+            tensor_threads: 0,
+            keep_checkpoints: 3,
+        }
+    }
+}
+
+impl RunConfig {
+    /// Checks ranges; the error is `(field, message)`.
+    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        for (f, v) in [
+            ("envs", self.envs),
+            ("steps_per_iteration", self.steps_per_iteration),
+            ("iterations", self.iterations),
+            ("eval_every", self.eval_every),
+            ("keep_checkpoints", self.keep_checkpoints),
+        ] {
+            if v == 0 {
+                return Err((f, "must be at least 1".into()));
+            }
+        }
+        if self.envs > 4096 {
+            return Err(("envs", "must be at most 4096".into()));
+        }
+        if self.output_dir.trim().is_empty() {
+            return Err(("output_dir", "must not be empty".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Score statistics of evaluation episodes (score = sum of all agents' rewards).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Episodes played.
+    pub episodes: usize,
+    /// Mean score.
+    pub mean: f64,
+    /// Standard deviation (population).
+    pub std: f64,
+    /// Lowest score.
+    pub min: f64,
+    /// Highest score.
+    pub max: f64,
+}
+
+impl EvalReport {
+    /// Statistics of `scores`.
+    pub fn of(scores: &[f64]) -> Self {
+        let n = scores.len().max(1) as f64;
+        let mean = scores.iter().sum::<f64>() / n;
+        let var = scores.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n;
+        EvalReport {
+            episodes: scores.len(),
+            mean,
+            std: var.sqrt(),
+            min: scores.iter().cloned().fold(f64::INFINITY, f64::min),
+            max: scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// How evaluation picks actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EvalPolicy {
+    /// The actor's argmax or mean.
+    Deterministic,
+    /// The actor, sampling.
+    Stochastic,
+    /// Uniformly random actions (the baseline).
+    Random,
+}
+
+/// What one iteration did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterationReport {
+    /// Iterations completed, this one included.
+    pub iteration: usize,
+    /// Env steps collected so far.
+    pub env_steps: u64,
+    /// Seconds collecting the rollout.
+    pub rollout_s: f64,
+    /// Seconds in the critic pass and eq. 3-6.
+    pub advantage_s: f64,
+    /// Seconds in the PPO update.
+    pub update_s: f64,
+    /// Seconds evaluating.
+    pub eval_s: f64,
+    /// Actor learning rate used.
+    pub actor_lr: f64,
+    /// Critic learning rate used.
+    pub critic_lr: f64,
+    /// Mean score of the training episodes that ended in the rollout.
+    pub train_score: f64,
+    /// Update statistics.
+    pub update: UpdateStats,
+    /// Evaluation, when one ran.
+    pub eval: Option<EvalReport>,
+}
+
+/// A training run in memory.
+pub struct Trainer {
+    /// Algorithm settings.
+    pub algo: AlgorithmConfig,
+    /// Run settings.
+    pub run: RunConfig,
+    /// Networks and optimizers.
+    pub learner: Learner,
+    envs: VecEnv,
+    eval_envs: VecEnv,
+    rng: ChaCha8Rng,
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Env steps collected.
+    pub env_steps: u64,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("iteration", &self.iteration)
+            .field("env_steps", &self.env_steps)
+            .finish()
+    }
+}
+
+/// Makes env `index` of a run.
+pub type EnvFactory<'a> = &'a dyn Fn(usize) -> Result<Box<dyn MultiAgentEnv>>;
+
+impl Trainer {
+    /// A new run: fresh networks seeded from `run.seed`.
+    pub fn new(algo: AlgorithmConfig, run: RunConfig, make_env: EnvFactory<'_>) -> Result<Self> {
+        algo.validate().map_err(|(f, m)| CoreError::Config {
+            field: format!("algorithm.{f}"),
+            msg: m,
+        })?;
+        run.validate().map_err(|(f, m)| CoreError::Config {
+            field: format!("run.{f}"),
+            msg: m,
+        })?;
+        let envs = VecEnv::new((0..run.envs).map(make_env).collect::<Result<Vec<_>>>()?)?;
+        let n_eval = run.eval_episodes.clamp(1, run.envs);
+        let eval_envs = VecEnv::new((0..n_eval).map(|i| make_env(run.envs + i)).collect::<Result<Vec<_>>>()?)?;
+        let spec = envs.spec();
+        let obs_dim = spec.shared_observation_width()?;
+        let head = ActionHead::for_space(spec.shared_action_space()?)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
+        let net_seed: u64 = rng.random();
+        let learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
+        Ok(Trainer {
+            algo,
+            run,
+            learner,
+            envs,
+            eval_envs,
+            rng,
+            iteration: 0,
+            env_steps: 0,
+        })
+    }
+
+    /// The env spec.
+    pub fn spec(&self) -> &macrpo_env::EnvSpec {
+        self.envs.spec()
+    }
+
+    /// One iteration. Returns `None` (and leaves the weights of a partial update behind, so
+    /// do not save them) when `stop` was raised mid-way.
+    pub fn iterate(&mut self, stop: &AtomicBool) -> Result<Option<IterationReport>> {
+        let cfg = &self.algo;
+        let mut report = IterationReport {
+            actor_lr: cfg.learning_rate(cfg.actor_lr, self.iteration),
+            critic_lr: cfg.learning_rate(cfg.critic_lr, self.iteration),
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        let seeds: Vec<u64> = (0..self.envs.len()).map(|_| self.rng.random()).collect();
+        self.envs.reset_all(&seeds)?;
+        let order = rollout::agent_orders(self.envs.len(), self.envs.spec().num_agents(), cfg.randomize_agent_order, &mut self.rng);
+        let actor = ActorRef {
+            net: &self.learner.actor,
+            head: self.learner.head,
+            log_std: self.learner.log_std_host()?,
+        };
+        let mut r = rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
+        r.agent_order = order;
+        report.rollout_s = t0.elapsed().as_secs_f64();
+        if stop.load(Ordering::SeqCst) {
+            return Ok(None);
+        }
+        let t1 = Instant::now();
+        rollout::evaluate_critic_and_advantages(&mut r, &self.learner.critic, self.learner.head, cfg)?;
+        rollout::ensure_trainable(&r)?;
+        report.advantage_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let lr = (report.actor_lr, report.critic_lr);
+        match self.learner.update(&r, cfg, &mut self.rng, lr, stop)? {
+            Some(stats) => report.update = stats,
+            None => return Ok(None),
+        }
+        report.update_s = t2.elapsed().as_secs_f64();
+        report.train_score = if r.episode_scores.is_empty() {
+            f64::NAN
+        } else {
+            r.episode_scores.iter().map(|s| *s as f64).sum::<f64>() / r.episode_scores.len() as f64
+        };
+        self.iteration += 1;
+        self.env_steps += (self.run.steps_per_iteration * self.envs.len()) as u64;
+        report.iteration = self.iteration;
+        report.env_steps = self.env_steps;
+        let due = self.iteration % self.run.eval_every == 0 || self.iteration == self.run.iterations;
+        if self.run.eval_episodes > 0 && due {
+            let t3 = Instant::now();
+            report.eval = Some(self.evaluate(self.run.eval_episodes, EvalPolicy::Deterministic)?);
+            report.eval_s = t3.elapsed().as_secs_f64();
+        }
+        Ok(Some(report))
+    }
+
+    /// Plays `episodes` evaluation episodes. The episodes are the same at every call (seeded
+    /// from the run seed), so scores of different iterations compare.
+    pub fn evaluate(&mut self, episodes: usize, policy: EvalPolicy) -> Result<EvalReport> {
+        evaluate(&mut self.eval_envs, &self.learner, episodes, policy, self.run.seed)
+    }
+
+    /// Tensors and metadata of a checkpoint of the current state.
+    fn checkpoint_parts(&self, scenario: &str) -> (Vec<(String, Tensor)>, CheckpointMeta) {
+        let l = &self.learner;
+        let mut tensors: Vec<(String, Tensor)> = Vec::new();
+        for p in l.actor_opt.params() {
+            tensors.push((format!("actor.{}", p.name), p.var.as_tensor().clone()));
+        }
+        for p in l.critic_opt.params() {
+            tensors.push((format!("critic.{}", p.name), p.var.as_tensor().clone()));
+        }
+        tensors.extend(l.actor_opt.state("adam.actor"));
+        tensors.extend(l.critic_opt.state("adam.critic"));
+        let meta = CheckpointMeta {
+            format: FORMAT_VERSION,
+            iteration: self.iteration,
+            env_steps: self.env_steps,
+            rng: self.rng.clone(),
+            actor_adam_step: l.actor_opt.step,
+            critic_adam_step: l.critic_opt.step,
+            scenario: scenario.to_string(),
+        };
+        (tensors, meta)
+    }
+
+    /// Writes a checkpoint atomically.
+    pub fn save(&self, path: &Path, scenario: &str) -> Result<()> {
+        let (tensors, meta) = self.checkpoint_parts(scenario);
+        checkpoint::save(path, &tensors, &meta)
+    }
+
+    /// Restores weights, optimizers, iteration and RNG from a checkpoint of the same setup.
+    pub fn restore(&mut self, loaded: &checkpoint::Loaded) -> Result<()> {
+        let set = |prefix: &str, params: &[crate::nn::Param]| -> Result<()> {
+            for p in params {
+                let t = loaded.get(&format!("{prefix}.{}", p.name))?;
+                if t.dims() != p.var.as_tensor().dims() {
+                    return Err(CoreError::Checkpoint(format!(
+                        "tensor `{prefix}.{}` has shape {:?}, the scenario's network needs {:?}",
+                        p.name,
+                        t.dims(),
+                        p.var.as_tensor().dims()
+                    )));
+                }
+                p.var.set(&t.to_dtype(p.var.dtype())?)?;
+            }
+            Ok(())
+        };
+        set("actor", self.learner.actor_opt.params())?;
+        set("critic", self.learner.critic_opt.params())?;
+        let get = |n: &str| loaded.get(n);
+        self.learner.actor_opt.load_state("adam.actor", &get)?;
+        self.learner.critic_opt.load_state("adam.critic", &get)?;
+        self.learner.actor_opt.step = loaded.meta.actor_adam_step;
+        self.learner.critic_opt.step = loaded.meta.critic_adam_step;
+        self.iteration = loaded.meta.iteration;
+        self.env_steps = loaded.meta.env_steps;
+        self.rng = loaded.meta.rng.clone();
+        Ok(())
+    }
+}
+
+/// Plays `episodes` episodes on `envs` (reset from seeds derived from `seed`) and returns the
+/// statistics of the per-episode sum of all agents' rewards.
+pub fn evaluate(envs: &mut VecEnv, learner: &Learner, episodes: usize, policy: EvalPolicy, seed: u64) -> Result<EvalReport> {
+    if episodes == 0 {
+        return Ok(EvalReport::default());
+    }
+    let e_count = envs.len();
+    let n = envs.spec().num_agents();
+    let obs_dim = envs.spec().shared_observation_width()?;
+    let head = learner.head;
+    let aw = head.action_width();
+    let width = head.outputs();
+    let log_std = learner.log_std_host()?;
+    let mut eval_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e7a1);
+    let seeds: Vec<u64> = (0..e_count).map(|_| eval_rng.random()).collect();
+    envs.reset_all(&seeds)?;
+    // Env e plays episodes e, e + E, ... until `episodes` are done.
+    let quota: Vec<usize> = (0..e_count).map(|e| (episodes + e_count - 1 - e) / e_count).collect();
+    let mut done = vec![0usize; e_count];
+    let mut scores: Vec<f64> = Vec::with_capacity(episodes);
+    let mut running = vec![0.0f64; e_count];
+    let rows = e_count * n;
+    let mut state = HostState::zeros(rows, learner.actor.hidden());
+    let mut batch = vec![0.0f32; rows * obs_dim];
+    let mut actions = vec![0.0f32; rows * aw];
+    let mut first = true;
+    while done.iter().zip(&quota).any(|(d, q)| d < q) {
+        for e in 0..e_count {
+            let slot = &envs.slots()[e];
+            let cur = slot.current();
+            for k in 0..n {
+                let row = e * n + k;
+                if first || slot.reset.is_some() {
+                    state.reset_row(row);
+                }
+                let dst = &mut batch[row * obs_dim..(row + 1) * obs_dim];
+                if slot.active[k] {
+                    dst.copy_from_slice(&cur.agents[k].obs);
+                } else {
+                    dst.iter_mut().for_each(|v| *v = 0.0);
+                }
+            }
+        }
+        first = false;
+        if policy == EvalPolicy::Random {
+            for a in actions.chunks_mut(aw) {
+                head.random(&mut eval_rng, a);
+            }
+        } else {
+            let out = actor_forward(&learner.actor, &batch, rows, &mut state)?;
+            for row in 0..rows {
+                head.sample(
+                    &out[row * width..(row + 1) * width],
+                    &log_std,
+                    policy == EvalPolicy::Deterministic,
+                    &mut eval_rng,
+                    &mut actions[row * aw..(row + 1) * aw],
+                );
+            }
+        }
+        envs.step(&actions)?;
+        for e in 0..e_count {
+            let slot = &envs.slots()[e];
+            running[e] += slot.last.agents.iter().filter(|a| a.active).map(|a| a.reward as f64).sum::<f64>();
+            if slot.reset.is_some() {
+                if done[e] < quota[e] {
+                    scores.push(running[e]);
+                }
+                done[e] += 1;
+                running[e] = 0.0;
+            }
+        }
+    }
+    Ok(EvalReport::of(&scores))
+}
