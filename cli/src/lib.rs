@@ -1,1 +1,6 @@
+//! The `macrpo` command's library: scenario files, run directories and benchmarks. The binary
+//! in `main.rs` is a thin layer over these; the integration tests in `tests/` drive them directly.
 
+pub mod bench;
+pub mod run;
+pub mod scenario;

@@ -1,1 +1,277 @@
-fn main() {}
+//! `macrpo`: train, evaluate and benchmark MACRPO on the scenarios of `scenarios/`.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use macrpo::run::{self, RunDir};
+use macrpo::scenario;
+use macrpo_core::{EvalPolicy, IterationReport, Trainer};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+#[derive(Parser, Debug)]
+#[command(name = "macrpo", version, about = "Multi-Agent Cooperative Recurrent Policy Optimization")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a scenario, or continue a stopped run with --resume.
+    Train {
+        /// The scenario file (TOML).
+        #[arg(required_unless_present = "resume")]
+        scenario: Option<PathBuf>,
+        /// Continue the run in this directory from its newest checkpoint.
+        #[arg(long, conflicts_with = "scenario")]
+        resume: Option<PathBuf>,
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* fields).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Run directory to create (default: run.output_dir/run.name).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Evaluate a checkpoint (or a run directory's newest one).
+    Eval {
+        /// Run directory or checkpoint file.
+        target: PathBuf,
+        /// Episodes to play.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Sample actions instead of taking the argmax / mean.
+        #[arg(long)]
+        stochastic: bool,
+        /// Also evaluate a uniformly random policy on the same episodes.
+        #[arg(long)]
+        random_baseline: bool,
+    },
+    /// Scenario file tools.
+    Scenario {
+        #[command(subcommand)]
+        action: ScenarioAction,
+    },
+    /// Time the env, rollout inference, the PPO update and a full iteration.
+    Bench {
+        /// Scenario whose sizes to use.
+        #[arg(default_value = "scenarios/navigation.toml")]
+        scenario: PathBuf,
+        /// Also time one full paper-sized iteration (takes a while).
+        #[arg(long)]
+        full_iteration: bool,
+        /// Override a field, e.g. --set run.tensor_threads=1.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum ScenarioAction {
+    /// Validate a scenario file without training.
+    Check {
+        /// The scenario file.
+        file: PathBuf,
+        /// Overrides to validate with it.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Print the resolved scenario with every default.
+        #[arg(long)]
+        print: bool,
+    },
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+static SIGNALS: AtomicUsize = AtomicUsize::new(0);
+
+fn main() {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Train {
+            scenario,
+            resume,
+            overrides,
+            out,
+        } => train(scenario, resume, &overrides, out),
+        Command::Eval {
+            target,
+            episodes,
+            stochastic,
+            random_baseline,
+        } => eval(target, episodes, stochastic, random_baseline),
+        Command::Scenario {
+            action: ScenarioAction::Check { file, overrides, print },
+        } => {
+            let (s, _) = load_with(&file, &overrides)?;
+            let n = s.env.navigation.agents;
+            println!(
+                "ok: {} (env {:?} with {n} agents, variant {:?}, beta {}, {} iterations x {} envs x {} steps)",
+                file.display(),
+                s.env.kind,
+                s.algorithm.variant,
+                s.algorithm.beta,
+                s.run.iterations,
+                s.run.envs,
+                s.run.steps_per_iteration
+            );
+            if print {
+                print!("{}", s.to_toml());
+            }
+            Ok(0)
+        }
+        Command::Bench {
+            scenario,
+            full_iteration,
+            overrides,
+        } => {
+            let (s, _) = load_with(&scenario, &overrides)?;
+            configure_threads(&s.run)?;
+            macrpo::bench::run_all(&s, full_iteration)?;
+            Ok(0)
+        }
+    }
+}
+
+fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::Scenario, String)> {
+    let (_, text) = scenario::load(file)?;
+    Ok(scenario::apply_overrides(file, &text, overrides)?)
+}
+
+/// Sets env and tensor thread counts once, before any thread pool starts.
+fn configure_threads(run: &macrpo_core::RunConfig) -> Result<()> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let env_threads = if run.threads == 0 { cores } else { run.threads };
+    let tensor_threads = if run.tensor_threads == 0 { cores } else { run.tensor_threads };
+    // candle reads RAYON_NUM_THREADS to decide how many tasks a matmul uses; both it and the
+    // env runner share the global rayon pool.
+    #[allow(unsafe_code)]
+    // SAFETY: called from `main`'s thread before any other thread of this process exists.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", tensor_threads.to_string());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(env_threads.max(tensor_threads))
+        .build_global()
+        .context("starting the thread pool")?;
+    Ok(())
+}
+
+fn train(scenario_file: Option<PathBuf>, resume: Option<PathBuf>, overrides: &[String], out: Option<PathBuf>) -> Result<i32> {
+    let dir = match (&scenario_file, &resume) {
+        (Some(file), None) => {
+            let (s, _) = load_with(file, overrides)?;
+            let dir = RunDir::create(&s, out.as_deref())?;
+            eprintln!("run directory: {}", dir.path.display());
+            dir
+        }
+        (None, Some(path)) => {
+            let dir = RunDir::open(path)?;
+            if !overrides.is_empty() {
+                if let Some(bad) = overrides.iter().find(|o| !o.trim_start().starts_with("run.")) {
+                    bail!("--set {bad}: only run.* fields can change when resuming (the rest would change the run)");
+                }
+                let file = dir.path.join("scenario.toml");
+                let (_, text) = scenario::load(&file)?;
+                let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
+                run::write_atomic(&file, s.to_toml().as_bytes())?;
+            }
+            eprintln!("resuming {}", dir.path.display());
+            dir
+        }
+        _ => bail!("give a scenario file or --resume RUN_DIR"),
+    };
+    let (s, _) = dir.scenario()?;
+    configure_threads(&s.run)?;
+    ctrlc::set_handler(|| {
+        if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
+            eprintln!("\ninterrupt: stopping after saving; press Ctrl-C again to quit at once");
+            STOP.store(true, Ordering::SeqCst);
+        } else {
+            std::process::exit(130);
+        }
+    })
+    .context("installing the Ctrl-C handler")?;
+    let total = s.run.iterations;
+    let bar = indicatif::ProgressBar::new(total as u64);
+    let tty = !bar.is_hidden();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:24.cyan/blue} it {pos}/{len} {msg} | ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let mut first_steps: Option<u64> = None;
+    let mut last_eval = String::from("eval -");
+    let mut show = |r: &IterationReport, t: &Trainer| {
+        let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
+        let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        if let Some(e) = r.eval {
+            last_eval = format!("eval {:.1} ± {:.1}", e.mean, e.std);
+        }
+        let msg = format!("| {:.0} env-steps/s | {last_eval}", rate);
+        if tty {
+            bar.set_position(r.iteration as u64);
+            bar.set_message(msg);
+        } else {
+            eprintln!(
+                "iteration {}/{total} env_steps {} {msg} | rollout {:.1}s advantage {:.1}s update {:.1}s",
+                r.iteration, r.env_steps, r.rollout_s, r.advantage_s, r.update_s
+            );
+        }
+    };
+    let outcome = run::train(&dir, &STOP, &mut show)?;
+    bar.finish_and_clear();
+    if outcome.interrupted {
+        eprintln!(
+            "stopped after iteration {}; checkpoint {}; continue with: macrpo train --resume {}",
+            outcome.iteration,
+            outcome.checkpoint.display(),
+            dir.path.display()
+        );
+        return Ok(130);
+    }
+    eprintln!("done: {} iterations; checkpoint {}", outcome.iteration, outcome.checkpoint.display());
+    if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval) {
+        println!(
+            "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}",
+            e.episodes, e.mean, e.std, e.min, e.max
+        );
+    }
+    Ok(0)
+}
+
+fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: bool) -> Result<i32> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (mut trainer, ckpt) = run::load_trainer(&target)?;
+    let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
+    let r = trainer.evaluate(episodes, policy)?;
+    println!(
+        "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
+        ckpt.display(),
+        trainer.iteration,
+        r.episodes,
+        r.mean,
+        r.std,
+        r.min,
+        r.max
+    );
+    if random_baseline {
+        let b = trainer.evaluate(episodes, EvalPolicy::Random)?;
+        println!(
+            "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
+            b.episodes, b.mean, b.std, b.min, b.max
+        );
+    }
+    Ok(0)
+}

@@ -396,6 +396,26 @@ impl Learner {
         eq8_critic_loss(&v, &targets, &old, &batch.mask, cfg.value_clip)
     }
 
+    /// One minibatch: an actor step on actor windows `a_ids` and a critic step on critic windows
+    /// `c_ids`, each with its own gradient clipping and Adam; adds to the running sums in `s`.
+    pub fn minibatch(&mut self, r: &Rollout, a_ids: &[usize], c_ids: &[usize], cfg: &AlgorithmConfig, s: &mut UpdateStats) -> Result<()> {
+        let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
+        let mut g = gradients(&loss, self.actor_opt.params())?;
+        s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
+        self.actor_opt.apply(&g)?;
+        let vloss = self.critic_loss(r, c_ids, cfg)?;
+        let mut g = gradients(&vloss, self.critic_opt.params())?;
+        s.critic_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
+        self.critic_opt.apply(&g)?;
+        s.actor_loss += st[0];
+        s.entropy += st[1];
+        s.approx_kl += st[2];
+        s.clip_fraction += st[3];
+        s.critic_loss += vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+        s.minibatches += 1;
+        Ok(())
+    }
+
     /// K epochs of minibatch updates over the rollout's windows at the given learning rates.
     /// Returns `None` when `stop` is raised between two minibatches.
     pub fn update(
@@ -419,20 +439,7 @@ impl Learner {
                 if stop.load(Ordering::SeqCst) {
                     return Ok(None);
                 }
-                let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
-                let mut g = gradients(&loss, self.actor_opt.params())?;
-                s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
-                self.actor_opt.apply(&g)?;
-                let vloss = self.critic_loss(r, c_ids, cfg)?;
-                let mut g = gradients(&vloss, self.critic_opt.params())?;
-                s.critic_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
-                self.critic_opt.apply(&g)?;
-                s.actor_loss += st[0];
-                s.entropy += st[1];
-                s.approx_kl += st[2];
-                s.clip_fraction += st[3];
-                s.critic_loss += vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
-                s.minibatches += 1;
+                self.minibatch(r, a_ids, c_ids, cfg, &mut s)?;
             }
         }
         let m = s.minibatches.max(1) as f64;

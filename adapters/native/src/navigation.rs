@@ -22,6 +22,9 @@ pub struct NavigationConfig {
     /// Count the agent itself in its collision penalty (the paper's reward; adds -1 per
     /// agent-step). Switch off to count only other agents.
     pub count_self_collision: bool,
+    /// Append a one-hot agent index to every observation (off in the paper: there the shared
+    /// actor cannot tell which landmark is its own, since nothing in the 18 numbers says).
+    pub observe_agent_id: bool,
     /// Agent radius (world units). Two agents collide when closer than twice this.
     pub agent_radius: f32,
     /// Half-width of the square agents and landmarks start in (world units).
@@ -44,6 +47,7 @@ impl Default for NavigationConfig {
             agents: 3,
             max_steps: 25,
             count_self_collision: true,
+            observe_agent_id: false,
             agent_radius: 0.07,
             spawn_half_width: 1.0,
             sensitivity: 5.0,
@@ -119,7 +123,7 @@ impl Navigation {
             .validate()
             .map_err(|(field, msg)| NativeError::Config { field, msg })?;
         let n = config.agents;
-        let obs_dim = observation_width(n);
+        let obs_dim = observation_width(n) + if config.observe_agent_id { n } else { 0 };
         let spec = EnvSpec {
             name: "navigation".into(),
             agents: (0..n).map(|i| format!("agent_{i}")).collect(),
@@ -149,7 +153,7 @@ impl Navigation {
         self.state = state;
     }
 
-    /// Agent `i`'s observation (width `4 + 2N + 4(N-1)`): own velocity, own position, each
+    /// Agent `i`'s observation (width `4 + 2N + 4(N-1)`, plus N with `observe_agent_id`): own velocity, own position, each
     /// landmark minus own position, each other agent's position minus own, each other agent's
     /// communication channel (2 numbers, always zero: agents are silent).
     pub fn observe(&self, i: usize, out: &mut Vec<f32>) {
@@ -167,6 +171,9 @@ impl Navigation {
             }
         }
         out.extend(std::iter::repeat_n(0.0, 2 * (s.pos.len() - 1)));
+        if self.config.observe_agent_id {
+            out.extend((0..s.pos.len()).map(|j| if j == i { 1.0 } else { 0.0 }));
+        }
     }
 
     /// Agent `i`'s reward in the current state: minus its distance to its landmark, minus the
@@ -388,5 +395,47 @@ mod tests {
         assert_eq!(first, again);
         let err = e.step(&[7.0, 0.0, 0.0], &mut out).unwrap_err().to_string();
         assert!(err.contains("agent_0"), "{err}");
+    }
+
+    /// Each agent pushes along the axis with the larger gap to its own landmark, and idles
+    /// when close: the paper's scale says such play scores near -95 (random: about -150).
+    #[test]
+    fn greedy_play_reaches_the_papers_scale_and_random_does_not() {
+        let mut e = Navigation::new(NavigationConfig::default()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut out = Transition::default();
+        let (mut greedy, mut random) = (0.0, 0.0);
+        for ep in 0..200u64 {
+            for (policy, total) in [(0, &mut greedy), (1, &mut random)] {
+                e.reset(Some(ep), &mut out).unwrap();
+                for _ in 0..25 {
+                    let s = e.state().clone();
+                    let actions: Vec<f32> = (0..3)
+                        .map(|i| {
+                            if policy == 1 {
+                                return rng.random_range(0..5) as f32;
+                            }
+                            // Aim at where the landmark is, allowing for the current velocity.
+                            let dx = s.landmarks[i][0] - s.pos[i][0] - 0.3 * s.vel[i][0];
+                            let dy = s.landmarks[i][1] - s.pos[i][1] - 0.3 * s.vel[i][1];
+                            if dx.abs().max(dy.abs()) < 0.03 {
+                                0.0
+                            } else if dx.abs() > dy.abs() {
+                                if dx < 0.0 { 1.0 } else { 2.0 }
+                            } else if dy < 0.0 {
+                                3.0
+                            } else {
+                                4.0
+                            }
+                        })
+                        .collect();
+                    e.step(&actions, &mut out).unwrap();
+                    *total += out.agents.iter().map(|a| a.reward as f64).sum::<f64>() / 200.0;
+                }
+            }
+        }
+        eprintln!("greedy {greedy} random {random}");
+        assert!(greedy > -110.0, "greedy {greedy}");
+        assert!(random < -140.0 && random > -175.0, "random {random}");
     }
 }

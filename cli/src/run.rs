@@ -1,0 +1,303 @@
+//! Run directories: the resolved scenario, the metrics CSV, and checkpoints; the training loop
+//! that ties them together and resumes.
+//!
+//! ```text
+//! runs/NAME/
+//!   scenario.toml                    resolved scenario (every default written out)
+//!   metrics.csv                      one row per iteration
+//!   checkpoints/iter-000012.safetensors   the newest `run.keep_checkpoints` checkpoints
+//! ```
+
+use crate::scenario::{self, Scenario};
+use anyhow::{Context, Result, bail};
+use macrpo_core::{IterationReport, Trainer, checkpoint};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// Columns of `metrics.csv`. The `*_s` columns are wall-clock times; every other column is a
+/// deterministic function of the scenario, the seed and the thread counts.
+pub const METRIC_COLUMNS: [&str; 21] = [
+    "iteration",
+    "env_steps",
+    "eval_episodes",
+    "eval_mean",
+    "eval_std",
+    "eval_min",
+    "eval_max",
+    "train_score",
+    "actor_loss",
+    "critic_loss",
+    "entropy",
+    "approx_kl",
+    "clip_fraction",
+    "actor_grad_norm",
+    "critic_grad_norm",
+    "actor_lr",
+    "critic_lr",
+    "rollout_s",
+    "advantage_s",
+    "update_s",
+    "eval_s",
+];
+
+/// A run directory.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// Its path.
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    /// Creates a new run directory for `s` (under `run.output_dir`, named `run.name` or the
+    /// scenario name with a timestamp) and writes the resolved scenario into it.
+    pub fn create(s: &Scenario, explicit: Option<&Path>) -> Result<Self> {
+        let path = match explicit {
+            Some(p) => p.to_path_buf(),
+            None => {
+                let name = if !s.run.name.is_empty() {
+                    s.run.name.clone()
+                } else {
+                    let stamp = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map(|d| d.as_secs())
+                        .unwrap_or(0);
+                    let base = if s.name.is_empty() { "run" } else { &s.name };
+                    format!("{base}-{stamp}")
+                };
+                Path::new(&s.run.output_dir).join(name)
+            }
+        };
+        if path.join("scenario.toml").exists() {
+            bail!(
+                "{} already holds a run; continue it with `macrpo train --resume {}` or pick another directory",
+                path.display(),
+                path.display()
+            );
+        }
+        std::fs::create_dir_all(path.join("checkpoints")).with_context(|| format!("creating {}", path.display()))?;
+        write_atomic(&path.join("scenario.toml"), s.to_toml().as_bytes())?;
+        Ok(RunDir { path })
+    }
+
+    /// Opens an existing run directory.
+    pub fn open(path: &Path) -> Result<Self> {
+        if !path.join("scenario.toml").is_file() {
+            bail!("{} is not a run directory (no scenario.toml in it)", path.display());
+        }
+        Ok(RunDir { path: path.to_path_buf() })
+    }
+
+    /// The run's resolved scenario.
+    pub fn scenario(&self) -> Result<(Scenario, String)> {
+        Ok(scenario::load(&self.path.join("scenario.toml"))?)
+    }
+
+    /// Path of the checkpoint after `iteration` iterations.
+    pub fn checkpoint_path(&self, iteration: usize) -> PathBuf {
+        self.path.join("checkpoints").join(format!("iter-{iteration:06}.safetensors"))
+    }
+
+    /// Checkpoints present, oldest first.
+    pub fn checkpoints(&self) -> Result<Vec<(usize, PathBuf)>> {
+        let dir = self.path.join("checkpoints");
+        let mut out = Vec::new();
+        if !dir.is_dir() {
+            return Ok(out);
+        }
+        for entry in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+            let p = entry?.path();
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            if let Some(num) = name.strip_prefix("iter-").and_then(|r| r.strip_suffix(".safetensors")) {
+                if let Ok(i) = num.parse::<usize>() {
+                    out.push((i, p));
+                }
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// The newest checkpoint.
+    pub fn latest_checkpoint(&self) -> Result<Option<PathBuf>> {
+        Ok(self.checkpoints()?.pop().map(|(_, p)| p))
+    }
+
+    fn prune(&self, keep: usize) -> Result<()> {
+        let all = self.checkpoints()?;
+        if all.len() > keep {
+            for (_, p) in &all[..all.len() - keep] {
+                std::fs::remove_file(p).with_context(|| format!("removing {}", p.display()))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Path of the metrics file.
+    pub fn metrics_path(&self) -> PathBuf {
+        self.path.join("metrics.csv")
+    }
+
+    /// Drops metric rows after `iteration` (they belong to work a resume redoes).
+    fn truncate_metrics(&self, iteration: usize) -> Result<()> {
+        let path = self.metrics_path();
+        if !path.exists() {
+            return Ok(());
+        }
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let mut kept = String::new();
+        for (n, line) in text.lines().enumerate() {
+            let it = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
+            if n == 0 || it.is_some_and(|i| i <= iteration) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        write_atomic(&path, kept.as_bytes())
+    }
+
+    fn append_metrics(&self, r: &IterationReport) -> Result<()> {
+        let path = self.metrics_path();
+        let new = !path.exists();
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        let mut w = csv::Writer::from_writer(file);
+        if new {
+            w.write_record(METRIC_COLUMNS)?;
+        }
+        let e = r.eval.unwrap_or_default();
+        let (em, es, emin, emax) = if r.eval.is_some() {
+            (e.mean, e.std, e.min, e.max)
+        } else {
+            (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
+        };
+        let u = &r.update;
+        let row: Vec<String> = [
+            r.iteration as f64,
+            r.env_steps as f64,
+            e.episodes as f64,
+            em,
+            es,
+            emin,
+            emax,
+            r.train_score,
+            u.actor_loss,
+            u.critic_loss,
+            u.entropy,
+            u.approx_kl,
+            u.clip_fraction,
+            u.actor_grad_norm,
+            u.critic_grad_norm,
+            r.actor_lr,
+            r.critic_lr,
+            r.rollout_s,
+            r.advantage_s,
+            r.update_s,
+            r.eval_s,
+        ]
+        .iter()
+        .map(|v| format!("{v}"))
+        .collect();
+        w.write_record(&row)?;
+        w.flush()?;
+        Ok(())
+    }
+}
+
+/// Writes `bytes` to `path` through a synced temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+/// How a training call ended.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// Iterations completed in total (resumed ones included).
+    pub iteration: usize,
+    /// Stopped by the stop flag (Ctrl-C) before the last iteration.
+    pub interrupted: bool,
+    /// The reports of the iterations this call ran.
+    pub reports: Vec<IterationReport>,
+    /// The newest checkpoint.
+    pub checkpoint: PathBuf,
+}
+
+/// Builds the trainer for a scenario.
+pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
+    let make = scenario::env_factory(s);
+    Ok(Trainer::new(s.algorithm.clone(), s.run.clone(), &make)?)
+}
+
+/// Trains the run in `dir` until `run.iterations` are done or `stop` is raised, writing a
+/// checkpoint and a metrics row after every iteration. With an existing checkpoint it
+/// resumes from the newest one. `on_iteration` sees every report (progress display).
+pub fn train(dir: &RunDir, stop: &AtomicBool, on_iteration: &mut dyn FnMut(&IterationReport, &Trainer)) -> Result<TrainOutcome> {
+    let (s, _) = dir.scenario()?;
+    let resolved = s.to_toml();
+    let mut trainer = trainer_for(&s)?;
+    match dir.latest_checkpoint()? {
+        Some(p) => {
+            let loaded = checkpoint::load(&p)?;
+            trainer.restore(&loaded).with_context(|| format!("restoring {}", p.display()))?;
+            dir.truncate_metrics(trainer.iteration)?;
+        }
+        None => {
+            trainer.save(&dir.checkpoint_path(0), &resolved)?;
+        }
+    }
+    let mut reports = Vec::new();
+    let mut interrupted = false;
+    while trainer.iteration < s.run.iterations {
+        match trainer.iterate(stop)? {
+            Some(report) => {
+                trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
+                dir.append_metrics(&report)?;
+                dir.prune(s.run.keep_checkpoints)?;
+                on_iteration(&report, &trainer);
+                reports.push(report);
+            }
+            None => {
+                interrupted = true;
+                break;
+            }
+        }
+        if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            interrupted = trainer.iteration < s.run.iterations;
+            break;
+        }
+    }
+    Ok(TrainOutcome {
+        iteration: trainer.iteration,
+        interrupted,
+        reports,
+        checkpoint: dir.checkpoint_path(trainer.iteration),
+    })
+}
+
+/// Loads the trainer of a checkpoint file or of a run directory's newest checkpoint.
+pub fn load_trainer(target: &Path) -> Result<(Trainer, PathBuf)> {
+    let ckpt = if target.is_dir() {
+        RunDir::open(target)?
+            .latest_checkpoint()?
+            .with_context(|| format!("{} has no checkpoint", target.display()))?
+    } else {
+        target.to_path_buf()
+    };
+    let loaded = checkpoint::load(&ckpt)?;
+    let origin = ckpt.with_file_name(format!(
+        "{} (embedded scenario)",
+        ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")
+    ));
+    let s = scenario::parse(&origin, &loaded.meta.scenario)?;
+    let mut trainer = trainer_for(&s)?;
+    trainer.restore(&loaded).with_context(|| format!("restoring {}", ckpt.display()))?;
+    Ok((trainer, ckpt))
+}

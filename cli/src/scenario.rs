@@ -1,0 +1,270 @@
+//! Scenario files: TOML with `[env]`, `[algorithm]` and `[run]` sections.
+//!
+//! Every mistake (bad syntax, unknown key, wrong type, value out of range, missing file, bad
+//! `--set` override) is a [`ScenarioError`] that names the file, line, column and field.
+
+use macrpo_core::{AlgorithmConfig, RunConfig};
+use macrpo_native::NavigationConfig;
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// A scenario problem, located.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{}: {}{message}", file.display(), if *line == 0 { String::new() } else { format!(":{line}:{column}") }, if field.is_empty() { String::new() } else { format!("`{field}`: ") })]
+pub struct ScenarioError {
+    /// The file (or `--set KEY=VALUE` for an override).
+    pub file: PathBuf,
+    /// 1-based line (0 when unknown).
+    pub line: usize,
+    /// 1-based column (0 when unknown).
+    pub column: usize,
+    /// Dotted field name, when known.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Which simulator a scenario drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnvKind {
+    /// The native cooperative navigation (`[env.navigation]`).
+    #[default]
+    Navigation,
+}
+
+/// The `[env]` section: the simulator and its settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSection {
+    /// Which simulator (`navigation`).
+    pub kind: EnvKind,
+    /// Settings of the navigation env (used when `kind = "navigation"`).
+    #[serde(default)]
+    pub navigation: NavigationConfig,
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for run directories.
+    #[serde(default)]
+    pub name: String,
+    /// Free text for people.
+    #[serde(default)]
+    pub description: String,
+    /// The simulator.
+    pub env: EnvSection,
+    /// MACRPO's hyperparameters (defaults: the paper's navigation column).
+    #[serde(default)]
+    pub algorithm: AlgorithmConfig,
+    /// Collection, length, seed and outputs of the run.
+    #[serde(default)]
+    pub run: RunConfig,
+}
+
+impl Scenario {
+    /// The scenario as TOML with every default written out.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise the scenario: {e}\n"))
+    }
+
+    /// Range checks of every section; the error is `(dotted field, message)`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        self.algorithm.validate().map_err(|(f, m)| (format!("algorithm.{f}"), m))?;
+        self.run.validate().map_err(|(f, m)| (format!("run.{f}"), m))?;
+        match self.env.kind {
+            EnvKind::Navigation => self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?,
+        }
+        Ok(())
+    }
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(before.chars().count(), |p| before[p + 1..].chars().count()) + 1;
+    (line, col)
+}
+
+/// Every key of a document with its dotted path and the span of the key and of its value.
+fn key_spans(doc: &toml_edit::Document<String>) -> Vec<(String, Range<usize>, Option<Range<usize>>)> {
+    fn walk(prefix: &str, table: &toml_edit::Table, out: &mut Vec<(String, Range<usize>, Option<Range<usize>>)>) {
+        for (k, item) in table.iter() {
+            let path = if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
+            let key_span = table.key(k).and_then(|key| key.span());
+            if let Some(span) = key_span.clone() {
+                out.push((path.clone(), span, item.span()));
+            } else if let Some(t) = item.as_table() {
+                // A [section] header: its span locates the table.
+                if let Some(span) = t.span() {
+                    out.push((path.clone(), span, None));
+                }
+            }
+            if let Some(t) = item.as_table() {
+                walk(&path, t, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", doc.as_table(), &mut out);
+    out
+}
+
+/// Finds the dotted key at or just before `offset`.
+fn field_at(spans: &[(String, Range<usize>, Option<Range<usize>>)], offset: usize) -> Option<(String, usize)> {
+    spans
+        .iter()
+        .filter(|(_, k, _)| k.start <= offset)
+        .max_by_key(|(_, k, _)| k.start)
+        .map(|(p, k, _)| (p.clone(), k.start))
+}
+
+/// Where a dotted field is written (its key), if it is.
+fn span_of(spans: &[(String, Range<usize>, Option<Range<usize>>)], field: &str) -> Option<usize> {
+    spans.iter().find(|(p, _, _)| p == field).map(|(_, k, _)| k.start).or_else(|| {
+        // Not written: point at its section, or the closest written parent.
+        let mut parts: Vec<&str> = field.split('.').collect();
+        while parts.pop().is_some() && !parts.is_empty() {
+            let parent = parts.join(".");
+            if let Some((_, k, _)) = spans.iter().find(|(p, _, _)| *p == parent) {
+                return Some(k.start);
+            }
+        }
+        None
+    })
+}
+
+fn located(file: &Path, text: &str, offset: Option<usize>, field: String, message: String) -> ScenarioError {
+    let (line, column) = offset.map_or((0, 0), |o| line_col(text, o));
+    ScenarioError {
+        file: file.to_path_buf(),
+        line,
+        column,
+        field,
+        message,
+    }
+}
+
+/// Parses and validates scenario `text` read from `file`.
+pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
+    let doc = toml_edit::Document::parse(text.to_string()).map_err(|e| {
+        let offset = e.span().map(|s| s.start);
+        located(file, text, offset, String::new(), first_line(e.message()))
+    })?;
+    let spans = key_spans(&doc);
+    let scenario: Scenario = toml::from_str(text).map_err(|e| {
+        let offset = e.span().map(|s| s.start);
+        let field = offset.and_then(|o| field_at(&spans, o)).map(|(p, _)| p).unwrap_or_default();
+        located(file, text, offset, field, first_line(e.message()))
+    })?;
+    scenario.validate().map_err(|(field, msg)| {
+        let offset = span_of(&spans, &field);
+        located(file, text, offset.or(Some(0)), field, msg)
+    })?;
+    Ok(scenario)
+}
+
+fn first_line(s: &str) -> String {
+    s.trim().lines().next().unwrap_or("").trim().to_string()
+}
+
+/// Reads, parses and validates a scenario file.
+pub fn load(file: &Path) -> Result<(Scenario, String), ScenarioError> {
+    let text = std::fs::read_to_string(file).map_err(|e| ScenarioError {
+        file: file.to_path_buf(),
+        line: 0,
+        column: 0,
+        field: String::new(),
+        message: format!("cannot read the scenario file: {e}"),
+    })?;
+    let s = parse(file, &text)?;
+    Ok((s, text))
+}
+
+/// Applies `KEY=VALUE` overrides (`run.iterations=3`, `algorithm.variant=ff-nic`) to scenario
+/// text, validating after each, and returns the new scenario and text. A value that is not a
+/// TOML value (`ff-nic`) is taken as a string.
+pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<(Scenario, String), ScenarioError> {
+    let mut text = text.to_string();
+    let mut scenario = parse(file, &text)?;
+    for ov in overrides {
+        let origin = PathBuf::from(format!("--set {ov}"));
+        let fail = |field: &str, message: String| ScenarioError {
+            file: origin.clone(),
+            line: 0,
+            column: 0,
+            field: field.to_string(),
+            message,
+        };
+        let (key, value) = ov
+            .split_once('=')
+            .ok_or_else(|| fail("", "an override is KEY=VALUE, e.g. run.iterations=3".into()))?;
+        let key = key.trim();
+        let parts: Vec<&str> = key.split('.').map(str::trim).collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(fail(key, "the key must be a dotted field name such as run.iterations".into()));
+        }
+        let value: toml_edit::Value = value
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| toml_edit::Value::from(value.trim().to_string()));
+        let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| fail(key, e.to_string()))?;
+        let mut item = doc.as_item_mut();
+        for p in &parts[..parts.len() - 1] {
+            if item.get(p).is_none() {
+                item[*p] = toml_edit::Item::Table(toml_edit::Table::new());
+            }
+            item = &mut item[*p];
+            if !item.is_table_like() {
+                return Err(fail(key, format!("`{p}` is a value, not a section")));
+            }
+        }
+        item[parts[parts.len() - 1]] = toml_edit::Item::Value(value);
+        let new_text = doc.to_string();
+        scenario = parse(&origin, &new_text).map_err(|mut e| {
+            // Positions in the rewritten text mean nothing to the user: the override is the place.
+            e.line = 0;
+            e.column = 0;
+            e
+        })?;
+        text = new_text;
+    }
+    Ok((scenario, text))
+}
+
+/// Makes the envs a scenario names.
+pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dyn macrpo_env::MultiAgentEnv>> + use<> {
+    let env = s.env.clone();
+    move |_index| match env.kind {
+        EnvKind::Navigation => {
+            let e = macrpo_native::Navigation::new(env.navigation.clone()).map_err(|e| macrpo_core::CoreError::Config {
+                field: "env.navigation".into(),
+                msg: e.to_string(),
+            })?;
+            Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_col_counts_from_one() {
+        assert_eq!(line_col("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn defaults_round_trip() {
+        let s = parse(Path::new("x.toml"), "[env]\nkind = \"navigation\"\n").unwrap();
+        let again = parse(Path::new("y.toml"), &s.to_toml()).unwrap();
+        assert_eq!(s, again);
+    }
+}
