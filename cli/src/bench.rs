@@ -47,11 +47,7 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     let seeds: Vec<u64> = (0..s.run.envs as u64).collect();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
     let l = &trainer.learner;
-    let actor = ActorRef {
-        net: &l.actor,
-        head: l.head,
-        log_std: l.log_std_host()?,
-    };
+    let actor = ActorRef { net: &l.actor, head: l.head, log_std: l.log_std_host()? };
     let steps = s.run.steps_per_iteration.min(500);
     let mut times = Vec::new();
     let mut r = None;
@@ -80,11 +76,7 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     r.agent_order = rollout::agent_orders(r.envs, n, s.algorithm.randomize_agent_order, &mut rng);
     let t = Instant::now();
     rollout::evaluate_critic_and_advantages(&mut r, &l.critic, l.head, &s.algorithm)?;
-    println!(
-        "critic pass + eq. 3-6 over {} agent-steps: {:.3} s",
-        r.envs * r.steps * n,
-        t.elapsed().as_secs_f64()
-    );
+    println!("critic pass + eq. 3-6 over {} agent-steps: {:.3} s", r.envs * r.steps * n, t.elapsed().as_secs_f64());
     let b = s.algorithm.batch_windows.min(r.actor_windows.len());
     let a_ids: Vec<usize> = (0..b).collect();
     let c_ids: Vec<usize> = (0..b.min(r.critic_windows.len())).collect();

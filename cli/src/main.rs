@@ -97,28 +97,17 @@ fn main() {
 
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.command {
-        Command::Train {
-            scenario,
-            resume,
-            overrides,
-            out,
-        } => train(scenario, resume, &overrides, out),
-        Command::Eval {
-            target,
-            episodes,
-            stochastic,
-            random_baseline,
-        } => eval(target, episodes, stochastic, random_baseline),
-        Command::Scenario {
-            action: ScenarioAction::Check { file, overrides, print },
-        } => {
+        Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
+        Command::Eval { target, episodes, stochastic, random_baseline } => {
+            eval(target, episodes, stochastic, random_baseline)
+        }
+        Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
             let n = s.env.navigation.agents;
             println!(
-                "ok: {} (env {:?} with {n} agents, variant {:?}, beta {}, {} iterations x {} envs x {} steps)",
+                "ok: {} (env navigation with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
-                s.env.kind,
-                s.algorithm.variant,
+                s.algorithm.variant.name(),
                 s.algorithm.beta,
                 s.run.iterations,
                 s.run.envs,
@@ -129,11 +118,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
-        Command::Bench {
-            scenario,
-            full_iteration,
-            overrides,
-        } => {
+        Command::Bench { scenario, full_iteration, overrides } => {
             let (s, _) = load_with(&scenario, &overrides)?;
             configure_threads(&s.run)?;
             macrpo::bench::run_all(&s, full_iteration)?;
@@ -166,7 +151,12 @@ fn configure_threads(run: &macrpo_core::RunConfig) -> Result<()> {
     Ok(())
 }
 
-fn train(scenario_file: Option<PathBuf>, resume: Option<PathBuf>, overrides: &[String], out: Option<PathBuf>) -> Result<i32> {
+fn train(
+    scenario_file: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    overrides: &[String],
+    out: Option<PathBuf>,
+) -> Result<i32> {
     let dir = match (&scenario_file, &resume) {
         (Some(file), None) => {
             let (s, _) = load_with(file, overrides)?;

@@ -107,10 +107,9 @@ impl RunDir {
         for entry in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
             let p = entry?.path();
             let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-            if let Some(num) = name.strip_prefix("iter-").and_then(|r| r.strip_suffix(".safetensors")) {
-                if let Ok(i) = num.parse::<usize>() {
-                    out.push((i, p));
-                }
+            let number = name.strip_prefix("iter-").and_then(|r| r.strip_suffix(".safetensors"));
+            if let Some(i) = number.and_then(|n| n.parse::<usize>().ok()) {
+                out.push((i, p));
             }
         }
         out.sort();
@@ -168,11 +167,8 @@ impl RunDir {
             w.write_record(METRIC_COLUMNS)?;
         }
         let e = r.eval.unwrap_or_default();
-        let (em, es, emin, emax) = if r.eval.is_some() {
-            (e.mean, e.std, e.min, e.max)
-        } else {
-            (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
-        };
+        let (em, es, emin, emax) =
+            if r.eval.is_some() { (e.mean, e.std, e.min, e.max) } else { (f64::NAN, f64::NAN, f64::NAN, f64::NAN) };
         let u = &r.update;
         let row: Vec<String> = [
             r.iteration as f64,
@@ -239,7 +235,11 @@ pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
 /// Trains the run in `dir` until `run.iterations` are done or `stop` is raised, writing a
 /// checkpoint and a metrics row after every iteration. With an existing checkpoint it
 /// resumes from the newest one. `on_iteration` sees every report (progress display).
-pub fn train(dir: &RunDir, stop: &AtomicBool, on_iteration: &mut dyn FnMut(&IterationReport, &Trainer)) -> Result<TrainOutcome> {
+pub fn train(
+    dir: &RunDir,
+    stop: &AtomicBool,
+    on_iteration: &mut dyn FnMut(&IterationReport, &Trainer),
+) -> Result<TrainOutcome> {
     let (s, _) = dir.scenario()?;
     let resolved = s.to_toml();
     let mut trainer = trainer_for(&s)?;
@@ -285,9 +285,7 @@ pub fn train(dir: &RunDir, stop: &AtomicBool, on_iteration: &mut dyn FnMut(&Iter
 /// Loads the trainer of a checkpoint file or of a run directory's newest checkpoint.
 pub fn load_trainer(target: &Path) -> Result<(Trainer, PathBuf)> {
     let ckpt = if target.is_dir() {
-        RunDir::open(target)?
-            .latest_checkpoint()?
-            .with_context(|| format!("{} has no checkpoint", target.display()))?
+        RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))?
     } else {
         target.to_path_buf()
     };

@@ -6,7 +6,6 @@
 use macrpo_core::{AlgorithmConfig, RunConfig};
 use macrpo_native::NavigationConfig;
 use serde::{Deserialize, Serialize};
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 /// A scenario problem, located.
@@ -76,7 +75,9 @@ impl Scenario {
         self.algorithm.validate().map_err(|(f, m)| (format!("algorithm.{f}"), m))?;
         self.run.validate().map_err(|(f, m)| (format!("run.{f}"), m))?;
         match self.env.kind {
-            EnvKind::Navigation => self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?,
+            EnvKind::Navigation => {
+                self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?
+            }
         }
         Ok(())
     }
@@ -91,19 +92,17 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-/// Every key of a document with its dotted path and the span of the key and of its value.
-fn key_spans(doc: &toml_edit::Document<String>) -> Vec<(String, Range<usize>, Option<Range<usize>>)> {
-    fn walk(prefix: &str, table: &toml_edit::Table, out: &mut Vec<(String, Range<usize>, Option<Range<usize>>)>) {
+/// A key written in a document: its dotted path and the byte offset where it starts.
+type KeyAt = (String, usize);
+
+/// Every key of a document (and every `[section]` header) with where it is written.
+fn key_spans(doc: &toml_edit::Document<String>) -> Vec<KeyAt> {
+    fn walk(prefix: &str, table: &toml_edit::Table, out: &mut Vec<KeyAt>) {
         for (k, item) in table.iter() {
             let path = if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
-            let key_span = table.key(k).and_then(|key| key.span());
-            if let Some(span) = key_span.clone() {
-                out.push((path.clone(), span, item.span()));
-            } else if let Some(t) = item.as_table() {
-                // A [section] header: its span locates the table.
-                if let Some(span) = t.span() {
-                    out.push((path.clone(), span, None));
-                }
+            let start = table.key(k).and_then(|key| key.span()).or_else(|| item.as_table().and_then(|t| t.span()));
+            if let Some(span) = start {
+                out.push((path.clone(), span.start));
             }
             if let Some(t) = item.as_table() {
                 walk(&path, t, out);
@@ -115,39 +114,27 @@ fn key_spans(doc: &toml_edit::Document<String>) -> Vec<(String, Range<usize>, Op
     out
 }
 
-/// Finds the dotted key at or just before `offset`.
-fn field_at(spans: &[(String, Range<usize>, Option<Range<usize>>)], offset: usize) -> Option<(String, usize)> {
-    spans
-        .iter()
-        .filter(|(_, k, _)| k.start <= offset)
-        .max_by_key(|(_, k, _)| k.start)
-        .map(|(p, k, _)| (p.clone(), k.start))
+/// The dotted key written at or just before `offset`.
+fn field_at(keys: &[KeyAt], offset: usize) -> Option<String> {
+    keys.iter().filter(|(_, start)| *start <= offset).max_by_key(|(_, start)| *start).map(|(p, _)| p.clone())
 }
 
-/// Where a dotted field is written (its key), if it is.
-fn span_of(spans: &[(String, Range<usize>, Option<Range<usize>>)], field: &str) -> Option<usize> {
-    spans.iter().find(|(p, _, _)| p == field).map(|(_, k, _)| k.start).or_else(|| {
-        // Not written: point at its section, or the closest written parent.
-        let mut parts: Vec<&str> = field.split('.').collect();
-        while parts.pop().is_some() && !parts.is_empty() {
-            let parent = parts.join(".");
-            if let Some((_, k, _)) = spans.iter().find(|(p, _, _)| *p == parent) {
-                return Some(k.start);
-            }
+/// Where a dotted field is written, or else its closest written parent section.
+fn span_of(keys: &[KeyAt], field: &str) -> Option<usize> {
+    let mut parts: Vec<&str> = field.split('.').collect();
+    while !parts.is_empty() {
+        let path = parts.join(".");
+        if let Some((_, start)) = keys.iter().find(|(p, _)| *p == path) {
+            return Some(*start);
         }
-        None
-    })
+        parts.pop();
+    }
+    None
 }
 
 fn located(file: &Path, text: &str, offset: Option<usize>, field: String, message: String) -> ScenarioError {
     let (line, column) = offset.map_or((0, 0), |o| line_col(text, o));
-    ScenarioError {
-        file: file.to_path_buf(),
-        line,
-        column,
-        field,
-        message,
-    }
+    ScenarioError { file: file.to_path_buf(), line, column, field, message }
 }
 
 /// Parses and validates scenario `text` read from `file`.
@@ -159,7 +146,7 @@ pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
     let spans = key_spans(&doc);
     let scenario: Scenario = toml::from_str(text).map_err(|e| {
         let offset = e.span().map(|s| s.start);
-        let field = offset.and_then(|o| field_at(&spans, o)).map(|(p, _)| p).unwrap_or_default();
+        let field = offset.and_then(|o| field_at(&spans, o)).unwrap_or_default();
         located(file, text, offset, field, first_line(e.message()))
     })?;
     scenario.validate().map_err(|(field, msg)| {
@@ -201,19 +188,17 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
             field: field.to_string(),
             message,
         };
-        let (key, value) = ov
-            .split_once('=')
-            .ok_or_else(|| fail("", "an override is KEY=VALUE, e.g. run.iterations=3".into()))?;
+        let (key, value) =
+            ov.split_once('=').ok_or_else(|| fail("", "an override is KEY=VALUE, e.g. run.iterations=3".into()))?;
         let key = key.trim();
         let parts: Vec<&str> = key.split('.').map(str::trim).collect();
         if parts.iter().any(|p| p.is_empty()) {
             return Err(fail(key, "the key must be a dotted field name such as run.iterations".into()));
         }
-        let value: toml_edit::Value = value
-            .trim()
-            .parse()
-            .unwrap_or_else(|_| toml_edit::Value::from(value.trim().to_string()));
-        let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| fail(key, e.to_string()))?;
+        let value: toml_edit::Value =
+            value.trim().parse().unwrap_or_else(|_| toml_edit::Value::from(value.trim().to_string()));
+        let mut doc: toml_edit::DocumentMut =
+            text.parse().map_err(|e: toml_edit::TomlError| fail(key, e.to_string()))?;
         let mut item = doc.as_item_mut();
         for p in &parts[..parts.len() - 1] {
             if item.get(p).is_none() {
@@ -242,10 +227,8 @@ pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dy
     let env = s.env.clone();
     move |_index| match env.kind {
         EnvKind::Navigation => {
-            let e = macrpo_native::Navigation::new(env.navigation.clone()).map_err(|e| macrpo_core::CoreError::Config {
-                field: "env.navigation".into(),
-                msg: e.to_string(),
-            })?;
+            let e = macrpo_native::Navigation::new(env.navigation.clone())
+                .map_err(|e| macrpo_core::CoreError::Config { field: "env.navigation".into(), msg: e.to_string() })?;
             Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
         }
     }

@@ -75,18 +75,12 @@ pub struct Combination {
 impl Combination {
     /// The paper's combination for N agents.
     pub fn macrpo(beta: f64, agents: usize) -> Self {
-        Combination {
-            beta,
-            divisor: agents as f64,
-        }
+        Combination { beta, divisor: agents as f64 }
     }
 
     /// Single-agent PPO GAE (the NIC ablations).
     pub fn independent() -> Self {
-        Combination {
-            beta: 0.0,
-            divisor: 1.0,
-        }
+        Combination { beta: 0.0, divisor: 1.0 }
     }
 }
 
@@ -109,9 +103,7 @@ pub fn joint_advantage_and_returns(
     let mut td_sum = vec![0.0f64; t_len];
     let mut reward_sum = vec![0.0f64; t_len];
     let mut next_value_sum = vec![0.0f64; t_len];
-    let td = |i: usize| {
-        steps.rewards[i] as f64 + gamma * steps.next_values[i] as f64 - steps.values[i] as f64
-    };
+    let td = |i: usize| steps.rewards[i] as f64 + gamma * steps.next_values[i] as f64 - steps.values[i] as f64;
     for t in 0..t_len {
         for k in 0..n {
             let i = at(t, k);
@@ -185,18 +177,13 @@ mod tests {
 
     /// Two agents, two steps, truncated after step 1 (bootstrap from the final values).
     /// r = [[1, 3], [2, 0]], V = [[0.5, 1], [1, 2]], V_final = [4, 6], gamma 0.5, lambda 1.
-    fn two_agents_truncated() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<bool>) {
+    type Columns = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<bool>);
+
+    fn two_agents_truncated() -> Columns {
         let rewards = vec![1.0, 3.0, 2.0, 0.0];
         let values = vec![0.5, 1.0, 1.0, 2.0];
         let next_values = vec![1.0, 2.0, 4.0, 6.0];
-        (
-            rewards,
-            values,
-            next_values,
-            vec![true; 4],
-            vec![false; 4],
-            vec![true, true, false, false],
-        )
+        (rewards, values, next_values, vec![true; 4], vec![false; 4], vec![true, true, false, false])
     }
 
     #[test]

@@ -71,7 +71,8 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
     let json = serde_json::to_string(meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?;
     let header = HashMap::from([("macrpo".to_string(), json)]);
-    let data = safetensors::serialize(views, Some(header)).map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
+    let data = safetensors::serialize(views, Some(header))
+        .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
     let dir = path.parent().unwrap_or_else(|| Path::new("."));
     std::fs::create_dir_all(dir).map_err(io)?;
     let tmp = path.with_extension("safetensors.tmp");
@@ -92,7 +93,8 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
 pub fn load(path: &Path) -> Result<Loaded> {
     let err = |m: String| CoreError::Checkpoint(format!("{}: {m}", path.display()));
     let data = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-    let (_, header) = safetensors::SafeTensors::read_metadata(&data).map_err(|e| err(format!("not a safetensors checkpoint ({e})")))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&data)
+        .map_err(|e| err(format!("not a safetensors checkpoint ({e})")))?;
     let json = header
         .metadata()
         .as_ref()
@@ -109,21 +111,13 @@ pub fn load(path: &Path) -> Result<Loaded> {
         if view.dtype() != safetensors::Dtype::F32 {
             return Err(err(format!("tensor `{name}` is not f32")));
         }
-        let v: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
+        let v: Vec<f32> = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
         if v.iter().any(|x| !x.is_finite()) {
             return Err(err(format!("tensor `{name}` holds non-finite numbers")));
         }
         tensors.insert(name.to_string(), Tensor::from_vec(v, view.shape(), &Device::Cpu)?);
     }
-    Ok(Loaded {
-        meta,
-        tensors,
-        path: path.to_path_buf(),
-    })
+    Ok(Loaded { meta, tensors, path: path.to_path_buf() })
 }
 
 #[cfg(test)]

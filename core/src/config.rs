@@ -21,6 +21,17 @@ pub enum Variant {
 }
 
 impl Variant {
+    /// The name used in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::FfNic => "ff-nic",
+            Variant::FfIca => "ff-ica",
+            Variant::LstmNic => "lstm-nic",
+            Variant::LstmIca => "lstm-ica",
+            Variant::LstmIcf => "lstm-icf",
+        }
+    }
+
     /// Whether actor and critic have an LSTM (else a Linear layer of the same width).
     pub fn recurrent(self) -> bool {
         matches!(self, Variant::LstmNic | Variant::LstmIca | Variant::LstmIcf)
@@ -157,25 +168,13 @@ impl AlgorithmConfig {
     /// Checks every range; the error is `(field, message)`.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         fn unit(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err((field, format!("must be in [0, 1], got {v}")))
-            }
+            if (0.0..=1.0).contains(&v) { Ok(()) } else { Err((field, format!("must be in [0, 1], got {v}"))) }
         }
         fn positive(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err((field, format!("must be a positive number, got {v}")))
-            }
+            if v > 0.0 && v.is_finite() { Ok(()) } else { Err((field, format!("must be a positive number, got {v}"))) }
         }
         fn at_least_one(field: &'static str, v: usize) -> Result<(), (&'static str, String)> {
-            if v >= 1 {
-                Ok(())
-            } else {
-                Err((field, "must be at least 1".to_string()))
-            }
+            if v >= 1 { Ok(()) } else { Err((field, "must be at least 1".to_string())) }
         }
         unit("beta", self.beta)?;
         unit("gamma", self.gamma)?;
@@ -239,10 +238,7 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let c = AlgorithmConfig {
-            beta: 1.5,
-            ..Default::default()
-        };
+        let c = AlgorithmConfig { beta: 1.5, ..Default::default() };
         assert_eq!(c.validate().unwrap_err().0, "beta");
     }
 }

@@ -45,10 +45,7 @@ impl Linear {
         let bound = 1.0 / (n_in as f64).sqrt();
         let w: Vec<f64> = uniform(rng, n_in * n_out, bound).into_iter().map(|v| v * gain).collect();
         let b: Vec<f64> = uniform(rng, n_out, bound).into_iter().map(|v| v * gain).collect();
-        Ok(Linear {
-            weight: var_from(w, &[n_out, n_in], dtype, dev)?,
-            bias: var_from(b, &[n_out], dtype, dev)?,
-        })
+        Ok(Linear { weight: var_from(w, &[n_out, n_in], dtype, dev)?, bias: var_from(b, &[n_out], dtype, dev)? })
     }
 
     /// `x: [B, in] -> [B, out]`.
@@ -57,14 +54,8 @@ impl Linear {
     }
 
     fn params(&self, prefix: &str, out: &mut Vec<Param>) {
-        out.push(Param {
-            name: format!("{prefix}.weight"),
-            var: self.weight.clone(),
-        });
-        out.push(Param {
-            name: format!("{prefix}.bias"),
-            var: self.bias.clone(),
-        });
+        out.push(Param { name: format!("{prefix}.weight"), var: self.weight.clone() });
+        out.push(Param { name: format!("{prefix}.bias"), var: self.bias.clone() });
     }
 }
 
@@ -134,8 +125,9 @@ impl Lstm {
     /// One step: `x [B, I]`, state `[B, H]` -> new state (its `h` is the output).
     pub fn step(&self, x: &Tensor, state: &LstmState) -> Result<LstmState> {
         let bias = (self.bias_ih.as_tensor() + self.bias_hh.as_tensor())?;
-        let gates = (x.matmul(&self.weight_ih.as_tensor().t()?)? + state.h.matmul(&self.weight_hh.as_tensor().t()?)?)?
-            .broadcast_add(&bias)?;
+        let gates = (x.matmul(&self.weight_ih.as_tensor().t()?)?
+            + state.h.matmul(&self.weight_hh.as_tensor().t()?)?)?
+        .broadcast_add(&bias)?;
         let h = self.hidden;
         let i = candle_nn::ops::sigmoid(&gates.narrow(1, 0, h)?)?;
         let f = candle_nn::ops::sigmoid(&gates.narrow(1, h, h)?)?;
@@ -164,10 +156,7 @@ impl Lstm {
             ("bias_ih_l0", &self.bias_ih),
             ("bias_hh_l0", &self.bias_hh),
         ] {
-            out.push(Param {
-                name: format!("{prefix}.{n}"),
-                var: v.clone(),
-            });
+            out.push(Param { name: format!("{prefix}.{n}"), var: v.clone() });
         }
     }
 }
@@ -216,14 +205,7 @@ impl Net {
             Core::Linear(Linear::new(&mut rng, hidden, hidden, 1.0, dtype, device)?)
         };
         let head = Linear::new(&mut rng, hidden, n_out, head_gain, dtype, device)?;
-        Ok(Net {
-            input,
-            core,
-            head,
-            hidden,
-            dtype,
-            device: device.clone(),
-        })
+        Ok(Net { input, core, head, hidden, dtype, device: device.clone() })
     }
 
     /// Hidden width.
@@ -263,10 +245,7 @@ impl Net {
     /// ordered sequence-major (row `b * L + t`).
     pub fn window(&self, xs: &[Tensor], state: &LstmState) -> Result<Tensor> {
         let b = state.h.dim(0)?;
-        let zs = xs
-            .iter()
-            .map(|x| Ok(self.input.forward(x)?.tanh()?))
-            .collect::<Result<Vec<_>>>()?;
+        let zs = xs.iter().map(|x| Ok(self.input.forward(x)?.tanh()?)).collect::<Result<Vec<_>>>()?;
         let ys = match &self.core {
             Core::Lstm(l) => l.sequence(&zs, state)?.0,
             Core::Linear(l) => zs.iter().map(|z| Ok(l.forward(z)?.tanh()?)).collect::<Result<Vec<_>>>()?,

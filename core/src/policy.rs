@@ -55,7 +55,12 @@ impl ActionHead {
 
     /// Log-probabilities `[R]` and entropies `[R]` of `actions` (`[R, width]`, discrete as
     /// indices) under the network outputs `[R, outputs]`.
-    pub fn log_prob_entropy(self, outputs: &Tensor, actions: &Tensor, log_std: Option<&Tensor>) -> Result<(Tensor, Tensor)> {
+    pub fn log_prob_entropy(
+        self,
+        outputs: &Tensor,
+        actions: &Tensor,
+        log_std: Option<&Tensor>,
+    ) -> Result<(Tensor, Tensor)> {
         match self {
             ActionHead::Categorical { .. } => {
                 let lsm = candle_nn::ops::log_softmax(outputs, D::Minus1)?;
@@ -81,7 +86,14 @@ impl ActionHead {
 
     /// Picks an action from one agent's outputs into `action` and returns its log-probability.
     /// `deterministic` takes the argmax or the mean.
-    pub fn sample<R: Rng>(self, outputs: &[f32], log_std: &[f32], deterministic: bool, rng: &mut R, action: &mut [f32]) -> f32 {
+    pub fn sample<R: Rng>(
+        self,
+        outputs: &[f32],
+        log_std: &[f32],
+        deterministic: bool,
+        rng: &mut R,
+        action: &mut [f32],
+    ) -> f32 {
         match self {
             ActionHead::Categorical { .. } => {
                 let max = outputs.iter().cloned().fold(f32::NEG_INFINITY, f32::max);

@@ -32,13 +32,7 @@ impl Adam {
     /// Zero moments for `params`.
     pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
         let m = params.iter().map(|p| p.var.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
-        Ok(Adam {
-            v: m.clone(),
-            m,
-            params,
-            step: 0,
-            lr,
-        })
+        Ok(Adam { v: m.clone(), m, params, step: 0, lr })
     }
 
     /// The parameters it updates.
@@ -146,7 +140,13 @@ pub fn eq7_actor_loss(
 
 /// Eq. 8: `E[(V(o_t) - V_targ)^2]` over the unmasked steps; with `value_clip > 0`, PPO2's
 /// clipped form `max((V - R)^2, (V_old + clip(V - V_old, ±c) - R)^2)`.
-pub fn eq8_critic_loss(values: &Tensor, targets: &Tensor, old_values: &Tensor, mask: &Tensor, value_clip: f64) -> Result<Tensor> {
+pub fn eq8_critic_loss(
+    values: &Tensor,
+    targets: &Tensor,
+    old_values: &Tensor,
+    mask: &Tensor,
+    value_clip: f64,
+) -> Result<Tensor> {
     let count = mask.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?.max(1.0);
     let err = (values - targets)?.sqr()?;
     let err = if value_clip > 0.0 {
@@ -172,6 +172,7 @@ pub struct Batch {
 }
 
 /// Builds inputs, start states and mask of `windows` (ids into `all`).
+#[allow(clippy::too_many_arguments)]
 fn batch_common(
     all: &[Window],
     states: &[f32],
@@ -209,12 +210,7 @@ fn batch_common(
         h: Tensor::from_vec(h, (b, hidden), dev)?.to_dtype(dt)?,
         c: Tensor::from_vec(c, (b, hidden), dev)?.to_dtype(dt)?,
     };
-    Ok(Batch {
-        inputs,
-        state,
-        mask: Tensor::from_slice(&mask, b * seq_len, dev)?.to_dtype(dt)?,
-        mask_host: mask,
-    })
+    Ok(Batch { inputs, state, mask: Tensor::from_slice(&mask, b * seq_len, dev)?.to_dtype(dt)?, mask_host: mask })
 }
 
 /// Per-step values gathered for a batch, `[B * L]`, zero on padding.
@@ -287,22 +283,11 @@ impl Learner {
         };
         let mut actor_params = actor.params();
         if let Some(ls) = &log_std {
-            actor_params.push(Param {
-                name: "log_std".into(),
-                var: ls.clone(),
-            });
+            actor_params.push(Param { name: "log_std".into(), var: ls.clone() });
         }
         let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
         let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
-        Ok(Learner {
-            actor,
-            log_std,
-            critic,
-            head,
-            actor_opt,
-            critic_opt,
-            obs_dim,
-        })
+        Ok(Learner { actor, log_std, critic, head, actor_opt, critic_opt, obs_dim })
     }
 
     /// The Gaussian log-std on the host (empty for categorical).
@@ -398,7 +383,14 @@ impl Learner {
 
     /// One minibatch: an actor step on actor windows `a_ids` and a critic step on critic windows
     /// `c_ids`, each with its own gradient clipping and Adam; adds to the running sums in `s`.
-    pub fn minibatch(&mut self, r: &Rollout, a_ids: &[usize], c_ids: &[usize], cfg: &AlgorithmConfig, s: &mut UpdateStats) -> Result<()> {
+    pub fn minibatch(
+        &mut self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+        s: &mut UpdateStats,
+    ) -> Result<()> {
         let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
         let mut g = gradients(&loss, self.actor_opt.params())?;
         s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;

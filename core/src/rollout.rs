@@ -162,11 +162,7 @@ pub struct HostState {
 impl HostState {
     /// Zeros for `rows` sequences.
     pub fn zeros(rows: usize, hidden: usize) -> Self {
-        HostState {
-            h: vec![0.0; rows * hidden],
-            c: vec![0.0; rows * hidden],
-            hidden,
-        }
+        HostState { h: vec![0.0; rows * hidden], c: vec![0.0; rows * hidden], hidden }
     }
 
     /// Zeroes row `r` (episode start).
@@ -260,7 +256,7 @@ pub fn collect(
                 if active {
                     dst.copy_from_slice(&cur.agents[k].obs);
                     r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(dst);
-                    if seg_pos[row] % seq_len == 0 {
+                    if seg_pos[row].is_multiple_of(seq_len) {
                         open_window[row] = r.actor_windows.len();
                         r.actor_windows.push(Window::default());
                         r.actor_states.extend_from_slice(&state.h[row * hd..(row + 1) * hd]);
@@ -280,14 +276,15 @@ pub fn collect(
             let i = r.index(e, t, k);
             let act = &mut actions[row * aw..(row + 1) * aw];
             if r.active[i] {
-                r.log_probs[i] = actor.head.sample(&out[row * width..(row + 1) * width], &actor.log_std, false, rng, act);
+                r.log_probs[i] =
+                    actor.head.sample(&out[row * width..(row + 1) * width], &actor.log_std, false, rng, act);
                 r.actions[i * aw..(i + 1) * aw].copy_from_slice(act);
             } else {
                 act.iter_mut().for_each(|a| *a = 0.0);
             }
         }
         vec.step(&actions)?;
-        for e in 0..e_count {
+        for (e, score) in scores.iter_mut().enumerate() {
             let slot = &vec.slots()[e];
             for k in 0..n {
                 let i = r.index(e, t, k);
@@ -296,21 +293,18 @@ pub fn collect(
                 }
                 let a = &slot.last.agents[k];
                 r.rewards[i] = a.reward;
-                scores[e] += a.reward;
+                *score += a.reward;
                 r.terminated[i] = a.terminated;
                 r.truncated[i] = a.truncated && !a.terminated;
                 let last_step = t + 1 == steps;
                 r.continues[i] = !a.done() && !last_step;
                 if r.truncated[i] || (last_step && !a.done()) {
-                    r.peeks.push(Peek {
-                        at: i,
-                        input: a.obs.clone(),
-                    });
+                    r.peeks.push(Peek { at: i, input: a.obs.clone() });
                 }
             }
             if slot.reset.is_some() {
-                r.episode_scores.push(scores[e]);
-                scores[e] = 0.0;
+                r.episode_scores.push(*score);
+                *score = 0.0;
             }
         }
     }
@@ -370,7 +364,12 @@ fn critic_sequences(r: &Rollout, meta: bool) -> Vec<Vec<Item>> {
 
 /// Computes values, next values, critic windows with their start states, then the
 /// advantages and returns of eq. 3-6.
-pub fn evaluate_critic_and_advantages(r: &mut Rollout, critic: &Net, head: ActionHead, cfg: &AlgorithmConfig) -> Result<()> {
+pub fn evaluate_critic_and_advantages(
+    r: &mut Rollout,
+    critic: &Net,
+    head: ActionHead,
+    cfg: &AlgorithmConfig,
+) -> Result<()> {
     let meta = cfg.variant.meta_trajectory();
     let input = cfg.critic_input;
     let cw = r.critic_width(input, action_input_width(head));
@@ -391,7 +390,7 @@ pub fn evaluate_critic_and_advantages(r: &mut Rollout, critic: &Net, head: Actio
                 if reset {
                     pos = 0;
                 }
-                if pos % l == 0 {
+                if pos.is_multiple_of(l) {
                     marks[s] = Some(r.critic_windows.len());
                     r.critic_windows.push(Window::default());
                 }
@@ -451,11 +450,8 @@ pub fn evaluate_critic_and_advantages(r: &mut Rollout, critic: &Net, head: Actio
         r.next_values[peek.at] = peek_values[p];
     }
     // Eq. 3-6, env by env.
-    let combination = if cfg.variant.combines_advantage() {
-        Combination::macrpo(cfg.beta, n)
-    } else {
-        Combination::independent()
-    };
+    let combination =
+        if cfg.variant.combines_advantage() { Combination::macrpo(cfg.beta, n) } else { Combination::independent() };
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
     let per_env = r.steps * n;
@@ -504,8 +500,10 @@ fn recurrent_values(
     let mut x = vec![0.0f32; b * cw];
     let mut row = vec![0.0f32; cw];
     let mask = |v: &[f32]| -> Result<Tensor> { Ok(Tensor::from_slice(v, (b, 1), &dev)?.to_dtype(dt)?) };
-    let blend = |from: &Tensor, to: &Tensor, m: &Tensor| -> Result<Tensor> { Ok((from + to.sub(from)?.broadcast_mul(m)?)?) };
-    let (mut keep, mut from_scratch, mut real, mut peek) = (vec![1.0f32; b], vec![0.0f32; b], vec![0.0f32; b], vec![0.0f32; b]);
+    let blend =
+        |from: &Tensor, to: &Tensor, m: &Tensor| -> Result<Tensor> { Ok((from + to.sub(from)?.broadcast_mul(m)?)?) };
+    let (mut keep, mut from_scratch, mut real, mut peek) =
+        (vec![1.0f32; b], vec![0.0f32; b], vec![0.0f32; b], vec![0.0f32; b]);
     for s in 0..len {
         let mut any_reset = false;
         let mut any_scratch = false;
@@ -538,10 +536,7 @@ fn recurrent_values(
         }
         if any_reset {
             let m = mask(&keep)?;
-            main = LstmState {
-                h: main.h.broadcast_mul(&m)?,
-                c: main.c.broadcast_mul(&m)?,
-            };
+            main = LstmState { h: main.h.broadcast_mul(&m)?, c: main.c.broadcast_mul(&m)? };
         }
         // Window starts: the state after the reset, before this item.
         let starts: Vec<(usize, usize)> =
@@ -557,26 +552,17 @@ fn recurrent_values(
         }
         let src = if any_scratch {
             let m = mask(&from_scratch)?;
-            LstmState {
-                h: blend(&main.h, &scratch.h, &m)?,
-                c: blend(&main.c, &scratch.c, &m)?,
-            }
+            LstmState { h: blend(&main.h, &scratch.h, &m)?, c: blend(&main.c, &scratch.c, &m)? }
         } else {
             main.clone()
         };
         let xt = Tensor::from_slice(&x, (b, cw), &dev)?.to_dtype(dt)?;
         let (v, new) = critic.step(&xt, &src)?;
         let mr = mask(&real)?;
-        main = LstmState {
-            h: blend(&main.h, &new.h, &mr)?,
-            c: blend(&main.c, &new.c, &mr)?,
-        };
+        main = LstmState { h: blend(&main.h, &new.h, &mr)?, c: blend(&main.c, &new.c, &mr)? };
         if peek.iter().any(|p| *p > 0.0) {
             let mp = mask(&peek)?;
-            scratch = LstmState {
-                h: blend(&scratch.h, &new.h, &mp)?,
-                c: blend(&scratch.c, &new.c, &mp)?,
-            };
+            scratch = LstmState { h: blend(&scratch.h, &new.h, &mp)?, c: blend(&scratch.c, &new.c, &mp)? };
         }
         let v: Vec<f32> = v.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
         for (q, items) in seqs.iter().enumerate() {
@@ -656,10 +642,7 @@ mod tests {
             r.continues[3 + k] = false;
             r.continues[9 + k] = false;
         }
-        r.peeks = vec![
-            Peek { at: 3, input: vec![100.0] },
-            Peek { at: 5, input: vec![102.0] },
-        ];
+        r.peeks = vec![Peek { at: 3, input: vec![100.0] }, Peek { at: 5, input: vec![102.0] }];
         r
     }
 
@@ -689,7 +672,11 @@ mod tests {
         assert_eq!(per_agent.len(), 3);
         assert_eq!(
             per_agent[1],
-            vec![Item::Real { i: 1, reset: true }, Item::Real { i: 7, reset: true }, Item::Real { i: 10, reset: false }]
+            vec![
+                Item::Real { i: 1, reset: true },
+                Item::Real { i: 7, reset: true },
+                Item::Real { i: 10, reset: false }
+            ]
         );
     }
 
@@ -697,10 +684,7 @@ mod tests {
     fn critic_windows_stay_inside_segments() {
         let mut r = tiny_rollout();
         let critic = Net::new(0, 1, 4, 1, true, 1.0, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
-        let cfg = AlgorithmConfig {
-            sequence_length: 2,
-            ..Default::default()
-        };
+        let cfg = AlgorithmConfig { sequence_length: 2, ..Default::default() };
         evaluate_critic_and_advantages(&mut r, &critic, ActionHead::Categorical { n: 2 }, &cfg).unwrap();
         let w: Vec<Vec<usize>> = r.critic_windows.iter().map(|w| w.steps.clone()).collect();
         assert_eq!(w, vec![vec![2, 0], vec![1, 5], vec![3], vec![8, 6], vec![7, 11], vec![9, 10]]);

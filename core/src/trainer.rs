@@ -42,7 +42,8 @@ pub struct RunConfig {
     pub name: String,
     /// Threads for env stepping (0 = one per core).
     pub threads: usize,
-    /// Threads for tensor maths (0 = one per core). Same threads, same results.
+    /// Threads for tensor maths (0 = one per core). Same threads, same results. Default 1:
+    /// at these sizes candle's matmuls ran slower on 2 threads than on 1 (BENCHMARKS.md).
     pub tensor_threads: usize,
     /// Checkpoints kept in the run directory (the newest ones; at least 1).
     pub keep_checkpoints: usize,
@@ -60,7 +61,7 @@ impl Default for RunConfig {
             output_dir: "runs".into(),
             name: String::new(),
             threads: 0,
-            tensor_threads: 0,
+            tensor_threads: 1,
             keep_checkpoints: 3,
         }
     }
@@ -178,10 +179,7 @@ pub struct Trainer {
 
 impl std::fmt::Debug for Trainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Trainer")
-            .field("iteration", &self.iteration)
-            .field("env_steps", &self.env_steps)
-            .finish()
+        f.debug_struct("Trainer").field("iteration", &self.iteration).field("env_steps", &self.env_steps).finish()
     }
 }
 
@@ -191,14 +189,8 @@ pub type EnvFactory<'a> = &'a dyn Fn(usize) -> Result<Box<dyn MultiAgentEnv>>;
 impl Trainer {
     /// A new run: fresh networks seeded from `run.seed`.
     pub fn new(algo: AlgorithmConfig, run: RunConfig, make_env: EnvFactory<'_>) -> Result<Self> {
-        algo.validate().map_err(|(f, m)| CoreError::Config {
-            field: format!("algorithm.{f}"),
-            msg: m,
-        })?;
-        run.validate().map_err(|(f, m)| CoreError::Config {
-            field: format!("run.{f}"),
-            msg: m,
-        })?;
+        algo.validate().map_err(|(f, m)| CoreError::Config { field: format!("algorithm.{f}"), msg: m })?;
+        run.validate().map_err(|(f, m)| CoreError::Config { field: format!("run.{f}"), msg: m })?;
         let envs = VecEnv::new((0..run.envs).map(make_env).collect::<Result<Vec<_>>>()?)?;
         let n_eval = run.eval_episodes.clamp(1, run.envs);
         let eval_envs = VecEnv::new((0..n_eval).map(|i| make_env(run.envs + i)).collect::<Result<Vec<_>>>()?)?;
@@ -208,16 +200,7 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
         let net_seed: u64 = rng.random();
         let learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
-        Ok(Trainer {
-            algo,
-            run,
-            learner,
-            envs,
-            eval_envs,
-            rng,
-            iteration: 0,
-            env_steps: 0,
-        })
+        Ok(Trainer { algo, run, learner, envs, eval_envs, rng, iteration: 0, env_steps: 0 })
     }
 
     /// The env spec.
@@ -237,13 +220,16 @@ impl Trainer {
         let t0 = Instant::now();
         let seeds: Vec<u64> = (0..self.envs.len()).map(|_| self.rng.random()).collect();
         self.envs.reset_all(&seeds)?;
-        let order = rollout::agent_orders(self.envs.len(), self.envs.spec().num_agents(), cfg.randomize_agent_order, &mut self.rng);
-        let actor = ActorRef {
-            net: &self.learner.actor,
-            head: self.learner.head,
-            log_std: self.learner.log_std_host()?,
-        };
-        let mut r = rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
+        let order = rollout::agent_orders(
+            self.envs.len(),
+            self.envs.spec().num_agents(),
+            cfg.randomize_agent_order,
+            &mut self.rng,
+        );
+        let actor =
+            ActorRef { net: &self.learner.actor, head: self.learner.head, log_std: self.learner.log_std_host()? };
+        let mut r =
+            rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
         r.agent_order = order;
         report.rollout_s = t0.elapsed().as_secs_f64();
         if stop.load(Ordering::SeqCst) {
@@ -269,7 +255,7 @@ impl Trainer {
         self.env_steps += (self.run.steps_per_iteration * self.envs.len()) as u64;
         report.iteration = self.iteration;
         report.env_steps = self.env_steps;
-        let due = self.iteration % self.run.eval_every == 0 || self.iteration == self.run.iterations;
+        let due = self.iteration.is_multiple_of(self.run.eval_every) || self.iteration == self.run.iterations;
         if self.run.eval_episodes > 0 && due {
             let t3 = Instant::now();
             report.eval = Some(self.evaluate(self.run.eval_episodes, EvalPolicy::Deterministic)?);
@@ -347,7 +333,13 @@ impl Trainer {
 
 /// Plays `episodes` episodes on `envs` (reset from seeds derived from `seed`) and returns the
 /// statistics of the per-episode sum of all agents' rewards.
-pub fn evaluate(envs: &mut VecEnv, learner: &Learner, episodes: usize, policy: EvalPolicy, seed: u64) -> Result<EvalReport> {
+pub fn evaluate(
+    envs: &mut VecEnv,
+    learner: &Learner,
+    episodes: usize,
+    policy: EvalPolicy,
+    seed: u64,
+) -> Result<EvalReport> {
     if episodes == 0 {
         return Ok(EvalReport::default());
     }

@@ -1,5 +1,6 @@
 //! The training forward pass must see exactly what the rollout saw: before any update, the
 //! ratio of every stored action is 1 and the critic's window values equal the rollout's values.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
 use macrpo_core::config::{AlgorithmConfig, Variant};
 use macrpo_core::policy::ActionHead;
@@ -10,11 +11,18 @@ use macrpo_native::{Navigation, NavigationConfig};
 use rand::SeedableRng;
 
 fn check(variant: Variant, seq_len: usize) {
-    let envs: Vec<Box<dyn MultiAgentEnv>> =
-        (0..3).map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>).collect();
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..3)
+        .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
+        .collect();
     let mut vec = VecEnv::new(envs).unwrap();
     vec.reset_all(&[1, 2, 3]).unwrap();
-    let cfg = AlgorithmConfig { variant, sequence_length: seq_len, actor_hidden: 16, critic_hidden: 16, ..Default::default() };
+    let cfg = AlgorithmConfig {
+        variant,
+        sequence_length: seq_len,
+        actor_hidden: 16,
+        critic_hidden: 16,
+        ..Default::default()
+    };
     let learner = Learner::new(&cfg, 18, ActionHead::Categorical { n: 5 }, 9, candle_core::DType::F32).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
     let actor = ActorRef { net: &learner.actor, head: learner.head, log_std: vec![] };

@@ -82,10 +82,7 @@ pub enum Space {
 impl Space {
     /// A box with the same bounds in every dimension.
     pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
-        Space::Box {
-            low: vec![low; dim],
-            high: vec![high; dim],
-        }
+        Space::Box { low: vec![low; dim], high: vec![high; dim] }
     }
 
     /// Numbers one value of this space takes in a flat buffer (a discrete value takes one).
@@ -101,10 +98,7 @@ impl Space {
         match self {
             Space::Box { low, high } => {
                 value.len() == low.len()
-                    && value
-                        .iter()
-                        .zip(low.iter().zip(high))
-                        .all(|(v, (l, h))| *v >= *l && *v <= *h)
+                    && value.iter().zip(low.iter().zip(high)).all(|(v, (l, h))| *v >= *l && *v <= *h)
             }
             Space::Discrete { n } => {
                 value.len() == 1 && value[0] >= 0.0 && value[0].fract() == 0.0 && (value[0] as usize) < *n
@@ -140,10 +134,10 @@ impl EnvSpec {
 
     /// The action space shared by all agents, or an error if they differ.
     pub fn shared_action_space(&self) -> Result<&Space> {
-        let first = self.action_spaces.first().ok_or_else(|| EnvError::Protocol {
-            env: self.name.clone(),
-            detail: "the env has no agents".into(),
-        })?;
+        let first = self
+            .action_spaces
+            .first()
+            .ok_or_else(|| EnvError::Protocol { env: self.name.clone(), detail: "the env has no agents".into() })?;
         if let Some(i) = self.action_spaces.iter().position(|s| s != first) {
             return Err(EnvError::Protocol {
                 env: self.name.clone(),
@@ -158,10 +152,10 @@ impl EnvSpec {
 }
 
 fn shared_width(env: &str, what: &str, spaces: &[Space]) -> Result<usize> {
-    let first = spaces.first().map(Space::width).ok_or_else(|| EnvError::Protocol {
-        env: env.into(),
-        detail: "the env has no agents".into(),
-    })?;
+    let first = spaces
+        .first()
+        .map(Space::width)
+        .ok_or_else(|| EnvError::Protocol { env: env.into(), detail: "the env has no agents".into() })?;
     if spaces.iter().any(|s| s.width() != first) {
         return Err(EnvError::Protocol {
             env: env.into(),
@@ -203,9 +197,7 @@ pub struct Transition {
 impl Transition {
     /// A transition with `n` inactive slots.
     pub fn with_agents(n: usize) -> Self {
-        Transition {
-            agents: vec![AgentStep::default(); n],
-        }
+        Transition { agents: vec![AgentStep::default(); n] }
     }
 
     /// True when no agent is active any more after this step.
@@ -234,10 +226,7 @@ pub trait MultiAgentEnv: Send {
 /// Checks a transition against the rules of the trait; used by [`VecEnv`] and the
 /// conformance tests. `was_active` holds which agents were active before the step.
 pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -> Result<()> {
-    let protocol = |detail: String| EnvError::Protocol {
-        env: spec.name.clone(),
-        detail,
-    };
+    let protocol = |detail: String| EnvError::Protocol { env: spec.name.clone(), detail };
     if out.agents.len() != spec.num_agents() {
         return Err(protocol(format!(
             "{} agent slots returned, {} possible agents",
@@ -247,10 +236,7 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
     }
     for (k, a) in out.agents.iter().enumerate() {
         if a.active && !was_active[k] {
-            return Err(protocol(format!(
-                "agent {} came back after it left the episode",
-                spec.agents[k]
-            )));
+            return Err(protocol(format!("agent {} came back after it left the episode", spec.agents[k])));
         }
         if a.active && a.obs.len() != spec.observation_spaces[k].width() {
             return Err(protocol(format!(
@@ -261,10 +247,7 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
             )));
         }
         if a.active && a.obs.iter().any(|v| !v.is_finite()) {
-            return Err(protocol(format!(
-                "agent {}: observation is not finite",
-                spec.agents[k]
-            )));
+            return Err(protocol(format!("agent {}: observation is not finite", spec.agents[k])));
         }
     }
     Ok(())
@@ -300,20 +283,16 @@ pub struct VecEnv {
 
 impl std::fmt::Debug for VecEnv {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("VecEnv")
-            .field("spec", &self.spec)
-            .field("num_envs", &self.envs.len())
-            .finish()
+        f.debug_struct("VecEnv").field("spec", &self.spec).field("num_envs", &self.envs.len()).finish()
     }
 }
 
 impl VecEnv {
     /// Wraps environments that must all have the same spec.
     pub fn new(envs: Vec<Box<dyn MultiAgentEnv>>) -> Result<Self> {
-        let first = envs.first().ok_or_else(|| EnvError::Config {
-            env: "vec".into(),
-            detail: "at least one env is needed".into(),
-        })?;
+        let first = envs
+            .first()
+            .ok_or_else(|| EnvError::Config { env: "vec".into(), detail: "at least one env is needed".into() })?;
         let spec = first.spec().clone();
         if let Some(i) = envs.iter().position(|e| e.spec() != &spec) {
             return Err(EnvError::Protocol {
@@ -323,12 +302,7 @@ impl VecEnv {
         }
         let action_width = shared_width(&spec.name, "action", &spec.action_spaces)?;
         let slots = vec![EnvSlot::default(); envs.len()];
-        Ok(VecEnv {
-            envs,
-            slots,
-            spec,
-            action_width,
-        })
+        Ok(VecEnv { envs, slots, spec, action_width })
     }
 
     /// The shared spec.
@@ -374,11 +348,7 @@ impl VecEnv {
         if actions.len() != per_env * self.envs.len() {
             return Err(EnvError::Protocol {
                 env: self.spec.name.clone(),
-                detail: format!(
-                    "{} action numbers given, {} expected",
-                    actions.len(),
-                    per_env * self.envs.len()
-                ),
+                detail: format!("{} action numbers given, {} expected", actions.len(), per_env * self.envs.len()),
             });
         }
         let spec = &self.spec;
@@ -406,12 +376,7 @@ impl VecEnv {
     }
 }
 
-fn reset_slot(
-    spec: &EnvSpec,
-    env: &mut dyn MultiAgentEnv,
-    slot: &mut EnvSlot,
-    seed: Option<u64>,
-) -> Result<()> {
+fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, seed: Option<u64>) -> Result<()> {
     env.reset(seed, &mut slot.last)?;
     let start = std::mem::take(&mut slot.last);
     finish_reset(spec, slot, start)?;

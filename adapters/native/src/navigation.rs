@@ -69,26 +69,34 @@ impl NavigationConfig {
         if self.max_steps == 0 {
             return bad("max_steps", "must be at least 1");
         }
-        if !(self.agent_radius > 0.0) {
+        if !positive(self.agent_radius) {
             return bad("agent_radius", "must be positive");
         }
-        if !(self.spawn_half_width > 0.0) {
+        if !positive(self.spawn_half_width) {
             return bad("spawn_half_width", "must be positive");
         }
-        if !(self.dt > 0.0) {
+        if !positive(self.dt) {
             return bad("dt", "must be positive");
         }
         if !(0.0..1.0).contains(&self.damping) {
             return bad("damping", "must be in [0, 1)");
         }
-        if !(self.contact_margin > 0.0) {
+        if !positive(self.contact_margin) {
             return bad("contact_margin", "must be positive");
         }
-        if !(self.sensitivity >= 0.0) || !(self.contact_force >= 0.0) {
+        if !non_negative(self.sensitivity) || !non_negative(self.contact_force) {
             return bad("sensitivity", "sensitivity and contact_force must be >= 0");
         }
         Ok(())
     }
+}
+
+fn positive(v: f32) -> bool {
+    v > 0.0 && v.is_finite()
+}
+
+fn non_negative(v: f32) -> bool {
+    v >= 0.0 && v.is_finite()
 }
 
 /// Number of discrete actions: no-op, -x, +x, -y, +y.
@@ -119,9 +127,7 @@ pub struct Navigation {
 impl Navigation {
     /// Creates the env; it needs a `reset` before stepping.
     pub fn new(config: NavigationConfig) -> Result<Self> {
-        config
-            .validate()
-            .map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        config.validate().map_err(|(field, msg)| NativeError::Config { field, msg })?;
         let n = config.agents;
         let obs_dim = observation_width(n) + if config.observe_agent_id { n } else { 0 };
         let spec = EnvSpec {
@@ -223,11 +229,10 @@ impl Navigation {
                 }
             }
         }
-        for i in 0..n {
+        for ((vel, pos), f) in s.vel.iter_mut().zip(s.pos.iter_mut()).zip(&force) {
             for axis in 0..2 {
-                let v = s.vel[i][axis] * (1.0 - c.damping) + force[i][axis] * c.dt;
-                s.vel[i][axis] = v;
-                s.pos[i][axis] += v * c.dt;
+                vel[axis] = vel[axis] * (1.0 - c.damping) + f[axis] * c.dt;
+                pos[axis] += vel[axis] * c.dt;
             }
         }
         s.t += 1;
@@ -312,11 +317,8 @@ mod tests {
     use super::*;
 
     fn env_with(state: NavigationState, count_self: bool) -> Navigation {
-        let mut e = Navigation::new(NavigationConfig {
-            count_self_collision: count_self,
-            ..Default::default()
-        })
-        .unwrap();
+        let mut e =
+            Navigation::new(NavigationConfig { count_self_collision: count_self, ..Default::default() }).unwrap();
         e.set_state(state);
         e
     }

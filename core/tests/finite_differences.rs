@@ -1,0 +1,89 @@
+//! Gradients of the actor (eq. 7) and critic (eq. 8) losses against central finite differences
+//! on a tiny f64 network over a real navigation rollout, through the LSTM over 3-step windows.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+use candle_core::{DType, Tensor};
+use macrpo_core::config::AlgorithmConfig;
+use macrpo_core::policy::ActionHead;
+use macrpo_core::ppo::{Learner, gradients};
+use macrpo_core::rollout::{self, ActorRef, Rollout};
+use macrpo_env::{MultiAgentEnv, VecEnv};
+use macrpo_native::{Navigation, NavigationConfig};
+use rand::SeedableRng;
+
+fn setup() -> (Learner, Rollout, AlgorithmConfig) {
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..2)
+        .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
+        .collect();
+    let mut vec = VecEnv::new(envs).unwrap();
+    vec.reset_all(&[5, 6]).unwrap();
+    let cfg = AlgorithmConfig {
+        actor_hidden: 4,
+        critic_hidden: 5,
+        sequence_length: 3,
+        entropy_coef: 0.1,
+        ..Default::default()
+    };
+    let head = ActionHead::Categorical { n: 5 };
+    let learner = Learner::new(&cfg, 18, head, 3, DType::F64).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let actor = ActorRef { net: &learner.actor, head, log_std: vec![] };
+    let mut r = rollout::collect(&mut vec, &actor, 30, 3, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(2, 3, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();
+    // Move the stored log-probs so ratios are away from 1 (the min() kink) yet some are
+    // clipped: both regions of eq. 7 are exercised.
+    for (i, lp) in r.log_probs.iter_mut().enumerate() {
+        *lp += [0.05, -0.08, 0.5, -0.03][i % 4];
+    }
+    (learner, r, cfg)
+}
+
+fn check(loss_of: &dyn Fn(&Learner) -> f64, learner: &Learner, params: &[macrpo_core::nn::Param], analytic: &[Tensor]) {
+    let eps = 1e-6;
+    let mut checked = 0;
+    for (p, g) in params.iter().zip(analytic) {
+        let base = p.var.as_tensor().flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let grad = g.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        // A few coordinates of every parameter tensor.
+        for j in [0, base.len() / 2, base.len() - 1] {
+            let set = |v: f64| {
+                let mut b = base.clone();
+                b[j] = v;
+                p.var.set(&Tensor::from_vec(b, p.var.as_tensor().dims(), p.var.device()).unwrap()).unwrap();
+            };
+            set(base[j] + eps);
+            let up = loss_of(learner);
+            set(base[j] - eps);
+            let down = loss_of(learner);
+            set(base[j]);
+            let numeric = (up - down) / (2.0 * eps);
+            let tol = 1e-6 + 1e-4 * numeric.abs().max(grad[j].abs());
+            assert!((numeric - grad[j]).abs() < tol, "{}[{j}]: analytic {} numeric {numeric}", p.name, grad[j]);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3 * params.len());
+}
+
+#[test]
+fn actor_loss_gradients_match_finite_differences() {
+    let (learner, r, cfg) = setup();
+    let ids: Vec<usize> = (0..r.actor_windows.len()).step_by(3).collect();
+    let (loss, _) = learner.actor_loss(&r, &ids, &cfg).unwrap();
+    let params = learner.actor_opt.params().to_vec();
+    let analytic = gradients(&loss, &params).unwrap();
+    let loss_of = |l: &Learner| l.actor_loss(&r, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
+    check(&loss_of, &learner, &params, &analytic);
+}
+
+#[test]
+fn critic_loss_gradients_match_finite_differences() {
+    let (learner, r, cfg) = setup();
+    let ids: Vec<usize> = (0..r.critic_windows.len()).step_by(2).collect();
+    let loss = learner.critic_loss(&r, &ids, &cfg).unwrap();
+    let params = learner.critic_opt.params().to_vec();
+    let analytic = gradients(&loss, &params).unwrap();
+    let loss_of = |l: &Learner| l.critic_loss(&r, &ids, &cfg).unwrap().to_scalar::<f64>().unwrap();
+    check(&loss_of, &learner, &params, &analytic);
+}

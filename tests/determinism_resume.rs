@@ -1,0 +1,99 @@
+//! Same scenario, seed and threads: the same metrics. A run stopped after iteration k and
+//! resumed continues exactly as the uninterrupted run.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+mod common;
+use macrpo::run::{self, RunDir};
+use macrpo_core::checkpoint;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+fn train(s: &macrpo::scenario::Scenario, dir: &std::path::Path) -> RunDir {
+    let d = RunDir::create(s, Some(dir)).unwrap();
+    let stop = AtomicBool::new(false);
+    let out = run::train(&d, &stop, &mut |_, _| {}).unwrap();
+    assert!(!out.interrupted);
+    d
+}
+
+#[test]
+fn same_seed_same_metrics_and_other_seed_differs() {
+    let tmp = tempfile::tempdir().unwrap();
+    for variant in ["lstm-icf", "ff-ica"] {
+        let v = format!("algorithm.variant={variant}");
+        let s = common::tiny(&[&v]);
+        let a = train(&s, &tmp.path().join(format!("a-{variant}")));
+        let b = train(&s, &tmp.path().join(format!("b-{variant}")));
+        let (ma, mb) = (common::metrics(&a.path), common::metrics(&b.path));
+        assert_eq!(ma.len(), 2);
+        assert_eq!(ma, mb, "{variant}: same seed, different metrics");
+        let c = train(&common::tiny(&[&v, "run.seed=2"]), &tmp.path().join(format!("c-{variant}")));
+        assert_ne!(ma, common::metrics(&c.path), "{variant}: another seed gave the same run");
+    }
+}
+
+#[test]
+fn resume_after_a_stop_matches_the_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::tiny(&["run.iterations=3"]);
+    let full = train(&s, &tmp.path().join("full"));
+
+    // Stop after iteration 1, as Ctrl-C does (the flag is checked between iterations).
+    let d = RunDir::create(&s, Some(&tmp.path().join("stopped"))).unwrap();
+    let stop = AtomicBool::new(false);
+    let out = run::train(&d, &stop, &mut |r, _| {
+        if r.iteration == 1 {
+            stop.store(true, Ordering::SeqCst);
+        }
+    })
+    .unwrap();
+    assert!(out.interrupted);
+    assert_eq!(out.iteration, 1);
+    assert_eq!(common::metrics(&d.path).len(), 1);
+
+    // A stop raised in the middle of an iteration abandons it and keeps the last checkpoint.
+    let early = AtomicBool::new(true);
+    let out = run::train(&RunDir::open(&d.path).unwrap(), &early, &mut |_, _| {}).unwrap();
+    assert!(out.interrupted && out.iteration == 1);
+
+    let resumed = RunDir::open(&d.path).unwrap();
+    let stop = AtomicBool::new(false);
+    let out = run::train(&resumed, &stop, &mut |_, _| {}).unwrap();
+    assert_eq!(out.iteration, 3);
+    assert_eq!(common::metrics(&full.path), common::metrics(&resumed.path));
+    // Weights and optimizer state are identical too.
+    let a = checkpoint::load(&full.checkpoint_path(3)).unwrap();
+    let b = checkpoint::load(&resumed.checkpoint_path(3)).unwrap();
+    assert_eq!(a.meta, b.meta);
+    for name in ["actor.lstm.weight_hh_l0", "critic.out.weight", "adam.actor.fc.weight.v"] {
+        let x = a.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let y = b.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(x, y, "{name}");
+    }
+    // Only the newest checkpoints are kept.
+    assert!(resumed.checkpoints().unwrap().len() <= s.run.keep_checkpoints);
+}
+
+#[test]
+fn a_new_run_refuses_an_existing_run_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::tiny(&["run.iterations=1"]);
+    train(&s, &tmp.path().join("x"));
+    let e = RunDir::create(&s, Some(&tmp.path().join("x"))).unwrap_err().to_string();
+    assert!(e.contains("--resume"), "{e}");
+}
+
+#[test]
+fn eval_of_a_checkpoint_reproduces_the_logged_score() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::tiny(&["run.iterations=1"]);
+    let d = train(&s, &tmp.path().join("e"));
+    let logged: f64 = common::metrics(&d.path)[0][3].parse().unwrap();
+    let (mut t, _) = run::load_trainer(&d.path).unwrap();
+    let again = t.evaluate(s.run.eval_episodes, macrpo_core::EvalPolicy::Deterministic).unwrap();
+    assert!((again.mean - logged).abs() < 1e-9, "{} vs {logged}", again.mean);
+    // A corrupt checkpoint is an error that names the file, not a crash.
+    let ckpt = d.latest_checkpoint().unwrap().unwrap();
+    std::fs::write(&ckpt, b"not a checkpoint").unwrap();
+    let e = run::load_trainer(&ckpt).unwrap_err().to_string();
+    assert!(e.contains("iter-000001.safetensors"), "{e}");
+}

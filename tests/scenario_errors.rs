@@ -1,0 +1,139 @@
+//! Mistakes in scenario files are errors that name the file, line, column and field.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+mod common;
+use macrpo::scenario::{self, ScenarioError};
+use std::path::Path;
+
+const HEAD: &str = "name = \"t\"\n[env]\nkind = \"navigation\"\n";
+
+fn err(body: &str) -> ScenarioError {
+    let text = format!("{HEAD}{body}");
+    scenario::parse(Path::new("bad.toml"), &text).unwrap_err()
+}
+
+/// `(line, column, field, words of the message)`.
+fn expect(e: &ScenarioError, line: usize, column: usize, field: &str, words: &str) {
+    let shown = e.to_string();
+    assert_eq!(e.file, Path::new("bad.toml"), "{shown}");
+    assert_eq!((e.line, e.column), (line, column), "{shown}");
+    assert_eq!(e.field, field, "{shown}");
+    assert!(e.message.contains(words), "{shown}");
+    assert!(shown.starts_with(&format!("bad.toml:{line}:{column}: ")), "{shown}");
+}
+
+#[test]
+fn syntax_error() {
+    let e = err("[algorithm]\nbeta = 1.0\nvariant = \"lstm-icf\n");
+    assert_eq!(e.line, 6, "{e}");
+    assert!(e.column > 0, "{e}");
+}
+
+#[test]
+fn duplicate_key() {
+    let e = err("[algorithm]\nbeta = 1.0\nbeta = 0.5\n");
+    assert_eq!(e.line, 6, "{e}");
+}
+
+#[test]
+fn unknown_key() {
+    expect(&err("[algorithm]\nbetta = 1.0\n"), 5, 1, "algorithm.betta", "unknown field `betta`");
+}
+
+#[test]
+fn unknown_section() {
+    expect(&err("[algorythm]\nbeta = 1.0\n"), 4, 2, "algorythm", "unknown field `algorythm`");
+}
+
+#[test]
+fn wrong_type() {
+    expect(&err("[algorithm]\nepochs = \"ten\"\n"), 5, 10, "algorithm.epochs", "invalid type");
+}
+
+#[test]
+fn negative_count() {
+    expect(&err("[run]\nenvs = -3\n"), 5, 8, "run.envs", "invalid value");
+}
+
+#[test]
+fn out_of_range_algorithm_value() {
+    expect(&err("[algorithm]\ngamma = 0.9\nbeta = 1.5\n"), 6, 1, "algorithm.beta", "must be in [0, 1]");
+}
+
+#[test]
+fn out_of_range_run_value() {
+    expect(&err("[run]\nenvs = 0\n"), 5, 1, "run.envs", "at least 1");
+}
+
+#[test]
+fn out_of_range_env_value() {
+    expect(&err("[env.navigation]\nagents = 0\n"), 5, 1, "env.navigation.agents", "between 1 and 64");
+}
+
+#[test]
+fn unknown_variant() {
+    expect(&err("[algorithm]\nvariant = \"lstm-xyz\"\n"), 5, 11, "algorithm.variant", "unknown variant `lstm-xyz`");
+}
+
+#[test]
+fn unknown_env_kind() {
+    let text = "[env]\nkind = \"carla\"\n";
+    let e = scenario::parse(Path::new("bad.toml"), text).unwrap_err();
+    expect(&e, 2, 8, "env.kind", "unknown variant `carla`");
+}
+
+#[test]
+fn missing_env_section() {
+    let e = scenario::parse(Path::new("bad.toml"), "[run]\nenvs = 2\n").unwrap_err();
+    assert!(e.message.contains("missing field `env`"), "{e}");
+    assert!(e.line >= 1, "{e}");
+}
+
+#[test]
+fn missing_file() {
+    let e = scenario::load(Path::new("/nonexistent/dir/s.toml")).unwrap_err();
+    assert_eq!(e.file, Path::new("/nonexistent/dir/s.toml"));
+    assert!(e.to_string().starts_with("/nonexistent/dir/s.toml: cannot read"), "{e}");
+}
+
+#[test]
+fn bad_overrides_name_the_override() {
+    let path = common::repo().join("scenarios/navigation.toml");
+    let (_, text) = scenario::load(&path).unwrap();
+    for (ov, field, words) in [
+        ("run.iterations=abc", "run.iterations", "invalid type"),
+        ("run.iterations=0", "run.iterations", "at least 1"),
+        ("algorithm.betta=1", "algorithm.betta", "unknown field"),
+        ("algorithm.beta", "", "KEY=VALUE"),
+        ("algorithm.beta.x=1", "algorithm.beta.x", "not a section"),
+    ] {
+        let e = scenario::apply_overrides(&path, &text, &[ov.to_string()]).unwrap_err();
+        assert_eq!(e.file, Path::new(&format!("--set {ov}")), "{e}");
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.message.contains(words), "{ov}: {e}");
+    }
+    let (s, _) =
+        scenario::apply_overrides(&path, &text, &["algorithm.variant=ff-nic".into(), "run.iterations=3".into()])
+            .unwrap();
+    assert_eq!(s.run.iterations, 3);
+    assert_eq!(s.algorithm.variant, macrpo_core::Variant::FfNic);
+}
+
+#[test]
+fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
+    for f in ["navigation.toml", "navigation-quick.toml"] {
+        scenario::load(&common::repo().join("scenarios").join(f)).unwrap();
+    }
+    let s = common::scenario_with("navigation.toml", &[]);
+    let a = &s.algorithm;
+    assert_eq!(
+        (a.actor_hidden, a.critic_hidden, a.batch_windows, a.epochs, a.sequence_length),
+        (128, 128, 1500, 10, 3)
+    );
+    assert_eq!(
+        (a.gamma, a.gae_lambda, a.clip, a.max_grad_norm, a.entropy_coef, a.actor_lr),
+        (0.99, 0.95, 0.2, 1.0, 0.01, 5e-3)
+    );
+    assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 2500));
+    assert!(!s.env.navigation.observe_agent_id && s.env.navigation.count_self_collision);
+}
