@@ -520,6 +520,29 @@ mod tests {
     }
 
     #[test]
+    fn windows_shorter_than_l_are_padded_and_masked() {
+        let net = Net::new(0, 2, 3, 1, true, 1.0, DType::F64, &Device::Cpu).unwrap();
+        let all = vec![Window { steps: vec![4, 5, 6] }, Window { steps: vec![9] }];
+        let states = vec![0.5f32; 2 * 2 * 3];
+        let mut rows = Vec::new();
+        let b = batch_common(&all, &states, &[1, 0], 3, 2, 3, &net, &mut |i, out| {
+            rows.push(i);
+            out.fill(i as f32);
+        })
+        .unwrap();
+        assert_eq!(b.mask_host, vec![1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        // Padding rows are zeros, real rows hold their step's data.
+        let x1 = b.inputs[1].to_vec2::<f64>().unwrap();
+        assert_eq!(x1, vec![vec![0.0, 0.0], vec![5.0, 5.0]]);
+        assert_eq!(rows, vec![9, 4, 5, 6]);
+        // Masked steps do not move the loss.
+        let v = t(&[1.0, 100.0, -7.0, 1.0, 1.0, 1.0]);
+        let r = t(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let loss = eq8_critic_loss(&v, &r, &r, &b.mask, 0.0).unwrap().to_scalar::<f64>().unwrap();
+        assert_eq!(loss, 1.0);
+    }
+
+    #[test]
     fn grad_norm_clip_scales_to_the_limit() {
         let mut g = vec![t(&[3.0]), t(&[4.0])];
         let n = clip_global_norm(&mut g, 1.0).unwrap();

@@ -46,6 +46,19 @@ fn check(variant: Variant, seq_len: usize) {
         w.steps.iter().for_each(|&i| seen[i] += 1);
     }
     assert!(seen.iter().zip(&r.active).all(|(s, a)| *s == usize::from(*a)));
+    // Actor windows start from the zero state exactly at episode starts (state stored after
+    // the reset), and from the carried state elsewhere.
+    let hd = 16;
+    for (w, win) in r.actor_windows.iter().enumerate() {
+        let i = win.steps[0];
+        let (e, t) = (i / (r.agents * r.steps), (i / r.agents) % r.steps);
+        let state = &r.actor_states[w * 2 * hd..(w + 1) * 2 * hd];
+        if r.episode_start[e * r.steps + t] {
+            assert!(state.iter().all(|v| *v == 0.0), "window {w} at an episode start has a state");
+        } else if variant.recurrent() {
+            assert!(state.iter().any(|v| *v != 0.0), "window {w} inside an episode lost its state");
+        }
+    }
 }
 
 #[test]
