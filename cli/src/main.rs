@@ -184,7 +184,7 @@ fn train(
     configure_threads(&s.run)?;
     ctrlc::set_handler(|| {
         if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!("\ninterrupt: stopping after saving; press Ctrl-C again to quit at once");
+            eprintln!("\ninterrupt: stopping; the newest checkpoint is kept (press Ctrl-C again to quit at once)");
             STOP.store(true, Ordering::SeqCst);
         } else {
             std::process::exit(130);
@@ -209,7 +209,12 @@ fn train(
         }
         let msg = format!("| {:.0} env-steps/s | {last_eval}", rate);
         if tty {
+            let resumed_here = bar.position() == 0 && r.iteration > 1;
             bar.set_position(r.iteration as u64);
+            if resumed_here {
+                // A resumed run jumps ahead: estimate the remaining time from here on.
+                bar.reset_eta();
+            }
             bar.set_message(msg);
         } else {
             eprintln!(
