@@ -1,0 +1,169 @@
+//! The Gaussian head end to end on a small continuous env: its loss gradients (log-std
+//! included) against finite differences, and learning that beats the random policy.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+use candle_core::{DType, Tensor};
+use macrpo_core::config::{AlgorithmConfig, LrSchedule};
+use macrpo_core::policy::ActionHead;
+use macrpo_core::ppo::{Learner, gradients};
+use macrpo_core::rollout::{self, ActorRef};
+use macrpo_core::{EvalPolicy, RunConfig, Trainer};
+use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Space, Transition, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::sync::atomic::AtomicBool;
+
+/// Two agents on a line must each reach its own target; action = velocity in [-1, 1] (clipped),
+/// reward = -|x - target|; agent 1 terminates when it is within 0.05 of its target (it leaves
+/// early), both are truncated after 20 steps.
+struct Line {
+    spec: EnvSpec,
+    rng: ChaCha8Rng,
+    x: [f32; 2],
+    goal: [f32; 2],
+    t: usize,
+    gone: [bool; 2],
+}
+
+impl Line {
+    fn new() -> Self {
+        Line {
+            spec: EnvSpec {
+                name: "line".into(),
+                agents: vec!["a".into(), "b".into()],
+                observation_spaces: vec![Space::uniform_box(2, -5.0, 5.0); 2],
+                action_spaces: vec![Space::uniform_box(1, -1.0, 1.0); 2],
+            },
+            rng: ChaCha8Rng::seed_from_u64(0),
+            x: [0.0; 2],
+            goal: [0.0; 2],
+            t: 0,
+            gone: [false; 2],
+        }
+    }
+    fn obs(&self, k: usize) -> Vec<f32> {
+        vec![self.x[k], self.goal[k] - self.x[k]]
+    }
+}
+
+impl MultiAgentEnv for Line {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        for k in 0..2 {
+            self.x[k] = self.rng.random_range(-1.0..1.0);
+            self.goal[k] = self.rng.random_range(-1.0..1.0);
+        }
+        self.t = 0;
+        self.gone = [false; 2];
+        *out = Transition::with_agents(2);
+        for k in 0..2 {
+            out.agents[k] = AgentStep { active: true, obs: self.obs(k), ..Default::default() };
+        }
+        Ok(())
+    }
+    fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
+        self.t += 1;
+        *out = Transition::with_agents(2);
+        for k in 0..2 {
+            if self.gone[k] {
+                continue;
+            }
+            self.x[k] += 0.25 * actions[k].clamp(-1.0, 1.0);
+            let d = (self.x[k] - self.goal[k]).abs();
+            let terminated = k == 1 && d < 0.05;
+            self.gone[k] = terminated || self.t >= 20;
+            out.agents[k] = AgentStep {
+                active: true,
+                obs: self.obs(k),
+                reward: -d,
+                terminated,
+                truncated: !terminated && self.t >= 20,
+            };
+        }
+        Ok(())
+    }
+}
+
+fn make(_: usize) -> macrpo_core::Result<Box<dyn MultiAgentEnv>> {
+    Ok(Box::new(Line::new()))
+}
+
+#[test]
+fn gaussian_loss_gradients_match_finite_differences() {
+    let mut vec = VecEnv::new(vec![make(0).unwrap(), make(1).unwrap()]).unwrap();
+    vec.reset_all(&[3, 4]).unwrap();
+    let cfg = AlgorithmConfig { actor_hidden: 3, critic_hidden: 3, sequence_length: 4, ..Default::default() };
+    let head = ActionHead::Gaussian { dim: 1 };
+    let learner = Learner::new(&cfg, 2, head, 5, DType::F64).unwrap();
+    learner.log_std.as_ref().unwrap().set(&Tensor::new(&[-0.3f64], &candle_core::Device::Cpu).unwrap()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let actor = ActorRef { net: &learner.actor, head, log_std: learner.log_std_host().unwrap() };
+    let mut r = rollout::collect(&mut vec, &actor, 30, 4, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(2, 2, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();
+    assert!(r.terminated.iter().any(|t| *t) || r.truncated.iter().any(|t| *t));
+    for (i, lp) in r.log_probs.iter_mut().enumerate() {
+        *lp += [0.04, -0.07, 0.6][i % 3];
+    }
+    let ids: Vec<usize> = (0..r.actor_windows.len()).collect();
+    let loss_of = |l: &Learner| l.actor_loss(&r, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
+    let (loss, _) = learner.actor_loss(&r, &ids, &cfg).unwrap();
+    let params = learner.actor_opt.params().to_vec();
+    assert_eq!(params.last().unwrap().name, "log_std");
+    let grads = gradients(&loss, &params).unwrap();
+    let eps = 1e-6;
+    for (p, g) in params.iter().zip(&grads) {
+        let base = p.var.as_tensor().flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let grad = g.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        for j in [0, base.len() - 1] {
+            let set = |v: f64| {
+                let mut b = base.clone();
+                b[j] = v;
+                p.var.set(&Tensor::from_vec(b, p.var.as_tensor().dims(), p.var.device()).unwrap()).unwrap();
+            };
+            set(base[j] + eps);
+            let up = loss_of(&learner);
+            set(base[j] - eps);
+            let down = loss_of(&learner);
+            set(base[j]);
+            let numeric = (up - down) / (2.0 * eps);
+            let tol = 1e-6 + 1e-4 * numeric.abs().max(grad[j].abs());
+            assert!((numeric - grad[j]).abs() < tol, "{}[{j}]: analytic {} numeric {numeric}", p.name, grad[j]);
+        }
+    }
+}
+
+#[test]
+fn gaussian_policy_learns_to_reach_its_target() {
+    let algo = AlgorithmConfig {
+        actor_hidden: 16,
+        critic_hidden: 16,
+        batch_windows: 100,
+        epochs: 4,
+        actor_lr: 3e-3,
+        critic_lr: 3e-3,
+        lr_schedule: LrSchedule::Constant,
+        sequence_length: 5,
+        entropy_coef: 0.0,
+        initial_log_std: -0.5,
+        ..Default::default()
+    };
+    let run = RunConfig { envs: 8, steps_per_iteration: 100, iterations: 30, eval_episodes: 40, ..Default::default() };
+    let mut t = Trainer::new(algo, run, &make).unwrap();
+    let random = t.evaluate(40, EvalPolicy::Random).unwrap().mean;
+    let stop = AtomicBool::new(false);
+    let mut scores = Vec::new();
+    for _ in 0..30 {
+        let score = t.iterate(&stop).unwrap().unwrap().eval.unwrap().mean;
+        scores.push(score);
+        if score > 0.5 * random {
+            return;
+        }
+    }
+    panic!("random {random:.2}, scores {scores:.2?}");
+}
