@@ -69,11 +69,11 @@ impl MultiAgentEnv for Line {
     fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
         self.t += 1;
         *out = Transition::with_agents(2);
-        for k in 0..2 {
+        for (k, action) in actions.iter().enumerate().take(2) {
             if self.gone[k] {
                 continue;
             }
-            self.x[k] += 0.25 * actions[k].clamp(-1.0, 1.0);
+            self.x[k] += 0.25 * action.clamp(-1.0, 1.0);
             let d = (self.x[k] - self.goal[k]).abs();
             let terminated = k == 1 && d < 0.05;
             self.gone[k] = terminated || self.t >= 20;
