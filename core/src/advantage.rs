@@ -86,6 +86,10 @@ impl Combination {
 
 /// Advantages (eq. 5 over eq. 6) and discounted returns (eq. 3 over eq. 4) of every active
 /// agent-step of one env; inactive slots get 0. Returns `(advantages, returns)`.
+///
+/// When agent i terminates while others go on, its return ends there (tail 0: its own
+/// trajectory has no future), while its last `delta` still carries the others' one-step TD
+/// errors, bootstraps included, as eq. 6 writes them.
 pub fn joint_advantage_and_returns(
     steps: EnvSteps<'_>,
     combination: Combination,

@@ -425,11 +425,14 @@ impl Learner {
         for _ in 0..cfg.epochs {
             let a_order = shuffled(r.actor_windows.len(), rng);
             let c_order = shuffled(r.critic_windows.len(), rng);
-            let a_size = a_order.len().div_ceil(batches);
-            let c_size = c_order.len().div_ceil(batches).max(1);
-            for (a_ids, c_ids) in a_order.chunks(a_size).zip(c_order.chunks(c_size)) {
+            for j in 0..batches {
                 if stop.load(Ordering::SeqCst) {
                     return Ok(None);
+                }
+                let a_ids = &a_order[part(a_order.len(), batches, j)];
+                let c_ids = &c_order[part(c_order.len(), batches, j)];
+                if a_ids.is_empty() || c_ids.is_empty() {
+                    continue;
                 }
                 self.minibatch(r, a_ids, c_ids, cfg, &mut s)?;
             }
@@ -448,6 +451,11 @@ impl Learner {
         }
         Ok(Some(s))
     }
+}
+
+/// Part `j` of `len` items cut into `parts` near-equal contiguous parts (every item in one).
+fn part(len: usize, parts: usize, j: usize) -> std::ops::Range<usize> {
+    j * len / parts..(j + 1) * len / parts
 }
 
 fn normalize(adv: &mut [f32], mask: &[f32]) {
@@ -540,6 +548,17 @@ mod tests {
         let r = t(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let loss = eq8_critic_loss(&v, &r, &r, &b.mask, 0.0).unwrap().to_scalar::<f64>().unwrap();
         assert_eq!(loss, 1.0);
+    }
+
+    #[test]
+    fn minibatch_parts_cover_every_window_once() {
+        for (len, parts) in [(8, 4), (6, 4), (3750, 119), (50_000, 36), (5, 5)] {
+            let mut seen = vec![0; len];
+            for j in 0..parts {
+                part(len, parts, j).for_each(|i| seen[i] += 1);
+            }
+            assert!(seen.iter().all(|c| *c == 1), "{len} in {parts}");
+        }
     }
 
     #[test]

@@ -297,7 +297,7 @@ pub fn collect(
                 r.terminated[i] = a.terminated;
                 r.truncated[i] = a.truncated && !a.terminated;
                 let last_step = t + 1 == steps;
-                r.continues[i] = !a.done() && !last_step;
+                r.continues[i] = a.active && !a.done() && !last_step;
                 if r.truncated[i] || (last_step && !a.done()) {
                     r.peeks.push(Peek { at: i, input: a.obs.clone() });
                 }

@@ -264,8 +264,9 @@ impl Trainer {
         Ok(Some(report))
     }
 
-    /// Plays `episodes` evaluation episodes. The episodes are the same at every call (seeded
-    /// from the run seed), so scores of different iterations compare.
+    /// Plays `episodes` evaluation episodes. Every eval env is reset from the same seeds at
+    /// every call, so for envs whose randomness is drawn at reset (all native ones) the episodes
+    /// are the same and scores of different iterations compare.
     pub fn evaluate(&mut self, episodes: usize, policy: EvalPolicy) -> Result<EvalReport> {
         evaluate(&mut self.eval_envs, &self.learner, episodes, policy, self.run.seed)
     }

@@ -235,6 +235,9 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
         )));
     }
     for (k, a) in out.agents.iter().enumerate() {
+        if !a.active && was_active[k] {
+            return Err(protocol(format!("agent {} vanished without being terminated or truncated", spec.agents[k])));
+        }
         if a.active && !was_active[k] {
             return Err(protocol(format!("agent {} came back after it left the episode", spec.agents[k])));
         }
