@@ -498,6 +498,19 @@ mod tests {
     }
 
     #[test]
+    fn an_agent_that_vanishes_without_a_flag_is_an_error() {
+        let spec = Toy::new(false).spec;
+        let mut out = Transition::with_agents(2);
+        out.agents[0] = AgentStep { active: true, obs: vec![0.0], ..Default::default() };
+        let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
+        assert!(err.contains("agent b vanished"), "{err}");
+        out.agents[0].obs = vec![0.0, 1.0];
+        out.agents[1] = AgentStep { active: true, obs: vec![0.0], ..Default::default() };
+        let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
+        assert!(err.contains("agent a: observation of width 2"), "{err}");
+    }
+
+    #[test]
     fn spaces_check_membership() {
         assert!(Space::Discrete { n: 5 }.contains(&[4.0]));
         assert!(!Space::Discrete { n: 5 }.contains(&[5.0]));
