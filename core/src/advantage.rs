@@ -183,6 +183,18 @@ mod tests {
     /// r = [[1, 3], [2, 0]], V = [[0.5, 1], [1, 2]], V_final = [4, 6], gamma 0.5, lambda 1.
     type Columns = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<bool>);
 
+    fn steps(agents: usize, c: &Columns) -> EnvSteps<'_> {
+        EnvSteps {
+            agents,
+            rewards: &c.0,
+            values: &c.1,
+            next_values: &c.2,
+            active: &c.3,
+            terminated: &c.4,
+            continues: &c.5,
+        }
+    }
+
     fn two_agents_truncated() -> Columns {
         let rewards = vec![1.0, 3.0, 2.0, 0.0];
         let values = vec![0.5, 1.0, 1.0, 2.0];
@@ -193,15 +205,8 @@ mod tests {
     #[test]
     fn n2_beta_0_half_1_truncated_bootstraps() {
         let (r, v, nv, act, term, cont) = two_agents_truncated();
-        let steps = EnvSteps {
-            agents: 2,
-            rewards: &r,
-            values: &v,
-            next_values: &nv,
-            active: &act,
-            terminated: &term,
-            continues: &cont,
-        };
+        let columns = (r, v, nv, act, term, cont);
+        let steps = steps(2, &columns);
         // td: t0: a0 = 1 + 0.5*1 - 0.5 = 1, a1 = 3 + 1 - 1 = 3; t1: a0 = 2 + 2 - 1 = 3, a1 = 0 + 3 - 2 = 1.
         for (beta, adv, ret) in [
             // beta 0: delta = td/2. A0 = [0.5 + 0.5*1.5, 1.5] = [1.25, 1.5]; A1 = [1.5 + 0.5*0.5, 0.5].
@@ -231,15 +236,8 @@ mod tests {
         term[3] = true;
         nv[2] = 0.0;
         nv[3] = 0.0;
-        let steps = EnvSteps {
-            agents: 2,
-            rewards: &r,
-            values: &v,
-            next_values: &nv,
-            active: &act,
-            terminated: &term,
-            continues: &cont,
-        };
+        let columns = (r, v, nv, act, term, cont);
+        let steps = steps(2, &columns);
         // beta 1, gamma 0.5, lambda 1: td t1: a0 = 2 - 1 = 1, a1 = 0 - 2 = -2 -> delta -0.5 each.
         // t0 deltas as before: 2. A t0 = 2 - 0.25 = 1.75. Returns: R t1 = 1, R t0 = 2 + 0.5 = 2.5.
         let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(1.0, 2), 0.5, 1.0);
@@ -258,15 +256,8 @@ mod tests {
         let act = vec![true, true, true, true, true, false];
         let term = vec![false, false, true, false, false, false];
         let cont = vec![true, true, false, false, false, false];
-        let steps = EnvSteps {
-            agents: 3,
-            rewards: &r,
-            values: &v,
-            next_values: &nv,
-            active: &act,
-            terminated: &term,
-            continues: &cont,
-        };
+        let columns = (r, v, nv, act, term, cont);
+        let steps = steps(3, &columns);
         // td t0 = [2, 4, 2] (sum 8) -> delta 8/3 each; td t1 = [3, 2] (sum 5; agent 2 masked) -> 5/3.
         // A: a0, a1 at t0 = 8/3 + 5/3 = 13/3; a2 at t0 = 8/3 (it does not continue); t1 = 5/3.
         // Returns: rbar t0 = 6/3 = 2 for all; t1 = 2/3. Tails at t1: (3 + 3)/3 = 2 for a0, a1.
@@ -283,15 +274,8 @@ mod tests {
     #[test]
     fn independent_is_single_agent_gae() {
         let (r, v, nv, act, term, cont) = two_agents_truncated();
-        let steps = EnvSteps {
-            agents: 2,
-            rewards: &r,
-            values: &v,
-            next_values: &nv,
-            active: &act,
-            terminated: &term,
-            continues: &cont,
-        };
+        let columns = (r, v, nv, act, term, cont);
+        let steps = steps(2, &columns);
         // td as above; A a0 = [1 + 0.5*3, 3], a1 = [3 + 0.5, 1]; R a0 t1 = 2 + 2 = 4, t0 = 1 + 2 = 3;
         // a1 t1 = 0 + 3 = 3, t0 = 3 + 1.5 = 4.5.
         let (a, rt) = joint_advantage_and_returns(steps, Combination::independent(), 0.5, 1.0);

@@ -13,6 +13,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::atomic::AtomicBool;
 
+mod common;
+use common::check;
+
 /// Two agents on a line must each reach its own target; action = velocity in [-1, 1] (clipped),
 /// reward = -|x - target|; agent 1 terminates when it is within 0.05 of its target (it leaves
 /// early), both are truncated after 20 steps.
@@ -116,26 +119,7 @@ fn gaussian_loss_gradients_match_finite_differences() {
     let params = learner.actor_opt.params().to_vec();
     assert_eq!(params.last().unwrap().name, "log_std");
     let grads = gradients(&loss, &params).unwrap();
-    let eps = 1e-6;
-    for (p, g) in params.iter().zip(&grads) {
-        let base = p.var.as_tensor().flatten_all().unwrap().to_vec1::<f64>().unwrap();
-        let grad = g.flatten_all().unwrap().to_vec1::<f64>().unwrap();
-        for j in [0, base.len() - 1] {
-            let set = |v: f64| {
-                let mut b = base.clone();
-                b[j] = v;
-                p.var.set(&Tensor::from_vec(b, p.var.as_tensor().dims(), p.var.device()).unwrap()).unwrap();
-            };
-            set(base[j] + eps);
-            let up = loss_of(&learner);
-            set(base[j] - eps);
-            let down = loss_of(&learner);
-            set(base[j]);
-            let numeric = (up - down) / (2.0 * eps);
-            let tol = 1e-6 + 1e-4 * numeric.abs().max(grad[j].abs());
-            assert!((numeric - grad[j]).abs() < tol, "{}[{j}]: analytic {} numeric {numeric}", p.name, grad[j]);
-        }
-    }
+    check(&loss_of, &learner, &params, &grads);
 }
 
 #[test]

@@ -11,6 +11,9 @@ use macrpo_env::{MultiAgentEnv, VecEnv};
 use macrpo_native::{Navigation, NavigationConfig};
 use rand::SeedableRng;
 
+mod common;
+use common::check;
+
 fn setup() -> (Learner, Rollout, AlgorithmConfig) {
     let envs: Vec<Box<dyn MultiAgentEnv>> = (0..2)
         .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
@@ -37,33 +40,6 @@ fn setup() -> (Learner, Rollout, AlgorithmConfig) {
         *lp += [0.05, -0.08, 0.5, -0.03][i % 4];
     }
     (learner, r, cfg)
-}
-
-fn check(loss_of: &dyn Fn(&Learner) -> f64, learner: &Learner, params: &[macrpo_core::nn::Param], analytic: &[Tensor]) {
-    let eps = 1e-6;
-    let mut checked = 0;
-    for (p, g) in params.iter().zip(analytic) {
-        let base = p.var.as_tensor().flatten_all().unwrap().to_vec1::<f64>().unwrap();
-        let grad = g.flatten_all().unwrap().to_vec1::<f64>().unwrap();
-        // A few coordinates of every parameter tensor.
-        for j in [0, base.len() / 2, base.len() - 1] {
-            let set = |v: f64| {
-                let mut b = base.clone();
-                b[j] = v;
-                p.var.set(&Tensor::from_vec(b, p.var.as_tensor().dims(), p.var.device()).unwrap()).unwrap();
-            };
-            set(base[j] + eps);
-            let up = loss_of(learner);
-            set(base[j] - eps);
-            let down = loss_of(learner);
-            set(base[j]);
-            let numeric = (up - down) / (2.0 * eps);
-            let tol = 1e-6 + 1e-4 * numeric.abs().max(grad[j].abs());
-            assert!((numeric - grad[j]).abs() < tol, "{}[{j}]: analytic {} numeric {numeric}", p.name, grad[j]);
-            checked += 1;
-        }
-    }
-    assert!(checked >= 3 * params.len());
 }
 
 #[test]
