@@ -2,7 +2,7 @@
 //! on a tiny f64 network over a real navigation rollout, through the LSTM over 3-step windows.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
-use candle_core::{DType, Tensor};
+use candle_core::DType;
 use macrpo_core::config::AlgorithmConfig;
 use macrpo_core::policy::ActionHead;
 use macrpo_core::ppo::{Learner, gradients};
