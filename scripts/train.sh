@@ -3,5 +3,4 @@
 # Extra arguments go to `macrpo train`, e.g. --set run.iterations=20.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --locked -p macrpo
-exec target/release/macrpo train scenarios/navigation.toml "$@"
+exec cargo run --release --locked -q -p macrpo -- train scenarios/navigation.toml "$@"
