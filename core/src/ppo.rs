@@ -4,7 +4,7 @@
 use crate::config::AlgorithmConfig;
 use crate::nn::{LstmState, Net, Param};
 use crate::policy::ActionHead;
-use crate::rollout::{Rollout, Window, action_input_width, shuffled};
+use crate::rollout::{Rollout, Window, critic_input_width, shuffled};
 use crate::{CoreError, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
@@ -270,10 +270,7 @@ impl Learner {
         let dev = Device::Cpu;
         let recurrent = cfg.variant.recurrent();
         let actor = Net::new(seed, obs_dim, cfg.actor_hidden, head.outputs(), recurrent, 1.0, dtype, &dev)?;
-        let critic_in = match cfg.critic_input {
-            crate::config::CriticInput::Observation => obs_dim,
-            crate::config::CriticInput::ObservationAndPreviousAction => obs_dim + action_input_width(head),
-        };
+        let critic_in = critic_input_width(obs_dim, cfg.critic_input, head);
         let critic = Net::new(seed.wrapping_add(1), critic_in, cfg.critic_hidden, 1, recurrent, 1.0, dtype, &dev)?;
         let log_std = match head {
             ActionHead::Gaussian { dim } => {
@@ -359,7 +356,7 @@ impl Learner {
     /// The critic loss of a set of critic windows.
     pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
         let l = cfg.sequence_length;
-        let width = r.critic_width(cfg.critic_input, action_input_width(self.head));
+        let width = r.critic_width(cfg.critic_input, self.head);
         let head = self.head;
         let batch = batch_common(
             &r.critic_windows,

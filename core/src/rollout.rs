@@ -94,11 +94,8 @@ impl Rollout {
     }
 
     /// Width of a critic input row.
-    pub fn critic_width(&self, input: CriticInput, action_inputs: usize) -> usize {
-        match input {
-            CriticInput::Observation => self.obs_dim,
-            CriticInput::ObservationAndPreviousAction => self.obs_dim + action_inputs,
-        }
+    pub fn critic_width(&self, input: CriticInput, head: ActionHead) -> usize {
+        critic_input_width(self.obs_dim, input, head)
     }
 
     /// Writes the critic's input row for step `i` into `out` (`obs` then, if configured, the
@@ -129,6 +126,14 @@ pub fn encode_action(head: ActionHead, action: &[f32], out: &mut [f32]) {
             }
         }
         ActionHead::Gaussian { .. } => out.copy_from_slice(action),
+    }
+}
+
+/// Width of the critic's input for observations of `obs_dim` numbers.
+pub fn critic_input_width(obs_dim: usize, input: CriticInput, head: ActionHead) -> usize {
+    match input {
+        CriticInput::Observation => obs_dim,
+        CriticInput::ObservationAndPreviousAction => obs_dim + action_input_width(head),
     }
 }
 
@@ -372,7 +377,7 @@ pub fn evaluate_critic_and_advantages(
 ) -> Result<()> {
     let meta = cfg.variant.meta_trajectory();
     let input = cfg.critic_input;
-    let cw = r.critic_width(input, action_input_width(head));
+    let cw = r.critic_width(input, head);
     let seqs = critic_sequences(r, meta);
     let hd = critic.hidden();
     let total = r.envs * r.steps * r.agents;
