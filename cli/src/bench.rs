@@ -3,6 +3,8 @@
 
 use crate::scenario::{self, Scenario};
 use anyhow::Result;
+use macrpo_core::bench::TORCH_CASES;
+use macrpo_core::config::Kernels;
 use macrpo_core::ppo::UpdateStats;
 use macrpo_core::rollout::{self, ActorRef};
 use macrpo_env::{MultiAgentEnv, Transition, VecEnv};
@@ -47,7 +49,7 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     let seeds: Vec<u64> = (0..s.run.envs as u64).collect();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
     let l = &trainer.learner;
-    let actor = ActorRef { net: &l.actor, head: l.head, log_std: l.log_std_host()? };
+    let actor = ActorRef { net: &l.actor, kernels: l.kernels, head: l.head, log_std: l.log_std_host()? };
     let steps = s.run.steps_per_iteration.min(500);
     let mut times = Vec::new();
     let mut r = None;
@@ -113,4 +115,33 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Times the reference script's three cases at each thread count and prints one line each, in
+/// the script's format (`scripts/bench-vs-torch.sh` puts the two side by side).
+pub fn torch_cases(threads: &[usize], kernels: &str) -> Result<()> {
+    let kernels: Kernels = match kernels {
+        "fused" => Kernels::Fused,
+        "stock" => Kernels::Stock,
+        other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
+    };
+    for &th in threads {
+        for case in TORCH_CASES {
+            let ms = case.time_ms(kernels, th, 10, 50)?;
+            println!(
+                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={:.1}",
+                kernels_name(kernels),
+                case.name,
+                case.flops() / ms / 1e6
+            );
+        }
+    }
+    Ok(())
+}
+
+fn kernels_name(k: Kernels) -> &'static str {
+    match k {
+        Kernels::Fused => "fused",
+        Kernels::Stock => "stock",
+    }
 }

@@ -60,6 +60,16 @@ enum Command {
         /// Also time one full paper-sized iteration (takes a while).
         #[arg(long)]
         full_iteration: bool,
+        /// Instead, time the three cases of shared/bench/torch_reference.py (one PPO minibatch
+        /// update each) at each thread count of --threads.
+        #[arg(long)]
+        torch_cases: bool,
+        /// Thread counts for --torch-cases, comma-separated.
+        #[arg(long, default_value = "1,2", value_delimiter = ',')]
+        threads: Vec<usize>,
+        /// Kernels for --torch-cases: fused or stock.
+        #[arg(long, default_value = "fused")]
+        kernels: String,
         /// Override a field, e.g. --set run.tensor_threads=1.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -118,7 +128,11 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
-        Command::Bench { scenario, full_iteration, overrides } => {
+        Command::Bench { torch_cases: true, threads, kernels, .. } => {
+            macrpo::bench::torch_cases(&threads, &kernels)?;
+            Ok(0)
+        }
+        Command::Bench { scenario, full_iteration, overrides, .. } => {
             let (s, _) = load_with(&scenario, &overrides)?;
             configure_threads(&s.run)?;
             macrpo::bench::run_all(&s, full_iteration)?;

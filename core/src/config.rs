@@ -82,6 +82,18 @@ pub enum ReturnTarget {
     Lambda,
 }
 
+/// Which code computes the networks' forward and backward passes. Both give the same numbers
+/// (to f32 rounding; `core/tests/fused_vs_stock.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kernels {
+    /// The hand-fused CPU kernels of `macrpo_core::fused` (f32 nets; others fall back to stock).
+    #[default]
+    Fused,
+    /// candle's stock tensor ops, one op at a time (the reference; any device and dtype).
+    Stock,
+}
+
 /// Hyperparameters of MACRPO. Defaults are the paper's navigation column (appendix A).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -132,6 +144,9 @@ pub struct AlgorithmConfig {
     pub value_clip: f64,
     /// Initial log standard deviation of a Gaussian policy.
     pub initial_log_std: f64,
+    /// Implementation of the networks (`fused` CPU kernels or candle's `stock` ops); not a
+    /// hyperparameter: both compute the same function.
+    pub kernels: Kernels,
 }
 
 impl Default for AlgorithmConfig {
@@ -160,6 +175,7 @@ impl Default for AlgorithmConfig {
             normalize_advantages: false,
             value_clip: 0.0,
             initial_log_std: 0.0,
+            kernels: Kernels::Fused,
         }
     }
 }

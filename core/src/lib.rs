@@ -4,8 +4,10 @@
 //! [`macrpo_env::MultiAgentEnv`] trait.
 
 pub mod advantage;
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod fused;
 pub mod nn;
 pub mod policy;
 pub mod ppo;
@@ -35,6 +37,9 @@ pub enum CoreError {
     /// A checkpoint could not be written or read.
     #[error("checkpoint {0}")]
     Checkpoint(String),
+    /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
+    #[error("fused kernel: {0}")]
+    Kernel(String),
 }
 
 /// Result alias of the core.

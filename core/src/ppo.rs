@@ -1,7 +1,8 @@
 //! The PPO update: minibatches of windows, the clipped surrogate with entropy bonus (eq. 7),
 //! the value loss (eq. 8), global grad-norm clipping and Adam, separately for actor and critic.
 
-use crate::config::AlgorithmConfig;
+use crate::config::{AlgorithmConfig, Kernels};
+use crate::fused::{HostNet, WindowBatch, WindowCache};
 use crate::nn::{LstmState, Net, Param};
 use crate::policy::ActionHead;
 use crate::rollout::{Rollout, Window, critic_input_width, shuffled};
@@ -158,21 +159,33 @@ pub fn eq8_critic_loss(
     masked_mean(&err, mask, count)
 }
 
-/// A minibatch of windows as tensors.
+/// A minibatch of windows on the host, batch-major (row `b * L + t`).
 #[derive(Debug)]
 pub struct Batch {
-    /// One `[B, width]` input per window step.
-    pub inputs: Vec<Tensor>,
-    /// The state at each window's start.
-    pub state: LstmState,
-    /// `[B * L]`, 1 for real steps, 0 for padding (row `b * L + t`).
-    pub mask: Tensor,
-    /// Host copy of the mask.
-    pub mask_host: Vec<f32>,
+    /// Inputs `[B * L, width]`, zeros on padding.
+    pub x: Vec<f32>,
+    /// Hidden state at each window's start, `[B, H]`.
+    pub h0: Vec<f32>,
+    /// Cell state at each window's start, `[B, H]`.
+    pub c0: Vec<f32>,
+    /// `[B * L]`, 1 for real steps, 0 for padding.
+    pub mask: Vec<f32>,
+    /// Windows B.
+    pub batch: usize,
+    /// Window length L.
+    pub len: usize,
+    /// Input width.
+    pub width: usize,
+}
+
+impl Batch {
+    /// The fused kernels' view of it.
+    fn view(&self) -> WindowBatch<'_> {
+        WindowBatch { x: &self.x, h0: &self.h0, c0: &self.c0, batch: self.batch, len: self.len, reset: None }
+    }
 }
 
 /// Builds inputs, start states and mask of `windows` (ids into `all`).
-#[allow(clippy::too_many_arguments)]
 fn batch_common(
     all: &[Window],
     states: &[f32],
@@ -180,37 +193,88 @@ fn batch_common(
     seq_len: usize,
     width: usize,
     hidden: usize,
-    net: &Net,
     row: &mut dyn FnMut(usize, &mut [f32]),
-) -> Result<Batch> {
+) -> Batch {
     let b = windows.len();
-    let dev = net.device();
-    let dt = net.dtype();
-    let mut inputs = Vec::with_capacity(seq_len);
     let mut mask = vec![0.0f32; b * seq_len];
-    let mut x = vec![0.0f32; b * width];
-    for t in 0..seq_len {
-        x.iter_mut().for_each(|v| *v = 0.0);
-        for (j, &w) in windows.iter().enumerate() {
-            if let Some(&i) = all[w].steps.get(t) {
-                row(i, &mut x[j * width..(j + 1) * width]);
-                mask[j * seq_len + t] = 1.0;
-            }
+    let mut x = vec![0.0f32; b * seq_len * width];
+    let mut h0 = Vec::with_capacity(b * hidden);
+    let mut c0 = Vec::with_capacity(b * hidden);
+    for (j, &w) in windows.iter().enumerate() {
+        for (t, &i) in all[w].steps.iter().take(seq_len).enumerate() {
+            let at = j * seq_len + t;
+            row(i, &mut x[at * width..(at + 1) * width]);
+            mask[at] = 1.0;
         }
-        inputs.push(Tensor::from_slice(&x, (b, width), dev)?.to_dtype(dt)?);
-    }
-    let mut h = Vec::with_capacity(b * hidden);
-    let mut c = Vec::with_capacity(b * hidden);
-    for &w in windows {
         let s = &states[w * 2 * hidden..(w + 1) * 2 * hidden];
-        h.extend_from_slice(&s[..hidden]);
-        c.extend_from_slice(&s[hidden..]);
+        h0.extend_from_slice(&s[..hidden]);
+        c0.extend_from_slice(&s[hidden..]);
     }
+    Batch { x, h0, c0, mask, batch: b, len: seq_len, width }
+}
+
+/// A network's forward pass over a batch, by either implementation.
+#[derive(Debug)]
+enum Forward {
+    /// candle's ops: gradients come from the tape.
+    Stock,
+    /// The fused kernels: the outputs are a leaf whose gradient is pushed through the
+    /// hand-written backward.
+    Fused { host: Box<HostNet>, cache: WindowCache, out: Var },
+}
+
+/// Uses the fused kernels for f32 nets unless the configuration asks for the stock ops.
+fn uses_fused(net: &Net, kernels: Kernels) -> bool {
+    kernels == Kernels::Fused && net.dtype() == DType::F32 && net.device().is_cpu()
+}
+
+/// The net's outputs `[B * L, out]` on `batch`.
+fn forward(net: &Net, kernels: Kernels, batch: &Batch) -> Result<(Tensor, Forward)> {
+    let (b, l) = (batch.batch, batch.len);
+    if uses_fused(net, kernels) {
+        let host = Box::new(HostNet::from_net(net)?);
+        let cache = host.forward(&batch.view())?;
+        let out = Var::from_tensor(&Tensor::from_vec(cache.outputs(), (b * l, host.outputs()), net.device())?)?;
+        return Ok((out.as_tensor().clone(), Forward::Fused { host, cache, out }));
+    }
+    let dev = net.device();
+    let x = Tensor::from_slice(&batch.x, (b, l, batch.width), dev)?.to_dtype(net.dtype())?;
+    // Untracked inputs may be sliced per step (`shared/spec/candle.md`, trap 1).
+    let inputs = (0..l).map(|t| Ok(x.narrow(1, t, 1)?.squeeze(1)?)).collect::<Result<Vec<_>>>()?;
+    let h = net.hidden();
     let state = LstmState {
-        h: Tensor::from_vec(h, (b, hidden), dev)?.to_dtype(dt)?,
-        c: Tensor::from_vec(c, (b, hidden), dev)?.to_dtype(dt)?,
+        h: Tensor::from_slice(&batch.h0, (b, h), dev)?.to_dtype(net.dtype())?,
+        c: Tensor::from_slice(&batch.c0, (b, h), dev)?.to_dtype(net.dtype())?,
     };
-    Ok(Batch { inputs, state, mask: Tensor::from_slice(&mask, b * seq_len, dev)?.to_dtype(dt)?, mask_host: mask })
+    Ok((net.window(&inputs, &state)?, Forward::Stock))
+}
+
+/// Gradients of `loss` for `params`: the net's own parameters first (as [`Net::params`]
+/// lists them), then any others (the Gaussian log-std), which always come from the tape.
+fn net_gradients(loss: &Tensor, fwd: &Forward, batch: &Batch, params: &[Param]) -> Result<Vec<Tensor>> {
+    match fwd {
+        Forward::Stock => gradients(loss, params),
+        Forward::Fused { host, cache, out } => {
+            let store = loss.backward()?;
+            let d_out: Vec<f32> = match store.get(out.as_tensor()) {
+                Some(g) => g.flatten_all()?.to_vec1()?,
+                None => vec![0.0; out.as_tensor().elem_count()],
+            };
+            let net_grads = host.backward(&batch.view(), cache, &d_out)?;
+            let mut grads = Vec::with_capacity(params.len());
+            for (j, p) in params.iter().enumerate() {
+                let t = p.var.as_tensor();
+                grads.push(match net_grads.get(j) {
+                    Some(g) => Tensor::from_slice(g, t.dims(), t.device())?,
+                    None => match store.get(t) {
+                        Some(g) => g.clone(),
+                        None => t.zeros_like()?,
+                    },
+                });
+            }
+            Ok(grads)
+        }
+    }
 }
 
 /// Per-step values gathered for a batch, `[B * L]`, zero on padding.
@@ -262,6 +326,10 @@ pub struct Learner {
     pub critic_opt: Adam,
     /// Observation width.
     pub obs_dim: usize,
+    /// Which implementation runs the nets (from the configuration).
+    pub kernels: Kernels,
+    /// The threads the fused kernels spread a minibatch over (None: the caller's rayon pool).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 impl Learner {
@@ -284,7 +352,28 @@ impl Learner {
         }
         let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
         let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
-        Ok(Learner { actor, log_std, critic, head, actor_opt, critic_opt, obs_dim })
+        Ok(Learner { actor, log_std, critic, head, actor_opt, critic_opt, obs_dim, kernels: cfg.kernels, pool: None })
+    }
+
+    /// Runs the fused kernels' minibatch work on `threads` threads of their own (0 = one per
+    /// core), apart from the env threads, so `run.tensor_threads` means what it says.
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("macrpo-learner-{i}"))
+            .build()
+            .map_err(|e| CoreError::Kernel(format!("starting {threads} learner threads: {e}")))?;
+        self.pool = Some(std::sync::Arc::new(pool));
+        Ok(())
+    }
+
+    /// Runs `f` on the learner's threads.
+    fn on_threads<T: Send>(&mut self, f: impl FnOnce(&mut Self) -> T + Send) -> T {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| f(self)),
+            None => f(self),
+        }
     }
 
     /// The Gaussian log-std on the host (empty for categorical).
@@ -295,20 +384,25 @@ impl Learner {
         }
     }
 
-    /// The actor loss of a set of actor windows (building the batch from the rollout).
+    /// The actor loss of a set of actor windows (building the batch from the rollout) and its
+    /// diagnostics `[loss, entropy, approx KL, clip fraction]`.
     pub fn actor_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
+        let (loss, stats, _, _) = self.actor_pass(r, windows, cfg)?;
+        Ok((loss, stats))
+    }
+
+    fn actor_pass(
+        &self,
+        r: &Rollout,
+        windows: &[usize],
+        cfg: &AlgorithmConfig,
+    ) -> Result<(Tensor, [f64; 4], Batch, Forward)> {
         let l = cfg.sequence_length;
         let d = r.obs_dim;
-        let batch = batch_common(
-            &r.actor_windows,
-            &r.actor_states,
-            windows,
-            l,
-            d,
-            self.actor.hidden(),
-            &self.actor,
-            &mut |i, out| out.copy_from_slice(&r.obs[i * d..(i + 1) * d]),
-        )?;
+        let batch =
+            batch_common(&r.actor_windows, &r.actor_states, windows, l, d, self.actor.hidden(), &mut |i, out| {
+                out.copy_from_slice(&r.obs[i * d..(i + 1) * d])
+            });
         let dev = self.actor.device();
         let dt = self.actor.dtype();
         let aw = r.action_width;
@@ -321,19 +415,20 @@ impl Learner {
         let old = gather(&r.actor_windows, windows, l, |i| r.log_probs[i]);
         let mut adv = gather(&r.actor_windows, windows, l, |i| r.advantages[i]);
         if cfg.normalize_advantages {
-            normalize(&mut adv, &batch.mask_host);
+            normalize(&mut adv, &batch.mask);
         }
-        let out = self.actor.window(&batch.inputs, &batch.state)?;
+        let (out, fwd) = forward(&self.actor, self.kernels, &batch)?;
         let act = Tensor::from_vec(actions, (windows.len() * l, aw), dev)?.to_dtype(dt)?;
         let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
         let (logp, ent) = self.head.log_prob_entropy(&out, &act, log_std)?;
         let old_t = Tensor::from_vec(old.clone(), windows.len() * l, dev)?.to_dtype(dt)?;
         let adv_t = Tensor::from_vec(adv, windows.len() * l, dev)?.to_dtype(dt)?;
-        let (loss, _, entropy) = eq7_actor_loss(&logp, &old_t, &adv_t, &ent, &batch.mask, cfg.clip, cfg.entropy_coef)?;
+        let mask = Tensor::from_slice(&batch.mask, windows.len() * l, dev)?.to_dtype(dt)?;
+        let (loss, _, entropy) = eq7_actor_loss(&logp, &old_t, &adv_t, &ent, &mask, cfg.clip, cfg.entropy_coef)?;
         // Diagnostics on the host.
         let lp: Vec<f32> = logp.to_dtype(DType::F32)?.to_vec1()?;
         let (mut kl, mut clipped, mut count) = (0.0f64, 0.0f64, 0.0f64);
-        for ((m, new), old) in batch.mask_host.iter().zip(&lp).zip(&old) {
+        for ((m, new), old) in batch.mask.iter().zip(&lp).zip(&old) {
             if *m > 0.0 {
                 let diff = (*old - *new) as f64;
                 kl += diff;
@@ -350,11 +445,15 @@ impl Learner {
             kl / count,
             clipped / count,
         ];
-        Ok((loss, stats))
+        Ok((loss, stats, batch, fwd))
     }
 
     /// The critic loss of a set of critic windows.
     pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
+        Ok(self.critic_pass(r, windows, cfg)?.0)
+    }
+
+    fn critic_pass(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, Batch, Forward)> {
         let l = cfg.sequence_length;
         let width = r.critic_width(cfg.critic_input, self.head);
         let head = self.head;
@@ -365,17 +464,18 @@ impl Learner {
             l,
             width,
             self.critic.hidden(),
-            &self.critic,
             &mut |i, out| r.critic_row(i, cfg.critic_input, head, out),
-        )?;
+        );
         let dev = self.critic.device();
         let dt = self.critic.dtype();
         let targets = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
         let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
-        let v = self.critic.window(&batch.inputs, &batch.state)?.squeeze(1)?;
+        let (v, fwd) = forward(&self.critic, self.kernels, &batch)?;
+        let v = v.squeeze(1)?;
         let targets = Tensor::from_vec(targets, windows.len() * l, dev)?.to_dtype(dt)?;
         let old = Tensor::from_vec(old, windows.len() * l, dev)?.to_dtype(dt)?;
-        eq8_critic_loss(&v, &targets, &old, &batch.mask, cfg.value_clip)
+        let mask = Tensor::from_slice(&batch.mask, windows.len() * l, dev)?.to_dtype(dt)?;
+        Ok((eq8_critic_loss(&v, &targets, &old, &mask, cfg.value_clip)?, batch, fwd))
     }
 
     /// One minibatch: an actor step on actor windows `a_ids` and a critic step on critic windows
@@ -388,12 +488,23 @@ impl Learner {
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
     ) -> Result<()> {
-        let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
-        let mut g = gradients(&loss, self.actor_opt.params())?;
+        self.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s))
+    }
+
+    fn minibatch_here(
+        &mut self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+        s: &mut UpdateStats,
+    ) -> Result<()> {
+        let (loss, st, batch, fwd) = self.actor_pass(r, a_ids, cfg)?;
+        let mut g = net_gradients(&loss, &fwd, &batch, self.actor_opt.params())?;
         s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
         self.actor_opt.apply(&g)?;
-        let vloss = self.critic_loss(r, c_ids, cfg)?;
-        let mut g = gradients(&vloss, self.critic_opt.params())?;
+        let (vloss, batch, fwd) = self.critic_pass(r, c_ids, cfg)?;
+        let mut g = net_gradients(&vloss, &fwd, &batch, self.critic_opt.params())?;
         s.critic_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
         self.critic_opt.apply(&g)?;
         s.actor_loss += st[0];
@@ -526,24 +637,22 @@ mod tests {
 
     #[test]
     fn windows_shorter_than_l_are_padded_and_masked() {
-        let net = Net::new(0, 2, 3, 1, true, 1.0, DType::F64, &Device::Cpu).unwrap();
         let all = vec![Window { steps: vec![4, 5, 6] }, Window { steps: vec![9] }];
         let states = vec![0.5f32; 2 * 2 * 3];
         let mut rows = Vec::new();
-        let b = batch_common(&all, &states, &[1, 0], 3, 2, 3, &net, &mut |i, out| {
+        let b = batch_common(&all, &states, &[1, 0], 3, 2, 3, &mut |i, out| {
             rows.push(i);
             out.fill(i as f32);
-        })
-        .unwrap();
-        assert_eq!(b.mask_host, vec![1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
-        // Padding rows are zeros, real rows hold their step's data.
-        let x1 = b.inputs[1].to_vec2::<f64>().unwrap();
-        assert_eq!(x1, vec![vec![0.0, 0.0], vec![5.0, 5.0]]);
+        });
+        assert_eq!(b.mask, vec![1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        // Padding rows are zeros, real rows hold their step's data (row b * L + t).
+        assert_eq!(b.x, vec![9.0, 9.0, 0.0, 0.0, 0.0, 0.0, 4.0, 4.0, 5.0, 5.0, 6.0, 6.0]);
         assert_eq!(rows, vec![9, 4, 5, 6]);
+        let mask = Tensor::from_slice(&b.mask, 6, &Device::Cpu).unwrap().to_dtype(DType::F64).unwrap();
         // Masked steps do not move the loss.
         let v = t(&[1.0, 100.0, -7.0, 1.0, 1.0, 1.0]);
         let r = t(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-        let loss = eq8_critic_loss(&v, &r, &r, &b.mask, 0.0).unwrap().to_scalar::<f64>().unwrap();
+        let loss = eq8_critic_loss(&v, &r, &r, &mask, 0.0).unwrap().to_scalar::<f64>().unwrap();
         assert_eq!(loss, 1.0);
     }
 

@@ -7,7 +7,8 @@
 //! a window shorter than `L` (end of a segment) is padded and masked when batched.
 
 use crate::advantage::{Combination, EnvSteps, joint_advantage_and_returns};
-use crate::config::{AlgorithmConfig, CriticInput};
+use crate::config::{AlgorithmConfig, CriticInput, Kernels};
+use crate::fused::{HostNet, StepScratch};
 use crate::nn::{LstmState, Net};
 use crate::policy::ActionHead;
 use crate::{CoreError, Result};
@@ -147,6 +148,8 @@ pub fn action_input_width(head: ActionHead) -> usize {
 pub struct ActorRef<'a> {
     /// The actor network.
     pub net: &'a Net,
+    /// Which implementation runs it.
+    pub kernels: Kernels,
     /// Its head.
     pub head: ActionHead,
     /// The Gaussian log-std (empty for categorical).
@@ -193,13 +196,48 @@ impl HostState {
     }
 }
 
-/// Runs the actor on one batch of observations (`rows x obs_dim`) from `state`; returns the
-/// outputs row-major and advances `state`.
-pub fn actor_forward(net: &Net, obs: &[f32], rows: usize, state: &mut HostState) -> Result<Vec<f32>> {
-    let x = Tensor::from_slice(obs, (rows, obs.len() / rows), net.device())?.to_dtype(net.dtype())?;
-    let (y, s) = net.step(&x, &state.to_tensors(net)?)?;
-    state.load(&s)?;
-    Ok(y.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?)
+/// A net run one step at a time over many sequences (rollout and evaluation inference): the
+/// fused kernel on a host copy of the weights, allocation-free once warm, or the stock ops.
+#[derive(Debug)]
+pub enum StepNet<'a> {
+    /// candle's ops.
+    Stock(&'a Net),
+    /// The fused kernel.
+    Fused {
+        /// Weights.
+        host: Box<HostNet>,
+        /// Reused buffers.
+        scratch: StepScratch,
+    },
+}
+
+impl<'a> StepNet<'a> {
+    /// `net` as it is now (the fused variant copies its weights once).
+    pub fn new(net: &'a Net, kernels: Kernels) -> Result<Self> {
+        if kernels == Kernels::Fused && net.dtype() == candle_core::DType::F32 && net.device().is_cpu() {
+            Ok(StepNet::Fused { host: Box::new(HostNet::from_net(net)?), scratch: StepScratch::default() })
+        } else {
+            Ok(StepNet::Stock(net))
+        }
+    }
+
+    /// One step on `rows` input rows `x` from `state` (advanced in place); the outputs,
+    /// row-major, go to `out`, which is resized to fit.
+    pub fn step(&mut self, x: &[f32], rows: usize, state: &mut HostState, out: &mut Vec<f32>) -> Result<()> {
+        match self {
+            StepNet::Fused { host, scratch } => {
+                out.resize(rows * host.outputs(), 0.0);
+                host.step(x, rows, &mut state.h, &mut state.c, out, scratch)
+            }
+            StepNet::Stock(net) => {
+                let x = Tensor::from_slice(x, (rows, x.len() / rows.max(1)), net.device())?.to_dtype(net.dtype())?;
+                let (y, s) = net.step(&x, &state.to_tensors(net)?)?;
+                state.load(&s)?;
+                *out = y.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+                Ok(())
+            }
+        }
+    }
 }
 
 /// Collects `steps` steps of every env of `vec` with the actor (sampling from `rng`).
@@ -242,6 +280,8 @@ pub fn collect(
     let mut batch = vec![0.0f32; rows * obs_dim];
     let mut actions = vec![0.0f32; rows * aw];
     let mut scores = vec![0.0f32; e_count];
+    let mut net = StepNet::new(actor.net, actor.kernels)?;
+    let mut out = Vec::with_capacity(rows * actor.head.outputs());
     for t in 0..steps {
         for e in 0..e_count {
             let slot = &vec.slots()[e];
@@ -274,7 +314,7 @@ pub fn collect(
                 }
             }
         }
-        let out = actor_forward(actor.net, &batch, rows, &mut state)?;
+        net.step(&batch, rows, &mut state, &mut out)?;
         let width = actor.head.outputs();
         for row in 0..rows {
             let (e, k) = (row / n, row % n);
@@ -424,24 +464,25 @@ pub fn evaluate_critic_and_advantages(
     if !cfg.variant.recurrent() {
         // Feed-forward: every input at once, in chunks.
         let items: Vec<Item> = seqs.iter().flatten().copied().collect();
+        let mut net = StepNet::new(critic, cfg.kernels)?;
+        let mut v = Vec::new();
         for chunk in items.chunks(8192) {
             let mut x = vec![0.0f32; chunk.len() * cw];
             for (j, item) in chunk.iter().enumerate() {
                 fill(r, *item, &mut row);
                 x[j * cw..(j + 1) * cw].copy_from_slice(&row);
             }
-            let xt = Tensor::from_slice(&x, (chunk.len(), cw), critic.device())?.to_dtype(critic.dtype())?;
-            let (v, _) = critic.step(&xt, &critic.zero_state(chunk.len())?)?;
-            let v: Vec<f32> = v.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
-            for (item, value) in chunk.iter().zip(v) {
+            net.step(&x, chunk.len(), &mut HostState::zeros(chunk.len(), hd), &mut v)?;
+            for (item, value) in chunk.iter().zip(&v) {
                 match *item {
-                    Item::Real { i, .. } => r.values[i] = value,
-                    Item::Peek { p, .. } => peek_values[p] = value,
+                    Item::Real { i, .. } => r.values[i] = *value,
+                    Item::Peek { p, .. } => peek_values[p] = *value,
                 }
             }
         }
     } else {
-        recurrent_values(r, critic, &seqs, &window_at, cw, &mut peek_values, fill)?;
+        let mut net = StepNet::new(critic, cfg.kernels)?;
+        recurrent_values(r, &mut net, hd, &seqs, &window_at, cw, &mut peek_values, fill)?;
     }
     // Next values.
     let n = r.agents;
@@ -485,10 +526,14 @@ pub fn evaluate_critic_and_advantages(
     Ok(())
 }
 
-/// The recurrent critic's pass: all sequences side by side, one batched step per item.
+/// The recurrent critic's pass: all sequences side by side, one batched step per item. Real
+/// items advance each sequence's carried state; a final-observation peek is valued from that
+/// state (or, chained, from the previous peek's) without changing it.
+#[allow(clippy::too_many_arguments)]
 fn recurrent_values(
     r: &mut Rollout,
-    critic: &Net,
+    critic: &mut StepNet<'_>,
+    hd: usize,
     seqs: &[Vec<Item>],
     window_at: &[Vec<Option<usize>>],
     cw: usize,
@@ -496,84 +541,51 @@ fn recurrent_values(
     fill: impl Fn(&Rollout, Item, &mut [f32]),
 ) -> Result<()> {
     let b = seqs.len();
-    let hd = critic.hidden();
     let len = seqs.iter().map(Vec::len).max().unwrap_or(0);
-    let dev = critic.device().clone();
-    let dt = critic.dtype();
-    let mut main = critic.zero_state(b)?;
-    let mut scratch = critic.zero_state(b)?;
+    let mut main = HostState::zeros(b, hd);
+    let mut peek_state = HostState::zeros(b, hd);
+    let mut input = HostState::zeros(b, hd);
     let mut x = vec![0.0f32; b * cw];
-    let mut row = vec![0.0f32; cw];
-    let mask = |v: &[f32]| -> Result<Tensor> { Ok(Tensor::from_slice(v, (b, 1), &dev)?.to_dtype(dt)?) };
-    let blend =
-        |from: &Tensor, to: &Tensor, m: &Tensor| -> Result<Tensor> { Ok((from + to.sub(from)?.broadcast_mul(m)?)?) };
-    let (mut keep, mut from_scratch, mut real, mut peek) =
-        (vec![1.0f32; b], vec![0.0f32; b], vec![0.0f32; b], vec![0.0f32; b]);
+    let mut v = Vec::with_capacity(b);
+    let copy_row = |from: &HostState, to: &mut HostState, q: usize| {
+        to.h[q * hd..(q + 1) * hd].copy_from_slice(&from.h[q * hd..(q + 1) * hd]);
+        to.c[q * hd..(q + 1) * hd].copy_from_slice(&from.c[q * hd..(q + 1) * hd]);
+    };
     for s in 0..len {
-        let mut any_reset = false;
-        let mut any_scratch = false;
         for (q, items) in seqs.iter().enumerate() {
-            let item = items.get(s).copied();
-            keep[q] = 1.0;
-            from_scratch[q] = 0.0;
-            real[q] = 0.0;
-            peek[q] = 0.0;
-            match item {
+            let row = &mut x[q * cw..(q + 1) * cw];
+            match items.get(s).copied() {
                 Some(it @ Item::Real { reset, .. }) => {
-                    fill(r, it, &mut row);
+                    fill(r, it, row);
                     if reset {
-                        keep[q] = 0.0;
-                        any_reset = true;
+                        main.reset_row(q);
                     }
-                    real[q] = 1.0;
+                    // A window starting here stores the state after the reset, before this item.
+                    if let Some(w) = window_at[q].get(s).copied().flatten() {
+                        let dst = &mut r.critic_states[w * 2 * hd..(w + 1) * 2 * hd];
+                        dst[..hd].copy_from_slice(&main.h[q * hd..(q + 1) * hd]);
+                        dst[hd..].copy_from_slice(&main.c[q * hd..(q + 1) * hd]);
+                    }
+                    copy_row(&main, &mut input, q);
                 }
                 Some(it @ Item::Peek { chained, .. }) => {
-                    fill(r, it, &mut row);
-                    if chained {
-                        from_scratch[q] = 1.0;
-                        any_scratch = true;
-                    }
-                    peek[q] = 1.0;
+                    fill(r, it, row);
+                    copy_row(if chained { &peek_state } else { &main }, &mut input, q);
                 }
-                None => row.iter_mut().for_each(|v| *v = 0.0),
-            }
-            x[q * cw..(q + 1) * cw].copy_from_slice(&row);
-        }
-        if any_reset {
-            let m = mask(&keep)?;
-            main = LstmState { h: main.h.broadcast_mul(&m)?, c: main.c.broadcast_mul(&m)? };
-        }
-        // Window starts: the state after the reset, before this item.
-        let starts: Vec<(usize, usize)> =
-            (0..b).filter_map(|q| window_at[q].get(s).copied().flatten().map(|w| (q, w))).collect();
-        if !starts.is_empty() {
-            let h: Vec<f32> = main.h.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
-            let c: Vec<f32> = main.c.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
-            for (q, w) in starts {
-                let dst = &mut r.critic_states[w * 2 * hd..(w + 1) * 2 * hd];
-                dst[..hd].copy_from_slice(&h[q * hd..(q + 1) * hd]);
-                dst[hd..].copy_from_slice(&c[q * hd..(q + 1) * hd]);
+                None => row.fill(0.0),
             }
         }
-        let src = if any_scratch {
-            let m = mask(&from_scratch)?;
-            LstmState { h: blend(&main.h, &scratch.h, &m)?, c: blend(&main.c, &scratch.c, &m)? }
-        } else {
-            main.clone()
-        };
-        let xt = Tensor::from_slice(&x, (b, cw), &dev)?.to_dtype(dt)?;
-        let (v, new) = critic.step(&xt, &src)?;
-        let mr = mask(&real)?;
-        main = LstmState { h: blend(&main.h, &new.h, &mr)?, c: blend(&main.c, &new.c, &mr)? };
-        if peek.iter().any(|p| *p > 0.0) {
-            let mp = mask(&peek)?;
-            scratch = LstmState { h: blend(&scratch.h, &new.h, &mp)?, c: blend(&scratch.c, &new.c, &mp)? };
-        }
-        let v: Vec<f32> = v.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1()?;
+        critic.step(&x, b, &mut input, &mut v)?;
         for (q, items) in seqs.iter().enumerate() {
             match items.get(s) {
-                Some(Item::Real { i, .. }) => r.values[*i] = v[q],
-                Some(Item::Peek { p, .. }) => peek_values[*p] = v[q],
+                Some(Item::Real { i, .. }) => {
+                    r.values[*i] = v[q];
+                    copy_row(&input, &mut main, q);
+                }
+                Some(Item::Peek { p, .. }) => {
+                    peek_values[*p] = v[q];
+                    copy_row(&input, &mut peek_state, q);
+                }
                 None => {}
             }
         }

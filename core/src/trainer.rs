@@ -9,7 +9,7 @@ use crate::checkpoint::{self, CheckpointMeta, FORMAT_VERSION};
 use crate::config::AlgorithmConfig;
 use crate::policy::ActionHead;
 use crate::ppo::{Learner, UpdateStats};
-use crate::rollout::{self, ActorRef, HostState, actor_forward};
+use crate::rollout::{self, ActorRef, HostState, StepNet};
 use crate::{CoreError, Result};
 use candle_core::{DType, Tensor};
 use macrpo_env::{MultiAgentEnv, VecEnv};
@@ -199,7 +199,8 @@ impl Trainer {
         let head = ActionHead::for_space(spec.shared_action_space()?)?;
         let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
         let net_seed: u64 = rng.random();
-        let learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
+        let mut learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
+        learner.set_threads(run.tensor_threads)?;
         Ok(Trainer { algo, run, learner, envs, eval_envs, rng, iteration: 0, env_steps: 0 })
     }
 
@@ -226,8 +227,12 @@ impl Trainer {
             cfg.randomize_agent_order,
             &mut self.rng,
         );
-        let actor =
-            ActorRef { net: &self.learner.actor, head: self.learner.head, log_std: self.learner.log_std_host()? };
+        let actor = ActorRef {
+            net: &self.learner.actor,
+            kernels: self.learner.kernels,
+            head: self.learner.head,
+            log_std: self.learner.log_std_host()?,
+        };
         let mut r =
             rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
         r.agent_order = order;
@@ -364,6 +369,8 @@ pub fn evaluate(
     let mut batch = vec![0.0f32; rows * obs_dim];
     let mut actions = vec![0.0f32; rows * aw];
     let mut first = true;
+    let mut net = StepNet::new(&learner.actor, learner.kernels)?;
+    let mut out = Vec::with_capacity(rows * width);
     while done.iter().zip(&quota).any(|(d, q)| d < q) {
         for e in 0..e_count {
             let slot = &envs.slots()[e];
@@ -387,7 +394,7 @@ pub fn evaluate(
                 head.random(&mut eval_rng, a);
             }
         } else {
-            let out = actor_forward(&learner.actor, &batch, rows, &mut state)?;
+            net.step(&batch, rows, &mut state, &mut out)?;
             for row in 0..rows {
                 head.sample(
                     &out[row * width..(row + 1) * width],

@@ -25,7 +25,7 @@ fn check(variant: Variant, seq_len: usize) {
     };
     let learner = Learner::new(&cfg, 18, ActionHead::Categorical { n: 5 }, 9, candle_core::DType::F32).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-    let actor = ActorRef { net: &learner.actor, head: learner.head, log_std: vec![] };
+    let actor = ActorRef { net: &learner.actor, kernels: learner.kernels, head: learner.head, log_std: vec![] };
     let mut r = rollout::collect(&mut vec, &actor, 60, seq_len, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(3, 3, true, &mut rng);
     rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, learner.head, &cfg).unwrap();

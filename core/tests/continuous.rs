@@ -105,7 +105,8 @@ fn gaussian_loss_gradients_match_finite_differences() {
     let learner = Learner::new(&cfg, 2, head, 5, DType::F64).unwrap();
     learner.log_std.as_ref().unwrap().set(&Tensor::new(&[-0.3f64], &candle_core::Device::Cpu).unwrap()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let actor = ActorRef { net: &learner.actor, head, log_std: learner.log_std_host().unwrap() };
+    let actor =
+        ActorRef { net: &learner.actor, kernels: learner.kernels, head, log_std: learner.log_std_host().unwrap() };
     let mut r = rollout::collect(&mut vec, &actor, 30, 4, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(2, 2, true, &mut rng);
     rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();

@@ -30,7 +30,7 @@ fn setup() -> (Learner, Rollout, AlgorithmConfig) {
     let head = ActionHead::Categorical { n: 5 };
     let learner = Learner::new(&cfg, 18, head, 3, DType::F64).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-    let actor = ActorRef { net: &learner.actor, head, log_std: vec![] };
+    let actor = ActorRef { net: &learner.actor, kernels: learner.kernels, head, log_std: vec![] };
     let mut r = rollout::collect(&mut vec, &actor, 30, 3, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(2, 3, true, &mut rng);
     rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();

@@ -1,0 +1,174 @@
+//! The learner's side of the PyTorch comparison: the three cases of
+//! `shared/bench/torch_reference.py` with the same shapes, losses, clipping and optimizers, as
+//! one PPO minibatch update on a synthetic rollout. Used by `macrpo bench --torch-cases` and the
+//! criterion benches; nothing here asserts a time.
+
+use crate::Result;
+use crate::config::{AlgorithmConfig, CriticInput, Kernels};
+use crate::policy::ActionHead;
+use crate::ppo::{Learner, UpdateStats};
+use crate::rollout::{Rollout, Window};
+use candle_core::DType;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use std::time::Instant;
+
+/// One case of the reference script.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorchCase {
+    /// The script's name for it.
+    pub name: &'static str,
+    /// Sequences per minibatch.
+    pub batch: usize,
+    /// Steps per sequence.
+    pub len: usize,
+    /// Observation width.
+    pub obs: usize,
+    /// Action head.
+    pub head: ActionHead,
+    /// Actor hidden width.
+    pub actor_hidden: usize,
+    /// Critic hidden width.
+    pub critic_hidden: usize,
+    /// Adam learning rate of both nets.
+    pub lr: f64,
+}
+
+/// The reference script's three cases, in its order.
+pub const TORCH_CASES: [TorchCase; 3] = [
+    TorchCase {
+        name: "continuous_32x20_h64_128",
+        batch: 32,
+        len: 20,
+        obs: 32,
+        head: ActionHead::Gaussian { dim: 4 },
+        actor_hidden: 64,
+        critic_hidden: 128,
+        lr: 3e-4,
+    },
+    TorchCase {
+        name: "continuous_64x40_h64_128",
+        batch: 64,
+        len: 40,
+        obs: 32,
+        head: ActionHead::Gaussian { dim: 4 },
+        actor_hidden: 64,
+        critic_hidden: 128,
+        lr: 3e-4,
+    },
+    TorchCase {
+        name: "navigation_1500x3_h128",
+        batch: 1500,
+        len: 3,
+        obs: 18,
+        head: ActionHead::Categorical { n: 5 },
+        actor_hidden: 128,
+        critic_hidden: 128,
+        lr: 5e-3,
+    },
+];
+
+impl TorchCase {
+    /// Multiply-adds times two of one update: forward and backward (twice the forward) of
+    /// both nets' matrix products over every step. Elementwise work is not counted.
+    pub fn flops(&self) -> f64 {
+        let rows = (self.batch * self.len) as f64;
+        let net = |n_in: usize, h: usize, n_out: usize| {
+            let (n_in, h, n_out) = (n_in as f64, h as f64, n_out as f64);
+            2.0 * (n_in * h + 4.0 * h * h + 4.0 * h * h + h * n_out)
+        };
+        let critic_in = self.obs + if self.continuous() { self.head.outputs() } else { 0 };
+        3.0 * rows * (net(self.obs, self.actor_hidden, self.head.outputs()) + net(critic_in, self.critic_hidden, 1))
+    }
+
+    fn continuous(&self) -> bool {
+        matches!(self.head, ActionHead::Gaussian { .. })
+    }
+
+    /// The configuration, learner and synthetic rollout of this case: `batch` envs of one agent
+    /// and `len` steps, one actor and one critic window per env; random observations, actions,
+    /// old log-probs, advantages and returns drawn as the script draws them.
+    pub fn setup(&self, kernels: Kernels, threads: usize, seed: u64) -> Result<(AlgorithmConfig, Learner, Rollout)> {
+        let cfg = AlgorithmConfig {
+            actor_hidden: self.actor_hidden,
+            critic_hidden: self.critic_hidden,
+            batch_windows: self.batch,
+            sequence_length: self.len,
+            actor_lr: self.lr,
+            critic_lr: self.lr,
+            epochs: 1,
+            // The continuous critic reads observation and action (the script's cat(x, a)).
+            critic_input: if self.continuous() {
+                CriticInput::ObservationAndPreviousAction
+            } else {
+                CriticInput::Observation
+            },
+            kernels,
+            ..AlgorithmConfig::default()
+        };
+        let mut learner = Learner::new(&cfg, self.obs, self.head, seed, DType::F32)?;
+        learner.set_threads(threads)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (b, t) = (self.batch, self.len);
+        let total = b * t;
+        let aw = self.head.action_width();
+        let mut normal = |n: usize, shift: f32| -> Vec<f32> {
+            (0..n).map(|_| rng.sample::<f32, _>(StandardNormal) + shift).collect()
+        };
+        let obs = normal(total * self.obs, 0.0);
+        let actions = match self.head {
+            ActionHead::Gaussian { .. } => normal(total * aw, 0.0),
+            ActionHead::Categorical { n } => (0..total).map(|i| (i * 7 % n) as f32).collect(),
+        };
+        let log_probs = if self.continuous() { normal(total, -4.0) } else { vec![-1.6; total] };
+        let advantages = normal(total, 0.0);
+        let returns = normal(total, 0.0);
+        let windows: Vec<Window> = (0..b).map(|e| Window { steps: (e * t..(e + 1) * t).collect() }).collect();
+        let r = Rollout {
+            envs: b,
+            steps: t,
+            agents: 1,
+            obs_dim: self.obs,
+            action_width: aw,
+            obs,
+            actions,
+            log_probs,
+            rewards: vec![0.0; total],
+            active: vec![true; total],
+            terminated: vec![false; total],
+            truncated: vec![false; total],
+            continues: vec![true; total],
+            episode_start: (0..total).map(|i| i % t == 0).collect(),
+            actor_windows: windows.clone(),
+            actor_states: vec![0.0; b * 2 * self.actor_hidden],
+            critic_windows: windows,
+            critic_states: vec![0.0; b * 2 * self.critic_hidden],
+            values: vec![0.0; total],
+            next_values: vec![0.0; total],
+            advantages,
+            returns,
+            agent_order: vec![vec![0]; b],
+            ..Default::default()
+        };
+        Ok((cfg, learner, r))
+    }
+
+    /// Median milliseconds of one minibatch update over `runs` runs after `warmup` (the script
+    /// uses 10 and 50).
+    pub fn time_ms(&self, kernels: Kernels, threads: usize, warmup: usize, runs: usize) -> Result<f64> {
+        let (cfg, mut learner, r) = self.setup(kernels, threads, 0)?;
+        let ids: Vec<usize> = (0..self.batch).collect();
+        let mut stats = UpdateStats::default();
+        let mut times = Vec::with_capacity(runs);
+        for j in 0..warmup + runs {
+            let t = Instant::now();
+            learner.minibatch(&r, &ids, &ids, &cfg, &mut stats)?;
+            if j >= warmup {
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        times.sort_by(|a, b| a.total_cmp(b));
+        Ok(times[times.len() / 2])
+    }
+}

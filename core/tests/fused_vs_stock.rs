@@ -1,0 +1,143 @@
+//! The fused CPU kernels against the stock candle path (the reference): outputs and the
+//! gradients of every parameter on random shapes, initial states, window resets and chunkings.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use candle_core::{DType, Device, Tensor};
+use macrpo_core::fused::{HostNet, StepScratch, WindowBatch};
+use macrpo_core::nn::{LstmState, Net};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+struct Case {
+    batch: usize,
+    len: usize,
+    n_in: usize,
+    hidden: usize,
+    n_out: usize,
+    recurrent: bool,
+    resets: bool,
+}
+
+fn random(rng: &mut ChaCha8Rng, n: usize, scale: f64) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(-scale..scale)).collect()
+}
+
+/// Relative error of `got` against `want`: largest element error over the largest magnitude.
+fn rel_error(got: &[f32], want: &[f64]) -> f64 {
+    let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
+    got.iter().zip(want).fold(0.0f64, |m, (g, w)| m.max((*g as f64 - w).abs())) / scale
+}
+
+fn run(case: &Case, seed: u64) {
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let Case { batch: b, len: l, n_in, hidden: hd, n_out, .. } = *case;
+    // The reference in f64, so the comparison measures the fused kernel's f32 error alone.
+    let net = Net::new(seed, n_in, hd, n_out, case.recurrent, 1.0, DType::F64, &dev).unwrap();
+    let x = random(&mut rng, b * l * n_in, 2.0);
+    let h0 = random(&mut rng, b * hd, 0.9);
+    let c0 = random(&mut rng, b * hd, 2.0);
+    let reset: Vec<bool> = (0..b * l).map(|_| case.resets && rng.random_bool(0.25)).collect();
+    let w_loss = random(&mut rng, b * l * n_out, 1.0);
+
+    // Stock: step by step, zeroing the state where a window resets; loss = sum(out * w_loss).
+    let xt = Tensor::from_vec(x.clone(), (b, l, n_in), &dev).unwrap();
+    let mut s = LstmState {
+        h: Tensor::from_vec(h0.clone(), (b, hd), &dev).unwrap(),
+        c: Tensor::from_vec(c0.clone(), (b, hd), &dev).unwrap(),
+    };
+    let mut outs = Vec::new();
+    for t in 0..l {
+        let keep: Vec<f64> = (0..b).map(|q| if reset[q * l + t] { 0.0 } else { 1.0 }).collect();
+        let keep = Tensor::from_vec(keep, (b, 1), &dev).unwrap();
+        s = LstmState { h: s.h.broadcast_mul(&keep).unwrap(), c: s.c.broadcast_mul(&keep).unwrap() };
+        let (y, next) = net.step(&xt.narrow(1, t, 1).unwrap().squeeze(1).unwrap(), &s).unwrap();
+        outs.push(y);
+        s = next;
+    }
+    let out = Tensor::stack(&outs, 1).unwrap().reshape((b * l, n_out)).unwrap();
+    let wt = Tensor::from_vec(w_loss.clone(), (b * l, n_out), &dev).unwrap();
+    let grads = (&out * &wt).unwrap().sum_all().unwrap().backward().unwrap();
+    let want_out = out.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+
+    // Fused.
+    let f32s = |v: &[f64]| v.iter().map(|a| *a as f32).collect::<Vec<f32>>();
+    let host = HostNet::from_net(&net).unwrap();
+    let (xf, h0f, c0f) = (f32s(&x), f32s(&h0), f32s(&c0));
+    let batch = WindowBatch {
+        x: &xf,
+        h0: &h0f,
+        c0: &c0f,
+        batch: b,
+        len: l,
+        reset: if case.resets { Some(&reset) } else { None },
+    };
+    let cache = host.forward(&batch).unwrap();
+    let got_out = cache.outputs();
+    let e = rel_error(&got_out, &want_out);
+    assert!(e < 1e-5, "outputs differ by {e:e}");
+    let got = host.backward(&batch, &cache, &f32s(&w_loss)).unwrap();
+    let params = net.params();
+    assert_eq!(got.len(), params.len());
+    for (p, g) in params.iter().zip(&got) {
+        let want = grads.get(p.var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        assert_eq!(g.len(), want.len(), "{}", p.name);
+        let e = rel_error(g, &want);
+        assert!(e < 1e-5, "gradient of {} differs by {e:e}", p.name);
+    }
+
+    // Without resets, stepping one row block at a time gives the window's outputs.
+    if !case.resets {
+        let (mut h, mut c) = (h0f.clone(), c0f.clone());
+        let mut scratch = StepScratch::default();
+        let mut y = vec![0.0f32; b * n_out];
+        for t in 0..l {
+            let xs: Vec<f32> = (0..b).flat_map(|q| xf[(q * l + t) * n_in..(q * l + t + 1) * n_in].to_vec()).collect();
+            host.step(&xs, b, &mut h, &mut c, &mut y, &mut scratch).unwrap();
+            for q in 0..b {
+                for o in 0..n_out {
+                    let w = got_out[(q * l + t) * n_out + o];
+                    assert!((y[q * n_out + o] - w).abs() <= 1e-6 * w.abs().max(1.0));
+                }
+            }
+        }
+    }
+}
+
+fn cases() -> Vec<Case> {
+    let c = |batch, len, n_in, hidden, n_out, recurrent, resets| Case {
+        batch,
+        len,
+        n_in,
+        hidden,
+        n_out,
+        recurrent,
+        resets,
+    };
+    vec![
+        c(1, 1, 3, 4, 2, true, false),
+        c(5, 3, 7, 8, 1, true, false),
+        c(37, 4, 18, 16, 5, true, false),
+        c(23, 6, 6, 12, 3, true, true),
+        c(64, 9, 36, 32, 1, true, true),
+        c(17, 5, 9, 16, 4, false, false),
+    ]
+}
+
+#[test]
+fn fused_equals_stock_on_random_shapes() {
+    for (j, case) in cases().iter().enumerate() {
+        run(case, 100 + j as u64);
+    }
+}
+
+#[test]
+fn fused_equals_stock_when_chunked_over_threads() {
+    // Three threads cut the batch into three chunks whose gradients are summed.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+    pool.install(|| {
+        for (j, case) in cases().iter().enumerate().skip(2) {
+            run(case, 200 + j as u64);
+        }
+    });
+}
