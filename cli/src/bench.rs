@@ -119,14 +119,14 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
 
 /// Times the reference script's three cases at each thread count and prints one line each, in
 /// the script's format (`scripts/bench-vs-torch.sh` puts the two side by side).
-pub fn torch_cases(threads: &[usize], kernels: &str) -> Result<()> {
+pub fn torch_cases(threads: &[usize], kernels: &str, only: &str) -> Result<()> {
     let kernels: Kernels = match kernels {
         "fused" => Kernels::Fused,
         "stock" => Kernels::Stock,
         other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
     };
     for &th in threads {
-        for case in TORCH_CASES {
+        for case in TORCH_CASES.iter().filter(|c| c.name.contains(only)) {
             let ms = case.time_ms(kernels, th, 10, 50)?;
             println!(
                 "macrpo {} {} threads={th} median_ms={ms:.2} gflops={:.1}",

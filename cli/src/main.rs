@@ -70,6 +70,9 @@ enum Command {
         /// Kernels for --torch-cases: fused or stock.
         #[arg(long, default_value = "fused")]
         kernels: String,
+        /// Only the --torch-cases whose name contains this.
+        #[arg(long, default_value = "")]
+        case: String,
         /// Override a field, e.g. --set run.tensor_threads=1.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -128,8 +131,8 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
-        Command::Bench { torch_cases: true, threads, kernels, .. } => {
-            macrpo::bench::torch_cases(&threads, &kernels)?;
+        Command::Bench { torch_cases: true, threads, kernels, case, .. } => {
+            macrpo::bench::torch_cases(&threads, &kernels, &case)?;
             Ok(0)
         }
         Command::Bench { scenario, full_iteration, overrides, .. } => {

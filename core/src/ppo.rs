@@ -13,7 +13,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Adam with PyTorch's defaults (betas 0.9, 0.999, eps 1e-8, no weight decay). Written here
 /// rather than taken from candle because candle's optimizer keeps its moments private, and a
-/// checkpoint must hold them.
+/// checkpoint must hold them. The update is one host loop per parameter at the parameter's
+/// precision (as PyTorch computes it): cheaper than the dozen candle ops per parameter it replaces.
 #[derive(Debug)]
 pub struct Adam {
     params: Vec<Param>,
@@ -29,6 +30,54 @@ const BETA1: f64 = 0.9;
 const BETA2: f64 = 0.999;
 const EPS: f64 = 1e-8;
 
+/// The scalars of one Adam step: gradient scale, learning rate, bias corrections.
+#[derive(Debug, Clone, Copy)]
+struct AdamStep {
+    scale: f64,
+    lr: f64,
+    c1: f64,
+    c2: f64,
+}
+
+/// One Adam step on host slices, for f32 and f64 parameters.
+trait AdamFloat: candle_core::WithDType {
+    fn adam(w: &mut [Self], g: &[Self], m: &mut [Self], v: &mut [Self], k: AdamStep);
+}
+
+macro_rules! adam_float {
+    ($t:ty) => {
+        impl AdamFloat for $t {
+            fn adam(w: &mut [$t], g: &[$t], m: &mut [$t], v: &mut [$t], k: AdamStep) {
+                let (b1, b2, eps) = (BETA1 as $t, BETA2 as $t, EPS as $t);
+                let (scale, lr, c1, c2) = (k.scale as $t, k.lr as $t, k.c1 as $t, k.c2 as $t);
+                for (((w, g), m), v) in w.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                    let g = g * scale;
+                    *m = b1 * *m + (1.0 - b1) * g;
+                    *v = b2 * *v + (1.0 - b2) * g * g;
+                    *w -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+                }
+            }
+        }
+    };
+}
+adam_float!(f32);
+adam_float!(f64);
+
+fn adam_param<T: AdamFloat>(p: &Param, g: &Tensor, m: &mut Tensor, v: &mut Tensor, k: AdamStep) -> Result<()> {
+    let t = p.var.as_tensor();
+    let host = |x: &Tensor| -> Result<Vec<T>> { Ok(x.flatten_all()?.to_dtype(t.dtype())?.to_vec1::<T>()?) };
+    let (mut w, g, mut mh, mut vh) = (host(t)?, host(g)?, host(m)?, host(v)?);
+    if g.len() != w.len() {
+        return Err(CoreError::Kernel(format!("gradient of `{}` has the wrong size", p.name)));
+    }
+    T::adam(&mut w, &g, &mut mh, &mut vh, k);
+    let back = |x: Vec<T>| -> Result<Tensor> { Ok(Tensor::from_vec(x, t.dims(), t.device())?) };
+    p.var.set(&back(w)?)?;
+    *m = back(mh)?;
+    *v = back(vh)?;
+    Ok(())
+}
+
 impl Adam {
     /// Zero moments for `params`.
     pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
@@ -43,30 +92,32 @@ impl Adam {
 
     /// One update with `grads` (same order as the parameters).
     pub fn apply(&mut self, grads: &[Tensor]) -> Result<()> {
+        self.apply_scaled(grads, 1.0)
+    }
+
+    /// One update with `grads` multiplied by `scale` (the grad-norm clipping coefficient).
+    pub fn apply_scaled(&mut self, grads: &[Tensor], scale: f64) -> Result<()> {
         self.step += 1;
         let t = self.step as i32;
-        let c1 = 1.0 - BETA1.powi(t);
-        let c2 = 1.0 - BETA2.powi(t);
+        let k = AdamStep { scale, lr: self.lr, c1: 1.0 - BETA1.powi(t), c2: 1.0 - BETA2.powi(t) };
         for (j, (p, g)) in self.params.iter().zip(grads).enumerate() {
-            let m = ((&self.m[j] * BETA1)? + (g * (1.0 - BETA1))?)?;
-            let v = ((&self.v[j] * BETA2)? + (g.sqr()? * (1.0 - BETA2))?)?;
-            let denom = ((&v / c2)?.sqrt()? + EPS)?;
-            let update = ((&m / c1)? / denom)?;
-            p.var.set(&(p.var.as_tensor() - (update * self.lr)?)?)?;
-            self.m[j] = m;
-            self.v[j] = v;
+            let (m, v) = (&mut self.m[j], &mut self.v[j]);
+            match p.var.as_tensor().dtype() {
+                DType::F64 => adam_param::<f64>(p, g, m, v, k)?,
+                _ => adam_param::<f32>(p, g, m, v, k)?,
+            }
         }
         Ok(())
     }
 
     /// The moments as named tensors (`{prefix}.{param}.m` and `.v`).
-    pub fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
+    pub fn state(&self, prefix: &str) -> Result<Vec<(String, Tensor)>> {
         let mut out = Vec::new();
         for (j, p) in self.params.iter().enumerate() {
             out.push((format!("{prefix}.{}.m", p.name), self.m[j].clone()));
             out.push((format!("{prefix}.{}.v", p.name), self.v[j].clone()));
         }
-        out
+        Ok(out)
     }
 
     /// Restores the moments from named tensors written by [`Adam::state`].
@@ -97,15 +148,29 @@ pub fn gradients(loss: &Tensor, params: &[Param]) -> Result<Vec<Tensor>> {
         .collect()
 }
 
+/// The global L2 norm of `grads` (summed on the host in f64).
+pub fn global_norm(grads: &[Tensor]) -> Result<f64> {
+    let mut sq = 0.0f64;
+    for g in grads {
+        sq += match g.dtype() {
+            DType::F64 => g.flatten_all()?.to_vec1::<f64>()?.iter().map(|v| v * v).sum::<f64>(),
+            _ => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?.iter().map(|v| (v * v) as f64).sum::<f64>(),
+        };
+    }
+    Ok(sq.sqrt())
+}
+
+/// The factor PyTorch's `clip_grad_norm_` scales gradients of global norm `norm` by: at most 1,
+/// `max_norm / (norm + 1e-6)` above the limit.
+pub fn clip_coefficient(norm: f64, max_norm: f64) -> f64 {
+    (max_norm / (norm + 1e-6)).min(1.0)
+}
+
 /// Scales `grads` so their global L2 norm is at most `max_norm` (PyTorch's
 /// `clip_grad_norm_`, with its 1e-6 guard). Returns the norm before clipping.
 pub fn clip_global_norm(grads: &mut [Tensor], max_norm: f64) -> Result<f64> {
-    let mut sq = 0.0f64;
-    for g in grads.iter() {
-        sq += g.sqr()?.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?;
-    }
-    let norm = sq.sqrt();
-    let coef = max_norm / (norm + 1e-6);
+    let norm = global_norm(grads)?;
+    let coef = clip_coefficient(norm, max_norm);
     if coef < 1.0 {
         for g in grads.iter_mut() {
             *g = (&*g * coef)?;
@@ -228,12 +293,26 @@ fn uses_fused(net: &Net, kernels: Kernels) -> bool {
     kernels == Kernels::Fused && net.dtype() == DType::F32 && net.device().is_cpu()
 }
 
+/// The fused kernels' buffers, kept from one minibatch to the next.
+type CacheSlot = std::sync::Mutex<WindowCache>;
+
+fn take_cache(slot: &CacheSlot) -> WindowCache {
+    slot.lock().map(|mut c| std::mem::take(&mut *c)).unwrap_or_default()
+}
+
+fn return_cache(slot: &CacheSlot, cache: WindowCache) {
+    if let Ok(mut c) = slot.lock() {
+        *c = cache;
+    }
+}
+
 /// The net's outputs `[B * L, out]` on `batch`.
-fn forward(net: &Net, kernels: Kernels, batch: &Batch) -> Result<(Tensor, Forward)> {
+fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Result<(Tensor, Forward)> {
     let (b, l) = (batch.batch, batch.len);
     if uses_fused(net, kernels) {
         let host = Box::new(HostNet::from_net(net)?);
-        let cache = host.forward(&batch.view())?;
+        let mut cache = take_cache(slot);
+        host.forward(&batch.view(), &mut cache)?;
         let out = Var::from_tensor(&Tensor::from_vec(cache.outputs(), (b * l, host.outputs()), net.device())?)?;
         return Ok((out.as_tensor().clone(), Forward::Fused { host, cache, out }));
     }
@@ -251,16 +330,22 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch) -> Result<(Tensor, Forwar
 
 /// Gradients of `loss` for `params`: the net's own parameters first (as [`Net::params`]
 /// lists them), then any others (the Gaussian log-std), which always come from the tape.
-fn net_gradients(loss: &Tensor, fwd: &Forward, batch: &Batch, params: &[Param]) -> Result<Vec<Tensor>> {
+fn net_gradients(
+    loss: &Tensor,
+    fwd: Forward,
+    batch: &Batch,
+    params: &[Param],
+    slot: &CacheSlot,
+) -> Result<Vec<Tensor>> {
     match fwd {
         Forward::Stock => gradients(loss, params),
-        Forward::Fused { host, cache, out } => {
+        Forward::Fused { host, mut cache, out } => {
             let store = loss.backward()?;
             let d_out: Vec<f32> = match store.get(out.as_tensor()) {
                 Some(g) => g.flatten_all()?.to_vec1()?,
                 None => vec![0.0; out.as_tensor().elem_count()],
             };
-            let net_grads = host.backward(&batch.view(), cache, &d_out)?;
+            let net_grads = host.backward(&batch.view(), &mut cache, &d_out)?;
             let mut grads = Vec::with_capacity(params.len());
             for (j, p) in params.iter().enumerate() {
                 let t = p.var.as_tensor();
@@ -272,6 +357,7 @@ fn net_gradients(loss: &Tensor, fwd: &Forward, batch: &Batch, params: &[Param]) 
                     },
                 });
             }
+            return_cache(slot, cache);
             Ok(grads)
         }
     }
@@ -330,6 +416,9 @@ pub struct Learner {
     pub kernels: Kernels,
     /// The threads the fused kernels spread a minibatch over (None: the caller's rayon pool).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// The fused kernels' buffers of the actor and the critic.
+    actor_cache: CacheSlot,
+    critic_cache: CacheSlot,
 }
 
 impl Learner {
@@ -352,7 +441,19 @@ impl Learner {
         }
         let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
         let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
-        Ok(Learner { actor, log_std, critic, head, actor_opt, critic_opt, obs_dim, kernels: cfg.kernels, pool: None })
+        Ok(Learner {
+            actor,
+            log_std,
+            critic,
+            head,
+            actor_opt,
+            critic_opt,
+            obs_dim,
+            kernels: cfg.kernels,
+            pool: None,
+            actor_cache: CacheSlot::default(),
+            critic_cache: CacheSlot::default(),
+        })
     }
 
     /// Runs the fused kernels' minibatch work on `threads` threads of their own (0 = one per
@@ -417,7 +518,7 @@ impl Learner {
         if cfg.normalize_advantages {
             normalize(&mut adv, &batch.mask);
         }
-        let (out, fwd) = forward(&self.actor, self.kernels, &batch)?;
+        let (out, fwd) = forward(&self.actor, self.kernels, &batch, &self.actor_cache)?;
         let act = Tensor::from_vec(actions, (windows.len() * l, aw), dev)?.to_dtype(dt)?;
         let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
         let (logp, ent) = self.head.log_prob_entropy(&out, &act, log_std)?;
@@ -470,7 +571,7 @@ impl Learner {
         let dt = self.critic.dtype();
         let targets = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
         let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
-        let (v, fwd) = forward(&self.critic, self.kernels, &batch)?;
+        let (v, fwd) = forward(&self.critic, self.kernels, &batch, &self.critic_cache)?;
         let v = v.squeeze(1)?;
         let targets = Tensor::from_vec(targets, windows.len() * l, dev)?.to_dtype(dt)?;
         let old = Tensor::from_vec(old, windows.len() * l, dev)?.to_dtype(dt)?;
@@ -491,6 +592,27 @@ impl Learner {
         self.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s))
     }
 
+    /// The unclipped gradients of a minibatch's actor loss (actor windows `a_ids`; actor
+    /// parameters then the log-std) and critic loss (critic windows `c_ids`), with the actor's
+    /// diagnostics `[loss, entropy, approx KL, clip fraction]` and the critic loss. Runs on the
+    /// learner's threads.
+    #[allow(clippy::type_complexity)]
+    pub fn minibatch_gradients(
+        &mut self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+    ) -> Result<(Vec<Tensor>, Vec<Tensor>, [f64; 4], f64)> {
+        self.on_threads(|l| {
+            let (loss, st, batch, fwd) = l.actor_pass(r, a_ids, cfg)?;
+            let ga = net_gradients(&loss, fwd, &batch, l.actor_opt.params(), &l.actor_cache)?;
+            let (vloss, batch, fwd) = l.critic_pass(r, c_ids, cfg)?;
+            let gc = net_gradients(&vloss, fwd, &batch, l.critic_opt.params(), &l.critic_cache)?;
+            Ok((ga, gc, st, vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
+        })
+    }
+
     fn minibatch_here(
         &mut self,
         r: &Rollout,
@@ -500,13 +622,15 @@ impl Learner {
         s: &mut UpdateStats,
     ) -> Result<()> {
         let (loss, st, batch, fwd) = self.actor_pass(r, a_ids, cfg)?;
-        let mut g = net_gradients(&loss, &fwd, &batch, self.actor_opt.params())?;
-        s.actor_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
-        self.actor_opt.apply(&g)?;
+        let g = net_gradients(&loss, fwd, &batch, self.actor_opt.params(), &self.actor_cache)?;
+        let norm = global_norm(&g)?;
+        self.actor_opt.apply_scaled(&g, clip_coefficient(norm, cfg.max_grad_norm))?;
+        s.actor_grad_norm += norm;
         let (vloss, batch, fwd) = self.critic_pass(r, c_ids, cfg)?;
-        let mut g = net_gradients(&vloss, &fwd, &batch, self.critic_opt.params())?;
-        s.critic_grad_norm += clip_global_norm(&mut g, cfg.max_grad_norm)?;
-        self.critic_opt.apply(&g)?;
+        let g = net_gradients(&vloss, fwd, &batch, self.critic_opt.params(), &self.critic_cache)?;
+        let norm = global_norm(&g)?;
+        self.critic_opt.apply_scaled(&g, clip_coefficient(norm, cfg.max_grad_norm))?;
+        s.critic_grad_norm += norm;
         s.actor_loss += st[0];
         s.entropy += st[1];
         s.approx_kl += st[2];

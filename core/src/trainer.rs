@@ -277,7 +277,7 @@ impl Trainer {
     }
 
     /// Tensors and metadata of a checkpoint of the current state.
-    fn checkpoint_parts(&self, scenario: &str) -> (Vec<(String, Tensor)>, CheckpointMeta) {
+    fn checkpoint_parts(&self, scenario: &str) -> Result<(Vec<(String, Tensor)>, CheckpointMeta)> {
         let l = &self.learner;
         let mut tensors: Vec<(String, Tensor)> = Vec::new();
         for p in l.actor_opt.params() {
@@ -286,8 +286,8 @@ impl Trainer {
         for p in l.critic_opt.params() {
             tensors.push((format!("critic.{}", p.name), p.var.as_tensor().clone()));
         }
-        tensors.extend(l.actor_opt.state("adam.actor"));
-        tensors.extend(l.critic_opt.state("adam.critic"));
+        tensors.extend(l.actor_opt.state("adam.actor")?);
+        tensors.extend(l.critic_opt.state("adam.critic")?);
         let meta = CheckpointMeta {
             format: FORMAT_VERSION,
             iteration: self.iteration,
@@ -297,12 +297,12 @@ impl Trainer {
             critic_adam_step: l.critic_opt.step,
             scenario: scenario.to_string(),
         };
-        (tensors, meta)
+        Ok((tensors, meta))
     }
 
     /// Writes a checkpoint atomically.
     pub fn save(&self, path: &Path, scenario: &str) -> Result<()> {
-        let (tensors, meta) = self.checkpoint_parts(scenario);
+        let (tensors, meta) = self.checkpoint_parts(scenario)?;
         checkpoint::save(path, &tensors, &meta)
     }
 

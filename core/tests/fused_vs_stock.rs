@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use candle_core::{DType, Device, Tensor};
-use macrpo_core::fused::{HostNet, StepScratch, WindowBatch};
+use macrpo_core::fused::{HostNet, StepScratch, WindowBatch, WindowCache};
 use macrpo_core::nn::{LstmState, Net};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,7 +28,8 @@ fn rel_error(got: &[f32], want: &[f64]) -> f64 {
     got.iter().zip(want).fold(0.0f64, |m, (g, w)| m.max((*g as f64 - w).abs())) / scale
 }
 
-fn run(case: &Case, seed: u64) {
+/// `cache` carries the buffers of earlier cases (other shapes): stale contents must not leak.
+fn run(case: &Case, seed: u64, cache: &mut WindowCache) {
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let Case { batch: b, len: l, n_in, hidden: hd, n_out, .. } = *case;
@@ -72,11 +73,11 @@ fn run(case: &Case, seed: u64) {
         len: l,
         reset: if case.resets { Some(&reset) } else { None },
     };
-    let cache = host.forward(&batch).unwrap();
+    host.forward(&batch, cache).unwrap();
     let got_out = cache.outputs();
     let e = rel_error(&got_out, &want_out);
     assert!(e < 1e-5, "outputs differ by {e:e}");
-    let got = host.backward(&batch, &cache, &f32s(&w_loss)).unwrap();
+    let got = host.backward(&batch, cache, &f32s(&w_loss)).unwrap().clone();
     let params = net.params();
     assert_eq!(got.len(), params.len());
     for (p, g) in params.iter().zip(&got) {
@@ -126,8 +127,13 @@ fn cases() -> Vec<Case> {
 
 #[test]
 fn fused_equals_stock_on_random_shapes() {
+    let mut cache = WindowCache::default();
     for (j, case) in cases().iter().enumerate() {
-        run(case, 100 + j as u64);
+        run(case, 100 + j as u64, &mut cache);
+    }
+    // Again, largest first, so every buffer shrinks and grows with stale data in it.
+    for (j, case) in cases().iter().enumerate().rev() {
+        run(case, 300 + j as u64, &mut cache);
     }
 }
 
@@ -136,8 +142,34 @@ fn fused_equals_stock_when_chunked_over_threads() {
     // Three threads cut the batch into three chunks whose gradients are summed.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
     pool.install(|| {
+        let mut cache = WindowCache::default();
         for (j, case) in cases().iter().enumerate().skip(2) {
-            run(case, 200 + j as u64);
+            run(case, 200 + j as u64, &mut cache);
         }
     });
+}
+
+#[test]
+fn learner_gradients_fused_equal_stock_on_the_reference_cases() {
+    // The whole minibatch as the learner computes it (batching, heads, eq. 7 and 8 losses):
+    // both implementations on f32 nets with the same weights and data.
+    use macrpo_core::bench::TORCH_CASES;
+    use macrpo_core::config::Kernels;
+    for case in TORCH_CASES {
+        let (cfg, mut fused, r) = case.setup(Kernels::Fused, 2, 7).unwrap();
+        let (cfg_s, mut stock, _) = case.setup(Kernels::Stock, 2, 7).unwrap();
+        let ids: Vec<usize> = (0..case.batch).collect();
+        let (fa, fc, fs, fv) = fused.minibatch_gradients(&r, &ids, &ids, &cfg).unwrap();
+        let (sa, sc, ss, sv) = stock.minibatch_gradients(&r, &ids, &ids, &cfg_s).unwrap();
+        assert!((fs[0] - ss[0]).abs() <= 1e-5 * ss[0].abs().max(1.0), "{}: actor loss {fs:?} vs {ss:?}", case.name);
+        assert!((fv - sv).abs() <= 1e-5 * sv.abs().max(1.0), "{}: critic loss {fv} vs {sv}", case.name);
+        let names: Vec<String> =
+            fused.actor_opt.params().iter().chain(fused.critic_opt.params()).map(|p| p.name.clone()).collect();
+        for ((f, s), name) in fa.iter().chain(&fc).zip(sa.iter().chain(&sc)).zip(names) {
+            let f = f.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let s: Vec<f64> = s.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| *v as f64).collect();
+            let e = rel_error(&f, &s);
+            assert!(e < 1e-5, "{}: gradient of {name} differs by {e:e}", case.name);
+        }
+    }
 }

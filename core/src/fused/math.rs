@@ -46,6 +46,14 @@ pub fn tanh(x: f32) -> f32 {
     if x.abs() < 0.3 { small } else { large }
 }
 
+/// `sigmoid` in place.
+#[inline(always)]
+pub fn sigmoid_slice(xs: &mut [f32]) {
+    for x in xs {
+        *x = sigmoid(*x);
+    }
+}
+
 /// `tanh` in place.
 #[inline(always)]
 pub fn tanh_slice(xs: &mut [f32]) {

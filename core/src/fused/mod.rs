@@ -38,12 +38,17 @@ enum HostCore {
         w_ih: Vec<f32>,
         /// `[4H, H]`.
         w_hh: Vec<f32>,
+        /// Transposes `[H, 4H]`, for the forward products.
+        w_ih_t: Vec<f32>,
+        w_hh_t: Vec<f32>,
         /// `b_ih + b_hh`, `[4H]`.
         bias: Vec<f32>,
     },
     Linear {
         /// `[H, H]`.
         w: Vec<f32>,
+        /// Its transpose.
+        w_t: Vec<f32>,
         /// `[H]`.
         b: Vec<f32>,
     },
@@ -55,11 +60,27 @@ pub struct HostNet {
     n_in: usize,
     hidden: usize,
     n_out: usize,
-    fc_w: Vec<f32>,
     fc_b: Vec<f32>,
     core: HostCore,
     out_w: Vec<f32>,
     out_b: Vec<f32>,
+    /// Transposes of the input layer's weight `[H, in]` and of `out_w`: `gemm` runs the forward
+    /// products 15-60 % faster with a row-major right-hand side than with a transposed view
+    /// (measured at these shapes). The input weight itself is not needed: no gradient flows to
+    /// the inputs.
+    fc_wt: Vec<f32>,
+    out_wt: Vec<f32>,
+}
+
+/// The transpose of a row-major `rows x cols` matrix.
+fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0.0f32; m.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = m[r * cols + c];
+        }
+    }
+    t
 }
 
 /// Reusable buffers of [`HostNet::step`], so inference allocates nothing once warm.
@@ -88,8 +109,9 @@ pub struct WindowBatch<'a> {
     pub reset: Option<&'a [bool]>,
 }
 
-/// What [`HostNet::forward`] keeps for the backward pass, per chunk.
-#[derive(Debug, Clone)]
+/// What [`HostNet::forward`] keeps for the backward pass, and the backward's buffers, per
+/// chunk. Kept between minibatches (see [`WindowCache`]) so the same memory is reused.
+#[derive(Debug, Clone, Default)]
 struct ChunkCache {
     first: usize,
     seqs: usize,
@@ -100,16 +122,27 @@ struct ChunkCache {
     /// State entering each step `[rows, H]` (LSTM).
     h_prev: Vec<f32>,
     c_prev: Vec<f32>,
-    /// tanh of the new cell state (LSTM).
+    /// The new cell state and its tanh (LSTM).
+    c: Vec<f32>,
     tanh_c: Vec<f32>,
     /// Output of the middle layer `[rows, H]`.
     y: Vec<f32>,
     /// Net outputs `[rows, out]`.
     out: Vec<f32>,
+    /// Backward buffers: gradients of y, z and the gate pre-activations; the carried
+    /// recurrent gradients; this chunk's parameter gradients.
+    d_y: Vec<f32>,
+    d_z: Vec<f32>,
+    d_gates: Vec<f32>,
+    dh_next: Vec<f32>,
+    dc: Vec<f32>,
+    dh: Vec<f32>,
+    grads: Gradients,
 }
 
-/// The forward pass of a window batch: its outputs and what the backward needs.
-#[derive(Debug, Clone)]
+/// The forward pass of a window batch: its outputs and what the backward needs. Pass the same
+/// cache to every forward so its buffers are reused instead of allocated again.
+#[derive(Debug, Clone, Default)]
 pub struct WindowCache {
     chunks: Vec<ChunkCache>,
     batch: usize,
@@ -121,6 +154,24 @@ impl WindowCache {
     pub fn outputs(&self) -> Vec<f32> {
         self.chunks.iter().flat_map(|c| c.out.iter().copied()).collect()
     }
+}
+
+/// `v` with exactly `n` elements, reusing its memory. The contents are stale: callers
+/// overwrite every element or zero it.
+#[inline(always)]
+fn sized(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() != n {
+        v.resize(n, 0.0);
+    }
+    &mut v[..n]
+}
+
+/// `v` with exactly `n` zeros.
+#[inline(always)]
+fn zeroed(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    let s = sized(v, n);
+    s.fill(0.0);
+    s
 }
 
 /// `dst[r, :] = bias` for every row.
@@ -150,10 +201,9 @@ fn add_column_sums(acc: &mut [f32], m: &[f32]) {
 fn activate_gates(gates: &mut [f32], n: usize) {
     let (sig_if, rest) = gates.split_at_mut(2 * n);
     let (g, o) = rest.split_at_mut(n);
-    for v in sig_if.iter_mut().chain(o.iter_mut()) {
-        *v = math::sigmoid(*v);
-    }
+    math::sigmoid_slice(sig_if);
     math::tanh_slice(g);
+    math::sigmoid_slice(o);
 }
 
 /// The LSTM cell on one row: `gates` holds the pre-activations i, f, g, o and receives their
@@ -225,29 +275,38 @@ pub type Gradients = Vec<Vec<f32>>;
 impl HostNet {
     /// Copies `net`'s current weights.
     pub fn from_net(net: &Net) -> Result<Self> {
+        let hidden = net.hidden();
         let core = match &net.core {
             Core::Lstm(l) => {
                 let b_ih = host(&l.bias_ih)?;
                 let b_hh = host(&l.bias_hh)?;
+                let (w_ih, w_hh) = (host(&l.weight_ih)?, host(&l.weight_hh)?);
                 HostCore::Lstm {
-                    w_ih: host(&l.weight_ih)?,
-                    w_hh: host(&l.weight_hh)?,
+                    w_ih_t: transpose(&w_ih, 4 * hidden, hidden),
+                    w_hh_t: transpose(&w_hh, 4 * hidden, hidden),
+                    w_ih,
+                    w_hh,
                     bias: b_ih.iter().zip(&b_hh).map(|(a, b)| a + b).collect(),
                 }
             }
-            Core::Linear(l) => HostCore::Linear { w: host(&l.weight)?, b: host(&l.bias)? },
+            Core::Linear(l) => {
+                let w = host(&l.weight)?;
+                HostCore::Linear { w_t: transpose(&w, hidden, hidden), w, b: host(&l.bias)? }
+            }
         };
-        let hidden = net.hidden();
         let fc_w = host(&net.input.weight)?;
+        let out_w = host(&net.head.weight)?;
         let out_b = host(&net.head.bias)?;
+        let (n_in, n_out) = (fc_w.len() / hidden, out_b.len());
         Ok(HostNet {
-            n_in: fc_w.len() / hidden,
+            n_in,
             hidden,
-            n_out: out_b.len(),
-            fc_w,
+            n_out,
+            fc_wt: transpose(&fc_w, hidden, n_in),
+            out_wt: transpose(&out_w, n_out, hidden),
             fc_b: host(&net.input.bias)?,
             core,
-            out_w: host(&net.head.weight)?,
+            out_w,
             out_b,
         })
     }
@@ -307,30 +366,30 @@ impl HostNet {
         matmul(
             MatMut::new(z, rows, hd),
             MatRef::new(x, rows, self.n_in),
-            MatRef::new(&self.fc_w, hd, self.n_in).t(),
+            MatRef::new(&self.fc_wt, self.n_in, hd),
             true,
         )?;
         math::tanh_slice(z);
         let y: &[f32] = match &self.core {
-            HostCore::Lstm { w_ih, w_hh, bias } => {
+            HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 self.check("step hidden state", h.len(), rows * hd)?;
                 self.check("step cell state", c.len(), rows * hd)?;
                 let g4 = 4 * hd;
                 scratch.gates.resize(rows * g4, 0.0);
                 let gates = &mut scratch.gates[..rows * g4];
                 fill_rows(gates, bias);
-                matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih, g4, hd).t(), true)?;
-                matmul(MatMut::new(gates, rows, g4), MatRef::new(h, rows, hd), MatRef::new(w_hh, g4, hd).t(), true)?;
+                matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), true)?;
+                matmul(MatMut::new(gates, rows, g4), MatRef::new(h, rows, hd), MatRef::new(w_hh_t, hd, g4), true)?;
                 for (r, g) in gates.chunks_exact_mut(g4).enumerate() {
                     cell_step(g, &mut c[r * hd..(r + 1) * hd], &mut h[r * hd..(r + 1) * hd]);
                 }
                 h
             }
-            HostCore::Linear { w, b } => {
+            HostCore::Linear { w_t, b, .. } => {
                 scratch.y.resize(rows * hd, 0.0);
                 let y = &mut scratch.y[..rows * hd];
                 fill_rows(y, b);
-                matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w, hd, hd).t(), true)?;
+                matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
                 math::tanh_slice(y);
                 y
             }
@@ -339,14 +398,14 @@ impl HostNet {
         matmul(
             MatMut::new(out, rows, self.n_out),
             MatRef::new(y, rows, hd),
-            MatRef::new(&self.out_w, self.n_out, hd).t(),
+            MatRef::new(&self.out_wt, hd, self.n_out),
             true,
         )
     }
 
-    /// The forward pass over a batch of windows, in parallel over one chunk of sequences per
-    /// rayon thread.
-    pub fn forward(&self, b: &WindowBatch<'_>) -> Result<WindowCache> {
+    /// The forward pass over a batch of windows into `cache` (its buffers reused), in
+    /// parallel over one chunk of sequences per rayon thread.
+    pub fn forward(&self, b: &WindowBatch<'_>, cache: &mut WindowCache) -> Result<()> {
         let hd = self.hidden;
         self.check("window inputs", b.x.len(), b.batch * b.len * self.n_in)?;
         self.check("window initial hidden state", b.h0.len(), b.batch * hd)?;
@@ -355,54 +414,39 @@ impl HostNet {
             self.check("window resets", r.len(), b.batch * b.len)?;
         }
         let ranges = chunk_ranges(b.batch);
-        let chunks = ranges
-            .into_par_iter()
-            .map(|(first, seqs)| self.forward_chunk(b, first, seqs))
-            .collect::<Result<Vec<_>>>()?;
-        Ok(WindowCache { chunks, batch: b.batch, len: b.len })
-    }
-
-    fn forward_chunk(&self, b: &WindowBatch<'_>, first: usize, seqs: usize) -> Result<ChunkCache> {
-        pulp::Arch::new().dispatch(ForwardChunk { net: self, b, first, seqs })
+        cache.chunks.resize_with(ranges.len(), ChunkCache::default);
+        for (c, (first, seqs)) in cache.chunks.iter_mut().zip(ranges) {
+            c.first = first;
+            c.seqs = seqs;
+        }
+        cache.batch = b.batch;
+        cache.len = b.len;
+        cache.chunks.par_iter_mut().map(|c| pulp::Arch::new().dispatch(ForwardChunk { net: self, b, c })).collect()
     }
 
     #[inline(always)]
-    fn forward_chunk_body(&self, b: &WindowBatch<'_>, first: usize, seqs: usize) -> Result<ChunkCache> {
-        let (hd, l, ni) = (self.hidden, b.len, self.n_in);
+    fn forward_chunk_body(&self, b: &WindowBatch<'_>, cache: &mut ChunkCache) -> Result<()> {
+        let (hd, l, ni, no) = (self.hidden, b.len, self.n_in, self.n_out);
+        let (first, seqs) = (cache.first, cache.seqs);
         let rows = seqs * l;
         let x = &b.x[first * l * ni..(first + seqs) * l * ni];
-        let mut z = vec![0.0f32; rows * hd];
-        fill_rows(&mut z, &self.fc_b);
-        matmul(MatMut::new(&mut z, rows, hd), MatRef::new(x, rows, ni), MatRef::new(&self.fc_w, hd, ni).t(), true)?;
-        math::tanh_slice(&mut z);
-        let mut cache = ChunkCache {
-            first,
-            seqs,
-            z,
-            gates: Vec::new(),
-            h_prev: Vec::new(),
-            c_prev: Vec::new(),
-            tanh_c: Vec::new(),
-            y: vec![0.0f32; rows * hd],
-            out: vec![0.0f32; rows * self.n_out],
-        };
+        let z = sized(&mut cache.z, rows * hd);
+        fill_rows(z, &self.fc_b);
+        matmul(MatMut::new(z, rows, hd), MatRef::new(x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
+        math::tanh_slice(z);
+        let z = &cache.z;
+        let y = sized(&mut cache.y, rows * hd);
         match &self.core {
-            HostCore::Lstm { w_ih, w_hh, bias } => {
+            HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 let g4 = 4 * hd;
-                let mut gates = vec![0.0f32; rows * g4];
-                fill_rows(&mut gates, bias);
-                let z = &cache.z;
-                matmul(
-                    MatMut::new(&mut gates, rows, g4),
-                    MatRef::new(z, rows, hd),
-                    MatRef::new(w_ih, g4, hd).t(),
-                    true,
-                )?;
-                let mut h_prev = vec![0.0f32; rows * hd];
-                let mut c_prev = vec![0.0f32; rows * hd];
-                let mut c = vec![0.0f32; rows * hd];
-                let mut tanh_c = vec![0.0f32; rows * hd];
-                let h = &mut cache.y;
+                let gates = sized(&mut cache.gates, rows * g4);
+                fill_rows(gates, bias);
+                matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), true)?;
+                let h_prev = sized(&mut cache.h_prev, rows * hd);
+                let c_prev = sized(&mut cache.c_prev, rows * hd);
+                let c = sized(&mut cache.c, rows * hd);
+                let tanh_c = sized(&mut cache.tanh_c, rows * hd);
+                let h = y;
                 for t in 0..l {
                     for q in 0..seqs {
                         let at = (q * l + t) * hd..(q * l + t + 1) * hd;
@@ -421,9 +465,9 @@ impl HostNet {
                         }
                     }
                     matmul(
-                        MatMut::strided(&mut gates, t * g4, seqs, g4, l * g4),
-                        MatRef::strided(&h_prev, t * hd, seqs, hd, l * hd),
-                        MatRef::new(w_hh, g4, hd).t(),
+                        MatMut::strided(gates, t * g4, seqs, g4, l * g4),
+                        MatRef::strided(h_prev, t * hd, seqs, hd, l * hd),
+                        MatRef::new(w_hh_t, hd, g4),
                         true,
                     )?;
                     for q in 0..seqs {
@@ -438,83 +482,82 @@ impl HostNet {
                         );
                     }
                 }
-                cache.gates = gates;
-                cache.h_prev = h_prev;
-                cache.c_prev = c_prev;
-                cache.tanh_c = tanh_c;
             }
-            HostCore::Linear { w, b: bias } => {
-                fill_rows(&mut cache.y, bias);
-                matmul(
-                    MatMut::new(&mut cache.y, rows, hd),
-                    MatRef::new(&cache.z, rows, hd),
-                    MatRef::new(w, hd, hd).t(),
-                    true,
-                )?;
-                math::tanh_slice(&mut cache.y);
+            HostCore::Linear { w_t, b: bias, .. } => {
+                fill_rows(y, bias);
+                matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
+                math::tanh_slice(y);
             }
         }
-        fill_rows(&mut cache.out, &self.out_b);
-        let no = self.n_out;
-        matmul(
-            MatMut::new(&mut cache.out, rows, no),
-            MatRef::new(&cache.y, rows, hd),
-            MatRef::new(&self.out_w, no, hd).t(),
-            true,
-        )?;
-        Ok(cache)
+        let out = sized(&mut cache.out, rows * no);
+        fill_rows(out, &self.out_b);
+        matmul(MatMut::new(out, rows, no), MatRef::new(&cache.y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)
     }
 
     /// Gradients of every parameter ([`Net::params`] order) given `d_out`, the loss gradient
     /// of the outputs `[B * L, out]`; `b` must be the batch `cache` was computed from.
-    pub fn backward(&self, b: &WindowBatch<'_>, cache: &WindowCache, d_out: &[f32]) -> Result<Gradients> {
+    pub fn backward<'c>(
+        &self,
+        b: &WindowBatch<'_>,
+        cache: &'c mut WindowCache,
+        d_out: &[f32],
+    ) -> Result<&'c Gradients> {
         self.check("output gradient", d_out.len(), cache.batch * cache.len * self.n_out)?;
         if cache.batch != b.batch || cache.len != b.len {
             return Err(CoreError::Kernel("backward got another batch than its forward".into()));
         }
-        let parts =
-            cache.chunks.par_iter().map(|c| self.backward_chunk(b, c, d_out)).collect::<Result<Vec<Gradients>>>()?;
-        let mut parts = parts.into_iter();
-        let mut total = parts.next().ok_or_else(|| CoreError::Kernel("empty batch".into()))?;
-        for p in parts {
-            for (t, g) in total.iter_mut().zip(p) {
+        cache
+            .chunks
+            .par_iter_mut()
+            .map(|c| pulp::Arch::new().dispatch(BackwardChunk { net: self, b, c, d_out }))
+            .collect::<Result<()>>()?;
+        // Sum the chunks' gradients into the first, in chunk order (reproducible).
+        let (head, rest) = cache.chunks.split_first_mut().ok_or_else(|| CoreError::Kernel("empty batch".into()))?;
+        for other in rest.iter() {
+            for (t, g) in head.grads.iter_mut().zip(&other.grads) {
                 t.iter_mut().zip(g).for_each(|(a, v)| *a += v);
             }
         }
-        Ok(total)
-    }
-
-    fn backward_chunk(&self, b: &WindowBatch<'_>, c: &ChunkCache, d_out_all: &[f32]) -> Result<Gradients> {
-        pulp::Arch::new().dispatch(BackwardChunk { net: self, b, c, d_out: d_out_all })
+        Ok(&head.grads)
     }
 
     #[inline(always)]
-    fn backward_chunk_body(&self, b: &WindowBatch<'_>, c: &ChunkCache, d_out_all: &[f32]) -> Result<Gradients> {
+    fn backward_chunk_body(&self, b: &WindowBatch<'_>, c: &mut ChunkCache, d_out_all: &[f32]) -> Result<()> {
         let (hd, l, ni, no) = (self.hidden, b.len, self.n_in, self.n_out);
         let (first, seqs) = (c.first, c.seqs);
         let rows = seqs * l;
         let d_out = &d_out_all[first * l * no..(first + seqs) * l * no];
         let x = &b.x[first * l * ni..(first + seqs) * l * ni];
-        let mut g_out_w = vec![0.0f32; no * hd];
+        // Gradient buffers in `Net::params` order.
+        let shapes: Vec<usize> = match &self.core {
+            HostCore::Lstm { .. } => vec![hd * ni, hd, 4 * hd * hd, 4 * hd * hd, 4 * hd, 4 * hd, no * hd, no],
+            HostCore::Linear { .. } => vec![hd * ni, hd, hd * hd, hd, no * hd, no],
+        };
+        c.grads.resize_with(shapes.len(), Vec::new);
+        for (g, n) in c.grads.iter_mut().zip(&shapes) {
+            zeroed(g, *n);
+        }
+        let k = c.grads.len();
+        let (g_fc, rest) = c.grads.split_at_mut(2);
+        let (g_core, g_out) = rest.split_at_mut(k - 4);
         matmul(
-            MatMut::new(&mut g_out_w, no, hd),
+            MatMut::new(&mut g_out[0], no, hd),
             MatRef::new(d_out, rows, no).t(),
             MatRef::new(&c.y, rows, hd),
             false,
         )?;
-        let mut g_out_b = vec![0.0f32; no];
-        add_column_sums(&mut g_out_b, d_out);
+        add_column_sums(&mut g_out[1], d_out);
         // d_y: gradient of the middle layer's output.
-        let mut d_y = vec![0.0f32; rows * hd];
-        matmul(MatMut::new(&mut d_y, rows, hd), MatRef::new(d_out, rows, no), MatRef::new(&self.out_w, no, hd), false)?;
-        let mut d_z = vec![0.0f32; rows * hd];
-        let core_grads: Vec<Vec<f32>> = match &self.core {
+        let d_y = sized(&mut c.d_y, rows * hd);
+        matmul(MatMut::new(d_y, rows, hd), MatRef::new(d_out, rows, no), MatRef::new(&self.out_w, no, hd), false)?;
+        let d_z = sized(&mut c.d_z, rows * hd);
+        match &self.core {
             HostCore::Lstm { w_ih, w_hh, .. } => {
                 let g4 = 4 * hd;
-                let mut d_gates = vec![0.0f32; rows * g4];
-                let mut dh_next = vec![0.0f32; seqs * hd];
-                let mut dc = vec![0.0f32; seqs * hd];
-                let mut dh = vec![0.0f32; hd];
+                let d_gates = sized(&mut c.d_gates, rows * g4);
+                let dh_next = zeroed(&mut c.dh_next, seqs * hd);
+                let dc = zeroed(&mut c.dc, seqs * hd);
+                let dh = sized(&mut c.dh, hd);
                 for t in (0..l).rev() {
                     for q in 0..seqs {
                         let row = q * l + t;
@@ -527,15 +570,15 @@ impl HostNet {
                             &c.gates[row * g4..(row + 1) * g4],
                             &c.c_prev[s.clone()],
                             &c.tanh_c[s],
-                            &dh,
+                            dh,
                             &mut dc[qs],
                             &mut d_gates[row * g4..(row + 1) * g4],
                         );
                     }
                     if t > 0 {
                         matmul(
-                            MatMut::new(&mut dh_next, seqs, hd),
-                            MatRef::strided(&d_gates, t * g4, seqs, g4, l * g4),
+                            MatMut::new(dh_next, seqs, hd),
+                            MatRef::strided(d_gates, t * g4, seqs, g4, l * g4),
                             MatRef::new(w_hh, g4, hd),
                             false,
                         )?;
@@ -550,60 +593,45 @@ impl HostNet {
                         }
                     }
                 }
-                let mut g_ih = vec![0.0f32; g4 * hd];
+                let d_gates = &c.d_gates;
                 matmul(
-                    MatMut::new(&mut g_ih, g4, hd),
-                    MatRef::new(&d_gates, rows, g4).t(),
+                    MatMut::new(&mut g_core[0], g4, hd),
+                    MatRef::new(d_gates, rows, g4).t(),
                     MatRef::new(&c.z, rows, hd),
                     false,
                 )?;
-                let mut g_hh = vec![0.0f32; g4 * hd];
                 matmul(
-                    MatMut::new(&mut g_hh, g4, hd),
-                    MatRef::new(&d_gates, rows, g4).t(),
+                    MatMut::new(&mut g_core[1], g4, hd),
+                    MatRef::new(d_gates, rows, g4).t(),
                     MatRef::new(&c.h_prev, rows, hd),
                     false,
                 )?;
-                let mut g_b = vec![0.0f32; g4];
-                add_column_sums(&mut g_b, &d_gates);
-                matmul(
-                    MatMut::new(&mut d_z, rows, hd),
-                    MatRef::new(&d_gates, rows, g4),
-                    MatRef::new(w_ih, g4, hd),
-                    false,
-                )?;
-                vec![g_ih, g_hh, g_b.clone(), g_b]
+                add_column_sums(&mut g_core[2], d_gates);
+                let (b_ih, b_hh) = g_core.split_at_mut(3);
+                b_hh[0].copy_from_slice(&b_ih[2]);
+                matmul(MatMut::new(d_z, rows, hd), MatRef::new(d_gates, rows, g4), MatRef::new(w_ih, g4, hd), false)?;
             }
             HostCore::Linear { w, .. } => {
                 // d_pre = d_y * (1 - y^2), in place.
                 for (d, y) in d_y.iter_mut().zip(&c.y) {
                     *d *= 1.0 - y * y;
                 }
-                let mut g_w = vec![0.0f32; hd * hd];
                 matmul(
-                    MatMut::new(&mut g_w, hd, hd),
-                    MatRef::new(&d_y, rows, hd).t(),
+                    MatMut::new(&mut g_core[0], hd, hd),
+                    MatRef::new(d_y, rows, hd).t(),
                     MatRef::new(&c.z, rows, hd),
                     false,
                 )?;
-                let mut g_b = vec![0.0f32; hd];
-                add_column_sums(&mut g_b, &d_y);
-                matmul(MatMut::new(&mut d_z, rows, hd), MatRef::new(&d_y, rows, hd), MatRef::new(w, hd, hd), false)?;
-                vec![g_w, g_b]
+                add_column_sums(&mut g_core[1], d_y);
+                matmul(MatMut::new(d_z, rows, hd), MatRef::new(d_y, rows, hd), MatRef::new(w, hd, hd), false)?;
             }
-        };
+        }
         for (d, z) in d_z.iter_mut().zip(&c.z) {
             *d *= 1.0 - z * z;
         }
-        let mut g_fc_w = vec![0.0f32; hd * ni];
-        matmul(MatMut::new(&mut g_fc_w, hd, ni), MatRef::new(&d_z, rows, hd).t(), MatRef::new(x, rows, ni), false)?;
-        let mut g_fc_b = vec![0.0f32; hd];
-        add_column_sums(&mut g_fc_b, &d_z);
-        let mut grads = vec![g_fc_w, g_fc_b];
-        grads.extend(core_grads);
-        grads.push(g_out_w);
-        grads.push(g_out_b);
-        Ok(grads)
+        matmul(MatMut::new(&mut g_fc[0], hd, ni), MatRef::new(d_z, rows, hd).t(), MatRef::new(x, rows, ni), false)?;
+        add_column_sums(&mut g_fc[1], d_z);
+        Ok(())
     }
 }
 
@@ -615,27 +643,26 @@ impl HostNet {
 struct ForwardChunk<'a> {
     net: &'a HostNet,
     b: &'a WindowBatch<'a>,
-    first: usize,
-    seqs: usize,
+    c: &'a mut ChunkCache,
 }
 
 impl pulp::WithSimd for ForwardChunk<'_> {
-    type Output = Result<ChunkCache>;
+    type Output = Result<()>;
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
-        self.net.forward_chunk_body(self.b, self.first, self.seqs)
+        self.net.forward_chunk_body(self.b, self.c)
     }
 }
 
 struct BackwardChunk<'a> {
     net: &'a HostNet,
     b: &'a WindowBatch<'a>,
-    c: &'a ChunkCache,
+    c: &'a mut ChunkCache,
     d_out: &'a [f32],
 }
 
 impl pulp::WithSimd for BackwardChunk<'_> {
-    type Output = Result<Gradients>;
+    type Output = Result<()>;
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
         self.net.backward_chunk_body(self.b, self.c, self.d_out)

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The learner's minibatch update against PyTorch, same machine, same run: the three cases of
+# shared/bench/torch_reference.py (fixed; not tuned here) and ours (`macrpo bench --torch-cases`),
+# at 1 and 2 threads, with the ratio of the two best thread settings.
+#
+#   scripts/bench-vs-torch.sh            # torch from $TORCH_PYTHON, else ../torch-venv, else python3
+#   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
+#
+# torch is not a project dependency. Install it in a separate venv, for example:
+#   python3 -m venv ../torch-venv && ../torch-venv/bin/pip install torch
+# Without torch the script says so and prints our numbers alone.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+threads="${THREADS:-1,2}"
+reference="${TORCH_REFERENCE:-../shared/bench/torch_reference.py}"
+python="${TORCH_PYTHON:-}"
+if [[ -z "$python" ]]; then
+  for p in ../torch-venv/bin/python .torch-venv/bin/python python3; do
+    if command -v "$p" >/dev/null 2>&1 && "$p" -c 'import torch' >/dev/null 2>&1; then python="$p"; break; fi
+  done
+fi
+cargo build --release --locked -q -p macrpo
+ours="$(target/release/macrpo bench --torch-cases --threads "$threads")"
+echo "$ours"
+if [[ -z "$python" || ! -f "$reference" ]]; then
+  echo "torch not found (set TORCH_PYTHON, or install torch in ../torch-venv) or $reference missing: our numbers only."
+  exit 0
+fi
+theirs="$("$python" "$reference" --threads "$threads")"
+echo "$theirs"
+python3 - "$ours" "$theirs" <<'PY'
+import re, sys
+def best(text):
+    out = {}
+    for line in text.splitlines():
+        m = re.search(r" (\S+) threads=(\d+) median_ms=([\d.]+)", line)
+        if m:
+            name, th, ms = m.group(1), int(m.group(2)), float(m.group(3))
+            if name not in out or ms < out[name][1]:
+                out[name] = (th, ms)
+    return out
+ours, theirs = best(sys.argv[1]), best(sys.argv[2])
+print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9}")
+for name, (th, ms) in ours.items():
+    if name in theirs:
+        tth, tms = theirs[name]
+        print(f"{name:28} {ms:9.2f} ms ({th}t) {tms:9.2f} ms ({tth}t) {tms / ms:8.2f}x")
+PY
