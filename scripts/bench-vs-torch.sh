@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The learner's minibatch update against PyTorch, same machine, same run: the three cases of
 # shared/bench/torch_reference.py (fixed; not tuned here) and ours (`macrpo bench --torch-cases`),
-# at 1 and 2 threads, with the ratio of the two best thread settings.
+# at 1 and 2 threads, with the ratio of the two best thread settings. The two alternate for
+# ROUNDS rounds (default 3) and each case keeps its best median over the rounds: this VM's cores
+# change speed from one minute to the next, and alternating gives both sides the same luck.
 #
 #   scripts/bench-vs-torch.sh            # torch from $TORCH_PYTHON, else ../torch-venv, else python3
 #   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
@@ -19,15 +21,27 @@ if [[ -z "$python" ]]; then
     if command -v "$p" >/dev/null 2>&1 && "$p" -c 'import torch' >/dev/null 2>&1; then python="$p"; break; fi
   done
 fi
+rounds="${ROUNDS:-3}"
 cargo build --release --locked -q -p macrpo
-ours="$(target/release/macrpo bench --torch-cases --threads "$threads")"
-echo "$ours"
+have_torch=1
 if [[ -z "$python" || ! -f "$reference" ]]; then
   echo "torch not found (set TORCH_PYTHON, or install torch in ../torch-venv) or $reference missing: our numbers only."
-  exit 0
+  have_torch=0
 fi
-theirs="$("$python" "$reference" --threads "$threads")"
-echo "$theirs"
+ours=""
+theirs=""
+for ((r = 1; r <= rounds; r++)); do
+  echo "round $r of $rounds"
+  out="$(target/release/macrpo bench --torch-cases --threads "$threads")"
+  echo "$out"
+  ours+="$out"$'\n'
+  if [[ $have_torch == 1 ]]; then
+    out="$("$python" "$reference" --threads "$threads")"
+    echo "$out"
+    theirs+="$out"$'\n'
+  fi
+done
+[[ $have_torch == 1 ]] || exit 0
 python3 - "$ours" "$theirs" <<'PY'
 import re, sys
 def best(text):
@@ -40,6 +54,7 @@ def best(text):
                 out[name] = (th, ms)
     return out
 ours, theirs = best(sys.argv[1]), best(sys.argv[2])
+print(f"best of the rounds, each side's best thread count:")
 print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9}")
 for name, (th, ms) in ours.items():
     if name in theirs:

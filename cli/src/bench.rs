@@ -125,14 +125,17 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str) -> Result<()> {
         "stock" => Kernels::Stock,
         other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
     };
+    let ceiling = macrpo_core::bench::gemm_ceiling_gflops()?;
+    println!("macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20)");
     for &th in threads {
         for case in TORCH_CASES.iter().filter(|c| c.name.contains(only)) {
             let ms = case.time_ms(kernels, th, 10, 50)?;
+            let gflops = case.flops() / ms / 1e6;
             println!(
-                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={:.1}",
+                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}%",
                 kernels_name(kernels),
                 case.name,
-                case.flops() / ms / 1e6
+                100.0 * gflops / (ceiling * th as f64)
             );
         }
     }

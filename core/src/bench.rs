@@ -172,3 +172,21 @@ impl TorchCase {
         Ok(times[times.len() / 2])
     }
 }
+
+/// GFLOP/s of a single-threaded, cache-resident `gemm` product (512 x 512 x 512, f32, best of
+/// 20): what one core reaches on dense matrix products, the ceiling the learner's kernels are
+/// measured against (larger products fall out of the L2 cache and run slower).
+pub fn gemm_ceiling_gflops() -> Result<f64> {
+    use crate::fused::gemm::{MatMut, MatRef, matmul};
+    let n = 512;
+    let a: Vec<f32> = (0..n * n).map(|i| (i % 13) as f32 * 0.01).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.01).collect();
+    let mut d = vec![0.0f32; n * n];
+    let mut best = f64::INFINITY;
+    for _ in 0..20 {
+        let t = Instant::now();
+        matmul(MatMut::new(&mut d, n, n), MatRef::new(&a, n, n), MatRef::new(&b, n, n), false)?;
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(2.0 * (n * n * n) as f64 / best / 1e9)
+}

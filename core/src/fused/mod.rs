@@ -687,9 +687,13 @@ impl pulp::WithSimd for Step<'_> {
     }
 }
 
-/// Cuts `batch` sequences into one contiguous chunk per rayon thread (at least 8 sequences a
-/// chunk, so small batches are not cut into slivers): `(first, count)` pairs.
+/// Cuts `batch` sequences into contiguous chunks, `(first, count)` pairs: one on one thread;
+/// on several, up to four per thread while chunks keep at least 64 sequences, so a thread that
+/// finishes first (cores of a shared VM run at uneven speeds) takes work from a slower one; never
+/// fewer than 8 sequences a chunk. The cut depends only on the batch and the thread count.
 fn chunk_ranges(batch: usize) -> Vec<(usize, usize)> {
-    let parts = rayon::current_num_threads().min(batch.div_ceil(8)).max(1);
+    let threads = rayon::current_num_threads();
+    let parts = if threads > 1 { (4 * threads).min(batch.div_ceil(64)).max(threads) } else { 1 };
+    let parts = parts.min(batch.div_ceil(8)).max(1);
     (0..parts).map(|j| (j * batch / parts, (j + 1) * batch / parts - j * batch / parts)).filter(|r| r.1 > 0).collect()
 }
