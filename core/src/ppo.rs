@@ -621,15 +621,25 @@ impl Learner {
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
     ) -> Result<()> {
-        let (loss, st, batch, fwd) = self.actor_pass(r, a_ids, cfg)?;
-        let g = net_gradients(&loss, fwd, &batch, self.actor_opt.params(), &self.actor_cache)?;
-        let norm = global_norm(&g)?;
-        self.actor_opt.apply_scaled(&g, clip_coefficient(norm, cfg.max_grad_norm))?;
+        // The actor's and the critic's steps are independent (the advantages are fixed for the
+        // iteration): they run side by side, each also spread over the threads.
+        let this = &*self;
+        let (actor, critic) = rayon::join(
+            || -> Result<(Vec<Tensor>, [f64; 4])> {
+                let (loss, st, batch, fwd) = this.actor_pass(r, a_ids, cfg)?;
+                Ok((net_gradients(&loss, fwd, &batch, this.actor_opt.params(), &this.actor_cache)?, st))
+            },
+            || -> Result<(Vec<Tensor>, Tensor)> {
+                let (vloss, batch, fwd) = this.critic_pass(r, c_ids, cfg)?;
+                Ok((net_gradients(&vloss, fwd, &batch, this.critic_opt.params(), &this.critic_cache)?, vloss))
+            },
+        );
+        let ((ga, st), (gc, vloss)) = (actor?, critic?);
+        let norm = global_norm(&ga)?;
+        self.actor_opt.apply_scaled(&ga, clip_coefficient(norm, cfg.max_grad_norm))?;
         s.actor_grad_norm += norm;
-        let (vloss, batch, fwd) = self.critic_pass(r, c_ids, cfg)?;
-        let g = net_gradients(&vloss, fwd, &batch, self.critic_opt.params(), &self.critic_cache)?;
-        let norm = global_norm(&g)?;
-        self.critic_opt.apply_scaled(&g, clip_coefficient(norm, cfg.max_grad_norm))?;
+        let norm = global_norm(&gc)?;
+        self.critic_opt.apply_scaled(&gc, clip_coefficient(norm, cfg.max_grad_norm))?;
         s.critic_grad_norm += norm;
         s.actor_loss += st[0];
         s.entropy += st[1];
