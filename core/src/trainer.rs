@@ -42,8 +42,9 @@ pub struct RunConfig {
     pub name: String,
     /// Threads for env stepping (0 = one per core).
     pub threads: usize,
-    /// Threads for tensor maths (0 = one per core). Same threads, same results. Default 1:
-    /// at these sizes candle's matmuls ran slower on 2 threads than on 1 (BENCHMARKS.md).
+    /// Threads of the learner (the fused kernels spread each minibatch over them; candle's stock
+    /// ops read the same number). 0 = one per core, the default: two threads halve the update
+    /// here (BENCHMARKS.md). Same thread count, same results.
     pub tensor_threads: usize,
     /// Checkpoints kept in the run directory (the newest ones; at least 1).
     pub keep_checkpoints: usize,
@@ -61,7 +62,7 @@ impl Default for RunConfig {
             output_dir: "runs".into(),
             name: String::new(),
             threads: 0,
-            tensor_threads: 1,
+            tensor_threads: 0,
             keep_checkpoints: 3,
         }
     }
