@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Builds everything and runs every check and test: formatting, clippy, unit and integration
-# tests (the learning test trains MACRPO for about a minute). No Python needed.
+# Sets up the Python test venv (.venv, from python/requirements.lock; fast when already done),
+# builds everything and runs every check and test: formatting, clippy, unit and integration
+# tests (the learning test trains MACRPO for a few seconds; the recording tests read MCAP files
+# back with Python's `mcap` and `foxglove-sdk`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
+scripts/setup-python.sh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 log=$(mktemp)

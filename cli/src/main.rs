@@ -47,6 +47,41 @@ enum Command {
         #[arg(long)]
         random_baseline: bool,
     },
+    /// Play evaluation episodes and write them to an MCAP file for Foxglove.
+    Record {
+        /// Run directory or checkpoint file.
+        target: PathBuf,
+        /// Episodes to record.
+        #[arg(long, default_value_t = 3)]
+        episodes: usize,
+        /// Output file (.mcap).
+        #[arg(long)]
+        out: PathBuf,
+        /// Sample actions instead of taking the argmax / mean.
+        #[arg(long)]
+        stochastic: bool,
+        /// Seed of the recorded episodes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Plot learning curves of run directories (PNG or SVG by the extension of --out).
+    Plot {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Output file (.png or .svg).
+        #[arg(long)]
+        out: PathBuf,
+        /// x axis: iterations or env-steps.
+        #[arg(long, default_value = "iterations")]
+        x: String,
+        /// Image width in pixels.
+        #[arg(long, default_value_t = 900)]
+        width: u32,
+        /// Image height in pixels.
+        #[arg(long, default_value_t = 540)]
+        height: u32,
+    },
     /// Scenario file tools.
     Scenario {
         #[command(subcommand)]
@@ -113,6 +148,17 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
         Command::Eval { target, episodes, stochastic, random_baseline } => {
             eval(target, episodes, stochastic, random_baseline)
+        }
+        Command::Record { target, episodes, out, stochastic, seed } => record(target, episodes, out, stochastic, seed),
+        Command::Plot { runs, out, x, width, height } => {
+            let axis = match x.as_str() {
+                "iterations" => macrpo::plot::XAxis::Iterations,
+                "env-steps" => macrpo::plot::XAxis::EnvSteps,
+                other => bail!("--x must be `iterations` or `env-steps`, not `{other}`"),
+            };
+            macrpo::plot::plot(&runs, &out, axis, (width, height))?;
+            println!("wrote {}", out.display());
+            Ok(0)
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
@@ -259,6 +305,36 @@ fn train(
         );
     }
     Ok(0)
+}
+
+fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed: u64) -> Result<i32> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (trainer, s, ckpt) = run::load_run(&target)?;
+    ctrlc::set_handler(|| {
+        if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
+            eprintln!("\ninterrupt: finishing the recording (press Ctrl-C again to quit at once)");
+            STOP.store(true, Ordering::SeqCst);
+        } else {
+            std::process::exit(130);
+        }
+    })
+    .context("installing the Ctrl-C handler")?;
+    let mut env = scenario::env_factory(&s)(0)?;
+    let opts = macrpo::record::RecordOptions { episodes, stochastic, seed };
+    let report = macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, &out, &STOP)?;
+    let mean = report.scores.iter().sum::<f64>() / report.scores.len().max(1) as f64;
+    println!(
+        "{}: recorded {} episodes ({} steps) of {} (iteration {}) to {}; mean score {mean:.2}",
+        if report.interrupted { "interrupted" } else { "done" },
+        report.episodes,
+        report.steps,
+        ckpt.display(),
+        trainer.iteration,
+        out.display()
+    );
+    Ok(if report.interrupted { 130 } else { 0 })
 }
 
 fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: bool) -> Result<i32> {

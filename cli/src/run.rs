@@ -154,6 +154,19 @@ impl RunDir {
         write_atomic(&path, kept.as_bytes())
     }
 
+    /// Path of the metrics recording (the CSV's rows as MCAP topics, for Foxglove's plots).
+    pub fn metrics_mcap_path(&self) -> PathBuf {
+        self.path.join("metrics.mcap")
+    }
+
+    /// Rewrites `metrics.mcap` from `metrics.csv` (atomically; it is small, and rewriting keeps
+    /// it equal to the CSV across resumes).
+    pub fn write_metrics_mcap(&self) -> Result<()> {
+        let rows = read_metrics(&self.metrics_path())?;
+        let bytes = crate::record::metrics_mcap(&rows)?;
+        write_atomic(&self.metrics_mcap_path(), &bytes)
+    }
+
     fn append_metrics(&self, r: &IterationReport) -> Result<()> {
         let path = self.metrics_path();
         let new = !path.exists();
@@ -200,6 +213,29 @@ impl RunDir {
         w.flush()?;
         Ok(())
     }
+}
+
+/// The rows of a `metrics.csv`, column name to value (NaN where empty).
+pub fn read_metrics(path: &Path) -> Result<Vec<std::collections::BTreeMap<String, f64>>> {
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let header: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
+    let mut rows = Vec::new();
+    for (n, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: row {}", path.display(), n + 2))?;
+        let mut row = std::collections::BTreeMap::new();
+        for (name, v) in header.iter().zip(rec.iter()) {
+            let value = if v.is_empty() {
+                f64::NAN
+            } else {
+                v.parse::<f64>().with_context(|| {
+                    format!("{}: row {}, column `{name}`: `{v}` is not a number", path.display(), n + 2)
+                })?
+            };
+            row.insert(name.clone(), value);
+        }
+        rows.push(row);
+    }
+    Ok(rows)
 }
 
 /// Writes `bytes` to `path` through a synced temporary file and a rename.
@@ -260,6 +296,7 @@ pub fn train(
             Some(report) => {
                 trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
                 dir.append_metrics(&report)?;
+                dir.write_metrics_mcap()?;
                 dir.prune(s.run.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
                 reports.push(report);
@@ -284,6 +321,12 @@ pub fn train(
 
 /// Loads the trainer of a checkpoint file or of a run directory's newest checkpoint.
 pub fn load_trainer(target: &Path) -> Result<(Trainer, PathBuf)> {
+    let (trainer, _, ckpt) = load_run(target)?;
+    Ok((trainer, ckpt))
+}
+
+/// Like [`load_trainer`], also returning the checkpoint's embedded scenario.
+pub fn load_run(target: &Path) -> Result<(Trainer, scenario::Scenario, PathBuf)> {
     let ckpt = if target.is_dir() {
         RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))?
     } else {
@@ -297,5 +340,5 @@ pub fn load_trainer(target: &Path) -> Result<(Trainer, PathBuf)> {
     let s = scenario::parse(&origin, &loaded.meta.scenario)?;
     let mut trainer = trainer_for(&s)?;
     trainer.restore(&loaded).with_context(|| format!("restoring {}", ckpt.display()))?;
-    Ok((trainer, ckpt))
+    Ok((trainer, s, ckpt))
 }

@@ -72,3 +72,109 @@ fn train_then_eval_then_resume() {
     assert_eq!(code, 1);
     assert!(err.contains("nothing"), "{err}");
 }
+
+/// A tiny trained run made by the binary.
+fn tiny_run(dir: &std::path::Path) -> String {
+    let run = dir.join("run");
+    let run_s = run.to_str().unwrap().to_string();
+    let sc = scenario("navigation-quick.toml");
+    let args = [
+        "train",
+        &sc,
+        "--out",
+        &run_s,
+        "--set",
+        "run.iterations=1",
+        "--set",
+        "run.envs=2",
+        "--set",
+        "run.steps_per_iteration=30",
+        "--set",
+        "run.eval_episodes=2",
+        "--set",
+        "algorithm.actor_hidden=8",
+        "--set",
+        "algorithm.critic_hidden=8",
+        "--set",
+        "algorithm.batch_windows=16",
+        "--set",
+        "algorithm.epochs=1",
+    ];
+    let (code, _, err) = macrpo(&args);
+    assert_eq!(code, 0, "{err}");
+    run_s
+}
+
+/// Messages readable from the start of an MCAP file, up to the first error (a file cut short
+/// ends with one).
+fn readable_messages(path: &std::path::Path) -> Vec<(String, u64)> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        match m {
+            Ok(m) => out.push((m.channel.topic.clone(), m.log_time)),
+            Err(_) => break,
+        }
+    }
+    out
+}
+
+#[test]
+fn record_writes_an_mcap_and_a_recording_cut_by_sigkill_stays_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run(dir.path());
+    let done = dir.path().join("done.mcap");
+    let (code, out, err) = macrpo(&["record", &run, "--episodes", "2", "--out", done.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("recorded 2 episodes (50 steps)"), "{out}");
+    let all = readable_messages(&done);
+    assert_eq!(all.iter().filter(|(t, _)| t == "/scene").count(), 2 * 26);
+
+    // A long recording killed with SIGKILL once a few episodes are on disk.
+    let cut = dir.path().join("cut.mcap");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["record", &run, "--episodes", "1000000", "--out", cut.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&cut).map(|m| m.len()).unwrap_or(0) < 64 * 1024 {
+        assert!(t0.elapsed().as_secs() < 120, "the recording did not grow");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+    let msgs = readable_messages(&cut);
+    let scenes: Vec<u64> = msgs.iter().filter(|(t, _)| t == "/scene").map(|(_, t)| *t).collect();
+    // Every chunk closed before the kill is readable: at least the first episodes, whole.
+    assert!(scenes.len() >= 26, "only {} scene messages readable", scenes.len());
+    assert!(scenes.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(msgs.iter().filter(|(t, _)| t == "/agents/agent_0").count() % 25, 0);
+
+    // Ctrl-C (SIGINT) finishes the file: exit 130, summary and footer written.
+    let stopped = dir.path().join("stopped.mcap");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["record", &run, "--episodes", "1000000", "--out", stopped.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&stopped).map(|m| m.len()).unwrap_or(0) < 64 * 1024 {
+        assert!(t0.elapsed().as_secs() < 120, "the recording did not grow");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(sent.success());
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let bytes = std::fs::read(&stopped).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
+    let stats = summary.stats.expect("statistics record");
+    assert!(stats.message_count > 0);
+    assert_eq!(readable_messages(&stopped).len() as u64, stats.message_count);
+
+    // Unknown outputs and bad targets are clear errors.
+    let (code, _, err) = macrpo(&["record", dir.path().to_str().unwrap(), "--out", cut.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("not a run directory"), "{err}");
+}

@@ -15,6 +15,9 @@
 //! vector, a discrete action is its index stored as an `f32` (exact below 2^24). This keeps the
 //! step loop free of allocation and maps directly onto the worker protocol of Python adapters.
 
+pub mod scene;
+pub use scene::{Scene, SceneObject, Shape};
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -221,6 +224,11 @@ pub trait MultiAgentEnv: Send {
     /// Applies one action per active agent (`actions` holds `action_width` numbers per possible
     /// agent; inactive agents' numbers are ignored) and writes the result into `out`.
     fn step(&mut self, actions: &[f32], out: &mut Transition) -> Result<()>;
+
+    /// The current state as a scene for recordings (`None`: this env draws nothing).
+    fn scene(&self) -> Option<Scene> {
+        None
+    }
 }
 
 /// Checks a transition against the rules of the trait; used by [`VecEnv`] and the
@@ -328,7 +336,13 @@ impl VecEnv {
         self.action_width
     }
 
-    /// The envs' last results.
+    /// Env `e`'s current scene (after an episode end: the next episode's start).
+    pub fn scene(&self, e: usize) -> Option<Scene> {
+        self.envs.get(e).and_then(|env| env.scene())
+    }
+
+    /// Per env: the last transition, the reset that followed it (if the episode ended), which
+    /// agents act next and the steps into the current episode.
     pub fn slots(&self) -> &[EnvSlot] {
         &self.slots
     }

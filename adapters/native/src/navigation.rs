@@ -253,9 +253,77 @@ fn softplus(x: f32) -> f32 {
     if x > 20.0 { x } else { x.exp().ln_1p() }
 }
 
+/// Agent colours of recordings (landmark i has agent i's colour, fainter).
+const PALETTE: [[f64; 3]; 6] = [
+    [0.90, 0.30, 0.25],
+    [0.25, 0.55, 0.90],
+    [0.30, 0.75, 0.35],
+    [0.95, 0.70, 0.20],
+    [0.60, 0.40, 0.85],
+    [0.4, 0.8, 0.8],
+];
+
+impl Navigation {
+    /// Agent `i`'s reward split into its two terms: minus the distance to its landmark, minus
+    /// the collisions ([`Navigation::reward`] is their sum).
+    pub fn reward_terms(&self, i: usize) -> [(&'static str, f32); 2] {
+        let s = &self.state;
+        let distance = -dist(s.pos[i], s.landmarks[i]);
+        [("landmark_distance", distance), ("collisions", self.reward(i) - distance)]
+    }
+}
+
 impl MultiAgentEnv for Navigation {
     fn spec(&self) -> &EnvSpec {
         &self.spec
+    }
+
+    fn scene(&self) -> Option<macrpo_env::Scene> {
+        use macrpo_env::{Scene, SceneObject, Shape};
+        let s = &self.state;
+        let c = &self.config;
+        let colour = |i: usize, alpha: f64| {
+            let [r, g, b] = PALETTE[i % PALETTE.len()];
+            [r, g, b, alpha]
+        };
+        let mut objects = Vec::with_capacity(2 * s.pos.len() + 1);
+        for (i, p) in s.pos.iter().enumerate() {
+            objects.push(SceneObject {
+                id: format!("agent_{i}"),
+                shape: Shape::Sphere { radius: c.agent_radius as f64 },
+                position: [p[0] as f64, p[1] as f64, 0.0],
+                yaw: 0.0,
+                color: colour(i, 1.0),
+                label: Some(format!("{i}")),
+            });
+        }
+        for (i, l) in s.landmarks.iter().enumerate() {
+            objects.push(SceneObject {
+                id: format!("landmark_{i}"),
+                shape: Shape::Sphere { radius: 0.05 },
+                position: [l[0] as f64, l[1] as f64, 0.0],
+                yaw: 0.0,
+                color: colour(i, 0.45),
+                label: None,
+            });
+        }
+        let w = c.spawn_half_width as f64;
+        objects.push(SceneObject {
+            id: "spawn_area".into(),
+            shape: Shape::Line {
+                points: vec![[-w, -w, 0.0], [w, -w, 0.0], [w, w, 0.0], [-w, w, 0.0]],
+                thickness: 0.01,
+                closed: true,
+            },
+            position: [0.0; 3],
+            yaw: 0.0,
+            color: [0.6, 0.6, 0.6, 1.0],
+            label: None,
+        });
+        let reward_terms = (0..s.pos.len())
+            .map(|i| self.reward_terms(i).iter().map(|(n, v)| (n.to_string(), *v as f64)).collect())
+            .collect();
+        Some(Scene { time_s: s.t as f64 * c.dt as f64, objects, reward_terms })
     }
 
     fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {

@@ -1,0 +1,147 @@
+//! `macrpo plot`: learning curves of one or more runs from their `metrics.csv`: the evaluation
+//! mean with a band of one standard deviation, one colour and legend entry per run, x in
+//! iterations or env steps. PNG or SVG by the output's extension, drawn with `plotters`.
+
+use crate::run::read_metrics;
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The x axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum XAxis {
+    /// Training iterations.
+    Iterations,
+    /// Env steps collected.
+    EnvSteps,
+}
+
+/// One run's curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// Legend label (the run directory's name).
+    pub label: String,
+    /// (x, mean, std) per evaluated iteration.
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// Reads the evaluated iterations of `run_dir/metrics.csv`.
+pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
+    let rows = read_metrics(&run_dir.join("metrics.csv"))?;
+    let col = match x {
+        XAxis::Iterations => "iteration",
+        XAxis::EnvSteps => "env_steps",
+    };
+    let points: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| {
+            let (xv, m) = (*r.get(col)?, *r.get("eval_mean")?);
+            let s = r.get("eval_std").copied().filter(|s| s.is_finite()).unwrap_or(0.0);
+            (xv.is_finite() && m.is_finite()).then_some((xv, m, s))
+        })
+        .collect();
+    if points.is_empty() {
+        bail!("{}: no evaluated iteration in metrics.csv", run_dir.display());
+    }
+    let label = run_dir.file_name().and_then(|n| n.to_str()).unwrap_or("run").to_string();
+    Ok(Curve { label, points })
+}
+
+/// Loads a TrueType font for labels (plotters draws text with `ab_glyph` and has no font of its
+/// own): `MACRPO_FONT` if set, else the first of the usual system fonts.
+fn load_font() -> Result<()> {
+    let mut candidates: Vec<PathBuf> = std::env::var_os("MACRPO_FONT").map(PathBuf::from).into_iter().collect();
+    for p in [
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+        "/usr/share/fonts/TTF/DejaVuSans.ttf",
+        "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+        "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+        "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
+        "/System/Library/Fonts/Supplemental/Arial.ttf",
+        "/Library/Fonts/Arial.ttf",
+        "C:\\Windows\\Fonts\\arial.ttf",
+    ] {
+        candidates.push(PathBuf::from(p));
+    }
+    for path in &candidates {
+        if let Ok(bytes) = std::fs::read(path) {
+            // plotters keeps registered fonts for the life of the process.
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                return Ok(());
+            }
+        }
+    }
+    bail!(
+        "no TrueType font found for the plot's labels (tried {}); install one (Debian: apt install fonts-dejavu-core) or set MACRPO_FONT=/path/to/font.ttf",
+        candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, curves: &[Curve], x: XAxis) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("drawing: {e}"))?;
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for c in curves {
+        for &(xv, m, s) in &c.points {
+            x0 = x0.min(xv);
+            x1 = x1.max(xv);
+            y0 = y0.min(m - s);
+            y1 = y1.max(m + s);
+        }
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-6);
+    let xlabel = match x {
+        XAxis::Iterations => "iteration",
+        XAxis::EnvSteps => "env steps",
+    };
+    let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("drawing: {e}");
+    let mut chart = ChartBuilder::on(&root)
+        .caption("evaluation score (mean ± std over episodes)", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+        .map_err(|e| err(&e))?;
+    chart.configure_mesh().x_desc(xlabel).y_desc("score").draw().map_err(|e| err(&e))?;
+    for (i, c) in curves.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        let band: Vec<(f64, f64)> =
+            c.points.iter().map(|p| (p.0, p.1 + p.2)).chain(c.points.iter().rev().map(|p| (p.0, p.1 - p.2))).collect();
+        chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled()))).map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new(c.points.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
+            .map_err(|e| err(&e))?
+            .label(c.label.clone())
+            .legend(move |(lx, ly)| PathElement::new(vec![(lx, ly), (lx + 18, ly)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Plots the runs' curves into `out` (`.png` or `.svg`), `width x height` pixels.
+pub fn plot(runs: &[PathBuf], out: &Path, x: XAxis, size: (u32, u32)) -> Result<()> {
+    if runs.is_empty() {
+        bail!("give at least one run directory");
+    }
+    let curves = runs.iter().map(|r| curve(r, x)).collect::<Result<Vec<_>>>()?;
+    load_font()?;
+    match out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("png") => draw(BitMapBackend::new(out, size).into_drawing_area(), &curves, x),
+        Some("svg") => draw(SVGBackend::new(out, size).into_drawing_area(), &curves, x),
+        _ => bail!("{}: the output must end in .png or .svg", out.display()),
+    }
+    .with_context(|| format!("writing {}", out.display()))
+}

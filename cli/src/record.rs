@@ -1,0 +1,414 @@
+//! `macrpo record`: plays evaluation episodes with a trained policy and writes them to an MCAP
+//! file that opens in Foxglove: per step a `foxglove.SceneUpdate` of the env's top-down scene
+//! (topic `/scene`) and per agent a `macrpo.AgentStep` (topic `/agents/<name>`: observation,
+//! action, reward and its terms, the critic's value, done flags). Messages are JSON with JSON
+//! schemas; chunks are zstd-compressed and closed after every episode, so a file cut short by a
+//! crash stays readable up to its last chunk, and Ctrl-C finishes the file properly.
+//!
+//! Timestamps are simulated time: episode k starts one second after episode k - 1 ended.
+
+use anyhow::{Context, Result, bail};
+use macrpo_core::config::{AlgorithmConfig, CriticInput};
+use macrpo_core::ppo::Learner;
+use macrpo_core::rollout::{HostState, StepNet, encode_action};
+use macrpo_env::{MultiAgentEnv, Scene, SceneObject, Shape, Transition};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// JSON schema of the subset of `foxglove.SceneUpdate` this writer emits (field names and types
+/// of Foxglove's message definition; `tests/recording.rs` checks the messages against the
+/// classes of the `foxglove-sdk` package).
+pub const SCENE_UPDATE_SCHEMA: &str = include_str!("schemas/foxglove.SceneUpdate.json");
+/// JSON schema of a `macrpo.AgentStep` message.
+pub const AGENT_STEP_SCHEMA: &str = include_str!("schemas/macrpo.AgentStep.json");
+
+/// The MCAP writer of a recording.
+pub struct Recorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    scene_channel: u16,
+    agent_channels: Vec<u16>,
+    sequence: u32,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder").field("sequence", &self.sequence).finish()
+    }
+}
+
+fn ns(seconds: f64) -> u64 {
+    (seconds.max(0.0) * 1e9).round() as u64
+}
+
+fn time_json(seconds: f64) -> Value {
+    let t = ns(seconds);
+    json!({ "sec": t / 1_000_000_000, "nsec": t % 1_000_000_000 })
+}
+
+fn vec3(v: [f64; 3]) -> Value {
+    json!({ "x": v[0], "y": v[1], "z": v[2] })
+}
+
+fn pose(position: [f64; 3], yaw: f64) -> Value {
+    json!({
+        "position": vec3(position),
+        "orientation": { "x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos() },
+    })
+}
+
+fn color(c: [f64; 4]) -> Value {
+    json!({ "r": c[0], "g": c[1], "b": c[2], "a": c[3] })
+}
+
+/// One scene object as a Foxglove `SceneEntity`.
+pub fn entity_json(o: &SceneObject, time_s: f64) -> Value {
+    let (mut cubes, mut spheres, mut lines, mut texts) = (vec![], vec![], vec![], vec![]);
+    match &o.shape {
+        Shape::Sphere { radius } => spheres.push(json!({
+            "pose": pose(o.position, o.yaw),
+            "size": vec3([2.0 * radius, 2.0 * radius, 2.0 * radius]),
+            "color": color(o.color),
+        })),
+        Shape::Box { length, width, height } => cubes.push(json!({
+            "pose": pose(o.position, o.yaw),
+            "size": vec3([*length, *width, *height]),
+            "color": color(o.color),
+        })),
+        Shape::Line { points, thickness, closed } => lines.push(json!({
+            // LineType: 0 LINE_STRIP, 1 LINE_LOOP.
+            "type": if *closed { 1 } else { 0 },
+            "pose": pose(o.position, o.yaw),
+            "thickness": thickness,
+            "scale_invariant": false,
+            "points": points.iter().map(|p| vec3(*p)).collect::<Vec<_>>(),
+            "color": color(o.color),
+            "colors": [],
+            "indices": [],
+        })),
+    }
+    if let Some(label) = &o.label {
+        let [x, y, z] = o.position;
+        texts.push(json!({
+            "pose": pose([x, y, z + 0.1], 0.0),
+            "billboard": true,
+            "font_size": 14.0,
+            "scale_invariant": true,
+            "color": color([1.0, 1.0, 1.0, 1.0]),
+            "text": label,
+        }));
+    }
+    json!({
+        "timestamp": time_json(time_s),
+        "frame_id": "world",
+        "id": o.id,
+        "lifetime": time_json(0.0),
+        "frame_locked": false,
+        "metadata": [],
+        "arrows": [],
+        "cubes": cubes,
+        "spheres": spheres,
+        "cylinders": [],
+        "lines": lines,
+        "triangles": [],
+        "texts": texts,
+        "models": [],
+    })
+}
+
+/// A `foxglove.SceneUpdate` of `scene` at `time_s`; `clear` first deletes every entity
+/// (episode start).
+pub fn scene_update_json(scene: &Scene, time_s: f64, clear: bool) -> Value {
+    let deletions = if clear { vec![json!({ "timestamp": time_json(time_s), "type": 1, "id": "" })] } else { vec![] };
+    json!({
+        "deletions": deletions,
+        "entities": scene.objects.iter().map(|o| entity_json(o, time_s)).collect::<Vec<_>>(),
+    })
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording with one agent channel per name.
+    pub fn new(out: W, agents: &[String]) -> Result<Self> {
+        let options = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(512 * 1024))
+            .library(format!("macrpo {}", env!("CARGO_PKG_VERSION")));
+        let mut writer = options.create(out).context("starting the MCAP file")?;
+        let scene_schema = writer.add_schema("foxglove.SceneUpdate", "jsonschema", SCENE_UPDATE_SCHEMA.as_bytes())?;
+        let agent_schema = writer.add_schema("macrpo.AgentStep", "jsonschema", AGENT_STEP_SCHEMA.as_bytes())?;
+        let scene_channel = writer.add_channel(scene_schema, "/scene", "json", &BTreeMap::new())?;
+        let agent_channels = agents
+            .iter()
+            .map(|a| writer.add_channel(agent_schema, &format!("/agents/{a}"), "json", &BTreeMap::new()))
+            .collect::<mcap::McapResult<Vec<_>>>()?;
+        Ok(Recorder { writer, scene_channel, agent_channels, sequence: 0 })
+    }
+
+    fn write(&mut self, channel: u16, time_s: f64, message: &Value) -> Result<()> {
+        let data = serde_json::to_vec(message)?;
+        self.sequence += 1;
+        let t = ns(time_s);
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t };
+        self.writer.write_to_known_channel(&header, &data)?;
+        Ok(())
+    }
+
+    /// Writes a scene update.
+    pub fn scene(&mut self, scene: &Scene, time_s: f64, clear: bool) -> Result<()> {
+        self.write(self.scene_channel, time_s, &scene_update_json(scene, time_s, clear))
+    }
+
+    /// Writes agent `k`'s step.
+    pub fn agent(&mut self, k: usize, time_s: f64, message: &Value) -> Result<()> {
+        let ch = *self.agent_channels.get(k).context("no such agent channel")?;
+        self.write(ch, time_s, message)
+    }
+
+    /// Closes the current chunk and flushes it to the file (what a crash keeps).
+    pub fn flush(&mut self) -> Result<()> {
+        self.writer.flush()?;
+        Ok(())
+    }
+
+    /// Writes the summary and footer.
+    pub fn finish(mut self) -> Result<()> {
+        self.writer.finish()?;
+        Ok(())
+    }
+}
+
+/// What `record` did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordReport {
+    /// Episodes fully recorded.
+    pub episodes: usize,
+    /// Env steps recorded.
+    pub steps: usize,
+    /// Per-episode summed reward of all agents.
+    pub scores: Vec<f64>,
+    /// Stopped early by `stop`.
+    pub interrupted: bool,
+}
+
+/// What to record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordOptions {
+    /// Episodes to play.
+    pub episodes: usize,
+    /// Sample actions instead of taking the argmax / mean.
+    pub stochastic: bool,
+    /// Episode e is reset with seed `seed + e`.
+    pub seed: u64,
+}
+
+/// Plays episodes of `env` with `learner` (trained with `algo`), writing them to `out`; stops
+/// early, finishing the file, when `stop` is raised.
+pub fn record(
+    learner: &Learner,
+    algo: &AlgorithmConfig,
+    env: &mut dyn MultiAgentEnv,
+    opts: RecordOptions,
+    out: &Path,
+    stop: &AtomicBool,
+) -> Result<RecordReport> {
+    let RecordOptions { episodes, stochastic, seed } = opts;
+    let critic_input = algo.critic_input;
+    let meta_trajectory = algo.variant.meta_trajectory();
+    let spec = env.spec().clone();
+    let n = spec.num_agents();
+    let head = learner.head;
+    let (aw, width) = (head.action_width(), head.outputs());
+    let obs_dim = spec.shared_observation_width()?;
+    if env.scene().is_none() {
+        bail!("env `{}` cannot describe its scene, so there is nothing to record", spec.name);
+    }
+    let file = File::create(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut rec = Recorder::new(BufWriter::new(file), &spec.agents)?;
+    let log_std = learner.log_std_host()?;
+    let mut actor = StepNet::new(&learner.actor, learner.kernels)?;
+    let mut critic = StepNet::new(&learner.critic, learner.kernels)?;
+    let critic_width = macrpo_core::rollout::critic_input_width(obs_dim, critic_input, head);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x007e_c07d);
+    let mut tr = Transition::default();
+    let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
+    let mut offset = 0.0f64;
+    let (mut obs, mut actions, mut out_buf, mut value, mut row) =
+        (vec![0.0f32; n * obs_dim], vec![0.0f32; n * aw], Vec::new(), Vec::new(), vec![0.0f32; critic_width]);
+    'episodes: for episode in 0..episodes {
+        env.reset(Some(seed.wrapping_add(episode as u64)), &mut tr)?;
+        let mut actor_state = HostState::zeros(n, learner.actor.hidden());
+        // One critic state per env carried across agents (meta-trajectory), or one per agent.
+        let mut critic_state = HostState::zeros(if meta_trajectory { 1 } else { n }, learner.critic.hidden());
+        let mut active: Vec<bool> = tr.agents.iter().map(|a| a.active).collect();
+        let mut prev_actions: Vec<Option<Vec<f32>>> = vec![None; n];
+        let mut score = 0.0f64;
+        let mut first = true;
+        let mut scene = env.scene().context("the env stopped describing its scene")?;
+        let mut t = 0usize;
+        loop {
+            if stop.load(Ordering::SeqCst) {
+                report.interrupted = true;
+                break 'episodes;
+            }
+            let now = offset + scene.time_s;
+            rec.scene(&scene, now, first)?;
+            first = false;
+            for k in 0..n {
+                let dst = &mut obs[k * obs_dim..(k + 1) * obs_dim];
+                if active[k] {
+                    dst.copy_from_slice(&tr.agents[k].obs);
+                } else {
+                    dst.fill(0.0);
+                }
+            }
+            actor.step(&obs, n, &mut actor_state, &mut out_buf)?;
+            let mut values = vec![f64::NAN; n];
+            for k in (0..n).filter(|k| active[*k]) {
+                head.sample(
+                    &out_buf[k * width..(k + 1) * width],
+                    &log_std,
+                    !stochastic,
+                    &mut rng,
+                    &mut actions[k * aw..(k + 1) * aw],
+                );
+                row.fill(0.0);
+                row[..obs_dim].copy_from_slice(&obs[k * obs_dim..(k + 1) * obs_dim]);
+                if critic_input == CriticInput::ObservationAndPreviousAction
+                    && let Some(prev) = &prev_actions[k]
+                {
+                    encode_action(head, prev, &mut row[obs_dim..]);
+                }
+                // The meta-trajectory reads the agents one after another with one state.
+                let slot = if meta_trajectory { 0 } else { k };
+                let mut one = HostState {
+                    h: critic_state.h[slot * critic_state.hidden..(slot + 1) * critic_state.hidden].to_vec(),
+                    c: critic_state.c[slot * critic_state.hidden..(slot + 1) * critic_state.hidden].to_vec(),
+                    hidden: critic_state.hidden,
+                };
+                critic.step(&row, 1, &mut one, &mut value)?;
+                let hd = critic_state.hidden;
+                critic_state.h[slot * hd..(slot + 1) * hd].copy_from_slice(&one.h);
+                critic_state.c[slot * hd..(slot + 1) * hd].copy_from_slice(&one.c);
+                values[k] = value[0] as f64;
+            }
+            let observations: Vec<Vec<f32>> = (0..n).map(|k| obs[k * obs_dim..(k + 1) * obs_dim].to_vec()).collect();
+            env.step(&actions, &mut tr)?;
+            report.steps += 1;
+            let after = env.scene().context("the env stopped describing its scene")?;
+            for k in (0..n).filter(|k| active[*k]) {
+                let a = &tr.agents[k];
+                score += a.reward as f64;
+                let terms: serde_json::Map<String, Value> = after
+                    .reward_terms
+                    .get(k)
+                    .map(|t| t.iter().map(|(n, v)| (n.clone(), json!(v))).collect())
+                    .unwrap_or_default();
+                let message = json!({
+                    "episode": episode,
+                    "step": t,
+                    "time": time_json(now),
+                    "agent": spec.agents[k],
+                    "observation": observations[k],
+                    "action": actions[k * aw..(k + 1) * aw],
+                    "reward": a.reward,
+                    "reward_terms": terms,
+                    "value": values[k],
+                    "terminated": a.terminated,
+                    "truncated": a.truncated,
+                });
+                rec.agent(k, now, &message)?;
+                prev_actions[k] = Some(actions[k * aw..(k + 1) * aw].to_vec());
+            }
+            for (k, a) in tr.agents.iter().enumerate() {
+                active[k] = a.active;
+            }
+            t += 1;
+            scene = after;
+            if tr.episode_over() {
+                rec.scene(&scene, offset + scene.time_s, false)?;
+                offset += scene.time_s + 1.0;
+                break;
+            }
+        }
+        report.episodes += 1;
+        report.scores.push(score);
+        rec.flush()?;
+    }
+    rec.finish()?;
+    Ok(report)
+}
+
+/// Topics of `metrics.mcap`: (topic, CSV column).
+pub const METRIC_TOPICS: [(&str, &str); 12] = [
+    ("/train/score", "train_score"),
+    ("/train/loss/actor", "actor_loss"),
+    ("/train/loss/critic", "critic_loss"),
+    ("/train/entropy", "entropy"),
+    ("/train/approx_kl", "approx_kl"),
+    ("/train/clip_fraction", "clip_fraction"),
+    ("/train/grad_norm/actor", "actor_grad_norm"),
+    ("/train/grad_norm/critic", "critic_grad_norm"),
+    ("/train/lr/actor", "actor_lr"),
+    ("/train/lr/critic", "critic_lr"),
+    ("/time/rollout_s", "rollout_s"),
+    ("/time/update_s", "update_s"),
+];
+
+const METRIC_SCHEMA: &str = r#"{"title":"macrpo.Metric","type":"object","properties":{"iteration":{"type":"integer"},"env_steps":{"type":"integer"},"value":{"type":"number"}}}"#;
+const EVAL_SCHEMA: &str = r#"{"title":"macrpo.Evaluation","type":"object","properties":{"iteration":{"type":"integer"},"env_steps":{"type":"integer"},"episodes":{"type":"integer"},"mean":{"type":"number"},"std":{"type":"number"},"min":{"type":"number"},"max":{"type":"number"}}}"#;
+
+/// The training metrics (rows of `metrics.csv`) as an MCAP file: one topic per metric
+/// ([`METRIC_TOPICS`]) and `/eval/score` with the evaluation's mean, std, min and max. A
+/// message's time is its iteration in seconds, so Foxglove's plot x-axis counts iterations.
+pub fn metrics_mcap(rows: &[BTreeMap<String, f64>]) -> Result<Vec<u8>> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    {
+        let options = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .library(format!("macrpo {}", env!("CARGO_PKG_VERSION")));
+        let mut w = options.create(&mut buf)?;
+        let metric = w.add_schema("macrpo.Metric", "jsonschema", METRIC_SCHEMA.as_bytes())?;
+        let eval = w.add_schema("macrpo.Evaluation", "jsonschema", EVAL_SCHEMA.as_bytes())?;
+        let eval_ch = w.add_channel(eval, "/eval/score", "json", &BTreeMap::new())?;
+        let chans = METRIC_TOPICS
+            .iter()
+            .map(|(topic, _)| w.add_channel(metric, topic, "json", &BTreeMap::new()))
+            .collect::<mcap::McapResult<Vec<_>>>()?;
+        let mut seq = 0u32;
+        let get = |row: &BTreeMap<String, f64>, k: &str| row.get(k).copied().unwrap_or(f64::NAN);
+        for row in rows {
+            let it = get(row, "iteration");
+            let steps = get(row, "env_steps");
+            let t = ns(it);
+            let mut put = |ch: u16, msg: Value| -> Result<()> {
+                seq += 1;
+                let header =
+                    mcap::records::MessageHeader { channel_id: ch, sequence: seq, log_time: t, publish_time: t };
+                w.write_to_known_channel(&header, &serde_json::to_vec(&msg)?)?;
+                Ok(())
+            };
+            if get(row, "eval_mean").is_finite() {
+                put(
+                    eval_ch,
+                    json!({ "iteration": it as u64, "env_steps": steps as u64, "episodes": get(row, "eval_episodes") as u64,
+                            "mean": get(row, "eval_mean"), "std": get(row, "eval_std"),
+                            "min": get(row, "eval_min"), "max": get(row, "eval_max") }),
+                )?;
+            }
+            for ((_, column), ch) in METRIC_TOPICS.iter().zip(&chans) {
+                let v = get(row, column);
+                if v.is_finite() {
+                    put(*ch, json!({ "iteration": it as u64, "env_steps": steps as u64, "value": v }))?;
+                }
+            }
+        }
+        w.finish()?;
+    }
+    Ok(buf.into_inner())
+}

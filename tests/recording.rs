@@ -1,0 +1,226 @@
+//! Recordings and learning-curve outputs: an MCAP recording read back with the Rust reader
+//! (schemas, channels, counts, time order, and every scene pose equal to a replay of the env
+//! with the recorded actions), with the Python `mcap` package and `foxglove-sdk`'s message
+//! classes; the metrics MCAP beside the CSV; `plot` of two runs.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use macrpo::run::{self, RunDir};
+use macrpo_env::{MultiAgentEnv, Transition};
+use macrpo_native::Navigation;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// A tiny trained run (2 iterations) in `dir`.
+fn tiny_run(dir: &Path, extra: &[&str]) -> RunDir {
+    let s = common::tiny(extra);
+    let d = RunDir::create(&s, Some(dir)).unwrap();
+    run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    d
+}
+
+fn record_run(d: &RunDir, episodes: usize, out: &Path) -> macrpo::record::RecordReport {
+    let (trainer, s, _) = run::load_run(&d.path).unwrap();
+    let mut env = macrpo::scenario::env_factory(&s)(0).unwrap();
+    let opts = macrpo::record::RecordOptions { episodes, stochastic: false, seed: 11 };
+    macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, out, &AtomicBool::new(false)).unwrap()
+}
+
+struct Message {
+    topic: String,
+    schema: String,
+    log_time: u64,
+    json: serde_json::Value,
+}
+
+fn read(path: &Path) -> Vec<Message> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            Message {
+                topic: m.channel.topic.clone(),
+                schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                log_time: m.log_time,
+                json: serde_json::from_slice(&m.data).unwrap(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn a_recording_reads_back_and_its_poses_are_the_envs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tiny_run(&tmp.path().join("run"), &[]);
+    let file = tmp.path().join("rec.mcap");
+    let episodes = 2;
+    let report = record_run(&d, episodes, &file);
+    assert_eq!(report.episodes, episodes);
+    let msgs = read(&file);
+    let (s, _) = d.scenario().unwrap();
+    let n = s.env.navigation.agents;
+    let max_steps = s.env.navigation.max_steps;
+    assert_eq!(report.steps, episodes * max_steps);
+
+    // Channels, schemas and counts: a scene per step plus each episode's final state, one
+    // message per agent and step (navigation's agents act until the time limit).
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    for m in &msgs {
+        *counts.entry(m.topic.clone()).or_default() += 1;
+        let want = if m.topic == "/scene" { "foxglove.SceneUpdate" } else { "macrpo.AgentStep" };
+        assert_eq!(m.schema, want, "{}", m.topic);
+    }
+    assert_eq!(counts["/scene"], episodes * (max_steps + 1));
+    for k in 0..n {
+        assert_eq!(counts[&format!("/agents/agent_{k}")], episodes * max_steps);
+    }
+    assert_eq!(counts.len(), n + 1);
+
+    // Simulated time: scene timestamps strictly increase; the message time equals the entity
+    // timestamps.
+    let scenes: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/scene").collect();
+    assert!(scenes.windows(2).all(|w| w[0].log_time < w[1].log_time));
+    for m in &scenes {
+        let ts = &m.json["entities"][0]["timestamp"];
+        let t = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
+        assert_eq!(t, m.log_time);
+    }
+
+    // Replay each episode with the recorded actions: every agent and landmark entity sits where
+    // the env puts them.
+    let actions: Vec<Vec<f32>> = (0..episodes * max_steps)
+        .map(|step| {
+            (0..n)
+                .map(|k| {
+                    let agent: Vec<&Message> =
+                        msgs.iter().filter(|m| m.topic == format!("/agents/agent_{k}")).collect();
+                    agent[step].json["action"][0].as_f64().unwrap() as f32
+                })
+                .collect()
+        })
+        .collect();
+    let mut env = Navigation::new(s.env.navigation.clone()).unwrap();
+    let mut tr = Transition::default();
+    let mut checked = 0;
+    for e in 0..episodes {
+        env.reset(Some(11 + e as u64), &mut tr).unwrap();
+        for t in 0..=max_steps {
+            let scene = &scenes[e * (max_steps + 1) + t].json;
+            let st = env.state().clone();
+            for (i, p) in st.pos.iter().enumerate() {
+                let ent =
+                    scene["entities"].as_array().unwrap().iter().find(|x| x["id"] == format!("agent_{i}")).unwrap();
+                let pos = &ent["spheres"][0]["pose"]["position"];
+                assert!((pos["x"].as_f64().unwrap() - p[0] as f64).abs() < 1e-6, "episode {e} step {t} agent {i}");
+                assert!((pos["y"].as_f64().unwrap() - p[1] as f64).abs() < 1e-6);
+                checked += 1;
+            }
+            for (i, l) in st.landmarks.iter().enumerate() {
+                let ent =
+                    scene["entities"].as_array().unwrap().iter().find(|x| x["id"] == format!("landmark_{i}")).unwrap();
+                assert!((ent["spheres"][0]["pose"]["position"]["x"].as_f64().unwrap() - l[0] as f64).abs() < 1e-6);
+            }
+            if t < max_steps {
+                env.step(&actions[e * max_steps + t], &mut tr).unwrap();
+            }
+        }
+    }
+    assert_eq!(checked, episodes * (max_steps + 1) * n);
+
+    // Agent messages carry the reward as the sum of its terms, a finite value estimate and the
+    // time limit as truncation.
+    for m in msgs.iter().filter(|m| m.topic.starts_with("/agents/")) {
+        let terms: f64 = m.json["reward_terms"].as_object().unwrap().values().map(|v| v.as_f64().unwrap()).sum();
+        assert!((terms - m.json["reward"].as_f64().unwrap()).abs() < 1e-5);
+        assert!(m.json["value"].as_f64().unwrap().is_finite());
+        let last = m.json["step"].as_u64().unwrap() as usize + 1 == max_steps;
+        assert_eq!(m.json["truncated"].as_bool().unwrap(), last);
+        assert!(!m.json["terminated"].as_bool().unwrap());
+    }
+
+    // The Python `mcap` reader and foxglove-sdk's SceneUpdate classes accept the file.
+    let python = common::repo().join(".venv/bin/python");
+    assert!(python.exists(), "{} is missing: run scripts/setup-python.sh (scripts/test.sh does)", python.display());
+    let out = std::process::Command::new(&python)
+        .arg(common::repo().join("tests/python/check_recording.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["scenes"].as_u64().unwrap() as usize, counts["/scene"]);
+    assert_eq!(summary["agent_messages"].as_u64().unwrap() as usize, n * episodes * max_steps);
+    assert_eq!(summary["counts"]["/scene"].as_u64().unwrap() as usize, counts["/scene"]);
+}
+
+#[test]
+fn training_writes_its_metrics_to_mcap_as_in_the_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tiny_run(&tmp.path().join("run"), &[]);
+    let rows = run::read_metrics(&d.metrics_path()).unwrap();
+    let msgs = read(&d.metrics_mcap_path());
+    let evals: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/eval/score").collect();
+    let evaluated: Vec<_> = rows.iter().filter(|r| r["eval_mean"].is_finite()).collect();
+    assert_eq!(evals.len(), evaluated.len());
+    assert!(!evals.is_empty());
+    for (m, r) in evals.iter().zip(&evaluated) {
+        assert_eq!(m.json["mean"].as_f64().unwrap(), r["eval_mean"]);
+        assert_eq!(m.log_time, r["iteration"] as u64 * 1_000_000_000);
+    }
+    let actor: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/train/loss/actor").collect();
+    assert_eq!(actor.len(), rows.len());
+    assert_eq!(actor[0].json["value"].as_f64().unwrap(), rows[0]["actor_loss"]);
+}
+
+fn fake_run(dir: &Path, offset: f64) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut w = csv::Writer::from_path(dir.join("metrics.csv")).unwrap();
+    w.write_record(run::METRIC_COLUMNS).unwrap();
+    for it in 1..=20 {
+        let row: Vec<String> = run::METRIC_COLUMNS
+            .iter()
+            .map(|c| match *c {
+                "iteration" => it.to_string(),
+                "env_steps" => (it * 5000).to_string(),
+                "eval_mean" => (-200.0 + offset + 4.0 * it as f64).to_string(),
+                "eval_std" => "10".to_string(),
+                _ => "0".to_string(),
+            })
+            .collect();
+        w.write_record(&row).unwrap();
+    }
+    w.flush().unwrap();
+    dir.to_path_buf()
+}
+
+#[test]
+fn plot_of_two_runs_is_an_image_of_the_asked_size_with_both_curves() {
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = vec![fake_run(&tmp.path().join("a"), 0.0), fake_run(&tmp.path().join("b"), 40.0)];
+    let png = tmp.path().join("curves.png");
+    macrpo::plot::plot(&runs, &png, macrpo::plot::XAxis::Iterations, (640, 400)).unwrap();
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (640, 400));
+    let not_white = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    assert!(not_white > 640 * 400 / 50, "only {not_white} drawn pixels");
+    // Both runs' line colours (plotters' Palette99, entries 0 and 1) are drawn.
+    use plotters::style::{Color, Palette, Palette99};
+    for i in 0..2 {
+        let (r, g, b) = Palette99::pick(i).to_rgba().rgb();
+        assert!(img.pixels().any(|p| p.0 == [r, g, b]), "no pixel of run {i}'s colour");
+    }
+    let svg = tmp.path().join("curves.svg");
+    macrpo::plot::plot(&runs, &svg, macrpo::plot::XAxis::EnvSteps, (640, 400)).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("<svg") && text.contains("<polyline"));
+    // Legend labels are text elements holding the run directories' names.
+    for label in ["a", "b"] {
+        assert!(text.lines().any(|l| l.trim() == label), "no legend label `{label}` in the SVG");
+    }
+    let err =
+        macrpo::plot::plot(&runs, &tmp.path().join("x.jpg"), macrpo::plot::XAxis::Iterations, (10, 10)).unwrap_err();
+    assert!(err.to_string().contains(".png or .svg"), "{err}");
+}
