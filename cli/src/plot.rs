@@ -108,7 +108,14 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
         .map_err(|e| err(&e))?;
-    chart.configure_mesh().x_desc(xlabel).y_desc("score").draw().map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc("score")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()
+        .map_err(|e| err(&e))?;
     for (i, c) in curves.iter().enumerate() {
         let colour = Palette99::pick(i).to_rgba();
         let band: Vec<(f64, f64)> =
