@@ -162,10 +162,11 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
-            let n = s.env.navigation.agents;
+            let n = scenario::env_factory(&s)(0)?.spec().num_agents();
             println!(
-                "ok: {} (env navigation with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
+                "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
+                s.env.kind.name(),
                 s.algorithm.variant.name(),
                 s.algorithm.beta,
                 s.run.iterations,
@@ -267,8 +268,8 @@ fn train(
     let mut show = |r: &IterationReport, t: &Trainer| {
         let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
         let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-        if let Some(e) = r.eval {
-            last_eval = format!("eval {:.1} ± {:.1}", e.mean, e.std);
+        if let Some(e) = &r.eval {
+            last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
         }
         let msg = format!("| {:.0} env-steps/s | {last_eval}", rate);
         if tty {
@@ -298,10 +299,15 @@ fn train(
         return Ok(130);
     }
     eprintln!("done: {} iterations; checkpoint {}", outcome.iteration, outcome.checkpoint.display());
-    if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval) {
+    if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval.as_ref()) {
         println!(
-            "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}",
-            e.episodes, e.mean, e.std, e.min, e.max
+            "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}{}",
+            e.episodes,
+            e.mean,
+            e.std,
+            e.min,
+            e.max,
+            metrics_text(e)
         );
     }
     Ok(0)
@@ -337,6 +343,15 @@ fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed
     Ok(if report.interrupted { 130 } else { 0 })
 }
 
+/// The env's episode metrics of an evaluation, e.g. ` | success 0.82 collision 0.03`.
+fn metrics_text(e: &macrpo_core::EvalReport) -> String {
+    if e.metrics.is_empty() {
+        return String::new();
+    }
+    let parts: Vec<String> = e.metrics.iter().map(|(n, v, _)| format!("{n} {v:.2}")).collect();
+    format!(" | {}", parts.join(" "))
+}
+
 fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: bool) -> Result<i32> {
     if episodes == 0 {
         bail!("--episodes must be at least 1");
@@ -345,14 +360,15 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: boo
     let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
     let r = trainer.evaluate(episodes, policy)?;
     println!(
-        "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
+        "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
         ckpt.display(),
         trainer.iteration,
         r.episodes,
         r.mean,
         r.std,
         r.min,
-        r.max
+        r.max,
+        metrics_text(&r)
     );
     if random_baseline {
         let b = trainer.evaluate(episodes, EvalPolicy::Random)?;

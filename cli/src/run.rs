@@ -179,7 +179,7 @@ impl RunDir {
         if new {
             w.write_record(METRIC_COLUMNS)?;
         }
-        let e = r.eval.unwrap_or_default();
+        let e = r.eval.clone().unwrap_or_default();
         let (em, es, emin, emax) =
             if r.eval.is_some() { (e.mean, e.std, e.min, e.max) } else { (f64::NAN, f64::NAN, f64::NAN, f64::NAN) };
         let u = &r.update;

@@ -31,17 +31,32 @@ pub enum EnvKind {
     /// The native cooperative navigation (`[env.navigation]`).
     #[default]
     Navigation,
+    /// The native unprotected left turn, DeepDrive-Zero's intersection (`[env.left_turn]`).
+    LeftTurn,
+}
+
+impl EnvKind {
+    /// The name scenario files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvKind::Navigation => "navigation",
+            EnvKind::LeftTurn => "left-turn",
+        }
+    }
 }
 
 /// The `[env]` section: the simulator and its settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct EnvSection {
-    /// Which simulator (`navigation`).
+    /// Which simulator (`navigation` or `left-turn`).
     pub kind: EnvKind,
     /// Settings of the navigation env (used when `kind = "navigation"`).
     #[serde(default)]
     pub navigation: NavigationConfig,
+    /// Settings of the left-turn env (used when `kind = "left-turn"`).
+    #[serde(default)]
+    pub left_turn: macrpo_native::LeftTurnConfig,
 }
 
 /// A whole scenario.
@@ -78,6 +93,7 @@ impl Scenario {
             EnvKind::Navigation => {
                 self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?
             }
+            EnvKind::LeftTurn => self.env.left_turn.validate().map_err(|(f, m)| (format!("env.left_turn.{f}"), m))?,
         }
         Ok(())
     }
@@ -229,6 +245,11 @@ pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dy
         EnvKind::Navigation => {
             let e = macrpo_native::Navigation::new(env.navigation.clone())
                 .map_err(|e| macrpo_core::CoreError::Config { field: "env.navigation".into(), msg: e.to_string() })?;
+            Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
+        }
+        EnvKind::LeftTurn => {
+            let e = macrpo_native::LeftTurn::new(env.left_turn.clone())
+                .map_err(|e| macrpo_core::CoreError::Config { field: "env.left_turn".into(), msg: e.to_string() })?;
             Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
         }
     }

@@ -92,8 +92,9 @@ impl RunConfig {
     }
 }
 
-/// Score statistics of evaluation episodes (score = sum of all agents' rewards).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+/// Score statistics of evaluation episodes (score = sum of all agents' rewards), and the means
+/// of the env's episode metrics ([`macrpo_env::MultiAgentEnv::episode_metrics`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     /// Episodes played.
     pub episodes: usize,
@@ -105,6 +106,8 @@ pub struct EvalReport {
     pub min: f64,
     /// Highest score.
     pub max: f64,
+    /// Per metric name, its mean over the episodes that report a finite value, and how many did.
+    pub metrics: Vec<(String, f64, usize)>,
 }
 
 impl EvalReport {
@@ -119,7 +122,38 @@ impl EvalReport {
             std: var.sqrt(),
             min: scores.iter().cloned().fold(f64::INFINITY, f64::min),
             max: scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            metrics: Vec::new(),
         }
+    }
+
+    /// With the means of per-episode metrics (NaN values left out).
+    pub fn with_metrics(mut self, episodes: &[Vec<(String, f64)>]) -> Self {
+        let mut names: Vec<String> = Vec::new();
+        for ep in episodes {
+            for (name, _) in ep {
+                if !names.contains(name) {
+                    names.push(name.clone());
+                }
+            }
+        }
+        self.metrics = names
+            .into_iter()
+            .map(|name| {
+                let vals: Vec<f64> = episodes
+                    .iter()
+                    .flat_map(|ep| ep.iter().filter(|(n, _)| *n == name).map(|(_, v)| *v))
+                    .filter(|v| v.is_finite())
+                    .collect();
+                let mean = if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 };
+                (name, mean, vals.len())
+            })
+            .collect();
+        self
+    }
+
+    /// The mean of metric `name`, if any episode reported it.
+    pub fn metric(&self, name: &str) -> Option<f64> {
+        self.metrics.iter().find(|(n, _, _)| n == name).map(|(_, v, _)| *v)
     }
 }
 
@@ -364,6 +398,7 @@ pub fn evaluate(
     let quota: Vec<usize> = (0..e_count).map(|e| (episodes + e_count - 1 - e) / e_count).collect();
     let mut done = vec![0usize; e_count];
     let mut scores: Vec<f64> = Vec::with_capacity(episodes);
+    let mut metrics: Vec<Vec<(String, f64)>> = Vec::with_capacity(episodes);
     let mut running = vec![0.0f64; e_count];
     let rows = e_count * n;
     let mut state = HostState::zeros(rows, learner.actor.hidden());
@@ -413,11 +448,12 @@ pub fn evaluate(
             if slot.reset.is_some() {
                 if done[e] < quota[e] {
                     scores.push(running[e]);
+                    metrics.push(slot.ended_metrics.clone().unwrap_or_default());
                 }
                 done[e] += 1;
                 running[e] = 0.0;
             }
         }
     }
-    Ok(EvalReport::of(&scores))
+    Ok(EvalReport::of(&scores).with_metrics(&metrics))
 }

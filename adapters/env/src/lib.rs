@@ -229,6 +229,14 @@ pub trait MultiAgentEnv: Send {
     fn scene(&self) -> Option<Scene> {
         None
     }
+
+    /// Named numbers describing the episode that just ended (or the current one), e.g.
+    /// `success` 0/1; evaluation reports their means over episodes. A metric an episode cannot
+    /// say anything about is NaN and left out of the mean (a yield rate of an uncontested
+    /// episode). Empty by default.
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
 }
 
 /// Checks a transition against the rules of the trait; used by [`VecEnv`] and the
@@ -275,6 +283,8 @@ pub struct EnvSlot {
     pub active: Vec<bool>,
     /// Steps taken in the current episode.
     pub episode_steps: usize,
+    /// When the last step ended an episode: the env's metrics of it, taken before the reset.
+    pub ended_metrics: Option<Vec<(String, f64)>>,
 }
 
 impl EnvSlot {
@@ -383,8 +393,10 @@ impl VecEnv {
                 }
                 if slot.active.iter().any(|a| *a) {
                     slot.reset = None;
+                    slot.ended_metrics = None;
                     Ok(())
                 } else {
+                    slot.ended_metrics = Some(env.episode_metrics());
                     let mut start = slot.reset.take().unwrap_or_default();
                     env.reset(None, &mut start)?;
                     finish_reset(spec, slot, start)

@@ -1,7 +1,10 @@
-//! Native Rust environments, needing no Python: the paper's cooperative navigation.
+//! Native Rust environments, needing no Python: the paper's cooperative navigation and its
+//! unprotected left turn (DeepDrive-Zero's intersection).
 
+pub mod left_turn;
 pub mod navigation;
 
+pub use left_turn::{LeftTurn, LeftTurnConfig};
 pub use navigation::{Navigation, NavigationConfig};
 
 /// Errors of the native envs.

@@ -1,0 +1,1052 @@
+//! The paper's first benchmark, an unprotected left turn at an intersection (DeepDrive-Zero's
+//! `intersection_2_agents`), ported natively from `shared/spec/environments.md` section 3.
+//!
+//! Car 0 comes from the south and turns left across the path of car 1, which comes from the
+//! north and drives straight south. Both cars act **simultaneously** every 0.1 s (the original
+//! steps the cars in alternating turns, so one car always sees the other one action late).
+//!
+//! Conventions of this port: world x east, y north, metres; a heading is measured from +x,
+//! counter-clockwise, radians. Each action is held for `ticks_per_action` physics ticks of
+//! `tick_s`, and the applied controls ramp linearly over those ticks from the previous action's
+//! targets to the new ones. Per tick (bicycle model with DeepDrive-Zero's frictions):
+//! slip `b = atan(La / (La + Lb) * tan(steer))`; yaw change `w += dt * v / Lb * sin(b)`;
+//! `v += dt * accel`; then `w *= 0.95`, `v *= 0.999`, `v *= 0.96^brake`; the heading advances
+//! by `w` and the position by `v * dt` along `heading + b`.
+
+use crate::{NativeError, Result};
+use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Scene, SceneObject, Shape, Space, Transition};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Centre of gravity to front axle (m).
+pub const LA: f64 = 0.74772;
+/// Centre of gravity to rear axle (m).
+pub const LB: f64 = 0.97779;
+/// Car width (m).
+pub const CAR_WIDTH: f64 = 2.300676;
+/// Car length (m).
+pub const CAR_LENGTH: f64 = 5.17652;
+/// Lane width (m).
+pub const LANE_WIDTH: f64 = 3.048;
+/// The intersection box: x and y both within these bounds (m).
+pub const BOX: [f64; 2] = [22.515, 28.611];
+/// Standard gravity (m/s^2), for g-forces.
+const G: f64 = 9.81;
+/// Observation width.
+pub const OBSERVATION_WIDTH: usize = 29;
+/// Action width: steer, accel, brake, each in [-1, 1].
+pub const ACTION_WIDTH: usize = 3;
+
+/// Weights of the reward terms (the scenario's curriculum stages change them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeftTurnRewards {
+    /// Per metre of progress along the route.
+    pub progress: f64,
+    /// Once, on reaching the end of the route.
+    pub goal: f64,
+    /// Once, on a collision (subtracted).
+    pub collision: f64,
+    /// Per g of acceleration above `gforce_threshold` (subtracted, per step).
+    pub gforce: f64,
+    /// g-forces at or below this are free (g).
+    pub gforce_threshold: f64,
+    /// Per m/s^3 of jerk (subtracted, per step).
+    pub jerk: f64,
+    /// Per radian of change of the steering target between actions (subtracted).
+    pub steer_change: f64,
+    /// Per m/s^2 of change of the acceleration target between actions (subtracted).
+    pub accel_change: f64,
+    /// Per metre outside the lane, summed over both lane edges (subtracted, per step).
+    pub lane: f64,
+}
+
+impl Default for LeftTurnRewards {
+    /// The weights of `shared/spec/environments.md` section 3.
+    fn default() -> Self {
+        LeftTurnRewards {
+            progress: 0.5,
+            goal: 1.0,
+            collision: 4.0,
+            gforce: 6e-6,
+            gforce_threshold: 0.05,
+            jerk: 3.3e-6,
+            steer_change: 0.0,
+            accel_change: 0.0,
+            lane: 0.1,
+        }
+    }
+}
+
+/// Configuration of the unprotected left turn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeftTurnConfig {
+    /// Physics tick (s).
+    pub tick_s: f64,
+    /// Ticks per action (the controls ramp over them).
+    pub ticks_per_action: usize,
+    /// Episode time limit (s); reaching it truncates both cars.
+    pub timeout_s: f64,
+    /// Reward weights.
+    pub reward: LeftTurnRewards,
+    /// End a car's episode when it leaves its lane (the paper's last curriculum stage).
+    pub end_on_lane_violation: bool,
+    /// End an episode when a car's heading has turned more than this from its start (degrees).
+    pub max_heading_change_deg: f64,
+    /// End an episode when a car falls this far behind its best progress (m).
+    pub max_backwards_m: f64,
+    /// A waypoint passed farther than this from it counts as skipped, ending the episode (m).
+    pub waypoint_tolerance_m: f64,
+    /// A car within this distance of its route's end has reached its goal (m).
+    pub goal_radius_m: f64,
+    /// Car 0's start y is drawn uniformly from this range (m).
+    pub car0_start_y: [f64; 2],
+    /// Car 1's start y is drawn uniformly from this range (m).
+    pub car1_start_y: [f64; 2],
+}
+
+impl Default for LeftTurnConfig {
+    fn default() -> Self {
+        LeftTurnConfig {
+            tick_s: 1.0 / 60.0,
+            ticks_per_action: 6,
+            timeout_s: 60.0,
+            reward: LeftTurnRewards::default(),
+            end_on_lane_violation: false,
+            max_heading_change_deg: 400.0,
+            max_backwards_m: 2.0,
+            waypoint_tolerance_m: LANE_WIDTH,
+            goal_radius_m: 1.0,
+            car0_start_y: [6.0, 18.0],
+            car1_start_y: [33.0, 47.0],
+        }
+    }
+}
+
+impl LeftTurnConfig {
+    /// Checks ranges; the error names the field.
+    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let bad = |f: &str, m: &str| Err((f.to_string(), m.to_string()));
+        if !(self.tick_s > 0.0 && self.tick_s < 1.0) {
+            return bad("tick_s", "must be in (0, 1) seconds");
+        }
+        if self.ticks_per_action == 0 {
+            return bad("ticks_per_action", "must be at least 1");
+        }
+        if !(self.timeout_s > 0.0 && self.timeout_s.is_finite()) {
+            return bad("timeout_s", "must be a positive number of seconds");
+        }
+        for (name, v) in [
+            ("max_heading_change_deg", self.max_heading_change_deg),
+            ("max_backwards_m", self.max_backwards_m),
+            ("waypoint_tolerance_m", self.waypoint_tolerance_m),
+            ("goal_radius_m", self.goal_radius_m),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return bad(name, "must be positive");
+            }
+        }
+        for (name, r) in [("car0_start_y", self.car0_start_y), ("car1_start_y", self.car1_start_y)] {
+            if !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite()) {
+                return bad(name, "must be [low, high] with low <= high");
+            }
+        }
+        let w = &self.reward;
+        for (name, v) in [
+            ("reward.progress", w.progress),
+            ("reward.goal", w.goal),
+            ("reward.collision", w.collision),
+            ("reward.gforce", w.gforce),
+            ("reward.gforce_threshold", w.gforce_threshold),
+            ("reward.jerk", w.jerk),
+            ("reward.steer_change", w.steer_change),
+            ("reward.accel_change", w.accel_change),
+            ("reward.lane", w.lane),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(name, "must be a number >= 0");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a car's episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    /// Within `goal_radius_m` of the route's end.
+    Goal,
+    /// Its rectangle touched the other car's.
+    Collision,
+    /// Turned more than `max_heading_change_deg`.
+    Spun,
+    /// Passed a waypoint too far from it.
+    SkippedWaypoint,
+    /// Fell behind its best progress by more than `max_backwards_m`.
+    Backwards,
+    /// Left its lane while `end_on_lane_violation` is on.
+    LaneViolation,
+    /// The time limit (a truncation).
+    Timeout,
+}
+
+/// A route: its waypoints and the arc length at each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Route {
+    /// Waypoints (m), start first.
+    pub points: Vec<[f64; 2]>,
+    /// Arc length from the start to each waypoint (m).
+    pub at: Vec<f64>,
+}
+
+impl Route {
+    /// The polyline through `points`.
+    pub fn new(points: Vec<[f64; 2]>) -> Self {
+        let mut at = vec![0.0];
+        for w in points.windows(2) {
+            let last = *at.last().unwrap_or(&0.0);
+            at.push(last + dist(w[0], w[1]));
+        }
+        Route { points, at }
+    }
+
+    /// Total length (m).
+    pub fn length(&self) -> f64 {
+        *self.at.last().unwrap_or(&0.0)
+    }
+
+    /// The closest point of the route to `p`: (arc length there, signed lateral offset, left
+    /// of the direction of travel positive).
+    pub fn project(&self, p: [f64; 2]) -> (f64, f64) {
+        let mut best = (f64::INFINITY, 0.0, 0.0);
+        for (j, w) in self.points.windows(2).enumerate() {
+            let (a, b) = (w[0], w[1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let u =
+                if len2 > 0.0 { (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let q = [a[0] + u * d[0], a[1] + u * d[1]];
+            let e = dist(p, q);
+            if e < best.0 {
+                let cross = d[0] * (p[1] - a[1]) - d[1] * (p[0] - a[0]);
+                best = (e, self.at[j] + u * len2.sqrt(), if cross >= 0.0 { e } else { -e });
+            }
+        }
+        (best.1, best.2)
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// `a` wrapped to (-pi, pi].
+pub fn wrap(a: f64) -> f64 {
+    let mut a = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if a <= -PI {
+        a += 2.0 * PI;
+    }
+    a
+}
+
+/// One car's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Car {
+    /// Centre (m).
+    pub pos: [f64; 2],
+    /// Heading (rad from +x, counter-clockwise).
+    pub heading: f64,
+    /// Speed (m/s).
+    pub speed: f64,
+    /// Yaw change per tick, decaying (rad).
+    pub yaw_change: f64,
+    /// Controls applied at the last tick: steer (rad), accel (m/s^2), brake.
+    pub applied: [f64; 3],
+    /// Targets of the last action (the ramp's start): steer (rad), accel (m/s^2), brake.
+    pub target: [f64; 3],
+    /// World velocity (m/s).
+    pub velocity: [f64; 2],
+    /// World acceleration over the last action (m/s^2).
+    pub acceleration: [f64; 2],
+    /// Its route.
+    pub route: Route,
+    /// Index of the next waypoint to reach.
+    pub next: usize,
+    /// Best arc length reached (m).
+    pub best_progress: f64,
+    /// Arc length now (m).
+    pub progress: f64,
+    /// Heading at the start (rad), for the spin check.
+    pub start_heading: f64,
+    /// Total heading change so far, unwrapped (rad).
+    pub turned: f64,
+    /// Whether it still takes part.
+    pub active: bool,
+    /// How its episode ended.
+    pub outcome: Option<Outcome>,
+}
+
+impl Car {
+    /// A car at rest at the start of `route`, heading to its second waypoint.
+    pub fn at_start(route: Route) -> Self {
+        let (a, b) = (route.points[0], route.points[1]);
+        let heading = (b[1] - a[1]).atan2(b[0] - a[0]);
+        Car {
+            pos: a,
+            heading,
+            speed: 0.0,
+            yaw_change: 0.0,
+            applied: [0.0; 3],
+            target: [0.0; 3],
+            velocity: [0.0; 2],
+            acceleration: [0.0; 2],
+            next: 1,
+            best_progress: 0.0,
+            progress: 0.0,
+            start_heading: heading,
+            turned: 0.0,
+            active: true,
+            outcome: None,
+            route,
+        }
+    }
+
+    /// Puts the car at `pos` with `heading`, its progress and next waypoint as if it had
+    /// driven there along its route.
+    pub fn place(&mut self, pos: [f64; 2], heading: f64) {
+        self.pos = pos;
+        self.heading = heading;
+        let (s, _) = self.route.project(pos);
+        self.progress = s;
+        self.best_progress = s;
+        self.next = self.route.at.iter().position(|a| *a > s).unwrap_or(self.route.points.len());
+    }
+
+    /// Corners of its rectangle, front-left, front-right, rear-right, rear-left (m).
+    pub fn corners(&self) -> [[f64; 2]; 4] {
+        let (c, s) = (self.heading.cos(), self.heading.sin());
+        let (hl, hw) = (CAR_LENGTH / 2.0, CAR_WIDTH / 2.0);
+        let at = |f: f64, l: f64| [self.pos[0] + f * c - l * s, self.pos[1] + f * s + l * c];
+        [at(hl, hw), at(hl, -hw), at(-hl, -hw), at(-hl, hw)]
+    }
+
+    /// One physics tick with controls steer (rad), accel (m/s^2), brake.
+    pub fn tick(&mut self, steer: f64, accel: f64, brake: f64, dt: f64) {
+        let slip = (LA / (LA + LB) * steer.tan()).atan();
+        self.yaw_change += dt * self.speed / LB * slip.sin();
+        // No throttle above 100 m/s.
+        let accel = if self.speed > 100.0 && accel > 0.0 { 0.0 } else { accel };
+        self.speed += dt * accel;
+        self.yaw_change *= 0.95;
+        self.speed *= 0.999;
+        self.speed *= 0.96f64.powf(brake);
+        self.heading += self.yaw_change;
+        self.turned += self.yaw_change;
+        let dir = self.heading + slip;
+        self.velocity = [self.speed * dir.cos(), self.speed * dir.sin()];
+        self.pos[0] += self.velocity[0] * dt;
+        self.pos[1] += self.velocity[1] * dt;
+        self.applied = [steer, accel, brake];
+    }
+
+    /// Distances to the left and right lane edges (m; negative outside the lane).
+    pub fn lane_distances(&self) -> [f64; 2] {
+        let (_, lateral) = self.route.project(self.pos);
+        let half = LANE_WIDTH / 2.0;
+        [half - lateral, half + lateral]
+    }
+}
+
+/// Whether segments `a1-a2` and `b1-b2` meet (touching counts).
+pub fn segments_intersect(a1: [f64; 2], a2: [f64; 2], b1: [f64; 2], b2: [f64; 2]) -> bool {
+    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+    let on = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        r[0] >= p[0].min(q[0]) - 1e-12
+            && r[0] <= p[0].max(q[0]) + 1e-12
+            && r[1] >= p[1].min(q[1]) - 1e-12
+            && r[1] <= p[1].max(q[1]) + 1e-12
+    };
+    let (d1, d2) = (orient(b1, b2, a1), orient(b1, b2, a2));
+    let (d3, d4) = (orient(a1, a2, b1), orient(a1, a2, b2));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
+        return true;
+    }
+    (d1 == 0.0 && on(b1, b2, a1))
+        || (d2 == 0.0 && on(b1, b2, a2))
+        || (d3 == 0.0 && on(a1, a2, b1))
+        || (d4 == 0.0 && on(a1, a2, b2))
+}
+
+/// Whether two rectangles (corners in order) collide: some edge of one meets an edge of the
+/// other (the original's test; equal-size cars cannot contain one another).
+pub fn rectangles_collide(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
+    (0..4).any(|i| (0..4).any(|j| segments_intersect(a[i], a[(i + 1) % 4], b[j], b[(j + 1) % 4])))
+}
+
+/// The left-turn env.
+#[derive(Debug, Clone)]
+pub struct LeftTurn {
+    config: LeftTurnConfig,
+    spec: EnvSpec,
+    rng: ChaCha8Rng,
+    /// The two cars: 0 turns left, 1 goes straight.
+    pub cars: [Car; 2],
+    /// Actions taken.
+    pub steps: usize,
+    last_terms: [Vec<(String, f64)>; 2],
+    /// What the episode's metrics need: per car, whether it ever left its lane, when it first
+    /// came within `ARRIVAL_M` of the intersection box and when it first entered it (s).
+    pub left_lane: [bool; 2],
+    /// See `left_lane`.
+    pub arrived_s: [Option<f64>; 2],
+    /// See `left_lane`.
+    pub entered_s: [Option<f64>; 2],
+}
+
+/// A car counts as arriving at the intersection within this distance of its box (m).
+pub const ARRIVAL_M: f64 = 10.0;
+/// Cars arriving within this many seconds of one another arrive together (a contested
+/// crossing, where the turning car should yield).
+pub const TOGETHER_S: f64 = 2.0;
+
+fn box_distance(p: [f64; 2]) -> f64 {
+    let d = |v: f64| (BOX[0] - v).max(v - BOX[1]).max(0.0);
+    (d(p[0]).powi(2) + d(p[1]).powi(2)).sqrt()
+}
+
+fn routes(car0_y: f64, car1_y: f64) -> [Route; 2] {
+    [
+        Route::new(vec![[27.077, car0_y], [27.087, 22.515], [22.515, 27.087], [1.8405, 27.087]]),
+        Route::new(vec![[24.039, car1_y], [24.039, 4.139]]),
+    ]
+}
+
+impl LeftTurn {
+    /// Creates the env; it needs a `reset` before stepping.
+    pub fn new(config: LeftTurnConfig) -> Result<Self> {
+        config.validate().map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        let spec = EnvSpec {
+            name: "left_turn".into(),
+            agents: vec!["left_turner".into(), "straight".into()],
+            observation_spaces: vec![Space::uniform_box(OBSERVATION_WIDTH, f32::NEG_INFINITY, f32::INFINITY); 2],
+            action_spaces: vec![Space::uniform_box(ACTION_WIDTH, -1.0, 1.0); 2],
+        };
+        let [r0, r1] = routes(12.0, 40.0);
+        Ok(LeftTurn {
+            config,
+            spec,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            cars: [Car::at_start(r0), Car::at_start(r1)],
+            steps: 0,
+            last_terms: [Vec::new(), Vec::new()],
+            left_lane: [false; 2],
+            arrived_s: [None; 2],
+            entered_s: [None; 2],
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LeftTurnConfig {
+        &self.config
+    }
+
+    /// Simulated seconds since the episode started.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.config.ticks_per_action as f64 * self.config.tick_s
+    }
+
+    /// Car `i`'s observation (29 numbers, [`OBSERVATION_WIDTH`]; vectors in the car's frame:
+    /// x forward, y left).
+    pub fn observe(&self, i: usize, out: &mut Vec<f32>) {
+        out.clear();
+        let me = &self.cars[i];
+        let other = &self.cars[1 - i];
+        let (c, s) = (me.heading.cos(), me.heading.sin());
+        let local = |v: [f64; 2]| [v[0] * c + v[1] * s, -v[0] * s + v[1] * c];
+        let pts = &me.route.points;
+        let w1 = pts[me.next.min(pts.len() - 1)];
+        let w2 = pts[(me.next + 1).min(pts.len() - 1)];
+        let angle_to = |w: [f64; 2]| wrap((w[1] - me.pos[1]).atan2(w[0] - me.pos[0]) - me.heading);
+        let d1 = dist(me.pos, w1);
+        let mut o: Vec<f64> = vec![angle_to(w1), angle_to(w2), d1, d1 + dist(w1, w2)];
+        if other.active {
+            let rel = [other.velocity[0] - me.velocity[0], other.velocity[1] - me.velocity[1]];
+            o.extend(local(rel));
+            o.extend(local(other.velocity));
+            o.extend(local(other.acceleration));
+            for corner in other.corners() {
+                o.push(angle_to(corner));
+                o.push(dist(me.pos, corner));
+            }
+        } else {
+            // The other car has left: nothing moving, its corners far away.
+            o.extend([0.0; 6]);
+            for _ in 0..4 {
+                o.extend([0.0, 100.0]);
+            }
+        }
+        o.extend(local(me.velocity));
+        o.extend(local(me.acceleration));
+        o.push(me.applied[0] / (PI / 6.0));
+        o.push(me.applied[1] / 3.625);
+        o.push(me.applied[2] / 3.625);
+        o.push(me.speed);
+        o.extend(me.lane_distances());
+        o.push(if i == 0 { 1.0 } else { 0.0 });
+        out.extend(o.iter().map(|v| *v as f32));
+    }
+
+    /// Whether car 0 must yield now: it is inside the intersection box while car 1 has not
+    /// reached it yet.
+    pub fn car0_must_yield(&self) -> bool {
+        let (c0, c1) = (&self.cars[0], &self.cars[1]);
+        let inside = |p: [f64; 2]| (BOX[0]..=BOX[1]).contains(&p[0]) && (BOX[0]..=BOX[1]).contains(&p[1]);
+        c0.active && c1.active && inside(c0.pos) && c1.pos[1] > BOX[1]
+    }
+
+    /// Targets of an action: steer (rad), accel (m/s^2), brake.
+    pub fn targets(action: &[f32]) -> [f64; 3] {
+        let a = |k: usize| (action[k] as f64).clamp(-1.0, 1.0);
+        [a(0) * PI / 6.0, a(1) * 3.625, 3.625 * (1.0 + a(2)) / 2.0]
+    }
+}
+
+impl MultiAgentEnv for LeftTurn {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        let c = &self.config;
+        let y0 = self.rng.random_range(c.car0_start_y[0]..=c.car0_start_y[1]);
+        let y1 = self.rng.random_range(c.car1_start_y[0]..=c.car1_start_y[1]);
+        let [r0, r1] = routes(y0, y1);
+        self.cars = [Car::at_start(r0), Car::at_start(r1)];
+        self.steps = 0;
+        self.last_terms = [Vec::new(), Vec::new()];
+        self.left_lane = [false; 2];
+        self.arrived_s = [None; 2];
+        self.entered_s = [None; 2];
+        out.agents.resize(2, AgentStep::default());
+        for i in 0..2 {
+            let mut obs = std::mem::take(&mut out.agents[i].obs);
+            self.observe(i, &mut obs);
+            out.agents[i] = AgentStep { active: true, obs, reward: 0.0, terminated: false, truncated: false };
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
+        if actions.len() < 2 * ACTION_WIDTH || actions.iter().any(|a| !a.is_finite()) {
+            return Err(macrpo_env::EnvError::InvalidAction {
+                env: self.spec.name.clone(),
+                agent: self.spec.agents[0].clone(),
+                detail: format!("expected {} finite numbers", 2 * ACTION_WIDTH),
+            });
+        }
+        let cfg = self.config.clone();
+        let w = &cfg.reward;
+        let was_active = [self.cars[0].active, self.cars[1].active];
+        let before: [[f64; 2]; 2] = [self.cars[0].velocity, self.cars[1].velocity];
+        let prev_acc = [self.cars[0].acceleration, self.cars[1].acceleration];
+        let mut change_terms = [[0.0f64; 2]; 2];
+        let mut ramps = [[[0.0f64; 3]; 2]; 2];
+        for i in 0..2 {
+            if !was_active[i] {
+                continue;
+            }
+            let new = Self::targets(&actions[i * ACTION_WIDTH..(i + 1) * ACTION_WIDTH]);
+            let car = &mut self.cars[i];
+            change_terms[i] = [(new[0] - car.target[0]).abs(), (new[1] - car.target[1]).abs()];
+            ramps[i] = [car.target, new];
+            car.target = new;
+        }
+        let n_ticks = cfg.ticks_per_action;
+        let mut collided = false;
+        for tick in 1..=n_ticks {
+            let f = tick as f64 / n_ticks as f64;
+            for i in 0..2 {
+                if was_active[i] {
+                    let [from, to] = ramps[i];
+                    let ctl = |k: usize| from[k] + f * (to[k] - from[k]);
+                    self.cars[i].tick(ctl(0), ctl(1), ctl(2), cfg.tick_s);
+                }
+            }
+            if was_active[0] && was_active[1] && rectangles_collide(&self.cars[0].corners(), &self.cars[1].corners()) {
+                collided = true;
+                break;
+            }
+        }
+        self.steps += 1;
+        let action_s = n_ticks as f64 * cfg.tick_s;
+        let yield_now = self.car0_must_yield();
+        let timeout = self.time_s() >= cfg.timeout_s - 1e-9;
+        let mut rewards = [0.0f64; 2];
+        for i in 0..2 {
+            if !was_active[i] {
+                continue;
+            }
+            let car = &mut self.cars[i];
+            car.acceleration =
+                [(car.velocity[0] - before[i][0]) / action_s, (car.velocity[1] - before[i][1]) / action_s];
+            let (s, _) = car.route.project(car.pos);
+            let progress = s - car.progress;
+            car.progress = s;
+            car.best_progress = car.best_progress.max(s);
+            // Waypoints passed: reached if close, else skipped.
+            let mut skipped = false;
+            while car.next < car.route.points.len() && s >= car.route.at[car.next] {
+                if dist(car.pos, car.route.points[car.next]) > cfg.waypoint_tolerance_m
+                    && car.next + 1 < car.route.points.len()
+                {
+                    skipped = true;
+                }
+                car.next += 1;
+            }
+            let g = (car.acceleration[0].powi(2) + car.acceleration[1].powi(2)).sqrt() / G;
+            let jerk = ((car.acceleration[0] - prev_acc[i][0]).powi(2)
+                + (car.acceleration[1] - prev_acc[i][1]).powi(2))
+            .sqrt()
+                / action_s;
+            let lane = car.lane_distances();
+            let outside: f64 = lane.iter().map(|d| (-d).max(0.0)).sum();
+            let now = self.steps as f64 * action_s;
+            self.left_lane[i] |= outside > 0.0;
+            let to_box = box_distance(car.pos);
+            if to_box <= ARRIVAL_M && self.arrived_s[i].is_none() {
+                self.arrived_s[i] = Some(now);
+            }
+            if to_box == 0.0 && self.entered_s[i].is_none() {
+                self.entered_s[i] = Some(now);
+            }
+            let progress_term = w.progress * if i == 0 && yield_now { -progress.abs() } else { progress };
+            let at_goal = dist(car.pos, *car.route.points.last().unwrap_or(&car.pos)) <= cfg.goal_radius_m;
+            let terms = vec![
+                ("progress".to_string(), progress_term),
+                ("gforce".to_string(), if g > w.gforce_threshold { -w.gforce * g } else { 0.0 }),
+                ("jerk".to_string(), -w.jerk * jerk),
+                ("steer_change".to_string(), -w.steer_change * change_terms[i][0]),
+                ("accel_change".to_string(), -w.accel_change * change_terms[i][1]),
+                ("lane".to_string(), -w.lane * outside),
+                ("goal".to_string(), if at_goal && !collided { w.goal } else { 0.0 }),
+                ("collision".to_string(), if collided { -w.collision } else { 0.0 }),
+            ];
+            let outcome = if collided {
+                Some(Outcome::Collision)
+            } else if at_goal {
+                Some(Outcome::Goal)
+            } else if car.turned.abs() > cfg.max_heading_change_deg.to_radians() {
+                Some(Outcome::Spun)
+            } else if skipped {
+                Some(Outcome::SkippedWaypoint)
+            } else if car.best_progress - s > cfg.max_backwards_m {
+                Some(Outcome::Backwards)
+            } else if cfg.end_on_lane_violation && outside > 0.0 {
+                Some(Outcome::LaneViolation)
+            } else if timeout {
+                Some(Outcome::Timeout)
+            } else {
+                None
+            };
+            if let Some(o) = outcome {
+                car.outcome = Some(o);
+                car.active = false;
+            }
+            rewards[i] = terms.iter().map(|(_, v)| v).sum();
+            self.last_terms[i] = terms;
+        }
+        out.agents.resize(2, AgentStep::default());
+        for i in 0..2 {
+            let mut obs = std::mem::take(&mut out.agents[i].obs);
+            if was_active[i] {
+                self.observe(i, &mut obs);
+            } else {
+                obs.clear();
+            }
+            let outcome = self.cars[i].outcome;
+            out.agents[i] = AgentStep {
+                active: was_active[i],
+                obs,
+                reward: rewards[i] as f32,
+                terminated: was_active[i] && outcome.is_some_and(|o| o != Outcome::Timeout),
+                truncated: was_active[i] && outcome == Some(Outcome::Timeout),
+            };
+        }
+        Ok(())
+    }
+
+    /// `success` (both cars reached their goals), `collision`, `lane_violation` (a car left its
+    /// lane at some step), `contested` (the cars arrived at the intersection within
+    /// [`TOGETHER_S`] of each other) and, for contested episodes only, `yielded` (the straight
+    /// car entered the box first).
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        let outcome = |i: usize| self.cars[i].outcome;
+        let contested = matches!(self.arrived_s, [Some(a), Some(b)] if (a - b).abs() <= TOGETHER_S);
+        let yielded = match self.entered_s {
+            [_, None] => 0.0,
+            [None, Some(_)] => 1.0,
+            [Some(t0), Some(t1)] => flag(t1 < t0),
+        };
+        vec![
+            ("success".into(), flag(outcome(0) == Some(Outcome::Goal) && outcome(1) == Some(Outcome::Goal))),
+            ("collision".into(), flag(outcome(0) == Some(Outcome::Collision))),
+            ("lane_violation".into(), flag(self.left_lane.iter().any(|b| *b))),
+            ("contested".into(), flag(contested)),
+            ("yielded".into(), if contested { yielded } else { f64::NAN }),
+        ]
+    }
+
+    fn scene(&self) -> Option<Scene> {
+        let mut objects = Vec::new();
+        let colours = [[0.2, 0.7, 0.3, 1.0], [0.95, 0.55, 0.15, 1.0]];
+        for (i, car) in self.cars.iter().enumerate() {
+            let pts: Vec<[f64; 3]> = car.route.points.iter().map(|p| [p[0], p[1], 0.0]).collect();
+            let mut faded = colours[i];
+            faded[3] = 0.5;
+            objects.push(SceneObject {
+                id: format!("route_{i}"),
+                shape: Shape::Line { points: pts, thickness: 0.2, closed: false },
+                position: [0.0; 3],
+                yaw: 0.0,
+                color: faded,
+                label: None,
+            });
+            if car.active || car.outcome.is_some() {
+                objects.push(SceneObject {
+                    id: format!("car_{i}"),
+                    shape: Shape::Box { length: CAR_LENGTH, width: CAR_WIDTH, height: 1.5 },
+                    position: [car.pos[0], car.pos[1], 0.75],
+                    yaw: car.heading,
+                    color: colours[i],
+                    label: Some(format!("{} {:.1} m/s", self.spec.agents[i], car.speed)),
+                });
+            }
+        }
+        let b = BOX;
+        objects.push(SceneObject {
+            id: "intersection".into(),
+            shape: Shape::Line {
+                points: vec![[b[0], b[0], 0.0], [b[1], b[0], 0.0], [b[1], b[1], 0.0], [b[0], b[1], 0.0]],
+                thickness: 0.1,
+                closed: true,
+            },
+            position: [0.0; 3],
+            yaw: 0.0,
+            color: [0.7, 0.7, 0.7, 1.0],
+            label: None,
+        });
+        Some(Scene { time_s: self.time_s(), objects, reward_terms: self.last_terms.to_vec() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env() -> LeftTurn {
+        let mut e = LeftTurn::new(LeftTurnConfig::default()).unwrap();
+        let mut tr = Transition::default();
+        e.reset(Some(3), &mut tr).unwrap();
+        e
+    }
+
+    fn straight_car(speed: f64) -> Car {
+        let mut c = Car::at_start(Route::new(vec![[0.0, 0.0], [100.0, 0.0]]));
+        c.speed = speed;
+        c
+    }
+
+    #[test]
+    fn straight_line_with_the_control_ramp() {
+        // One action of accel 1 (3.625 m/s^2) from rest: the applied accel ramps k/6 * 3.625
+        // over the 6 ticks; by hand v_k = 0.999 (v_{k-1} + dt a_k), x_k = x_{k-1} + v_k dt.
+        let mut e = env();
+        e.cars[0] = straight_car(0.0);
+        let mut tr = Transition::default();
+        e.step(&[0.0, 1.0, -1.0, 0.0, 0.0, -1.0], &mut tr).unwrap();
+        let dt = 1.0 / 60.0;
+        let (mut v, mut x) = (0.0f64, 0.0f64);
+        for k in 1..=6 {
+            v = 0.999 * (v + dt * 3.625 * k as f64 / 6.0);
+            x += v * dt;
+        }
+        let c = &e.cars[0];
+        assert!((c.speed - v).abs() < 1e-12, "{} vs {v}", c.speed);
+        assert!((c.pos[0] - x).abs() < 1e-12 && c.pos[1].abs() < 1e-12 && c.heading.abs() < 1e-12);
+        assert_eq!(c.applied, [0.0, 3.625, 0.0]);
+        // About dt * 3.625 * (1 + ... + 6) / 6 = 0.2115 m/s, less the friction.
+        assert!((v - 0.2109).abs() < 1e-4, "{v}");
+    }
+
+    #[test]
+    fn brake_decays_speed_geometrically() {
+        // Full brake (3.625) with no throttle: v <- 0.999 * 0.96^3.625 * v each tick.
+        let mut c = straight_car(10.0);
+        for _ in 0..6 {
+            c.tick(0.0, 0.0, 3.625, 1.0 / 60.0);
+        }
+        let per_tick = 0.999 * 0.96f64.powf(3.625);
+        assert!((c.speed - 10.0 * per_tick.powi(6)).abs() < 1e-12);
+        assert!((per_tick - 0.8619).abs() < 1e-3);
+    }
+
+    #[test]
+    fn constant_steer_drives_a_circle_of_the_hand_computed_radius() {
+        // Hold 10 m/s (accel balances the 0.999 friction: a = v (1/0.999 - 1) / dt) and steer
+        // 0.1 rad. The yaw change settles at w = 0.95 (w + d), d = dt v / Lb sin(b), so w = 19 d
+        // and the radius is v dt / w = Lb / (19 sin b).
+        let (dt, v, steer) = (1.0 / 60.0, 10.0, 0.1f64);
+        let b = (LA / (LA + LB) * steer.tan()).atan();
+        let want = LB / (19.0 * b.sin());
+        let mut c = straight_car(v);
+        let accel = v * (1.0 / 0.999 - 1.0) / dt;
+        for _ in 0..2000 {
+            c.tick(steer, accel, 0.0, dt);
+        }
+        assert!((c.speed - v).abs() < 1e-9);
+        let w = c.yaw_change;
+        assert!((v * dt / w - want).abs() < 1e-6, "radius {} want {want}", v * dt / w);
+        // The path is that circle: three points a quarter-turn apart are `want` from its centre.
+        let mut pts = Vec::new();
+        for _ in 0..3 {
+            pts.push(c.pos);
+            for _ in 0..40 {
+                c.tick(steer, accel, 0.0, dt);
+            }
+        }
+        let [a, bb, cc] = [pts[0], pts[1], pts[2]];
+        let d = 2.0 * (a[0] * (bb[1] - cc[1]) + bb[0] * (cc[1] - a[1]) + cc[0] * (a[1] - bb[1]));
+        let sq = |p: [f64; 2]| p[0] * p[0] + p[1] * p[1];
+        let ux = (sq(a) * (bb[1] - cc[1]) + sq(bb) * (cc[1] - a[1]) + sq(cc) * (a[1] - bb[1])) / d;
+        let uy = (sq(a) * (cc[0] - bb[0]) + sq(bb) * (a[0] - cc[0]) + sq(cc) * (bb[0] - a[0])) / d;
+        // The ticks are chords of length v dt turning by w: the points lie on a circle of radius
+        // (v dt / 2) / sin(w / 2), the polygon's circumradius.
+        let r = dist(a, [ux, uy]);
+        let chords = (v * dt / 2.0) / (w / 2.0).sin();
+        assert!((r - chords).abs() < 1e-6, "circle radius {r} want {chords}");
+        // 1.18 m: the decaying yaw sum turns 19 times tighter than the bare bicycle model.
+        assert!((want - 1.1848).abs() < 1e-3, "{want}");
+    }
+
+    #[test]
+    fn rectangles_touching_collide_and_separated_do_not() {
+        let a = [[2.0, 1.0], [2.0, -1.0], [-2.0, -1.0], [-2.0, 1.0]];
+        let shift = |r: [[f64; 2]; 4], dx: f64, dy: f64| r.map(|p| [p[0] + dx, p[1] + dy]);
+        assert!(rectangles_collide(&a, &shift(a, 4.0, 0.0)), "sharing an edge");
+        assert!(rectangles_collide(&a, &shift(a, 4.0, 2.0)), "sharing a corner");
+        assert!(!rectangles_collide(&a, &shift(a, 4.0 + 1e-9, 0.0)));
+        assert!(!rectangles_collide(&a, &shift(a, 0.0, 2.000_001)));
+        assert!(rectangles_collide(&a, &shift(a, 1.0, 0.5)), "overlapping");
+        // Cars: one rotated 90 degrees, its nose 1 cm into the other's side, then 1 cm away.
+        let mut c0 = straight_car(0.0);
+        let mut c1 = straight_car(0.0);
+        c1.heading = PI / 2.0;
+        c1.pos = [0.0, -(CAR_WIDTH / 2.0 + CAR_LENGTH / 2.0) + 0.01];
+        assert!(rectangles_collide(&c0.corners(), &c1.corners()));
+        c1.pos[1] -= 0.02;
+        assert!(!rectangles_collide(&c0.corners(), &c1.corners()));
+        c0.heading = 0.3;
+        assert_eq!(c0.corners().len(), 4);
+    }
+
+    #[test]
+    fn observation_layout_on_a_constructed_state() {
+        let mut e = env();
+        // Car 0 at (27, 20) heading north at 5 m/s; car 1 at (24.039, 40) heading south, still.
+        let c0 = &mut e.cars[0];
+        c0.route = Route::new(vec![[27.077, 10.0], [27.087, 22.515], [22.515, 27.087], [1.8405, 27.087]]);
+        c0.pos = [27.0, 20.0];
+        c0.heading = PI / 2.0;
+        c0.speed = 5.0;
+        c0.velocity = [0.0, 5.0];
+        c0.acceleration = [0.0, 1.0];
+        c0.applied = [PI / 12.0, 3.625 / 2.0, 0.0];
+        c0.next = 1;
+        let c1 = &mut e.cars[1];
+        c1.pos = [24.039, 40.0];
+        c1.heading = -PI / 2.0;
+        c1.velocity = [0.0, 0.0];
+        c1.acceleration = [0.0, 0.0];
+        let mut o = Vec::new();
+        e.observe(0, &mut o);
+        assert_eq!(o.len(), OBSERVATION_WIDTH);
+        let o: Vec<f64> = o.iter().map(|v| *v as f64).collect();
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-4;
+        let w1 = [27.087, 22.515];
+        let w2 = [22.515, 27.087];
+        let ang = |w: [f64; 2]| wrap((w[1] - 20.0).atan2(w[0] - 27.0) - PI / 2.0);
+        assert!(close(o[0], ang(w1)) && close(o[1], ang(w2)));
+        assert!(close(o[2], dist([27.0, 20.0], w1)) && close(o[3], o[2] + dist(w1, w2)));
+        // Other car relative velocity in car 0's frame (x forward = north, y left = west): (-5, 0).
+        assert!(close(o[4], -5.0) && close(o[5], 0.0));
+        assert!(close(o[6], 0.0) && close(o[7], 0.0) && close(o[8], 0.0) && close(o[9], 0.0));
+        for (k, corner) in e.cars[1].corners().iter().enumerate() {
+            assert!(close(o[10 + 2 * k], ang(*corner)), "corner {k} angle");
+            assert!(close(o[11 + 2 * k], dist([27.0, 20.0], *corner)), "corner {k} distance");
+        }
+        assert!(close(o[18], 5.0) && close(o[19], 0.0)); // own velocity, forward
+        assert!(close(o[20], 1.0) && close(o[21], 0.0)); // own acceleration
+        assert!(close(o[22], 0.5) && close(o[23], 0.5) && close(o[24], 0.0)); // applied, action units
+        assert!(close(o[25], 5.0)); // speed
+        // Lane: the route's first leg runs x 27.077 -> 27.087 northwards; the car is ~0.08 m
+        // to its left (west), so the left edge is 1.524 - 0.08 away and the right 1.524 + 0.08.
+        // Perpendicular distance from (27, 20) to the line (27.077, 10) - (27.087, 22.515).
+        let (dx, dy) = (0.01f64, 12.515f64);
+        let lateral = (dx * (20.0 - 10.0) - dy * (27.0 - 27.077)) / (dx * dx + dy * dy).sqrt();
+        assert!((lateral - 0.0850).abs() < 1e-3);
+        assert!((o[26] - (LANE_WIDTH / 2.0 - lateral)).abs() < 1e-5, "{}", o[26]);
+        assert!((o[27] - (LANE_WIDTH / 2.0 + lateral)).abs() < 1e-5, "{}", o[27]);
+        assert_eq!(o[28], 1.0);
+        let mut o1 = Vec::new();
+        e.observe(1, &mut o1);
+        assert_eq!(o1[28], 0.0);
+    }
+
+    fn step_all(e: &mut LeftTurn, a: [f32; 6]) -> Transition {
+        let mut tr = Transition::default();
+        e.step(&a, &mut tr).unwrap();
+        tr
+    }
+
+    const IDLE: [f32; 6] = [0.0, 0.0, -1.0, 0.0, 0.0, -1.0];
+
+    #[test]
+    fn each_termination_cause() {
+        // Collision: car 1 placed 1 cm from car 0's nose, driving into it.
+        let mut e = env();
+        let p0 = e.cars[0].pos;
+        e.cars[1].place([24.039, p0[1] + CAR_LENGTH + 0.01], -PI / 2.0);
+        e.cars[1].pos[0] = p0[0];
+        e.cars[1].speed = 5.0;
+        let tr = step_all(&mut e, IDLE);
+        assert_eq!(e.cars[0].outcome, Some(Outcome::Collision));
+        assert_eq!(e.cars[1].outcome, Some(Outcome::Collision));
+        assert!(tr.agents.iter().all(|a| a.terminated && !a.truncated));
+        // -4 for the collision, plus a few centimetres of progress and (car 1, placed across
+        // the lanes) its lane term.
+        assert!(tr.agents.iter().all(|a| a.reward < -3.9 && a.reward > -4.5), "{:?}", tr.agents);
+        // Goal: car 1 half a metre before the end of its route; car 0 goes on.
+        let mut e = env();
+        e.cars[1].place([24.039, 4.139 + 0.5], -PI / 2.0);
+        let tr = step_all(&mut e, IDLE);
+        assert_eq!(e.cars[1].outcome, Some(Outcome::Goal));
+        assert!(tr.agents[1].terminated && (tr.agents[1].reward - 1.0).abs() < 0.01, "{}", tr.agents[1].reward);
+        assert!(!tr.agents[0].terminated && e.cars[0].active);
+        // The next step: car 1 is gone (inactive, no data), car 0 still acts.
+        let tr = step_all(&mut e, IDLE);
+        assert!(!tr.agents[1].active && tr.agents[0].active);
+        // Spin.
+        let mut e = env();
+        e.cars[0].turned = 401f64.to_radians();
+        step_all(&mut e, IDLE);
+        assert_eq!(e.cars[0].outcome, Some(Outcome::Spun));
+        // Skipped waypoint: car 0 past its second waypoint's arc length, 5 m to its side.
+        let mut e = env();
+        e.cars[0].pos = [20.0, 24.0];
+        step_all(&mut e, IDLE);
+        assert_eq!(e.cars[0].outcome, Some(Outcome::SkippedWaypoint));
+        // Backwards: its best progress 3 m ahead of where it is.
+        let mut e = env();
+        e.cars[0].best_progress = 3.0;
+        step_all(&mut e, IDLE);
+        assert_eq!(e.cars[0].outcome, Some(Outcome::Backwards));
+        // Lane violation, only when configured.
+        for end in [false, true] {
+            let mut e = LeftTurn::new(LeftTurnConfig { end_on_lane_violation: end, ..Default::default() }).unwrap();
+            e.reset(Some(3), &mut Transition::default()).unwrap();
+            let p = e.cars[1].pos;
+            e.cars[1].place([p[0] + 2.0, p[1]], -PI / 2.0);
+            let tr = step_all(&mut e, IDLE);
+            assert_eq!(e.cars[1].outcome == Some(Outcome::LaneViolation), end);
+            assert!(tr.agents[1].reward < 0.0, "the lane term is paid either way");
+        }
+        // Timeout: a truncation of both cars.
+        let mut e = env();
+        e.steps = 599;
+        let tr = step_all(&mut e, IDLE);
+        assert!(tr.agents.iter().all(|a| a.truncated && !a.terminated));
+    }
+
+    #[test]
+    fn car0_yields_while_in_the_box_and_car1_approaches() {
+        let mut e = env();
+        e.cars[0].place([26.0, 23.6], 2.0);
+        e.cars[0].speed = 3.0;
+        assert!(e.car0_must_yield());
+        let tr = step_all(&mut e, IDLE);
+        let scene = e.scene().unwrap();
+        let progress = scene.reward_terms[0].iter().find(|(n, _)| n == "progress").unwrap().1;
+        assert!(progress < 0.0, "moving on while car 1 approaches costs: {progress}");
+        assert!(tr.agents[0].reward < 0.0);
+    }
+
+    #[test]
+    fn episode_metrics_report_success_collision_and_yielding() {
+        let metric = |e: &LeftTurn, name: &str| e.episode_metrics().iter().find(|(n, _)| n == name).unwrap().1;
+        // Both at their goals.
+        let mut e = env();
+        e.cars[0].place([2.4, 27.087], PI);
+        e.cars[1].place([24.039, 4.6], -PI / 2.0);
+        step_all(&mut e, IDLE);
+        assert_eq!(metric(&e, "success"), 1.0);
+        assert_eq!(metric(&e, "collision"), 0.0);
+        assert!(metric(&e, "yielded").is_nan(), "nobody arrived together");
+        // A collision.
+        let mut e = env();
+        let p0 = e.cars[0].pos;
+        e.cars[1].place([24.039, p0[1] + CAR_LENGTH + 0.01], -PI / 2.0);
+        e.cars[1].pos[0] = p0[0];
+        e.cars[1].speed = 5.0;
+        step_all(&mut e, IDLE);
+        assert_eq!((metric(&e, "success"), metric(&e, "collision")), (0.0, 1.0));
+        // Arriving together: the straight car enters first (yielded), then the other way round.
+        for (first, want) in [(1usize, 1.0), (0, 0.0)] {
+            let mut e = env();
+            e.arrived_s = [Some(1.0), Some(2.0)];
+            e.entered_s = [None, None];
+            e.entered_s[first] = Some(3.0);
+            e.entered_s[1 - first] = Some(4.0);
+            assert_eq!(metric(&e, "contested"), 1.0);
+            assert_eq!(metric(&e, "yielded"), want);
+        }
+        let mut e = env();
+        e.arrived_s = [Some(1.0), Some(9.0)];
+        assert_eq!(metric(&e, "contested"), 0.0);
+    }
+
+    #[test]
+    fn same_seed_same_episode_and_rewards_sum_their_terms() {
+        let run = |seed| {
+            let mut e = LeftTurn::new(LeftTurnConfig::default()).unwrap();
+            let mut tr = Transition::default();
+            e.reset(Some(seed), &mut tr).unwrap();
+            let mut out = vec![tr.agents[0].obs.clone()];
+            for t in 0..30 {
+                let a = (t % 5) as f32 / 5.0;
+                e.step(&[a, 0.8, -1.0, -a, 0.6, -1.0], &mut tr).unwrap();
+                let scene = e.scene().unwrap();
+                for k in 0..2 {
+                    if tr.agents[k].active {
+                        let sum: f64 = scene.reward_terms[k].iter().map(|(_, v)| v).sum();
+                        assert!((sum - tr.agents[k].reward as f64).abs() < 1e-4);
+                    }
+                }
+                out.push(tr.agents[0].obs.clone());
+                if tr.episode_over() {
+                    break;
+                }
+            }
+            out
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+}
