@@ -271,7 +271,10 @@ fn train(
         if let Some(e) = &r.eval {
             last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
         }
-        let msg = format!("| {:.0} env-steps/s | {last_eval}", rate);
+        // The curriculum stage the next iteration trains in, when the scenario has stages.
+        let stage = t.extra.as_ref().and_then(|x| x.get("label")).and_then(|l| l.as_str()).unwrap_or("");
+        let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
+        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}", rate);
         if tty {
             let resumed_here = bar.position() == 0 && r.iteration > 1;
             bar.set_position(r.iteration as u64);

@@ -16,7 +16,7 @@ use std::sync::atomic::AtomicBool;
 
 /// Columns of `metrics.csv`. The `*_s` columns are wall-clock times; every other column is a
 /// deterministic function of the scenario, the seed and the thread counts.
-pub const METRIC_COLUMNS: [&str; 21] = [
+pub const METRIC_COLUMNS: [&str; 22] = [
     "iteration",
     "env_steps",
     "eval_episodes",
@@ -38,6 +38,7 @@ pub const METRIC_COLUMNS: [&str; 21] = [
     "advantage_s",
     "update_s",
     "eval_s",
+    "stage",
 ];
 
 /// A run directory.
@@ -167,7 +168,7 @@ impl RunDir {
         write_atomic(&self.metrics_mcap_path(), &bytes)
     }
 
-    fn append_metrics(&self, r: &IterationReport) -> Result<()> {
+    fn append_metrics(&self, r: &IterationReport, stage: usize) -> Result<()> {
         let path = self.metrics_path();
         let new = !path.exists();
         let file = std::fs::OpenOptions::new()
@@ -205,6 +206,7 @@ impl RunDir {
             r.advantage_s,
             r.update_s,
             r.eval_s,
+            stage as f64,
         ]
         .iter()
         .map(|v| format!("{v}"))
@@ -212,6 +214,88 @@ impl RunDir {
         w.write_record(&row)?;
         w.flush()?;
         Ok(())
+    }
+}
+
+/// A run's position in its scenario's curriculum, kept in the checkpoints (`Trainer::extra`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Curriculum {
+    /// Current stage (0 with no curriculum).
+    pub stage: usize,
+    /// Iteration the stage began at.
+    pub since_iteration: usize,
+    /// The promotion metric's values of the stage's evaluations, newest last.
+    pub recent: Vec<f64>,
+}
+
+impl Curriculum {
+    /// The state saved in `trainer`'s checkpoint, or stage 0.
+    pub fn of(trainer: &Trainer) -> Self {
+        trainer
+            .extra
+            .as_ref()
+            .and_then(|v| v.get("curriculum"))
+            .and_then(|v| serde_json::from_value(v.clone()).ok())
+            .unwrap_or_default()
+    }
+
+    /// "stage 2/3 comfort" (empty with no curriculum).
+    pub fn label(&self, s: &Scenario) -> String {
+        match s.curriculum.get(self.stage) {
+            Some(st) => format!("stage {}/{} {}", self.stage + 1, s.curriculum.len(), st.name),
+            None => String::new(),
+        }
+    }
+
+    /// Gives `trainer` the envs of the current stage.
+    pub fn enter(&self, file: &Path, s: &Scenario, trainer: &mut Trainer) -> Result<()> {
+        if s.curriculum.is_empty() {
+            return Ok(());
+        }
+        let staged = scenario::stage_scenario(file, s, self.stage)?;
+        trainer
+            .replace_envs(&scenario::env_factory(&staged))
+            .with_context(|| format!("entering curriculum {}", self.label(s)))?;
+        Ok(())
+    }
+
+    /// Records an iteration's evaluation; true when the stage's promotion rule says to move on
+    /// (then the state already points at the next stage).
+    pub fn after_iteration(&mut self, s: &Scenario, report: &IterationReport, iteration: usize) -> bool {
+        let Some(rule) = s.curriculum.get(self.stage).and_then(|st| st.promote.as_ref()) else {
+            return false;
+        };
+        if self.stage + 1 >= s.curriculum.len() {
+            return false;
+        }
+        if let Some(eval) = &report.eval
+            && !rule.metric.is_empty()
+        {
+            let v = if rule.metric == "score" { eval.mean } else { eval.metric(&rule.metric).unwrap_or(f64::NAN) };
+            self.recent.push(v);
+            let keep = rule.window.max(1);
+            if self.recent.len() > keep {
+                self.recent.drain(..self.recent.len() - keep);
+            }
+        }
+        let by_time = rule.after_iterations > 0 && iteration - self.since_iteration >= rule.after_iterations;
+        let by_metric = !rule.metric.is_empty()
+            && self.recent.len() >= rule.window
+            && self.recent.iter().all(|v| *v >= rule.at_least);
+        if by_time || by_metric {
+            self.stage += 1;
+            self.since_iteration = iteration;
+            self.recent.clear();
+            return true;
+        }
+        false
+    }
+
+    /// Writes the state into `trainer` (saved with its next checkpoint).
+    pub fn store(&self, s: &Scenario, trainer: &mut Trainer) {
+        if !s.curriculum.is_empty() {
+            trainer.extra = Some(serde_json::json!({ "curriculum": self, "label": self.label(s) }));
+        }
     }
 }
 
@@ -279,23 +363,34 @@ pub fn train(
     let (s, _) = dir.scenario()?;
     let resolved = s.to_toml();
     let mut trainer = trainer_for(&s)?;
-    match dir.latest_checkpoint()? {
+    let fresh = match dir.latest_checkpoint()? {
         Some(p) => {
             let loaded = checkpoint::load(&p)?;
             trainer.restore(&loaded).with_context(|| format!("restoring {}", p.display()))?;
             dir.truncate_metrics(trainer.iteration)?;
+            false
         }
-        None => {
-            trainer.save(&dir.checkpoint_path(0), &resolved)?;
-        }
+        None => true,
+    };
+    let scenario_file = dir.path.join("scenario.toml");
+    let mut curriculum = Curriculum::of(&trainer);
+    curriculum.enter(&scenario_file, &s, &mut trainer)?;
+    if fresh {
+        trainer.save(&dir.checkpoint_path(0), &resolved)?;
     }
     let mut reports = Vec::new();
     let mut interrupted = false;
     while trainer.iteration < s.run.iterations {
         match trainer.iterate(stop)? {
             Some(report) => {
+                let trained_in = curriculum.stage;
+                if curriculum.after_iteration(&s, &report, trainer.iteration) {
+                    curriculum.enter(&scenario_file, &s, &mut trainer)?;
+                    eprintln!("curriculum: iteration {} moves to {}", trainer.iteration, curriculum.label(&s));
+                }
+                curriculum.store(&s, &mut trainer);
                 trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
-                dir.append_metrics(&report)?;
+                dir.append_metrics(&report, trained_in)?;
                 dir.write_metrics_mcap()?;
                 dir.prune(s.run.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
@@ -340,5 +435,9 @@ pub fn load_run(target: &Path) -> Result<(Trainer, scenario::Scenario, PathBuf)>
     let s = scenario::parse(&origin, &loaded.meta.scenario)?;
     let mut trainer = trainer_for(&s)?;
     trainer.restore(&loaded).with_context(|| format!("restoring {}", ckpt.display()))?;
-    Ok((trainer, s, ckpt))
+    // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
+    let curriculum = Curriculum::of(&trainer);
+    curriculum.enter(&origin, &s, &mut trainer)?;
+    let staged = if s.curriculum.is_empty() { s } else { scenario::stage_scenario(&origin, &s, curriculum.stage)? };
+    Ok((trainer, staged, ckpt))
 }

@@ -77,6 +77,50 @@ pub struct Scenario {
     /// Collection, length, seed and outputs of the run.
     #[serde(default)]
     pub run: RunConfig,
+    /// Curriculum stages, in order (empty: no curriculum). Stage k's settings are the file's with
+    /// the `set` tables of stages 0..=k applied in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub curriculum: Vec<Stage>,
+}
+
+/// One curriculum stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    /// Shown in the progress bar and written to `metrics.csv`.
+    pub name: String,
+    /// Env fields this stage sets, by dotted name under `env.` (reward weights, termination
+    /// rules, env parameters), e.g. `"env.left_turn.reward.jerk" = 3.3e-6`.
+    #[serde(default)]
+    pub set: std::collections::BTreeMap<String, toml::Value>,
+    /// When to move on to the next stage; none: stay (the last stage needs none).
+    #[serde(default)]
+    pub promote: Option<Promotion>,
+}
+
+/// When a stage hands over to the next one: after `after_iterations` iterations in the stage,
+/// or once the evaluation `metric` was at least `at_least` in each of the last `window`
+/// evaluations, whichever comes first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Promotion {
+    /// Iterations in the stage after which it ends (0: no limit).
+    #[serde(default)]
+    pub after_iterations: usize,
+    /// `score` (the evaluation's mean score) or one of the env's episode metrics, e.g.
+    /// `success`; empty: no metric rule.
+    #[serde(default)]
+    pub metric: String,
+    /// Threshold of the metric (its units).
+    #[serde(default)]
+    pub at_least: f64,
+    /// Consecutive evaluations that must reach the threshold (at least 1).
+    #[serde(default = "one")]
+    pub window: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Scenario {
@@ -94,6 +138,26 @@ impl Scenario {
                 self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?
             }
             EnvKind::LeftTurn => self.env.left_turn.validate().map_err(|(f, m)| (format!("env.left_turn.{f}"), m))?,
+        }
+        for (k, stage) in self.curriculum.iter().enumerate() {
+            let at = |f: &str| format!("curriculum[{k}].{f}");
+            if stage.name.trim().is_empty() {
+                return Err((at("name"), "must not be empty".into()));
+            }
+            if let Some(key) = stage.set.keys().find(|key| !key.starts_with("env.")) {
+                return Err((
+                    at(&format!("set.{key}")),
+                    "a stage sets env fields only (names starting with `env.`)".into(),
+                ));
+            }
+            if let Some(p) = &stage.promote {
+                if p.after_iterations == 0 && p.metric.is_empty() {
+                    return Err((at("promote"), "needs `after_iterations` or a `metric`".into()));
+                }
+                if !p.metric.is_empty() && (p.window == 0 || !p.at_least.is_finite()) {
+                    return Err((at("promote"), "needs `window` >= 1 and a finite `at_least`".into()));
+                }
+            }
         }
         Ok(())
     }
@@ -253,6 +317,31 @@ pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dy
             Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
         }
     }
+}
+
+/// The scenario of curriculum stage `stage`: `base` (the run's resolved scenario text) with the
+/// `set` tables of stages `0..=stage` applied in order. An invalid value names the stage.
+pub fn stage_scenario(file: &Path, base: &Scenario, stage: usize) -> Result<Scenario, ScenarioError> {
+    let text = base.to_toml();
+    let mut overrides = Vec::new();
+    for st in base.curriculum.iter().take(stage + 1) {
+        for (key, value) in &st.set {
+            overrides.push(format!("{key}={value}"));
+        }
+    }
+    if overrides.is_empty() {
+        return Ok(base.clone());
+    }
+    let name = base.curriculum.get(stage).map_or("", |st| st.name.as_str());
+    let origin = file.with_file_name(format!(
+        "{} (curriculum stage {stage} `{name}`)",
+        file.file_name().and_then(|n| n.to_str()).unwrap_or("scenario")
+    ));
+    apply_overrides(&origin, &text, &overrides).map(|(s, _)| s).map_err(|mut e| {
+        // Name the stage rather than the `--set` the override machinery reports.
+        e.file = origin.clone();
+        e
+    })
 }
 
 #[cfg(test)]

@@ -32,6 +32,10 @@ pub struct CheckpointMeta {
     pub critic_adam_step: u64,
     /// The resolved scenario (TOML) the run was started with.
     pub scenario: String,
+    /// State the driver of the run keeps beside the networks (the CLI's curriculum stage);
+    /// opaque to the core. Absent in older checkpoints.
+    #[serde(default)]
+    pub extra: Option<serde_json::Value>,
 }
 
 /// Tensors by name, as read from a checkpoint.
@@ -138,6 +142,7 @@ mod tests {
             actor_adam_step: 7,
             critic_adam_step: 7,
             scenario: "[run]".into(),
+            extra: Some(serde_json::json!({ "stage": 2 })),
         };
         save(&p, &[("actor.w".into(), t)], &meta).unwrap();
         let l = load(&p).unwrap();

@@ -210,6 +210,8 @@ pub struct Trainer {
     pub iteration: usize,
     /// Env steps collected.
     pub env_steps: u64,
+    /// Opaque state of whoever drives the run, saved in and restored from checkpoints.
+    pub extra: Option<serde_json::Value>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -236,7 +238,29 @@ impl Trainer {
         let net_seed: u64 = rng.random();
         let mut learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
         learner.set_threads(run.tensor_threads)?;
-        Ok(Trainer { algo, run, learner, envs, eval_envs, rng, iteration: 0, env_steps: 0 })
+        Ok(Trainer { algo, run, learner, envs, eval_envs, rng, iteration: 0, env_steps: 0, extra: None })
+    }
+
+    /// Rebuilds the training and evaluation envs from `make_env` (a curriculum stage changed
+    /// their settings); the networks, optimizers and RNG stay. The new envs must have the same
+    /// agents, observation width and action space.
+    pub fn replace_envs(&mut self, make_env: EnvFactory<'_>) -> Result<()> {
+        let envs = VecEnv::new((0..self.run.envs).map(make_env).collect::<Result<Vec<_>>>()?)?;
+        let n_eval = self.eval_envs.len();
+        let eval_envs = VecEnv::new((0..n_eval).map(|i| make_env(self.run.envs + i)).collect::<Result<Vec<_>>>()?)?;
+        let (old, new) = (self.envs.spec(), envs.spec());
+        if old.agents != new.agents
+            || old.shared_observation_width()? != new.shared_observation_width()?
+            || old.shared_action_space()? != new.shared_action_space()?
+        {
+            return Err(CoreError::Config {
+                field: "env".into(),
+                msg: format!("the new env settings change the agents or spaces of `{}`", old.name),
+            });
+        }
+        self.envs = envs;
+        self.eval_envs = eval_envs;
+        Ok(())
     }
 
     /// The env spec.
@@ -331,6 +355,7 @@ impl Trainer {
             actor_adam_step: l.actor_opt.step,
             critic_adam_step: l.critic_opt.step,
             scenario: scenario.to_string(),
+            extra: self.extra.clone(),
         };
         Ok((tensors, meta))
     }
@@ -368,6 +393,7 @@ impl Trainer {
         self.iteration = loaded.meta.iteration;
         self.env_steps = loaded.meta.env_steps;
         self.rng = loaded.meta.rng.clone();
+        self.extra = loaded.meta.extra.clone();
         Ok(())
     }
 }

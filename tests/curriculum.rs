@@ -1,0 +1,102 @@
+//! Curriculum stages of a scenario file: promotion by iterations and by an evaluation metric,
+//! each stage's env settings in force (also for eval and record of its checkpoints), the stage
+//! in `metrics.csv` and the checkpoint, and a stopped run resuming in the right stage exactly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use macrpo::run::{self, Curriculum, RunDir};
+use macrpo::scenario::{self, Scenario};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+const STAGES: &str = r#"
+[[curriculum]]
+name = "warm-up"
+promote = { after_iterations = 1 }
+
+[[curriculum]]
+name = "short episodes"
+set = { "env.navigation.max_steps" = 10 }
+promote = { metric = "score", at_least = -1e9, window = 2 }
+
+[[curriculum]]
+name = "no self-collision"
+set = { "env.navigation.count_self_collision" = false }
+"#;
+
+fn staged(extra: &str) -> Scenario {
+    let base = common::tiny(&["run.iterations=4"]).to_toml();
+    scenario::parse(Path::new("staged.toml"), &format!("{base}{extra}")).unwrap()
+}
+
+fn stages_of(dir: &Path) -> Vec<f64> {
+    run::read_metrics(&dir.join("metrics.csv")).unwrap().iter().map(|r| r["stage"]).collect()
+}
+
+#[test]
+fn stages_promote_apply_their_settings_and_survive_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = staged(STAGES);
+    let full = RunDir::create(&s, Some(&tmp.path().join("full"))).unwrap();
+    run::train(&full, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    // Iteration 1 trains in stage 0, which ends after one iteration; stage 1 needs two
+    // evaluations at its threshold (iterations 2 and 3); iteration 4 trains in stage 2.
+    assert_eq!(stages_of(&full.path), vec![0.0, 1.0, 1.0, 2.0]);
+
+    // The newest checkpoint is in stage 2, and eval/record use stage 2's env settings.
+    let (trainer, settings, _) = run::load_run(&full.path).unwrap();
+    assert_eq!(Curriculum::of(&trainer).stage, 2);
+    assert_eq!(settings.env.navigation.max_steps, 10);
+    assert!(!settings.env.navigation.count_self_collision);
+    let mut env = scenario::env_factory(&settings)(0).unwrap();
+    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 1 };
+    let file = tmp.path().join("rec.mcap");
+    let rec = macrpo::record::record(
+        &trainer.learner,
+        &settings.algorithm,
+        env.as_mut(),
+        opts,
+        &file,
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    assert_eq!(rec.steps, 10, "stage 1's 10-step episodes are in force");
+
+    // Stopped after iteration 2 (in stage 1, one evaluation into its window) and resumed: the
+    // same run.
+    let d = RunDir::create(&s, Some(&tmp.path().join("stopped"))).unwrap();
+    let stop = AtomicBool::new(false);
+    let out = run::train(&d, &stop, &mut |r, _| {
+        if r.iteration == 2 {
+            stop.store(true, Ordering::SeqCst);
+        }
+    })
+    .unwrap();
+    assert!(out.interrupted && out.iteration == 2);
+    let (t2, _, _) = run::load_run(&d.path).unwrap();
+    let c = Curriculum::of(&t2);
+    assert_eq!((c.stage, c.since_iteration, c.recent.len()), (1, 1, 1));
+    run::train(&RunDir::open(&d.path).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(common::metrics(&full.path), common::metrics(&d.path));
+}
+
+#[test]
+fn bad_stages_are_errors_naming_the_stage() {
+    let bad_key = STAGES.replace("\"env.navigation.max_steps\" = 10", "\"run.iterations\" = 10");
+    let base = common::tiny(&[]).to_toml();
+    let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{bad_key}")).unwrap_err().to_string();
+    assert!(e.contains("curriculum[1].set.run.iterations") && e.contains("env fields only"), "{e}");
+
+    let no_rule = "[[curriculum]]\nname = \"a\"\npromote = { window = 2 }\n[[curriculum]]\nname = \"b\"\n";
+    let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{no_rule}")).unwrap_err().to_string();
+    assert!(e.contains("curriculum[0].promote") && e.contains("after_iterations"), "{e}");
+
+    // An unknown env field is caught when the stage is entered, naming the stage.
+    let unknown = STAGES.replace("env.navigation.max_steps", "env.navigation.max_stepz");
+    let s = staged(&unknown);
+    let tmp = tempfile::tempdir().unwrap();
+    let d = RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+    let e = format!("{:#}", run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap_err());
+    assert!(e.contains("curriculum stage 1") && e.contains("max_stepz"), "{e}");
+}
