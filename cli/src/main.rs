@@ -246,15 +246,7 @@ fn train(
     };
     let (s, _) = dir.scenario()?;
     configure_threads(&s.run)?;
-    ctrlc::set_handler(|| {
-        if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!("\ninterrupt: stopping; the newest checkpoint is kept (press Ctrl-C again to quit at once)");
-            STOP.store(true, Ordering::SeqCst);
-        } else {
-            std::process::exit(130);
-        }
-    })
-    .context("installing the Ctrl-C handler")?;
+    on_interrupt("stopping; the newest checkpoint is kept")?;
     let total = s.run.iterations;
     let bar = indicatif::ProgressBar::new(total as u64);
     let tty = !bar.is_hidden();
@@ -316,20 +308,26 @@ fn train(
     Ok(0)
 }
 
-fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed: u64) -> Result<i32> {
-    if episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let (trainer, s, ckpt) = run::load_run(&target)?;
-    ctrlc::set_handler(|| {
+/// The first Ctrl-C raises `STOP` (the work in progress ends cleanly, saying `what`); a second
+/// one exits at once with 130.
+fn on_interrupt(what: &'static str) -> Result<()> {
+    ctrlc::set_handler(move || {
         if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!("\ninterrupt: finishing the recording (press Ctrl-C again to quit at once)");
+            eprintln!("\ninterrupt: {what} (press Ctrl-C again to quit at once)");
             STOP.store(true, Ordering::SeqCst);
         } else {
             std::process::exit(130);
         }
     })
-    .context("installing the Ctrl-C handler")?;
+    .context("installing the Ctrl-C handler")
+}
+
+fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed: u64) -> Result<i32> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (trainer, s, ckpt) = run::load_run(&target)?;
+    on_interrupt("finishing the recording")?;
     let mut env = scenario::env_factory(&s)(0)?;
     let opts = macrpo::record::RecordOptions { episodes, stochastic, seed };
     let report = macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, &out, &STOP)?;

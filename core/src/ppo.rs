@@ -374,6 +374,19 @@ fn gather(all: &[Window], windows: &[usize], seq_len: usize, f: impl Fn(usize) -
     out
 }
 
+/// The unclipped gradients of one minibatch and its losses.
+#[derive(Debug)]
+pub struct MinibatchGradients {
+    /// Actor parameters then the log-std, in the actor optimizer's order.
+    pub actor: Vec<Tensor>,
+    /// Critic parameters, in the critic optimizer's order.
+    pub critic: Vec<Tensor>,
+    /// `[loss, entropy, approx KL, clip fraction]` of the actor.
+    pub actor_stats: [f64; 4],
+    /// The critic loss (eq. 8).
+    pub critic_loss: f64,
+}
+
 /// Averages of one iteration's update.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpdateStats {
@@ -596,21 +609,38 @@ impl Learner {
     /// parameters then the log-std) and critic loss (critic windows `c_ids`), with the actor's
     /// diagnostics `[loss, entropy, approx KL, clip fraction]` and the critic loss. Runs on the
     /// learner's threads.
-    #[allow(clippy::type_complexity)]
     pub fn minibatch_gradients(
         &mut self,
         r: &Rollout,
         a_ids: &[usize],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
-    ) -> Result<(Vec<Tensor>, Vec<Tensor>, [f64; 4], f64)> {
-        self.on_threads(|l| {
-            let (loss, st, batch, fwd) = l.actor_pass(r, a_ids, cfg)?;
-            let ga = net_gradients(&loss, fwd, &batch, l.actor_opt.params(), &l.actor_cache)?;
-            let (vloss, batch, fwd) = l.critic_pass(r, c_ids, cfg)?;
-            let gc = net_gradients(&vloss, fwd, &batch, l.critic_opt.params(), &l.critic_cache)?;
-            Ok((ga, gc, st, vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
-        })
+    ) -> Result<MinibatchGradients> {
+        self.on_threads(|l| l.gradients_here(r, a_ids, c_ids, cfg))
+    }
+
+    fn gradients_here(
+        &self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+    ) -> Result<MinibatchGradients> {
+        // The actor's and the critic's steps are independent (the advantages are fixed for the
+        // iteration): they run side by side, each also spread over the threads.
+        let (actor, critic) = rayon::join(
+            || -> Result<(Vec<Tensor>, [f64; 4])> {
+                let (loss, st, batch, fwd) = self.actor_pass(r, a_ids, cfg)?;
+                Ok((net_gradients(&loss, fwd, &batch, self.actor_opt.params(), &self.actor_cache)?, st))
+            },
+            || -> Result<(Vec<Tensor>, f64)> {
+                let (vloss, batch, fwd) = self.critic_pass(r, c_ids, cfg)?;
+                let g = net_gradients(&vloss, fwd, &batch, self.critic_opt.params(), &self.critic_cache)?;
+                Ok((g, vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
+            },
+        );
+        let ((actor, actor_stats), (critic, critic_loss)) = (actor?, critic?);
+        Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
 
     fn minibatch_here(
@@ -621,20 +651,8 @@ impl Learner {
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
     ) -> Result<()> {
-        // The actor's and the critic's steps are independent (the advantages are fixed for the
-        // iteration): they run side by side, each also spread over the threads.
-        let this = &*self;
-        let (actor, critic) = rayon::join(
-            || -> Result<(Vec<Tensor>, [f64; 4])> {
-                let (loss, st, batch, fwd) = this.actor_pass(r, a_ids, cfg)?;
-                Ok((net_gradients(&loss, fwd, &batch, this.actor_opt.params(), &this.actor_cache)?, st))
-            },
-            || -> Result<(Vec<Tensor>, Tensor)> {
-                let (vloss, batch, fwd) = this.critic_pass(r, c_ids, cfg)?;
-                Ok((net_gradients(&vloss, fwd, &batch, this.critic_opt.params(), &this.critic_cache)?, vloss))
-            },
-        );
-        let ((ga, st), (gc, vloss)) = (actor?, critic?);
+        let MinibatchGradients { actor: ga, critic: gc, actor_stats: st, critic_loss: vloss } =
+            self.gradients_here(r, a_ids, c_ids, cfg)?;
         let norm = global_norm(&ga)?;
         self.actor_opt.apply_scaled(&ga, clip_coefficient(norm, cfg.max_grad_norm))?;
         s.actor_grad_norm += norm;
@@ -645,7 +663,7 @@ impl Learner {
         s.entropy += st[1];
         s.approx_kl += st[2];
         s.clip_fraction += st[3];
-        s.critic_loss += vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+        s.critic_loss += vloss;
         s.minibatches += 1;
         Ok(())
     }

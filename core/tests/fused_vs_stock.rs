@@ -159,8 +159,10 @@ fn learner_gradients_fused_equal_stock_on_the_reference_cases() {
         let (cfg, mut fused, r) = case.setup(Kernels::Fused, 2, 7).unwrap();
         let (cfg_s, mut stock, _) = case.setup(Kernels::Stock, 2, 7).unwrap();
         let ids: Vec<usize> = (0..case.batch).collect();
-        let (fa, fc, fs, fv) = fused.minibatch_gradients(&r, &ids, &ids, &cfg).unwrap();
-        let (sa, sc, ss, sv) = stock.minibatch_gradients(&r, &ids, &ids, &cfg_s).unwrap();
+        let f = fused.minibatch_gradients(&r, &ids, &ids, &cfg).unwrap();
+        let s = stock.minibatch_gradients(&r, &ids, &ids, &cfg_s).unwrap();
+        let (fa, fc, fs, fv) = (f.actor, f.critic, f.actor_stats, f.critic_loss);
+        let (sa, sc, ss, sv) = (s.actor, s.critic, s.actor_stats, s.critic_loss);
         assert!((fs[0] - ss[0]).abs() <= 1e-5 * ss[0].abs().max(1.0), "{}: actor loss {fs:?} vs {ss:?}", case.name);
         assert!((fv - sv).abs() <= 1e-5 * sv.abs().max(1.0), "{}: critic loss {fv} vs {sv}", case.name);
         let names: Vec<String> =
