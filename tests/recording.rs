@@ -157,6 +157,38 @@ fn a_recording_reads_back_and_its_poses_are_the_envs() {
 }
 
 #[test]
+fn an_agent_that_finishes_early_is_recorded_up_to_its_last_step_only() {
+    // The straight car starts 0.76 m from the end of its route, so it reaches its goal in the
+    // first step; the turning car drives on until the 3 s time limit.
+    let s = common::scenario_with(
+        "unprotected-left.toml",
+        &["run.envs=1", "run.eval_episodes=1", "env.left_turn.timeout_s=3.0", "env.left_turn.car1_start_y=[4.9, 4.9]"],
+    );
+    let trainer = run::trainer_for(&s).unwrap();
+    let mut env = macrpo::scenario::env_factory(&s)(0).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("left.mcap");
+    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 4 };
+    let rep =
+        macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, &file, &AtomicBool::new(false))
+            .unwrap();
+    let msgs = read(&file);
+    let straight: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/agents/straight").collect();
+    assert_eq!(straight.len(), 1, "nothing after its goal");
+    assert!(straight[0].json["terminated"].as_bool().unwrap());
+    assert!(straight[0].json["reward_terms"]["goal"].as_f64().unwrap() > 0.0);
+    let turner: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/agents/left_turner").collect();
+    assert_eq!(turner.len(), rep.steps);
+    // The turning car ends by the time limit or by one of its terminations.
+    let last = turner.last().unwrap();
+    assert!(last.json["truncated"].as_bool().unwrap() || last.json["terminated"].as_bool().unwrap());
+    assert!(turner[..turner.len() - 1].iter().all(|m| !m.json["truncated"].as_bool().unwrap()));
+    // The scene keeps the finished car where it stopped.
+    let scene = msgs.iter().rfind(|m| m.topic == "/scene").unwrap();
+    assert!(scene.json["entities"].as_array().unwrap().iter().any(|e| e["id"] == "car_1"));
+}
+
+#[test]
 fn training_writes_its_metrics_to_mcap_as_in_the_csv() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tiny_run(&tmp.path().join("run"), &[]);

@@ -326,7 +326,8 @@ pub fn record(
                 prev_actions[k] = Some(actions[k * aw..(k + 1) * aw].to_vec());
             }
             for (k, a) in tr.agents.iter().enumerate() {
-                active[k] = a.active;
+                // An agent whose episode ended in this step acts no more.
+                active[k] = a.active && !a.done();
             }
             t += 1;
             scene = after;
