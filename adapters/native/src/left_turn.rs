@@ -80,6 +80,60 @@ impl Default for LeftTurnRewards {
     }
 }
 
+/// How the cars are driven.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeftTurnActions {
+    /// Steer, accel, brake, each in [-1, 1] (the paper's setting).
+    #[default]
+    Continuous,
+    /// DeepDrive-Zero's 16 "comfortable" discrete actions (for discrete-action baselines):
+    /// idle, or one of 5 steering choices (decay, 1 degree left / right, a comfortable large
+    /// turn left / right) times 3 speed choices (maintain, decrease, increase); see
+    /// [`comfortable_targets`].
+    Comfortable,
+}
+
+/// Number of comfortable discrete actions.
+pub const COMFORTABLE_ACTIONS: usize = 16;
+
+/// Steer (rad), accel (m/s^2) and brake targets of comfortable action `a` for a car whose last
+/// targets were `prev` and whose speed went from `speed_before` to `speed` over the last action.
+/// Action 0 idles (all zero); for 1..=15, `(a - 1) / 3` picks the steering (decay to 0.9 of the
+/// last, 1 degree left, 1 degree right, large left, large right; large = pi / (30 max(v, 1)^2)
+/// rad) and `(a - 1) % 3` the speed (maintain: the last accel, 1 % less when speeding up and 1 %
+/// more when slowing; decrease: no accel, and brake 1 once the accel already was 0; increase:
+/// 1 m/s^2, a comfortable 0.1 g).
+pub fn comfortable_targets(a: usize, prev: [f64; 3], speed_before: f64, speed: f64) -> [f64; 3] {
+    if a == 0 || a >= COMFORTABLE_ACTIONS {
+        return [0.0; 3];
+    }
+    let one_degree = 1f64.to_radians();
+    let large = PI / (30.0 * speed.max(1.0).powi(2));
+    let steer = match (a - 1) / 3 {
+        0 => 0.9 * prev[0],
+        1 => one_degree,
+        2 => -one_degree,
+        3 => large,
+        _ => -large,
+    };
+    let (accel, brake) = match (a - 1) % 3 {
+        0 => {
+            let accel = if speed_before < speed {
+                prev[1] * 0.99
+            } else if speed_before > speed {
+                prev[1] * 1.01
+            } else {
+                prev[1]
+            };
+            (accel, 0.0)
+        }
+        1 => (0.0, if prev[1] == 0.0 { 1.0 } else { 0.0 }),
+        _ => (1.0, 0.0),
+    };
+    [steer, accel, brake]
+}
+
 /// Configuration of the unprotected left turn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -106,6 +160,8 @@ pub struct LeftTurnConfig {
     pub car0_start_y: [f64; 2],
     /// Car 1's start y is drawn uniformly from this range (m).
     pub car1_start_y: [f64; 2],
+    /// Continuous controls or the 16 comfortable discrete actions.
+    pub actions: LeftTurnActions,
 }
 
 impl Default for LeftTurnConfig {
@@ -122,6 +178,7 @@ impl Default for LeftTurnConfig {
             goal_radius_m: 1.0,
             car0_start_y: [6.0, 18.0],
             car1_start_y: [33.0, 47.0],
+            actions: LeftTurnActions::Continuous,
         }
     }
 }
@@ -284,6 +341,8 @@ pub struct Car {
     pub start_heading: f64,
     /// Total heading change so far, unwrapped (rad).
     pub turned: f64,
+    /// Speed when the last action began (m/s).
+    pub speed_before: f64,
     /// Whether it still takes part.
     pub active: bool,
     /// How its episode ended.
@@ -309,6 +368,7 @@ impl Car {
             progress: 0.0,
             start_heading: heading,
             turned: 0.0,
+            speed_before: 0.0,
             active: true,
             outcome: None,
             route,
@@ -429,11 +489,15 @@ impl LeftTurn {
     /// Creates the env; it needs a `reset` before stepping.
     pub fn new(config: LeftTurnConfig) -> Result<Self> {
         config.validate().map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        let action_space = match config.actions {
+            LeftTurnActions::Continuous => Space::uniform_box(ACTION_WIDTH, -1.0, 1.0),
+            LeftTurnActions::Comfortable => Space::Discrete { n: COMFORTABLE_ACTIONS },
+        };
         let spec = EnvSpec {
             name: "left_turn".into(),
             agents: vec!["left_turner".into(), "straight".into()],
             observation_spaces: vec![Space::uniform_box(OBSERVATION_WIDTH, f32::NEG_INFINITY, f32::INFINITY); 2],
-            action_spaces: vec![Space::uniform_box(ACTION_WIDTH, -1.0, 1.0); 2],
+            action_spaces: vec![action_space; 2],
         };
         let [r0, r1] = routes(12.0, 40.0);
         Ok(LeftTurn {
@@ -544,12 +608,26 @@ impl MultiAgentEnv for LeftTurn {
     }
 
     fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
-        if actions.len() < 2 * ACTION_WIDTH || actions.iter().any(|a| !a.is_finite()) {
+        let width = self.spec.action_spaces[0].width();
+        if actions.len() < 2 * width || actions.iter().any(|a| !a.is_finite()) {
             return Err(macrpo_env::EnvError::InvalidAction {
                 env: self.spec.name.clone(),
                 agent: self.spec.agents[0].clone(),
-                detail: format!("expected {} finite numbers", 2 * ACTION_WIDTH),
+                detail: format!("expected {} finite numbers", 2 * width),
             });
+        }
+        for i in 0..2 {
+            if self.cars[i].active && !self.spec.action_spaces[i].contains(&actions[i * width..(i + 1) * width]) {
+                return Err(macrpo_env::EnvError::InvalidAction {
+                    env: self.spec.name.clone(),
+                    agent: self.spec.agents[i].clone(),
+                    detail: format!(
+                        "{:?} is outside {:?}",
+                        &actions[i * width..(i + 1) * width],
+                        self.spec.action_spaces[i]
+                    ),
+                });
+            }
         }
         let cfg = self.config.clone();
         let w = &cfg.reward;
@@ -562,8 +640,14 @@ impl MultiAgentEnv for LeftTurn {
             if !was_active[i] {
                 continue;
             }
-            let new = Self::targets(&actions[i * ACTION_WIDTH..(i + 1) * ACTION_WIDTH]);
             let car = &mut self.cars[i];
+            let new = match cfg.actions {
+                LeftTurnActions::Continuous => Self::targets(&actions[i * width..(i + 1) * width]),
+                LeftTurnActions::Comfortable => {
+                    comfortable_targets(actions[i] as usize, car.target, car.speed_before, car.speed)
+                }
+            };
+            car.speed_before = car.speed;
             change_terms[i] = [(new[0] - car.target[0]).abs(), (new[1] - car.target[1]).abs()];
             ramps[i] = [car.target, new];
             car.target = new;
@@ -986,6 +1070,33 @@ mod tests {
         let progress = scene.reward_terms[0].iter().find(|(n, _)| n == "progress").unwrap().1;
         assert!(progress < 0.0, "moving on while car 1 approaches costs: {progress}");
         assert!(tr.agents[0].reward < 0.0);
+    }
+
+    #[test]
+    fn comfortable_discrete_actions() {
+        let deg = 1f64.to_radians();
+        assert_eq!(comfortable_targets(0, [0.2, 1.0, 0.0], 3.0, 4.0), [0.0; 3]);
+        // 1..3: decay the steering, with maintain / decrease / increase speed.
+        assert_eq!(comfortable_targets(1, [0.2, 1.0, 0.0], 3.0, 4.0), [0.9 * 0.2, 0.99, 0.0]); // speeding up
+        assert_eq!(comfortable_targets(1, [0.2, 1.0, 0.0], 4.0, 3.0), [0.9 * 0.2, 1.01, 0.0]); // slowing
+        assert_eq!(comfortable_targets(2, [0.2, 1.0, 0.0], 3.0, 3.0), [0.9 * 0.2, 0.0, 0.0]);
+        assert_eq!(comfortable_targets(2, [0.2, 0.0, 0.0], 3.0, 3.0), [0.9 * 0.2, 0.0, 1.0]); // then brake
+        assert_eq!(comfortable_targets(3, [0.0; 3], 3.0, 3.0), [0.0, 1.0, 0.0]);
+        assert_eq!(comfortable_targets(4, [0.0; 3], 3.0, 3.0)[0], deg);
+        assert_eq!(comfortable_targets(8, [0.0; 3], 3.0, 3.0)[0], -deg);
+        // Large turns: pi / (30 v^2), v at least 1.
+        assert!((comfortable_targets(11, [0.0; 3], 2.0, 2.0)[0] - PI / 120.0).abs() < 1e-15);
+        assert!((comfortable_targets(15, [0.0; 3], 0.5, 0.5)[0] + PI / 30.0).abs() < 1e-15);
+        // The env takes them as a 16-way discrete space and rejects others.
+        let mut e =
+            LeftTurn::new(LeftTurnConfig { actions: LeftTurnActions::Comfortable, ..Default::default() }).unwrap();
+        assert_eq!(e.spec().action_spaces[0], Space::Discrete { n: 16 });
+        let mut tr = Transition::default();
+        e.reset(Some(1), &mut tr).unwrap();
+        e.step(&[3.0, 6.0], &mut tr).unwrap();
+        assert_eq!(e.cars[0].applied, [0.0, 1.0, 0.0]);
+        assert!(e.cars[0].speed > 0.0);
+        assert!(e.step(&[16.0, 0.0], &mut tr).is_err());
     }
 
     #[test]

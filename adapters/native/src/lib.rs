@@ -4,7 +4,7 @@
 pub mod left_turn;
 pub mod navigation;
 
-pub use left_turn::{LeftTurn, LeftTurnConfig};
+pub use left_turn::{LeftTurn, LeftTurnActions, LeftTurnConfig};
 pub use navigation::{Navigation, NavigationConfig};
 
 /// Errors of the native envs.
