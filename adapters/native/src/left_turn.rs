@@ -94,6 +94,10 @@ pub enum LeftTurnActions {
     Comfortable,
 }
 
+fn cfg_actions_discrete(c: &LeftTurnConfig) -> bool {
+    c.actions == LeftTurnActions::Comfortable
+}
+
 /// Number of comfortable discrete actions.
 pub const COMFORTABLE_ACTIONS: usize = 16;
 
@@ -616,8 +620,14 @@ impl MultiAgentEnv for LeftTurn {
                 detail: format!("expected {} finite numbers", 2 * width),
             });
         }
+        // Continuous controls outside [-1, 1] are clipped (a Gaussian policy samples beyond its
+        // box); a discrete action must be one of the 16.
         for i in 0..2 {
-            if self.cars[i].active && !self.spec.action_spaces[i].contains(&actions[i * width..(i + 1) * width]) {
+            let discrete = cfg_actions_discrete(&self.config);
+            if discrete
+                && self.cars[i].active
+                && !self.spec.action_spaces[i].contains(&actions[i * width..(i + 1) * width])
+            {
                 return Err(macrpo_env::EnvError::InvalidAction {
                     env: self.spec.name.clone(),
                     agent: self.spec.agents[i].clone(),
@@ -1070,6 +1080,16 @@ mod tests {
         let progress = scene.reward_terms[0].iter().find(|(n, _)| n == "progress").unwrap().1;
         assert!(progress < 0.0, "moving on while car 1 approaches costs: {progress}");
         assert!(tr.agents[0].reward < 0.0);
+    }
+
+    #[test]
+    fn continuous_controls_outside_the_box_are_clipped() {
+        let mut e = env();
+        let mut tr = Transition::default();
+        e.step(&[5.0, 1.4, -3.0, -2.0, -7.0, 9.0], &mut tr).unwrap();
+        assert_eq!(e.cars[0].applied, [PI / 6.0, 3.625, 0.0]);
+        assert_eq!(e.cars[1].applied, [-PI / 6.0, -3.625, 3.625]);
+        assert!(e.step(&[f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], &mut tr).is_err());
     }
 
     #[test]
