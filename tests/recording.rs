@@ -207,6 +207,39 @@ fn training_writes_its_metrics_to_mcap_as_in_the_csv() {
     assert_eq!(actor[0].json["value"].as_f64().unwrap(), rows[0]["actor_loss"]);
 }
 
+#[test]
+fn env_evaluation_metrics_are_kept_in_csv_and_mcap() {
+    // The left turn reports success, collision, ... per evaluation.
+    let s = common::scenario_with(
+        "unprotected-left.toml",
+        &[
+            "run.envs=2",
+            "run.steps_per_iteration=40",
+            "run.iterations=2",
+            "run.eval_episodes=2",
+            "env.left_turn.timeout_s=2.0",
+            "algorithm.actor_hidden=8",
+            "algorithm.critic_hidden=8",
+            "algorithm.batch_windows=4",
+            "algorithm.sequence_length=5",
+            "algorithm.epochs=1",
+        ],
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let d = RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+    run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    let evals = run::read_eval_metrics(&d.eval_metrics_path()).unwrap();
+    let success: Vec<_> = evals.iter().filter(|e| e.1 == "success").collect();
+    assert_eq!(success.iter().map(|e| e.0).collect::<Vec<_>>(), vec![1, 2]);
+    assert!(success.iter().all(|e| (0.0..=1.0).contains(&e.2) && e.3 == 2));
+    let msgs = read(&d.metrics_mcap_path());
+    let topics: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/eval/success").collect();
+    assert_eq!(topics.len(), 2);
+    assert_eq!(topics[1].json["value"].as_f64().unwrap(), success[1].2);
+    assert_eq!(topics[1].log_time, 2_000_000_000);
+    assert!(msgs.iter().any(|m| m.topic == "/eval/collision"));
+}
+
 fn fake_run(dir: &Path, offset: f64) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();
     let mut w = csv::Writer::from_path(dir.join("metrics.csv")).unwrap();

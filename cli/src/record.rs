@@ -365,9 +365,11 @@ const METRIC_SCHEMA: &str = r#"{"title":"macrpo.Metric","type":"object","propert
 const EVAL_SCHEMA: &str = r#"{"title":"macrpo.Evaluation","type":"object","properties":{"iteration":{"type":"integer"},"env_steps":{"type":"integer"},"episodes":{"type":"integer"},"mean":{"type":"number"},"std":{"type":"number"},"min":{"type":"number"},"max":{"type":"number"}}}"#;
 
 /// The training metrics (rows of `metrics.csv`) as an MCAP file: one topic per metric
-/// ([`METRIC_TOPICS`]) and `/eval/score` with the evaluation's mean, std, min and max. A
-/// message's time is its iteration in seconds, so Foxglove's plot x-axis counts iterations.
-pub fn metrics_mcap(rows: &[BTreeMap<String, f64>]) -> Result<Vec<u8>> {
+/// ([`METRIC_TOPICS`]), `/eval/score` with the evaluation's mean, std, min and max, and
+/// `/eval/<name>` for each env evaluation metric (rows of `eval_metrics.csv`: iteration, name,
+/// mean, episodes). A message's time is its iteration in seconds, so Foxglove's plot x-axis
+/// counts iterations.
+pub fn metrics_mcap(rows: &[BTreeMap<String, f64>], evals: &[(usize, String, f64, usize)]) -> Result<Vec<u8>> {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let options = mcap::WriteOptions::new()
@@ -408,6 +410,23 @@ pub fn metrics_mcap(rows: &[BTreeMap<String, f64>]) -> Result<Vec<u8>> {
                     put(*ch, json!({ "iteration": it as u64, "env_steps": steps as u64, "value": v }))?;
                 }
             }
+        }
+        let mut env_channels: BTreeMap<String, u16> = BTreeMap::new();
+        for (it, name, mean, episodes) in evals {
+            let ch = match env_channels.get(name) {
+                Some(ch) => *ch,
+                None => {
+                    let ch = w.add_channel(metric, &format!("/eval/{name}"), "json", &BTreeMap::new())?;
+                    env_channels.insert(name.clone(), ch);
+                    ch
+                }
+            };
+            seq += 1;
+            let t = ns(*it as f64);
+            let header = mcap::records::MessageHeader { channel_id: ch, sequence: seq, log_time: t, publish_time: t };
+            let value = if mean.is_finite() { json!(mean) } else { Value::Null };
+            let msg = json!({ "iteration": it, "value": value, "episodes": episodes });
+            w.write_to_known_channel(&header, &serde_json::to_vec(&msg)?)?;
         }
         w.finish()?;
     }

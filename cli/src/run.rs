@@ -139,22 +139,58 @@ impl RunDir {
 
     /// Drops metric rows after `iteration` (they belong to work a resume redoes).
     fn truncate_metrics(&self, iteration: usize) -> Result<()> {
-        let path = self.metrics_path();
-        if !path.exists() {
-            return Ok(());
-        }
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        let mut kept = String::new();
-        for (n, line) in text.lines().enumerate() {
-            let it = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
-            if n == 0 || it.is_some_and(|i| i <= iteration) {
-                kept.push_str(line);
-                kept.push('\n');
-            }
-        }
-        write_atomic(&path, kept.as_bytes())
+        truncate_rows(&self.metrics_path(), iteration)?;
+        truncate_rows(&self.eval_metrics_path(), iteration)
     }
 
+    /// Path of the env's evaluation metrics, one row per (iteration, metric):
+    /// `iteration,name,mean,episodes` (e.g. the left turn's success rate).
+    pub fn eval_metrics_path(&self) -> PathBuf {
+        self.path.join("eval_metrics.csv")
+    }
+
+    fn append_eval_metrics(&self, r: &IterationReport) -> Result<()> {
+        let Some(eval) = &r.eval else { return Ok(()) };
+        if eval.metrics.is_empty() {
+            return Ok(());
+        }
+        let path = self.eval_metrics_path();
+        let new = !path.exists();
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        let mut w = csv::Writer::from_writer(file);
+        if new {
+            w.write_record(["iteration", "name", "mean", "episodes"])?;
+        }
+        for (name, mean, episodes) in &eval.metrics {
+            w.write_record([r.iteration.to_string(), name.clone(), format!("{mean}"), episodes.to_string()])?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+}
+
+/// Drops the rows of a CSV whose first column (an iteration) is after `iteration`.
+fn truncate_rows(path: &Path, iteration: usize) -> Result<()> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut kept = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let it = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
+        if n == 0 || it.is_some_and(|i| i <= iteration) {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    write_atomic(path, kept.as_bytes())
+}
+
+impl RunDir {
     /// Path of the metrics recording (the CSV's rows as MCAP topics, for Foxglove's plots).
     pub fn metrics_mcap_path(&self) -> PathBuf {
         self.path.join("metrics.mcap")
@@ -164,7 +200,8 @@ impl RunDir {
     /// it equal to the CSV across resumes).
     pub fn write_metrics_mcap(&self) -> Result<()> {
         let rows = read_metrics(&self.metrics_path())?;
-        let bytes = crate::record::metrics_mcap(&rows)?;
+        let evals = read_eval_metrics(&self.eval_metrics_path())?;
+        let bytes = crate::record::metrics_mcap(&rows, &evals)?;
         write_atomic(&self.metrics_mcap_path(), &bytes)
     }
 
@@ -299,6 +336,28 @@ impl Curriculum {
     }
 }
 
+/// The rows of an `eval_metrics.csv` (none when the file does not exist): (iteration, name,
+/// mean, episodes).
+pub fn read_eval_metrics(path: &Path) -> Result<Vec<(usize, String, f64, usize)>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: row {}", path.display(), n + 2))?;
+        let field = |k: usize| rec.get(k).unwrap_or("").to_string();
+        let bad = || format!("{}: row {} is not `iteration,name,mean,episodes`", path.display(), n + 2);
+        out.push((
+            field(0).parse().with_context(bad)?,
+            field(1),
+            field(2).parse::<f64>().with_context(bad)?,
+            field(3).parse().with_context(bad)?,
+        ));
+    }
+    Ok(out)
+}
+
 /// The rows of a `metrics.csv`, column name to value (NaN where empty).
 pub fn read_metrics(path: &Path) -> Result<Vec<std::collections::BTreeMap<String, f64>>> {
     let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
@@ -391,6 +450,7 @@ pub fn train(
                 curriculum.store(&s, &mut trainer);
                 trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
                 dir.append_metrics(&report, trained_in)?;
+                dir.append_eval_metrics(&report)?;
                 dir.write_metrics_mcap()?;
                 dir.prune(s.run.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
