@@ -154,23 +154,28 @@ impl RunDir {
         if eval.metrics.is_empty() {
             return Ok(());
         }
-        let path = self.eval_metrics_path();
-        let new = !path.exists();
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        let mut w = csv::Writer::from_writer(file);
-        if new {
-            w.write_record(["iteration", "name", "mean", "episodes"])?;
-        }
+        let mut w = append_csv(&self.eval_metrics_path(), &["iteration", "name", "mean", "episodes"])?;
         for (name, mean, episodes) in &eval.metrics {
             w.write_record([r.iteration.to_string(), name.clone(), format!("{mean}"), episodes.to_string()])?;
         }
         w.flush()?;
         Ok(())
     }
+}
+
+/// A CSV writer appending to `path`, which gets the `header` row when it is new.
+fn append_csv(path: &Path, header: &[&str]) -> Result<csv::Writer<std::fs::File>> {
+    let new = !path.exists();
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let mut w = csv::Writer::from_writer(file);
+    if new {
+        w.write_record(header)?;
+    }
+    Ok(w)
 }
 
 /// Drops the rows of a CSV whose first column (an iteration) is after `iteration`.
@@ -206,17 +211,7 @@ impl RunDir {
     }
 
     fn append_metrics(&self, r: &IterationReport, stage: usize) -> Result<()> {
-        let path = self.metrics_path();
-        let new = !path.exists();
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        let mut w = csv::Writer::from_writer(file);
-        if new {
-            w.write_record(METRIC_COLUMNS)?;
-        }
+        let mut w = append_csv(&self.metrics_path(), &METRIC_COLUMNS)?;
         let e = r.eval.clone().unwrap_or_default();
         let (em, es, emin, emax) =
             if r.eval.is_some() { (e.mean, e.std, e.min, e.max) } else { (f64::NAN, f64::NAN, f64::NAN, f64::NAN) };

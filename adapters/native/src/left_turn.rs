@@ -94,10 +94,6 @@ pub enum LeftTurnActions {
     Comfortable,
 }
 
-fn cfg_actions_discrete(c: &LeftTurnConfig) -> bool {
-    c.actions == LeftTurnActions::Comfortable
-}
-
 /// Number of comfortable discrete actions.
 pub const COMFORTABLE_ACTIONS: usize = 16;
 
@@ -622,8 +618,8 @@ impl MultiAgentEnv for LeftTurn {
         }
         // Continuous controls outside [-1, 1] are clipped (a Gaussian policy samples beyond its
         // box); a discrete action must be one of the 16.
+        let discrete = self.config.actions == LeftTurnActions::Comfortable;
         for i in 0..2 {
-            let discrete = cfg_actions_discrete(&self.config);
             if discrete
                 && self.cars[i].active
                 && !self.spec.action_spaces[i].contains(&actions[i * width..(i + 1) * width])
