@@ -9,6 +9,9 @@ command -v cargo >/dev/null || { echo "cargo not found: install Rust (https://ru
 scripts/setup-python.sh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The Python env tests start the env worker binary (target/debug/macrpo-env-worker), which
+# `cargo test` alone does not build.
+cargo build --workspace --locked
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 cargo test --workspace --locked 2>&1 | tee "$log"

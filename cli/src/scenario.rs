@@ -33,6 +33,9 @@ pub enum EnvKind {
     Navigation,
     /// The native unprotected left turn, DeepDrive-Zero's intersection (`[env.left_turn]`).
     LeftTurn,
+    /// Any PettingZoo Parallel env, run in Python env workers (`[env.pettingzoo]`).
+    #[serde(rename = "pettingzoo")]
+    PettingZoo,
 }
 
 impl EnvKind {
@@ -41,6 +44,7 @@ impl EnvKind {
         match self {
             EnvKind::Navigation => "navigation",
             EnvKind::LeftTurn => "left-turn",
+            EnvKind::PettingZoo => "pettingzoo",
         }
     }
 }
@@ -49,7 +53,7 @@ impl EnvKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct EnvSection {
-    /// Which simulator (`navigation` or `left-turn`).
+    /// Which simulator (`navigation`, `left-turn` or `pettingzoo`).
     pub kind: EnvKind,
     /// Settings of the navigation env (used when `kind = "navigation"`).
     #[serde(default)]
@@ -57,6 +61,13 @@ pub struct EnvSection {
     /// Settings of the left-turn env (used when `kind = "left-turn"`).
     #[serde(default)]
     pub left_turn: macrpo_native::LeftTurnConfig,
+    /// Settings of a PettingZoo env (used when `kind = "pettingzoo"`).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub pettingzoo: macrpo_python::PettingZooConfig,
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 /// A whole scenario.
@@ -138,6 +149,9 @@ impl Scenario {
                 self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?
             }
             EnvKind::LeftTurn => self.env.left_turn.validate().map_err(|(f, m)| (format!("env.left_turn.{f}"), m))?,
+            EnvKind::PettingZoo => {
+                self.env.pettingzoo.validate().map_err(|(f, m)| (format!("env.pettingzoo.{f}"), m))?
+            }
         }
         for (k, stage) in self.curriculum.iter().enumerate() {
             let at = |f: &str| format!("curriculum[{k}].{f}");
@@ -217,8 +231,19 @@ fn located(file: &Path, text: &str, offset: Option<usize>, field: String, messag
     ScenarioError { file: file.to_path_buf(), line, column, field, message }
 }
 
-/// Parses and validates scenario `text` read from `file`.
+/// Parses and validates scenario `text` read from `file`; relative paths in it are relative to
+/// the file's directory.
 pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
+    parse_in(file, &base_dir(file), text)
+}
+
+fn base_dir(file: &Path) -> PathBuf {
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    std::path::absolute(&dir).unwrap_or(dir)
+}
+
+/// Like [`parse`], with paths relative to `base` and `file` only named in messages.
+fn parse_in(file: &Path, base: &Path, text: &str) -> Result<Scenario, ScenarioError> {
     let doc = toml_edit::Document::parse(text.to_string()).map_err(|e| {
         let offset = e.span().map(|s| s.start);
         located(file, text, offset, String::new(), first_line(e.message()))
@@ -229,10 +254,15 @@ pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
         let field = offset.and_then(|o| field_at(&spans, o)).unwrap_or_default();
         located(file, text, offset, field, first_line(e.message()))
     })?;
-    scenario.validate().map_err(|(field, msg)| {
+    let locate = |(field, msg): (String, String)| {
         let offset = span_of(&spans, &field);
         located(file, text, offset.or(Some(0)), field, msg)
-    })?;
+    };
+    scenario.validate().map_err(locate)?;
+    let mut scenario = scenario;
+    if scenario.env.kind == EnvKind::PettingZoo {
+        scenario.env.pettingzoo.resolve_paths(base).map_err(|(f, m)| locate((format!("env.pettingzoo.{f}"), m)))?;
+    }
     Ok(scenario)
 }
 
@@ -258,6 +288,7 @@ pub fn load(file: &Path) -> Result<(Scenario, String), ScenarioError> {
 /// TOML value (`ff-nic`) is taken as a string.
 pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<(Scenario, String), ScenarioError> {
     let mut text = text.to_string();
+    let base = base_dir(file);
     let mut scenario = parse(file, &text)?;
     for ov in overrides {
         let origin = PathBuf::from(format!("--set {ov}"));
@@ -291,7 +322,7 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
         }
         item[parts[parts.len() - 1]] = toml_edit::Item::Value(value);
         let new_text = doc.to_string();
-        scenario = parse(&origin, &new_text).map_err(|mut e| {
+        scenario = parse_in(&origin, &base, &new_text).map_err(|mut e| {
             // Positions in the rewritten text mean nothing to the user: the override is the place.
             e.line = 0;
             e.column = 0;
@@ -302,10 +333,45 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
     Ok((scenario, text))
 }
 
-/// Makes the envs a scenario names.
+/// Worker processes a PettingZoo scenario uses: `workers`, or one per core, at most one per env.
+pub fn python_workers(s: &Scenario) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let w = if s.env.pettingzoo.workers == 0 { cores } else { s.env.pettingzoo.workers };
+    w.clamp(1, s.run.envs.max(1))
+}
+
+/// Makes the envs a scenario names: env `index` of a run is training env `index` below
+/// `run.envs` and evaluation env `index - run.envs` above. Python envs go to worker processes
+/// in contiguous blocks (the training envs split evenly, and the evaluation envs), so that the
+/// threads stepping neighbouring envs mostly talk to different workers.
 pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dyn macrpo_env::MultiAgentEnv>> + use<> {
     let env = s.env.clone();
-    move |_index| match env.kind {
+    let train_envs = s.run.envs.max(1);
+    let eval_envs = s.run.eval_episodes.clamp(1, train_envs);
+    let workers = python_workers(s);
+    let pool: std::sync::Mutex<Option<macrpo_python::WorkerPool>> = std::sync::Mutex::new(None);
+    move |index| match env.kind {
+        EnvKind::PettingZoo => {
+            let label = env.pettingzoo.kind_label();
+            let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
+            if guard.is_none() {
+                let p = macrpo_python::WorkerPool::new(env.pettingzoo.clone(), workers).map_err(|e| {
+                    let venv = macrpo_python::locate::find_venv().unwrap_or_default();
+                    macrpo_core::CoreError::Env(e.into_env_error(&label, &venv))
+                })?;
+                *guard = Some(p);
+            }
+            let p = guard.as_ref().ok_or_else(|| macrpo_core::CoreError::Config {
+                field: "env.pettingzoo".into(),
+                msg: "no worker pool".into(),
+            })?;
+            let worker = if index < train_envs {
+                index * workers / train_envs
+            } else {
+                ((index - train_envs) * workers / eval_envs).min(workers - 1)
+            };
+            Ok(Box::new(p.make(worker)?) as Box<dyn macrpo_env::MultiAgentEnv>)
+        }
         EnvKind::Navigation => {
             let e = macrpo_native::Navigation::new(env.navigation.clone())
                 .map_err(|e| macrpo_core::CoreError::Config { field: "env.navigation".into(), msg: e.to_string() })?;

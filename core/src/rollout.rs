@@ -86,6 +86,8 @@ pub struct Rollout {
     pub episode_scores: Vec<f32>,
     /// Per env, the agent order of the meta-trajectory.
     pub agent_order: Vec<Vec<usize>>,
+    /// Episodes the simulator lost (a worker died) whose steps in this rollout were dropped.
+    pub discarded_episodes: usize,
 }
 
 impl Rollout {
@@ -280,6 +282,9 @@ pub fn collect(
     let mut batch = vec![0.0f32; rows * obs_dim];
     let mut actions = vec![0.0f32; rows * aw];
     let mut scores = vec![0.0f32; e_count];
+    // Per env: the step its current episode began at in this rollout (to discard a lost one).
+    let mut episode_begin = vec![0usize; e_count];
+    let mut discarded = false;
     let mut net = StepNet::new(actor.net, actor.kernels)?;
     let mut out = Vec::with_capacity(rows * actor.head.outputs());
     for t in 0..steps {
@@ -331,6 +336,24 @@ pub fn collect(
         vec.step(&actions)?;
         for (e, score) in scores.iter_mut().enumerate() {
             let slot = &vec.slots()[e];
+            if slot.aborted {
+                // The simulator lost this episode (a worker died): none of it is learned from.
+                for t_lost in episode_begin[e]..=t {
+                    for k in 0..n {
+                        let i = r.index(e, t_lost, k);
+                        r.active[i] = false;
+                        r.continues[i] = false;
+                        r.terminated[i] = false;
+                        r.truncated[i] = false;
+                        r.rewards[i] = 0.0;
+                    }
+                }
+                r.discarded_episodes += 1;
+                discarded = true;
+                *score = 0.0;
+                episode_begin[e] = t + 1;
+                continue;
+            }
             for k in 0..n {
                 let i = r.index(e, t, k);
                 if !r.active[i] {
@@ -350,10 +373,31 @@ pub fn collect(
             if slot.reset.is_some() {
                 r.episode_scores.push(*score);
                 *score = 0.0;
+                episode_begin[e] = t + 1;
             }
         }
     }
+    if discarded {
+        drop_discarded_steps(&mut r, hd);
+    }
     Ok(r)
+}
+
+/// Removes the actor windows and final-observation peeks of steps marked inactive after
+/// collection (a lost episode's): a window lies inside one episode, so it goes whole.
+fn drop_discarded_steps(r: &mut Rollout, hidden: usize) {
+    let keep: Vec<bool> = r.actor_windows.iter().map(|w| w.steps.iter().all(|&i| r.active[i])).collect();
+    let mut states = Vec::with_capacity(r.actor_states.len());
+    for (w, kept) in keep.iter().enumerate() {
+        if *kept {
+            states.extend_from_slice(&r.actor_states[w * 2 * hidden..(w + 1) * 2 * hidden]);
+        }
+    }
+    let mut kept = keep.iter();
+    r.actor_windows.retain(|_| kept.next().copied().unwrap_or(false));
+    r.actor_states = states;
+    let active = &r.active;
+    r.peeks.retain(|p| active[p.at]);
 }
 
 /// One item of a critic sequence.

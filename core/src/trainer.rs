@@ -470,6 +470,11 @@ pub fn evaluate(
         envs.step(&actions)?;
         for e in 0..e_count {
             let slot = &envs.slots()[e];
+            if slot.aborted {
+                // A lost episode (its worker died) is not scored; the env plays another.
+                running[e] = 0.0;
+                continue;
+            }
             running[e] += slot.last.agents.iter().filter(|a| a.active).map(|a| a.reward as f64).sum::<f64>();
             if slot.reset.is_some() {
                 if done[e] < quota[e] {

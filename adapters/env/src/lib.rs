@@ -195,17 +195,21 @@ impl AgentStep {
 pub struct Transition {
     /// Per possible agent, in [`EnvSpec::agents`] order.
     pub agents: Vec<AgentStep>,
+    /// The simulator lost the episode (its worker process died and was restarted): the agent
+    /// slots carry nothing, the episode is over, and what was collected of it must be neither
+    /// learned from nor scored. Only a step sets it.
+    pub aborted: bool,
 }
 
 impl Transition {
     /// A transition with `n` inactive slots.
     pub fn with_agents(n: usize) -> Self {
-        Transition { agents: vec![AgentStep::default(); n] }
+        Transition { agents: vec![AgentStep::default(); n], aborted: false }
     }
 
-    /// True when no agent is active any more after this step.
+    /// True when no agent is active any more after this step (or the episode was lost).
     pub fn episode_over(&self) -> bool {
-        self.agents.iter().all(|a| !a.active || a.done())
+        self.aborted || self.agents.iter().all(|a| !a.active || a.done())
     }
 }
 
@@ -285,6 +289,9 @@ pub struct EnvSlot {
     pub episode_steps: usize,
     /// When the last step ended an episode: the env's metrics of it, taken before the reset.
     pub ended_metrics: Option<Vec<(String, f64)>>,
+    /// The last step lost the episode ([`Transition::aborted`]): discard it; `reset` holds the
+    /// next episode's start.
+    pub aborted: bool,
 }
 
 impl EnvSlot {
@@ -386,17 +393,20 @@ impl VecEnv {
             .with_min_len(4)
             .try_for_each(|((env, slot), act)| {
                 env.step(act, &mut slot.last)?;
-                check_transition(spec, &slot.active, &slot.last)?;
+                slot.aborted = slot.last.aborted;
+                if !slot.aborted {
+                    check_transition(spec, &slot.active, &slot.last)?;
+                }
                 slot.episode_steps += 1;
                 for (alive, a) in slot.active.iter_mut().zip(&slot.last.agents) {
-                    *alive = a.active && !a.done();
+                    *alive = !slot.aborted && a.active && !a.done();
                 }
                 if slot.active.iter().any(|a| *a) {
                     slot.reset = None;
                     slot.ended_metrics = None;
                     Ok(())
                 } else {
-                    slot.ended_metrics = Some(env.episode_metrics());
+                    slot.ended_metrics = if slot.aborted { None } else { Some(env.episode_metrics()) };
                     let mut start = slot.reset.take().unwrap_or_default();
                     env.reset(None, &mut start)?;
                     finish_reset(spec, slot, start)
@@ -407,6 +417,7 @@ impl VecEnv {
 
 fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, seed: Option<u64>) -> Result<()> {
     env.reset(seed, &mut slot.last)?;
+    slot.aborted = false;
     let start = std::mem::take(&mut slot.last);
     finish_reset(spec, slot, start)?;
     slot.last = slot.reset.take().unwrap_or_default();

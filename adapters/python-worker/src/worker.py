@@ -1,0 +1,315 @@
+"""The Python half of the macrpo env worker (adapters/python-worker).
+
+The Rust binary initialises the interpreter with the project's venv and calls `main()`. From
+then on this module speaks the worker protocol on the process's stdin and stdout; the format
+is specified in adapters/python/src/protocol.rs, the trainer's side. Everything a simulator
+prints goes to stderr: fd 1 is moved away before any simulator is imported.
+"""
+
+import importlib
+import importlib.util
+import json
+import os
+import struct
+import sys
+import traceback
+
+PROTOCOL_VERSION = 1
+MAGIC = b"MACRPO-ENV-WORKER\x00"
+
+# Trainer -> worker.
+CREATE, RESET, STEP, CLOSE = 0x01, 0x02, 0x03, 0x04
+# Worker -> trainer.
+HELLO, SPEC, TRANSITION, ERROR = 0x81, 0x82, 0x83, 0x8F
+
+ACTIVE, TERMINATED, TRUNCATED = 1, 2, 4
+
+
+class AgentError(Exception):
+    """A problem the adapter can pin on one agent (a bad action, a missing observation)."""
+
+    def __init__(self, agent, message):
+        super().__init__(message)
+        self.agent = agent
+
+
+def _read_exact(fd, n):
+    chunks, left = [], n
+    while left:
+        chunk = os.read(fd, left)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _write_frame(fd, tag, body):
+    data = struct.pack("<IB", len(body) + 1, tag) + body
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _bound(x):
+    x = float(x)
+    if x == float("inf"):
+        return "inf"
+    if x == -float("inf"):
+        return "-inf"
+    return x
+
+
+def _describe_space(space, agent, what):
+    import numpy as np
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Box):
+        low = np.broadcast_to(space.low, space.shape).astype(np.float64).ravel()
+        high = np.broadcast_to(space.high, space.shape).astype(np.float64).ravel()
+        return {"kind": "box", "shape": list(space.shape), "low": [_bound(v) for v in low], "high": [_bound(v) for v in high]}
+    if isinstance(space, spaces.Discrete):
+        if int(space.start) != 0:
+            raise AgentError(agent, f"{what} space {space} starts at {space.start}; only Discrete(n) from 0 is supported")
+        return {"kind": "discrete", "n": int(space.n)}
+    raise AgentError(agent, f"{what} space {space!r} is not supported (Box and Discrete are)")
+
+
+def _load_hook(spec):
+    """`FILE.py:FUNCTION` -> the function."""
+    path, _, name = spec.rpartition(":")
+    if not path or not name:
+        raise ValueError(f"episode_metrics hook `{spec}` is not FILE.py:FUNCTION")
+    module_spec = importlib.util.spec_from_file_location(f"macrpo_hook_{abs(hash(path))}", path)
+    if module_spec is None or module_spec.loader is None:
+        raise FileNotFoundError(f"episode_metrics hook file {path} cannot be loaded")
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    function = getattr(module, name, None)
+    if function is None:
+        raise AttributeError(f"episode_metrics hook file {path} has no function `{name}`")
+    return function
+
+
+class PettingZooAdapter:
+    """One PettingZoo Parallel env, mapped onto the trainer's env trait."""
+
+    def __init__(self, cfg):
+        import numpy as np
+
+        self.np = np
+        for entry in cfg.get("python_path", []):
+            if entry not in sys.path:
+                sys.path.insert(0, entry)
+        module = importlib.import_module(cfg["module"])
+        constructor = getattr(module, cfg.get("constructor") or "parallel_env", None)
+        if constructor is None:
+            raise AttributeError(f"module {cfg['module']} has no `{cfg.get('constructor') or 'parallel_env'}`")
+        self.env = constructor(**cfg.get("kwargs", {}))
+        for needed in ("possible_agents", "reset", "step", "observation_space", "action_space"):
+            if not hasattr(self.env, needed):
+                raise TypeError(f"{cfg['module']}.{cfg.get('constructor')}(...) is not a PettingZoo Parallel env (no `{needed}`)")
+        self.agents = list(self.env.possible_agents)
+        self.index = {a: k for k, a in enumerate(self.agents)}
+        self.obs_spaces = [_describe_space(self.env.observation_space(a), a, "observation") for a in self.agents]
+        self.act_spaces = [_describe_space(self.env.action_space(a), a, "action") for a in self.agents]
+        self.agent_index = bool(cfg.get("append_agent_index"))
+        if self.agent_index:
+            for k, s in enumerate(self.obs_spaces):
+                if s["kind"] != "box":
+                    raise AgentError(self.agents[k], "append_agent_index needs a Box observation space")
+                s["shape"] = [int(np.prod(s["shape"])) + 1]
+                s["low"].append(0.0)
+                s["high"].append(1.0)
+        self.obs_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.obs_spaces]
+        self.act_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.act_spaces]
+        self.act_low = [np.array(s["low"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.act_high = [np.array(s["high"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.hook = _load_hook(cfg["episode_metrics"]) if cfg.get("episode_metrics") else None
+        self.name = cfg.get("name") or cfg["module"].rsplit(".", 1)[-1]
+        self.active = []
+
+    def spec(self):
+        return {"name": self.name, "agents": self.agents, "observation_spaces": self.obs_spaces, "action_spaces": self.act_spaces}
+
+    def _obs(self, agent, value):
+        k = self.index[agent]
+        flat = self.np.asarray(value, dtype="<f4").ravel()
+        if self.agent_index:
+            flat = self.np.append(flat, self.np.float32(k / len(self.agents)))
+        if flat.size != self.obs_width[k]:
+            raise AgentError(agent, f"observation of {flat.size} numbers, its space has {self.obs_width[k]}")
+        return flat.tobytes()
+
+    def reset(self, seed):
+        result = self.env.reset(seed=seed)
+        obs = result[0] if isinstance(result, tuple) else result
+        self.active = [a for a in self.agents if a in obs]
+        parts = [struct.pack("<I", len(self.agents))]
+        for k, agent in enumerate(self.agents):
+            if agent in obs:
+                parts.append(struct.pack("<BfI", ACTIVE, 0.0, self.obs_width[k]))
+                parts.append(self._obs(agent, obs[agent]))
+            else:
+                parts.append(struct.pack("<BfI", 0, 0.0, 0))
+        parts.append(struct.pack("<I", 0))
+        return b"".join(parts)
+
+    def _actions(self, flat):
+        np = self.np
+        width = max(self.act_width)
+        if flat.size != width * len(self.agents):
+            raise ValueError(f"{flat.size} action numbers for {len(self.agents)} agents of width {width}")
+        actions = {}
+        for agent in self.active:
+            k = self.index[agent]
+            a = flat[k * width:k * width + self.act_width[k]]
+            if not np.all(np.isfinite(a)):
+                raise AgentError(agent, f"action {a.tolist()} is not finite")
+            if self.act_spaces[k]["kind"] == "discrete":
+                v = float(a[0])
+                if v != int(v) or not 0 <= v < self.act_spaces[k]["n"]:
+                    raise AgentError(agent, f"action {v} is not in Discrete({self.act_spaces[k]['n']})")
+                actions[agent] = int(v)
+            else:
+                # Gaussian policies are unbounded; the space's bounds are the simulator's contract.
+                clipped = np.clip(a.astype(np.float64), self.act_low[k], self.act_high[k])
+                actions[agent] = clipped.astype(np.float32).reshape(self.act_spaces[k]["shape"])
+        return actions
+
+    def step(self, flat):
+        actions = self._actions(flat)
+        obs, rewards, terminations, truncations, _infos = self.env.step(actions)
+        still = set(getattr(self.env, "agents", []))
+        acted = set(self.active)
+        joined = [a for a in still if a not in acted]
+        if joined:
+            raise AgentError(joined[0], "joined the episode after its start; agents must all start at reset")
+        parts = [struct.pack("<I", len(self.agents))]
+        remaining = []
+        for k, agent in enumerate(self.agents):
+            if agent not in acted:
+                parts.append(struct.pack("<BfI", 0, 0.0, 0))
+                continue
+            terminated = bool(terminations.get(agent, False))
+            truncated = bool(truncations.get(agent, False))
+            if not (terminated or truncated):
+                if agent not in still:
+                    raise AgentError(agent, "left the episode without being terminated or truncated")
+                remaining.append(agent)
+            flags = ACTIVE | (TERMINATED if terminated else 0) | (TRUNCATED if truncated else 0)
+            if agent in obs:
+                data = self._obs(agent, obs[agent])
+            elif terminated:
+                data = bytes(4 * self.obs_width[k])  # nothing is bootstrapped from it
+            else:
+                raise AgentError(agent, "no observation returned for an agent that goes on or is truncated")
+            parts.append(struct.pack("<BfI", flags, float(rewards.get(agent, 0.0)), self.obs_width[k]))
+            parts.append(data)
+        self.active = remaining
+        metrics = {}
+        if not remaining and self.hook is not None:
+            metrics = self.hook(self.env) or {}
+        parts.append(struct.pack("<I", len(metrics)))
+        for name, value in metrics.items():
+            encoded = str(name).encode()
+            parts.append(struct.pack("<I", len(encoded)) + encoded + struct.pack("<d", float(value)))
+        return b"".join(parts)
+
+    def close(self):
+        close = getattr(self.env, "close", None)
+        if close is not None:
+            close()
+
+
+def _error(phase, exc, adapter):
+    info = {
+        "phase": phase,
+        "exception": type(exc).__name__,
+        "message": str(exc),
+        "traceback": "".join(traceback.format_exception(exc)),
+        "agent": getattr(exc, "agent", None),
+        "missing_module": exc.name if isinstance(exc, ModuleNotFoundError) else None,
+    }
+    if info["agent"] is None and adapter is not None:
+        named = [a for a in adapter.active if a in info["message"]]
+        if len(named) == 1:
+            info["agent"] = named[0]
+    return json.dumps(info).encode()
+
+
+def doctor():
+    """A JSON report of this interpreter and the simulator packages (for `macrpo doctor`)."""
+    import ctypes.util
+    from importlib import metadata
+
+    packages = {}
+    for name in ("pettingzoo", "mpe2", "gymnasium", "numpy", "Box2D", "pygame-ce", "highway-env",
+                 "eclipse-sumo", "libsumo", "traci", "sumolib", "mcap", "foxglove-sdk"):
+        try:
+            packages[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            packages[name] = None
+    sumo_home = os.environ.get("SUMO_HOME")
+    try:
+        import sumo
+
+        sumo_home = sumo.SUMO_HOME
+    except Exception:  # noqa: BLE001 - only reported
+        pass
+    libraries = {lib: ctypes.util.find_library(lib) for lib in ("X11", "Xext", "Xrender", "GL")}
+    return json.dumps({
+        "python": sys.version.split()[0],
+        "executable": sys.executable,
+        "prefix": sys.prefix,
+        "base_prefix": sys.base_prefix,
+        "path": sys.path,
+        "packages": packages,
+        "sumo_home": sumo_home,
+        "libraries": libraries,
+    })
+
+
+def main():
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    out_fd = os.dup(1)
+    os.dup2(2, 1)
+    in_fd = 0
+    info = json.dumps({"python": sys.version.split()[0], "prefix": sys.prefix, "pid": os.getpid()}).encode()
+    _write_frame(out_fd, HELLO, MAGIC + struct.pack("<I", PROTOCOL_VERSION) + info)
+    envs = []
+    np = None
+    while True:
+        header = _read_exact(in_fd, 5)
+        if header is None:
+            return 0  # the trainer closed the pipe
+        length, tag = struct.unpack("<IB", header)
+        body = _read_exact(in_fd, length - 1) if length > 1 else b""
+        if body is None:
+            return 0
+        adapter = None
+        phase = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close"}.get(tag, f"message {tag:#x}")
+        try:
+            if tag == CREATE:
+                adapter = PettingZooAdapter(json.loads(body))
+                envs.append(adapter)
+                _write_frame(out_fd, SPEC, json.dumps(adapter.spec()).encode())
+            elif tag == RESET:
+                slot, has_seed, seed = struct.unpack("<IBQ", body)
+                adapter = envs[slot]
+                _write_frame(out_fd, TRANSITION, adapter.reset(seed if has_seed else None))
+            elif tag == STEP:
+                if np is None:
+                    import numpy as np
+                (slot,) = struct.unpack_from("<I", body)
+                adapter = envs[slot]
+                _write_frame(out_fd, TRANSITION, adapter.step(np.frombuffer(body, dtype="<f4", offset=4)))
+            elif tag == CLOSE:
+                for env in envs:
+                    env.close()
+                return 0
+            else:
+                raise ValueError(f"unknown message tag {tag:#x}")
+        except BaseException as exc:  # noqa: BLE001 - every failure goes back to the trainer
+            _write_frame(out_fd, ERROR, _error(phase, exc, adapter))

@@ -1,0 +1,501 @@
+//! The trainer's side of the workers: [`WorkerPool`] starts and restarts worker processes,
+//! [`PythonEnv`] is one env hosted by a worker.
+
+use crate::config::PettingZooConfig;
+use crate::locate;
+use crate::protocol::{self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SPEC, STEP, TRANSITION};
+use crate::{BridgeError, Result};
+use macrpo_env::{EnvSpec, MultiAgentEnv, Space, Transition};
+use serde::Deserialize;
+use std::io::{BufReader, BufWriter};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// A running worker process.
+struct Process {
+    child: Child,
+    stdin: BufWriter<ChildStdin>,
+    stdout: BufReader<ChildStdout>,
+}
+
+/// What went wrong with a request.
+enum Failure {
+    /// The worker is gone (closed pipe); the text says how it ended.
+    Died(String),
+    /// Anything else: a Python exception, a protocol error.
+    Error(BridgeError),
+}
+
+/// One worker process and the envs it hosts.
+struct Worker {
+    index: usize,
+    program: PathBuf,
+    venv: PathBuf,
+    process: Option<Process>,
+    /// CREATE bodies of the hosted envs, by slot: replayed after a restart.
+    creates: Vec<String>,
+    /// Per slot: the env was recreated by a restart while its episode was under way.
+    lost: Vec<bool>,
+    restarts: usize,
+    max_restarts: usize,
+    request: Vec<u8>,
+    reply: Vec<u8>,
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum WireSpace {
+    Box { low: Vec<WireBound>, high: Vec<WireBound> },
+    Discrete { n: usize },
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum WireBound {
+    Number(f64),
+    Text(String),
+}
+
+#[derive(Deserialize)]
+struct WireSpec {
+    name: String,
+    agents: Vec<String>,
+    observation_spaces: Vec<WireSpace>,
+    action_spaces: Vec<WireSpace>,
+}
+
+#[derive(Deserialize)]
+struct WireError {
+    phase: String,
+    exception: String,
+    message: String,
+    traceback: String,
+    agent: Option<String>,
+    missing_module: Option<String>,
+}
+
+fn bound(b: &WireBound) -> Result<f32> {
+    match b {
+        WireBound::Number(v) => Ok(*v as f32),
+        WireBound::Text(t) if t == "inf" => Ok(f32::INFINITY),
+        WireBound::Text(t) if t == "-inf" => Ok(f32::NEG_INFINITY),
+        WireBound::Text(t) => Err(BridgeError::Protocol(format!("bad space bound `{t}`"))),
+    }
+}
+
+fn space(s: &WireSpace) -> Result<Space> {
+    Ok(match s {
+        WireSpace::Box { low, high } => Space::Box {
+            low: low.iter().map(bound).collect::<Result<_>>()?,
+            high: high.iter().map(bound).collect::<Result<_>>()?,
+        },
+        WireSpace::Discrete { n } => Space::Discrete { n: *n },
+    })
+}
+
+fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
+    let w: WireSpec =
+        serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
+    Ok(EnvSpec {
+        name: w.name,
+        agents: w.agents,
+        observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
+        action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
+    })
+}
+
+fn python_error(body: &[u8]) -> BridgeError {
+    match serde_json::from_slice::<WireError>(body) {
+        Ok(e) => BridgeError::Python(Box::new(crate::PythonException {
+            phase: e.phase,
+            exception: e.exception,
+            message: e.message,
+            traceback: e.traceback,
+            agent: e.agent,
+            missing_module: e.missing_module,
+        })),
+        Err(e) => BridgeError::Protocol(format!("bad ERROR message: {e}")),
+    }
+}
+
+impl Worker {
+    fn label(&self) -> String {
+        let pid = self.process.as_ref().map_or(String::new(), |p| format!(" pid {}", p.child.id()));
+        format!("worker {}{pid}", self.index)
+    }
+
+    /// Starts the process and checks its HELLO.
+    fn spawn(&mut self) -> Result<()> {
+        let mut child = Command::new(&self.program)
+            .arg("--venv")
+            .arg(&self.venv)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            // Its own process group: Ctrl-C in the terminal is the trainer's to handle, which
+            // then closes the workers.
+            .process_group(0)
+            .spawn()
+            .map_err(|source| BridgeError::Spawn { program: self.program.display().to_string(), source })?;
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            return Err(BridgeError::Protocol("the worker's pipes are missing".into()));
+        };
+        let mut p = Process { child, stdin: BufWriter::new(stdin), stdout: BufReader::new(stdout) };
+        let mut body = Vec::new();
+        match protocol::read_frame(&mut p.stdout, &mut body)? {
+            Some(HELLO) if body.starts_with(MAGIC) && body.len() >= MAGIC.len() + 4 => {
+                let v = &body[MAGIC.len()..MAGIC.len() + 4];
+                let version = u32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+                if version != PROTOCOL_VERSION {
+                    let _ = p.child.kill();
+                    return Err(BridgeError::Setup(format!(
+                        "the env worker {} speaks protocol {version}, this trainer {PROTOCOL_VERSION}; rebuild both (cargo build --release -p macrpo -p macrpo-env-worker)",
+                        self.program.display()
+                    )));
+                }
+            }
+            Some(tag) => {
+                let _ = p.child.kill();
+                return Err(BridgeError::Protocol(format!("the worker greeted with message {tag:#x}, not HELLO")));
+            }
+            None => {
+                let status = p.child.wait().map(|s| s.to_string()).unwrap_or_default();
+                return Err(BridgeError::Setup(format!(
+                    "the env worker {} exited at start ({status}); see its message above",
+                    self.program.display()
+                )));
+            }
+        }
+        self.process = Some(p);
+        Ok(())
+    }
+
+    /// Sends one request and reads its reply into `self.reply`, returning the reply's tag.
+    fn call(&mut self, tag: u8) -> std::result::Result<u8, Failure> {
+        let Some(p) = self.process.as_mut() else {
+            return Err(Failure::Died("it is not running".into()));
+        };
+        let sent = protocol::write_frame(&mut p.stdin, tag, &self.request);
+        let got = match sent {
+            Ok(()) => protocol::read_frame(&mut p.stdout, &mut self.reply),
+            Err(e) => Err(e),
+        };
+        match got {
+            Ok(Some(ERROR)) => Err(Failure::Error(python_error(&self.reply))),
+            Ok(Some(t)) => Ok(t),
+            Ok(None) => Err(Failure::Died(self.reap())),
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof) => {
+                Err(Failure::Died(self.reap()))
+            }
+            Err(e) => Err(Failure::Error(BridgeError::Io(e))),
+        }
+    }
+
+    /// Collects a dead (or dying) worker and says how it ended.
+    fn reap(&mut self) -> String {
+        let Some(mut p) = self.process.take() else { return "it was not running".into() };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            match p.child.try_wait() {
+                Ok(Some(status)) => {
+                    use std::os::unix::process::ExitStatusExt;
+                    return match status.signal() {
+                        Some(9) => "killed by signal 9 (SIGKILL)".to_string(),
+                        Some(s) => format!("killed by signal {s}"),
+                        None => format!("exited with {status}"),
+                    };
+                }
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                _ => {
+                    let _ = p.child.kill();
+                    let _ = p.child.wait();
+                    return "closed its pipe and was killed".into();
+                }
+            }
+        }
+    }
+
+    /// Starts a new process after a death and recreates every hosted env; all their episodes are lost.
+    fn restart(&mut self, how: &str) -> Result<()> {
+        self.restarts += 1;
+        if self.restarts > self.max_restarts {
+            return Err(BridgeError::Died(format!(
+                "worker {} {how}; it died {} times, more than env.pettingzoo.max_restarts = {}",
+                self.index, self.restarts, self.max_restarts
+            )));
+        }
+        eprintln!(
+            "warning: env worker {} {how}; restarting it (restart {} of at most {}), its {} envs' episodes are discarded",
+            self.index,
+            self.restarts,
+            self.max_restarts,
+            self.creates.len()
+        );
+        self.spawn()?;
+        for slot in 0..self.creates.len() {
+            self.request.clear();
+            self.request.extend_from_slice(self.creates[slot].as_bytes());
+            match self.call(CREATE) {
+                Ok(SPEC) => {}
+                Ok(t) => return Err(BridgeError::Protocol(format!("CREATE answered with {t:#x}"))),
+                Err(Failure::Died(how)) => {
+                    return Err(BridgeError::Died(format!("worker {} died again while restarting: {how}", self.index)));
+                }
+                Err(Failure::Error(e)) => return Err(e),
+            }
+            self.lost[slot] = true;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        if let Some(mut p) = self.process.take() {
+            let _ = protocol::write_frame(&mut p.stdin, protocol::CLOSE, &[]);
+            drop(p.stdin);
+            let deadline = Instant::now() + Duration::from_secs(2);
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = p.child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+    }
+}
+
+/// Worker processes hosting the envs of one env configuration.
+pub struct WorkerPool {
+    config: PettingZooConfig,
+    create_json: String,
+    venv: PathBuf,
+    program: PathBuf,
+    workers: Vec<Arc<Mutex<Worker>>>,
+}
+
+impl std::fmt::Debug for WorkerPool {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorkerPool").field("module", &self.config.module).field("workers", &self.workers.len()).finish()
+    }
+}
+
+fn lock(w: &Mutex<Worker>) -> MutexGuard<'_, Worker> {
+    // A panic while holding the lock leaves a worker whose state is still consistent enough to
+    // be restarted or closed.
+    w.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl WorkerPool {
+    /// A pool of `workers` processes (started when their first env is made) for `config`,
+    /// with the venv and worker binary found by [`locate`].
+    pub fn new(config: PettingZooConfig, workers: usize) -> Result<Self> {
+        let venv = locate::find_venv()?;
+        let program = locate::find_worker()?;
+        Self::with_paths(config, workers, venv, program)
+    }
+
+    /// Like [`WorkerPool::new`] with the venv and worker binary given.
+    pub fn with_paths(config: PettingZooConfig, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
+        let create_json = serde_json::to_string(&config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
+        let workers = (0..workers.max(1))
+            .map(|index| {
+                Arc::new(Mutex::new(Worker {
+                    index,
+                    program: program.clone(),
+                    venv: venv.clone(),
+                    process: None,
+                    creates: Vec::new(),
+                    lost: Vec::new(),
+                    restarts: 0,
+                    max_restarts: config.max_restarts,
+                    request: Vec::new(),
+                    reply: Vec::new(),
+                }))
+            })
+            .collect();
+        Ok(WorkerPool { config, create_json, venv, program, workers })
+    }
+
+    /// Number of worker processes.
+    pub fn len(&self) -> usize {
+        self.workers.len()
+    }
+
+    /// Always false: a pool has at least one worker.
+    pub fn is_empty(&self) -> bool {
+        self.workers.is_empty()
+    }
+
+    /// The venv the workers run.
+    pub fn venv(&self) -> &Path {
+        &self.venv
+    }
+
+    /// Makes a new env on worker `worker % len()`, starting the worker if needed.
+    pub fn make(&self, worker: usize) -> std::result::Result<PythonEnv, macrpo_env::EnvError> {
+        let handle = Arc::clone(&self.workers[worker % self.workers.len()]);
+        let mut w = lock(&handle);
+        let label = format!("{} ({})", self.config.kind_label(), w.label());
+        let fail = |e: BridgeError| e.into_env_error(&label, &self.venv);
+        if w.process.is_none() {
+            w.spawn().map_err(fail)?;
+        }
+        w.request.clear();
+        w.request.extend_from_slice(self.create_json.as_bytes());
+        let spec = match w.call(CREATE) {
+            Ok(SPEC) => parse_spec(&w.reply).map_err(fail)?,
+            Ok(t) => return Err(fail(BridgeError::Protocol(format!("CREATE answered with {t:#x}")))),
+            Err(Failure::Died(how)) => {
+                return Err(fail(BridgeError::Died(format!(
+                    "the env worker {} {how} while creating the env",
+                    self.program.display()
+                ))));
+            }
+            Err(Failure::Error(e)) => return Err(fail(e)),
+        };
+        let slot = w.creates.len();
+        w.creates.push(self.create_json.clone());
+        w.lost.push(false);
+        let kind = self.config.kind_label();
+        drop(w);
+        Ok(PythonEnv {
+            worker: handle,
+            slot,
+            spec,
+            kind,
+            venv: self.venv.clone(),
+            metrics: Vec::new(),
+            recover_seed: None,
+        })
+    }
+}
+
+/// One env hosted by a worker process.
+pub struct PythonEnv {
+    worker: Arc<Mutex<Worker>>,
+    slot: usize,
+    spec: EnvSpec,
+    kind: String,
+    venv: PathBuf,
+    metrics: Vec<(String, f64)>,
+    /// After a restart: the seed its next unseeded reset uses (the recreated env has a fresh RNG).
+    recover_seed: Option<u64>,
+}
+
+impl std::fmt::Debug for PythonEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PythonEnv").field("env", &self.spec.name).field("slot", &self.slot).finish()
+    }
+}
+
+impl PythonEnv {
+    /// The worker process's id (None while it is not running).
+    pub fn worker_pid(&self) -> Option<u32> {
+        lock(&self.worker).process.as_ref().map(|p| p.child.id())
+    }
+
+    /// Restarts of this env's worker so far.
+    pub fn worker_restarts(&self) -> usize {
+        lock(&self.worker).restarts
+    }
+
+    fn label(&self, w: &Worker) -> String {
+        format!("{} ({}, env slot {})", self.kind, w.label(), self.slot)
+    }
+}
+
+/// A seed for an env recreated after a crash, derived from what it had (keeps runs repeatable).
+fn recovery_seed(slot: usize, restarts: usize) -> u64 {
+    (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (restarts as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
+}
+
+impl MultiAgentEnv for PythonEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {
+        let handle = Arc::clone(&self.worker);
+        let mut w = lock(&handle);
+        if std::mem::take(&mut w.lost[self.slot]) && seed.is_none() {
+            self.recover_seed = Some(recovery_seed(self.slot, w.restarts));
+        }
+        let seed = seed.or(self.recover_seed.take());
+        for attempt in 0..2 {
+            let (slot, req) = (self.slot as u32, &mut w.request);
+            protocol::reset_body(slot, seed, req);
+            match w.call(RESET) {
+                Ok(TRANSITION) => {
+                    protocol::decode_transition(&w.reply, out, &mut self.metrics)
+                        .map_err(|e| e.into_env_error(&self.label(&w), &self.venv))?;
+                    out.aborted = false;
+                    return Ok(());
+                }
+                Ok(t) => {
+                    let e = BridgeError::Protocol(format!("RESET answered with {t:#x}"));
+                    return Err(e.into_env_error(&self.label(&w), &self.venv));
+                }
+                Err(Failure::Error(e)) => return Err(e.into_env_error(&self.label(&w), &self.venv)),
+                Err(Failure::Died(how)) if attempt == 0 => {
+                    let label = self.label(&w);
+                    w.restart(&how).map_err(|e| e.into_env_error(&label, &self.venv))?;
+                    w.lost[self.slot] = false;
+                }
+                Err(Failure::Died(how)) => {
+                    let e = BridgeError::Died(format!("the worker died again at once: {how}"));
+                    return Err(e.into_env_error(&self.label(&w), &self.venv));
+                }
+            }
+        }
+        Err(BridgeError::Died("unreachable".into()).into_env_error(&self.label(&w), &self.venv))
+    }
+
+    fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
+        let handle = Arc::clone(&self.worker);
+        let mut w = lock(&handle);
+        let aborted = |out: &mut Transition, metrics: &mut Vec<(String, f64)>| {
+            out.agents.iter_mut().for_each(|a| *a = Default::default());
+            out.aborted = true;
+            metrics.clear();
+        };
+        if std::mem::take(&mut w.lost[self.slot]) {
+            // The worker was restarted under this env: the episode it was in is gone.
+            self.recover_seed = Some(recovery_seed(self.slot, w.restarts));
+            aborted(out, &mut self.metrics);
+            return Ok(());
+        }
+        let slot = self.slot as u32;
+        protocol::step_body(slot, actions, &mut w.request);
+        match w.call(STEP) {
+            Ok(TRANSITION) => {
+                protocol::decode_transition(&w.reply, out, &mut self.metrics)
+                    .map_err(|e| e.into_env_error(&self.label(&w), &self.venv))?;
+                out.aborted = false;
+                Ok(())
+            }
+            Ok(t) => {
+                Err(BridgeError::Protocol(format!("STEP answered with {t:#x}"))
+                    .into_env_error(&self.label(&w), &self.venv))
+            }
+            Err(Failure::Error(e)) => Err(e.into_env_error(&self.label(&w), &self.venv)),
+            Err(Failure::Died(how)) => {
+                let label = self.label(&w);
+                w.restart(&how).map_err(|e| e.into_env_error(&label, &self.venv))?;
+                w.lost[self.slot] = false;
+                self.recover_seed = Some(recovery_seed(self.slot, w.restarts));
+                aborted(out, &mut self.metrics);
+                Ok(())
+            }
+        }
+    }
+
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        self.metrics.clone()
+    }
+}

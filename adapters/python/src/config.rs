@@ -1,0 +1,101 @@
+//! `[env.pettingzoo]`: which PettingZoo Parallel env to run and how.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A PettingZoo Parallel env, made in each worker as `module.constructor(**kwargs)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PettingZooConfig {
+    /// Python module holding the env, e.g. `pettingzoo.sisl.multiwalker_v10` or `mpe2.simple_spread_v3`.
+    pub module: String,
+    /// The module's function or class that makes a Parallel env.
+    pub constructor: String,
+    /// Keyword arguments of the constructor (a TOML table becomes a dict, arrays lists).
+    pub kwargs: BTreeMap<String, serde_json::Value>,
+    /// Directories put in front of `sys.path`, for modules of your own (relative paths are
+    /// relative to the scenario file).
+    pub python_path: Vec<PathBuf>,
+    /// `FILE.py:FUNCTION`, called with the env when an episode ends; it returns a dict of
+    /// numbers that evaluation reports as episode metrics (relative to the scenario file; empty:
+    /// none).
+    pub episode_metrics: String,
+    /// Name of the env in messages and recordings (empty: the module's last component).
+    pub name: String,
+    /// Append `k / N` (agent k of N possible agents) to every observation, as the observation's
+    /// last number: parameter sharing then can tell agents apart (the MACRPO paper's multiwalker
+    /// observation had it as its 32nd element; PettingZoo's v10 dropped it).
+    pub append_agent_index: bool,
+    /// Worker processes hosting the envs (0: one per core, never more than envs).
+    pub workers: usize,
+    /// Worker restarts after crashes allowed per worker before the run stops with an error.
+    pub max_restarts: usize,
+}
+
+impl Default for PettingZooConfig {
+    fn default() -> Self {
+        PettingZooConfig {
+            module: String::new(),
+            constructor: "parallel_env".into(),
+            kwargs: BTreeMap::new(),
+            python_path: Vec::new(),
+            episode_metrics: String::new(),
+            name: String::new(),
+            append_agent_index: false,
+            workers: 0,
+            max_restarts: 10,
+        }
+    }
+}
+
+impl PettingZooConfig {
+    /// Range checks; the error is `(field, message)`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let dotted = |s: &str| {
+            !s.is_empty() && s.split('.').all(|p| !p.is_empty() && p.chars().all(|c| c.is_alphanumeric() || c == '_'))
+        };
+        if !dotted(&self.module) {
+            return Err((
+                "module".into(),
+                format!("`{}` is not a Python module name such as pettingzoo.sisl.multiwalker_v10", self.module),
+            ));
+        }
+        if !dotted(&self.constructor) || self.constructor.contains('.') {
+            return Err(("constructor".into(), format!("`{}` is not a Python name", self.constructor)));
+        }
+        if !self.episode_metrics.is_empty() {
+            let (file, function) = self.episode_metrics.rsplit_once(':').unwrap_or(("", ""));
+            if file.is_empty() || function.is_empty() {
+                return Err(("episode_metrics".into(), format!("`{}` is not FILE.py:FUNCTION", self.episode_metrics)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Makes the file paths absolute, relative to `base` (the scenario file's directory), and
+    /// checks that the hook file exists; the error is `(field, message)`.
+    pub fn resolve_paths(&mut self, base: &Path) -> Result<(), (String, String)> {
+        for p in &mut self.python_path {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        if let Some((file, function)) = self.episode_metrics.rsplit_once(':') {
+            let mut path = PathBuf::from(file);
+            if path.is_relative() {
+                path = base.join(path);
+            }
+            if !path.is_file() {
+                return Err(("episode_metrics".into(), format!("the hook file {} does not exist", path.display())));
+            }
+            self.episode_metrics = format!("{}:{function}", path.display());
+        }
+        Ok(())
+    }
+
+    /// The kind shown in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
+    pub fn kind_label(&self) -> String {
+        format!("pettingzoo {}", self.module)
+    }
+}

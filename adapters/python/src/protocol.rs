@@ -1,0 +1,266 @@
+//! The worker protocol: how the trainer and an env worker (`macrpo-env-worker`, whose Python
+//! half is `adapters/python-worker/src/worker.py`) talk over the worker's stdin and stdout.
+//!
+//! Every message is one frame, little-endian throughout:
+//!
+//! ```text
+//! frame      := length:u32  tag:u8  body        (length counts tag and body)
+//! ```
+//!
+//! Trainer to worker:
+//!
+//! | tag  | name   | body                                             | reply      |
+//! |------|--------|--------------------------------------------------|------------|
+//! | 0x01 | CREATE | UTF-8 JSON of the env's [`crate::WorkerEnvConfig`] | SPEC       |
+//! | 0x02 | RESET  | slot:u32 has_seed:u8 seed:u64                    | TRANSITION |
+//! | 0x03 | STEP   | slot:u32 then f32 actions, `width` per possible agent | TRANSITION |
+//! | 0x04 | CLOSE  | empty                                            | none; the worker exits |
+//!
+//! Worker to trainer:
+//!
+//! | tag  | name       | body |
+//! |------|------------|------|
+//! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
+//! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces}`, a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
+//! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width` (flags: 1 active, 2 terminated, 4 truncated; an inactive agent has width 0), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
+//! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module}` |
+//!
+//! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
+//! be answered by ERROR. A closed pipe is a dead worker.
+
+use crate::{BridgeError, Result};
+use macrpo_env::Transition;
+use std::io::{Read, Write};
+
+/// Version of this protocol; the worker's HELLO must carry the same.
+pub const PROTOCOL_VERSION: u32 = 1;
+/// The bytes a HELLO body starts with.
+pub const MAGIC: &[u8; 18] = b"MACRPO-ENV-WORKER\0";
+
+/// CREATE (trainer to worker).
+pub const CREATE: u8 = 0x01;
+/// RESET.
+pub const RESET: u8 = 0x02;
+/// STEP.
+pub const STEP: u8 = 0x03;
+/// CLOSE.
+pub const CLOSE: u8 = 0x04;
+/// HELLO (worker to trainer).
+pub const HELLO: u8 = 0x81;
+/// SPEC.
+pub const SPEC: u8 = 0x82;
+/// TRANSITION.
+pub const TRANSITION: u8 = 0x83;
+/// ERROR.
+pub const ERROR: u8 = 0x8F;
+
+const ACTIVE: u8 = 1;
+const TERMINATED: u8 = 2;
+const TRUNCATED: u8 = 4;
+
+/// Largest frame accepted (a sanity bound against a corrupted stream).
+const MAX_FRAME: usize = 256 << 20;
+
+/// Writes one frame.
+pub fn write_frame(w: &mut impl Write, tag: u8, body: &[u8]) -> std::io::Result<()> {
+    let len = u32::try_from(body.len() + 1)
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "frame too long"))?;
+    w.write_all(&len.to_le_bytes())?;
+    w.write_all(&[tag])?;
+    w.write_all(body)?;
+    w.flush()
+}
+
+/// Reads one frame into `body` (reused) and returns its tag; `Ok(None)` at a clean end of stream.
+pub fn read_frame(r: &mut impl Read, body: &mut Vec<u8>) -> std::io::Result<Option<u8>> {
+    let mut header = [0u8; 5];
+    let mut got = 0;
+    while got < header.len() {
+        match r.read(&mut header[got..]) {
+            Ok(0) => {
+                return if got == 0 {
+                    Ok(None)
+                } else {
+                    Err(std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "stream ended inside a frame header"))
+                };
+            }
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    let len = u32::from_le_bytes([header[0], header[1], header[2], header[3]]) as usize;
+    if len == 0 || len > MAX_FRAME {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("bad frame length {len}")));
+    }
+    body.resize(len - 1, 0);
+    r.read_exact(body)?;
+    Ok(Some(header[4]))
+}
+
+/// A RESET body.
+pub fn reset_body(slot: u32, seed: Option<u64>, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend_from_slice(&slot.to_le_bytes());
+    out.push(u8::from(seed.is_some()));
+    out.extend_from_slice(&seed.unwrap_or(0).to_le_bytes());
+}
+
+/// A STEP body.
+pub fn step_body(slot: u32, actions: &[f32], out: &mut Vec<u8>) {
+    out.clear();
+    out.reserve(4 + 4 * actions.len());
+    out.extend_from_slice(&slot.to_le_bytes());
+    for a in actions {
+        out.extend_from_slice(&a.to_le_bytes());
+    }
+}
+
+/// Reads little-endian numbers off a byte slice.
+struct Cursor<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let end = self.at.checked_add(n).filter(|e| *e <= self.data.len()).ok_or_else(|| {
+            BridgeError::Protocol(format!("TRANSITION ends early: {} bytes, {} more needed", self.data.len(), n))
+        })?;
+        let s = &self.data[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_bits(self.u32()?))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        let b = self.take(8)?;
+        let mut a = [0u8; 8];
+        a.copy_from_slice(b);
+        Ok(f64::from_le_bytes(a))
+    }
+}
+
+/// Decodes a TRANSITION body into `out` (its buffers reused) and the episode metrics it carries.
+pub fn decode_transition(body: &[u8], out: &mut Transition, metrics: &mut Vec<(String, f64)>) -> Result<()> {
+    let mut c = Cursor { data: body, at: 0 };
+    let n = c.u32()? as usize;
+    if n > 1 << 20 {
+        return Err(BridgeError::Protocol(format!("TRANSITION claims {n} agents")));
+    }
+    out.agents.resize_with(n, Default::default);
+    for a in &mut out.agents {
+        let flags = c.u8()?;
+        a.active = flags & ACTIVE != 0;
+        a.terminated = flags & TERMINATED != 0;
+        a.truncated = flags & TRUNCATED != 0;
+        a.reward = c.f32()?;
+        let width = c.u32()? as usize;
+        let raw = c.take(width.checked_mul(4).ok_or_else(|| BridgeError::Protocol("observation too wide".into()))?)?;
+        a.obs.clear();
+        a.obs.extend(raw.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+    }
+    metrics.clear();
+    let m = c.u32()? as usize;
+    for _ in 0..m {
+        let len = c.u32()? as usize;
+        let name = String::from_utf8_lossy(c.take(len)?).into_owned();
+        metrics.push((name, c.f64()?));
+    }
+    if c.at != body.len() {
+        return Err(BridgeError::Protocol(format!("{} stray bytes after a TRANSITION", body.len() - c.at)));
+    }
+    Ok(())
+}
+
+/// Encodes a transition as the worker does (used by tests of the decoder).
+pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
+    let mut out = Vec::new();
+    out.extend_from_slice(&(t.agents.len() as u32).to_le_bytes());
+    for a in &t.agents {
+        let flags = (if a.active { ACTIVE } else { 0 })
+            | (if a.terminated { TERMINATED } else { 0 })
+            | (if a.truncated { TRUNCATED } else { 0 });
+        out.push(flags);
+        out.extend_from_slice(&a.reward.to_le_bytes());
+        out.extend_from_slice(&(a.obs.len() as u32).to_le_bytes());
+        for v in &a.obs {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out.extend_from_slice(&(metrics.len() as u32).to_le_bytes());
+    for (name, v) in metrics {
+        out.extend_from_slice(&(name.len() as u32).to_le_bytes());
+        out.extend_from_slice(name.as_bytes());
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use macrpo_env::AgentStep;
+
+    #[test]
+    fn frames_round_trip_and_a_cut_stream_is_an_error() {
+        let mut buf = Vec::new();
+        write_frame(&mut buf, STEP, b"abc").unwrap();
+        write_frame(&mut buf, CLOSE, b"").unwrap();
+        assert_eq!(&buf[..5], &[4, 0, 0, 0, STEP]);
+        let mut r = &buf[..];
+        let mut body = Vec::new();
+        assert_eq!(read_frame(&mut r, &mut body).unwrap(), Some(STEP));
+        assert_eq!(body, b"abc");
+        assert_eq!(read_frame(&mut r, &mut body).unwrap(), Some(CLOSE));
+        assert!(body.is_empty());
+        assert_eq!(read_frame(&mut r, &mut body).unwrap(), None);
+        let mut cut = &buf[..6];
+        assert!(read_frame(&mut cut, &mut body).is_err());
+        let mut cut = &buf[..3];
+        assert!(read_frame(&mut cut, &mut body).is_err());
+    }
+
+    #[test]
+    fn request_bodies_have_the_documented_layout() {
+        let mut b = Vec::new();
+        reset_body(3, Some(0x0102), &mut b);
+        assert_eq!(b, [3, 0, 0, 0, 1, 2, 1, 0, 0, 0, 0, 0, 0]);
+        reset_body(0, None, &mut b);
+        assert_eq!(b[4], 0);
+        step_body(1, &[1.0, -0.5], &mut b);
+        assert_eq!(&b[..4], &[1, 0, 0, 0]);
+        assert_eq!(&b[4..8], &1.0f32.to_le_bytes());
+        assert_eq!(&b[8..], &(-0.5f32).to_le_bytes());
+    }
+
+    #[test]
+    fn transitions_round_trip_with_inactive_agents_and_metrics() {
+        let t = Transition {
+            agents: vec![
+                AgentStep { active: true, obs: vec![1.0, 2.0], reward: -100.0, terminated: true, truncated: false },
+                AgentStep::default(),
+                AgentStep { active: true, obs: vec![3.0, f32::MAX], reward: 0.5, terminated: false, truncated: true },
+            ],
+            aborted: false,
+        };
+        let metrics = vec![("package_distance".to_string(), 12.25)];
+        let body = encode_transition(&t, &metrics);
+        let (mut back, mut m) = (Transition::with_agents(7), Vec::new());
+        decode_transition(&body, &mut back, &mut m).unwrap();
+        assert_eq!(back, t);
+        assert_eq!(m, metrics);
+        assert!(decode_transition(&body[..body.len() - 1], &mut back, &mut m).is_err());
+        let mut longer = body.clone();
+        longer.push(0);
+        assert!(decode_transition(&longer, &mut back, &mut m).unwrap_err().to_string().contains("stray"));
+    }
+}
