@@ -266,7 +266,12 @@ fn train(
         // The curriculum stage the next iteration trains in, when the scenario has stages.
         let stage = t.extra.as_ref().and_then(|x| x.get("label")).and_then(|l| l.as_str()).unwrap_or("");
         let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
-        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}", rate);
+        let lost = if r.discarded_episodes == 0 {
+            String::new()
+        } else {
+            format!(" | {} lost episodes discarded", r.discarded_episodes)
+        };
+        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}{lost}", rate);
         if tty {
             let resumed_here = bar.position() == 0 && r.iteration > 1;
             bar.set_position(r.iteration as u64);

@@ -189,6 +189,8 @@ pub struct IterationReport {
     pub critic_lr: f64,
     /// Mean score of the training episodes that ended in the rollout.
     pub train_score: f64,
+    /// Training episodes the simulator lost (a worker died) and whose steps were discarded.
+    pub discarded_episodes: usize,
     /// Update statistics.
     pub update: UpdateStats,
     /// Evaluation, when one ran.
@@ -296,6 +298,7 @@ impl Trainer {
             rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
         r.agent_order = order;
         report.rollout_s = t0.elapsed().as_secs_f64();
+        report.discarded_episodes = r.discarded_episodes;
         if stop.load(Ordering::SeqCst) {
             return Ok(None);
         }

@@ -1,8 +1,11 @@
 """PettingZoo Parallel envs made to fail, for the fault tests (tests/python_faults.rs).
 
-`Faulty` counts steps; at `raise_at` it raises ValueError naming `agent_1`. The module lives
+`Faulty` counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sleeps
+`sleep_s` (so that a test can kill its worker mid-run). The module lives
 outside the venv: scenarios reach it through `env.pettingzoo.python_path`.
 """
+
+import time
 
 import numpy as np
 from gymnasium import spaces
@@ -12,7 +15,8 @@ from pettingzoo import ParallelEnv
 class Faulty(ParallelEnv):
     metadata = {"name": "faulty_v0"}
 
-    def __init__(self, raise_at=1_000_000, episode_length=20):
+    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0):
+        self.sleep_s = sleep_s
         self.possible_agents = ["agent_0", "agent_1"]
         self.raise_at = raise_at
         self.episode_length = episode_length
@@ -37,6 +41,8 @@ class Faulty(ParallelEnv):
     def step(self, actions):
         self.steps += 1
         self.t += 1
+        if self.sleep_s:
+            time.sleep(self.sleep_s)
         if self.steps >= self.raise_at:
             raise ValueError("the simulator lost track of agent_1's vehicle")
         rewards = {a: -abs(float(actions[a][0]) - 0.5) for a in self.agents}

@@ -392,6 +392,8 @@ impl VecEnv {
             .zip(actions.par_chunks(per_env))
             .with_min_len(4)
             .try_for_each(|((env, slot), act)| {
+                // Envs that never lose episodes do not touch the flag.
+                slot.last.aborted = false;
                 env.step(act, &mut slot.last)?;
                 slot.aborted = slot.last.aborted;
                 if !slot.aborted {
@@ -409,6 +411,7 @@ impl VecEnv {
                     slot.ended_metrics = if slot.aborted { None } else { Some(env.episode_metrics()) };
                     let mut start = slot.reset.take().unwrap_or_default();
                     env.reset(None, &mut start)?;
+                    start.aborted = false;
                     finish_reset(spec, slot, start)
                 }
             })
@@ -417,6 +420,7 @@ impl VecEnv {
 
 fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, seed: Option<u64>) -> Result<()> {
     env.reset(seed, &mut slot.last)?;
+    slot.last.aborted = false;
     slot.aborted = false;
     let start = std::mem::take(&mut slot.last);
     finish_reset(spec, slot, start)?;

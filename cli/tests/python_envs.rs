@@ -1,0 +1,161 @@
+//! `macrpo` with Python envs in env workers, end to end: a short multiwalker run that resumes,
+//! a Python exception, a worker killed mid-run, a missing module, venv or worker binary.
+//! The envs of tests/python/macrpo_test_envs.py are made to fail on purpose.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn run(args: &[&str], envs: &[(&str, &str)]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_macrpo")).args(args).envs(envs.iter().copied()).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A scenario of the failing test env in `dir`, with extra `[env.pettingzoo.kwargs]` lines.
+fn faulty_scenario(dir: &Path, kwargs: &str, iterations: usize) -> String {
+    let text = format!(
+        "name = \"faulty\"\n[env]\nkind = \"pettingzoo\"\n[env.pettingzoo]\nmodule = \"macrpo_test_envs\"\n\
+         python_path = [\"{}\"]\nworkers = 1\n[env.pettingzoo.kwargs]\n{kwargs}\n\
+         [algorithm]\nactor_hidden = 8\ncritic_hidden = 8\nbatch_windows = 8\nepochs = 1\nsequence_length = 5\n\
+         [run]\nenvs = 2\nsteps_per_iteration = 20\neval_episodes = 2\niterations = {iterations}\n",
+        repo().join("tests/python").display()
+    );
+    let path = dir.join("faulty.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+fn checkpoints(run: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+fn metric_rows(run: &Path) -> usize {
+    std::fs::read_to_string(run.join("metrics.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
+}
+
+#[test]
+fn multiwalker_trains_two_iterations_through_workers_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("mw");
+    let sc = repo().join("scenarios/multiwalker.toml");
+    let small = ["--set", "run.envs=4", "--set", "run.steps_per_iteration=100", "--set", "run.eval_episodes=4"];
+    let mut args = vec!["train", sc.to_str().unwrap(), "--out", out.to_str().unwrap(), "--set", "run.iterations=2"];
+    args.extend_from_slice(&small);
+    let (code, _, err) = run(&args, &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("iteration 2/2"), "{err}");
+    assert!(err.contains("package_distance"), "evaluation reports the package distance: {err}");
+    assert_eq!(metric_rows(&out), 2);
+    let (code, _, err) = run(&["train", "--resume", out.to_str().unwrap(), "--set", "run.iterations=3"], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("iteration 3/3"), "{err}");
+    assert_eq!(metric_rows(&out), 3);
+    let eval = std::fs::read_to_string(out.join("eval_metrics.csv")).unwrap();
+    assert!(eval.lines().filter(|l| l.contains(",package_distance,")).count() == 3, "{eval}");
+}
+
+#[test]
+fn a_python_exception_stops_training_with_its_traceback_and_keeps_the_checkpoints() {
+    let dir = tempfile::tempdir().unwrap();
+    // Each env instance raises at its 50th step: in the third iteration's rollout (20 steps each).
+    let sc = faulty_scenario(dir.path(), "raise_at = 50", 3);
+    let out = dir.path().join("run");
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_ne!(code, 0);
+    assert!(err.contains("ValueError in step: the simulator lost track of agent_1's vehicle"), "{err}");
+    assert!(err.contains("(agent agent_1)"), "the agent is named: {err}");
+    assert!(err.contains("pettingzoo macrpo_test_envs (worker 0 pid"), "the env kind and worker: {err}");
+    assert!(err.contains("Python traceback:") && err.contains("macrpo_test_envs.py"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(checkpoints(&out), ["iter-000000.safetensors", "iter-000001.safetensors", "iter-000002.safetensors"]);
+    // The run goes on from its last checkpoint (the new env instances count from zero again).
+    let (code, _, err) = run(&["train", "--resume", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(metric_rows(&out), 3);
+}
+
+/// The macrpo process's child processes (its env workers).
+fn children(pid: u32) -> Vec<u32> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect()
+}
+
+#[test]
+fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let iterations = 12;
+    let sc = faulty_scenario(dir.path(), "sleep_s = 0.004", iterations);
+    let out = dir.path().join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["train", &sc, "--out", out.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while metric_rows(&out) < 2 {
+        assert!(Instant::now() < deadline, "training made no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let workers = children(pid);
+    assert_eq!(workers.len(), 1, "one worker: {workers:?}");
+    let rows_at_kill = metric_rows(&out);
+    let killed = Command::new("kill").args(["-9", &workers[0].to_string()]).status().unwrap();
+    assert!(killed.success());
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(rows_at_kill < iterations, "the kill came after the run");
+    assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
+    assert_eq!(metric_rows(&out), iterations);
+}
+
+#[test]
+fn a_missing_module_venv_or_worker_is_a_one_line_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = dir.path().join("missing.toml");
+    std::fs::write(&sc, "[env]\nkind = \"pettingzoo\"\n[env.pettingzoo]\nmodule = \"no_such_simulator\"\n").unwrap();
+    let sc = sc.to_str().unwrap();
+    let one_line = |err: &str| {
+        let lines: Vec<&str> =
+            err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("run directory:")).collect();
+        assert_eq!(lines.len(), 1, "{err}");
+        assert!(!err.contains("panicked") && !err.contains("Traceback"), "{err}");
+    };
+    let (code, _, err) = run(&["train", sc, "--out", dir.path().join("r").to_str().unwrap()], &[]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("Python cannot import `no_such_simulator`") && err.contains("scripts/setup-python.sh"),
+        "{err}"
+    );
+    one_line(&err);
+    let (code, _, err) = run(&["scenario", "check", sc], &[("VIRTUAL_ENV", "/nonexistent/venv")]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("VIRTUAL_ENV=/nonexistent/venv is not a venv") && err.contains("scripts/setup-python.sh"),
+        "{err}"
+    );
+    one_line(&err);
+    let (code, _, err) = run(&["scenario", "check", sc], &[("MACRPO_ENV_WORKER", "/nonexistent/worker")]);
+    assert_ne!(code, 0);
+    assert!(err.contains("MACRPO_ENV_WORKER=/nonexistent/worker does not exist"), "{err}");
+    one_line(&err);
+}
