@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Creates .venv in the repository and installs python/requirements.lock into it. Idempotent:
-# when the venv already holds this exact lock it returns at once. Training on native envs needs
-# none of this; the tests that read recordings back with Python do.
+# Creates .venv in the repository and installs python/requirements.lock into it (the Python
+# simulators: PettingZoo, MPE, highway-env, SUMO; and the recording tests' readers), and checks
+# the system libraries SUMO needs. Idempotent: when the venv already holds this exact lock it
+# returns at once. Training on native envs needs none of this.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 lock=python/requirements.lock
@@ -10,6 +11,14 @@ python="${PYTHON:-python3}"
 command -v "$python" >/dev/null || { echo "setup-python: $python not found; install Python 3.10 or newer (Debian: apt install python3 python3-venv)" >&2; exit 1; }
 "$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else 1)' \
   || { echo "setup-python: $("$python" --version 2>&1) is too old; Python 3.10 or newer is needed" >&2; exit 1; }
+# SUMO (eclipse-sumo's binaries and libsumo) needs these X and GL libraries even headless.
+missing=()
+for lib in libX11.so.6 libXext.so.6 libXrender.so.1 libGL.so.1; do
+  ldconfig -p 2>/dev/null | grep -q "$lib" || missing+=("$lib")
+done
+if (( ${#missing[@]} )); then
+  echo "setup-python: warning: SUMO needs ${missing[*]}, not found; install them (Debian: apt install libx11-6 libxext6 libxrender1 libgl1). Other envs work without." >&2
+fi
 want="$(sha256sum "$lock" | cut -d' ' -f1)"
 if [[ -x "$venv/bin/python" && -f "$venv/.lock-sha256" && "$(cat "$venv/.lock-sha256")" == "$want" ]]; then
   exit 0

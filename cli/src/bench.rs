@@ -148,3 +148,115 @@ fn kernels_name(k: Kernels) -> &'static str {
         Kernels::Stock => "stock",
     }
 }
+
+/// Joint steps per second of one Python env stepped through its env worker from this thread,
+/// with uniform random actions in [-1, 1] (or over the choices) and resets.
+fn worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
+    let mut env = scenario::env_factory(s)(0)?;
+    let spec = env.spec().clone();
+    let width = spec.action_spaces.iter().map(|a| a.width()).max().unwrap_or(1);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut actions = vec![0.0f32; spec.num_agents() * width];
+    let mut out = Transition::default();
+    env.reset(Some(1), &mut out)?;
+    let t = Instant::now();
+    for _ in 0..steps {
+        fill_random(&spec, &mut rng, &mut actions);
+        env.step(&actions, &mut out)?;
+        if out.episode_over() {
+            env.reset(None, &mut out)?;
+        }
+    }
+    Ok(steps as f64 / t.elapsed().as_secs_f64())
+}
+
+fn fill_random(spec: &macrpo_env::EnvSpec, rng: &mut rand_chacha::ChaCha8Rng, actions: &mut [f32]) {
+    use rand::Rng;
+    let width = actions.len() / spec.num_agents().max(1);
+    for (k, space) in spec.action_spaces.iter().enumerate() {
+        let a = &mut actions[k * width..(k + 1) * width];
+        match space {
+            macrpo_env::Space::Discrete { n } => a[0] = rng.random_range(0..*n) as f32,
+            macrpo_env::Space::Box { .. } => a.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0)),
+        }
+    }
+}
+
+/// Joint steps per second of the same env in a plain Python loop (`scripts/bench_pettingzoo.py`).
+fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
+    use anyhow::Context;
+    use std::io::Write;
+    let venv = macrpo_python::locate::find_venv()?;
+    let script = std::env::current_dir()?.join("scripts/bench_pettingzoo.py");
+    let pz = &s.env.pettingzoo;
+    let request = serde_json::json!({
+        "module": pz.module, "constructor": pz.constructor, "kwargs": pz.kwargs, "steps": steps, "seed": 1,
+    });
+    let mut child = std::process::Command::new(venv.join("bin/python"))
+        .arg(&script)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("running {} (from the repository root)", script.display()))?;
+    child.stdin.take().context("stdin")?.write_all(request.to_string().as_bytes())?;
+    let out = child.wait_with_output()?;
+    anyhow::ensure!(out.status.success(), "{} failed", script.display());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    v["steps_per_s"].as_f64().context("no steps_per_s")
+}
+
+/// Joint steps per second of the scenario's `run.envs` envs stepped together through a
+/// [`VecEnv`] on `workers` worker processes, random actions.
+fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
+    let mut s = s.clone();
+    s.env.pettingzoo.workers = workers;
+    let make = scenario::env_factory(&s);
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&make).collect::<macrpo_core::Result<_>>()?;
+    let mut vec = VecEnv::new(envs)?;
+    let spec = vec.spec().clone();
+    let width = vec.action_width();
+    let per_env = spec.num_agents() * width;
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut actions = vec![0.0f32; per_env * vec.len()];
+    vec.reset_all(&(0..vec.len() as u64).collect::<Vec<_>>())?;
+    let t = Instant::now();
+    for _ in 0..steps {
+        for chunk in actions.chunks_mut(per_env) {
+            fill_random(&spec, &mut rng, chunk);
+        }
+        vec.step(&actions)?;
+    }
+    Ok((steps * vec.len()) as f64 / t.elapsed().as_secs_f64())
+}
+
+/// `macrpo bench SCENARIO --bridge`: a Python env's joint steps/s in plain Python against
+/// through the env worker (alternating, `rounds` each), then the scenario's envs on 1 and 2 workers.
+pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
+    anyhow::ensure!(
+        s.env.kind == scenario::EnvKind::PettingZoo,
+        "--bridge times a Python env: the scenario's env.kind must be `pettingzoo`"
+    );
+    println!("macrpo bench --bridge: {} ({} joint steps a round, random actions)", s.env.pettingzoo.module, steps);
+    let (mut python, mut worker) = (Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let p = python_steps_per_s(s, steps)?;
+        let w = worker_steps_per_s(s, steps)?;
+        println!(
+            "round {round}: python loop {p:.0} joint steps/s, through the worker {w:.0} ({:+.1} %)",
+            100.0 * (w / p - 1.0)
+        );
+        python.push(p);
+        worker.push(w);
+    }
+    let (p, w) = (median(python), median(worker));
+    println!(
+        "median: python loop {p:.0}, through the worker {w:.0} joint steps/s: the bridge costs {:.1} %",
+        100.0 * (1.0 - w / p)
+    );
+    let per_env = (steps / s.run.envs.max(1)).max(50);
+    for workers in [1, 2] {
+        let rate = median((0..rounds).map(|_| vec_steps_per_s(s, workers, per_env)).collect::<Result<Vec<_>>>()?);
+        println!("{} envs on {workers} worker(s): {rate:.0} joint steps/s", s.run.envs);
+    }
+    Ok(())
+}

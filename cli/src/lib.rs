@@ -3,6 +3,7 @@
 //! `tests/` drive them directly.
 
 pub mod bench;
+pub mod doctor;
 pub mod plot;
 pub mod record;
 pub mod run;

@@ -108,10 +108,23 @@ enum Command {
         /// Only the --torch-cases whose name contains this.
         #[arg(long, default_value = "")]
         case: String,
+        /// Instead, for a Python (pettingzoo) scenario: the env's joint steps/s in plain Python
+        /// against through the env worker, and its envs on 1 and 2 workers.
+        #[arg(long)]
+        bridge: bool,
+        /// Joint steps a round for --bridge.
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        /// Rounds for --bridge (alternating; medians reported).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
         /// Override a field, e.g. --set run.tensor_threads=1.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Check the Python side: the venv, its interpreter, the simulator packages, SUMO_HOME, the
+    /// system libraries SUMO needs, and the env worker binary.
+    Doctor,
 }
 
 #[derive(Subcommand, Debug)]
@@ -182,6 +195,12 @@ fn dispatch(cli: Cli) -> Result<i32> {
             macrpo::bench::torch_cases(&threads, &kernels, &case)?;
             Ok(0)
         }
+        Command::Bench { scenario, bridge: true, steps, rounds, overrides, .. } => {
+            let (s, _) = load_with(&scenario, &overrides)?;
+            macrpo::bench::bridge(&s, steps, rounds)?;
+            Ok(0)
+        }
+        Command::Doctor => macrpo::doctor::run(),
         Command::Bench { scenario, full_iteration, overrides, .. } => {
             let (s, _) = load_with(&scenario, &overrides)?;
             configure_threads(&s.run)?;

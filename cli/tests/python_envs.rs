@@ -159,3 +159,15 @@ fn a_missing_module_venv_or_worker_is_a_one_line_fix() {
     assert!(err.contains("MACRPO_ENV_WORKER=/nonexistent/worker does not exist"), "{err}");
     one_line(&err);
 }
+
+#[test]
+fn doctor_reports_the_venv_packages_and_what_is_missing() {
+    let (code, out, err) = run(&["doctor"], &[]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("pettingzoo     1.28.0"), "{out}");
+    assert!(out.contains("SUMO_HOME:") && out.contains("ok: everything"), "{out}");
+    let (code, out, _) = run(&["doctor"], &[("VIRTUAL_ENV", "/nonexistent/venv")]);
+    assert_eq!(code, 1);
+    assert!(out.contains("venv:        missing: VIRTUAL_ENV=/nonexistent/venv is not a venv"), "{out}");
+    assert!(out.contains("missing: venv"), "{out}");
+}
