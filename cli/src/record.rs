@@ -225,6 +225,9 @@ pub fn record(
     let head = learner.head;
     let (aw, width) = (head.action_width(), head.outputs());
     let obs_dim = spec.shared_observation_width()?;
+    // Some envs (Python ones) have a scene only once an episode has started.
+    let mut probe = Transition::default();
+    env.reset(Some(seed), &mut probe)?;
     if env.scene().is_none() {
         bail!("env `{}` cannot describe its scene, so there is nothing to record", spec.name);
     }

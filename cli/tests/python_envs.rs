@@ -66,6 +66,24 @@ fn multiwalker_trains_two_iterations_through_workers_and_resumes() {
     assert_eq!(metric_rows(&out), 3);
     let eval = std::fs::read_to_string(out.join("eval_metrics.csv")).unwrap();
     assert!(eval.lines().filter(|l| l.contains(",package_distance,")).count() == 3, "{eval}");
+    // The scene hook makes the run recordable; Foxglove's SDK accepts every scene message.
+    let mcap = dir.path().join("mw.mcap");
+    let (code, _, err) =
+        run(&["record", out.to_str().unwrap(), "--episodes", "2", "--out", mcap.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    let check = Command::new(repo().join(".venv/bin/python"))
+        .arg(repo().join("tests/python/check_recording.py"))
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "{report}{}", String::from_utf8_lossy(&check.stderr));
+    let v: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let steps = v["counts"]["/agents/walker_0"].as_u64().unwrap();
+    assert!(steps > 0, "{report}");
+    // One scene per step plus the start of each of the 2 episodes.
+    assert_eq!(v["counts"]["/scene"].as_u64().unwrap(), steps + 2, "{report}");
+    assert!(v["entities"].as_u64().unwrap() > 10 * steps, "terrain, 3 x (hull + 4 legs), package: {report}");
 }
 
 #[test]
@@ -170,4 +188,49 @@ fn doctor_reports_the_venv_packages_and_what_is_missing() {
     assert_eq!(code, 1);
     assert!(out.contains("venv:        missing: VIRTUAL_ENV=/nonexistent/venv is not a venv"), "{out}");
     assert!(out.contains("missing: venv"), "{out}");
+}
+
+/// The columns of metrics.csv that do not depend on timing.
+fn learning_columns(run: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let keep: Vec<usize> = header.iter().enumerate().filter(|(_, h)| !h.ends_with("_s")).map(|(i, _)| i).collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            keep.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_multiwalker_run_through_two_workers() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = repo().join("scenarios/multiwalker.toml");
+    let mut runs = Vec::new();
+    for name in ["a", "b"] {
+        let out = dir.path().join(name);
+        let args = [
+            "train",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "run.iterations=1",
+            "--set",
+            "run.envs=4",
+            "--set",
+            "run.steps_per_iteration=80",
+            "--set",
+            "run.eval_episodes=4",
+            "--set",
+            "env.pettingzoo.workers=2",
+        ];
+        let (code, _, err) = run(&args, &[]);
+        assert_eq!(code, 0, "{err}");
+        runs.push(learning_columns(&out));
+    }
+    assert_eq!(runs[0].len(), 1);
+    assert_eq!(runs[0], runs[1]);
 }

@@ -20,3 +20,41 @@ def episode_metrics(env):
         "walker_fell": float(np.any(base.fallen_walkers)),
         "package_fell": float(base.game_over),
     }
+
+
+FPS = 50  # multiwalker_base.FPS: one step is 1/50 s
+SCALE = 30.0  # multiwalker_base.SCALE
+
+
+def _box(id_, body, length, width, color, label=None):
+    return {
+        "id": id_,
+        "shape": {"Box": {"length": length, "width": width, "height": 0.05}},
+        "position": [float(body.position.x), float(body.position.y), 0.0],
+        "yaw": float(body.angle),
+        "color": color,
+        "label": label,
+    }
+
+
+def scene(env):
+    """The side view as a scene for `macrpo record`: x along the terrain, y up."""
+    base = env.unwrapped.env
+    objects = [{
+        "id": "terrain",
+        "shape": {"Line": {"points": [[float(x), float(y), 0.0] for x, y in zip(base.terrain_x, base.terrain_y)],
+                           "thickness": 0.05, "closed": False}},
+        "position": [0.0, 0.0, 0.0],
+        "yaw": 0.0,
+        "color": [0.35, 0.55, 0.3, 1.0],
+        "label": None,
+    }]
+    for i, walker in enumerate(base.walkers):
+        if walker.hull is None:  # removed after a fall
+            continue
+        color = [0.9, 0.3, 0.2, 1.0] if base.fallen_walkers[i] else [0.55, 0.4, 0.85, 1.0]
+        objects.append(_box(f"walker_{i}/hull", walker.hull, 64 / SCALE, 17 / SCALE, color, f"walker_{i}"))
+        for j, leg in enumerate(walker.legs):
+            objects.append(_box(f"walker_{i}/leg_{j}", leg, 8 / SCALE, 34 / SCALE, [0.3, 0.3, 0.5, 1.0]))
+    objects.append(_box("package", base.package, 240 / SCALE * base.package_scale, 10 / SCALE, [0.5, 0.4, 0.9, 1.0], "package"))
+    return {"time_s": base.frames / FPS, "objects": objects}

@@ -1,9 +1,12 @@
 //! What an env can show of its state: a top-down scene of simple shapes and each agent's
 //! reward terms. Recorders turn it into Foxglove `SceneUpdate` messages; an env that has
-//! nothing to show returns `None` from [`crate::MultiAgentEnv::scene`].
+//! nothing to show returns `None` from [`crate::MultiAgentEnv::scene`]. The serde form (shapes
+//! externally tagged: `{"Sphere": {"radius": 0.1}}`) is what Python scene hooks return.
+
+use serde::{Deserialize, Serialize};
 
 /// The geometry of one scene object, in world units (metres for driving envs).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Shape {
     /// A sphere (a disc seen from above).
     Sphere {
@@ -31,7 +34,7 @@ pub enum Shape {
 }
 
 /// One object of the scene.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneObject {
     /// Stable identifier across steps (the same object keeps its id, so it moves).
     pub id: String,
@@ -44,11 +47,12 @@ pub struct SceneObject {
     /// Red, green, blue, alpha in [0, 1].
     pub color: [f64; 4],
     /// Text drawn above the object, if any.
+    #[serde(default)]
     pub label: Option<String>,
 }
 
 /// A snapshot of the env after a step (or reset).
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Scene {
     /// Simulated seconds since the episode started.
     pub time_s: f64,
@@ -56,5 +60,6 @@ pub struct Scene {
     pub objects: Vec<SceneObject>,
     /// Per possible agent, the named terms its last reward was the sum of (empty when the env
     /// does not break its reward down).
+    #[serde(default)]
     pub reward_terms: Vec<Vec<(String, f64)>>,
 }

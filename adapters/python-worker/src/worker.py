@@ -18,9 +18,9 @@ PROTOCOL_VERSION = 1
 MAGIC = b"MACRPO-ENV-WORKER\x00"
 
 # Trainer -> worker.
-CREATE, RESET, STEP, CLOSE = 0x01, 0x02, 0x03, 0x04
+CREATE, RESET, STEP, CLOSE, SCENE_REQUEST = 0x01, 0x02, 0x03, 0x04, 0x05
 # Worker -> trainer.
-HELLO, SPEC, TRANSITION, ERROR = 0x81, 0x82, 0x83, 0x8F
+HELLO, SPEC, TRANSITION, SCENE, ERROR = 0x81, 0x82, 0x83, 0x84, 0x8F
 
 ACTIVE, TERMINATED, TRUNCATED = 1, 2, 4
 
@@ -75,19 +75,19 @@ def _describe_space(space, agent, what):
     raise AgentError(agent, f"{what} space {space!r} is not supported (Box and Discrete are)")
 
 
-def _load_hook(spec):
+def _load_hook(spec, what):
     """`FILE.py:FUNCTION` -> the function."""
     path, _, name = spec.rpartition(":")
     if not path or not name:
-        raise ValueError(f"episode_metrics hook `{spec}` is not FILE.py:FUNCTION")
+        raise ValueError(f"{what} hook `{spec}` is not FILE.py:FUNCTION")
     module_spec = importlib.util.spec_from_file_location(f"macrpo_hook_{abs(hash(path))}", path)
     if module_spec is None or module_spec.loader is None:
-        raise FileNotFoundError(f"episode_metrics hook file {path} cannot be loaded")
+        raise FileNotFoundError(f"{what} hook file {path} cannot be loaded")
     module = importlib.util.module_from_spec(module_spec)
     module_spec.loader.exec_module(module)
     function = getattr(module, name, None)
     if function is None:
-        raise AttributeError(f"episode_metrics hook file {path} has no function `{name}`")
+        raise AttributeError(f"{what} hook file {path} has no function `{name}`")
     return function
 
 
@@ -125,7 +125,8 @@ class PettingZooAdapter:
         self.act_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.act_spaces]
         self.act_low = [np.array(s["low"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
         self.act_high = [np.array(s["high"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
-        self.hook = _load_hook(cfg["episode_metrics"]) if cfg.get("episode_metrics") else None
+        self.hook = _load_hook(cfg["episode_metrics"], "episode_metrics") if cfg.get("episode_metrics") else None
+        self.scene_hook = _load_hook(cfg["scene"], "scene") if cfg.get("scene") else None
         self.name = cfg.get("name") or cfg["module"].rsplit(".", 1)[-1]
         self.active = []
 
@@ -216,6 +217,9 @@ class PettingZooAdapter:
             parts.append(struct.pack("<I", len(encoded)) + encoded + struct.pack("<d", float(value)))
         return b"".join(parts)
 
+    def scene(self):
+        return json.dumps(self.scene_hook(self.env) if self.scene_hook is not None else None).encode()
+
     def close(self):
         close = getattr(self.env, "close", None)
         if close is not None:
@@ -289,7 +293,7 @@ def main():
         if body is None:
             return 0
         adapter = None
-        phase = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close"}.get(tag, f"message {tag:#x}")
+        phase = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close", SCENE_REQUEST: "scene"}.get(tag, f"message {tag:#x}")
         try:
             if tag == CREATE:
                 adapter = PettingZooAdapter(json.loads(body))
@@ -305,6 +309,10 @@ def main():
                 (slot,) = struct.unpack_from("<I", body)
                 adapter = envs[slot]
                 _write_frame(out_fd, TRANSITION, adapter.step(np.frombuffer(body, dtype="<f4", offset=4)))
+            elif tag == SCENE_REQUEST:
+                (slot,) = struct.unpack("<I", body)
+                adapter = envs[slot]
+                _write_frame(out_fd, SCENE, adapter.scene())
             elif tag == CLOSE:
                 for env in envs:
                     env.close()

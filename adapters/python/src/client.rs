@@ -3,9 +3,11 @@
 
 use crate::config::PettingZooConfig;
 use crate::locate;
-use crate::protocol::{self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SPEC, STEP, TRANSITION};
+use crate::protocol::{
+    self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
+};
 use crate::{BridgeError, Result};
-use macrpo_env::{EnvSpec, MultiAgentEnv, Space, Transition};
+use macrpo_env::{EnvSpec, MultiAgentEnv, Scene, Space, Transition};
 use serde::Deserialize;
 use std::io::{BufReader, BufWriter};
 use std::os::unix::process::CommandExt;
@@ -372,6 +374,7 @@ impl WorkerPool {
             venv: self.venv.clone(),
             metrics: Vec::new(),
             recover_seed: None,
+            has_scene: !self.config.scene.is_empty(),
         })
     }
 }
@@ -386,6 +389,8 @@ pub struct PythonEnv {
     metrics: Vec<(String, f64)>,
     /// After a restart: the seed its next unseeded reset uses (the recreated env has a fresh RNG).
     recover_seed: Option<u64>,
+    /// The config names a scene hook.
+    has_scene: bool,
 }
 
 impl std::fmt::Debug for PythonEnv {
@@ -497,5 +502,26 @@ impl MultiAgentEnv for PythonEnv {
 
     fn episode_metrics(&self) -> Vec<(String, f64)> {
         self.metrics.clone()
+    }
+
+    fn scene(&self) -> Option<Scene> {
+        if !self.has_scene {
+            return None;
+        }
+        let mut w = lock(&self.worker);
+        w.request.clear();
+        w.request.extend_from_slice(&(self.slot as u32).to_le_bytes());
+        let problem = match w.call(SCENE_REQUEST) {
+            Ok(SCENE) => match serde_json::from_slice::<Option<Scene>>(&w.reply) {
+                Ok(scene) => return scene,
+                Err(e) => format!("its scene hook returned something that is not a scene: {e}"),
+            },
+            Ok(t) => format!("SCENE answered with {t:#x}"),
+            Err(Failure::Error(e)) => e.into_env_error(&self.label(&w), &self.venv).to_string(),
+            Err(Failure::Died(how)) => format!("the worker {how}"),
+        };
+        // scene() cannot fail by its signature: say why once here, the recorder then stops.
+        eprintln!("warning: {}: no scene: {problem}", self.label(&w));
+        None
     }
 }

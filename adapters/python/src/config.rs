@@ -21,6 +21,10 @@ pub struct PettingZooConfig {
     /// numbers that evaluation reports as episode metrics (relative to the scenario file; empty:
     /// none).
     pub episode_metrics: String,
+    /// `FILE.py:FUNCTION`, called with the env after every reset and step that `macrpo record`
+    /// draws; it returns the scene as a dict in the serde form of `macrpo_env::Scene` (relative
+    /// to the scenario file; empty: the env cannot be recorded).
+    pub scene: String,
     /// Name of the env in messages and recordings (empty: the module's last component).
     pub name: String,
     /// Append `k / N` (agent k of N possible agents) to every observation, as the observation's
@@ -41,6 +45,7 @@ impl Default for PettingZooConfig {
             kwargs: BTreeMap::new(),
             python_path: Vec::new(),
             episode_metrics: String::new(),
+            scene: String::new(),
             name: String::new(),
             append_agent_index: false,
             workers: 0,
@@ -64,10 +69,12 @@ impl PettingZooConfig {
         if !dotted(&self.constructor) || self.constructor.contains('.') {
             return Err(("constructor".into(), format!("`{}` is not a Python name", self.constructor)));
         }
-        if !self.episode_metrics.is_empty() {
-            let (file, function) = self.episode_metrics.rsplit_once(':').unwrap_or(("", ""));
-            if file.is_empty() || function.is_empty() {
-                return Err(("episode_metrics".into(), format!("`{}` is not FILE.py:FUNCTION", self.episode_metrics)));
+        for (field, hook) in [("episode_metrics", &self.episode_metrics), ("scene", &self.scene)] {
+            if !hook.is_empty() {
+                let (file, function) = hook.rsplit_once(':').unwrap_or(("", ""));
+                if file.is_empty() || function.is_empty() {
+                    return Err((field.into(), format!("`{hook}` is not FILE.py:FUNCTION")));
+                }
             }
         }
         Ok(())
@@ -81,15 +88,17 @@ impl PettingZooConfig {
                 *p = base.join(&*p);
             }
         }
-        if let Some((file, function)) = self.episode_metrics.rsplit_once(':') {
-            let mut path = PathBuf::from(file);
-            if path.is_relative() {
-                path = base.join(path);
+        for (field, hook) in [("episode_metrics", &mut self.episode_metrics), ("scene", &mut self.scene)] {
+            if let Some((file, function)) = hook.rsplit_once(':') {
+                let mut path = PathBuf::from(file);
+                if path.is_relative() {
+                    path = base.join(path);
+                }
+                if !path.is_file() {
+                    return Err((field.into(), format!("the hook file {} does not exist", path.display())));
+                }
+                *hook = format!("{}:{function}", path.display());
             }
-            if !path.is_file() {
-                return Err(("episode_metrics".into(), format!("the hook file {} does not exist", path.display())));
-            }
-            self.episode_metrics = format!("{}:{function}", path.display());
         }
         Ok(())
     }

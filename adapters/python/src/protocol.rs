@@ -15,6 +15,7 @@
 //! | 0x02 | RESET  | slot:u32 has_seed:u8 seed:u64                    | TRANSITION |
 //! | 0x03 | STEP   | slot:u32 then f32 actions, `width` per possible agent | TRANSITION |
 //! | 0x04 | CLOSE  | empty                                            | none; the worker exits |
+//! | 0x05 | SCENE  | slot:u32                                         | SCENE      |
 //!
 //! Worker to trainer:
 //!
@@ -23,6 +24,7 @@
 //! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
 //! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces}`, a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
 //! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width` (flags: 1 active, 2 terminated, 4 truncated; an inactive agent has width 0), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
+//! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the env's scene hook, or `null` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module}` |
 //!
 //! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
@@ -45,12 +47,16 @@ pub const RESET: u8 = 0x02;
 pub const STEP: u8 = 0x03;
 /// CLOSE.
 pub const CLOSE: u8 = 0x04;
+/// SCENE request.
+pub const SCENE_REQUEST: u8 = 0x05;
 /// HELLO (worker to trainer).
 pub const HELLO: u8 = 0x81;
 /// SPEC.
 pub const SPEC: u8 = 0x82;
 /// TRANSITION.
 pub const TRANSITION: u8 = 0x83;
+/// SCENE reply.
+pub const SCENE: u8 = 0x84;
 /// ERROR.
 pub const ERROR: u8 = 0x8F;
 
