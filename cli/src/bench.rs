@@ -236,7 +236,14 @@ pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         s.env.kind == scenario::EnvKind::PettingZoo,
         "--bridge times a Python env: the scenario's env.kind must be `pettingzoo`"
     );
-    println!("macrpo bench --bridge: {} ({} joint steps a round, random actions)", s.env.pettingzoo.module, steps);
+    println!(
+        "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
+        s.env.pettingzoo.module, steps, s.env.pettingzoo.pin_cpus
+    );
+    if s.env.pettingzoo.pin_cpus {
+        // As in training: the thread stepping worker 0's env shares worker 0's CPU.
+        macrpo_python::client::pin_current_thread(0);
+    }
     let (mut python, mut worker) = (Vec::new(), Vec::new());
     for round in 0..rounds {
         let p = python_steps_per_s(s, steps)?;

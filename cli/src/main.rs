@@ -197,13 +197,14 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Bench { scenario, bridge: true, steps, rounds, overrides, .. } => {
             let (s, _) = load_with(&scenario, &overrides)?;
+            configure_threads(&s)?;
             macrpo::bench::bridge(&s, steps, rounds)?;
             Ok(0)
         }
         Command::Doctor => macrpo::doctor::run(),
         Command::Bench { scenario, full_iteration, overrides, .. } => {
             let (s, _) = load_with(&scenario, &overrides)?;
-            configure_threads(&s.run)?;
+            configure_threads(&s)?;
             macrpo::bench::run_all(&s, full_iteration)?;
             Ok(0)
         }
@@ -215,8 +216,11 @@ fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::
     Ok(scenario::apply_overrides(file, &text, overrides)?)
 }
 
-/// Sets env and tensor thread counts once, before any thread pool starts.
-fn configure_threads(run: &macrpo_core::RunConfig) -> Result<()> {
+/// Sets env and tensor thread counts once, before any thread pool starts. For Python envs with
+/// `pin_cpus`, env thread k runs on the CPU of worker k (see `PettingZooConfig::pin_cpus`).
+fn configure_threads(s: &scenario::Scenario) -> Result<()> {
+    let run = &s.run;
+    let pin = s.env.kind == scenario::EnvKind::PettingZoo && s.env.pettingzoo.pin_cpus;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let env_threads = if run.threads == 0 { cores } else { run.threads };
     let tensor_threads = if run.tensor_threads == 0 { cores } else { run.tensor_threads };
@@ -227,10 +231,15 @@ fn configure_threads(run: &macrpo_core::RunConfig) -> Result<()> {
     unsafe {
         std::env::set_var("RAYON_NUM_THREADS", tensor_threads.to_string());
     }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(env_threads.max(tensor_threads))
-        .build_global()
-        .context("starting the thread pool")?;
+    let mut pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
+    if pin {
+        // Read the allowed CPUs while no thread is pinned yet.
+        macrpo_python::client::allowed_cpus();
+        pool = pool.start_handler(|k| {
+            macrpo_python::client::pin_current_thread(k);
+        });
+    }
+    pool.build_global().context("starting the thread pool")?;
     Ok(())
 }
 
@@ -264,7 +273,7 @@ fn train(
         _ => bail!("give a scenario file or --resume RUN_DIR"),
     };
     let (s, _) = dir.scenario()?;
-    configure_threads(&s.run)?;
+    configure_threads(&s)?;
     on_interrupt("stopping; the newest checkpoint is kept")?;
     let total = s.run.iterations;
     let bar = indicatif::ProgressBar::new(total as u64);

@@ -3,8 +3,8 @@
 //! The trainer (crate `macrpo-python`) starts one per worker slot with `--venv DIR`; the worker
 //! initialises CPython as if it were `DIR/bin/python`, so `sys.path` is exactly the venv's, and
 //! hands the process over to the Python half in `worker.py`, which speaks the worker protocol
-//! (see `macrpo_python::protocol`) on stdin and stdout. `--doctor` prints a JSON report of the
-//! interpreter and the simulator packages instead.
+//! (see `macrpo_python::protocol`) on stdin and stdout; `--cpu N` pins it to CPU N. `--doctor`
+//! prints a JSON report of the interpreter and the simulator packages instead.
 //!
 //! Exit codes: 0 when the trainer closed the pipe or sent CLOSE, 2 for bad arguments, 3 when the
 //! interpreter cannot start, 4 when the Python half failed outside any request.
@@ -19,18 +19,20 @@ use std::path::PathBuf;
 const WORKER_PY: &str = include_str!("worker.py");
 
 fn usage() -> ! {
-    eprintln!("usage: macrpo-env-worker --venv DIR [--doctor]   (started by the macrpo trainer)");
+    eprintln!("usage: macrpo-env-worker --venv DIR [--cpu N] [--doctor]   (started by the macrpo trainer)");
     std::process::exit(2)
 }
 
 fn main() {
     let mut venv: Option<PathBuf> = None;
     let mut doctor = false;
+    let mut cpu: Option<usize> = None;
     let mut args = std::env::args_os().skip(1);
     while let Some(arg) = args.next() {
         match arg.to_str() {
             Some("--venv") => venv = args.next().map(PathBuf::from),
             Some("--doctor") => doctor = true,
+            Some("--cpu") => cpu = args.next().and_then(|c| c.to_str().and_then(|c| c.parse().ok())),
             Some("--version") => {
                 println!("macrpo-env-worker {}", env!("CARGO_PKG_VERSION"));
                 return;
@@ -51,7 +53,7 @@ fn main() {
             println!("{report}");
             Ok(0)
         } else {
-            module.getattr("main")?.call0()?.extract()
+            module.getattr("main")?.call1((cpu,))?.extract()
         }
     });
     match code {

@@ -123,8 +123,10 @@ class PettingZooAdapter:
                 s["high"].append(1.0)
         self.obs_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.obs_spaces]
         self.act_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.act_spaces]
-        self.act_low = [np.array(s["low"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
-        self.act_high = [np.array(s["high"], dtype=np.float64) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.act_low = [np.array(s["low"], dtype=np.float32) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.act_high = [np.array(s["high"], dtype=np.float32) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.act_shape = [tuple(s["shape"]) if s["kind"] == "box" else None for s in self.act_spaces]
+        self.index_value = [np.float32(k / len(self.agents)) for k in range(len(self.agents))]
         self.hook = _load_hook(cfg["episode_metrics"], "episode_metrics") if cfg.get("episode_metrics") else None
         self.scene_hook = _load_hook(cfg["scene"], "scene") if cfg.get("scene") else None
         self.name = cfg.get("name") or cfg["module"].rsplit(".", 1)[-1]
@@ -136,10 +138,11 @@ class PettingZooAdapter:
     def _obs(self, agent, value):
         k = self.index[agent]
         flat = self.np.asarray(value, dtype="<f4").ravel()
+        width = flat.size + 1 if self.agent_index else flat.size
+        if width != self.obs_width[k]:
+            raise AgentError(agent, f"observation of {width} numbers, its space has {self.obs_width[k]}")
         if self.agent_index:
-            flat = self.np.append(flat, self.np.float32(k / len(self.agents)))
-        if flat.size != self.obs_width[k]:
-            raise AgentError(agent, f"observation of {flat.size} numbers, its space has {self.obs_width[k]}")
+            return flat.tobytes() + self.index_value[k].tobytes()
         return flat.tobytes()
 
     def reset(self, seed):
@@ -162,10 +165,11 @@ class PettingZooAdapter:
         if flat.size != width * len(self.agents):
             raise ValueError(f"{flat.size} action numbers for {len(self.agents)} agents of width {width}")
         actions = {}
+        finite = bool(np.isfinite(flat).all())
         for agent in self.active:
             k = self.index[agent]
             a = flat[k * width:k * width + self.act_width[k]]
-            if not np.all(np.isfinite(a)):
+            if not finite and not np.isfinite(a).all():
                 raise AgentError(agent, f"action {a.tolist()} is not finite")
             if self.act_spaces[k]["kind"] == "discrete":
                 v = float(a[0])
@@ -174,16 +178,16 @@ class PettingZooAdapter:
                 actions[agent] = int(v)
             else:
                 # Gaussian policies are unbounded; the space's bounds are the simulator's contract.
-                clipped = np.clip(a.astype(np.float64), self.act_low[k], self.act_high[k])
-                actions[agent] = clipped.astype(np.float32).reshape(self.act_spaces[k]["shape"])
+                actions[agent] = np.clip(a, self.act_low[k], self.act_high[k]).reshape(self.act_shape[k])
         return actions
 
     def step(self, flat):
         actions = self._actions(flat)
         obs, rewards, terminations, truncations, _infos = self.env.step(actions)
-        still = set(getattr(self.env, "agents", []))
+        # The returned dicts say who is in the episode (reading env.agents would go through
+        # PettingZoo's wrapper chain at every step).
         acted = set(self.active)
-        joined = [a for a in still if a not in acted]
+        joined = [a for a in obs if a not in acted]
         if joined:
             raise AgentError(joined[0], "joined the episode after its start; agents must all start at reset")
         parts = [struct.pack("<I", len(self.agents))]
@@ -195,7 +199,7 @@ class PettingZooAdapter:
             terminated = bool(terminations.get(agent, False))
             truncated = bool(truncations.get(agent, False))
             if not (terminated or truncated):
-                if agent not in still:
+                if agent not in obs:
                     raise AgentError(agent, "left the episode without being terminated or truncated")
                 remaining.append(agent)
             flags = ACTIVE | (TERMINATED if terminated else 0) | (TRUNCATED if truncated else 0)
@@ -274,7 +278,11 @@ def doctor():
     })
 
 
-def main():
+def main(cpu=None):
+    if cpu is not None:
+        # Share a core with the trainer thread that steps this worker's envs: a round trip
+        # between processes on one core costs a few microseconds, across cores of a VM tens.
+        os.sched_setaffinity(0, {cpu})
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     out_fd = os.dup(1)

@@ -34,6 +34,8 @@ enum Failure {
 /// One worker process and the envs it hosts.
 struct Worker {
     index: usize,
+    /// The CPU the worker pins itself to.
+    cpu: Option<usize>,
     program: PathBuf,
     venv: PathBuf,
     process: Option<Process>,
@@ -131,9 +133,12 @@ impl Worker {
 
     /// Starts the process and checks its HELLO.
     fn spawn(&mut self) -> Result<()> {
-        let mut child = Command::new(&self.program)
-            .arg("--venv")
-            .arg(&self.venv)
+        let mut command = Command::new(&self.program);
+        command.arg("--venv").arg(&self.venv);
+        if let Some(cpu) = self.cpu {
+            command.arg("--cpu").arg(cpu.to_string());
+        }
+        let mut child = command
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -305,10 +310,12 @@ impl WorkerPool {
     /// Like [`WorkerPool::new`] with the venv and worker binary given.
     pub fn with_paths(config: PettingZooConfig, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
         let create_json = serde_json::to_string(&config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
+        let cpus = if config.pin_cpus { allowed_cpus() } else { Vec::new() };
         let workers = (0..workers.max(1))
             .map(|index| {
                 Arc::new(Mutex::new(Worker {
                     index,
+                    cpu: (!cpus.is_empty()).then(|| cpus[index % cpus.len()]),
                     program: program.clone(),
                     venv: venv.clone(),
                     process: None,
@@ -376,6 +383,24 @@ impl WorkerPool {
             recover_seed: None,
             has_scene: !self.config.scene.is_empty(),
         })
+    }
+}
+
+/// The CPUs this process may run on, in order (empty when they cannot be read). Read once, at
+/// the first call, and remembered: the set is read from the calling thread, which must not have
+/// been pinned yet (the CLI calls this before it pins any thread).
+pub fn allowed_cpus() -> Vec<usize> {
+    static CPUS: std::sync::OnceLock<Vec<usize>> = std::sync::OnceLock::new();
+    CPUS.get_or_init(|| core_affinity::get_core_ids().unwrap_or_default().into_iter().map(|c| c.id).collect()).clone()
+}
+
+/// Pins the calling thread to the `index`-th CPU of [`allowed_cpus`] (the CPU worker `index`
+/// is pinned to); false when it cannot.
+pub fn pin_current_thread(index: usize) -> bool {
+    let cpus = allowed_cpus();
+    match cpus.get(index % cpus.len().max(1)) {
+        Some(&id) => core_affinity::set_for_current(core_affinity::CoreId { id }),
+        None => false,
     }
 }
 
