@@ -20,8 +20,6 @@
 
 pub mod gemm;
 pub mod math;
-#[cfg(target_arch = "x86_64")]
-pub mod simd;
 
 use crate::nn::{Core, Net};
 use crate::{CoreError, Result};
@@ -56,84 +54,9 @@ enum HostCore {
     },
 }
 
-/// Which cell passes run: the AVX-512 ones of [`simd`] where the CPU has AVX-512 and the
-/// hidden width is a multiple of 16, else the portable ones. `MACRPO_PORTABLE_CELL=1` forces
-/// the portable passes (to compare the two).
-#[derive(Debug, Clone, Copy, Default)]
-struct Accel {
-    #[cfg(target_arch = "x86_64")]
-    v4: Option<pulp::x86::V4>,
-}
-
-impl Accel {
-    fn detect() -> Self {
-        let portable = std::env::var_os("MACRPO_PORTABLE_CELL").is_some_and(|v| v == "1");
-        #[cfg(target_arch = "x86_64")]
-        {
-            Accel { v4: if portable { None } else { pulp::x86::V4::try_new() } }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            let _ = portable;
-            Accel {}
-        }
-    }
-
-    #[inline(always)]
-    fn tanh_slice(self, xs: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4 {
-            return simd::tanh_slice(v4, xs);
-        }
-        math::tanh_slice(xs)
-    }
-
-    #[inline(always)]
-    fn cell_forward(self, gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_forward(v4, gates, c_prev, c, tanh_c, h)
-        {
-            return;
-        }
-        cell_forward(gates, c_prev, c, tanh_c, h)
-    }
-
-    #[inline(always)]
-    fn cell_step(self, gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_step(v4, gates, c, h)
-        {
-            return;
-        }
-        cell_step(gates, c, h)
-    }
-
-    #[inline(always)]
-    fn cell_backward(
-        self,
-        gates: &[f32],
-        c_prev: &[f32],
-        tanh_c: &[f32],
-        dh: &[f32],
-        dc: &mut [f32],
-        dgates: &mut [f32],
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_backward(v4, gates, c_prev, tanh_c, dh, dc, dgates)
-        {
-            return;
-        }
-        cell_backward(gates, c_prev, tanh_c, dh, dc, dgates)
-    }
-}
-
 /// A host (f32) copy of a [`Net`]'s weights, on which the fused kernels run.
 #[derive(Debug, Clone)]
 pub struct HostNet {
-    accel: Accel,
     n_in: usize,
     hidden: usize,
     n_out: usize,
@@ -376,7 +299,6 @@ impl HostNet {
         let out_b = host(&net.head.bias)?;
         let (n_in, n_out) = (fc_w.len() / hidden, out_b.len());
         Ok(HostNet {
-            accel: Accel::detect(),
             n_in,
             hidden,
             n_out,
@@ -447,7 +369,7 @@ impl HostNet {
             MatRef::new(&self.fc_wt, self.n_in, hd),
             true,
         )?;
-        self.accel.tanh_slice(z);
+        math::tanh_slice(z);
         let y: &[f32] = match &self.core {
             HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 self.check("step hidden state", h.len(), rows * hd)?;
@@ -459,7 +381,7 @@ impl HostNet {
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), true)?;
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(h, rows, hd), MatRef::new(w_hh_t, hd, g4), true)?;
                 for (r, g) in gates.chunks_exact_mut(g4).enumerate() {
-                    self.accel.cell_step(g, &mut c[r * hd..(r + 1) * hd], &mut h[r * hd..(r + 1) * hd]);
+                    cell_step(g, &mut c[r * hd..(r + 1) * hd], &mut h[r * hd..(r + 1) * hd]);
                 }
                 h
             }
@@ -468,7 +390,7 @@ impl HostNet {
                 let y = &mut scratch.y[..rows * hd];
                 fill_rows(y, b);
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
-                self.accel.tanh_slice(y);
+                math::tanh_slice(y);
                 y
             }
         };
@@ -511,7 +433,7 @@ impl HostNet {
         let z = sized(&mut cache.z, rows * hd);
         fill_rows(z, &self.fc_b);
         matmul(MatMut::new(z, rows, hd), MatRef::new(x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
-        self.accel.tanh_slice(z);
+        math::tanh_slice(z);
         let z = &cache.z;
         let y = sized(&mut cache.y, rows * hd);
         match &self.core {
@@ -551,7 +473,7 @@ impl HostNet {
                     for q in 0..seqs {
                         let row = q * l + t;
                         let s = row * hd..(row + 1) * hd;
-                        self.accel.cell_forward(
+                        cell_forward(
                             &mut gates[row * g4..(row + 1) * g4],
                             &c_prev[s.clone()],
                             &mut c[s.clone()],
@@ -564,7 +486,7 @@ impl HostNet {
             HostCore::Linear { w_t, b: bias, .. } => {
                 fill_rows(y, bias);
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
-                self.accel.tanh_slice(y);
+                math::tanh_slice(y);
             }
         }
         let out = sized(&mut cache.out, rows * no);
@@ -644,7 +566,7 @@ impl HostNet {
                         for ((d, a), n) in dh.iter_mut().zip(&d_y[s.clone()]).zip(&dh_next[qs.clone()]) {
                             *d = a + n;
                         }
-                        self.accel.cell_backward(
+                        cell_backward(
                             &c.gates[row * g4..(row + 1) * g4],
                             &c.c_prev[s.clone()],
                             &c.tanh_c[s],
