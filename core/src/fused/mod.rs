@@ -72,12 +72,20 @@ pub struct HostNet {
     out_wt: Vec<f32>,
 }
 
-/// The transpose of a row-major `rows x cols` matrix.
+/// The transpose of a row-major `rows x cols` matrix, in 16 x 16 tiles: the weights are
+/// transposed again before every minibatch, and a plain double loop, writing a column at a
+/// time, took 2 % of a 64 x 40 minibatch (perf, 2 threads).
 fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    const TILE: usize = 16;
     let mut t = vec![0.0f32; m.len()];
-    for r in 0..rows {
-        for c in 0..cols {
-            t[c * rows + r] = m[r * cols + c];
+    for r0 in (0..rows).step_by(TILE) {
+        for c0 in (0..cols).step_by(TILE) {
+            for r in r0..(r0 + TILE).min(rows) {
+                let row = &m[r * cols..(r + 1) * cols];
+                for c in c0..(c0 + TILE).min(cols) {
+                    t[c * rows + r] = row[c];
+                }
+            }
         }
     }
     t
@@ -152,7 +160,11 @@ pub struct WindowCache {
 impl WindowCache {
     /// Outputs `[B * L, out]`, row `b * L + t`.
     pub fn outputs(&self) -> Vec<f32> {
-        self.chunks.iter().flat_map(|c| c.out.iter().copied()).collect()
+        let mut out = Vec::with_capacity(self.chunks.iter().map(|c| c.out.len()).sum());
+        for c in &self.chunks {
+            out.extend_from_slice(&c.out);
+        }
+        out
     }
 }
 
