@@ -221,8 +221,13 @@ fn activate_gates(gates: &mut [f32], n: usize) {
 /// The LSTM cell on one row: `gates` holds the pre-activations i, f, g, o and receives their
 /// activations; writes the new `c`, `tanh(c)` and `h`.
 #[inline(always)]
-fn cell_forward(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32]) {
+fn cell_forward(gates: &mut [f32], bias: &[f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32]) {
     let n = c.len();
+    // The bias is added here, where the row is in cache, rather than in a pass over all rows
+    // before the input product.
+    for (g, b) in gates.iter_mut().zip(bias) {
+        *g += b;
+    }
     activate_gates(gates, n);
     let (gi, gf, gg, go) = (&gates[..n], &gates[n..2 * n], &gates[2 * n..3 * n], &gates[3 * n..4 * n]);
     for ((((c, f), cp), i), g) in c.iter_mut().zip(gf).zip(c_prev).zip(gi).zip(gg) {
@@ -452,8 +457,7 @@ impl HostNet {
             HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 let g4 = 4 * hd;
                 let gates = sized(&mut cache.gates, rows * g4);
-                fill_rows(gates, bias);
-                matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), true)?;
+                matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), false)?;
                 let h_prev = sized(&mut cache.h_prev, rows * hd);
                 let c_prev = sized(&mut cache.c_prev, rows * hd);
                 let c = sized(&mut cache.c, rows * hd);
@@ -487,6 +491,7 @@ impl HostNet {
                         let s = row * hd..(row + 1) * hd;
                         cell_forward(
                             &mut gates[row * g4..(row + 1) * g4],
+                            bias,
                             &c_prev[s.clone()],
                             &mut c[s.clone()],
                             &mut tanh_c[s.clone()],
@@ -570,6 +575,9 @@ impl HostNet {
                 let dh_next = zeroed(&mut c.dh_next, seqs * hd);
                 let dc = zeroed(&mut c.dc, seqs * hd);
                 let dh = sized(&mut c.dh, hd);
+                // The bias gradient is summed per step, while each row of d_gates is in cache.
+                let (g_weights, g_biases) = g_core.split_at_mut(2);
+                let g_bias = &mut g_biases[0];
                 for t in (0..l).rev() {
                     for q in 0..seqs {
                         let row = q * l + t;
@@ -586,6 +594,9 @@ impl HostNet {
                             &mut dc[qs],
                             &mut d_gates[row * g4..(row + 1) * g4],
                         );
+                        for (a, d) in g_bias.iter_mut().zip(&d_gates[row * g4..(row + 1) * g4]) {
+                            *a += d;
+                        }
                     }
                     if t > 0 {
                         matmul(
@@ -607,18 +618,17 @@ impl HostNet {
                 }
                 let d_gates = &c.d_gates;
                 matmul(
-                    MatMut::new(&mut g_core[0], g4, hd),
+                    MatMut::new(&mut g_weights[0], g4, hd),
                     MatRef::new(d_gates, rows, g4).t(),
                     MatRef::new(&c.z, rows, hd),
                     false,
                 )?;
                 matmul(
-                    MatMut::new(&mut g_core[1], g4, hd),
+                    MatMut::new(&mut g_weights[1], g4, hd),
                     MatRef::new(d_gates, rows, g4).t(),
                     MatRef::new(&c.h_prev, rows, hd),
                     false,
                 )?;
-                add_column_sums(&mut g_core[2], d_gates);
                 let (b_ih, b_hh) = g_core.split_at_mut(3);
                 b_hh[0].copy_from_slice(&b_ih[2]);
                 matmul(MatMut::new(d_z, rows, hd), MatRef::new(d_gates, rows, g4), MatRef::new(w_ih, g4, hd), false)?;
