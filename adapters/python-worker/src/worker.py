@@ -146,7 +146,9 @@ class PettingZooAdapter:
         return flat.tobytes()
 
     def reset(self, seed):
-        result = self.env.reset(seed=seed)
+        # The trainer's seeds are 64-bit; simulators that hand them to np.random.seed or to
+        # SUMO's --seed accept 32 bits only.
+        result = self.env.reset(seed=None if seed is None else seed & 0xFFFFFFFF)
         obs = result[0] if isinstance(result, tuple) else result
         self.active = [a for a in self.agents if a in obs]
         parts = [struct.pack("<I", len(self.agents))]

@@ -158,6 +158,7 @@ impl Worker {
                 let version = u32::from_le_bytes([v[0], v[1], v[2], v[3]]);
                 if version != PROTOCOL_VERSION {
                     let _ = p.child.kill();
+                    let _ = p.child.wait();
                     return Err(BridgeError::Setup(format!(
                         "the env worker {} speaks protocol {version}, this trainer {PROTOCOL_VERSION}; rebuild both (cargo build --release -p macrpo -p macrpo-env-worker)",
                         self.program.display()
@@ -166,6 +167,7 @@ impl Worker {
             }
             Some(tag) => {
                 let _ = p.child.kill();
+                let _ = p.child.wait();
                 return Err(BridgeError::Protocol(format!("the worker greeted with message {tag:#x}, not HELLO")));
             }
             None => {
@@ -456,7 +458,7 @@ impl MultiAgentEnv for PythonEnv {
         if std::mem::take(&mut w.lost[self.slot]) && seed.is_none() {
             self.recover_seed = Some(recovery_seed(self.slot, w.restarts));
         }
-        let seed = seed.or(self.recover_seed.take());
+        let mut seed = seed.or(self.recover_seed.take());
         for attempt in 0..2 {
             let (slot, req) = (self.slot as u32, &mut w.request);
             protocol::reset_body(slot, seed, req);
@@ -476,6 +478,8 @@ impl MultiAgentEnv for PythonEnv {
                     let label = self.label(&w);
                     w.restart(&how).map_err(|e| e.into_env_error(&label, &self.venv))?;
                     w.lost[self.slot] = false;
+                    // The recreated env has a fresh RNG: seed it so the run stays repeatable.
+                    seed = seed.or(Some(recovery_seed(self.slot, w.restarts)));
                 }
                 Err(Failure::Died(how)) => {
                     let e = BridgeError::Died(format!("the worker died again at once: {how}"));

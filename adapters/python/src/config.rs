@@ -33,10 +33,11 @@ pub struct PettingZooConfig {
     pub append_agent_index: bool,
     /// Worker processes hosting the envs (0: one per core, never more than envs).
     pub workers: usize,
-    /// Pin worker k, and the trainer thread k that steps its envs, to CPU k of those this
-    /// process may use: a request and its reply then stay on one core, which on a VM makes a
-    /// round trip about 3 us instead of about 45 us. Turn it off to run several trainings on
-    /// one machine.
+    /// Pin worker k, and env thread k, to CPU k of those this process may use. Envs go to
+    /// workers in contiguous blocks and the env threads mostly split them the same way, so a
+    /// request and its reply mostly stay on one core, which on a VM makes a round trip about
+    /// 3 us instead of about 45 us (work stealing can still hand a thread another worker's env:
+    /// that costs speed, not correctness). Turn it off to run several trainings on one machine.
     pub pin_cpus: bool,
     /// Worker restarts after crashes allowed per worker before the run stops with an error.
     pub max_restarts: usize,
