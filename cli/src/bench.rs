@@ -18,21 +18,33 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Agent-steps per second of one env on the calling thread (fixed actions, resets included).
 pub fn env_agent_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    let make = scenario::env_factory(s);
-    let mut env = make(0)?;
-    let n = env.spec().num_agents();
-    let width = env.spec().action_spaces[0].width();
+    let (joint, agents) =
+        env_steps_per_s(s, steps, |_, actions| actions.iter_mut().enumerate().for_each(|(i, a)| *a = (i % 5) as f32))?;
+    Ok(joint * agents as f64)
+}
+
+/// Joint steps per second of one env stepped from the calling thread with the actions `fill`
+/// writes before every step (resets included), and its number of agents.
+fn env_steps_per_s(
+    s: &Scenario,
+    steps: usize,
+    mut fill: impl FnMut(&macrpo_env::EnvSpec, &mut [f32]),
+) -> Result<(f64, usize)> {
+    let mut env = scenario::env_factory(s)(0)?;
+    let spec = env.spec().clone();
+    let width = spec.action_spaces.iter().map(|a| a.width()).max().unwrap_or(1);
+    let mut actions = vec![0.0f32; spec.num_agents() * width];
     let mut out = Transition::default();
     env.reset(Some(1), &mut out)?;
-    let actions: Vec<f32> = (0..n * width).map(|i| (i % 5) as f32).collect();
     let t = Instant::now();
     for _ in 0..steps {
+        fill(&spec, &mut actions);
         env.step(&actions, &mut out)?;
         if out.episode_over() {
             env.reset(None, &mut out)?;
         }
     }
-    Ok((steps * n) as f64 / t.elapsed().as_secs_f64())
+    Ok((steps as f64 / t.elapsed().as_secs_f64(), spec.num_agents()))
 }
 
 /// Runs every benchmark at the scenario's sizes and prints one line each.
@@ -152,22 +164,8 @@ fn kernels_name(k: Kernels) -> &'static str {
 /// Joint steps per second of one Python env stepped through its env worker from this thread,
 /// with uniform random actions in [-1, 1] (or over the choices) and resets.
 fn worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    let mut env = scenario::env_factory(s)(0)?;
-    let spec = env.spec().clone();
-    let width = spec.action_spaces.iter().map(|a| a.width()).max().unwrap_or(1);
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-    let mut actions = vec![0.0f32; spec.num_agents() * width];
-    let mut out = Transition::default();
-    env.reset(Some(1), &mut out)?;
-    let t = Instant::now();
-    for _ in 0..steps {
-        fill_random(&spec, &mut rng, &mut actions);
-        env.step(&actions, &mut out)?;
-        if out.episode_over() {
-            env.reset(None, &mut out)?;
-        }
-    }
-    Ok(steps as f64 / t.elapsed().as_secs_f64())
+    Ok(env_steps_per_s(s, steps, |spec, actions| fill_random(spec, &mut rng, actions))?.0)
 }
 
 fn fill_random(spec: &macrpo_env::EnvSpec, rng: &mut rand_chacha::ChaCha8Rng, actions: &mut [f32]) {

@@ -354,17 +354,13 @@ pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dy
         EnvKind::PettingZoo => {
             let label = env.pettingzoo.kind_label();
             let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
-            if guard.is_none() {
-                let p = macrpo_python::WorkerPool::new(env.pettingzoo.clone(), workers).map_err(|e| {
+            let p = match guard.take() {
+                Some(p) => guard.insert(p),
+                None => guard.insert(macrpo_python::WorkerPool::new(env.pettingzoo.clone(), workers).map_err(|e| {
                     let venv = macrpo_python::locate::find_venv().unwrap_or_default();
                     macrpo_core::CoreError::Env(e.into_env_error(&label, &venv))
-                })?;
-                *guard = Some(p);
-            }
-            let p = guard.as_ref().ok_or_else(|| macrpo_core::CoreError::Config {
-                field: "env.pettingzoo".into(),
-                msg: "no worker pool".into(),
-            })?;
+                })?),
+            };
             let worker = if index < train_envs {
                 index * workers / train_envs
             } else {

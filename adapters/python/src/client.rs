@@ -440,6 +440,11 @@ impl PythonEnv {
     fn label(&self, w: &Worker) -> String {
         format!("{} ({}, env slot {})", self.kind, w.label(), self.slot)
     }
+
+    /// A bridge error as this env's error, naming the env kind, worker and slot.
+    fn fail(&self, w: &Worker, e: BridgeError) -> macrpo_env::EnvError {
+        e.into_env_error(&self.label(w), &self.venv)
+    }
 }
 
 /// A seed for an env recreated after a crash, derived from what it had (keeps runs repeatable).
@@ -459,35 +464,31 @@ impl MultiAgentEnv for PythonEnv {
             self.recover_seed = Some(recovery_seed(self.slot, w.restarts));
         }
         let mut seed = seed.or(self.recover_seed.take());
-        for attempt in 0..2 {
-            let (slot, req) = (self.slot as u32, &mut w.request);
-            protocol::reset_body(slot, seed, req);
+        let mut restarted = false;
+        loop {
+            protocol::reset_body(self.slot as u32, seed, &mut w.request);
             match w.call(RESET) {
                 Ok(TRANSITION) => {
-                    protocol::decode_transition(&w.reply, out, &mut self.metrics)
-                        .map_err(|e| e.into_env_error(&self.label(&w), &self.venv))?;
+                    protocol::decode_transition(&w.reply, out, &mut self.metrics).map_err(|e| self.fail(&w, e))?;
                     out.aborted = false;
                     return Ok(());
                 }
-                Ok(t) => {
-                    let e = BridgeError::Protocol(format!("RESET answered with {t:#x}"));
-                    return Err(e.into_env_error(&self.label(&w), &self.venv));
-                }
-                Err(Failure::Error(e)) => return Err(e.into_env_error(&self.label(&w), &self.venv)),
-                Err(Failure::Died(how)) if attempt == 0 => {
+                Ok(t) => return Err(self.fail(&w, BridgeError::Protocol(format!("RESET answered with {t:#x}")))),
+                Err(Failure::Error(e)) => return Err(self.fail(&w, e)),
+                Err(Failure::Died(how)) if !restarted => {
+                    // A reset has no episode to lose: restart the worker and try once more.
                     let label = self.label(&w);
                     w.restart(&how).map_err(|e| e.into_env_error(&label, &self.venv))?;
                     w.lost[self.slot] = false;
+                    restarted = true;
                     // The recreated env has a fresh RNG: seed it so the run stays repeatable.
                     seed = seed.or(Some(recovery_seed(self.slot, w.restarts)));
                 }
                 Err(Failure::Died(how)) => {
-                    let e = BridgeError::Died(format!("the worker died again at once: {how}"));
-                    return Err(e.into_env_error(&self.label(&w), &self.venv));
+                    return Err(self.fail(&w, BridgeError::Died(format!("the worker died again at once: {how}"))));
                 }
             }
         }
-        Err(BridgeError::Died("unreachable".into()).into_env_error(&self.label(&w), &self.venv))
     }
 
     fn step(&mut self, actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
@@ -504,20 +505,15 @@ impl MultiAgentEnv for PythonEnv {
             aborted(out, &mut self.metrics);
             return Ok(());
         }
-        let slot = self.slot as u32;
-        protocol::step_body(slot, actions, &mut w.request);
+        protocol::step_body(self.slot as u32, actions, &mut w.request);
         match w.call(STEP) {
             Ok(TRANSITION) => {
-                protocol::decode_transition(&w.reply, out, &mut self.metrics)
-                    .map_err(|e| e.into_env_error(&self.label(&w), &self.venv))?;
+                protocol::decode_transition(&w.reply, out, &mut self.metrics).map_err(|e| self.fail(&w, e))?;
                 out.aborted = false;
                 Ok(())
             }
-            Ok(t) => {
-                Err(BridgeError::Protocol(format!("STEP answered with {t:#x}"))
-                    .into_env_error(&self.label(&w), &self.venv))
-            }
-            Err(Failure::Error(e)) => Err(e.into_env_error(&self.label(&w), &self.venv)),
+            Ok(t) => Err(self.fail(&w, BridgeError::Protocol(format!("STEP answered with {t:#x}")))),
+            Err(Failure::Error(e)) => Err(self.fail(&w, e)),
             Err(Failure::Died(how)) => {
                 let label = self.label(&w);
                 w.restart(&how).map_err(|e| e.into_env_error(&label, &self.venv))?;
@@ -546,7 +542,7 @@ impl MultiAgentEnv for PythonEnv {
                 Err(e) => format!("its scene hook returned something that is not a scene: {e}"),
             },
             Ok(t) => format!("SCENE answered with {t:#x}"),
-            Err(Failure::Error(e)) => e.into_env_error(&self.label(&w), &self.venv).to_string(),
+            Err(Failure::Error(e)) => self.fail(&w, e).to_string(),
             Err(Failure::Died(how)) => format!("the worker {how}"),
         };
         // scene() cannot fail by its signature: say why once here, the recorder then stops.
