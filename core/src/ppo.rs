@@ -2,28 +2,63 @@
 //! the value loss (eq. 8), global grad-norm clipping and Adam, separately for actor and critic.
 
 use crate::config::{AlgorithmConfig, Kernels};
-use crate::fused::{HostNet, WindowBatch, WindowCache};
+use crate::fused::{HostNet, Pass, WindowBatch, WindowCache};
 use crate::nn::{LstmState, Net, Param};
 use crate::policy::ActionHead;
 use crate::rollout::{Rollout, Window, critic_input_width, shuffled};
 use crate::{CoreError, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Adam with PyTorch's defaults (betas 0.9, 0.999, eps 1e-8, no weight decay). Written here
 /// rather than taken from candle because candle's optimizer keeps its moments private, and a
-/// checkpoint must hold them. The update is one host loop per parameter at the parameter's
-/// precision (as PyTorch computes it): cheaper than the dozen candle ops per parameter it replaces.
+/// checkpoint must hold them. The moments live on the host at the parameters' precision (as
+/// PyTorch computes them), and each step is one host loop per parameter, the parameters in
+/// parallel: cheaper than the dozen candle ops per parameter it replaces, and, with the moments
+/// kept on the host, one copy of each weight in and out instead of four tensors built and read
+/// back per parameter (0.55 of a 12.6 ms 64 x 40 minibatch before, measured).
 #[derive(Debug)]
 pub struct Adam {
     params: Vec<Param>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
+    m: Vec<Moment>,
+    v: Vec<Moment>,
     /// Steps taken.
     pub step: u64,
     /// Current learning rate.
     pub lr: f64,
+}
+
+/// One moment of one parameter, flattened, at the parameter's precision.
+#[derive(Debug, Clone)]
+enum Moment {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+impl Moment {
+    fn zeros(t: &Tensor) -> Self {
+        match t.dtype() {
+            DType::F64 => Moment::F64(vec![0.0; t.elem_count()]),
+            _ => Moment::F32(vec![0.0; t.elem_count()]),
+        }
+    }
+
+    fn to_tensor(&self, like: &Tensor) -> Result<Tensor> {
+        Ok(match self {
+            Moment::F32(x) => Tensor::from_slice(x, like.dims(), like.device())?,
+            Moment::F64(x) => Tensor::from_slice(x, like.dims(), like.device())?,
+        })
+    }
+
+    fn from_tensor(t: &Tensor, like: &Tensor) -> Result<Self> {
+        let flat = t.flatten_all()?;
+        Ok(match like.dtype() {
+            DType::F64 => Moment::F64(flat.to_dtype(DType::F64)?.to_vec1()?),
+            _ => Moment::F32(flat.to_dtype(DType::F32)?.to_vec1()?),
+        })
+    }
 }
 
 const BETA1: f64 = 0.9;
@@ -63,25 +98,51 @@ macro_rules! adam_float {
 adam_float!(f32);
 adam_float!(f64);
 
-fn adam_param<T: AdamFloat>(p: &Param, g: &Tensor, m: &mut Tensor, v: &mut Tensor, k: AdamStep) -> Result<()> {
+/// A parameter's gradient: a tensor (the stock path, and the tape's gradients) or a host
+/// slice (the fused kernels').
+#[derive(Debug, Clone, Copy)]
+pub enum Grad<'a> {
+    /// From candle.
+    Tensor(&'a Tensor),
+    /// f32 on the host, flattened.
+    Host(&'a [f32]),
+}
+
+impl Grad<'_> {
+    fn host<T: AdamFloat>(&self) -> Result<std::borrow::Cow<'_, [T]>> {
+        match self {
+            Grad::Tensor(g) => Ok(std::borrow::Cow::Owned(g.flatten_all()?.to_dtype(T::DTYPE)?.to_vec1::<T>()?)),
+            Grad::Host(g) => Ok(std::borrow::Cow::Owned(g.iter().map(|v| T::from_f64(f64::from(*v))).collect())),
+        }
+    }
+
+    /// Its squared L2 norm, summed in f64.
+    fn squared_norm(&self) -> Result<f64> {
+        Ok(match self {
+            Grad::Tensor(g) => match g.dtype() {
+                DType::F64 => g.flatten_all()?.to_vec1::<f64>()?.iter().map(|v| v * v).sum::<f64>(),
+                _ => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?.iter().map(|v| (v * v) as f64).sum(),
+            },
+            Grad::Host(g) => g.iter().map(|v| f64::from(*v) * f64::from(*v)).sum(),
+        })
+    }
+}
+
+fn adam_param<T: AdamFloat>(p: &Param, g: &[T], m: &mut [T], v: &mut [T], k: AdamStep) -> Result<()> {
     let t = p.var.as_tensor();
-    let host = |x: &Tensor| -> Result<Vec<T>> { Ok(x.flatten_all()?.to_dtype(t.dtype())?.to_vec1::<T>()?) };
-    let (mut w, g, mut mh, mut vh) = (host(t)?, host(g)?, host(m)?, host(v)?);
-    if g.len() != w.len() {
+    let mut w = t.flatten_all()?.to_vec1::<T>()?;
+    if g.len() != w.len() || m.len() != w.len() {
         return Err(CoreError::Kernel(format!("gradient of `{}` has the wrong size", p.name)));
     }
-    T::adam(&mut w, &g, &mut mh, &mut vh, k);
-    let back = |x: Vec<T>| -> Result<Tensor> { Ok(Tensor::from_vec(x, t.dims(), t.device())?) };
-    p.var.set(&back(w)?)?;
-    *m = back(mh)?;
-    *v = back(vh)?;
+    T::adam(&mut w, g, m, v, k);
+    p.var.set(&Tensor::from_vec(w, t.dims(), t.device())?)?;
     Ok(())
 }
 
 impl Adam {
     /// Zero moments for `params`.
     pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
-        let m = params.iter().map(|p| p.var.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
+        let m: Vec<Moment> = params.iter().map(|p| Moment::zeros(p.var.as_tensor())).collect();
         Ok(Adam { v: m.clone(), m, params, step: 0, lr })
     }
 
@@ -97,25 +158,42 @@ impl Adam {
 
     /// One update with `grads` multiplied by `scale` (the grad-norm clipping coefficient).
     pub fn apply_scaled(&mut self, grads: &[Tensor], scale: f64) -> Result<()> {
+        let grads: Vec<Grad<'_>> = grads.iter().map(Grad::Tensor).collect();
+        self.apply_grads(&grads, scale)
+    }
+
+    /// [`Adam::apply_scaled`] with gradients from either source; the parameters are updated
+    /// in parallel on the caller's rayon threads.
+    pub fn apply_grads(&mut self, grads: &[Grad<'_>], scale: f64) -> Result<()> {
+        if grads.len() != self.params.len() {
+            return Err(CoreError::Kernel(format!("{} gradients for {} parameters", grads.len(), self.params.len())));
+        }
         self.step += 1;
         let t = self.step as i32;
         let k = AdamStep { scale, lr: self.lr, c1: 1.0 - BETA1.powi(t), c2: 1.0 - BETA2.powi(t) };
-        for (j, (p, g)) in self.params.iter().zip(grads).enumerate() {
-            let (m, v) = (&mut self.m[j], &mut self.v[j]);
-            match p.var.as_tensor().dtype() {
-                DType::F64 => adam_param::<f64>(p, g, m, v, k)?,
-                _ => adam_param::<f32>(p, g, m, v, k)?,
-            }
-        }
-        Ok(())
+        self.params
+            .par_iter()
+            .zip(self.m.par_iter_mut())
+            .zip(self.v.par_iter_mut())
+            .zip(grads.par_iter())
+            .map(|(((p, m), v), g)| match (m, v) {
+                (Moment::F64(m), Moment::F64(v)) => adam_param::<f64>(p, &g.host::<f64>()?, m, v, k),
+                (Moment::F32(m), Moment::F32(v)) => match g {
+                    Grad::Host(g) => adam_param::<f32>(p, g, m, v, k),
+                    Grad::Tensor(_) => adam_param::<f32>(p, &g.host::<f32>()?, m, v, k),
+                },
+                _ => Err(CoreError::Kernel(format!("optimizer moments of `{}` have mixed precision", p.name))),
+            })
+            .collect()
     }
 
     /// The moments as named tensors (`{prefix}.{param}.m` and `.v`).
     pub fn state(&self, prefix: &str) -> Result<Vec<(String, Tensor)>> {
         let mut out = Vec::new();
         for (j, p) in self.params.iter().enumerate() {
-            out.push((format!("{prefix}.{}.m", p.name), self.m[j].clone()));
-            out.push((format!("{prefix}.{}.v", p.name), self.v[j].clone()));
+            let like = p.var.as_tensor();
+            out.push((format!("{prefix}.{}.m", p.name), self.m[j].to_tensor(like)?));
+            out.push((format!("{prefix}.{}.v", p.name), self.v[j].to_tensor(like)?));
         }
         Ok(out)
     }
@@ -124,13 +202,14 @@ impl Adam {
     pub fn load_state(&mut self, prefix: &str, get: &dyn Fn(&str) -> Result<Tensor>) -> Result<()> {
         for j in 0..self.params.len() {
             let name = &self.params[j].name;
+            let like = self.params[j].var.as_tensor();
             let m = get(&format!("{prefix}.{name}.m"))?;
             let v = get(&format!("{prefix}.{name}.v"))?;
-            if m.dims() != self.m[j].dims() || v.dims() != self.v[j].dims() {
+            if m.dims() != like.dims() || v.dims() != like.dims() {
                 return Err(CoreError::Checkpoint(format!("optimizer state `{prefix}.{name}` has the wrong shape")));
             }
-            self.m[j] = m.to_dtype(self.m[j].dtype())?;
-            self.v[j] = v.to_dtype(self.v[j].dtype())?;
+            self.m[j] = Moment::from_tensor(&m, like)?;
+            self.v[j] = Moment::from_tensor(&v, like)?;
         }
         Ok(())
     }
@@ -150,12 +229,15 @@ pub fn gradients(loss: &Tensor, params: &[Param]) -> Result<Vec<Tensor>> {
 
 /// The global L2 norm of `grads` (summed on the host in f64).
 pub fn global_norm(grads: &[Tensor]) -> Result<f64> {
+    let grads: Vec<Grad<'_>> = grads.iter().map(Grad::Tensor).collect();
+    global_norm_of(&grads)
+}
+
+/// [`global_norm`] of gradients from either source.
+pub fn global_norm_of(grads: &[Grad<'_>]) -> Result<f64> {
     let mut sq = 0.0f64;
     for g in grads {
-        sq += match g.dtype() {
-            DType::F64 => g.flatten_all()?.to_vec1::<f64>()?.iter().map(|v| v * v).sum::<f64>(),
-            _ => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?.iter().map(|v| (v * v) as f64).sum::<f64>(),
-        };
+        sq += g.squared_norm()?;
     }
     Ok(sq.sqrt())
 }
@@ -250,6 +332,29 @@ impl Batch {
     }
 }
 
+/// What the actor loss needs of a minibatch besides the actor's outputs.
+#[derive(Debug)]
+struct ActorInputs {
+    batch: Batch,
+    /// `[B * L, width]` actions taken, zeros on padding.
+    actions: Vec<f32>,
+    width: usize,
+    /// `[B * L]` log-probabilities when the actions were taken.
+    old: Vec<f32>,
+    /// `[B * L]` advantages (normalised if configured).
+    adv: Vec<f32>,
+}
+
+/// What the critic loss needs of a minibatch besides the critic's outputs.
+#[derive(Debug)]
+struct CriticInputs {
+    batch: Batch,
+    /// `[B * L]` value targets.
+    returns: Vec<f32>,
+    /// `[B * L]` values when collected (for value clipping).
+    old: Vec<f32>,
+}
+
 /// Builds inputs, start states and mask of `windows` (ids into `all`).
 fn batch_common(
     all: &[Window],
@@ -313,8 +418,7 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Resu
         let host = Box::new(HostNet::from_net(net)?);
         let mut cache = take_cache(slot);
         host.forward(&batch.view(), &mut cache)?;
-        let out = Var::from_tensor(&Tensor::from_vec(cache.outputs(), (b * l, host.outputs()), net.device())?)?;
-        return Ok((out.as_tensor().clone(), Forward::Fused { host, cache, out }));
+        return fused_outputs(net, host, cache);
     }
     let dev = net.device();
     let x = Tensor::from_slice(&batch.x, (b, l, batch.width), dev)?.to_dtype(net.dtype())?;
@@ -326,6 +430,41 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Resu
         c: Tensor::from_slice(&batch.c0, (b, h), dev)?.to_dtype(net.dtype())?,
     };
     Ok((net.window(&inputs, &state)?, Forward::Stock))
+}
+
+/// The fused forward's outputs as a leaf of candle's graph, for the loss.
+fn fused_outputs(net: &Net, host: Box<HostNet>, cache: WindowCache) -> Result<(Tensor, Forward)> {
+    let out = Var::from_tensor(&Tensor::from_vec(cache.outputs(), (cache.rows(), host.outputs()), net.device())?)?;
+    Ok((out.as_tensor().clone(), Forward::Fused { host, cache, out }))
+}
+
+/// The loss gradient of a fused forward's outputs, from candle's tape.
+fn output_gradient(store: &candle_core::backprop::GradStore, out: &Var) -> Result<Vec<f32>> {
+    Ok(match store.get(out.as_tensor()) {
+        Some(g) => g.flatten_all()?.to_vec1()?,
+        None => vec![0.0; out.as_tensor().elem_count()],
+    })
+}
+
+/// Tensors of `params`' gradients: the net's own from the fused backward (in [`Net::params`]
+/// order, which `params` starts with), any others (the log-std) from the tape.
+fn gradient_tensors(
+    net_grads: &crate::fused::Gradients,
+    store: &candle_core::backprop::GradStore,
+    params: &[Param],
+) -> Result<Vec<Tensor>> {
+    let mut grads = Vec::with_capacity(params.len());
+    for (j, p) in params.iter().enumerate() {
+        let t = p.var.as_tensor();
+        grads.push(match net_grads.get(j) {
+            Some(g) => Tensor::from_slice(g, t.dims(), t.device())?,
+            None => match store.get(t) {
+                Some(g) => g.clone(),
+                None => t.zeros_like()?,
+            },
+        });
+    }
+    Ok(grads)
 }
 
 /// Gradients of `loss` for `params`: the net's own parameters first (as [`Net::params`]
@@ -341,24 +480,10 @@ fn net_gradients(
         Forward::Stock => gradients(loss, params),
         Forward::Fused { host, mut cache, out } => {
             let store = loss.backward()?;
-            let d_out: Vec<f32> = match store.get(out.as_tensor()) {
-                Some(g) => g.flatten_all()?.to_vec1()?,
-                None => vec![0.0; out.as_tensor().elem_count()],
-            };
-            let net_grads = host.backward(&batch.view(), &mut cache, &d_out)?;
-            let mut grads = Vec::with_capacity(params.len());
-            for (j, p) in params.iter().enumerate() {
-                let t = p.var.as_tensor();
-                grads.push(match net_grads.get(j) {
-                    Some(g) => Tensor::from_slice(g, t.dims(), t.device())?,
-                    None => match store.get(t) {
-                        Some(g) => g.clone(),
-                        None => t.zeros_like()?,
-                    },
-                });
-            }
+            let d_out = output_gradient(&store, &out)?;
+            let grads = gradient_tensors(host.backward(&batch.view(), &mut cache, &d_out)?, &store, params);
             return_cache(slot, cache);
-            Ok(grads)
+            grads
         }
     }
 }
@@ -406,6 +531,32 @@ pub struct UpdateStats {
     pub critic_grad_norm: f64,
     /// Minibatch updates done.
     pub minibatches: usize,
+}
+
+/// A fused minibatch's results before the optimizer steps: the two nets' caches, holding their
+/// summed gradients; the tape's gradients of the actor optimizer's other parameters (the
+/// log-std); the actor's diagnostics and the critic loss.
+#[derive(Debug)]
+struct FusedStep {
+    a_cache: WindowCache,
+    c_cache: WindowCache,
+    a_extra: Vec<Tensor>,
+    actor_stats: [f64; 4],
+    critic_loss: f64,
+}
+
+impl FusedStep {
+    /// The actor optimizer's gradients: the net's (host) then the others (tape).
+    fn actor_grads(&self) -> Result<Vec<Grad<'_>>> {
+        let mut g: Vec<Grad<'_>> = self.a_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect();
+        g.extend(self.a_extra.iter().map(Grad::Tensor));
+        Ok(g)
+    }
+
+    /// The critic optimizer's gradients.
+    fn critic_grads(&self) -> Result<Vec<Grad<'_>>> {
+        Ok(self.c_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect())
+    }
 }
 
 /// Actor, critic and their optimizers.
@@ -511,14 +662,20 @@ impl Learner {
         windows: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<(Tensor, [f64; 4], Batch, Forward)> {
+        let inputs = self.actor_inputs(r, windows, cfg);
+        let (out, fwd) = forward(&self.actor, self.kernels, &inputs.batch, &self.actor_cache)?;
+        let (loss, stats) = self.actor_objective(&inputs, &out, cfg)?;
+        Ok((loss, stats, inputs.batch, fwd))
+    }
+
+    /// The actor's window batch and its steps' actions, old log-probabilities and advantages.
+    fn actor_inputs(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> ActorInputs {
         let l = cfg.sequence_length;
         let d = r.obs_dim;
         let batch =
             batch_common(&r.actor_windows, &r.actor_states, windows, l, d, self.actor.hidden(), &mut |i, out| {
                 out.copy_from_slice(&r.obs[i * d..(i + 1) * d])
             });
-        let dev = self.actor.device();
-        let dt = self.actor.dtype();
         let aw = r.action_width;
         let mut actions = vec![0.0f32; windows.len() * l * aw];
         for (j, &w) in windows.iter().enumerate() {
@@ -531,18 +688,26 @@ impl Learner {
         if cfg.normalize_advantages {
             normalize(&mut adv, &batch.mask);
         }
-        let (out, fwd) = forward(&self.actor, self.kernels, &batch, &self.actor_cache)?;
-        let act = Tensor::from_vec(actions, (windows.len() * l, aw), dev)?.to_dtype(dt)?;
+        ActorInputs { batch, actions, width: aw, old, adv }
+    }
+
+    /// The actor loss (eq. 7) of the actor's outputs `out` on `inputs`, and its diagnostics
+    /// `[loss, entropy, approx KL, clip fraction]`.
+    fn actor_objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
+        let dev = self.actor.device();
+        let dt = self.actor.dtype();
+        let n = inputs.old.len();
+        let act = Tensor::from_slice(&inputs.actions, (n, inputs.width), dev)?.to_dtype(dt)?;
         let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
-        let (logp, ent) = self.head.log_prob_entropy(&out, &act, log_std)?;
-        let old_t = Tensor::from_vec(old.clone(), windows.len() * l, dev)?.to_dtype(dt)?;
-        let adv_t = Tensor::from_vec(adv, windows.len() * l, dev)?.to_dtype(dt)?;
-        let mask = Tensor::from_slice(&batch.mask, windows.len() * l, dev)?.to_dtype(dt)?;
+        let (logp, ent) = self.head.log_prob_entropy(out, &act, log_std)?;
+        let old_t = Tensor::from_slice(&inputs.old, n, dev)?.to_dtype(dt)?;
+        let adv_t = Tensor::from_slice(&inputs.adv, n, dev)?.to_dtype(dt)?;
+        let mask = Tensor::from_slice(&inputs.batch.mask, n, dev)?.to_dtype(dt)?;
         let (loss, _, entropy) = eq7_actor_loss(&logp, &old_t, &adv_t, &ent, &mask, cfg.clip, cfg.entropy_coef)?;
         // Diagnostics on the host.
         let lp: Vec<f32> = logp.to_dtype(DType::F32)?.to_vec1()?;
         let (mut kl, mut clipped, mut count) = (0.0f64, 0.0f64, 0.0f64);
-        for ((m, new), old) in batch.mask.iter().zip(&lp).zip(&old) {
+        for ((m, new), old) in inputs.batch.mask.iter().zip(&lp).zip(&inputs.old) {
             if *m > 0.0 {
                 let diff = (*old - *new) as f64;
                 kl += diff;
@@ -559,7 +724,7 @@ impl Learner {
             kl / count,
             clipped / count,
         ];
-        Ok((loss, stats, batch, fwd))
+        Ok((loss, stats))
     }
 
     /// The critic loss of a set of critic windows.
@@ -568,6 +733,13 @@ impl Learner {
     }
 
     fn critic_pass(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, Batch, Forward)> {
+        let inputs = self.critic_inputs(r, windows, cfg);
+        let (v, fwd) = forward(&self.critic, self.kernels, &inputs.batch, &self.critic_cache)?;
+        Ok((self.critic_objective(&inputs, &v, cfg)?, inputs.batch, fwd))
+    }
+
+    /// The critic's window batch and its steps' returns and old values.
+    fn critic_inputs(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> CriticInputs {
         let l = cfg.sequence_length;
         let width = r.critic_width(cfg.critic_input, self.head);
         let head = self.head;
@@ -580,16 +752,21 @@ impl Learner {
             self.critic.hidden(),
             &mut |i, out| r.critic_row(i, cfg.critic_input, head, out),
         );
+        let returns = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
+        let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
+        CriticInputs { batch, returns, old }
+    }
+
+    /// The critic loss (eq. 8) of the critic's outputs `v` `[B * L, 1]` on `inputs`.
+    fn critic_objective(&self, inputs: &CriticInputs, v: &Tensor, cfg: &AlgorithmConfig) -> Result<Tensor> {
         let dev = self.critic.device();
         let dt = self.critic.dtype();
-        let targets = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
-        let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
-        let (v, fwd) = forward(&self.critic, self.kernels, &batch, &self.critic_cache)?;
+        let n = inputs.old.len();
         let v = v.squeeze(1)?;
-        let targets = Tensor::from_vec(targets, windows.len() * l, dev)?.to_dtype(dt)?;
-        let old = Tensor::from_vec(old, windows.len() * l, dev)?.to_dtype(dt)?;
-        let mask = Tensor::from_slice(&batch.mask, windows.len() * l, dev)?.to_dtype(dt)?;
-        Ok((eq8_critic_loss(&v, &targets, &old, &mask, cfg.value_clip)?, batch, fwd))
+        let targets = Tensor::from_slice(&inputs.returns, n, dev)?.to_dtype(dt)?;
+        let old = Tensor::from_slice(&inputs.old, n, dev)?.to_dtype(dt)?;
+        let mask = Tensor::from_slice(&inputs.batch.mask, n, dev)?.to_dtype(dt)?;
+        eq8_critic_loss(&v, &targets, &old, &mask, cfg.value_clip)
     }
 
     /// One minibatch: an actor step on actor windows `a_ids` and a critic step on critic windows
@@ -626,6 +803,9 @@ impl Learner {
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<MinibatchGradients> {
+        if uses_fused(&self.actor, self.kernels) && uses_fused(&self.critic, self.kernels) {
+            return self.fused_gradients(r, a_ids, c_ids, cfg);
+        }
         // The actor's and the critic's steps are independent (the advantages are fixed for the
         // iteration): they run side by side, each also spread over the threads.
         let (actor, critic) = rayon::join(
@@ -643,6 +823,86 @@ impl Learner {
         Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
 
+    /// [`Learner::gradients_here`] with both nets on the fused kernels, in three balanced
+    /// phases: the two forwards, paired chunk by chunk over the threads; the two losses and
+    /// their output gradients (candle's tape), side by side; the two backwards, paired again.
+    /// The nets' gradients stay in the returned caches, on the host.
+    fn fused_step(&self, r: &Rollout, a_ids: &[usize], c_ids: &[usize], cfg: &AlgorithmConfig) -> Result<FusedStep> {
+        let (a_in, c_in) = rayon::join(|| self.actor_inputs(r, a_ids, cfg), || self.critic_inputs(r, c_ids, cfg));
+        let (a_net, c_net) = rayon::join(|| HostNet::from_net(&self.actor), || HostNet::from_net(&self.critic));
+        let (a_net, c_net) = (a_net?, c_net?);
+        let (mut a_cache, mut c_cache) = (take_cache(&self.actor_cache), take_cache(&self.critic_cache));
+        let (a_view, c_view) = (a_in.batch.view(), c_in.batch.view());
+        // The critic first in each pair: it is the larger net.
+        HostNet::forward_pair(
+            Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
+            Pass { net: &a_net, batch: &a_view, cache: &mut a_cache },
+        )?;
+        let leaf = |net: &Net, host: &HostNet, cache: &WindowCache| -> Result<Var> {
+            Ok(Var::from_tensor(&Tensor::from_vec(cache.outputs(), (cache.rows(), host.outputs()), net.device())?)?)
+        };
+        let (a_out, c_out) = (leaf(&self.actor, &a_net, &a_cache)?, leaf(&self.critic, &c_net, &c_cache)?);
+        let (actor, critic) = rayon::join(
+            || -> Result<_> {
+                let (loss, stats) = self.actor_objective(&a_in, a_out.as_tensor(), cfg)?;
+                let store = loss.backward()?;
+                // The tape's gradients of the parameters outside the net (the log-std).
+                let extra = self.actor_opt.params()[self.actor.params().len()..]
+                    .iter()
+                    .map(|p| match store.get(p.var.as_tensor()) {
+                        Some(g) => Ok(g.clone()),
+                        None => Ok(p.var.as_tensor().zeros_like()?),
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok((output_gradient(&store, &a_out)?, extra, stats))
+            },
+            || -> Result<_> {
+                let loss = self.critic_objective(&c_in, c_out.as_tensor(), cfg)?;
+                let store = loss.backward()?;
+                Ok((output_gradient(&store, &c_out)?, loss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
+            },
+        );
+        let ((d_actor, a_extra, actor_stats), (d_critic, critic_loss)) = (actor?, critic?);
+        HostNet::backward_pair(
+            Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
+            &d_critic,
+            Pass { net: &a_net, batch: &a_view, cache: &mut a_cache },
+            &d_actor,
+        )?;
+        Ok(FusedStep { a_cache, c_cache, a_extra, actor_stats, critic_loss })
+    }
+
+    /// A fused step's gradients as tensors, in the optimizers' orders.
+    fn fused_gradients(
+        &self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+    ) -> Result<MinibatchGradients> {
+        let step = self.fused_step(r, a_ids, c_ids, cfg)?;
+        let tensors = |grads: Vec<Grad<'_>>, params: &[Param]| -> Result<Vec<Tensor>> {
+            grads
+                .iter()
+                .zip(params)
+                .map(|(g, p)| match g {
+                    Grad::Tensor(t) => Ok((*t).clone()),
+                    Grad::Host(h) => Ok(Tensor::from_slice(h, p.var.as_tensor().dims(), p.var.as_tensor().device())?),
+                })
+                .collect()
+        };
+        let actor = tensors(step.actor_grads()?, self.actor_opt.params())?;
+        let critic = tensors(step.critic_grads()?, self.critic_opt.params())?;
+        let (actor_stats, critic_loss) = (step.actor_stats, step.critic_loss);
+        self.return_caches(step);
+        Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
+    }
+
+    fn return_caches(&self, step: FusedStep) {
+        return_cache(&self.actor_cache, step.a_cache);
+        return_cache(&self.critic_cache, step.c_cache);
+    }
+
     fn minibatch_here(
         &mut self,
         r: &Rollout,
@@ -651,14 +911,32 @@ impl Learner {
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
     ) -> Result<()> {
-        let MinibatchGradients { actor: ga, critic: gc, actor_stats: st, critic_loss: vloss } =
-            self.gradients_here(r, a_ids, c_ids, cfg)?;
-        let norm = global_norm(&ga)?;
-        self.actor_opt.apply_scaled(&ga, clip_coefficient(norm, cfg.max_grad_norm))?;
-        s.actor_grad_norm += norm;
-        let norm = global_norm(&gc)?;
-        self.critic_opt.apply_scaled(&gc, clip_coefficient(norm, cfg.max_grad_norm))?;
-        s.critic_grad_norm += norm;
+        let max = cfg.max_grad_norm;
+        let step = |opt: &mut Adam, g: &[Grad<'_>]| -> Result<f64> {
+            let norm = global_norm_of(g)?;
+            opt.apply_grads(g, clip_coefficient(norm, max))?;
+            Ok(norm)
+        };
+        let (norms, st, vloss) = if uses_fused(&self.actor, self.kernels) && uses_fused(&self.critic, self.kernels) {
+            // The fused kernels' gradients go to the optimizers straight from the host.
+            let fused = self.fused_step(r, a_ids, c_ids, cfg)?;
+            let (ga, gc) = (fused.actor_grads()?, fused.critic_grads()?);
+            let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
+            let norms = rayon::join(|| step(actor_opt, &ga), || step(critic_opt, &gc));
+            let out = (norms, fused.actor_stats, fused.critic_loss);
+            drop((ga, gc));
+            self.return_caches(fused);
+            out
+        } else {
+            let MinibatchGradients { actor: ga, critic: gc, actor_stats, critic_loss } =
+                self.gradients_here(r, a_ids, c_ids, cfg)?;
+            let (ga, gc): (Vec<Grad<'_>>, Vec<Grad<'_>>) =
+                (ga.iter().map(Grad::Tensor).collect(), gc.iter().map(Grad::Tensor).collect());
+            let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
+            (rayon::join(|| step(actor_opt, &ga), || step(critic_opt, &gc)), actor_stats, critic_loss)
+        };
+        s.actor_grad_norm += norms.0?;
+        s.critic_grad_norm += norms.1?;
         s.actor_loss += st[0];
         s.entropy += st[1];
         s.approx_kl += st[2];

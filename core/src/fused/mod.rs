@@ -20,6 +20,8 @@
 
 pub mod gemm;
 pub mod math;
+#[cfg(target_arch = "x86_64")]
+pub mod simd;
 
 use crate::nn::{Core, Net};
 use crate::{CoreError, Result};
@@ -54,9 +56,89 @@ enum HostCore {
     },
 }
 
+/// Which cell passes run: the AVX-512 ones of [`simd`] where the CPU has AVX-512 and the
+/// hidden width is a multiple of 16, else the portable ones.
+#[derive(Debug, Clone, Copy, Default)]
+struct Accel {
+    #[cfg(target_arch = "x86_64")]
+    v4: Option<pulp::x86::V4>,
+}
+
+impl Accel {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            Accel { v4: pulp::x86::V4::try_new() }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Accel {}
+        }
+    }
+
+    #[inline(always)]
+    fn tanh_slice(self, xs: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = self.v4 {
+            return simd::tanh_slice(v4, xs);
+        }
+        math::tanh_slice(xs)
+    }
+
+    #[inline(always)]
+    fn cell_forward(
+        self,
+        gates: &mut [f32],
+        bias: &[f32],
+        c_prev: &[f32],
+        c: &mut [f32],
+        tanh_c: &mut [f32],
+        h: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = self.v4
+            && simd::cell_forward(v4, gates, bias, c_prev, c, tanh_c, h)
+        {
+            return;
+        }
+        cell_forward(gates, bias, c_prev, c, tanh_c, h)
+    }
+
+    #[inline(always)]
+    fn cell_step(self, gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = self.v4
+            && simd::cell_step(v4, gates, c, h)
+        {
+            return;
+        }
+        cell_step(gates, c, h)
+    }
+
+    #[inline(always)]
+    fn cell_backward(
+        self,
+        gates: &[f32],
+        c_prev: &[f32],
+        tanh_c: &[f32],
+        dh: &[f32],
+        dc: &mut [f32],
+        dgates: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = self.v4
+            && simd::cell_backward(v4, gates, c_prev, tanh_c, dh, dc, dgates)
+        {
+            return;
+        }
+        cell_backward(gates, c_prev, tanh_c, dh, dc, dgates)
+    }
+}
+
 /// A host (f32) copy of a [`Net`]'s weights, on which the fused kernels run.
 #[derive(Debug, Clone)]
 pub struct HostNet {
+    accel: Accel,
     n_in: usize,
     hidden: usize,
     n_out: usize,
@@ -158,6 +240,16 @@ pub struct WindowCache {
 }
 
 impl WindowCache {
+    /// Rows `B * L` of the last forward.
+    pub fn rows(&self) -> usize {
+        self.batch * self.len
+    }
+
+    /// The gradients of the last backward, in [`Net::params`] order.
+    pub fn gradients(&self) -> Result<&Gradients> {
+        self.chunks.first().map(|c| &c.grads).ok_or_else(|| CoreError::Kernel("no backward has run".into()))
+    }
+
     /// Outputs `[B * L, out]`, row `b * L + t`.
     pub fn outputs(&self) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.chunks.iter().map(|c| c.out.len()).sum());
@@ -316,6 +408,7 @@ impl HostNet {
         let out_b = host(&net.head.bias)?;
         let (n_in, n_out) = (fc_w.len() / hidden, out_b.len());
         Ok(HostNet {
+            accel: Accel::detect(),
             n_in,
             hidden,
             n_out,
@@ -386,7 +479,7 @@ impl HostNet {
             MatRef::new(&self.fc_wt, self.n_in, hd),
             true,
         )?;
-        math::tanh_slice(z);
+        self.accel.tanh_slice(z);
         let y: &[f32] = match &self.core {
             HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 self.check("step hidden state", h.len(), rows * hd)?;
@@ -398,7 +491,7 @@ impl HostNet {
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), true)?;
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(h, rows, hd), MatRef::new(w_hh_t, hd, g4), true)?;
                 for (r, g) in gates.chunks_exact_mut(g4).enumerate() {
-                    cell_step(g, &mut c[r * hd..(r + 1) * hd], &mut h[r * hd..(r + 1) * hd]);
+                    self.accel.cell_step(g, &mut c[r * hd..(r + 1) * hd], &mut h[r * hd..(r + 1) * hd]);
                 }
                 h
             }
@@ -407,7 +500,7 @@ impl HostNet {
                 let y = &mut scratch.y[..rows * hd];
                 fill_rows(y, b);
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
-                math::tanh_slice(y);
+                self.accel.tanh_slice(y);
                 y
             }
         };
@@ -423,6 +516,34 @@ impl HostNet {
     /// The forward pass over a batch of windows into `cache` (its buffers reused), in
     /// parallel over one chunk of sequences per rayon thread.
     pub fn forward(&self, b: &WindowBatch<'_>, cache: &mut WindowCache) -> Result<()> {
+        self.prepare(b, cache)?;
+        cache.chunks.par_iter_mut().map(|c| self.forward_chunk(b, c)).collect()
+    }
+
+    /// The forward passes of two nets (the critic and the actor of a minibatch) in one parallel
+    /// loop: task `i` runs chunk `i` of each net, so every thread gets an equal share of both
+    /// nets. Run one after the other, each net's few chunks leave threads idle while the other
+    /// net's last chunk finishes (0.9-1.4 ms of a 12 ms 64 x 40 minibatch, measured).
+    pub fn forward_pair(first: Pass<'_, '_>, second: Pass<'_, '_>) -> Result<()> {
+        first.net.prepare(first.batch, first.cache)?;
+        second.net.prepare(second.batch, second.cache)?;
+        paired(first.cache, second.cache)
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|(x, y)| {
+                if let Some(c) = x {
+                    first.net.forward_chunk(first.batch, c)?;
+                }
+                if let Some(c) = y {
+                    second.net.forward_chunk(second.batch, c)?;
+                }
+                Ok(())
+            })
+            .collect()
+    }
+
+    /// Checks the batch and cuts it into chunks, each with its range of sequences.
+    fn prepare(&self, b: &WindowBatch<'_>, cache: &mut WindowCache) -> Result<()> {
         let hd = self.hidden;
         self.check("window inputs", b.x.len(), b.batch * b.len * self.n_in)?;
         self.check("window initial hidden state", b.h0.len(), b.batch * hd)?;
@@ -438,7 +559,11 @@ impl HostNet {
         }
         cache.batch = b.batch;
         cache.len = b.len;
-        cache.chunks.par_iter_mut().map(|c| pulp::Arch::new().dispatch(ForwardChunk { net: self, b, c })).collect()
+        Ok(())
+    }
+
+    fn forward_chunk(&self, b: &WindowBatch<'_>, c: &mut ChunkCache) -> Result<()> {
+        pulp::Arch::new().dispatch(ForwardChunk { net: self, b, c })
     }
 
     #[inline(always)]
@@ -450,7 +575,7 @@ impl HostNet {
         let z = sized(&mut cache.z, rows * hd);
         fill_rows(z, &self.fc_b);
         matmul(MatMut::new(z, rows, hd), MatRef::new(x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
-        math::tanh_slice(z);
+        self.accel.tanh_slice(z);
         let z = &cache.z;
         let y = sized(&mut cache.y, rows * hd);
         match &self.core {
@@ -489,7 +614,7 @@ impl HostNet {
                     for q in 0..seqs {
                         let row = q * l + t;
                         let s = row * hd..(row + 1) * hd;
-                        cell_forward(
+                        self.accel.cell_forward(
                             &mut gates[row * g4..(row + 1) * g4],
                             bias,
                             &c_prev[s.clone()],
@@ -503,7 +628,7 @@ impl HostNet {
             HostCore::Linear { w_t, b: bias, .. } => {
                 fill_rows(y, bias);
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
-                math::tanh_slice(y);
+                self.accel.tanh_slice(y);
             }
         }
         let out = sized(&mut cache.out, rows * no);
@@ -519,23 +644,47 @@ impl HostNet {
         cache: &'c mut WindowCache,
         d_out: &[f32],
     ) -> Result<&'c Gradients> {
+        self.check_backward(b, cache, d_out)?;
+        cache.chunks.par_iter_mut().map(|c| self.backward_chunk(b, c, d_out)).collect::<Result<()>>()?;
+        sum_chunk_gradients(cache)
+    }
+
+    /// The backward passes of two nets in one parallel loop, paired chunk by chunk as in
+    /// [`HostNet::forward_pair`]; `d_out` are the two nets' output gradients.
+    pub fn backward_pair<'a, 'b>(
+        first: Pass<'_, 'a>,
+        d_first: &[f32],
+        second: Pass<'_, 'b>,
+        d_second: &[f32],
+    ) -> Result<(&'a Gradients, &'b Gradients)> {
+        first.net.check_backward(first.batch, first.cache, d_first)?;
+        second.net.check_backward(second.batch, second.cache, d_second)?;
+        paired(first.cache, second.cache)
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|(x, y)| {
+                if let Some(c) = x {
+                    first.net.backward_chunk(first.batch, c, d_first)?;
+                }
+                if let Some(c) = y {
+                    second.net.backward_chunk(second.batch, c, d_second)?;
+                }
+                Ok(())
+            })
+            .collect::<Result<()>>()?;
+        Ok((sum_chunk_gradients(first.cache)?, sum_chunk_gradients(second.cache)?))
+    }
+
+    fn check_backward(&self, b: &WindowBatch<'_>, cache: &WindowCache, d_out: &[f32]) -> Result<()> {
         self.check("output gradient", d_out.len(), cache.batch * cache.len * self.n_out)?;
         if cache.batch != b.batch || cache.len != b.len {
             return Err(CoreError::Kernel("backward got another batch than its forward".into()));
         }
-        cache
-            .chunks
-            .par_iter_mut()
-            .map(|c| pulp::Arch::new().dispatch(BackwardChunk { net: self, b, c, d_out }))
-            .collect::<Result<()>>()?;
-        // Sum the chunks' gradients into the first, in chunk order (reproducible).
-        let (head, rest) = cache.chunks.split_first_mut().ok_or_else(|| CoreError::Kernel("empty batch".into()))?;
-        for other in rest.iter() {
-            for (t, g) in head.grads.iter_mut().zip(&other.grads) {
-                t.iter_mut().zip(g).for_each(|(a, v)| *a += v);
-            }
-        }
-        Ok(&head.grads)
+        Ok(())
+    }
+
+    fn backward_chunk(&self, b: &WindowBatch<'_>, c: &mut ChunkCache, d_out: &[f32]) -> Result<()> {
+        pulp::Arch::new().dispatch(BackwardChunk { net: self, b, c, d_out })
     }
 
     #[inline(always)]
@@ -586,7 +735,7 @@ impl HostNet {
                         for ((d, a), n) in dh.iter_mut().zip(&d_y[s.clone()]).zip(&dh_next[qs.clone()]) {
                             *d = a + n;
                         }
-                        cell_backward(
+                        self.accel.cell_backward(
                             &c.gates[row * g4..(row + 1) * g4],
                             &c.c_prev[s.clone()],
                             &c.tanh_c[s],
@@ -718,4 +867,35 @@ fn chunk_ranges(batch: usize) -> Vec<(usize, usize)> {
     let parts = if threads > 1 { (4 * threads).min(batch.div_ceil(64)).max(threads) } else { 1 };
     let parts = parts.min(batch.div_ceil(8)).max(1);
     (0..parts).map(|j| (j * batch / parts, (j + 1) * batch / parts - j * batch / parts)).filter(|r| r.1 > 0).collect()
+}
+
+/// One net's part of a paired pass: the net, its window batch and its cache.
+#[derive(Debug)]
+pub struct Pass<'x, 'c> {
+    /// The net.
+    pub net: &'x HostNet,
+    /// Its window batch.
+    pub batch: &'x WindowBatch<'x>,
+    /// Its forward's cache.
+    pub cache: &'c mut WindowCache,
+}
+
+/// Chunk `i` of both caches side by side (None where one cache has fewer chunks).
+type ChunkPair<'c> = (Option<&'c mut ChunkCache>, Option<&'c mut ChunkCache>);
+
+fn paired<'c>(first: &'c mut WindowCache, second: &'c mut WindowCache) -> Vec<ChunkPair<'c>> {
+    let n = first.chunks.len().max(second.chunks.len());
+    let (mut xs, mut ys) = (first.chunks.iter_mut(), second.chunks.iter_mut());
+    (0..n).map(|_| (xs.next(), ys.next())).collect()
+}
+
+/// Sums the chunks' gradients into the first, in chunk order (reproducible).
+fn sum_chunk_gradients(cache: &mut WindowCache) -> Result<&Gradients> {
+    let (head, rest) = cache.chunks.split_first_mut().ok_or_else(|| CoreError::Kernel("empty batch".into()))?;
+    for other in rest.iter() {
+        for (t, g) in head.grads.iter_mut().zip(&other.grads) {
+            t.iter_mut().zip(g).for_each(|(a, v)| *a += v);
+        }
+    }
+    Ok(&head.grads)
 }
