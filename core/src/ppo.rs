@@ -2,6 +2,7 @@
 //! the value loss (eq. 8), global grad-norm clipping and Adam, separately for actor and critic.
 
 use crate::config::{AlgorithmConfig, Kernels};
+use crate::fused::objective::{ActorTerms, eq7_actor_objective, eq8_critic_objective};
 use crate::fused::{HostNet, Pass, WindowBatch, WindowCache};
 use crate::nn::{LstmState, Net, Param};
 use crate::policy::ActionHead;
@@ -488,6 +489,24 @@ fn net_gradients(
     }
 }
 
+/// The approximate KL `E[old_logp - logp]` and the fraction of steps whose ratio left the
+/// clip range, over the unmasked steps.
+fn kl_and_clip_fraction(mask: &[f32], log_probs: &[f32], old: &[f32], clip: f64) -> (f64, f64) {
+    let (mut kl, mut clipped, mut count) = (0.0f64, 0.0f64, 0.0f64);
+    for ((m, new), old) in mask.iter().zip(log_probs).zip(old) {
+        if *m > 0.0 {
+            let diff = (*old - *new) as f64;
+            kl += diff;
+            if ((-diff).exp() - 1.0).abs() > clip {
+                clipped += 1.0;
+            }
+            count += 1.0;
+        }
+    }
+    let count = count.max(1.0);
+    (kl / count, clipped / count)
+}
+
 /// Per-step values gathered for a batch, `[B * L]`, zero on padding.
 fn gather(all: &[Window], windows: &[usize], seq_len: usize, f: impl Fn(usize) -> f32) -> Vec<f32> {
     let mut out = vec![0.0f32; windows.len() * seq_len];
@@ -540,7 +559,7 @@ pub struct UpdateStats {
 struct FusedStep {
     a_cache: WindowCache,
     c_cache: WindowCache,
-    a_extra: Vec<Tensor>,
+    a_extra: Vec<Vec<f32>>,
     actor_stats: [f64; 4],
     critic_loss: f64,
 }
@@ -549,7 +568,7 @@ impl FusedStep {
     /// The actor optimizer's gradients: the net's (host) then the others (tape).
     fn actor_grads(&self) -> Result<Vec<Grad<'_>>> {
         let mut g: Vec<Grad<'_>> = self.a_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect();
-        g.extend(self.a_extra.iter().map(Grad::Tensor));
+        g.extend(self.a_extra.iter().map(|g| Grad::Host(g)));
         Ok(g)
     }
 
@@ -706,23 +725,12 @@ impl Learner {
         let (loss, _, entropy) = eq7_actor_loss(&logp, &old_t, &adv_t, &ent, &mask, cfg.clip, cfg.entropy_coef)?;
         // Diagnostics on the host.
         let lp: Vec<f32> = logp.to_dtype(DType::F32)?.to_vec1()?;
-        let (mut kl, mut clipped, mut count) = (0.0f64, 0.0f64, 0.0f64);
-        for ((m, new), old) in inputs.batch.mask.iter().zip(&lp).zip(&inputs.old) {
-            if *m > 0.0 {
-                let diff = (*old - *new) as f64;
-                kl += diff;
-                if ((-diff).exp() - 1.0).abs() > cfg.clip {
-                    clipped += 1.0;
-                }
-                count += 1.0;
-            }
-        }
-        let count = count.max(1.0);
+        let (kl, clipped) = kl_and_clip_fraction(&inputs.batch.mask, &lp, &inputs.old, cfg.clip);
         let stats = [
             loss.to_dtype(DType::F64)?.to_scalar::<f64>()?,
             entropy.to_dtype(DType::F64)?.to_scalar::<f64>()?,
-            kl / count,
-            clipped / count,
+            kl,
+            clipped,
         ];
         Ok((loss, stats))
     }
@@ -838,31 +846,33 @@ impl Learner {
             Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
             Pass { net: &a_net, batch: &a_view, cache: &mut a_cache },
         )?;
-        let leaf = |net: &Net, host: &HostNet, cache: &WindowCache| -> Result<Var> {
-            Ok(Var::from_tensor(&Tensor::from_vec(cache.outputs(), (cache.rows(), host.outputs()), net.device())?)?)
-        };
-        let (a_out, c_out) = (leaf(&self.actor, &a_net, &a_cache)?, leaf(&self.critic, &c_net, &c_cache)?);
-        let (actor, critic) = rayon::join(
-            || -> Result<_> {
-                let (loss, stats) = self.actor_objective(&a_in, a_out.as_tensor(), cfg)?;
-                let store = loss.backward()?;
-                // The tape's gradients of the parameters outside the net (the log-std).
-                let extra = self.actor_opt.params()[self.actor.params().len()..]
-                    .iter()
-                    .map(|p| match store.get(p.var.as_tensor()) {
-                        Some(g) => Ok(g.clone()),
-                        None => Ok(p.var.as_tensor().zeros_like()?),
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                Ok((output_gradient(&store, &a_out)?, extra, stats))
+        let log_std = self.log_std_host()?;
+        let (a_out, c_out) = (a_cache.outputs(), c_cache.outputs());
+        let (actor, (critic_loss, d_critic)) = rayon::join(
+            || {
+                eq7_actor_objective(&ActorTerms {
+                    head: self.head,
+                    out: &a_out,
+                    actions: &a_in.actions,
+                    log_std: &log_std,
+                    old: &a_in.old,
+                    adv: &a_in.adv,
+                    mask: &a_in.batch.mask,
+                    clip: cfg.clip,
+                    entropy_coef: cfg.entropy_coef,
+                })
             },
-            || -> Result<_> {
-                let loss = self.critic_objective(&c_in, c_out.as_tensor(), cfg)?;
-                let store = loss.backward()?;
-                Ok((output_gradient(&store, &c_out)?, loss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
-            },
+            || eq8_critic_objective(&c_out, &c_in.returns, &c_in.old, &c_in.batch.mask, cfg.value_clip),
         );
-        let ((d_actor, a_extra, actor_stats), (d_critic, critic_loss)) = (actor?, critic?);
+        let (kl, clipped) = kl_and_clip_fraction(&a_in.batch.mask, &actor.log_probs, &a_in.old, cfg.clip);
+        let actor_stats = [actor.loss, actor.entropy, kl, clipped];
+        // The actor optimizer's parameters after the net's: the log-std of a Gaussian head.
+        let extra = self.actor_opt.params().len() - self.actor.params().len();
+        let a_extra = if extra == 0 { Vec::new() } else { vec![actor.d_log_std] };
+        if a_extra.len() != extra {
+            return Err(CoreError::Kernel(format!("{extra} actor parameters outside the net, expected the log-std")));
+        }
+        let d_actor = actor.d_out;
         HostNet::backward_pair(
             Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
             &d_critic,

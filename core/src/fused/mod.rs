@@ -20,6 +20,7 @@
 
 pub mod gemm;
 pub mod math;
+pub mod objective;
 #[cfg(target_arch = "x86_64")]
 pub mod simd;
 
@@ -209,9 +210,8 @@ struct ChunkCache {
     z: Vec<f32>,
     /// Gate activations i, f, g, o `[rows, 4H]` (LSTM).
     gates: Vec<f32>,
-    /// State entering each step `[rows, H]` (LSTM).
+    /// Hidden state entering each step `[rows, H]` (LSTM).
     h_prev: Vec<f32>,
-    c_prev: Vec<f32>,
     /// The new cell state and its tanh (LSTM).
     c: Vec<f32>,
     tanh_c: Vec<f32>,
@@ -375,6 +375,27 @@ fn cell_backward(gates: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: 
     }
     for (dc, f) in dc.iter_mut().zip(gf) {
         *dc *= f;
+    }
+}
+
+/// The cell state entering window step `t` of sequence `seq` of the batch: zero after a reset,
+/// the window's initial state at step 0, else the state step `t - 1` left, the last row of
+/// `before` (the chunk's cell states up to this row, batch-major).
+#[inline(always)]
+fn cell_entering<'a>(
+    b: &'a WindowBatch<'_>,
+    before: &'a [f32],
+    zeros: &'a [f32],
+    seq: usize,
+    t: usize,
+    hd: usize,
+) -> &'a [f32] {
+    if b.reset.is_some_and(|r| r[seq * b.len + t]) {
+        zeros
+    } else if t == 0 {
+        &b.c0[seq * hd..(seq + 1) * hd]
+    } else {
+        &before[before.len() - hd..]
     }
 }
 
@@ -584,25 +605,21 @@ impl HostNet {
                 let gates = sized(&mut cache.gates, rows * g4);
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), false)?;
                 let h_prev = sized(&mut cache.h_prev, rows * hd);
-                let c_prev = sized(&mut cache.c_prev, rows * hd);
                 let c = sized(&mut cache.c, rows * hd);
                 let tanh_c = sized(&mut cache.tanh_c, rows * hd);
                 let h = y;
+                let zeros = vec![0.0f32; hd];
                 for t in 0..l {
+                    // h_prev is gathered (the recurrent product and the weight gradient read it
+                    // as one matrix); c_prev is read where it lies.
                     for q in 0..seqs {
                         let at = (q * l + t) * hd..(q * l + t + 1) * hd;
-                        let reset = b.reset.is_some_and(|r| r[(first + q) * l + t]);
-                        if reset {
-                            h_prev[at.clone()].fill(0.0);
-                            c_prev[at].fill(0.0);
+                        if b.reset.is_some_and(|r| r[(first + q) * l + t]) {
+                            h_prev[at].fill(0.0);
                         } else if t == 0 {
-                            let s = (first + q) * hd..(first + q + 1) * hd;
-                            h_prev[at.clone()].copy_from_slice(&b.h0[s.clone()]);
-                            c_prev[at].copy_from_slice(&b.c0[s]);
+                            h_prev[at].copy_from_slice(&b.h0[(first + q) * hd..(first + q + 1) * hd]);
                         } else {
-                            let before = at.start - hd..at.start;
-                            h_prev[at.clone()].copy_from_slice(&h[before.clone()]);
-                            c_prev[at].copy_from_slice(&c[before]);
+                            h_prev[at.clone()].copy_from_slice(&h[at.start - hd..at.start]);
                         }
                     }
                     matmul(
@@ -614,11 +631,13 @@ impl HostNet {
                     for q in 0..seqs {
                         let row = q * l + t;
                         let s = row * hd..(row + 1) * hd;
+                        let (before, from_row) = c.split_at_mut(row * hd);
+                        let c_prev = cell_entering(b, before, &zeros, first + q, t, hd);
                         self.accel.cell_forward(
                             &mut gates[row * g4..(row + 1) * g4],
                             bias,
-                            &c_prev[s.clone()],
-                            &mut c[s.clone()],
+                            c_prev,
+                            &mut from_row[..hd],
                             &mut tanh_c[s.clone()],
                             &mut h[s],
                         );
@@ -695,13 +714,31 @@ impl HostNet {
         let d_out = &d_out_all[first * l * no..(first + seqs) * l * no];
         let x = &b.x[first * l * ni..(first + seqs) * l * ni];
         // Gradient buffers in `Net::params` order.
-        let shapes: Vec<usize> = match &self.core {
-            HostCore::Lstm { .. } => vec![hd * ni, hd, 4 * hd * hd, 4 * hd * hd, 4 * hd, 4 * hd, no * hd, no],
-            HostCore::Linear { .. } => vec![hd * ni, hd, hd * hd, hd, no * hd, no],
+        // (size, summed row by row): the weight gradients are written whole by their products,
+        // only the summed bias gradients start from zero (zeroing every buffer was 1.6 % of a
+        // navigation minibatch, eight chunks a net).
+        let shapes: Vec<(usize, bool)> = match &self.core {
+            HostCore::Lstm { .. } => vec![
+                (hd * ni, false),
+                (hd, true),
+                (4 * hd * hd, false),
+                (4 * hd * hd, false),
+                (4 * hd, true),
+                (4 * hd, false),
+                (no * hd, false),
+                (no, true),
+            ],
+            HostCore::Linear { .. } => {
+                vec![(hd * ni, false), (hd, true), (hd * hd, false), (hd, true), (no * hd, false), (no, true)]
+            }
         };
         c.grads.resize_with(shapes.len(), Vec::new);
-        for (g, n) in c.grads.iter_mut().zip(&shapes) {
-            zeroed(g, *n);
+        for (g, &(n, summed)) in c.grads.iter_mut().zip(&shapes) {
+            if summed {
+                zeroed(g, n);
+            } else {
+                sized(g, n);
+            }
         }
         let k = c.grads.len();
         let (g_fc, rest) = c.grads.split_at_mut(2);
@@ -724,6 +761,7 @@ impl HostNet {
                 let dh_next = zeroed(&mut c.dh_next, seqs * hd);
                 let dc = zeroed(&mut c.dc, seqs * hd);
                 let dh = sized(&mut c.dh, hd);
+                let zeros = &vec![0.0f32; hd];
                 // The bias gradient is summed per step, while each row of d_gates is in cache.
                 let (g_weights, g_biases) = g_core.split_at_mut(2);
                 let g_bias = &mut g_biases[0];
@@ -737,7 +775,7 @@ impl HostNet {
                         }
                         self.accel.cell_backward(
                             &c.gates[row * g4..(row + 1) * g4],
-                            &c.c_prev[s.clone()],
+                            cell_entering(b, &c.c[..row * hd], zeros, first + q, t, hd),
                             &c.tanh_c[s],
                             dh,
                             &mut dc[qs],
