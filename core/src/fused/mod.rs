@@ -15,8 +15,10 @@
 //! The stock candle path ([`crate::nn::Net::window`]) stays the reference: tests check the
 //! outputs and gradients of the two agree.
 //!
-//! Layouts are row-major and batch-major: the row of sequence `b` at window step `t` is
-//! `b * L + t`, the same order as the stock path's outputs.
+//! Layouts are row-major. The window batch, the outputs and their gradients are batch-major
+//! (the row of sequence `b` at window step `t` is `b * L + t`, the stock path's order); inside a
+//! chunk everything is time-major, so each step's rows are contiguous and the state a step
+//! leaves is where the next step reads it (see [`ChunkCache`]).
 
 pub mod gemm;
 pub mod math;
@@ -202,25 +204,39 @@ pub struct WindowBatch<'a> {
 
 /// What [`HostNet::forward`] keeps for the backward pass, and the backward's buffers, per
 /// chunk. Kept between minibatches (see [`WindowCache`]) so the same memory is reused.
+///
+/// Time-major within the chunk: the row of its sequence `q` at window step `t` is
+/// `t * seqs + q`, so a step's rows are one contiguous block, and the states can be kept in
+/// `L + 1` blocks where block `t` is what enters step `t` and block `t + 1` what it leaves:
+/// the previous step's state is read where it lies, never copied.
 #[derive(Debug, Clone, Default)]
 struct ChunkCache {
     first: usize,
     seqs: usize,
+    /// The chunk's inputs `[rows, in]`, gathered from the batch-major window batch.
+    x: Vec<f32>,
     /// tanh of the input layer `[rows, H]`.
     z: Vec<f32>,
     /// Gate activations i, f, g, o `[rows, 4H]` (LSTM).
     gates: Vec<f32>,
-    /// Hidden state entering each step `[rows, H]` (LSTM).
-    h_prev: Vec<f32>,
-    /// The new cell state and its tanh (LSTM).
-    c: Vec<f32>,
+    /// Hidden and cell states `[(L + 1) * seqs, H]` (LSTM): block t enters step t (zero after a
+    /// reset), block t + 1 receives the step's new state. Without resets, blocks 1..=L of `hs`
+    /// are the LSTM's outputs.
+    hs: Vec<f32>,
+    cs: Vec<f32>,
+    /// tanh of each step's new cell state `[rows, H]` (LSTM).
     tanh_c: Vec<f32>,
-    /// Output of the middle layer `[rows, H]`.
+    /// Output of the middle layer `[rows, H]`: the feed-forward core's, or the LSTM's when the
+    /// batch has resets (`hs` then holds zeros where a reset follows).
     y: Vec<f32>,
+    /// Whether the LSTM's outputs are in `y` rather than in `hs`.
+    y_apart: bool,
     /// Net outputs `[rows, out]`.
     out: Vec<f32>,
-    /// Backward buffers: gradients of y, z and the gate pre-activations; the carried
-    /// recurrent gradients; this chunk's parameter gradients.
+    /// Backward buffers: the outputs' gradient, gathered; gradients of y, z and the gate
+    /// pre-activations; the gradient sent back through h; the carried cell gradient; one row of
+    /// dh; this chunk's parameter gradients.
+    d_out: Vec<f32>,
     d_y: Vec<f32>,
     d_z: Vec<f32>,
     d_gates: Vec<f32>,
@@ -237,6 +253,7 @@ pub struct WindowCache {
     chunks: Vec<ChunkCache>,
     batch: usize,
     len: usize,
+    n_out: usize,
 }
 
 impl WindowCache {
@@ -252,9 +269,13 @@ impl WindowCache {
 
     /// Outputs `[B * L, out]`, row `b * L + t`.
     pub fn outputs(&self) -> Vec<f32> {
-        let mut out = Vec::with_capacity(self.chunks.iter().map(|c| c.out.len()).sum());
-        for c in &self.chunks {
-            out.extend_from_slice(&c.out);
+        let no = self.n_out;
+        let mut out = vec![0.0f32; self.batch * self.len * no];
+        for c in self.chunks.iter().filter(|_| no > 0) {
+            for (row, o) in c.out.chunks_exact(no).enumerate() {
+                let at = ((c.first + row % c.seqs) * self.len + row / c.seqs) * no;
+                out[at..at + no].copy_from_slice(o);
+            }
         }
         out
     }
@@ -286,13 +307,18 @@ fn fill_rows(dst: &mut [f32], bias: &[f32]) {
     }
 }
 
-/// `acc[j] += sum_r m[r, j]`.
-#[inline(always)]
+/// `acc[j] += sum_r m[r, j]`, summed in f64: these sums run over every row of a chunk, and the
+/// loss gradients they add up often cancel, where an f32 sum in one row order or another
+/// differs from the reference in the last digits that matter.
 fn add_column_sums(acc: &mut [f32], m: &[f32]) {
+    let mut sum = vec![0.0f64; acc.len()];
     for row in m.chunks_exact(acc.len()) {
-        for (a, v) in acc.iter_mut().zip(row) {
-            *a += v;
+        for (a, v) in sum.iter_mut().zip(row) {
+            *a += f64::from(*v);
         }
+    }
+    for (a, s) in acc.iter_mut().zip(sum) {
+        *a = (f64::from(*a) + s) as f32;
     }
 }
 
@@ -375,27 +401,6 @@ fn cell_backward(gates: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: 
     }
     for (dc, f) in dc.iter_mut().zip(gf) {
         *dc *= f;
-    }
-}
-
-/// The cell state entering window step `t` of sequence `seq` of the batch: zero after a reset,
-/// the window's initial state at step 0, else the state step `t - 1` left, the last row of
-/// `before` (the chunk's cell states up to this row, batch-major).
-#[inline(always)]
-fn cell_entering<'a>(
-    b: &'a WindowBatch<'_>,
-    before: &'a [f32],
-    zeros: &'a [f32],
-    seq: usize,
-    t: usize,
-    hd: usize,
-) -> &'a [f32] {
-    if b.reset.is_some_and(|r| r[seq * b.len + t]) {
-        zeros
-    } else if t == 0 {
-        &b.c0[seq * hd..(seq + 1) * hd]
-    } else {
-        &before[before.len() - hd..]
     }
 }
 
@@ -580,6 +585,7 @@ impl HostNet {
         }
         cache.batch = b.batch;
         cache.len = b.len;
+        cache.n_out = self.n_out;
         Ok(())
     }
 
@@ -592,67 +598,87 @@ impl HostNet {
         let (hd, l, ni, no) = (self.hidden, b.len, self.n_in, self.n_out);
         let (first, seqs) = (cache.first, cache.seqs);
         let rows = seqs * l;
-        let x = &b.x[first * l * ni..(first + seqs) * l * ni];
+        let reset = |q: usize, t: usize| b.reset.is_some_and(|r| r[(first + q) * l + t]);
+        // Inputs, time-major.
+        let x = sized(&mut cache.x, rows * ni);
+        for (row, dst) in x.chunks_exact_mut(ni).enumerate() {
+            let at = ((first + row % seqs) * l + row / seqs) * ni;
+            dst.copy_from_slice(&b.x[at..at + ni]);
+        }
         let z = sized(&mut cache.z, rows * hd);
         fill_rows(z, &self.fc_b);
-        matmul(MatMut::new(z, rows, hd), MatRef::new(x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
+        matmul(MatMut::new(z, rows, hd), MatRef::new(&cache.x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
         self.accel.tanh_slice(z);
         let z = &cache.z;
-        let y = sized(&mut cache.y, rows * hd);
         match &self.core {
             HostCore::Lstm { w_ih_t, w_hh_t, bias, .. } => {
                 let g4 = 4 * hd;
                 let gates = sized(&mut cache.gates, rows * g4);
                 matmul(MatMut::new(gates, rows, g4), MatRef::new(z, rows, hd), MatRef::new(w_ih_t, hd, g4), false)?;
-                let h_prev = sized(&mut cache.h_prev, rows * hd);
-                let c = sized(&mut cache.c, rows * hd);
+                let hs = sized(&mut cache.hs, rows * hd + seqs * hd);
+                let cs = sized(&mut cache.cs, rows * hd + seqs * hd);
                 let tanh_c = sized(&mut cache.tanh_c, rows * hd);
-                let h = y;
-                let zeros = vec![0.0f32; hd];
-                for t in 0..l {
-                    // h_prev is gathered (the recurrent product and the weight gradient read it
-                    // as one matrix); c_prev is read where it lies.
-                    for q in 0..seqs {
-                        let at = (q * l + t) * hd..(q * l + t + 1) * hd;
-                        if b.reset.is_some_and(|r| r[(first + q) * l + t]) {
-                            h_prev[at].fill(0.0);
-                        } else if t == 0 {
-                            h_prev[at].copy_from_slice(&b.h0[(first + q) * hd..(first + q + 1) * hd]);
-                        } else {
-                            h_prev[at.clone()].copy_from_slice(&h[at.start - hd..at.start]);
-                        }
+                // With a reset inside the chunk, hs holds the zeroed state entering the reset
+                // step and the outputs go to y.
+                cache.y_apart = (0..seqs).any(|q| (1..l).any(|t| reset(q, t)));
+                let y = sized(&mut cache.y, if cache.y_apart { rows * hd } else { 0 });
+                for q in 0..seqs {
+                    let (h0, c0) = (&mut hs[q * hd..(q + 1) * hd], &mut cs[q * hd..(q + 1) * hd]);
+                    if reset(q, 0) {
+                        h0.fill(0.0);
+                        c0.fill(0.0);
+                    } else {
+                        h0.copy_from_slice(&b.h0[(first + q) * hd..(first + q + 1) * hd]);
+                        c0.copy_from_slice(&b.c0[(first + q) * hd..(first + q + 1) * hd]);
                     }
+                }
+                for t in 0..l {
+                    let blk = t * seqs;
+                    let (h_in, h_out) = hs.split_at_mut((blk + seqs) * hd);
                     matmul(
-                        MatMut::strided(gates, t * g4, seqs, g4, l * g4),
-                        MatRef::strided(h_prev, t * hd, seqs, hd, l * hd),
+                        MatMut::new(&mut gates[blk * g4..(blk + seqs) * g4], seqs, g4),
+                        MatRef::new(&h_in[blk * hd..], seqs, hd),
                         MatRef::new(w_hh_t, hd, g4),
                         true,
                     )?;
+                    let (c_in, c_out) = cs.split_at_mut((blk + seqs) * hd);
                     for q in 0..seqs {
-                        let row = q * l + t;
+                        let row = blk + q;
                         let s = row * hd..(row + 1) * hd;
-                        let (before, from_row) = c.split_at_mut(row * hd);
-                        let c_prev = cell_entering(b, before, &zeros, first + q, t, hd);
+                        let next = q * hd..(q + 1) * hd;
+                        let h = if cache.y_apart { &mut y[s.clone()] } else { &mut h_out[next.clone()] };
                         self.accel.cell_forward(
                             &mut gates[row * g4..(row + 1) * g4],
                             bias,
-                            c_prev,
-                            &mut from_row[..hd],
+                            &c_in[s.clone()],
+                            &mut c_out[next.clone()],
                             &mut tanh_c[s.clone()],
-                            &mut h[s],
+                            h,
                         );
+                        if cache.y_apart {
+                            // The state entering step t + 1: zero where it resets.
+                            if t + 1 < l && reset(q, t + 1) {
+                                h_out[next.clone()].fill(0.0);
+                                c_out[next].fill(0.0);
+                            } else {
+                                h_out[next].copy_from_slice(&y[s]);
+                            }
+                        }
                     }
                 }
             }
             HostCore::Linear { w_t, b: bias, .. } => {
+                let y = sized(&mut cache.y, rows * hd);
                 fill_rows(y, bias);
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
                 self.accel.tanh_slice(y);
             }
         }
+        let lstm = matches!(self.core, HostCore::Lstm { .. });
         let out = sized(&mut cache.out, rows * no);
         fill_rows(out, &self.out_b);
-        matmul(MatMut::new(out, rows, no), MatRef::new(&cache.y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)
+        let y = if lstm && !cache.y_apart { &cache.hs[seqs * hd..(seqs + rows) * hd] } else { &cache.y[..rows * hd] };
+        matmul(MatMut::new(out, rows, no), MatRef::new(y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)
     }
 
     /// Gradients of every parameter ([`Net::params`] order) given `d_out`, the loss gradient
@@ -711,9 +737,12 @@ impl HostNet {
         let (hd, l, ni, no) = (self.hidden, b.len, self.n_in, self.n_out);
         let (first, seqs) = (c.first, c.seqs);
         let rows = seqs * l;
-        let d_out = &d_out_all[first * l * no..(first + seqs) * l * no];
-        let x = &b.x[first * l * ni..(first + seqs) * l * ni];
-        // Gradient buffers in `Net::params` order.
+        // The outputs' gradient, time-major.
+        let d_out = sized(&mut c.d_out, rows * no);
+        for (row, dst) in d_out.chunks_exact_mut(no).enumerate() {
+            let at = ((first + row % seqs) * l + row / seqs) * no;
+            dst.copy_from_slice(&d_out_all[at..at + no]);
+        }
         // (size, summed row by row): the weight gradients are written whole by their products,
         // only the summed bias gradients start from zero (zeroing every buffer was 1.6 % of a
         // navigation minibatch, eight chunks a net).
@@ -740,15 +769,13 @@ impl HostNet {
                 sized(g, n);
             }
         }
+        let lstm = matches!(self.core, HostCore::Lstm { .. });
+        let y = if lstm && !c.y_apart { &c.hs[seqs * hd..(seqs + rows) * hd] } else { &c.y[..rows * hd] };
+        let d_out = &c.d_out;
         let k = c.grads.len();
         let (g_fc, rest) = c.grads.split_at_mut(2);
         let (g_core, g_out) = rest.split_at_mut(k - 4);
-        matmul(
-            MatMut::new(&mut g_out[0], no, hd),
-            MatRef::new(d_out, rows, no).t(),
-            MatRef::new(&c.y, rows, hd),
-            false,
-        )?;
+        matmul(MatMut::new(&mut g_out[0], no, hd), MatRef::new(d_out, rows, no).t(), MatRef::new(y, rows, hd), false)?;
         add_column_sums(&mut g_out[1], d_out);
         // d_y: gradient of the middle layer's output.
         let d_y = sized(&mut c.d_y, rows * hd);
@@ -761,13 +788,13 @@ impl HostNet {
                 let dh_next = zeroed(&mut c.dh_next, seqs * hd);
                 let dc = zeroed(&mut c.dc, seqs * hd);
                 let dh = sized(&mut c.dh, hd);
-                let zeros = &vec![0.0f32; hd];
                 // The bias gradient is summed per step, while each row of d_gates is in cache.
                 let (g_weights, g_biases) = g_core.split_at_mut(2);
                 let g_bias = &mut g_biases[0];
                 for t in (0..l).rev() {
+                    let blk = t * seqs;
                     for q in 0..seqs {
-                        let row = q * l + t;
+                        let row = blk + q;
                         let s = row * hd..(row + 1) * hd;
                         let qs = q * hd..(q + 1) * hd;
                         for ((d, a), n) in dh.iter_mut().zip(&d_y[s.clone()]).zip(&dh_next[qs.clone()]) {
@@ -775,7 +802,7 @@ impl HostNet {
                         }
                         self.accel.cell_backward(
                             &c.gates[row * g4..(row + 1) * g4],
-                            cell_entering(b, &c.c[..row * hd], zeros, first + q, t, hd),
+                            &c.cs[s.clone()],
                             &c.tanh_c[s],
                             dh,
                             &mut dc[qs],
@@ -788,7 +815,7 @@ impl HostNet {
                     if t > 0 {
                         matmul(
                             MatMut::new(dh_next, seqs, hd),
-                            MatRef::strided(d_gates, t * g4, seqs, g4, l * g4),
+                            MatRef::new(&d_gates[blk * g4..(blk + seqs) * g4], seqs, g4),
                             MatRef::new(w_hh, g4, hd),
                             false,
                         )?;
@@ -810,10 +837,11 @@ impl HostNet {
                     MatRef::new(&c.z, rows, hd),
                     false,
                 )?;
+                // The states entering the steps, blocks 0..L of hs, as one matrix.
                 matmul(
                     MatMut::new(&mut g_weights[1], g4, hd),
                     MatRef::new(d_gates, rows, g4).t(),
-                    MatRef::new(&c.h_prev, rows, hd),
+                    MatRef::new(&c.hs[..rows * hd], rows, hd),
                     false,
                 )?;
                 let (b_ih, b_hh) = g_core.split_at_mut(3);
@@ -838,7 +866,7 @@ impl HostNet {
         for (d, z) in d_z.iter_mut().zip(&c.z) {
             *d *= 1.0 - z * z;
         }
-        matmul(MatMut::new(&mut g_fc[0], hd, ni), MatRef::new(d_z, rows, hd).t(), MatRef::new(x, rows, ni), false)?;
+        matmul(MatMut::new(&mut g_fc[0], hd, ni), MatRef::new(d_z, rows, hd).t(), MatRef::new(&c.x, rows, ni), false)?;
         add_column_sums(&mut g_fc[1], d_z);
         Ok(())
     }
