@@ -18,7 +18,7 @@
 //! Layouts are row-major. The window batch, the outputs and their gradients are batch-major
 //! (the row of sequence `b` at window step `t` is `b * L + t`, the stock path's order); inside a
 //! chunk everything is time-major, so each step's rows are contiguous and the state a step
-//! leaves is where the next step reads it (see [`ChunkCache`]).
+//! leaves is where the next step reads it (see `ChunkCache`).
 
 pub mod gemm;
 pub mod math;
