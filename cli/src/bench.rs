@@ -96,9 +96,10 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     let c_ids: Vec<usize> = (0..b.min(r.critic_windows.len())).collect();
     let mut stats = UpdateStats::default();
     let mut times = Vec::new();
+    let mut session = trainer.learner.session();
     for _ in 0..7 {
         let t = Instant::now();
-        trainer.learner.minibatch(&r, &a_ids, &c_ids, &s.algorithm, &mut stats)?;
+        session.minibatch(&r, &a_ids, &c_ids, &s.algorithm, &mut stats)?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     println!(

@@ -18,8 +18,10 @@ fn minibatch(c: &mut Criterion) {
             let (cfg, mut learner, r) = case.setup(kernels, 1, 0).unwrap();
             let ids: Vec<usize> = (0..case.batch).collect();
             let mut stats = UpdateStats::default();
+            // In one session, as `Learner::update` runs its minibatches.
+            let mut session = learner.session();
             group.bench_function(format!("{}/{name}/1-thread", case.name), |b| {
-                b.iter(|| learner.minibatch(&r, &ids, &ids, &cfg, &mut stats).unwrap())
+                b.iter(|| session.minibatch(&r, &ids, &ids, &cfg, &mut stats).unwrap())
             });
         }
     }

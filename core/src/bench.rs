@@ -161,9 +161,11 @@ impl TorchCase {
         let ids: Vec<usize> = (0..self.batch).collect();
         let mut stats = UpdateStats::default();
         let mut times = Vec::with_capacity(runs);
+        // In one session, as `Learner::update` runs its minibatches.
+        let mut session = learner.session();
         for j in 0..warmup + runs {
             let t = Instant::now();
-            learner.minibatch(&r, &ids, &ids, &cfg, &mut stats)?;
+            session.minibatch(&r, &ids, &ids, &cfg, &mut stats)?;
             if j >= warmup {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
             }

@@ -140,6 +140,17 @@ fn adam_param<T: AdamFloat>(p: &Param, g: &[T], m: &mut [T], v: &mut [T], k: Ada
     Ok(())
 }
 
+/// One Adam step on a host copy `w` of `p`'s weights, then `p` set from it.
+fn adam_host(p: &Param, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamStep) -> Result<()> {
+    if g.len() != w.len() || m.len() != w.len() {
+        return Err(CoreError::Kernel(format!("gradient or host copy of `{}` has the wrong size", p.name)));
+    }
+    f32::adam(w, g, m, v, k);
+    let t = p.var.as_tensor();
+    p.var.set(&Tensor::from_slice(w, t.dims(), t.device())?)?;
+    Ok(())
+}
+
 impl Adam {
     /// Zero moments for `params`.
     pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
@@ -166,24 +177,42 @@ impl Adam {
     /// [`Adam::apply_scaled`] with gradients from either source; the parameters are updated
     /// in parallel on the caller's rayon threads.
     pub fn apply_grads(&mut self, grads: &[Grad<'_>], scale: f64) -> Result<()> {
-        if grads.len() != self.params.len() {
-            return Err(CoreError::Kernel(format!("{} gradients for {} parameters", grads.len(), self.params.len())));
+        self.apply_host(grads, scale, &mut [])
+    }
+
+    /// [`Adam::apply_grads`] where the first `host.len()` parameters (f32) also have a host
+    /// copy: it is updated in place and the parameter set from it, so the two stay equal.
+    pub fn apply_host(&mut self, grads: &[Grad<'_>], scale: f64, host: &mut [Vec<f32>]) -> Result<()> {
+        if grads.len() != self.params.len() || host.len() > self.params.len() {
+            return Err(CoreError::Kernel(format!(
+                "{} gradients and {} host copies for {} parameters",
+                grads.len(),
+                host.len(),
+                self.params.len()
+            )));
         }
         self.step += 1;
         let t = self.step as i32;
         let k = AdamStep { scale, lr: self.lr, c1: 1.0 - BETA1.powi(t), c2: 1.0 - BETA2.powi(t) };
+        let mut copies: Vec<Option<&mut Vec<f32>>> = host.iter_mut().map(Some).collect();
+        copies.resize_with(self.params.len(), || None);
         self.params
             .par_iter()
             .zip(self.m.par_iter_mut())
             .zip(self.v.par_iter_mut())
             .zip(grads.par_iter())
-            .map(|(((p, m), v), g)| match (m, v) {
-                (Moment::F64(m), Moment::F64(v)) => adam_param::<f64>(p, &g.host::<f64>()?, m, v, k),
-                (Moment::F32(m), Moment::F32(v)) => match g {
+            .zip(copies.par_iter_mut())
+            .map(|((((p, m), v), g), copy)| match (m, v, copy) {
+                (Moment::F32(m), Moment::F32(v), Some(w)) => match g {
+                    Grad::Host(g) => adam_host(p, w, g, m, v, k),
+                    Grad::Tensor(_) => adam_host(p, w, &g.host::<f32>()?, m, v, k),
+                },
+                (Moment::F64(m), Moment::F64(v), None) => adam_param::<f64>(p, &g.host::<f64>()?, m, v, k),
+                (Moment::F32(m), Moment::F32(v), None) => match g {
                     Grad::Host(g) => adam_param::<f32>(p, g, m, v, k),
                     Grad::Tensor(_) => adam_param::<f32>(p, &g.host::<f32>()?, m, v, k),
                 },
-                _ => Err(CoreError::Kernel(format!("optimizer moments of `{}` have mixed precision", p.name))),
+                _ => Err(CoreError::Kernel(format!("optimizer state of `{}` has mixed precision", p.name))),
             })
             .collect()
     }
@@ -578,6 +607,34 @@ impl FusedStep {
     }
 }
 
+/// A run of minibatch updates on one learner. With the fused kernels it keeps host copies of
+/// both nets' weights, updated in place by each optimizer step (which then sets the nets from
+/// them), so a minibatch neither copies the weights out of the nets nor allocates their
+/// transposes afresh: that was 0.25 ms of a 12.3 ms 64 x 40 minibatch, and more of the
+/// optimizer's 0.5 ms (measured). Holding the learner mutably, nothing else can change the
+/// weights while the copies live.
+#[derive(Debug)]
+pub struct UpdateSession<'l> {
+    learner: &'l mut Learner,
+    /// The actor's and the critic's host copies, once a fused minibatch has made them.
+    hosts: Option<(HostNet, HostNet)>,
+}
+
+impl UpdateSession<'_> {
+    /// One minibatch, as [`Learner::minibatch`].
+    pub fn minibatch(
+        &mut self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+        s: &mut UpdateStats,
+    ) -> Result<()> {
+        let hosts = &mut self.hosts;
+        self.learner.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s, hosts))
+    }
+}
+
 /// Actor, critic and their optimizers.
 #[derive(Debug)]
 pub struct Learner {
@@ -787,7 +844,13 @@ impl Learner {
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
     ) -> Result<()> {
-        self.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s))
+        self.session().minibatch(r, a_ids, c_ids, cfg, s)
+    }
+
+    /// A run of minibatch updates (see [`UpdateSession`]); [`Learner::update`] runs its
+    /// epochs in one.
+    pub fn session(&mut self) -> UpdateSession<'_> {
+        UpdateSession { learner: self, hosts: None }
     }
 
     /// The unclipped gradients of a minibatch's actor loss (actor windows `a_ids`; actor
@@ -835,16 +898,23 @@ impl Learner {
     /// phases: the two forwards, paired chunk by chunk over the threads; the two losses and
     /// their output gradients (candle's tape), side by side; the two backwards, paired again.
     /// The nets' gradients stay in the returned caches, on the host.
-    fn fused_step(&self, r: &Rollout, a_ids: &[usize], c_ids: &[usize], cfg: &AlgorithmConfig) -> Result<FusedStep> {
+    #[allow(clippy::too_many_arguments)]
+    fn fused_step(
+        &self,
+        r: &Rollout,
+        a_ids: &[usize],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+        a_net: &HostNet,
+        c_net: &HostNet,
+    ) -> Result<FusedStep> {
         let (a_in, c_in) = rayon::join(|| self.actor_inputs(r, a_ids, cfg), || self.critic_inputs(r, c_ids, cfg));
-        let (a_net, c_net) = rayon::join(|| HostNet::from_net(&self.actor), || HostNet::from_net(&self.critic));
-        let (a_net, c_net) = (a_net?, c_net?);
         let (mut a_cache, mut c_cache) = (take_cache(&self.actor_cache), take_cache(&self.critic_cache));
         let (a_view, c_view) = (a_in.batch.view(), c_in.batch.view());
         // The critic first in each pair: it is the larger net.
         HostNet::forward_pair(
-            Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
-            Pass { net: &a_net, batch: &a_view, cache: &mut a_cache },
+            Pass { net: c_net, batch: &c_view, cache: &mut c_cache },
+            Pass { net: a_net, batch: &a_view, cache: &mut a_cache },
         )?;
         let log_std = self.log_std_host()?;
         let (a_out, c_out) = (a_cache.outputs(), c_cache.outputs());
@@ -874,9 +944,9 @@ impl Learner {
         }
         let d_actor = actor.d_out;
         HostNet::backward_pair(
-            Pass { net: &c_net, batch: &c_view, cache: &mut c_cache },
+            Pass { net: c_net, batch: &c_view, cache: &mut c_cache },
             &d_critic,
-            Pass { net: &a_net, batch: &a_view, cache: &mut a_cache },
+            Pass { net: a_net, batch: &a_view, cache: &mut a_cache },
             &d_actor,
         )?;
         Ok(FusedStep { a_cache, c_cache, a_extra, actor_stats, critic_loss })
@@ -890,7 +960,8 @@ impl Learner {
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<MinibatchGradients> {
-        let step = self.fused_step(r, a_ids, c_ids, cfg)?;
+        let (a_net, c_net) = self.host_nets()?;
+        let step = self.fused_step(r, a_ids, c_ids, cfg, &a_net, &c_net)?;
         let tensors = |grads: Vec<Grad<'_>>, params: &[Param]| -> Result<Vec<Tensor>> {
             grads
                 .iter()
@@ -908,6 +979,12 @@ impl Learner {
         Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
 
+    /// Host copies of both nets' current weights.
+    fn host_nets(&self) -> Result<(HostNet, HostNet)> {
+        let (a, c) = rayon::join(|| HostNet::from_net(&self.actor), || HostNet::from_net(&self.critic));
+        Ok((a?, c?))
+    }
+
     fn return_caches(&self, step: FusedStep) {
         return_cache(&self.actor_cache, step.a_cache);
         return_cache(&self.critic_cache, step.c_cache);
@@ -920,22 +997,42 @@ impl Learner {
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
+        hosts: &mut Option<(HostNet, HostNet)>,
     ) -> Result<()> {
         let max = cfg.max_grad_norm;
-        let step = |opt: &mut Adam, g: &[Grad<'_>]| -> Result<f64> {
+        let step = |opt: &mut Adam, g: &[Grad<'_>], host: &mut [Vec<f32>]| -> Result<f64> {
             let norm = global_norm_of(g)?;
-            opt.apply_grads(g, clip_coefficient(norm, max))?;
+            opt.apply_host(g, clip_coefficient(norm, max), host)?;
             Ok(norm)
         };
         let (norms, st, vloss) = if uses_fused(&self.actor, self.kernels) && uses_fused(&self.critic, self.kernels) {
-            // The fused kernels' gradients go to the optimizers straight from the host.
-            let fused = self.fused_step(r, a_ids, c_ids, cfg)?;
+            // The fused kernels' gradients go to the optimizers straight from the host, and
+            // the optimizers update the host copies the next minibatch runs on.
+            let (mut a_net, mut c_net) = match hosts.take() {
+                Some(h) => h,
+                None => self.host_nets()?,
+            };
+            let fused = self.fused_step(r, a_ids, c_ids, cfg, &a_net, &c_net)?;
             let (ga, gc) = (fused.actor_grads()?, fused.critic_grads()?);
             let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
-            let norms = rayon::join(|| step(actor_opt, &ga), || step(critic_opt, &gc));
+            let norms = rayon::join(
+                || {
+                    let norm = step(actor_opt, &ga, a_net.params_mut());
+                    a_net.derive();
+                    norm
+                },
+                || {
+                    let norm = step(critic_opt, &gc, c_net.params_mut());
+                    c_net.derive();
+                    norm
+                },
+            );
             let out = (norms, fused.actor_stats, fused.critic_loss);
             drop((ga, gc));
             self.return_caches(fused);
+            if out.0.0.is_ok() && out.0.1.is_ok() {
+                *hosts = Some((a_net, c_net));
+            }
             out
         } else {
             let MinibatchGradients { actor: ga, critic: gc, actor_stats, critic_loss } =
@@ -943,7 +1040,7 @@ impl Learner {
             let (ga, gc): (Vec<Grad<'_>>, Vec<Grad<'_>>) =
                 (ga.iter().map(Grad::Tensor).collect(), gc.iter().map(Grad::Tensor).collect());
             let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
-            (rayon::join(|| step(actor_opt, &ga), || step(critic_opt, &gc)), actor_stats, critic_loss)
+            (rayon::join(|| step(actor_opt, &ga, &mut []), || step(critic_opt, &gc, &mut [])), actor_stats, critic_loss)
         };
         s.actor_grad_norm += norms.0?;
         s.critic_grad_norm += norms.1?;
@@ -970,6 +1067,7 @@ impl Learner {
         self.critic_opt.lr = lr.1;
         let batches = r.actor_windows.len().div_ceil(cfg.batch_windows).max(1);
         let mut s = UpdateStats::default();
+        let mut session = self.session();
         for _ in 0..cfg.epochs {
             let a_order = shuffled(r.actor_windows.len(), rng);
             let c_order = shuffled(r.critic_windows.len(), rng);
@@ -982,7 +1080,7 @@ impl Learner {
                 if a_ids.is_empty() || c_ids.is_empty() {
                     continue;
                 }
-                self.minibatch(r, a_ids, c_ids, cfg, &mut s)?;
+                session.minibatch(r, a_ids, c_ids, cfg, &mut s)?;
             }
         }
         let m = s.minibatches.max(1) as f64;

@@ -175,3 +175,39 @@ fn learner_gradients_fused_equal_stock_on_the_reference_cases() {
         }
     }
 }
+
+#[test]
+fn a_session_of_minibatches_equals_minibatches_one_by_one() {
+    // A session keeps host copies of the weights between minibatches; each minibatch on its
+    // own copies them out of the nets afresh. Both must train the same nets, bit for bit.
+    use macrpo_core::bench::TORCH_CASES;
+    use macrpo_core::config::Kernels;
+    use macrpo_core::ppo::UpdateStats;
+    for case in &TORCH_CASES[..2] {
+        let (cfg, mut one_by_one, r) = case.setup(Kernels::Fused, 2, 11).unwrap();
+        let (_, mut in_session, _) = case.setup(Kernels::Fused, 2, 11).unwrap();
+        let ids: Vec<usize> = (0..case.batch).collect();
+        let (mut s1, mut s2) = (UpdateStats::default(), UpdateStats::default());
+        let mut session = in_session.session();
+        for _ in 0..3 {
+            one_by_one.minibatch(&r, &ids, &ids, &cfg, &mut s1).unwrap();
+            session.minibatch(&r, &ids, &ids, &cfg, &mut s2).unwrap();
+        }
+        drop(session);
+        assert_eq!(s1, s2, "{}", case.name);
+        let params = |l: &macrpo_core::ppo::Learner| -> Vec<Vec<f32>> {
+            l.actor_opt
+                .params()
+                .iter()
+                .chain(l.critic_opt.params())
+                .map(|p| p.var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                .collect()
+        };
+        let (a, b) = (params(&one_by_one), params(&in_session));
+        assert!(a.iter().all(|x| x.iter().all(|v| v.is_finite())));
+        assert_eq!(a, b, "{}: the weights differ", case.name);
+        // And training moved them.
+        let (_, fresh, _) = case.setup(Kernels::Fused, 2, 11).unwrap();
+        assert_ne!(params(&fresh), a, "{}", case.name);
+    }
+}

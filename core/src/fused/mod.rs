@@ -36,26 +36,19 @@ fn host(v: &candle_core::Var) -> Result<Vec<f32>> {
     Ok(v.as_tensor().to_dtype(DType::F32)?.flatten_all()?.to_vec1()?)
 }
 
+/// What the kernels need of the middle layer besides its canonical parameters.
 #[derive(Debug, Clone)]
 enum HostCore {
     Lstm {
-        /// `[4H, H]`.
-        w_ih: Vec<f32>,
-        /// `[4H, H]`.
-        w_hh: Vec<f32>,
-        /// Transposes `[H, 4H]`, for the forward products.
+        /// Transposes of `W_ih` and `W_hh`, `[H, 4H]`, for the forward products.
         w_ih_t: Vec<f32>,
         w_hh_t: Vec<f32>,
         /// `b_ih + b_hh`, `[4H]`.
         bias: Vec<f32>,
     },
     Linear {
-        /// `[H, H]`.
-        w: Vec<f32>,
-        /// Its transpose.
+        /// The transpose of the core's weight `[H, H]`.
         w_t: Vec<f32>,
-        /// `[H]`.
-        b: Vec<f32>,
     },
 }
 
@@ -138,21 +131,21 @@ impl Accel {
     }
 }
 
-/// A host (f32) copy of a [`Net`]'s weights, on which the fused kernels run.
+/// A host (f32) copy of a [`Net`]'s weights, on which the fused kernels run: the parameters
+/// in [`Net::params`] order, and the transposes and sums the kernels read, derived from them.
 #[derive(Debug, Clone)]
 pub struct HostNet {
     accel: Accel,
     n_in: usize,
     hidden: usize,
     n_out: usize,
-    fc_b: Vec<f32>,
+    /// The parameters, flattened, in [`Net::params`] order: input layer weight and bias, the
+    /// core's (LSTM: `W_ih`, `W_hh`, `b_ih`, `b_hh`), output layer weight and bias.
+    params: Vec<Vec<f32>>,
     core: HostCore,
-    out_w: Vec<f32>,
-    out_b: Vec<f32>,
-    /// Transposes of the input layer's weight `[H, in]` and of `out_w`: `gemm` runs the forward
-    /// products 15-60 % faster with a row-major right-hand side than with a transposed view
-    /// (measured at these shapes). The input weight itself is not needed: no gradient flows to
-    /// the inputs.
+    /// Transposes of the input layer's weight `[H, in]` and of the output weight: `gemm` runs
+    /// the forward products 15-60 % faster with a row-major right-hand side than with a
+    /// transposed view (measured at these shapes).
     fc_wt: Vec<f32>,
     out_wt: Vec<f32>,
 }
@@ -160,9 +153,9 @@ pub struct HostNet {
 /// The transpose of a row-major `rows x cols` matrix, in 16 x 16 tiles: the weights are
 /// transposed again before every minibatch, and a plain double loop, writing a column at a
 /// time, took 2 % of a 64 x 40 minibatch (perf, 2 threads).
-fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+fn transpose_into(t: &mut Vec<f32>, m: &[f32], rows: usize, cols: usize) {
     const TILE: usize = 16;
-    let mut t = vec![0.0f32; m.len()];
+    let t = sized(t, m.len());
     for r0 in (0..rows).step_by(TILE) {
         for c0 in (0..cols).step_by(TILE) {
             for r in r0..(r0 + TILE).min(rows) {
@@ -173,7 +166,6 @@ fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
             }
         }
     }
-    t
 }
 
 /// Reusable buffers of [`HostNet::step`], so inference allocates nothing once warm.
@@ -411,40 +403,75 @@ impl HostNet {
     /// Copies `net`'s current weights.
     pub fn from_net(net: &Net) -> Result<Self> {
         let hidden = net.hidden();
+        let params = net.params().iter().map(|p| host(&p.var)).collect::<Result<Vec<_>>>()?;
         let core = match &net.core {
-            Core::Lstm(l) => {
-                let b_ih = host(&l.bias_ih)?;
-                let b_hh = host(&l.bias_hh)?;
-                let (w_ih, w_hh) = (host(&l.weight_ih)?, host(&l.weight_hh)?);
-                HostCore::Lstm {
-                    w_ih_t: transpose(&w_ih, 4 * hidden, hidden),
-                    w_hh_t: transpose(&w_hh, 4 * hidden, hidden),
-                    w_ih,
-                    w_hh,
-                    bias: b_ih.iter().zip(&b_hh).map(|(a, b)| a + b).collect(),
-                }
-            }
-            Core::Linear(l) => {
-                let w = host(&l.weight)?;
-                HostCore::Linear { w_t: transpose(&w, hidden, hidden), w, b: host(&l.bias)? }
-            }
+            Core::Lstm(_) => HostCore::Lstm { w_ih_t: Vec::new(), w_hh_t: Vec::new(), bias: Vec::new() },
+            Core::Linear(_) => HostCore::Linear { w_t: Vec::new() },
         };
-        let fc_w = host(&net.input.weight)?;
-        let out_w = host(&net.head.weight)?;
-        let out_b = host(&net.head.bias)?;
-        let (n_in, n_out) = (fc_w.len() / hidden, out_b.len());
-        Ok(HostNet {
+        let (n_in, n_out) = (params[0].len() / hidden, params[params.len() - 1].len());
+        let mut host = HostNet {
             accel: Accel::detect(),
             n_in,
             hidden,
             n_out,
-            fc_wt: transpose(&fc_w, hidden, n_in),
-            out_wt: transpose(&out_w, n_out, hidden),
-            fc_b: host(&net.input.bias)?,
+            params,
             core,
-            out_w,
-            out_b,
-        })
+            fc_wt: Vec::new(),
+            out_wt: Vec::new(),
+        };
+        host.derive();
+        Ok(host)
+    }
+
+    /// The parameters, in [`Net::params`] order, to change in place: call
+    /// [`HostNet::derive`] afterwards.
+    pub fn params_mut(&mut self) -> &mut [Vec<f32>] {
+        &mut self.params
+    }
+
+    /// The parameters, in [`Net::params`] order.
+    pub fn params(&self) -> &[Vec<f32>] {
+        &self.params
+    }
+
+    /// Recomputes the transposes and sums the kernels read from the parameters, reusing their
+    /// buffers.
+    pub fn derive(&mut self) {
+        let (h, ni, no) = (self.hidden, self.n_in, self.n_out);
+        let p = &self.params;
+        transpose_into(&mut self.fc_wt, &p[0], h, ni);
+        transpose_into(&mut self.out_wt, &p[p.len() - 2], no, h);
+        match &mut self.core {
+            HostCore::Lstm { w_ih_t, w_hh_t, bias } => {
+                transpose_into(w_ih_t, &p[2], 4 * h, h);
+                transpose_into(w_hh_t, &p[3], 4 * h, h);
+                bias.clear();
+                bias.extend(p[4].iter().zip(&p[5]).map(|(a, b)| a + b));
+            }
+            HostCore::Linear { w_t } => transpose_into(w_t, &p[2], h, h),
+        }
+    }
+
+    fn fc_b(&self) -> &[f32] {
+        &self.params[1]
+    }
+
+    /// The core's first weight: `W_ih` of the LSTM, the feed-forward core's weight.
+    fn core_w(&self) -> &[f32] {
+        &self.params[2]
+    }
+
+    /// `W_hh` (LSTM), the feed-forward core's bias.
+    fn core_second(&self) -> &[f32] {
+        &self.params[3]
+    }
+
+    fn out_w(&self) -> &[f32] {
+        &self.params[self.params.len() - 2]
+    }
+
+    fn out_b(&self) -> &[f32] {
+        &self.params[self.params.len() - 1]
     }
 
     /// Input width.
@@ -498,7 +525,7 @@ impl HostNet {
         self.check("step output", out.len(), rows * self.n_out)?;
         scratch.z.resize(rows * hd, 0.0);
         let z = &mut scratch.z[..rows * hd];
-        fill_rows(z, &self.fc_b);
+        fill_rows(z, self.fc_b());
         matmul(
             MatMut::new(z, rows, hd),
             MatRef::new(x, rows, self.n_in),
@@ -521,16 +548,16 @@ impl HostNet {
                 }
                 h
             }
-            HostCore::Linear { w_t, b, .. } => {
+            HostCore::Linear { w_t } => {
                 scratch.y.resize(rows * hd, 0.0);
                 let y = &mut scratch.y[..rows * hd];
-                fill_rows(y, b);
+                fill_rows(y, self.core_second());
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
                 self.accel.tanh_slice(y);
                 y
             }
         };
-        fill_rows(out, &self.out_b);
+        fill_rows(out, self.out_b());
         matmul(
             MatMut::new(out, rows, self.n_out),
             MatRef::new(y, rows, hd),
@@ -606,7 +633,7 @@ impl HostNet {
             dst.copy_from_slice(&b.x[at..at + ni]);
         }
         let z = sized(&mut cache.z, rows * hd);
-        fill_rows(z, &self.fc_b);
+        fill_rows(z, self.fc_b());
         matmul(MatMut::new(z, rows, hd), MatRef::new(&cache.x, rows, ni), MatRef::new(&self.fc_wt, ni, hd), true)?;
         self.accel.tanh_slice(z);
         let z = &cache.z;
@@ -667,16 +694,16 @@ impl HostNet {
                     }
                 }
             }
-            HostCore::Linear { w_t, b: bias, .. } => {
+            HostCore::Linear { w_t } => {
                 let y = sized(&mut cache.y, rows * hd);
-                fill_rows(y, bias);
+                fill_rows(y, self.core_second());
                 matmul(MatMut::new(y, rows, hd), MatRef::new(z, rows, hd), MatRef::new(w_t, hd, hd), true)?;
                 self.accel.tanh_slice(y);
             }
         }
         let lstm = matches!(self.core, HostCore::Lstm { .. });
         let out = sized(&mut cache.out, rows * no);
-        fill_rows(out, &self.out_b);
+        fill_rows(out, self.out_b());
         let y = if lstm && !cache.y_apart { &cache.hs[seqs * hd..(seqs + rows) * hd] } else { &cache.y[..rows * hd] };
         matmul(MatMut::new(out, rows, no), MatRef::new(y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)
     }
@@ -779,10 +806,11 @@ impl HostNet {
         add_column_sums(&mut g_out[1], d_out);
         // d_y: gradient of the middle layer's output.
         let d_y = sized(&mut c.d_y, rows * hd);
-        matmul(MatMut::new(d_y, rows, hd), MatRef::new(d_out, rows, no), MatRef::new(&self.out_w, no, hd), false)?;
+        matmul(MatMut::new(d_y, rows, hd), MatRef::new(d_out, rows, no), MatRef::new(self.out_w(), no, hd), false)?;
         let d_z = sized(&mut c.d_z, rows * hd);
         match &self.core {
-            HostCore::Lstm { w_ih, w_hh, .. } => {
+            HostCore::Lstm { .. } => {
+                let (w_ih, w_hh) = (self.core_w(), self.core_second());
                 let g4 = 4 * hd;
                 let d_gates = sized(&mut c.d_gates, rows * g4);
                 let dh_next = zeroed(&mut c.dh_next, seqs * hd);
@@ -848,7 +876,8 @@ impl HostNet {
                 b_hh[0].copy_from_slice(&b_ih[2]);
                 matmul(MatMut::new(d_z, rows, hd), MatRef::new(d_gates, rows, g4), MatRef::new(w_ih, g4, hd), false)?;
             }
-            HostCore::Linear { w, .. } => {
+            HostCore::Linear { .. } => {
+                let w = self.core_w();
                 // d_pre = d_y * (1 - y^2), in place.
                 for (d, y) in d_y.iter_mut().zip(&c.y) {
                     *d *= 1.0 - y * y;
