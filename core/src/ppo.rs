@@ -84,18 +84,40 @@ macro_rules! adam_float {
     ($t:ty) => {
         impl AdamFloat for $t {
             fn adam(w: &mut [$t], g: &[$t], m: &mut [$t], v: &mut [$t], k: AdamStep) {
+                pulp::Arch::new().dispatch(AdamLoop { w, g, m, v, k });
+            }
+        }
+
+        impl pulp::WithSimd for AdamLoop<'_, $t> {
+            type Output = ();
+            // Inlined into `dispatch`'s function for the CPU's best instruction set, so the loop
+            // is vectorised for it (16 lanes with AVX-512).
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _: S) {
+                let AdamLoop { w, g, m, v, k } = self;
                 let (b1, b2, eps) = (BETA1 as $t, BETA2 as $t, EPS as $t);
-                let (scale, lr, c1, c2) = (k.scale as $t, k.lr as $t, k.c1 as $t, k.c2 as $t);
+                // PyTorch's form: step lr / c1, denominator sqrt(v) / sqrt(c2) + eps.
+                let (scale, step, inv_sqrt_c2) = (k.scale as $t, (k.lr / k.c1) as $t, (1.0 / k.c2.sqrt()) as $t);
                 for (((w, g), m), v) in w.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                     let g = g * scale;
                     *m = b1 * *m + (1.0 - b1) * g;
                     *v = b2 * *v + (1.0 - b2) * g * g;
-                    *w -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+                    *w -= step * *m / (v.sqrt() * inv_sqrt_c2 + eps);
                 }
             }
         }
     };
 }
+
+/// One Adam step's slices, for [`pulp`]'s dispatch.
+struct AdamLoop<'a, T> {
+    w: &'a mut [T],
+    g: &'a [T],
+    m: &'a mut [T],
+    v: &'a mut [T],
+    k: AdamStep,
+}
+
 adam_float!(f32);
 adam_float!(f64);
 
@@ -122,11 +144,25 @@ impl Grad<'_> {
         Ok(match self {
             Grad::Tensor(g) => match g.dtype() {
                 DType::F64 => g.flatten_all()?.to_vec1::<f64>()?.iter().map(|v| v * v).sum::<f64>(),
-                _ => g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?.iter().map(|v| (v * v) as f64).sum(),
+                _ => sum_of_squares(&g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?),
             },
-            Grad::Host(g) => g.iter().map(|v| f64::from(*v) * f64::from(*v)).sum(),
+            Grad::Host(g) => sum_of_squares(g),
         })
     }
+}
+
+/// `sum g^2` in f64 with eight running sums, which the compiler vectorises; one running sum
+/// waits on every add (0.13 ms for the critic's 136 k gradients, measured).
+fn sum_of_squares(g: &[f32]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = g.chunks_exact(8);
+    let tail: f64 = chunks.remainder().iter().map(|v| f64::from(*v) * f64::from(*v)).sum();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += f64::from(*v) * f64::from(*v);
+        }
+    }
+    acc.iter().sum::<f64>() + tail
 }
 
 fn adam_param<T: AdamFloat>(p: &Param, g: &[T], m: &mut [T], v: &mut [T], k: AdamStep) -> Result<()> {

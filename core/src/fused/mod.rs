@@ -443,8 +443,7 @@ impl HostNet {
         transpose_into(&mut self.out_wt, &p[p.len() - 2], no, h);
         match &mut self.core {
             HostCore::Lstm { w_ih_t, w_hh_t, bias } => {
-                transpose_into(w_ih_t, &p[2], 4 * h, h);
-                transpose_into(w_hh_t, &p[3], 4 * h, h);
+                rayon::join(|| transpose_into(w_ih_t, &p[2], 4 * h, h), || transpose_into(w_hh_t, &p[3], 4 * h, h));
                 bias.clear();
                 bias.extend(p[4].iter().zip(&p[5]).map(|(a, b)| a + b));
             }
