@@ -81,27 +81,76 @@ fn clamp_with_derivative(x: f32, lo: f32, hi: f32) -> (f32, f32) {
     (above.min(hi), d_lo * d_hi)
 }
 
-/// Eq. 7 (PPO's clipped surrogate with the entropy bonus) and its gradients, on the host.
+/// Steps per parallel block of [`eq7_actor_objective`]: the blocks' sums are added in block
+/// order, so the result does not depend on the thread count.
+const BLOCK: usize = 256;
+
+/// One block's sums: clipped surrogate, entropy, log-std gradient.
+#[derive(Debug, Default)]
+struct BlockSums {
+    surrogate: f64,
+    entropy: f64,
+    d_log_std: Vec<f64>,
+}
+
+/// Eq. 7 (PPO's clipped surrogate with the entropy bonus) and its gradients, on the host, in
+/// parallel over blocks of steps on the caller's rayon threads.
 pub fn eq7_actor_objective(t: &ActorTerms<'_>) -> ActorObjective {
+    use rayon::prelude::*;
     let n = t.old.len();
     let outs = t.head.outputs();
     let count = t.mask.iter().map(|m| f64::from(*m)).sum::<f64>().max(1.0);
-    let (lo, hi) = ((1.0 - t.clip) as f32, (1.0 + t.clip) as f32);
-    let mut o = ActorObjective {
-        log_probs: vec![0.0; n],
-        d_out: vec![0.0; n * outs],
-        d_log_std: match t.head {
-            ActionHead::Gaussian { dim } => vec![0.0; dim],
-            ActionHead::Categorical { .. } => Vec::new(),
-        },
-        ..ActorObjective::default()
+    let dims = match t.head {
+        ActionHead::Gaussian { dim } => dim,
+        ActionHead::Categorical { .. } => 0,
     };
-    let (mut surrogate, mut entropy) = (0.0f64, 0.0f64);
+    let mut log_probs = vec![0.0f32; n];
+    let mut d_out = vec![0.0f32; n * outs];
+    let sums: Vec<BlockSums> = log_probs
+        .par_chunks_mut(BLOCK)
+        .zip(d_out.par_chunks_mut(BLOCK * outs))
+        .enumerate()
+        .map(|(b, (lp, d))| block(t, b * BLOCK, lp, d, count, dims))
+        .collect();
+    let (mut surrogate, mut entropy, mut d_log_std) = (0.0f64, 0.0f64, vec![0.0f64; dims]);
+    for b in sums {
+        surrogate += b.surrogate;
+        entropy += b.entropy;
+        for (d, s) in d_log_std.iter_mut().zip(b.d_log_std) {
+            *d += s;
+        }
+    }
+    let entropy = entropy / count;
+    ActorObjective {
+        loss: -(surrogate / count + t.entropy_coef * entropy),
+        entropy,
+        log_probs,
+        d_out,
+        d_log_std: d_log_std.into_iter().map(|d| d as f32).collect(),
+    }
+}
+
+/// Steps `first..first + log_probs.len()` of eq. 7: their log-probabilities and output
+/// gradients into the slices, their sums returned.
+fn block(
+    t: &ActorTerms<'_>,
+    first: usize,
+    log_probs: &mut [f32],
+    d_out: &mut [f32],
+    count: f64,
+    dims: usize,
+) -> BlockSums {
+    let outs = t.head.outputs();
+    let (lo, hi) = ((1.0 - t.clip) as f32, (1.0 + t.clip) as f32);
     // The entropy term's gradient per unmasked step: d(-c * mean entropy) / d(entropy_i).
     let d_ent = (-t.entropy_coef / count) as f32;
-    let mut d_log_std = vec![0.0f64; o.d_log_std.len()];
-    let sigma: Vec<f32> = t.log_std.iter().map(|l| l.exp()).collect();
-    for i in 0..n {
+    let sigma: Vec<f32> = t.log_std.iter().take(dims).map(|l| l.exp()).collect();
+    let gaussian_entropy: f32 = t.log_std.iter().take(dims).map(|l| l + (0.5 + 0.5 * LOG_2PI)).sum();
+    let mut sums = BlockSums { d_log_std: vec![0.0; dims], ..BlockSums::default() };
+    // A categorical row's log-softmax, computed once.
+    let mut log_softmax = vec![0.0f32; outs];
+    for (j, (lp, d_row)) in log_probs.iter_mut().zip(d_out.chunks_exact_mut(outs)).enumerate() {
+        let i = first + j;
         let row = &t.out[i * outs..(i + 1) * outs];
         let (logp, ent) = match t.head {
             ActionHead::Gaussian { dim } => {
@@ -111,26 +160,30 @@ pub fn eq7_actor_objective(t: &ActorTerms<'_>) -> ActorObjective {
                     let z = (a[k] - row[k]) / sigma[k];
                     logp += -0.5 * z * z - t.log_std[k] - 0.5 * LOG_2PI;
                 }
-                let ent: f32 = t.log_std.iter().map(|l| l + (0.5 + 0.5 * LOG_2PI)).sum();
-                (logp, ent)
+                (logp, gaussian_entropy)
             }
             ActionHead::Categorical { .. } => {
                 let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
                 let log_z = max + row.iter().map(|v| (v - max).exp()).sum::<f32>().ln();
+                let mut ent = 0.0f32;
+                for (l, v) in log_softmax.iter_mut().zip(row) {
+                    *l = v - log_z;
+                    ent -= l.exp() * *l;
+                }
                 let chosen = (t.actions[i] as usize).min(outs.saturating_sub(1));
-                let ent: f32 = -row.iter().map(|v| (v - log_z).exp() * (v - log_z)).sum::<f32>();
-                (row[chosen] - log_z, ent)
+                (log_softmax[chosen], ent)
             }
         };
-        o.log_probs[i] = logp;
+        *lp = logp;
         let m = t.mask[i];
         let ratio = (logp - t.old[i]).exp();
         let unclipped = ratio * t.adv[i];
         let (clamped, d_clamp) = clamp_with_derivative(ratio, lo, hi);
         let clipped = clamped * t.adv[i];
-        surrogate += f64::from(m * unclipped.min(clipped));
-        entropy += f64::from(m * ent);
+        sums.surrogate += f64::from(m * unclipped.min(clipped));
+        sums.entropy += f64::from(m * ent);
         if m == 0.0 {
+            d_row.fill(0.0);
             continue;
         }
         // d loss / d logp_i: minus the surrogate's derivative for the ratio, times the ratio.
@@ -138,22 +191,18 @@ pub fn eq7_actor_objective(t: &ActorTerms<'_>) -> ActorObjective {
         let d_ratio = w * t.adv[i] + (1.0 - w) * t.adv[i] * d_clamp;
         let g = -(m / count as f32) * d_ratio * ratio;
         let e = d_ent * m;
-        let d_row = &mut o.d_out[i * outs..(i + 1) * outs];
         match t.head {
             ActionHead::Gaussian { dim } => {
                 let a = &t.actions[i * dim..(i + 1) * dim];
                 for k in 0..dim {
                     let z = (a[k] - row[k]) / sigma[k];
                     d_row[k] = g * z / sigma[k];
-                    d_log_std[k] += f64::from(g * (z * z - 1.0)) + f64::from(e);
+                    sums.d_log_std[k] += f64::from(g * (z * z - 1.0)) + f64::from(e);
                 }
             }
             ActionHead::Categorical { .. } => {
-                let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let log_z = max + row.iter().map(|v| (v - max).exp()).sum::<f32>().ln();
                 let chosen = (t.actions[i] as usize).min(outs.saturating_sub(1));
-                for (j, d) in d_row.iter_mut().enumerate() {
-                    let l = row[j] - log_z;
+                for (j, (d, l)) in d_row.iter_mut().zip(&log_softmax).enumerate() {
                     let p = l.exp();
                     let pick = if j == chosen { 1.0 } else { 0.0 };
                     // d logp / d o_j = [j = a] - p_j; d H / d o_j = -p_j (log p_j + H).
@@ -162,12 +211,7 @@ pub fn eq7_actor_objective(t: &ActorTerms<'_>) -> ActorObjective {
             }
         }
     }
-    for (d, s) in o.d_log_std.iter_mut().zip(d_log_std) {
-        *d = s as f32;
-    }
-    o.entropy = entropy / count;
-    o.loss = -(surrogate / count + t.entropy_coef * o.entropy);
-    o
+    sums
 }
 
 /// Eq. 8 (the critic's squared error, PPO2's clipped form for `value_clip > 0`) on the host:
@@ -248,7 +292,8 @@ mod tests {
     #[test]
     fn eq7_on_the_host_equals_candle() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let n = 200;
+        // More steps than one parallel block.
+        let n = 700;
         for head in [ActionHead::Gaussian { dim: 3 }, ActionHead::Categorical { n: 5 }] {
             let out: Vec<f32> = (0..n * head.outputs()).map(|_| rng.random_range(-2.0..2.0)).collect();
             let actions: Vec<f32> = match head {
