@@ -86,6 +86,8 @@ fn run(case: &Case, seed: u64, cache: &mut WindowCache) {
         let e = rel_error(g, &want);
         assert!(e < 1e-5, "gradient of {} differs by {e:e}", p.name);
     }
+    // The backward used up the forward (its gate activations became their gradients).
+    assert!(host.backward(&batch, cache, &f32s(&w_loss)).is_err(), "a second backward on one forward");
 
     // Without resets, stepping one row block at a time gives the window's outputs.
     if !case.resets {

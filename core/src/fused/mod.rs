@@ -112,22 +112,14 @@ impl Accel {
     }
 
     #[inline(always)]
-    fn cell_backward(
-        self,
-        gates: &[f32],
-        c_prev: &[f32],
-        tanh_c: &[f32],
-        dh: &[f32],
-        dc: &mut [f32],
-        dgates: &mut [f32],
-    ) {
+    fn cell_backward(self, gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if let Some(v4) = self.v4
-            && simd::cell_backward(v4, gates, c_prev, tanh_c, dh, dc, dgates)
+            && simd::cell_backward(v4, gates, c_prev, tanh_c, dh, dc)
         {
             return;
         }
-        cell_backward(gates, c_prev, tanh_c, dh, dc, dgates)
+        cell_backward(gates, c_prev, tanh_c, dh, dc)
     }
 }
 
@@ -225,13 +217,15 @@ struct ChunkCache {
     y_apart: bool,
     /// Net outputs `[rows, out]`.
     out: Vec<f32>,
-    /// Backward buffers: the outputs' gradient, gathered; gradients of y, z and the gate
-    /// pre-activations; the gradient sent back through h; the carried cell gradient; one row of
-    /// dh; this chunk's parameter gradients.
+    /// Whether a forward filled this cache since the last backward: the backward overwrites
+    /// the gate activations with their gradients, so it needs a forward of its own.
+    fresh: bool,
+    /// Backward buffers: the outputs' gradient, gathered; gradients of y and z (the gate
+    /// pre-activations' replace the activations in `gates`); the gradient sent back through h;
+    /// the carried cell gradient; one row of dh; this chunk's parameter gradients.
     d_out: Vec<f32>,
     d_y: Vec<f32>,
     d_z: Vec<f32>,
-    d_gates: Vec<f32>,
     dh_next: Vec<f32>,
     dc: Vec<f32>,
     dh: Vec<f32>,
@@ -365,34 +359,32 @@ fn cell_step(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
     }
 }
 
-/// The backward of [`cell_forward`] on one row: from `dh` (total gradient of h) and the
-/// carried `dc`, writes the gate pre-activation gradients and replaces `dc` with the gradient
-/// of the previous cell state.
+/// The backward of [`cell_forward`] on one row, in place: `gates` holds the activations
+/// i, f, g, o and receives the gradients of their pre-activations; from `dh` (total gradient
+/// of h) and the carried `dc`, which becomes the gradient of the previous cell state. Each
+/// gate's slot is overwritten only after its last read.
 #[inline(always)]
-fn cell_backward(gates: &[f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32], dgates: &mut [f32]) {
+fn cell_backward(gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) {
     let n = dc.len();
-    let (gi, gf, gg, go) = (&gates[..n], &gates[n..2 * n], &gates[2 * n..3 * n], &gates[3 * n..4 * n]);
-    let (di, rest) = dgates.split_at_mut(n);
-    let (df, rest) = rest.split_at_mut(n);
-    let (dg, d_o) = rest.split_at_mut(n);
+    let (gi, rest) = gates.split_at_mut(n);
+    let (gf, rest) = rest.split_at_mut(n);
+    let (gg, go) = rest.split_at_mut(n);
     // dc <- total gradient of this step's cell state.
-    for (((dc, dh), o), t) in dc.iter_mut().zip(dh).zip(go).zip(tanh_c) {
+    for (((dc, dh), o), t) in dc.iter_mut().zip(dh).zip(go.iter()).zip(tanh_c) {
         *dc += dh * o * (1.0 - t * t);
     }
-    for (((d, dh), o), t) in d_o.iter_mut().zip(dh).zip(go).zip(tanh_c) {
-        *d = dh * t * o * (1.0 - o);
+    for ((o, dh), t) in go.iter_mut().zip(dh).zip(tanh_c) {
+        *o = dh * t * *o * (1.0 - *o);
     }
-    for (((d, dc), i), g) in di.iter_mut().zip(dc.iter()).zip(gi).zip(gg) {
-        *d = dc * g * i * (1.0 - i);
+    for ((i, g), dc) in gi.iter_mut().zip(gg.iter_mut()).zip(dc.iter()) {
+        let (iv, gv) = (*i, *g);
+        *i = dc * gv * iv * (1.0 - iv);
+        *g = dc * iv * (1.0 - gv * gv);
     }
-    for (((d, dc), i), g) in dg.iter_mut().zip(dc.iter()).zip(gi).zip(gg) {
-        *d = dc * i * (1.0 - g * g);
-    }
-    for (((d, dc), f), cp) in df.iter_mut().zip(dc.iter()).zip(gf).zip(c_prev) {
-        *d = dc * cp * f * (1.0 - f);
-    }
-    for (dc, f) in dc.iter_mut().zip(gf) {
-        *dc *= f;
+    for ((f, dc), cp) in gf.iter_mut().zip(dc.iter_mut()).zip(c_prev) {
+        let fv = *f;
+        *f = *dc * cp * fv * (1.0 - fv);
+        *dc *= fv;
     }
 }
 
@@ -704,7 +696,9 @@ impl HostNet {
         let out = sized(&mut cache.out, rows * no);
         fill_rows(out, self.out_b());
         let y = if lstm && !cache.y_apart { &cache.hs[seqs * hd..(seqs + rows) * hd] } else { &cache.y[..rows * hd] };
-        matmul(MatMut::new(out, rows, no), MatRef::new(y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)
+        matmul(MatMut::new(out, rows, no), MatRef::new(y, rows, hd), MatRef::new(&self.out_wt, hd, no), true)?;
+        cache.fresh = true;
+        Ok(())
     }
 
     /// Gradients of every parameter ([`Net::params`] order) given `d_out`, the loss gradient
@@ -760,6 +754,9 @@ impl HostNet {
 
     #[inline(always)]
     fn backward_chunk_body(&self, b: &WindowBatch<'_>, c: &mut ChunkCache, d_out_all: &[f32]) -> Result<()> {
+        if !std::mem::take(&mut c.fresh) {
+            return Err(CoreError::Kernel("a backward needs a forward of its own (the last one used it up)".into()));
+        }
         let (hd, l, ni, no) = (self.hidden, b.len, self.n_in, self.n_out);
         let (first, seqs) = (c.first, c.seqs);
         let rows = seqs * l;
@@ -811,7 +808,9 @@ impl HostNet {
             HostCore::Lstm { .. } => {
                 let (w_ih, w_hh) = (self.core_w(), self.core_second());
                 let g4 = 4 * hd;
-                let d_gates = sized(&mut c.d_gates, rows * g4);
+                // The gate gradients replace the activations, row by row (a buffer of their
+                // own was another 2.6 MB stream per 64 x 40 critic chunk).
+                let d_gates = &mut c.gates;
                 let dh_next = zeroed(&mut c.dh_next, seqs * hd);
                 let dc = zeroed(&mut c.dc, seqs * hd);
                 let dh = sized(&mut c.dh, hd);
@@ -828,12 +827,11 @@ impl HostNet {
                             *d = a + n;
                         }
                         self.accel.cell_backward(
-                            &c.gates[row * g4..(row + 1) * g4],
+                            &mut d_gates[row * g4..(row + 1) * g4],
                             &c.cs[s.clone()],
                             &c.tanh_c[s],
                             dh,
                             &mut dc[qs],
-                            &mut d_gates[row * g4..(row + 1) * g4],
                         );
                         for (a, d) in g_bias.iter_mut().zip(&d_gates[row * g4..(row + 1) * g4]) {
                             *a += d;
@@ -857,7 +855,7 @@ impl HostNet {
                         }
                     }
                 }
-                let d_gates = &c.d_gates;
+                let d_gates = &c.gates;
                 matmul(
                     MatMut::new(&mut g_weights[0], g4, hd),
                     MatRef::new(d_gates, rows, g4).t(),

@@ -246,12 +246,11 @@ pub fn cell_step(v4: V4, gates: &[f32], c: &mut [f32], h: &mut [f32]) -> bool {
 
 struct CellBackward<'a> {
     k: K,
-    gates: &'a [f32],
+    gates: &'a mut [f32],
     c_prev: &'a [f32],
     tanh_c: &'a [f32],
     dh: &'a [f32],
     dc: &'a mut [f32],
-    dgates: &'a mut [f32],
 }
 
 impl pulp::WithSimd for CellBackward<'_> {
@@ -260,16 +259,14 @@ impl pulp::WithSimd for CellBackward<'_> {
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let k = self.k;
         let n = self.dc.len();
-        let g = |b: usize| self.gates[b * n..(b + 1) * n].as_chunks::<16>().0;
-        let (gi, gf, gg, go) = (g(0), g(1), g(2), g(3));
-        let (di, rest) = self.dgates.split_at_mut(n);
-        let (df, rest) = rest.split_at_mut(n);
-        let (dg, d_o) = rest.split_at_mut(n);
-        let (di, df, dg, d_o) = (
-            di.as_chunks_mut::<16>().0,
-            df.as_chunks_mut::<16>().0,
-            dg.as_chunks_mut::<16>().0,
-            d_o.as_chunks_mut::<16>().0,
+        let (gi, rest) = self.gates.split_at_mut(n);
+        let (gf, rest) = rest.split_at_mut(n);
+        let (gg, go) = rest.split_at_mut(n);
+        let (gi, gf, gg, go) = (
+            gi.as_chunks_mut::<16>().0,
+            gf.as_chunks_mut::<16>().0,
+            gg.as_chunks_mut::<16>().0,
+            go.as_chunks_mut::<16>().0,
         );
         let (cp, tc, dh, dc) = (
             self.c_prev.as_chunks::<16>().0,
@@ -279,34 +276,27 @@ impl pulp::WithSimd for CellBackward<'_> {
         );
         let one = k.splat(1.0);
         for j in 0..n / 16 {
+            // All four activations are read before their slots take the gradients.
             let (i, f, gv, o) = (load(&gi[j]), load(&gf[j]), load(&gg[j]), load(&go[j]));
             let (t, dhv) = (load(&tc[j]), load(&dh[j]));
             // Total gradient of this step's cell state.
             let dcv = k.fma(k.mul(dhv, o), k.fnma(t, t, one), load(&dc[j]));
-            store(&mut d_o[j], k.mul(k.mul(dhv, t), k.mul(o, k.sub(one, o))));
-            store(&mut di[j], k.mul(k.mul(dcv, gv), k.mul(i, k.sub(one, i))));
-            store(&mut dg[j], k.mul(k.mul(dcv, i), k.fnma(gv, gv, one)));
-            store(&mut df[j], k.mul(k.mul(dcv, load(&cp[j])), k.mul(f, k.sub(one, f))));
+            store(&mut go[j], k.mul(k.mul(dhv, t), k.mul(o, k.sub(one, o))));
+            store(&mut gi[j], k.mul(k.mul(dcv, gv), k.mul(i, k.sub(one, i))));
+            store(&mut gg[j], k.mul(k.mul(dcv, i), k.fnma(gv, gv, one)));
+            store(&mut gf[j], k.mul(k.mul(dcv, load(&cp[j])), k.mul(f, k.sub(one, f))));
             store(&mut dc[j], k.mul(dcv, f));
         }
     }
 }
 
-/// The backward of the cell on one row (see `fused::cell_backward`); `false` when H is not a
-/// multiple of 16.
-pub fn cell_backward(
-    v4: V4,
-    gates: &[f32],
-    c_prev: &[f32],
-    tanh_c: &[f32],
-    dh: &[f32],
-    dc: &mut [f32],
-    dgates: &mut [f32],
-) -> bool {
+/// The backward of the cell on one row, in place (see `fused::cell_backward`); `false` when H
+/// is not a multiple of 16.
+pub fn cell_backward(v4: V4, gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) -> bool {
     if !fits(dc.len()) {
         return false;
     }
-    pulp::Simd::vectorize(v4, CellBackward { k: K(v4), gates, c_prev, tanh_c, dh, dc, dgates });
+    pulp::Simd::vectorize(v4, CellBackward { k: K(v4), gates, c_prev, tanh_c, dh, dc });
     true
 }
 
