@@ -96,7 +96,8 @@ macro_rules! adam_float {
             fn with_simd<S: pulp::Simd>(self, _: S) {
                 let AdamLoop { w, g, m, v, k } = self;
                 let (b1, b2, eps) = (BETA1 as $t, BETA2 as $t, EPS as $t);
-                // PyTorch's form: step lr / c1, denominator sqrt(v) / sqrt(c2) + eps.
+                // PyTorch's form: step lr / c1, denominator sqrt(v) / sqrt(c2) + eps (the
+                // division by sqrt(c2) as a multiplication: equal up to rounding).
                 let (scale, step, inv_sqrt_c2) = (k.scale as $t, (k.lr / k.c1) as $t, (1.0 / k.c2.sqrt()) as $t);
                 for (((w, g), m), v) in w.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                     let g = g * scale;

@@ -213,3 +213,26 @@ fn a_session_of_minibatches_equals_minibatches_one_by_one() {
         assert_ne!(params(&fresh), a, "{}", case.name);
     }
 }
+
+#[test]
+fn a_failed_paired_forward_leaves_no_cache_to_run_backward() {
+    // The second net's batch is malformed: the paired forward fails after preparing the first
+    // cache, which must then refuse a backward rather than run on stale activations.
+    use macrpo_core::fused::Pass;
+    let dev = Device::Cpu;
+    let a = Net::new(1, 3, 16, 2, true, 1.0, DType::F32, &dev).unwrap();
+    let b = Net::new(2, 3, 16, 1, true, 1.0, DType::F32, &dev).unwrap();
+    let (ha, hb) = (HostNet::from_net(&a).unwrap(), HostNet::from_net(&b).unwrap());
+    let (x, h0, c0) = (vec![0.1f32; 4 * 2 * 3], vec![0.0f32; 4 * 16], vec![0.0f32; 4 * 16]);
+    let good = WindowBatch { x: &x, h0: &h0, c0: &c0, batch: 4, len: 2, reset: None };
+    let bad = WindowBatch { x: &x[..5], ..good };
+    let mut ca = WindowCache::default();
+    ha.forward(&good, &mut ca).unwrap();
+    let mut cb = WindowCache::default();
+    let paired = HostNet::forward_pair(
+        Pass { net: &ha, batch: &good, cache: &mut ca },
+        Pass { net: &hb, batch: &bad, cache: &mut cb },
+    );
+    assert!(paired.is_err());
+    assert!(ha.backward(&good, &mut ca, &[0.0; 4 * 2 * 2]).is_err());
+}

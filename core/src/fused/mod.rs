@@ -603,6 +603,10 @@ impl HostNet {
         }
         cache.batch = b.batch;
         cache.len = b.len;
+        // Until this forward has filled them, no chunk may be run backward.
+        for c in &mut cache.chunks {
+            c.fresh = false;
+        }
         cache.n_out = self.n_out;
         Ok(())
     }
@@ -619,7 +623,7 @@ impl HostNet {
         let reset = |q: usize, t: usize| b.reset.is_some_and(|r| r[(first + q) * l + t]);
         // Inputs, time-major.
         let x = sized(&mut cache.x, rows * ni);
-        for (row, dst) in x.chunks_exact_mut(ni).enumerate() {
+        for (row, dst) in x.chunks_exact_mut(ni.max(1)).enumerate() {
             let at = ((first + row % seqs) * l + row / seqs) * ni;
             dst.copy_from_slice(&b.x[at..at + ni]);
         }
@@ -762,7 +766,7 @@ impl HostNet {
         let rows = seqs * l;
         // The outputs' gradient, time-major.
         let d_out = sized(&mut c.d_out, rows * no);
-        for (row, dst) in d_out.chunks_exact_mut(no).enumerate() {
+        for (row, dst) in d_out.chunks_exact_mut(no.max(1)).enumerate() {
             let at = ((first + row % seqs) * l + row / seqs) * no;
             dst.copy_from_slice(&d_out_all[at..at + no]);
         }
@@ -953,7 +957,8 @@ impl pulp::WithSimd for Step<'_> {
 /// Cuts `batch` sequences into contiguous chunks, `(first, count)` pairs: one on one thread;
 /// on several, up to four per thread while chunks keep at least 64 sequences, so a thread that
 /// finishes first (cores of a shared VM run at uneven speeds) takes work from a slower one; never
-/// fewer than 8 sequences a chunk. The cut depends only on the batch and the thread count.
+/// more chunks than one per 8 sequences, rounded up. The cut depends only on the batch and the
+/// thread count.
 fn chunk_ranges(batch: usize) -> Vec<(usize, usize)> {
     let threads = rayon::current_num_threads();
     let parts = if threads > 1 { (4 * threads).min(batch.div_ceil(64)).max(threads) } else { 1 };
