@@ -450,16 +450,6 @@ fn batch_common(
     Batch { x, h0, c0, mask, batch: b, len: seq_len, width }
 }
 
-/// A network's forward pass over a batch, by either implementation.
-#[derive(Debug)]
-enum Forward {
-    /// candle's ops: gradients come from the tape.
-    Stock,
-    /// The fused kernels: the outputs are a leaf whose gradient is pushed through the
-    /// hand-written backward.
-    Fused { host: Box<HostNet>, cache: WindowCache, out: Var },
-}
-
 /// Uses the fused kernels for f32 nets unless the configuration asks for the stock ops.
 fn uses_fused(net: &Net, kernels: Kernels) -> bool {
     kernels == Kernels::Fused && net.dtype() == DType::F32 && net.device().is_cpu()
@@ -478,14 +468,18 @@ fn return_cache(slot: &CacheSlot, cache: WindowCache) {
     }
 }
 
-/// The net's outputs `[B * L, out]` on `batch`.
-fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Result<(Tensor, Forward)> {
+/// The net's outputs `[B * L, out]` on `batch`: on candle's tape for the stock ops; a
+/// constant for the fused kernels, whose minibatches take their gradients elsewhere
+/// ([`Learner::fused_step`]).
+fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Result<Tensor> {
     let (b, l) = (batch.batch, batch.len);
     if uses_fused(net, kernels) {
-        let host = Box::new(HostNet::from_net(net)?);
+        let host = HostNet::from_net(net)?;
         let mut cache = take_cache(slot);
         host.forward(&batch.view(), &mut cache)?;
-        return fused_outputs(net, host, cache);
+        let out = Tensor::from_vec(cache.outputs(), (cache.rows(), host.outputs()), net.device())?;
+        return_cache(slot, cache);
+        return Ok(out);
     }
     let dev = net.device();
     let x = Tensor::from_slice(&batch.x, (b, l, batch.width), dev)?.to_dtype(net.dtype())?;
@@ -496,63 +490,7 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Resu
         h: Tensor::from_slice(&batch.h0, (b, h), dev)?.to_dtype(net.dtype())?,
         c: Tensor::from_slice(&batch.c0, (b, h), dev)?.to_dtype(net.dtype())?,
     };
-    Ok((net.window(&inputs, &state)?, Forward::Stock))
-}
-
-/// The fused forward's outputs as a leaf of candle's graph, for the loss.
-fn fused_outputs(net: &Net, host: Box<HostNet>, cache: WindowCache) -> Result<(Tensor, Forward)> {
-    let out = Var::from_tensor(&Tensor::from_vec(cache.outputs(), (cache.rows(), host.outputs()), net.device())?)?;
-    Ok((out.as_tensor().clone(), Forward::Fused { host, cache, out }))
-}
-
-/// The loss gradient of a fused forward's outputs, from candle's tape.
-fn output_gradient(store: &candle_core::backprop::GradStore, out: &Var) -> Result<Vec<f32>> {
-    Ok(match store.get(out.as_tensor()) {
-        Some(g) => g.flatten_all()?.to_vec1()?,
-        None => vec![0.0; out.as_tensor().elem_count()],
-    })
-}
-
-/// Tensors of `params`' gradients: the net's own from the fused backward (in [`Net::params`]
-/// order, which `params` starts with), any others (the log-std) from the tape.
-fn gradient_tensors(
-    net_grads: &crate::fused::Gradients,
-    store: &candle_core::backprop::GradStore,
-    params: &[Param],
-) -> Result<Vec<Tensor>> {
-    let mut grads = Vec::with_capacity(params.len());
-    for (j, p) in params.iter().enumerate() {
-        let t = p.var.as_tensor();
-        grads.push(match net_grads.get(j) {
-            Some(g) => Tensor::from_slice(g, t.dims(), t.device())?,
-            None => match store.get(t) {
-                Some(g) => g.clone(),
-                None => t.zeros_like()?,
-            },
-        });
-    }
-    Ok(grads)
-}
-
-/// Gradients of `loss` for `params`: the net's own parameters first (as [`Net::params`]
-/// lists them), then any others (the Gaussian log-std), which always come from the tape.
-fn net_gradients(
-    loss: &Tensor,
-    fwd: Forward,
-    batch: &Batch,
-    params: &[Param],
-    slot: &CacheSlot,
-) -> Result<Vec<Tensor>> {
-    match fwd {
-        Forward::Stock => gradients(loss, params),
-        Forward::Fused { host, mut cache, out } => {
-            let store = loss.backward()?;
-            let d_out = output_gradient(&store, &out)?;
-            let grads = gradient_tensors(host.backward(&batch.view(), &mut cache, &d_out)?, &store, params);
-            return_cache(slot, cache);
-            grads
-        }
-    }
+    net.window(&inputs, &state)
 }
 
 /// The approximate KL `E[old_logp - logp]` and the fraction of steps whose ratio left the
@@ -765,20 +703,9 @@ impl Learner {
     /// The actor loss of a set of actor windows (building the batch from the rollout) and its
     /// diagnostics `[loss, entropy, approx KL, clip fraction]`.
     pub fn actor_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
-        let (loss, stats, _, _) = self.actor_pass(r, windows, cfg)?;
-        Ok((loss, stats))
-    }
-
-    fn actor_pass(
-        &self,
-        r: &Rollout,
-        windows: &[usize],
-        cfg: &AlgorithmConfig,
-    ) -> Result<(Tensor, [f64; 4], Batch, Forward)> {
         let inputs = self.actor_inputs(r, windows, cfg);
-        let (out, fwd) = forward(&self.actor, self.kernels, &inputs.batch, &self.actor_cache)?;
-        let (loss, stats) = self.actor_objective(&inputs, &out, cfg)?;
-        Ok((loss, stats, inputs.batch, fwd))
+        let out = forward(&self.actor, self.kernels, &inputs.batch, &self.actor_cache)?;
+        self.actor_objective(&inputs, &out, cfg)
     }
 
     /// The actor's window batch and its steps' actions, old log-probabilities and advantages.
@@ -831,13 +758,9 @@ impl Learner {
 
     /// The critic loss of a set of critic windows.
     pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
-        Ok(self.critic_pass(r, windows, cfg)?.0)
-    }
-
-    fn critic_pass(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, Batch, Forward)> {
         let inputs = self.critic_inputs(r, windows, cfg);
-        let (v, fwd) = forward(&self.critic, self.kernels, &inputs.batch, &self.critic_cache)?;
-        Ok((self.critic_objective(&inputs, &v, cfg)?, inputs.batch, fwd))
+        let v = forward(&self.critic, self.kernels, &inputs.batch, &self.critic_cache)?;
+        self.critic_objective(&inputs, &v, cfg)
     }
 
     /// The critic's window batch and its steps' returns and old values.
@@ -918,12 +841,12 @@ impl Learner {
         // iteration): they run side by side, each also spread over the threads.
         let (actor, critic) = rayon::join(
             || -> Result<(Vec<Tensor>, [f64; 4])> {
-                let (loss, st, batch, fwd) = self.actor_pass(r, a_ids, cfg)?;
-                Ok((net_gradients(&loss, fwd, &batch, self.actor_opt.params(), &self.actor_cache)?, st))
+                let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
+                Ok((gradients(&loss, self.actor_opt.params())?, st))
             },
             || -> Result<(Vec<Tensor>, f64)> {
-                let (vloss, batch, fwd) = self.critic_pass(r, c_ids, cfg)?;
-                let g = net_gradients(&vloss, fwd, &batch, self.critic_opt.params(), &self.critic_cache)?;
+                let vloss = self.critic_loss(r, c_ids, cfg)?;
+                let g = gradients(&vloss, self.critic_opt.params())?;
                 Ok((g, vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
             },
         );
