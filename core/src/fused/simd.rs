@@ -100,6 +100,15 @@ impl K {
     }
 }
 
+/// A row's four gate blocks i, f, g, o (`n` numbers each) as 16-lane vectors.
+#[inline(always)]
+fn gate_vectors(gates: &mut [f32], n: usize) -> [&mut [[f32; 16]]; 4] {
+    let (gi, rest) = gates.split_at_mut(n);
+    let (gf, rest) = rest.split_at_mut(n);
+    let (gg, go) = rest.split_at_mut(n);
+    [gi, gf, gg, go].map(|g| g.as_chunks_mut::<16>().0)
+}
+
 #[inline(always)]
 fn load(a: &[f32; 16]) -> __m512 {
     pulp::cast(*a)
@@ -154,15 +163,7 @@ impl pulp::WithSimd for CellForward<'_> {
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let k = self.k;
         let n = self.c.len();
-        let (gi, rest) = self.gates.split_at_mut(n);
-        let (gf, rest) = rest.split_at_mut(n);
-        let (gg, go) = rest.split_at_mut(n);
-        let (gi, gf, gg, go) = (
-            gi.as_chunks_mut::<16>().0,
-            gf.as_chunks_mut::<16>().0,
-            gg.as_chunks_mut::<16>().0,
-            go.as_chunks_mut::<16>().0,
-        );
+        let [gi, gf, gg, go] = gate_vectors(self.gates, n);
         let b = |q: usize| self.bias[q * n..(q + 1) * n].as_chunks::<16>().0;
         let (bi, bf, bg, bo) = (b(0), b(1), b(2), b(3));
         let (cp, c, tc, h) = (
@@ -259,15 +260,7 @@ impl pulp::WithSimd for CellBackward<'_> {
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let k = self.k;
         let n = self.dc.len();
-        let (gi, rest) = self.gates.split_at_mut(n);
-        let (gf, rest) = rest.split_at_mut(n);
-        let (gg, go) = rest.split_at_mut(n);
-        let (gi, gf, gg, go) = (
-            gi.as_chunks_mut::<16>().0,
-            gf.as_chunks_mut::<16>().0,
-            gg.as_chunks_mut::<16>().0,
-            go.as_chunks_mut::<16>().0,
-        );
+        let [gi, gf, gg, go] = gate_vectors(self.gates, n);
         let (cp, tc, dh, dc) = (
             self.c_prev.as_chunks::<16>().0,
             self.tanh_c.as_chunks::<16>().0,
