@@ -5,8 +5,9 @@
 
 mod common;
 
-use macrpo::run::{self, Curriculum, RunDir};
+use macrpo::run::{self, RunDir};
 use macrpo::scenario::{self, Scenario};
+use macrpo_native::NavigationKind;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -45,22 +46,17 @@ fn stages_promote_apply_their_settings_and_survive_resume() {
     assert_eq!(stages_of(&full.path), vec![0.0, 1.0, 1.0, 2.0]);
 
     // The newest checkpoint is in stage 2, and eval/record use stage 2's env settings.
-    let (trainer, settings, _) = run::load_run(&full.path).unwrap();
-    assert_eq!(Curriculum::of(&trainer).stage, 2);
-    assert_eq!(settings.env.navigation.max_steps, 10);
-    assert!(!settings.env.navigation.count_self_collision);
-    let mut env = scenario::env_factory(&settings)(0).unwrap();
+    let loaded = run::load_run(&full.path).unwrap();
+    let settings = &loaded.scenario;
+    let nav = settings.env.config::<NavigationKind>().unwrap();
+    assert_eq!(loaded.curriculum.stage, 2);
+    assert_eq!(nav.max_steps, 10);
+    assert!(!nav.count_self_collision);
+    let env = loaded.env().unwrap();
     let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 1 };
     let file = tmp.path().join("rec.mcap");
-    let rec = macrpo::record::record(
-        &trainer.learner,
-        &settings.algorithm,
-        env.as_mut(),
-        opts,
-        &file,
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let rec = macrpo::record::record(&loaded.learner, &settings.algorithm, env, opts, &file, &AtomicBool::new(false))
+        .unwrap();
     assert_eq!(rec.steps, 10, "stage 1's 10-step episodes are in force");
 
     // Stopped after iteration 2 (in stage 1, one evaluation into its window) and resumed: the
@@ -74,8 +70,7 @@ fn stages_promote_apply_their_settings_and_survive_resume() {
     })
     .unwrap();
     assert!(out.interrupted && out.iteration == 2);
-    let (t2, _, _) = run::load_run(&d.path).unwrap();
-    let c = Curriculum::of(&t2);
+    let c = run::load_run(&d.path).unwrap().curriculum;
     assert_eq!((c.stage, c.since_iteration, c.recent.len()), (1, 1, 1));
     run::train(&RunDir::open(&d.path).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
     assert_eq!(common::metrics(&full.path), common::metrics(&d.path));

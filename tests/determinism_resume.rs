@@ -70,7 +70,7 @@ fn resume_after_a_stop_matches_the_uninterrupted_run() {
         assert_eq!(x, y, "{name}");
     }
     // Only the newest checkpoints are kept.
-    assert!(resumed.checkpoints().unwrap().len() <= s.run.keep_checkpoints);
+    assert!(resumed.checkpoints().unwrap().len() <= s.output.keep_checkpoints);
 }
 
 #[test]
@@ -88,12 +88,13 @@ fn eval_of_a_checkpoint_reproduces_the_logged_score() {
     let s = common::tiny(&["run.iterations=1"]);
     let d = train(&s, &tmp.path().join("e"));
     let logged: f64 = common::metrics(&d.path)[0][3].parse().unwrap();
-    let (mut t, _) = run::load_trainer(&d.path).unwrap();
-    let again = t.evaluate(s.run.eval_episodes, macrpo_core::EvalPolicy::Deterministic).unwrap();
+    let loaded = run::load_run(&d.path).unwrap();
+    let mut envs = loaded.eval_envs().unwrap();
+    let again = loaded.evaluate(&mut envs, s.run.eval_episodes, macrpo_core::EvalPolicy::Deterministic).unwrap();
     assert!((again.mean - logged).abs() < 1e-9, "{} vs {logged}", again.mean);
     // A corrupt checkpoint is an error that names the file, not a crash.
     let ckpt = d.latest_checkpoint().unwrap().unwrap();
     std::fs::write(&ckpt, b"not a checkpoint").unwrap();
-    let e = run::load_trainer(&ckpt).unwrap_err().to_string();
+    let e = run::load_run(&ckpt).unwrap_err().to_string();
     assert!(e.contains("iter-000001.safetensors"), "{e}");
 }

@@ -10,8 +10,8 @@ use std::sync::atomic::AtomicBool;
 #[test]
 fn lstm_icf_beats_random_by_25_on_quick_navigation() {
     let s = common::scenario_with("navigation-quick.toml", &["run.iterations=60"]);
-    let make = macrpo::scenario::env_factory(&s);
-    let mut t = Trainer::new(s.algorithm.clone(), s.run.clone(), &make).unwrap();
+    let make = s.env_factory().unwrap();
+    let mut t = Trainer::new(s.algorithm.clone(), s.run.clone(), &*make).unwrap();
     let random = t.evaluate(s.run.eval_episodes, EvalPolicy::Random).unwrap().mean;
     let stop = AtomicBool::new(false);
     let mut scores = Vec::new();

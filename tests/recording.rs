@@ -22,10 +22,11 @@ fn tiny_run(dir: &Path, extra: &[&str]) -> RunDir {
 }
 
 fn record_run(d: &RunDir, episodes: usize, out: &Path) -> macrpo::record::RecordReport {
-    let (trainer, s, _) = run::load_run(&d.path).unwrap();
-    let mut env = macrpo::scenario::env_factory(&s)(0).unwrap();
+    let loaded = run::load_run(&d.path).unwrap();
+    let env = loaded.env().unwrap();
     let opts = macrpo::record::RecordOptions { episodes, stochastic: false, seed: 11 };
-    macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, out, &AtomicBool::new(false)).unwrap()
+    macrpo::record::record(&loaded.learner, &loaded.scenario.algorithm, env, opts, out, &AtomicBool::new(false))
+        .unwrap()
 }
 
 struct Message {
@@ -61,8 +62,9 @@ fn a_recording_reads_back_and_its_poses_are_the_envs() {
     assert_eq!(report.episodes, episodes);
     let msgs = read(&file);
     let (s, _) = d.scenario().unwrap();
-    let n = s.env.navigation.agents;
-    let max_steps = s.env.navigation.max_steps;
+    let nav = s.env.config::<macrpo_native::NavigationKind>().unwrap().clone();
+    let n = nav.agents;
+    let max_steps = nav.max_steps;
     assert_eq!(report.steps, episodes * max_steps);
 
     // Channels, schemas and counts: a scene per step plus each episode's final state, one
@@ -102,7 +104,7 @@ fn a_recording_reads_back_and_its_poses_are_the_envs() {
                 .collect()
         })
         .collect();
-    let mut env = Navigation::new(s.env.navigation.clone()).unwrap();
+    let mut env = Navigation::new(nav.clone()).unwrap();
     let mut tr = Transition::default();
     let mut checked = 0;
     for e in 0..episodes {
@@ -165,13 +167,12 @@ fn an_agent_that_finishes_early_is_recorded_up_to_its_last_step_only() {
         &["run.envs=1", "run.eval_episodes=1", "env.left_turn.timeout_s=3.0", "env.left_turn.car1_start_y=[4.9, 4.9]"],
     );
     let trainer = run::trainer_for(&s).unwrap();
-    let mut env = macrpo::scenario::env_factory(&s)(0).unwrap();
+    let env = s.env_factory().unwrap()(0).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("left.mcap");
     let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 4 };
     let rep =
-        macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, &file, &AtomicBool::new(false))
-            .unwrap();
+        macrpo::record::record(&trainer.learner, &s.algorithm, env, opts, &file, &AtomicBool::new(false)).unwrap();
     let msgs = read(&file);
     let straight: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/agents/straight").collect();
     assert_eq!(straight.len(), 1, "nothing after its goal");

@@ -135,5 +135,6 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
         (0.99, 0.95, 0.2, 1.0, 0.01, 5e-3)
     );
     assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 2500));
-    assert!(!s.env.navigation.observe_agent_id && s.env.navigation.count_self_collision);
+    let nav = s.env.config::<macrpo_native::NavigationKind>().unwrap();
+    assert!(!nav.observe_agent_id && nav.count_self_collision);
 }

@@ -1,13 +1,14 @@
 //! `macrpo bench`: timings of the native env, rollout inference, one PPO minibatch and a full
 //! iteration, at the sizes of a scenario. Numbers go to BENCHMARKS.md; nothing here asserts.
 
-use crate::scenario::{self, Scenario};
+use crate::scenario::Scenario;
 use anyhow::Result;
 use macrpo_core::bench::TORCH_CASES;
 use macrpo_core::config::Kernels;
 use macrpo_core::ppo::UpdateStats;
 use macrpo_core::rollout::{self, ActorRef};
 use macrpo_env::{MultiAgentEnv, Transition, VecEnv};
+use macrpo_python::PettingZooKind;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -30,7 +31,7 @@ fn env_steps_per_s(
     steps: usize,
     mut fill: impl FnMut(&macrpo_env::EnvSpec, &mut [f32]),
 ) -> Result<(f64, usize)> {
-    let mut env = scenario::env_factory(s)(0)?;
+    let mut env = s.env_factory()?(0)?;
     let spec = env.spec().clone();
     let width = spec.action_spaces.iter().map(|a| a.width()).max().unwrap_or(1);
     let mut actions = vec![0.0f32; spec.num_agents() * width];
@@ -55,13 +56,13 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     println!("env: {:.0} agent-steps/s on one core", rate);
 
     let mut trainer = crate::run::trainer_for(s)?;
-    let make = scenario::env_factory(s);
-    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&make).collect::<macrpo_core::Result<_>>()?;
+    let make = s.env_factory()?;
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
     let seeds: Vec<u64> = (0..s.run.envs as u64).collect();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
     let l = &trainer.learner;
-    let actor = ActorRef { net: &l.actor, kernels: l.kernels, head: l.head, log_std: l.log_std_host()? };
+    let actor = ActorRef::of(l)?;
     let steps = s.run.steps_per_iteration.min(500);
     let mut times = Vec::new();
     let mut r = None;
@@ -187,7 +188,7 @@ fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
     use std::io::Write;
     let venv = macrpo_python::locate::find_venv()?;
     let script = std::env::current_dir()?.join("scripts/bench_pettingzoo.py");
-    let pz = &s.env.pettingzoo;
+    let pz = s.env.config::<PettingZooKind>().context("not a PettingZoo scenario")?;
     let request = serde_json::json!({
         "module": pz.module, "constructor": pz.constructor, "kwargs": pz.kwargs, "steps": steps, "seed": 1,
     });
@@ -208,9 +209,9 @@ fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
 /// [`VecEnv`] on `workers` worker processes, random actions.
 fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
     let mut s = s.clone();
-    s.env.pettingzoo.workers = workers;
-    let make = scenario::env_factory(&s);
-    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&make).collect::<macrpo_core::Result<_>>()?;
+    pettingzoo(&mut s)?.workers = workers;
+    let make = s.env_factory()?;
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
     let spec = vec.spec().clone();
     let width = vec.action_width();
@@ -228,18 +229,22 @@ fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
     Ok((steps * vec.len()) as f64 / t.elapsed().as_secs_f64())
 }
 
+/// The `[env.pettingzoo]` settings of a scenario that must have them.
+fn pettingzoo(s: &mut Scenario) -> Result<&mut macrpo_python::PettingZooConfig> {
+    s.env
+        .config_mut::<PettingZooKind>()
+        .ok_or_else(|| anyhow::anyhow!("--bridge times a Python env: the scenario's env.kind must be `pettingzoo`"))
+}
+
 /// `macrpo bench SCENARIO --bridge`: a Python env's joint steps/s in plain Python against
 /// through the env worker (alternating, `rounds` each), then the scenario's envs on 1 and 2 workers.
 pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
-    anyhow::ensure!(
-        s.env.kind == scenario::EnvKind::PettingZoo,
-        "--bridge times a Python env: the scenario's env.kind must be `pettingzoo`"
-    );
+    let pz = pettingzoo(&mut s.clone())?.clone();
     println!(
         "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
-        s.env.pettingzoo.module, steps, s.env.pettingzoo.pin_cpus
+        pz.module, steps, pz.pin_cpus
     );
-    if s.env.pettingzoo.pin_cpus {
+    if pz.pin_cpus {
         // As in training: the thread stepping worker 0's env shares worker 0's CPU.
         macrpo_python::client::pin_current_thread(0);
     }

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod doctor;
+pub mod envs;
 pub mod plot;
 pub mod record;
 pub mod run;

@@ -26,10 +26,10 @@ enum Command {
         /// Continue the run in this directory from its newest checkpoint.
         #[arg(long, conflicts_with = "scenario")]
         resume: Option<PathBuf>,
-        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* fields).
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* and output.* fields).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
-        /// Run directory to create (default: run.output_dir/run.name).
+        /// Run directory to create (default: output.dir/output.name).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -175,11 +175,11 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
-            let n = scenario::env_factory(&s)(0)?.spec().num_agents();
+            let n = s.env_factory()?(0)?.spec().num_agents();
             println!(
                 "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
-                s.env.kind.name(),
+                s.env.name(),
                 s.algorithm.variant.name(),
                 s.algorithm.beta,
                 s.run.iterations,
@@ -216,11 +216,11 @@ fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::
     Ok(scenario::apply_overrides(file, &text, overrides)?)
 }
 
-/// Sets env and tensor thread counts once, before any thread pool starts. For Python envs with
-/// `pin_cpus`, env thread k runs on the CPU of worker k (see `PettingZooConfig::pin_cpus`).
+/// Sets env and tensor thread counts once, before any thread pool starts; every env thread
+/// runs the env kind's start hook (Python envs with `pin_cpus` pin env thread k to the CPU of
+/// worker k).
 fn configure_threads(s: &scenario::Scenario) -> Result<()> {
     let run = &s.run;
-    let pin = s.env.kind == scenario::EnvKind::PettingZoo && s.env.pettingzoo.pin_cpus;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let env_threads = if run.threads == 0 { cores } else { run.threads };
     let tensor_threads = if run.tensor_threads == 0 { cores } else { run.tensor_threads };
@@ -232,12 +232,8 @@ fn configure_threads(s: &scenario::Scenario) -> Result<()> {
         std::env::set_var("RAYON_NUM_THREADS", tensor_threads.to_string());
     }
     let mut pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
-    if pin {
-        // Read the allowed CPUs while no thread is pinned yet.
-        macrpo_python::client::allowed_cpus();
-        pool = pool.start_handler(|k| {
-            macrpo_python::client::pin_current_thread(k);
-        });
+    if let Some(start) = s.env.thread_start() {
+        pool = pool.start_handler(move |k| start(k));
     }
     pool.build_global().context("starting the thread pool")?;
     Ok(())
@@ -259,8 +255,11 @@ fn train(
         (None, Some(path)) => {
             let dir = RunDir::open(path)?;
             if !overrides.is_empty() {
-                if let Some(bad) = overrides.iter().find(|o| !o.trim_start().starts_with("run.")) {
-                    bail!("--set {bad}: only run.* fields can change when resuming (the rest would change the run)");
+                let allowed = |o: &&String| ["run.", "output."].iter().any(|p| o.trim_start().starts_with(p));
+                if let Some(bad) = overrides.iter().find(|o| !allowed(o)) {
+                    bail!(
+                        "--set {bad}: only run.* and output.* fields can change when resuming (the rest would change the run)"
+                    );
                 }
                 let file = dir.path.join("scenario.toml");
                 let (_, text) = scenario::load(&file)?;
@@ -292,7 +291,7 @@ fn train(
             last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
         }
         // The curriculum stage the next iteration trains in, when the scenario has stages.
-        let stage = t.extra.as_ref().and_then(|x| x.get("label")).and_then(|l| l.as_str()).unwrap_or("");
+        let stage = t.curriculum.label.as_str();
         let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
         let lost = if r.discarded_episodes == 0 {
             String::new()
@@ -359,19 +358,19 @@ fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (trainer, s, ckpt) = run::load_run(&target)?;
+    let run = run::load_run(&target)?;
     on_interrupt("finishing the recording")?;
-    let mut env = scenario::env_factory(&s)(0)?;
+    let env = run.env()?;
     let opts = macrpo::record::RecordOptions { episodes, stochastic, seed };
-    let report = macrpo::record::record(&trainer.learner, &s.algorithm, env.as_mut(), opts, &out, &STOP)?;
+    let report = macrpo::record::record(&run.learner, &run.scenario.algorithm, env, opts, &out, &STOP)?;
     let mean = report.scores.iter().sum::<f64>() / report.scores.len().max(1) as f64;
     println!(
         "{}: recorded {} episodes ({} steps) of {} (iteration {}) to {}; mean score {mean:.2}",
         if report.interrupted { "interrupted" } else { "done" },
         report.episodes,
         report.steps,
-        ckpt.display(),
-        trainer.iteration,
+        run.checkpoint.display(),
+        run.iteration,
         out.display()
     );
     Ok(if report.interrupted { 130 } else { 0 })
@@ -390,13 +389,14 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: boo
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (mut trainer, ckpt) = run::load_trainer(&target)?;
+    let run = run::load_run(&target)?;
     let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
-    let r = trainer.evaluate(episodes, policy)?;
+    let mut envs = run.eval_envs()?;
+    let r = run.evaluate(&mut envs, episodes, policy)?;
     println!(
         "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
-        ckpt.display(),
-        trainer.iteration,
+        run.checkpoint.display(),
+        run.iteration,
         r.episodes,
         r.mean,
         r.std,
@@ -405,7 +405,7 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: boo
         metrics_text(&r)
     );
     if random_baseline {
-        let b = trainer.evaluate(episodes, EvalPolicy::Random)?;
+        let b = run.evaluate(&mut envs, episodes, EvalPolicy::Random)?;
         println!(
             "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
             b.episodes, b.mean, b.std, b.min, b.max

@@ -8,10 +8,11 @@
 //! Timestamps are simulated time: episode k starts one second after episode k - 1 ended.
 
 use anyhow::{Context, Result, bail};
-use macrpo_core::config::{AlgorithmConfig, CriticInput};
+use macrpo_core::config::AlgorithmConfig;
+use macrpo_core::episode::{Choice, CriticStepper, Driver, Hooks, play};
 use macrpo_core::ppo::Learner;
-use macrpo_core::rollout::{HostState, StepNet, encode_action};
-use macrpo_env::{MultiAgentEnv, Scene, SceneObject, Shape, Transition};
+use macrpo_core::rollout::ActorRef;
+use macrpo_env::{MultiAgentEnv, Scene, SceneObject, Shape, Transition, VecEnv};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
@@ -208,22 +209,19 @@ pub struct RecordOptions {
 }
 
 /// Plays episodes of `env` with `learner` (trained with `algo`), writing them to `out`; stops
-/// early, finishing the file, when `stop` is raised.
+/// early, finishing the file, when `stop` is raised. The actor, and the critic for each agent's
+/// value estimate, run as in evaluation (the core's episode loop and critic stepper).
 pub fn record(
     learner: &Learner,
     algo: &AlgorithmConfig,
-    env: &mut dyn MultiAgentEnv,
+    mut env: Box<dyn MultiAgentEnv>,
     opts: RecordOptions,
     out: &Path,
     stop: &AtomicBool,
 ) -> Result<RecordReport> {
     let RecordOptions { episodes, stochastic, seed } = opts;
-    let critic_input = algo.critic_input;
-    let meta_trajectory = algo.variant.meta_trajectory();
     let spec = env.spec().clone();
     let n = spec.num_agents();
-    let head = learner.head;
-    let (aw, width) = (head.action_width(), head.outputs());
     let obs_dim = spec.shared_observation_width()?;
     // Some envs (Python ones) have a scene only once an episode has started.
     let mut probe = Transition::default();
@@ -232,120 +230,134 @@ pub fn record(
         bail!("env `{}` cannot describe its scene, so there is nothing to record", spec.name);
     }
     let file = File::create(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut rec = Recorder::new(BufWriter::new(file), &spec.agents)?;
-    let log_std = learner.log_std_host()?;
-    let mut actor = StepNet::new(&learner.actor, learner.kernels)?;
-    let mut critic = StepNet::new(&learner.critic, learner.kernels)?;
-    let critic_width = macrpo_core::rollout::critic_input_width(obs_dim, critic_input, head);
+    let mut envs = VecEnv::new(vec![env])?;
+    envs.set_auto_reset(false);
+    let actor = ActorRef::of(learner)?;
+    let mut driver = Driver::new(&actor, 1, n, obs_dim)?;
+    let critic = CriticStepper::new(&learner.critic, learner.kernels, algo, learner.head, (1, n, obs_dim))?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x007e_c07d);
-    let mut tr = Transition::default();
+    let mut hooks = Scribe {
+        rec: Recorder::new(BufWriter::new(file), &spec.agents)?,
+        critic,
+        agents: spec.agents.clone(),
+        stop,
+        episode: 0,
+        t: 0,
+        offset: 0.0,
+        now: 0.0,
+        score: 0.0,
+        steps: 0,
+        values: vec![f64::NAN; n],
+        interrupted: false,
+    };
+    let choice = if stochastic { Choice::Sample } else { Choice::Mode };
     let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
-    let mut offset = 0.0f64;
-    let (mut obs, mut actions, mut out_buf, mut value, mut row) =
-        (vec![0.0f32; n * obs_dim], vec![0.0f32; n * aw], Vec::new(), Vec::new(), vec![0.0f32; critic_width]);
-    'episodes: for episode in 0..episodes {
-        env.reset(Some(seed.wrapping_add(episode as u64)), &mut tr)?;
-        let mut actor_state = HostState::zeros(n, learner.actor.hidden());
-        // One critic state per env carried across agents (meta-trajectory), or one per agent.
-        let mut critic_state = HostState::zeros(if meta_trajectory { 1 } else { n }, learner.critic.hidden());
-        let mut active: Vec<bool> = tr.agents.iter().map(|a| a.active).collect();
-        let mut prev_actions: Vec<Option<Vec<f32>>> = vec![None; n];
-        let mut score = 0.0f64;
-        let mut first = true;
-        let mut scene = env.scene().context("the env stopped describing its scene")?;
-        let mut t = 0usize;
-        loop {
-            if stop.load(Ordering::SeqCst) {
-                report.interrupted = true;
-                break 'episodes;
-            }
-            let now = offset + scene.time_s;
-            rec.scene(&scene, now, first)?;
-            first = false;
-            for k in 0..n {
-                let dst = &mut obs[k * obs_dim..(k + 1) * obs_dim];
-                if active[k] {
-                    dst.copy_from_slice(&tr.agents[k].obs);
-                } else {
-                    dst.fill(0.0);
-                }
-            }
-            actor.step(&obs, n, &mut actor_state, &mut out_buf)?;
-            let mut values = vec![f64::NAN; n];
-            for k in (0..n).filter(|k| active[*k]) {
-                head.sample(
-                    &out_buf[k * width..(k + 1) * width],
-                    &log_std,
-                    !stochastic,
-                    &mut rng,
-                    &mut actions[k * aw..(k + 1) * aw],
-                );
-                row.fill(0.0);
-                row[..obs_dim].copy_from_slice(&obs[k * obs_dim..(k + 1) * obs_dim]);
-                if critic_input == CriticInput::ObservationAndPreviousAction
-                    && let Some(prev) = &prev_actions[k]
-                {
-                    encode_action(head, prev, &mut row[obs_dim..]);
-                }
-                // The meta-trajectory reads the agents one after another with one state.
-                let slot = if meta_trajectory { 0 } else { k };
-                let mut one = HostState {
-                    h: critic_state.h[slot * critic_state.hidden..(slot + 1) * critic_state.hidden].to_vec(),
-                    c: critic_state.c[slot * critic_state.hidden..(slot + 1) * critic_state.hidden].to_vec(),
-                    hidden: critic_state.hidden,
-                };
-                critic.step(&row, 1, &mut one, &mut value)?;
-                let hd = critic_state.hidden;
-                critic_state.h[slot * hd..(slot + 1) * hd].copy_from_slice(&one.h);
-                critic_state.c[slot * hd..(slot + 1) * hd].copy_from_slice(&one.c);
-                values[k] = value[0] as f64;
-            }
-            let observations: Vec<Vec<f32>> = (0..n).map(|k| obs[k * obs_dim..(k + 1) * obs_dim].to_vec()).collect();
-            env.step(&actions, &mut tr)?;
-            report.steps += 1;
-            let after = env.scene().context("the env stopped describing its scene")?;
-            for k in (0..n).filter(|k| active[*k]) {
-                let a = &tr.agents[k];
-                score += a.reward as f64;
-                let terms: serde_json::Map<String, Value> = after
-                    .reward_terms
-                    .get(k)
-                    .map(|t| t.iter().map(|(n, v)| (n.clone(), json!(v))).collect())
-                    .unwrap_or_default();
-                let message = json!({
-                    "episode": episode,
-                    "step": t,
-                    "time": time_json(now),
-                    "agent": spec.agents[k],
-                    "observation": observations[k],
-                    "action": actions[k * aw..(k + 1) * aw],
-                    "reward": a.reward,
-                    "reward_terms": terms,
-                    "value": values[k],
-                    "terminated": a.terminated,
-                    "truncated": a.truncated,
-                });
-                rec.agent(k, now, &message)?;
-                prev_actions[k] = Some(actions[k * aw..(k + 1) * aw].to_vec());
-            }
-            for (k, a) in tr.agents.iter().enumerate() {
-                // An agent whose episode ended in this step acts no more.
-                active[k] = a.active && !a.done();
-            }
-            t += 1;
-            scene = after;
-            if tr.episode_over() {
-                rec.scene(&scene, offset + scene.time_s, false)?;
-                offset += scene.time_s + 1.0;
-                break;
-            }
+    for episode in 0..episodes {
+        if stop.load(Ordering::SeqCst) {
+            report.interrupted = true;
+            break;
         }
+        envs.reset_all(&[seed.wrapping_add(episode as u64)])?;
+        driver.begin_episodes();
+        hooks.episode = episode;
+        hooks.t = 0;
+        hooks.score = 0.0;
+        let start = envs.scene(0).context("the env stopped describing its scene")?;
+        hooks.now = hooks.offset + start.time_s;
+        hooks.rec.scene(&start, hooks.now, true)?;
+        play(&mut envs, &mut driver, choice, &mut rng, &mut hooks)?;
+        report.steps = hooks.steps;
+        if hooks.interrupted {
+            report.interrupted = true;
+            break;
+        }
+        let scene = envs.scene(0).context("the env stopped describing its scene")?;
+        hooks.rec.scene(&scene, hooks.offset + scene.time_s, false)?;
+        hooks.offset += scene.time_s + 1.0;
         report.episodes += 1;
-        report.scores.push(score);
-        rec.flush()?;
+        report.scores.push(hooks.score);
+        hooks.rec.flush()?;
     }
-    rec.finish()?;
+    hooks.rec.finish()?;
     Ok(report)
+}
+
+/// Recording's bookkeeping around the episode loop: the scene before every step, the critic's
+/// values, and one `macrpo.AgentStep` per active agent after it.
+struct Scribe<'a, W: Write + Seek> {
+    rec: Recorder<W>,
+    critic: CriticStepper<'a>,
+    agents: Vec<String>,
+    stop: &'a AtomicBool,
+    episode: usize,
+    /// Step in the episode.
+    t: usize,
+    /// Simulated time at which this episode starts in the file.
+    offset: f64,
+    /// Simulated time of the step being played.
+    now: f64,
+    score: f64,
+    steps: usize,
+    values: Vec<f64>,
+    interrupted: bool,
+}
+
+impl<W: Write + Seek> Hooks for Scribe<'_, W> {
+    fn acted(&mut self, driver: &Driver<'_>) -> macrpo_core::Result<()> {
+        self.critic.values(driver, &mut self.values)
+    }
+
+    fn stepped(&mut self, driver: &Driver<'_>, envs: &VecEnv) -> macrpo_core::Result<bool> {
+        self.write_step(driver, envs).map_err(|e| {
+            macrpo_core::CoreError::Env(macrpo_env::EnvError::Simulator {
+                env: envs.spec().name.clone(),
+                agent: None,
+                message: format!("recording failed: {e:#}"),
+            })
+        })
+    }
+}
+
+impl<W: Write + Seek> Scribe<'_, W> {
+    fn write_step(&mut self, driver: &Driver<'_>, envs: &VecEnv) -> Result<bool> {
+        let slot = &envs.slots()[0];
+        let after = envs.scene(0).context("the env stopped describing its scene")?;
+        self.steps += 1;
+        for (k, a) in slot.last.agents.iter().enumerate().filter(|(k, _)| driver.active(*k)) {
+            self.score += a.reward as f64;
+            let terms: serde_json::Map<String, Value> = after
+                .reward_terms
+                .get(k)
+                .map(|t| t.iter().map(|(n, v)| (n.clone(), json!(v))).collect())
+                .unwrap_or_default();
+            let message = json!({
+                "episode": self.episode,
+                "step": self.t,
+                "time": time_json(self.now),
+                "agent": self.agents[k],
+                "observation": driver.obs(k),
+                "action": driver.action(k),
+                "reward": a.reward,
+                "reward_terms": terms,
+                "value": self.values[k],
+                "terminated": a.terminated,
+                "truncated": a.truncated,
+            });
+            self.rec.agent(k, self.now, &message)?;
+        }
+        self.t += 1;
+        if slot.last.episode_over() {
+            return Ok(false);
+        }
+        if self.stop.load(Ordering::SeqCst) {
+            self.interrupted = true;
+            return Ok(false);
+        }
+        let scene = after;
+        self.now = self.offset + scene.time_s;
+        self.rec.scene(&scene, self.now, false)?;
+        Ok(true)
+    }
 }
 
 /// Topics of `metrics.mcap`: (topic, CSV column).

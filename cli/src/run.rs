@@ -10,7 +10,10 @@
 
 use crate::scenario::{self, Scenario};
 use anyhow::{Context, Result, bail};
-use macrpo_core::{IterationReport, Trainer, checkpoint};
+use macrpo_core::checkpoint::{self, CurriculumState};
+use macrpo_core::ppo::Learner;
+use macrpo_core::{EvalPolicy, EvalReport, IterationReport, Trainer};
+use macrpo_env::{FieldError, MultiAgentEnv, PathUse};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -49,14 +52,16 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Creates a new run directory for `s` (under `run.output_dir`, named `run.name` or the
-    /// scenario name with a timestamp) and writes the resolved scenario into it.
+    /// Creates a new run directory for `s` (under `output.dir`, named `output.name` or the
+    /// scenario name with a timestamp) and writes the resolved scenario into it. The files the
+    /// env settings name (hooks) are copied into the directory and the scenario names the
+    /// copies, relative to it, so a run directory moved elsewhere still loads.
     pub fn create(s: &Scenario, explicit: Option<&Path>) -> Result<Self> {
         let path = match explicit {
             Some(p) => p.to_path_buf(),
             None => {
-                let name = if !s.run.name.is_empty() {
-                    s.run.name.clone()
+                let name = if !s.output.name.is_empty() {
+                    s.output.name.clone()
                 } else {
                     let stamp = std::time::SystemTime::now()
                         .duration_since(std::time::UNIX_EPOCH)
@@ -65,7 +70,7 @@ impl RunDir {
                     let base = if s.name.is_empty() { "run" } else { &s.name };
                     format!("{base}-{stamp}")
                 };
-                Path::new(&s.run.output_dir).join(name)
+                Path::new(&s.output.dir).join(name)
             }
         };
         if path.join("scenario.toml").exists() {
@@ -76,7 +81,8 @@ impl RunDir {
             );
         }
         std::fs::create_dir_all(path.join("checkpoints")).with_context(|| format!("creating {}", path.display()))?;
-        write_atomic(&path.join("scenario.toml"), s.to_toml().as_bytes())?;
+        let moved = copy_scenario_files(s, &path)?;
+        write_atomic(&path.join("scenario.toml"), moved.to_toml().as_bytes())?;
         Ok(RunDir { path })
     }
 
@@ -161,6 +167,49 @@ impl RunDir {
         w.flush()?;
         Ok(())
     }
+}
+
+/// `s` as it reads from a run directory `dir`: every file it names is copied into `dir` (a
+/// relative path inside the scenario's directory keeps its place, e.g. `hooks/x.py`; any other
+/// goes to `files/`) and named relative to `dir`; directories become absolute paths.
+fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
+    let mut moved = s.clone();
+    let mut failure: Option<anyhow::Error> = None;
+    let base = s.base_dir.clone();
+    let mut copy = |field: &str, use_: PathUse, p: &mut PathBuf| -> std::result::Result<(), FieldError> {
+        let source = if p.is_relative() { base.join(&*p) } else { p.clone() };
+        match use_ {
+            PathUse::Directory => *p = source,
+            PathUse::File => {
+                let inside = p.is_relative() && p.components().all(|c| matches!(c, std::path::Component::Normal(_)));
+                let target = if inside {
+                    p.clone()
+                } else {
+                    Path::new("files").join(source.file_name().unwrap_or_else(|| std::ffi::OsStr::new(field)))
+                };
+                let dest = dir.join(&target);
+                let copied = dest
+                    .parent()
+                    .map_or(Ok(()), std::fs::create_dir_all)
+                    .and_then(|_| std::fs::copy(&source, &dest).map(|_| ()));
+                if let Err(e) = copied {
+                    failure = Some(anyhow::anyhow!(
+                        "copying `{field}` ({}) into the run directory as {}: {e}",
+                        source.display(),
+                        dest.display()
+                    ));
+                    return Err(FieldError::new(field, "could not be copied"));
+                }
+                *p = target;
+            }
+        }
+        Ok(())
+    };
+    if let Err(e) = moved.env.visit_paths(&mut copy) {
+        return Err(failure.unwrap_or_else(|| anyhow::anyhow!("{e}")));
+    }
+    moved.base_dir = dir.to_path_buf();
+    Ok(moved)
 }
 
 /// A CSV writer appending to `path`, which gets the `header` row when it is new.
@@ -249,85 +298,78 @@ impl RunDir {
     }
 }
 
-/// A run's position in its scenario's curriculum, kept in the checkpoints (`Trainer::extra`).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Curriculum {
-    /// Current stage (0 with no curriculum).
-    pub stage: usize,
-    /// Iteration the stage began at.
-    pub since_iteration: usize,
-    /// The promotion metric's values of the stage's evaluations, newest last.
-    pub recent: Vec<f64>,
+/// A scenario's curriculum rules applied to a run's position in it ([`CurriculumState`], kept
+/// in the checkpoints).
+#[derive(Debug)]
+pub struct Curriculum<'a> {
+    /// The scenario whose `[[curriculum]]` stages these are.
+    pub scenario: &'a Scenario,
+    /// The file the stages' errors name.
+    pub file: &'a Path,
 }
 
-impl Curriculum {
-    /// The state saved in `trainer`'s checkpoint, or stage 0.
-    pub fn of(trainer: &Trainer) -> Self {
-        trainer
-            .extra
-            .as_ref()
-            .and_then(|v| v.get("curriculum"))
-            .and_then(|v| serde_json::from_value(v.clone()).ok())
-            .unwrap_or_default()
-    }
-
+impl Curriculum<'_> {
     /// "stage 2/3 comfort" (empty with no curriculum).
-    pub fn label(&self, s: &Scenario) -> String {
-        match s.curriculum.get(self.stage) {
-            Some(st) => format!("stage {}/{} {}", self.stage + 1, s.curriculum.len(), st.name),
+    pub fn label(&self, state: &CurriculumState) -> String {
+        match self.scenario.curriculum.get(state.stage) {
+            Some(st) => format!("stage {}/{} {}", state.stage + 1, self.scenario.curriculum.len(), st.name),
             None => String::new(),
         }
     }
 
-    /// Gives `trainer` the envs of the current stage.
-    pub fn enter(&self, file: &Path, s: &Scenario, trainer: &mut Trainer) -> Result<()> {
-        if s.curriculum.is_empty() {
+    /// The scenario of the stage `state` is in.
+    pub fn settings(&self, state: &CurriculumState) -> Result<Scenario> {
+        if self.scenario.curriculum.is_empty() {
+            return Ok(self.scenario.clone());
+        }
+        Ok(scenario::stage_scenario(self.file, self.scenario, state.stage)?)
+    }
+
+    /// Gives `trainer` the envs of its current stage.
+    pub fn enter(&self, trainer: &mut Trainer) -> Result<()> {
+        if self.scenario.curriculum.is_empty() {
             return Ok(());
         }
-        let staged = scenario::stage_scenario(file, s, self.stage)?;
+        let staged = self.settings(&trainer.curriculum)?;
+        let make = staged.env_factory()?;
         trainer
-            .replace_envs(&scenario::env_factory(&staged))
-            .with_context(|| format!("entering curriculum {}", self.label(s)))?;
+            .replace_envs(&*make)
+            .with_context(|| format!("entering curriculum {}", self.label(&trainer.curriculum)))?;
         Ok(())
     }
 
     /// Records an iteration's evaluation; true when the stage's promotion rule says to move on
-    /// (then the state already points at the next stage).
-    pub fn after_iteration(&mut self, s: &Scenario, report: &IterationReport, iteration: usize) -> bool {
-        let Some(rule) = s.curriculum.get(self.stage).and_then(|st| st.promote.as_ref()) else {
+    /// (then `state` already points at the next stage).
+    pub fn after_iteration(&self, state: &mut CurriculumState, report: &IterationReport, iteration: usize) -> bool {
+        let s = self.scenario;
+        let Some(rule) = s.curriculum.get(state.stage).and_then(|st| st.promote.as_ref()) else {
             return false;
         };
-        if self.stage + 1 >= s.curriculum.len() {
+        if state.stage + 1 >= s.curriculum.len() {
             return false;
         }
         if let Some(eval) = &report.eval
             && !rule.metric.is_empty()
         {
             let v = if rule.metric == "score" { eval.mean } else { eval.metric(&rule.metric).unwrap_or(f64::NAN) };
-            self.recent.push(v);
+            state.recent.push(v);
             let keep = rule.window.max(1);
-            if self.recent.len() > keep {
-                self.recent.drain(..self.recent.len() - keep);
+            if state.recent.len() > keep {
+                state.recent.drain(..state.recent.len() - keep);
             }
         }
-        let by_time = rule.after_iterations > 0 && iteration - self.since_iteration >= rule.after_iterations;
+        let by_time = rule.after_iterations > 0 && iteration - state.since_iteration >= rule.after_iterations;
         let by_metric = !rule.metric.is_empty()
-            && self.recent.len() >= rule.window
-            && self.recent.iter().all(|v| *v >= rule.at_least);
+            && state.recent.len() >= rule.window
+            && state.recent.iter().all(|v| *v >= rule.at_least);
         if by_time || by_metric {
-            self.stage += 1;
-            self.since_iteration = iteration;
-            self.recent.clear();
+            state.stage += 1;
+            state.since_iteration = iteration;
+            state.recent.clear();
+            state.label = self.label(state);
             return true;
         }
         false
-    }
-
-    /// Writes the state into `trainer` (saved with its next checkpoint).
-    pub fn store(&self, s: &Scenario, trainer: &mut Trainer) {
-        if !s.curriculum.is_empty() {
-            trainer.extra = Some(serde_json::json!({ "curriculum": self, "label": self.label(s) }));
-        }
     }
 }
 
@@ -402,8 +444,8 @@ pub struct TrainOutcome {
 
 /// Builds the trainer for a scenario.
 pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
-    let make = scenario::env_factory(s);
-    Ok(Trainer::new(s.algorithm.clone(), s.run.clone(), &make)?)
+    let make = s.env_factory()?;
+    Ok(Trainer::new(s.algorithm.clone(), s.run.clone(), &*make)?)
 }
 
 /// Trains the run in `dir` until `run.iterations` are done or `stop` is raised, writing a
@@ -427,8 +469,11 @@ pub fn train(
         None => true,
     };
     let scenario_file = dir.path.join("scenario.toml");
-    let mut curriculum = Curriculum::of(&trainer);
-    curriculum.enter(&scenario_file, &s, &mut trainer)?;
+    let curriculum = Curriculum { scenario: &s, file: &scenario_file };
+    if fresh && !s.curriculum.is_empty() {
+        trainer.curriculum.label = curriculum.label(&trainer.curriculum);
+    }
+    curriculum.enter(&mut trainer)?;
     if fresh {
         trainer.save(&dir.checkpoint_path(0), &resolved)?;
     }
@@ -437,17 +482,20 @@ pub fn train(
     while trainer.iteration < s.run.iterations {
         match trainer.iterate(stop)? {
             Some(report) => {
-                let trained_in = curriculum.stage;
-                if curriculum.after_iteration(&s, &report, trainer.iteration) {
-                    curriculum.enter(&scenario_file, &s, &mut trainer)?;
-                    eprintln!("curriculum: iteration {} moves to {}", trainer.iteration, curriculum.label(&s));
+                let trained_in = trainer.curriculum.stage;
+                let mut state = trainer.curriculum.clone();
+                if curriculum.after_iteration(&mut state, &report, trainer.iteration) {
+                    trainer.curriculum = state;
+                    curriculum.enter(&mut trainer)?;
+                    eprintln!("curriculum: iteration {} moves to {}", trainer.iteration, trainer.curriculum.label);
+                } else {
+                    trainer.curriculum = state;
                 }
-                curriculum.store(&s, &mut trainer);
                 trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
                 dir.append_metrics(&report, trained_in)?;
                 dir.append_eval_metrics(&report)?;
                 dir.write_metrics_mcap()?;
-                dir.prune(s.run.keep_checkpoints)?;
+                dir.prune(s.output.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
                 reports.push(report);
             }
@@ -469,30 +517,69 @@ pub fn train(
     })
 }
 
-/// Loads the trainer of a checkpoint file or of a run directory's newest checkpoint.
-pub fn load_trainer(target: &Path) -> Result<(Trainer, PathBuf)> {
-    let (trainer, _, ckpt) = load_run(target)?;
-    Ok((trainer, ckpt))
+/// A trained policy loaded from a checkpoint alone: the learner, rebuilt from the shapes the
+/// checkpoint stores, and the settings of the curriculum stage it was saved in. No env is built
+/// until one is asked for.
+#[derive(Debug)]
+pub struct LoadedRun {
+    /// The networks.
+    pub learner: Learner,
+    /// The checkpoint's scenario in its curriculum stage's settings (paths relative to the run
+    /// directory).
+    pub scenario: Scenario,
+    /// The checkpoint file.
+    pub checkpoint: PathBuf,
+    /// Iterations the checkpoint had completed.
+    pub iteration: usize,
+    /// Its curriculum position.
+    pub curriculum: CurriculumState,
 }
 
-/// Like [`load_trainer`], also returning the checkpoint's embedded scenario.
-pub fn load_run(target: &Path) -> Result<(Trainer, scenario::Scenario, PathBuf)> {
+impl LoadedRun {
+    /// The run's evaluation envs (as many as training evaluates on).
+    pub fn eval_envs(&self) -> Result<macrpo_env::VecEnv> {
+        let make = self.scenario.env_factory()?;
+        Ok(macrpo_core::trainer::eval_envs(&self.scenario.run, &*make)?)
+    }
+
+    /// Plays `episodes` on `envs` (from [`LoadedRun::eval_envs`]), from the seeds training
+    /// evaluates on.
+    pub fn evaluate(&self, envs: &mut macrpo_env::VecEnv, episodes: usize, policy: EvalPolicy) -> Result<EvalReport> {
+        Ok(macrpo_core::trainer::evaluate(envs, &self.learner, episodes, policy, self.scenario.run.seed)?)
+    }
+
+    /// The run's first evaluation env.
+    pub fn env(&self) -> Result<Box<dyn MultiAgentEnv>> {
+        let make = self.scenario.env_factory()?;
+        Ok(make(self.scenario.run.envs)?)
+    }
+}
+
+/// Loads the policy of a checkpoint file or of a run directory's newest checkpoint. The
+/// embedded scenario's paths are relative to the run directory the checkpoint is in.
+pub fn load_run(target: &Path) -> Result<LoadedRun> {
     let ckpt = if target.is_dir() {
         RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))?
     } else {
         target.to_path_buf()
     };
     let loaded = checkpoint::load(&ckpt)?;
-    let origin = ckpt.with_file_name(format!(
-        "{} (embedded scenario)",
-        ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")
-    ));
+    // `DIR/checkpoints/iter-N.safetensors` belongs to the run directory DIR.
+    let parent = ckpt.parent().unwrap_or_else(|| Path::new("."));
+    let run_dir =
+        if parent.file_name().is_some_and(|n| n == "checkpoints") { parent.parent().unwrap_or(parent) } else { parent };
+    let origin = run_dir
+        .join(format!("{} (embedded scenario)", ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")));
     let s = scenario::parse(&origin, &loaded.meta.scenario)?;
-    let mut trainer = trainer_for(&s)?;
-    trainer.restore(&loaded).with_context(|| format!("restoring {}", ckpt.display()))?;
+    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads)
+        .with_context(|| format!("loading the policy of {}", ckpt.display()))?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
-    let curriculum = Curriculum::of(&trainer);
-    curriculum.enter(&origin, &s, &mut trainer)?;
-    let staged = if s.curriculum.is_empty() { s } else { scenario::stage_scenario(&origin, &s, curriculum.stage)? };
-    Ok((trainer, staged, ckpt))
+    let staged = Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)?;
+    Ok(LoadedRun {
+        learner,
+        scenario: staged,
+        checkpoint: ckpt,
+        iteration: loaded.meta.iteration,
+        curriculum: loaded.meta.curriculum.clone(),
+    })
 }

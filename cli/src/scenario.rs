@@ -3,8 +3,9 @@
 //! Every mistake (bad syntax, unknown key, wrong type, value out of range, missing file, bad
 //! `--set` override) is a [`ScenarioError`] that names the file, line, column and field.
 
+use crate::envs::{EnvSection, Kind};
 use macrpo_core::{AlgorithmConfig, RunConfig};
-use macrpo_native::NavigationConfig;
+use macrpo_env::{EnvFactory, EnvPlan, FieldError, PathUse};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -24,74 +25,78 @@ pub struct ScenarioError {
     pub message: String,
 }
 
-/// Which simulator a scenario drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum EnvKind {
-    /// The native cooperative navigation (`[env.navigation]`).
-    #[default]
-    Navigation,
-    /// The native unprotected left turn, DeepDrive-Zero's intersection (`[env.left_turn]`).
-    LeftTurn,
-    /// Any PettingZoo Parallel env, run in Python env workers (`[env.pettingzoo]`).
-    #[serde(rename = "pettingzoo")]
-    PettingZoo,
+/// The `[output]` section: where the run directory goes and what it keeps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Directory run directories are created in (relative to the working directory).
+    pub dir: String,
+    /// Name of the run directory; empty = scenario name plus a timestamp.
+    pub name: String,
+    /// Checkpoints kept in the run directory (the newest ones; at least 1).
+    pub keep_checkpoints: usize,
 }
 
-impl EnvKind {
-    /// The name scenario files use.
-    pub fn name(self) -> &'static str {
-        match self {
-            EnvKind::Navigation => "navigation",
-            EnvKind::LeftTurn => "left-turn",
-            EnvKind::PettingZoo => "pettingzoo",
-        }
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig { dir: "runs".into(), name: String::new(), keep_checkpoints: 3 }
     }
 }
 
-/// The `[env]` section: the simulator and its settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct EnvSection {
-    /// Which simulator (`navigation`, `left-turn` or `pettingzoo`).
-    pub kind: EnvKind,
-    /// Settings of the navigation env (used when `kind = "navigation"`).
-    #[serde(default)]
-    pub navigation: NavigationConfig,
-    /// Settings of the left-turn env (used when `kind = "left-turn"`).
-    #[serde(default)]
-    pub left_turn: macrpo_native::LeftTurnConfig,
-    /// Settings of a PettingZoo env (used when `kind = "pettingzoo"`).
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub pettingzoo: macrpo_python::PettingZooConfig,
-}
-
-fn is_default<T: Default + PartialEq>(v: &T) -> bool {
-    *v == T::default()
+impl OutputConfig {
+    /// Range checks; the field is relative to `[output]`.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        if self.dir.trim().is_empty() {
+            return Err(FieldError::new("dir", "must not be empty"));
+        }
+        if self.keep_checkpoints == 0 {
+            return Err(FieldError::new("keep_checkpoints", "must be at least 1"));
+        }
+        Ok(())
+    }
 }
 
 /// A whole scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Scenario {
     /// Short name, used for run directories.
-    #[serde(default)]
     pub name: String,
     /// Free text for people.
-    #[serde(default)]
     pub description: String,
-    /// The simulator.
+    /// The simulator: `kind` and that kind's settings.
     pub env: EnvSection,
     /// MACRPO's hyperparameters (defaults: the paper's navigation column).
-    #[serde(default)]
     pub algorithm: AlgorithmConfig,
-    /// Collection, length, seed and outputs of the run.
-    #[serde(default)]
+    /// Collection, length, seed and threads of the run.
     pub run: RunConfig,
+    /// Where the run directory goes and what it keeps.
+    pub output: OutputConfig,
     /// Curriculum stages, in order (empty: no curriculum). Stage k's settings are the file's with
     /// the `set` tables of stages 0..=k applied in order.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub curriculum: Vec<Stage>,
+    /// The directory relative paths in the scenario are relative to (the file's).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// A scenario file as written, before the `[env]` section is read by its kind.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    #[serde(default)]
+    name: String,
+    #[serde(default)]
+    description: String,
+    env: toml::Table,
+    #[serde(default)]
+    algorithm: AlgorithmConfig,
+    #[serde(default)]
+    run: RunConfig,
+    #[serde(default)]
+    output: OutputConfig,
+    #[serde(default)]
+    curriculum: Vec<Stage>,
 }
 
 /// One curriculum stage.
@@ -140,40 +145,40 @@ impl Scenario {
         toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise the scenario: {e}\n"))
     }
 
-    /// Range checks of every section; the error is `(dotted field, message)`.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        self.algorithm.validate().map_err(|(f, m)| (format!("algorithm.{f}"), m))?;
-        self.run.validate().map_err(|(f, m)| (format!("run.{f}"), m))?;
-        match self.env.kind {
-            EnvKind::Navigation => {
-                self.env.navigation.validate().map_err(|(f, m)| (format!("env.navigation.{f}"), m))?
-            }
-            EnvKind::LeftTurn => self.env.left_turn.validate().map_err(|(f, m)| (format!("env.left_turn.{f}"), m))?,
-            EnvKind::PettingZoo => {
-                self.env.pettingzoo.validate().map_err(|(f, m)| (format!("env.pettingzoo.{f}"), m))?
-            }
-        }
+    /// Range checks of every section; the field is dotted from the top.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        self.algorithm.validate().map_err(|e| e.within("algorithm"))?;
+        self.run.validate().map_err(|e| e.within("run"))?;
+        self.output.validate().map_err(|e| e.within("output"))?;
+        self.env.validate().map_err(|e| e.within(&format!("env.{}", self.env.kind().table)))?;
         for (k, stage) in self.curriculum.iter().enumerate() {
             let at = |f: &str| format!("curriculum[{k}].{f}");
             if stage.name.trim().is_empty() {
-                return Err((at("name"), "must not be empty".into()));
+                return Err(FieldError::new(at("name"), "must not be empty"));
             }
             if let Some(key) = stage.set.keys().find(|key| !key.starts_with("env.")) {
-                return Err((
+                return Err(FieldError::new(
                     at(&format!("set.{key}")),
-                    "a stage sets env fields only (names starting with `env.`)".into(),
+                    "a stage sets env fields only (names starting with `env.`)",
                 ));
             }
             if let Some(p) = &stage.promote {
                 if p.after_iterations == 0 && p.metric.is_empty() {
-                    return Err((at("promote"), "needs `after_iterations` or a `metric`".into()));
+                    return Err(FieldError::new(at("promote"), "needs `after_iterations` or a `metric`"));
                 }
                 if !p.metric.is_empty() && (p.window == 0 || !p.at_least.is_finite()) {
-                    return Err((at("promote"), "needs `window` >= 1 and a finite `at_least`".into()));
+                    return Err(FieldError::new(at("promote"), "needs `window` >= 1 and a finite `at_least`"));
                 }
             }
         }
         Ok(())
+    }
+
+    /// The maker of this scenario's envs for a run (training envs, then evaluation envs), with
+    /// relative paths resolved against the scenario's directory.
+    pub fn env_factory(&self) -> Result<EnvFactory, macrpo_env::EnvError> {
+        let plan = EnvPlan { train: self.run.envs, eval: self.run.eval_envs() };
+        self.env.factory(&self.base_dir, plan)
     }
 }
 
@@ -249,21 +254,124 @@ fn parse_in(file: &Path, base: &Path, text: &str) -> Result<Scenario, ScenarioEr
         located(file, text, offset, String::new(), first_line(e.message()))
     })?;
     let spans = key_spans(&doc);
-    let scenario: Scenario = toml::from_str(text).map_err(|e| {
+    let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
         let offset = e.span().map(|s| s.start);
         let field = offset.and_then(|o| field_at(&spans, o)).unwrap_or_default();
-        located(file, text, offset, field, first_line(e.message()))
+        located(file, text, offset, field.clone(), moved_field_hint(&field, first_line(e.message())))
     })?;
-    let locate = |(field, msg): (String, String)| {
-        let offset = span_of(&spans, &field);
-        located(file, text, offset.or(Some(0)), field, msg)
+    let locate = |e: FieldError| {
+        let offset = span_of(&spans, &e.field);
+        located(file, text, offset.or(Some(0)), e.field, e.message)
+    };
+    let env = parse_env(raw.env, &doc, &spans).map_err(|(offset, e)| {
+        located(file, text, offset.or_else(|| span_of(&spans, &e.field)).or(Some(0)), e.field, e.message)
+    })?;
+    let mut scenario = Scenario {
+        name: raw.name,
+        description: raw.description,
+        env,
+        algorithm: raw.algorithm,
+        run: raw.run,
+        output: raw.output,
+        curriculum: raw.curriculum,
+        base_dir: base.to_path_buf(),
     };
     scenario.validate().map_err(locate)?;
-    let mut scenario = scenario;
-    if scenario.env.kind == EnvKind::PettingZoo {
-        scenario.env.pettingzoo.resolve_paths(base).map_err(|(f, m)| locate((format!("env.pettingzoo.{f}"), m)))?;
-    }
+    let table = scenario.env.kind().table;
+    scenario
+        .env
+        .visit_paths(&mut |field, use_, path| check_path(base, field, use_, path))
+        .map_err(|e| locate(e.within(&format!("env.{table}"))))?;
     Ok(scenario)
+}
+
+/// A path a scenario names must exist where it points (relative: from the scenario's directory).
+fn check_path(base: &Path, field: &str, use_: PathUse, path: &mut PathBuf) -> Result<(), FieldError> {
+    let full = if path.is_relative() { base.join(&*path) } else { path.clone() };
+    match use_ {
+        PathUse::File if !full.is_file() => {
+            Err(FieldError::new(field, format!("the file {} does not exist", full.display())))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The old place of the run directory's settings, named in the error of a file that still
+/// uses it.
+fn moved_field_hint(field: &str, message: String) -> String {
+    let new = match field {
+        "run.output_dir" => "output.dir",
+        "run.name" => "output.name",
+        "run.keep_checkpoints" => "output.keep_checkpoints",
+        _ => return message,
+    };
+    format!("{message}; it moved to `{new}` (the [output] section)")
+}
+
+/// Reads the `[env]` section: `kind` picks the registered kind, whose one table is parsed by
+/// it; a table of another kind, or anything else, is an error. The error's byte offset is
+/// given where it is known better than the field's.
+fn parse_env(
+    mut env: toml::Table,
+    doc: &toml_edit::Document<String>,
+    spans: &[KeyAt],
+) -> Result<EnvSection, (Option<usize>, FieldError)> {
+    let kind_span = doc.get("env").and_then(|e| e.get("kind")).and_then(|k| k.span()).map(|s| s.start);
+    let kind = match env.remove("kind") {
+        None => return Err((None, FieldError::new("env", "missing field `kind`"))),
+        Some(toml::Value::String(name)) => Kind::named(&name).ok_or_else(|| {
+            (
+                kind_span,
+                FieldError::new("env.kind", format!("unknown variant `{name}`, expected one of {}", Kind::names())),
+            )
+        })?,
+        Some(other) => {
+            return Err((
+                kind_span,
+                FieldError::new(
+                    "env.kind",
+                    format!("invalid type: {}, expected a kind name such as `navigation`", other.type_str()),
+                ),
+            ));
+        }
+    };
+    if let Some(key) = env.keys().find(|k| *k != kind.table) {
+        let message = match Kind::with_table(key) {
+            Some(other) => format!(
+                "belongs to kind `{}`, but this scenario's kind is `{}`, whose settings go in [env.{}]; remove [env.{key}]",
+                other.kind, kind.kind, kind.table
+            ),
+            None => format!("unknown field `{key}`, expected `kind` or `{}`", kind.table),
+        };
+        return Err((None, FieldError::new(format!("env.{key}"), message)));
+    }
+    let prefix = format!("env.{}", kind.table);
+    let table = match env.remove(kind.table) {
+        None => toml::Table::new(),
+        Some(toml::Value::Table(t)) => t,
+        Some(other) => {
+            return Err((None, FieldError::new(prefix, format!("must be a table, not a {}", other.type_str()))));
+        }
+    };
+    // The kind parses its table on its own; its errors' positions are in the table's text, so
+    // they are mapped back onto the file through the field they name.
+    let sub = toml::to_string(&table).map_err(|e| (None, FieldError::new(prefix.clone(), e.to_string())))?;
+    let config = kind.parse(&sub).map_err(|e| {
+        let sub_spans = toml_edit::Document::parse(sub.clone()).map(|d| key_spans(&d)).unwrap_or_default();
+        let offset = e.span().map(|s| s.start);
+        let inner = offset.and_then(|o| field_at(&sub_spans, o).map(|f| (f, o)));
+        let field = inner.as_ref().map_or(prefix.clone(), |(f, _)| format!("{prefix}.{f}"));
+        // Same text after the key in both: point at the same place the kind's error does.
+        let at = inner.and_then(|(f, o)| {
+            let in_sub = span_of(&sub_spans, &f)?;
+            let in_file = span_of(spans, &field)?;
+            let doc_text = doc.raw();
+            let same = doc_text.get(in_file..)?.starts_with(sub.get(in_sub..o)?);
+            Some(if same { in_file + (o - in_sub) } else { in_file })
+        });
+        (at, FieldError::new(field, first_line(e.message())))
+    })?;
+    Ok(EnvSection::new(kind, config))
 }
 
 fn first_line(s: &str) -> String {
@@ -331,54 +439,6 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
         text = new_text;
     }
     Ok((scenario, text))
-}
-
-/// Worker processes a PettingZoo scenario uses: `workers`, or one per core, at most one per env.
-pub fn python_workers(s: &Scenario) -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let w = if s.env.pettingzoo.workers == 0 { cores } else { s.env.pettingzoo.workers };
-    w.clamp(1, s.run.envs.max(1))
-}
-
-/// Makes the envs a scenario names: env `index` of a run is training env `index` below
-/// `run.envs` and evaluation env `index - run.envs` above. Python envs go to worker processes
-/// in contiguous blocks (the training envs split evenly, and the evaluation envs), so that the
-/// threads stepping neighbouring envs mostly talk to different workers.
-pub fn env_factory(s: &Scenario) -> impl Fn(usize) -> macrpo_core::Result<Box<dyn macrpo_env::MultiAgentEnv>> + use<> {
-    let env = s.env.clone();
-    let train_envs = s.run.envs.max(1);
-    let eval_envs = s.run.eval_episodes.clamp(1, train_envs);
-    let workers = python_workers(s);
-    let pool: std::sync::Mutex<Option<macrpo_python::WorkerPool>> = std::sync::Mutex::new(None);
-    move |index| match env.kind {
-        EnvKind::PettingZoo => {
-            let label = env.pettingzoo.kind_label();
-            let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
-            let p = match guard.take() {
-                Some(p) => guard.insert(p),
-                None => guard.insert(macrpo_python::WorkerPool::new(env.pettingzoo.clone(), workers).map_err(|e| {
-                    let venv = macrpo_python::locate::find_venv().unwrap_or_default();
-                    macrpo_core::CoreError::Env(e.into_env_error(&label, &venv))
-                })?),
-            };
-            let worker = if index < train_envs {
-                index * workers / train_envs
-            } else {
-                ((index - train_envs) * workers / eval_envs).min(workers - 1)
-            };
-            Ok(Box::new(p.make(worker)?) as Box<dyn macrpo_env::MultiAgentEnv>)
-        }
-        EnvKind::Navigation => {
-            let e = macrpo_native::Navigation::new(env.navigation.clone())
-                .map_err(|e| macrpo_core::CoreError::Config { field: "env.navigation".into(), msg: e.to_string() })?;
-            Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
-        }
-        EnvKind::LeftTurn => {
-            let e = macrpo_native::LeftTurn::new(env.left_turn.clone())
-                .map_err(|e| macrpo_core::CoreError::Config { field: "env.left_turn".into(), msg: e.to_string() })?;
-            Ok(Box::new(e) as Box<dyn macrpo_env::MultiAgentEnv>)
-        }
-    }
 }
 
 /// The scenario of curriculum stage `stage`: `base` (the run's resolved scenario text) with the

@@ -1,9 +1,13 @@
 //! Checkpoints: one safetensors file with the actor's and critic's weights (PyTorch names,
 //! prefixed `actor.` / `critic.`), both optimizers' moments (`adam.actor.*`, `adam.critic.*`),
-//! and a JSON header entry `macrpo` with the iteration, RNG state, optimizer step counts and
-//! the resolved scenario. Written to a temporary file, synced, then renamed: a killed run
+//! and a JSON header entry `macrpo` with the iteration, RNG state, optimizer step counts, the
+//! networks' shapes (so that a checkpoint alone rebuilds the learner), the curriculum position
+//! and the resolved scenario. Written to a temporary file, synced, then renamed: a killed run
 //! leaves either the old checkpoint or the new one, never a torn file.
 
+use crate::config::AlgorithmConfig;
+use crate::policy::ActionHead;
+use crate::ppo::Learner;
 use crate::{CoreError, Result};
 use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
@@ -12,8 +16,9 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Format version written into every checkpoint.
-pub const FORMAT_VERSION: u32 = 1;
+/// Format version written into every checkpoint. Format 1 (before the networks' shapes and the
+/// typed curriculum state) is still read: it resumes, but cannot be evaluated on its own.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Everything a checkpoint holds besides tensors.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -32,10 +37,139 @@ pub struct CheckpointMeta {
     pub critic_adam_step: u64,
     /// The resolved scenario (TOML) the run was started with.
     pub scenario: String,
-    /// State the driver of the run keeps beside the networks (the CLI's curriculum stage);
-    /// opaque to the core. Absent in older checkpoints.
+    /// The agent groups and the shape of their networks (one group today: every agent shares
+    /// the actor). Empty in format 1.
     #[serde(default)]
-    pub extra: Option<serde_json::Value>,
+    pub groups: Vec<GroupMeta>,
+    /// Where the run is in its scenario's curriculum.
+    #[serde(default)]
+    pub curriculum: CurriculumState,
+}
+
+/// A group of agents sharing one actor, and what its networks read and write.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct GroupMeta {
+    /// The group's name (`shared`: all agents).
+    pub name: String,
+    /// The env's agents in the group, in slot order.
+    pub agents: Vec<String>,
+    /// Observation width (numbers per agent observation).
+    pub observation_width: usize,
+    /// The actor's head.
+    pub head: ActionHead,
+}
+
+impl GroupMeta {
+    /// The one group of a learner whose actor all agents of `spec` share.
+    pub fn shared(spec: &macrpo_env::EnvSpec, learner: &Learner) -> Result<Self> {
+        Ok(GroupMeta {
+            name: "shared".into(),
+            agents: spec.agents.clone(),
+            observation_width: spec.shared_observation_width()?,
+            head: learner.head,
+        })
+    }
+}
+
+/// A run's position in its scenario's curriculum (stage 0 when it has none).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CurriculumState {
+    /// Current stage (0 with no curriculum).
+    pub stage: usize,
+    /// Iteration the stage began at.
+    pub since_iteration: usize,
+    /// The promotion metric's values in the stage's evaluations, newest last.
+    pub recent: Vec<f64>,
+    /// How progress displays name the stage, e.g. `stage 2/3 comfort` (empty with none).
+    pub label: String,
+}
+
+/// Format 1 kept the curriculum state as opaque JSON: `{"curriculum": {...}, "label": "..."}`.
+#[derive(Deserialize)]
+struct LegacyMeta {
+    #[serde(default)]
+    extra: Option<serde_json::Value>,
+}
+
+fn legacy_curriculum(json: &str) -> CurriculumState {
+    let extra = serde_json::from_str::<LegacyMeta>(json).ok().and_then(|m| m.extra);
+    let Some(extra) = extra else { return CurriculumState::default() };
+    let mut state: CurriculumState =
+        extra.get("curriculum").and_then(|c| serde_json::from_value(c.clone()).ok()).unwrap_or_default();
+    state.label = extra.get("label").and_then(|l| l.as_str()).unwrap_or_default().to_string();
+    state
+}
+
+/// The tensors of a learner's checkpoint: both nets' weights (`actor.*`, `critic.*`, PyTorch
+/// names) and both Adams' moments (`adam.actor.*`, `adam.critic.*`).
+pub fn learner_tensors(l: &Learner) -> Result<Vec<(String, Tensor)>> {
+    let mut tensors: Vec<(String, Tensor)> = Vec::new();
+    for p in l.actor_opt.params() {
+        tensors.push((format!("actor.{}", p.name), p.var.as_tensor().clone()));
+    }
+    for p in l.critic_opt.params() {
+        tensors.push((format!("critic.{}", p.name), p.var.as_tensor().clone()));
+    }
+    tensors.extend(l.actor_opt.state("adam.actor")?);
+    tensors.extend(l.critic_opt.state("adam.critic")?);
+    Ok(tensors)
+}
+
+/// Sets a learner's weights and optimizer state from a checkpoint of the same networks.
+pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
+    let set = |prefix: &str, params: &[crate::nn::Param]| -> Result<()> {
+        for p in params {
+            let t = loaded.get(&format!("{prefix}.{}", p.name))?;
+            if t.dims() != p.var.as_tensor().dims() {
+                return Err(CoreError::Checkpoint(format!(
+                    "{}: tensor `{prefix}.{}` has shape {:?}, the scenario's network needs {:?}",
+                    loaded.path.display(),
+                    p.name,
+                    t.dims(),
+                    p.var.as_tensor().dims()
+                )));
+            }
+            p.var.set(&t.to_dtype(p.var.dtype())?)?;
+        }
+        Ok(())
+    };
+    set("actor", learner.actor_opt.params())?;
+    set("critic", learner.critic_opt.params())?;
+    let get = |n: &str| loaded.get(n);
+    learner.actor_opt.load_state("adam.actor", &get)?;
+    learner.critic_opt.load_state("adam.critic", &get)?;
+    learner.actor_opt.step = loaded.meta.actor_adam_step;
+    learner.critic_opt.step = loaded.meta.critic_adam_step;
+    Ok(())
+}
+
+/// The learner of a checkpoint alone, its networks shaped by the stored groups and `algo` (the
+/// checkpoint's scenario's `[algorithm]`), running on `threads` learner threads (0: one per
+/// core). No env is needed.
+pub fn load_learner(loaded: &Loaded, algo: &AlgorithmConfig, threads: usize) -> Result<Learner> {
+    let group = match loaded.meta.groups.as_slice() {
+        [one] => one,
+        [] => {
+            return Err(CoreError::Checkpoint(format!(
+                "{}: format {} does not store the networks' shapes; resume the run once to write a checkpoint of format {FORMAT_VERSION}",
+                loaded.path.display(),
+                loaded.meta.format
+            )));
+        }
+        more => {
+            return Err(CoreError::Checkpoint(format!(
+                "{}: {} agent groups; this version trains one shared actor",
+                loaded.path.display(),
+                more.len()
+            )));
+        }
+    };
+    // The seed does not matter: every weight is overwritten.
+    let mut learner = Learner::new(algo, group.observation_width, group.head, 0, candle_core::DType::F32)?;
+    learner.set_threads(threads)?;
+    restore_learner(&mut learner, loaded)?;
+    Ok(learner)
 }
 
 /// Tensors by name, as read from a checkpoint.
@@ -104,9 +238,11 @@ pub fn load(path: &Path) -> Result<Loaded> {
         .as_ref()
         .and_then(|m| m.get("macrpo"))
         .ok_or_else(|| err("no `macrpo` metadata: not a macrpo checkpoint".into()))?;
-    let meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| err(format!("bad metadata: {e}")))?;
-    if meta.format != FORMAT_VERSION {
-        return Err(err(format!("format {} is not the supported {FORMAT_VERSION}", meta.format)));
+    let mut meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| err(format!("bad metadata: {e}")))?;
+    match meta.format {
+        FORMAT_VERSION => {}
+        1 => meta.curriculum = legacy_curriculum(json),
+        other => return Err(err(format!("format {other} is not one this version reads (1, {FORMAT_VERSION})"))),
     }
     let st = safetensors::SafeTensors::deserialize(&data).map_err(|e| err(e.to_string()))?;
     let mut tensors = HashMap::new();
@@ -142,7 +278,18 @@ mod tests {
             actor_adam_step: 7,
             critic_adam_step: 7,
             scenario: "[run]".into(),
-            extra: Some(serde_json::json!({ "stage": 2 })),
+            groups: vec![GroupMeta {
+                name: "shared".into(),
+                agents: vec!["a".into()],
+                observation_width: 2,
+                head: ActionHead::Categorical { n: 2 },
+            }],
+            curriculum: CurriculumState {
+                stage: 2,
+                since_iteration: 1,
+                recent: vec![0.5],
+                label: "stage 3/3 x".into(),
+            },
         };
         save(&p, &[("actor.w".into(), t)], &meta).unwrap();
         let l = load(&p).unwrap();

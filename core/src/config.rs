@@ -1,5 +1,6 @@
 //! The algorithm's configuration: the `[algorithm]` section of a scenario file.
 
+use macrpo_env::FieldError;
 use serde::{Deserialize, Serialize};
 
 /// The paper's ablations (section 5.2). Each one is a choice of network and of how much
@@ -182,15 +183,23 @@ impl Default for AlgorithmConfig {
 
 impl AlgorithmConfig {
     /// Checks every range; the error is `(field, message)`.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        fn unit(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
-            if (0.0..=1.0).contains(&v) { Ok(()) } else { Err((field, format!("must be in [0, 1], got {v}"))) }
+    pub fn validate(&self) -> Result<(), FieldError> {
+        fn unit(field: &'static str, v: f64) -> Result<(), FieldError> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(FieldError::new(field, format!("must be in [0, 1], got {v}")))
+            }
         }
-        fn positive(field: &'static str, v: f64) -> Result<(), (&'static str, String)> {
-            if v > 0.0 && v.is_finite() { Ok(()) } else { Err((field, format!("must be a positive number, got {v}"))) }
+        fn positive(field: &'static str, v: f64) -> Result<(), FieldError> {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(FieldError::new(field, format!("must be a positive number, got {v}")))
+            }
         }
-        fn at_least_one(field: &'static str, v: usize) -> Result<(), (&'static str, String)> {
-            if v >= 1 { Ok(()) } else { Err((field, "must be at least 1".to_string())) }
+        fn at_least_one(field: &'static str, v: usize) -> Result<(), FieldError> {
+            if v >= 1 { Ok(()) } else { Err(FieldError::new(field, "must be at least 1".to_string())) }
         }
         unit("beta", self.beta)?;
         unit("gamma", self.gamma)?;
@@ -207,13 +216,13 @@ impl AlgorithmConfig {
         positive("critic_lr", self.critic_lr)?;
         positive("lr_final", self.lr_final)?;
         if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
-            return Err(("entropy_coef", format!("must be >= 0, got {}", self.entropy_coef)));
+            return Err(FieldError::new("entropy_coef", format!("must be >= 0, got {}", self.entropy_coef)));
         }
         if !(self.value_clip >= 0.0 && self.value_clip.is_finite()) {
-            return Err(("value_clip", format!("must be >= 0, got {}", self.value_clip)));
+            return Err(FieldError::new("value_clip", format!("must be >= 0, got {}", self.value_clip)));
         }
         if !self.initial_log_std.is_finite() || self.initial_log_std.abs() > 10.0 {
-            return Err(("initial_log_std", "must be within [-10, 10]".to_string()));
+            return Err(FieldError::new("initial_log_std", "must be within [-10, 10]".to_string()));
         }
         Ok(())
     }
@@ -255,6 +264,6 @@ mod tests {
     #[test]
     fn validation_names_the_field() {
         let c = AlgorithmConfig { beta: 1.5, ..Default::default() };
-        assert_eq!(c.validate().unwrap_err().0, "beta");
+        assert_eq!(c.validate().unwrap_err().field, "beta");
     }
 }

@@ -10,7 +10,8 @@ use rand_distr::{Distribution, StandardNormal};
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// The actor's output head.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum ActionHead {
     /// `n` logits, sampled categorically, argmax at evaluation.
     Categorical {
@@ -30,10 +31,10 @@ impl ActionHead {
         match space {
             Space::Discrete { n } if *n >= 1 => Ok(ActionHead::Categorical { n: *n }),
             Space::Box { low, .. } if !low.is_empty() => Ok(ActionHead::Gaussian { dim: low.len() }),
-            other => Err(CoreError::Config {
-                field: "env action space".into(),
-                msg: format!("unsupported action space {other:?}"),
-            }),
+            other => Err(CoreError::Config(macrpo_env::FieldError::new(
+                "env action space",
+                format!("unsupported action space {other:?}"),
+            ))),
         }
     }
 
@@ -70,9 +71,8 @@ impl ActionHead {
                 Ok((logp, entropy))
             }
             ActionHead::Gaussian { .. } => {
-                let log_std = log_std.ok_or_else(|| CoreError::Config {
-                    field: "log_std".into(),
-                    msg: "a Gaussian head needs its log-std".into(),
+                let log_std = log_std.ok_or_else(|| {
+                    CoreError::Config(macrpo_env::FieldError::new("log_std", "a Gaussian head needs its log-std"))
                 })?;
                 let z = actions.broadcast_sub(outputs)?.broadcast_div(&log_std.exp()?)?;
                 let per_dim = ((z.sqr()? * -0.5)?.broadcast_sub(log_std)? - 0.5 * LOG_2PI)?;

@@ -8,6 +8,7 @@
 
 use crate::advantage::{Combination, EnvSteps, joint_advantage_and_returns};
 use crate::config::{AlgorithmConfig, CriticInput, Kernels};
+use crate::episode::{Choice, Driver, Hooks, play};
 use crate::fused::{HostNet, StepScratch};
 use crate::nn::{LstmState, Net};
 use crate::policy::ActionHead;
@@ -101,20 +102,35 @@ impl Rollout {
         critic_input_width(self.obs_dim, input, head)
     }
 
-    /// Writes the critic's input row for step `i` into `out` (`obs` then, if configured, the
-    /// agent's previous action in this episode, one-hot for discrete heads).
+    /// Writes the critic's input row for step `i` into `out` ([`write_critic_input`] with the
+    /// agent's previous action in this episode).
     pub fn critic_row(&self, i: usize, input: CriticInput, head: ActionHead, out: &mut [f32]) {
         let d = self.obs_dim;
-        out[..d].copy_from_slice(&self.obs[i * d..(i + 1) * d]);
-        if input == CriticInput::ObservationAndPreviousAction {
-            let t = (i / self.agents) % self.steps;
-            let e = i / (self.agents * self.steps);
-            let first = t == 0 || self.episode_start[e * self.steps + t];
-            let rest = &mut out[d..];
-            rest.iter_mut().for_each(|v| *v = 0.0);
-            if !first {
-                encode_action(head, &self.actions[(i - self.agents) * self.action_width..][..self.action_width], rest);
-            }
+        let t = (i / self.agents) % self.steps;
+        let e = i / (self.agents * self.steps);
+        let first = t == 0 || self.episode_start[e * self.steps + t];
+        let aw = self.action_width;
+        let prev = (!first).then(|| &self.actions[(i - self.agents) * aw..][..aw]);
+        write_critic_input(&self.obs[i * d..(i + 1) * d], prev, input, head, out);
+    }
+}
+
+/// Writes a critic input row into `out`: the observation, then, if the critic reads it, the
+/// agent's previous action in its episode ([`encode_action`]; zeros when it has none).
+pub fn write_critic_input(
+    obs: &[f32],
+    prev_action: Option<&[f32]>,
+    input: CriticInput,
+    head: ActionHead,
+    out: &mut [f32],
+) {
+    let d = obs.len();
+    out[..d].copy_from_slice(obs);
+    if input == CriticInput::ObservationAndPreviousAction {
+        let rest = &mut out[d..];
+        rest.fill(0.0);
+        if let Some(a) = prev_action {
+            encode_action(head, a, rest);
         }
     }
 }
@@ -156,6 +172,18 @@ pub struct ActorRef<'a> {
     pub head: ActionHead,
     /// The Gaussian log-std (empty for categorical).
     pub log_std: Vec<f32>,
+}
+
+impl<'a> ActorRef<'a> {
+    /// The actor of `learner` as it is now.
+    pub fn of(learner: &'a crate::ppo::Learner) -> Result<Self> {
+        Ok(ActorRef {
+            net: &learner.actor,
+            kernels: learner.kernels,
+            head: learner.head,
+            log_std: learner.log_std_host()?,
+        })
+    }
 }
 
 /// Actor recurrent states of every (env, agent), kept on the host between steps.
@@ -256,89 +284,113 @@ pub fn collect(
     let e_count = vec.len();
     let obs_dim = spec.shared_observation_width()?;
     let aw = actor.head.action_width();
-    let hd = actor.net.hidden();
     let total = e_count * steps * n;
-    let mut r = Rollout {
-        envs: e_count,
-        steps,
-        agents: n,
-        obs_dim,
-        action_width: aw,
-        obs: vec![0.0; total * obs_dim],
-        actions: vec![0.0; total * aw],
-        log_probs: vec![0.0; total],
-        rewards: vec![0.0; total],
-        active: vec![false; total],
-        terminated: vec![false; total],
-        truncated: vec![false; total],
-        continues: vec![false; total],
-        episode_start: vec![false; e_count * steps],
-        ..Default::default()
-    };
     let rows = e_count * n;
-    let mut state = HostState::zeros(rows, hd);
-    let mut seg_pos = vec![0usize; rows];
-    let mut open_window = vec![usize::MAX; rows];
-    let mut batch = vec![0.0f32; rows * obs_dim];
-    let mut actions = vec![0.0f32; rows * aw];
-    let mut scores = vec![0.0f32; e_count];
-    // Per env: the step its current episode began at in this rollout (to discard a lost one).
-    let mut episode_begin = vec![0usize; e_count];
-    let mut discarded = false;
-    let mut net = StepNet::new(actor.net, actor.kernels)?;
-    let mut out = Vec::with_capacity(rows * actor.head.outputs());
-    for t in 0..steps {
-        for e in 0..e_count {
-            let slot = &vec.slots()[e];
-            let start = t == 0 || slot.reset.is_some();
-            r.episode_start[e * steps + t] = start;
-            let cur = slot.current();
+    let mut c = Collector {
+        r: Rollout {
+            envs: e_count,
+            steps,
+            agents: n,
+            obs_dim,
+            action_width: aw,
+            obs: vec![0.0; total * obs_dim],
+            actions: vec![0.0; total * aw],
+            log_probs: vec![0.0; total],
+            rewards: vec![0.0; total],
+            active: vec![false; total],
+            terminated: vec![false; total],
+            truncated: vec![false; total],
+            continues: vec![false; total],
+            episode_start: vec![false; e_count * steps],
+            ..Default::default()
+        },
+        t: 0,
+        seq_len,
+        hidden: actor.net.hidden(),
+        seg_pos: vec![0; rows],
+        open_window: vec![usize::MAX; rows],
+        scores: vec![0.0; e_count],
+        episode_begin: vec![0; e_count],
+        discarded: false,
+    };
+    let mut driver = Driver::new(actor, e_count, n, obs_dim)?;
+    play(vec, &mut driver, Choice::Sample, rng, &mut c)?;
+    if c.discarded {
+        drop_discarded_steps(&mut c.r, c.hidden);
+    }
+    Ok(c.r)
+}
+
+/// Collection's bookkeeping around the episode loop: the rollout arrays and the actor windows.
+struct Collector {
+    r: Rollout,
+    /// The step being played.
+    t: usize,
+    seq_len: usize,
+    hidden: usize,
+    /// Per row: steps into the current episode segment.
+    seg_pos: Vec<usize>,
+    /// Per row: the actor window being filled.
+    open_window: Vec<usize>,
+    /// Per env: the running score of its episode.
+    scores: Vec<f32>,
+    /// Per env: the step its current episode began at in this rollout (to discard a lost one).
+    episode_begin: Vec<usize>,
+    discarded: bool,
+}
+
+impl Hooks for Collector {
+    fn observed(&mut self, d: &Driver<'_>) -> Result<()> {
+        let (r, t, hd) = (&mut self.r, self.t, self.hidden);
+        let (n, obs_dim) = (r.agents, r.obs_dim);
+        for e in 0..r.envs {
+            let start = d.episode_starts(e);
+            r.episode_start[e * r.steps + t] = start;
             for k in 0..n {
                 let row = e * n + k;
                 let i = r.index(e, t, k);
-                let active = slot.active[k];
+                let active = d.active(row);
                 r.active[i] = active;
                 if start {
-                    state.reset_row(row);
-                    seg_pos[row] = 0;
+                    self.seg_pos[row] = 0;
                 }
-                let dst = &mut batch[row * obs_dim..(row + 1) * obs_dim];
                 if active {
-                    dst.copy_from_slice(&cur.agents[k].obs);
-                    r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(dst);
-                    if seg_pos[row].is_multiple_of(seq_len) {
-                        open_window[row] = r.actor_windows.len();
+                    r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(d.obs(row));
+                    if self.seg_pos[row].is_multiple_of(self.seq_len) {
+                        self.open_window[row] = r.actor_windows.len();
                         r.actor_windows.push(Window::default());
-                        r.actor_states.extend_from_slice(&state.h[row * hd..(row + 1) * hd]);
-                        r.actor_states.extend_from_slice(&state.c[row * hd..(row + 1) * hd]);
+                        r.actor_states.extend_from_slice(&d.state.h[row * hd..(row + 1) * hd]);
+                        r.actor_states.extend_from_slice(&d.state.c[row * hd..(row + 1) * hd]);
                     }
-                    r.actor_windows[open_window[row]].steps.push(i);
-                    seg_pos[row] += 1;
-                } else {
-                    dst.iter_mut().for_each(|v| *v = 0.0);
+                    r.actor_windows[self.open_window[row]].steps.push(i);
+                    self.seg_pos[row] += 1;
                 }
             }
         }
-        net.step(&batch, rows, &mut state, &mut out)?;
-        let width = actor.head.outputs();
-        for row in 0..rows {
-            let (e, k) = (row / n, row % n);
-            let i = r.index(e, t, k);
-            let act = &mut actions[row * aw..(row + 1) * aw];
+        Ok(())
+    }
+
+    fn acted(&mut self, d: &Driver<'_>) -> Result<()> {
+        let (r, t) = (&mut self.r, self.t);
+        let aw = r.action_width;
+        for row in 0..r.envs * r.agents {
+            let i = r.index(row / r.agents, t, row % r.agents);
             if r.active[i] {
-                r.log_probs[i] =
-                    actor.head.sample(&out[row * width..(row + 1) * width], &actor.log_std, false, rng, act);
-                r.actions[i * aw..(i + 1) * aw].copy_from_slice(act);
-            } else {
-                act.iter_mut().for_each(|a| *a = 0.0);
+                r.log_probs[i] = d.log_prob(row);
+                r.actions[i * aw..(i + 1) * aw].copy_from_slice(d.action(row));
             }
         }
-        vec.step(&actions)?;
-        for (e, score) in scores.iter_mut().enumerate() {
+        Ok(())
+    }
+
+    fn stepped(&mut self, _: &Driver<'_>, vec: &VecEnv) -> Result<bool> {
+        let (r, t) = (&mut self.r, self.t);
+        let (n, steps) = (r.agents, r.steps);
+        for (e, score) in self.scores.iter_mut().enumerate() {
             let slot = &vec.slots()[e];
             if slot.aborted {
                 // The simulator lost this episode (a worker died): none of it is learned from.
-                for t_lost in episode_begin[e]..=t {
+                for t_lost in self.episode_begin[e]..=t {
                     for k in 0..n {
                         let i = r.index(e, t_lost, k);
                         r.active[i] = false;
@@ -349,9 +401,9 @@ pub fn collect(
                     }
                 }
                 r.discarded_episodes += 1;
-                discarded = true;
+                self.discarded = true;
                 *score = 0.0;
-                episode_begin[e] = t + 1;
+                self.episode_begin[e] = t + 1;
                 continue;
             }
             for k in 0..n {
@@ -373,14 +425,12 @@ pub fn collect(
             if slot.reset.is_some() {
                 r.episode_scores.push(*score);
                 *score = 0.0;
-                episode_begin[e] = t + 1;
+                self.episode_begin[e] = t + 1;
             }
         }
+        self.t += 1;
+        Ok(self.t < steps)
     }
-    if discarded {
-        drop_discarded_steps(&mut r, hd);
-    }
-    Ok(r)
 }
 
 /// Removes the actor windows and final-observation peeks of steps marked inactive after
@@ -497,12 +547,8 @@ pub fn evaluate_critic_and_advantages(
         Item::Real { i, .. } => r.critic_row(i, input, head, row),
         Item::Peek { p, .. } => {
             let peek = &r.peeks[p];
-            row[..r.obs_dim].copy_from_slice(&peek.input);
-            if input == CriticInput::ObservationAndPreviousAction {
-                row[r.obs_dim..].iter_mut().for_each(|v| *v = 0.0);
-                let aw = r.action_width;
-                encode_action(head, &r.actions[peek.at * aw..(peek.at + 1) * aw], &mut row[r.obs_dim..]);
-            }
+            let aw = r.action_width;
+            write_critic_input(&peek.input, Some(&r.actions[peek.at * aw..(peek.at + 1) * aw]), input, head, row);
         }
     };
     if !cfg.variant.recurrent() {
@@ -661,10 +707,10 @@ pub fn shuffled(count: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
 /// Checks that a rollout has data to train on.
 pub fn ensure_trainable(r: &Rollout) -> Result<()> {
     if r.actor_windows.is_empty() || r.critic_windows.is_empty() {
-        return Err(CoreError::Config {
-            field: "run.steps_per_iteration".into(),
-            msg: "the rollout produced no training windows".into(),
-        });
+        return Err(CoreError::Config(macrpo_env::FieldError::new(
+            "run.steps_per_iteration",
+            "the rollout produced no training windows",
+        )));
     }
     Ok(())
 }

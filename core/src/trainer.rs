@@ -5,14 +5,15 @@
 //! RNG, so the run's whole state is the networks, the optimizers, the iteration counter and that
 //! RNG: a resumed run continues exactly as an uninterrupted one.
 
-use crate::checkpoint::{self, CheckpointMeta, FORMAT_VERSION};
+use crate::checkpoint::{self, CheckpointMeta, CurriculumState, FORMAT_VERSION, GroupMeta};
 use crate::config::AlgorithmConfig;
+use crate::episode::{Choice, Driver, Hooks, play};
 use crate::policy::ActionHead;
 use crate::ppo::{Learner, UpdateStats};
-use crate::rollout::{self, ActorRef, HostState, StepNet};
+use crate::rollout::{self, ActorRef};
 use crate::{CoreError, Result};
-use candle_core::{DType, Tensor};
-use macrpo_env::{MultiAgentEnv, VecEnv};
+use candle_core::DType;
+use macrpo_env::{FieldError, MultiAgentEnv, VecEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -20,7 +21,8 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// The `[run]` section of a scenario: how much to collect, for how long, where to write.
+/// The `[run]` section of a scenario: how much to collect, for how long, with which seed and
+/// threads. (Where the run directory goes is the CLI's `[output]` section.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
@@ -36,18 +38,12 @@ pub struct RunConfig {
     pub eval_episodes: usize,
     /// Evaluate every this many iterations (the last one always).
     pub eval_every: usize,
-    /// Directory the run directory is created in (relative to the working directory).
-    pub output_dir: String,
-    /// Name of the run directory; empty = scenario name plus a timestamp.
-    pub name: String,
     /// Threads for env stepping (0 = one per core).
     pub threads: usize,
     /// Threads of the learner (the fused kernels spread each minibatch over them; candle's stock
     /// ops read the same number). 0 = one per core, the default: two threads halve the update
     /// here (BENCHMARKS.md). Same thread count, same results.
     pub tensor_threads: usize,
-    /// Checkpoints kept in the run directory (the newest ones; at least 1).
-    pub keep_checkpoints: usize,
 }
 
 impl Default for RunConfig {
@@ -59,36 +55,35 @@ impl Default for RunConfig {
             seed: 1,
             eval_episodes: 100,
             eval_every: 1,
-            output_dir: "runs".into(),
-            name: String::new(),
             threads: 0,
             tensor_threads: 0,
-            keep_checkpoints: 3,
         }
     }
 }
 
 impl RunConfig {
-    /// Checks ranges; the error is `(field, message)`.
-    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+    /// Checks ranges; the field is relative to `[run]`.
+    pub fn validate(&self) -> std::result::Result<(), FieldError> {
         for (f, v) in [
             ("envs", self.envs),
             ("steps_per_iteration", self.steps_per_iteration),
             ("iterations", self.iterations),
             ("eval_every", self.eval_every),
-            ("keep_checkpoints", self.keep_checkpoints),
         ] {
             if v == 0 {
-                return Err((f, "must be at least 1".into()));
+                return Err(FieldError::new(f, "must be at least 1"));
             }
         }
         if self.envs > 4096 {
-            return Err(("envs", "must be at most 4096".into()));
-        }
-        if self.output_dir.trim().is_empty() {
-            return Err(("output_dir", "must not be empty".into()));
+            return Err(FieldError::new("envs", "must be at most 4096"));
         }
         Ok(())
+    }
+
+    /// Evaluation envs of a run: one per evaluation episode, at most one per training env, at
+    /// least one.
+    pub fn eval_envs(&self) -> usize {
+        self.eval_episodes.clamp(1, self.envs)
     }
 }
 
@@ -212,8 +207,9 @@ pub struct Trainer {
     pub iteration: usize,
     /// Env steps collected.
     pub env_steps: u64,
-    /// Opaque state of whoever drives the run, saved in and restored from checkpoints.
-    pub extra: Option<serde_json::Value>,
+    /// Where the run is in its scenario's curriculum (kept by whoever drives the run, saved in
+    /// and restored from checkpoints).
+    pub curriculum: CurriculumState,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -222,17 +218,27 @@ impl std::fmt::Debug for Trainer {
     }
 }
 
-/// Makes env `index` of a run.
-pub type EnvFactory<'a> = &'a dyn Fn(usize) -> Result<Box<dyn MultiAgentEnv>>;
+/// Makes env `index` of a run: training env `index` below `run.envs`, evaluation env
+/// `index - run.envs` above (a [`macrpo_env::EnvFactory`] fits).
+pub type EnvFactory<'a> = &'a dyn Fn(usize) -> macrpo_env::Result<Box<dyn MultiAgentEnv>>;
+
+/// The evaluation envs of `run` from `make_env`: indices `run.envs..run.envs + run.eval_envs()`.
+pub fn eval_envs(run: &RunConfig, make_env: EnvFactory<'_>) -> Result<VecEnv> {
+    envs_in(run.envs..run.envs + run.eval_envs(), make_env)
+}
+
+fn envs_in(indices: std::ops::Range<usize>, make_env: EnvFactory<'_>) -> Result<VecEnv> {
+    let envs = indices.map(make_env).collect::<macrpo_env::Result<Vec<_>>>()?;
+    Ok(VecEnv::new(envs)?)
+}
 
 impl Trainer {
     /// A new run: fresh networks seeded from `run.seed`.
     pub fn new(algo: AlgorithmConfig, run: RunConfig, make_env: EnvFactory<'_>) -> Result<Self> {
-        algo.validate().map_err(|(f, m)| CoreError::Config { field: format!("algorithm.{f}"), msg: m })?;
-        run.validate().map_err(|(f, m)| CoreError::Config { field: format!("run.{f}"), msg: m })?;
-        let envs = VecEnv::new((0..run.envs).map(make_env).collect::<Result<Vec<_>>>()?)?;
-        let n_eval = run.eval_episodes.clamp(1, run.envs);
-        let eval_envs = VecEnv::new((0..n_eval).map(|i| make_env(run.envs + i)).collect::<Result<Vec<_>>>()?)?;
+        algo.validate().map_err(|e| e.within("algorithm"))?;
+        run.validate().map_err(|e| e.within("run"))?;
+        let envs = envs_in(0..run.envs, make_env)?;
+        let eval_envs = eval_envs(&run, make_env)?;
         let spec = envs.spec();
         let obs_dim = spec.shared_observation_width()?;
         let head = ActionHead::for_space(spec.shared_action_space()?)?;
@@ -240,25 +246,34 @@ impl Trainer {
         let net_seed: u64 = rng.random();
         let mut learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
         learner.set_threads(run.tensor_threads)?;
-        Ok(Trainer { algo, run, learner, envs, eval_envs, rng, iteration: 0, env_steps: 0, extra: None })
+        Ok(Trainer {
+            algo,
+            run,
+            learner,
+            envs,
+            eval_envs,
+            rng,
+            iteration: 0,
+            env_steps: 0,
+            curriculum: CurriculumState::default(),
+        })
     }
 
     /// Rebuilds the training and evaluation envs from `make_env` (a curriculum stage changed
     /// their settings); the networks, optimizers and RNG stay. The new envs must have the same
     /// agents, observation width and action space.
     pub fn replace_envs(&mut self, make_env: EnvFactory<'_>) -> Result<()> {
-        let envs = VecEnv::new((0..self.run.envs).map(make_env).collect::<Result<Vec<_>>>()?)?;
-        let n_eval = self.eval_envs.len();
-        let eval_envs = VecEnv::new((0..n_eval).map(|i| make_env(self.run.envs + i)).collect::<Result<Vec<_>>>()?)?;
+        let envs = envs_in(0..self.run.envs, make_env)?;
+        let eval_envs = eval_envs(&self.run, make_env)?;
         let (old, new) = (self.envs.spec(), envs.spec());
         if old.agents != new.agents
             || old.shared_observation_width()? != new.shared_observation_width()?
             || old.shared_action_space()? != new.shared_action_space()?
         {
-            return Err(CoreError::Config {
-                field: "env".into(),
-                msg: format!("the new env settings change the agents or spaces of `{}`", old.name),
-            });
+            return Err(CoreError::Config(FieldError::new(
+                "env",
+                format!("the new env settings change the agents or spaces of `{}`", old.name),
+            )));
         }
         self.envs = envs;
         self.eval_envs = eval_envs;
@@ -288,12 +303,7 @@ impl Trainer {
             cfg.randomize_agent_order,
             &mut self.rng,
         );
-        let actor = ActorRef {
-            net: &self.learner.actor,
-            kernels: self.learner.kernels,
-            head: self.learner.head,
-            log_std: self.learner.log_std_host()?,
-        };
+        let actor = ActorRef::of(&self.learner)?;
         let mut r =
             rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
         r.agent_order = order;
@@ -338,66 +348,62 @@ impl Trainer {
         evaluate(&mut self.eval_envs, &self.learner, episodes, policy, self.run.seed)
     }
 
-    /// Tensors and metadata of a checkpoint of the current state.
-    fn checkpoint_parts(&self, scenario: &str) -> Result<(Vec<(String, Tensor)>, CheckpointMeta)> {
-        let l = &self.learner;
-        let mut tensors: Vec<(String, Tensor)> = Vec::new();
-        for p in l.actor_opt.params() {
-            tensors.push((format!("actor.{}", p.name), p.var.as_tensor().clone()));
-        }
-        for p in l.critic_opt.params() {
-            tensors.push((format!("critic.{}", p.name), p.var.as_tensor().clone()));
-        }
-        tensors.extend(l.actor_opt.state("adam.actor")?);
-        tensors.extend(l.critic_opt.state("adam.critic")?);
+    /// Writes a checkpoint atomically.
+    pub fn save(&self, path: &Path, scenario: &str) -> Result<()> {
         let meta = CheckpointMeta {
             format: FORMAT_VERSION,
             iteration: self.iteration,
             env_steps: self.env_steps,
             rng: self.rng.clone(),
-            actor_adam_step: l.actor_opt.step,
-            critic_adam_step: l.critic_opt.step,
+            actor_adam_step: self.learner.actor_opt.step,
+            critic_adam_step: self.learner.critic_opt.step,
             scenario: scenario.to_string(),
-            extra: self.extra.clone(),
+            groups: vec![GroupMeta::shared(self.envs.spec(), &self.learner)?],
+            curriculum: self.curriculum.clone(),
         };
-        Ok((tensors, meta))
+        checkpoint::save(path, &checkpoint::learner_tensors(&self.learner)?, &meta)
     }
 
-    /// Writes a checkpoint atomically.
-    pub fn save(&self, path: &Path, scenario: &str) -> Result<()> {
-        let (tensors, meta) = self.checkpoint_parts(scenario)?;
-        checkpoint::save(path, &tensors, &meta)
-    }
-
-    /// Restores weights, optimizers, iteration and RNG from a checkpoint of the same setup.
+    /// Restores weights, optimizers, iteration, RNG and curriculum position from a checkpoint
+    /// of the same setup.
     pub fn restore(&mut self, loaded: &checkpoint::Loaded) -> Result<()> {
-        let set = |prefix: &str, params: &[crate::nn::Param]| -> Result<()> {
-            for p in params {
-                let t = loaded.get(&format!("{prefix}.{}", p.name))?;
-                if t.dims() != p.var.as_tensor().dims() {
-                    return Err(CoreError::Checkpoint(format!(
-                        "tensor `{prefix}.{}` has shape {:?}, the scenario's network needs {:?}",
-                        p.name,
-                        t.dims(),
-                        p.var.as_tensor().dims()
-                    )));
-                }
-                p.var.set(&t.to_dtype(p.var.dtype())?)?;
-            }
-            Ok(())
-        };
-        set("actor", self.learner.actor_opt.params())?;
-        set("critic", self.learner.critic_opt.params())?;
-        let get = |n: &str| loaded.get(n);
-        self.learner.actor_opt.load_state("adam.actor", &get)?;
-        self.learner.critic_opt.load_state("adam.critic", &get)?;
-        self.learner.actor_opt.step = loaded.meta.actor_adam_step;
-        self.learner.critic_opt.step = loaded.meta.critic_adam_step;
+        checkpoint::restore_learner(&mut self.learner, loaded)?;
         self.iteration = loaded.meta.iteration;
         self.env_steps = loaded.meta.env_steps;
         self.rng = loaded.meta.rng.clone();
-        self.extra = loaded.meta.extra.clone();
+        self.curriculum = loaded.meta.curriculum.clone();
         Ok(())
+    }
+}
+
+/// Evaluation's bookkeeping around the episode loop: env e plays episodes e, e + E, ... until
+/// its quota is done; a lost episode (its worker died) is not scored and the env plays another.
+struct Scorer {
+    quota: Vec<usize>,
+    done: Vec<usize>,
+    running: Vec<f64>,
+    scores: Vec<f64>,
+    metrics: Vec<Vec<(String, f64)>>,
+}
+
+impl Hooks for Scorer {
+    fn stepped(&mut self, _: &Driver<'_>, envs: &VecEnv) -> Result<bool> {
+        for (e, slot) in envs.slots().iter().enumerate() {
+            if slot.aborted {
+                self.running[e] = 0.0;
+                continue;
+            }
+            self.running[e] += slot.last.agents.iter().filter(|a| a.active).map(|a| a.reward as f64).sum::<f64>();
+            if slot.reset.is_some() {
+                if self.done[e] < self.quota[e] {
+                    self.scores.push(self.running[e]);
+                    self.metrics.push(slot.ended_metrics.clone().unwrap_or_default());
+                }
+                self.done[e] += 1;
+                self.running[e] = 0.0;
+            }
+        }
+        Ok(self.done.iter().zip(&self.quota).any(|(d, q)| d < q))
     }
 }
 
@@ -416,78 +422,22 @@ pub fn evaluate(
     let e_count = envs.len();
     let n = envs.spec().num_agents();
     let obs_dim = envs.spec().shared_observation_width()?;
-    let head = learner.head;
-    let aw = head.action_width();
-    let width = head.outputs();
-    let log_std = learner.log_std_host()?;
     let mut eval_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e7a1);
     let seeds: Vec<u64> = (0..e_count).map(|_| eval_rng.random()).collect();
     envs.reset_all(&seeds)?;
-    // Env e plays episodes e, e + E, ... until `episodes` are done.
-    let quota: Vec<usize> = (0..e_count).map(|e| (episodes + e_count - 1 - e) / e_count).collect();
-    let mut done = vec![0usize; e_count];
-    let mut scores: Vec<f64> = Vec::with_capacity(episodes);
-    let mut metrics: Vec<Vec<(String, f64)>> = Vec::with_capacity(episodes);
-    let mut running = vec![0.0f64; e_count];
-    let rows = e_count * n;
-    let mut state = HostState::zeros(rows, learner.actor.hidden());
-    let mut batch = vec![0.0f32; rows * obs_dim];
-    let mut actions = vec![0.0f32; rows * aw];
-    let mut first = true;
-    let mut net = StepNet::new(&learner.actor, learner.kernels)?;
-    let mut out = Vec::with_capacity(rows * width);
-    while done.iter().zip(&quota).any(|(d, q)| d < q) {
-        for e in 0..e_count {
-            let slot = &envs.slots()[e];
-            let cur = slot.current();
-            for k in 0..n {
-                let row = e * n + k;
-                if first || slot.reset.is_some() {
-                    state.reset_row(row);
-                }
-                let dst = &mut batch[row * obs_dim..(row + 1) * obs_dim];
-                if slot.active[k] {
-                    dst.copy_from_slice(&cur.agents[k].obs);
-                } else {
-                    dst.iter_mut().for_each(|v| *v = 0.0);
-                }
-            }
-        }
-        first = false;
-        if policy == EvalPolicy::Random {
-            for a in actions.chunks_mut(aw) {
-                head.random(&mut eval_rng, a);
-            }
-        } else {
-            net.step(&batch, rows, &mut state, &mut out)?;
-            for row in 0..rows {
-                head.sample(
-                    &out[row * width..(row + 1) * width],
-                    &log_std,
-                    policy == EvalPolicy::Deterministic,
-                    &mut eval_rng,
-                    &mut actions[row * aw..(row + 1) * aw],
-                );
-            }
-        }
-        envs.step(&actions)?;
-        for e in 0..e_count {
-            let slot = &envs.slots()[e];
-            if slot.aborted {
-                // A lost episode (its worker died) is not scored; the env plays another.
-                running[e] = 0.0;
-                continue;
-            }
-            running[e] += slot.last.agents.iter().filter(|a| a.active).map(|a| a.reward as f64).sum::<f64>();
-            if slot.reset.is_some() {
-                if done[e] < quota[e] {
-                    scores.push(running[e]);
-                    metrics.push(slot.ended_metrics.clone().unwrap_or_default());
-                }
-                done[e] += 1;
-                running[e] = 0.0;
-            }
-        }
-    }
-    Ok(EvalReport::of(&scores).with_metrics(&metrics))
+    let mut scorer = Scorer {
+        quota: (0..e_count).map(|e| (episodes + e_count - 1 - e) / e_count).collect(),
+        done: vec![0; e_count],
+        running: vec![0.0; e_count],
+        scores: Vec::with_capacity(episodes),
+        metrics: Vec::with_capacity(episodes),
+    };
+    let choice = match policy {
+        EvalPolicy::Deterministic => Choice::Mode,
+        EvalPolicy::Stochastic => Choice::Sample,
+        EvalPolicy::Random => Choice::Random,
+    };
+    let mut driver = Driver::new(&ActorRef::of(learner)?, e_count, n, obs_dim)?;
+    play(envs, &mut driver, choice, &mut eval_rng, &mut scorer)?;
+    Ok(EvalReport::of(&scorer.scores).with_metrics(&scorer.metrics))
 }

@@ -92,7 +92,7 @@ impl MultiAgentEnv for Line {
     }
 }
 
-fn make(_: usize) -> macrpo_core::Result<Box<dyn MultiAgentEnv>> {
+fn make(_: usize) -> macrpo_env::Result<Box<dyn MultiAgentEnv>> {
     Ok(Box::new(Line::new()))
 }
 

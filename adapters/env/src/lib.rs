@@ -15,7 +15,9 @@
 //! vector, a discrete action is its index stored as an `f32` (exact below 2^24). This keeps the
 //! step loop free of allocation and maps directly onto the worker protocol of Python adapters.
 
+pub mod kind;
 pub mod scene;
+pub use kind::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
 pub use scene::{Scene, SceneObject, Shape};
 
 use rayon::prelude::*;
@@ -307,6 +309,7 @@ pub struct VecEnv {
     slots: Vec<EnvSlot>,
     spec: EnvSpec,
     action_width: usize,
+    auto_reset: bool,
 }
 
 impl std::fmt::Debug for VecEnv {
@@ -330,7 +333,14 @@ impl VecEnv {
         }
         let action_width = shared_width(&spec.name, "action", &spec.action_spaces)?;
         let slots = vec![EnvSlot::default(); envs.len()];
-        Ok(VecEnv { envs, slots, spec, action_width })
+        Ok(VecEnv { envs, slots, spec, action_width, auto_reset: true })
+    }
+
+    /// With `false`, an env whose episode ended is left as it ended (its scene shows the end)
+    /// instead of being reset: [`VecEnv::reset_all`] must start the next episode before the
+    /// next step. On by default.
+    pub fn set_auto_reset(&mut self, on: bool) {
+        self.auto_reset = on;
     }
 
     /// The shared spec.
@@ -385,7 +395,13 @@ impl VecEnv {
                 detail: format!("{} action numbers given, {} expected", actions.len(), per_env * self.envs.len()),
             });
         }
-        let spec = &self.spec;
+        if let Some(e) = self.slots.iter().position(|s| !s.active.iter().any(|a| *a)) {
+            return Err(EnvError::Protocol {
+                env: self.spec.name.clone(),
+                detail: format!("env {e} has no active agent to step (its episode ended and it was not reset)"),
+            });
+        }
+        let (spec, auto_reset) = (&self.spec, self.auto_reset);
         self.envs
             .par_iter_mut()
             .zip(self.slots.par_iter_mut())
@@ -409,6 +425,10 @@ impl VecEnv {
                     Ok(())
                 } else {
                     slot.ended_metrics = if slot.aborted { None } else { Some(env.episode_metrics()) };
+                    if !auto_reset {
+                        slot.reset = None;
+                        return Ok(());
+                    }
                     let mut start = slot.reset.take().unwrap_or_default();
                     env.reset(None, &mut start)?;
                     start.aborted = false;

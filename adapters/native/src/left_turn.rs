@@ -13,7 +13,7 @@
 //! `v += dt * accel`; then `w *= 0.95`, `v *= 0.999`, `v *= 0.96^brake`; the heading advances
 //! by `w` and the position by `v * dt` along `heading + b`.
 
-use crate::{NativeError, Result};
+use crate::Result;
 use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Scene, SceneObject, Shape, Space, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -185,8 +185,8 @@ impl Default for LeftTurnConfig {
 
 impl LeftTurnConfig {
     /// Checks ranges; the error names the field.
-    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
-        let bad = |f: &str, m: &str| Err((f.to_string(), m.to_string()));
+    pub fn validate(&self) -> std::result::Result<(), macrpo_env::FieldError> {
+        let bad = |f: &str, m: &str| Err(macrpo_env::FieldError::new(f, m));
         if !(self.tick_s > 0.0 && self.tick_s < 1.0) {
             return bad("tick_s", "must be in (0, 1) seconds");
         }
@@ -488,7 +488,7 @@ fn routes(car0_y: f64, car1_y: f64) -> [Route; 2] {
 impl LeftTurn {
     /// Creates the env; it needs a `reset` before stepping.
     pub fn new(config: LeftTurnConfig) -> Result<Self> {
-        config.validate().map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        config.validate()?;
         let action_space = match config.actions {
             LeftTurnActions::Continuous => Space::uniform_box(ACTION_WIDTH, -1.0, 1.0),
             LeftTurnActions::Comfortable => Space::Discrete { n: COMFORTABLE_ACTIONS },

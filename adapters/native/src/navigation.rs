@@ -5,8 +5,8 @@
 //! `-|p_i - l_i| - #{a : |p_a - p_i| < 2r}`, where the count includes agent i itself unless
 //! `count_self_collision` is off. Episodes are truncated after `max_steps` steps.
 
-use crate::{NativeError, Result};
-use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Space, Transition};
+use crate::Result;
+use macrpo_env::{AgentStep, EnvSpec, FieldError, MultiAgentEnv, Space, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -61,8 +61,8 @@ impl Default for NavigationConfig {
 
 impl NavigationConfig {
     /// Checks ranges; the error names the field.
-    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
-        let bad = |f: &str, m: &str| Err((f.to_string(), m.to_string()));
+    pub fn validate(&self) -> std::result::Result<(), FieldError> {
+        let bad = |f: &str, m: &str| Err(FieldError::new(f, m));
         if self.agents == 0 || self.agents > 64 {
             return bad("agents", "must be between 1 and 64");
         }
@@ -127,7 +127,7 @@ pub struct Navigation {
 impl Navigation {
     /// Creates the env; it needs a `reset` before stepping.
     pub fn new(config: NavigationConfig) -> Result<Self> {
-        config.validate().map_err(|(field, msg)| NativeError::Config { field, msg })?;
+        config.validate()?;
         let n = config.agents;
         let obs_dim = observation_width(n) + if config.observe_agent_id { n } else { 0 };
         let spec = EnvSpec {

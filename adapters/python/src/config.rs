@@ -1,8 +1,9 @@
 //! `[env.pettingzoo]`: which PettingZoo Parallel env to run and how.
 
+use macrpo_env::{FieldError, PathUse};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// A PettingZoo Parallel env, made in each worker as `module.constructor(**kwargs)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,48 +63,44 @@ impl Default for PettingZooConfig {
 }
 
 impl PettingZooConfig {
-    /// Range checks; the error is `(field, message)`.
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    /// Range checks; the field is relative to `[env.pettingzoo]`.
+    pub fn validate(&self) -> Result<(), FieldError> {
         let dotted = |s: &str| {
             !s.is_empty() && s.split('.').all(|p| !p.is_empty() && p.chars().all(|c| c.is_alphanumeric() || c == '_'))
         };
         if !dotted(&self.module) {
-            return Err((
-                "module".into(),
+            return Err(FieldError::new(
+                "module",
                 format!("`{}` is not a Python module name such as pettingzoo.sisl.multiwalker_v10", self.module),
             ));
         }
         if !dotted(&self.constructor) || self.constructor.contains('.') {
-            return Err(("constructor".into(), format!("`{}` is not a Python name", self.constructor)));
+            return Err(FieldError::new("constructor", format!("`{}` is not a Python name", self.constructor)));
         }
         for (field, hook) in [("episode_metrics", &self.episode_metrics), ("scene", &self.scene)] {
             if !hook.is_empty() {
                 let (file, function) = hook.rsplit_once(':').unwrap_or(("", ""));
                 if file.is_empty() || function.is_empty() {
-                    return Err((field.into(), format!("`{hook}` is not FILE.py:FUNCTION")));
+                    return Err(FieldError::new(field, format!("`{hook}` is not FILE.py:FUNCTION")));
                 }
             }
         }
         Ok(())
     }
 
-    /// Makes the file paths absolute, relative to `base` (the scenario file's directory), and
-    /// checks that the hook file exists; the error is `(field, message)`.
-    pub fn resolve_paths(&mut self, base: &Path) -> Result<(), (String, String)> {
-        for p in &mut self.python_path {
-            if p.is_relative() {
-                *p = base.join(&*p);
-            }
+    /// Calls `visit` with the import directories and the hook files (see
+    /// [`macrpo_env::EnvKind::visit_paths`]); a rewritten hook path keeps its `:FUNCTION`.
+    pub fn visit_paths(
+        &mut self,
+        visit: &mut dyn FnMut(&str, PathUse, &mut PathBuf) -> Result<(), FieldError>,
+    ) -> Result<(), FieldError> {
+        for (k, p) in self.python_path.iter_mut().enumerate() {
+            visit(&format!("python_path[{k}]"), PathUse::Directory, p)?;
         }
         for (field, hook) in [("episode_metrics", &mut self.episode_metrics), ("scene", &mut self.scene)] {
             if let Some((file, function)) = hook.rsplit_once(':') {
                 let mut path = PathBuf::from(file);
-                if path.is_relative() {
-                    path = base.join(path);
-                }
-                if !path.is_file() {
-                    return Err((field.into(), format!("the hook file {} does not exist", path.display())));
-                }
+                visit(field, PathUse::File, &mut path)?;
                 *hook = format!("{}:{function}", path.display());
             }
         }
@@ -113,5 +110,13 @@ impl PettingZooConfig {
     /// The kind shown in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
     pub fn kind_label(&self) -> String {
         format!("pettingzoo {}", self.module)
+    }
+
+    /// Worker processes a run with `train_envs` training envs uses: `workers`, or one per
+    /// core, at least 1 and at most one per training env.
+    pub fn worker_count(&self, train_envs: usize) -> usize {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let w = if self.workers == 0 { cores } else { self.workers };
+        w.clamp(1, train_envs.max(1))
     }
 }

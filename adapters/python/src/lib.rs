@@ -17,11 +17,13 @@
 
 pub mod client;
 pub mod config;
+pub mod kind;
 pub mod locate;
 pub mod protocol;
 
 pub use client::{PythonEnv, WorkerPool};
 pub use config::PettingZooConfig;
+pub use kind::PettingZooKind;
 
 use macrpo_env::EnvError;
 

@@ -1,0 +1,26 @@
+//! The core's one error type.
+
+use macrpo_env::FieldError;
+
+/// Errors of the core.
+#[derive(Debug, thiserror::Error)]
+pub enum CoreError {
+    /// A tensor operation failed.
+    #[error("tensor error: {0}")]
+    Tensor(#[from] candle_core::Error),
+    /// The env failed.
+    #[error(transparent)]
+    Env(#[from] macrpo_env::EnvError),
+    /// A configuration value is unusable (the field is dotted from the scenario's top level).
+    #[error("invalid configuration: {0}")]
+    Config(#[from] FieldError),
+    /// A checkpoint could not be written or read.
+    #[error("checkpoint {0}")]
+    Checkpoint(String),
+    /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
+    #[error("fused kernel: {0}")]
+    Kernel(String),
+}
+
+/// Result alias of the core.
+pub type Result<T> = std::result::Result<T, CoreError>;
