@@ -190,7 +190,7 @@ impl pulp::WithSimd for CellForward<'_> {
     }
 }
 
-/// The LSTM cell on one row (see `fused::cell_forward`); `false` when H is not a multiple of 16.
+/// The LSTM cell on one row (see `fused::cell::cell_forward`); `false` when H is not a multiple of 16.
 pub fn cell_forward(
     v4: V4,
     gates: &mut [f32],
@@ -235,7 +235,7 @@ impl pulp::WithSimd for CellStep<'_> {
     }
 }
 
-/// The inference cell on one row (see `fused::cell_step`; the pre-activations are left as they
+/// The inference cell on one row (see `fused::cell::cell_step`; the pre-activations are left as they
 /// are); `false` when H is not a multiple of 16.
 pub fn cell_step(v4: V4, gates: &[f32], c: &mut [f32], h: &mut [f32]) -> bool {
     if !fits(c.len()) {
@@ -283,7 +283,7 @@ impl pulp::WithSimd for CellBackward<'_> {
     }
 }
 
-/// The backward of the cell on one row, in place (see `fused::cell_backward`); `false` when H
+/// The backward of the cell on one row, in place (see `fused::cell::cell_backward`); `false` when H
 /// is not a multiple of 16.
 pub fn cell_backward(v4: V4, gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) -> bool {
     if !fits(dc.len()) {
