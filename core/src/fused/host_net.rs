@@ -38,16 +38,16 @@ pub struct HostNet {
     /// core's (LSTM: `W_ih`, `W_hh`, `b_ih`, `b_hh`), output layer weight and bias.
     pub(super) params: Vec<Vec<f32>>,
     pub(super) core: HostCore,
-    /// Transposes of the input layer's weight `[H, in]` and of the output weight: `gemm` runs
-    /// the forward products 15-60 % faster with a row-major right-hand side than with a
-    /// transposed view (measured at these shapes).
+    /// Transposes of the input layer's weight `[H, in]` and of the output weight: at these
+    /// shapes `gemm` runs the forward products faster with a row-major right-hand side than
+    /// with a transposed view (measured: BENCHMARKS.md).
     pub(super) fc_wt: Vec<f32>,
     pub(super) out_wt: Vec<f32>,
 }
 
 /// The transpose of a row-major `rows x cols` matrix, in 16 x 16 tiles: the weights are
 /// transposed again before every minibatch, and a plain double loop, writing a column at a
-/// time, took 2 % of a 64 x 40 minibatch (perf, 2 threads).
+/// time, showed in a minibatch's profile (BENCHMARKS.md).
 fn transpose_into(t: &mut Vec<f32>, m: &[f32], rows: usize, cols: usize) {
     const TILE: usize = 16;
     let t = sized(t, m.len());

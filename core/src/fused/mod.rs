@@ -3,8 +3,9 @@
 //! backward needs, the backward through time written by hand, and an allocation-free single
 //! step for rollout inference.
 //!
-//! Why by hand: candle's stock ops run this workload 2.4-3.8x slower than PyTorch
-//! (`shared/spec/candle.md`) because every gate, slice and activation is a separate tensor op
+//! Why by hand: candle's stock ops run this workload several times slower than PyTorch
+//! (`shared/spec/candle.md`; the figure is in BENCHMARKS.md, "Figures formerly in doc
+//! comments") because every gate, slice and activation is a separate tensor op
 //! with its own allocation and pass over memory. Here every time step is one `gemm` call for the
 //! recurrent product (the input products of all steps are one call up front), the gate
 //! activations and the cell update are one vectorised pass, and the weight gradients of all

@@ -3,8 +3,8 @@
 //! the reference, on candle's tape, for the stock path and in the tests here).
 //!
 //! Why by hand: on candle, a minibatch's two losses and their backward are some 80 small tensor
-//! ops, each allocating, on one thread while the other waits: 0.45 ms of a 12.6 ms 64 x 40
-//! minibatch (measured). Here each is one pass over the steps.
+//! ops, each allocating, on one thread while the other waits (their share of a minibatch:
+//! BENCHMARKS.md). Here each is one pass over the steps.
 //!
 //! The per-step arithmetic is f32, as candle's on f32 nets, so that ties between the clipped and
 //! unclipped terms fall where they fall there; at a tie the gradient is split in half between

@@ -121,7 +121,7 @@ impl HostNet {
     /// The forward passes of two nets (the critic and the actor of a minibatch) in one parallel
     /// loop: task `i` runs chunk `i` of each net, so every thread gets an equal share of both
     /// nets. Run one after the other, each net's few chunks leave threads idle while the other
-    /// net's last chunk finishes (0.9-1.4 ms of a 12 ms 64 x 40 minibatch, measured).
+    /// net's last chunk finishes (the time that idled: BENCHMARKS.md).
     pub fn forward_pair(first: Pass<'_, '_>, second: Pass<'_, '_>) -> Result<()> {
         first.net.prepare(first.batch, first.cache)?;
         second.net.prepare(second.batch, second.cache)?;
@@ -326,8 +326,8 @@ impl HostNet {
             dst.copy_from_slice(&d_out_all[at..at + no]);
         }
         // (size, summed row by row): the weight gradients are written whole by their products,
-        // only the summed bias gradients start from zero (zeroing every buffer was 1.6 % of a
-        // navigation minibatch, eight chunks a net).
+        // only the summed bias gradients start from zero (zeroing every buffer, eight chunks a
+        // net, showed in a navigation minibatch's profile: BENCHMARKS.md).
         let shapes: Vec<(usize, bool)> = match &self.core {
             HostCore::Lstm { .. } => vec![
                 (hd * ni, false),

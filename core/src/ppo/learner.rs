@@ -122,9 +122,9 @@ impl FusedStep {
 /// A run of minibatch updates on one learner. With the fused kernels it keeps host copies of
 /// both nets' weights, updated in place by each optimizer step (which then sets the nets from
 /// them), so a minibatch neither copies the weights out of the nets nor allocates their
-/// transposes afresh: that was 0.25 ms of a 12.3 ms 64 x 40 minibatch, and more of the
-/// optimizer's 0.5 ms (measured). Holding the learner mutably, nothing else can change the
-/// weights while the copies live.
+/// transposes afresh (what that cost, in the minibatch and in the optimizer's step:
+/// BENCHMARKS.md). Holding the learner mutably, nothing else can change the weights while the
+/// copies live.
 #[derive(Debug)]
 pub struct UpdateSession<'l> {
     learner: &'l mut Learner,

@@ -12,7 +12,8 @@ use rayon::prelude::*;
 /// PyTorch computes them), and each step is one host loop per parameter, the parameters in
 /// parallel: cheaper than the dozen candle ops per parameter it replaces, and, with the moments
 /// kept on the host, one copy of each weight in and out instead of four tensors built and read
-/// back per parameter (0.55 of a 12.6 ms 64 x 40 minibatch before, measured).
+/// back per parameter (what the candle ops cost: BENCHMARKS.md, "Figures formerly in doc
+/// comments").
 #[derive(Debug)]
 pub struct Adam {
     params: Vec<Param>,
@@ -146,7 +147,7 @@ impl Grad<'_> {
 }
 
 /// `sum g^2` in f64 with eight running sums, which the compiler vectorises; one running sum
-/// waits on every add (0.13 ms for the critic's 136 k gradients, measured).
+/// waits on every add (timed: BENCHMARKS.md).
 fn sum_of_squares(g: &[f32]) -> f64 {
     let mut acc = [0.0f64; 8];
     let chunks = g.chunks_exact(8);
