@@ -83,6 +83,39 @@ fn unknown_env_kind() {
 }
 
 #[test]
+fn wrong_type_in_an_env_table_points_at_the_value() {
+    expect(&err("[env.navigation]\nagents = \"three\"\n"), 5, 10, "env.navigation.agents", "invalid type");
+}
+
+#[test]
+fn unknown_key_in_an_env_table() {
+    expect(&err("[env.navigation]\nagents = 3\nagentz = 3\n"), 6, 1, "env.navigation.agentz", "unknown field `agentz`");
+}
+
+#[test]
+fn a_table_of_another_env_kind_is_an_error_naming_it() {
+    let e = err("[env.navigation]\nagents = 3\n[env.pettingzoo]\nmodule = \"x\"\n");
+    expect(&e, 6, 6, "env.pettingzoo", "belongs to kind `pettingzoo`");
+    assert!(e.message.contains("[env.navigation]"), "{e}");
+    let e = err("[env.carla]\nmap = 1\n");
+    expect(&e, 4, 6, "env.carla", "unknown field `carla`");
+}
+
+#[test]
+fn a_resolved_scenario_holds_only_the_chosen_kind() {
+    let s = common::scenario_with("unprotected-left.toml", &[]);
+    let text = s.to_toml();
+    assert!(text.contains("[env.left_turn]") && text.contains("kind = \"left-turn\""), "{text}");
+    assert!(!text.contains("[env.navigation]") && !text.contains("pettingzoo"), "{text}");
+    assert_eq!(scenario::parse(Path::new("again.toml"), &text).unwrap().to_toml(), text);
+}
+
+#[test]
+fn a_run_directory_field_in_the_old_place_says_where_it_moved() {
+    expect(&err("[run]\noutput_dir = \"runs\"\n"), 5, 1, "run.output_dir", "moved to `output.dir`");
+}
+
+#[test]
 fn missing_env_section() {
     let e = scenario::parse(Path::new("bad.toml"), "[run]\nenvs = 2\n").unwrap_err();
     assert!(e.message.contains("missing field `env`"), "{e}");

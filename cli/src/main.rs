@@ -233,7 +233,7 @@ fn configure_threads(s: &scenario::Scenario) -> Result<()> {
     }
     let mut pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
     if let Some(start) = s.env.thread_start() {
-        pool = pool.start_handler(move |k| start(k));
+        pool = pool.start_handler(start);
     }
     pool.build_global().context("starting the thread pool")?;
     Ok(())
@@ -258,11 +258,11 @@ fn train(
                 let allowed = |o: &&String| ["run.", "output."].iter().any(|p| o.trim_start().starts_with(p));
                 if let Some(bad) = overrides.iter().find(|o| !allowed(o)) {
                     bail!(
-                        "--set {bad}: only run.* and output.* fields can change when resuming (the rest would change the run)"
+                        "--set {bad}: only run.* fields (and output.*) can change when resuming (the rest would change the run)"
                     );
                 }
                 let file = dir.path.join("scenario.toml");
-                let (_, text) = scenario::load(&file)?;
+                let (_, text) = dir.scenario()?;
                 let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
                 run::write_atomic(&file, s.to_toml().as_bytes())?;
             }

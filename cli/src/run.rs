@@ -96,7 +96,10 @@ impl RunDir {
 
     /// The run's resolved scenario.
     pub fn scenario(&self) -> Result<(Scenario, String)> {
-        Ok(scenario::load(&self.path.join("scenario.toml"))?)
+        let file = self.path.join("scenario.toml");
+        let text = std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
+        let text = scenario::upgrade_resolved(&text);
+        Ok((scenario::parse(&file, &text)?, text))
     }
 
     /// Path of the checkpoint after `iteration` iterations.
@@ -570,7 +573,7 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
         if parent.file_name().is_some_and(|n| n == "checkpoints") { parent.parent().unwrap_or(parent) } else { parent };
     let origin = run_dir
         .join(format!("{} (embedded scenario)", ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")));
-    let s = scenario::parse(&origin, &loaded.meta.scenario)?;
+    let s = scenario::parse(&origin, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
     let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads)
         .with_context(|| format!("loading the policy of {}", ckpt.display()))?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.

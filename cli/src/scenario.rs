@@ -391,6 +391,47 @@ pub fn load(file: &Path) -> Result<(Scenario, String), ScenarioError> {
     Ok((s, text))
 }
 
+/// A resolved scenario written by an older macrpo (a run directory's `scenario.toml`, a
+/// checkpoint's embedded scenario) in today's form: the tables of the kinds it did not choose
+/// (older versions wrote every kind's defaults) are dropped, and `run.output_dir`, `run.name`
+/// and `run.keep_checkpoints` move to `[output]`. Text in today's form comes back unchanged.
+pub fn upgrade_resolved(text: &str) -> String {
+    let Ok(mut doc) = text.parse::<toml_edit::DocumentMut>() else { return text.to_string() };
+    let mut changed = false;
+    if let Some(env) = doc.get_mut("env").and_then(|e| e.as_table_like_mut()) {
+        let chosen = env.get("kind").and_then(|k| k.as_str()).and_then(Kind::named).map(|k| k.table);
+        if let Some(table) = chosen {
+            let foreign: Vec<String> = env
+                .iter()
+                .map(|(k, _)| k.to_string())
+                .filter(|k| k != table && Kind::with_table(k).is_some())
+                .collect();
+            for k in foreign {
+                env.remove(&k);
+                changed = true;
+            }
+        }
+    }
+    let mut moved = Vec::new();
+    if let Some(run) = doc.get_mut("run").and_then(|r| r.as_table_like_mut()) {
+        for (old, new) in [("output_dir", "dir"), ("name", "name"), ("keep_checkpoints", "keep_checkpoints")] {
+            if let Some(v) = run.remove(old) {
+                moved.push((new, v));
+            }
+        }
+    }
+    if !moved.is_empty() {
+        changed = true;
+        if doc.get("output").is_none() {
+            doc["output"] = toml_edit::Item::Table(toml_edit::Table::new());
+        }
+        for (new, v) in moved {
+            doc["output"][new] = v;
+        }
+    }
+    if changed { doc.to_string() } else { text.to_string() }
+}
+
 /// Applies `KEY=VALUE` overrides (`run.iterations=3`, `algorithm.variant=ff-nic`) to scenario
 /// text, validating after each, and returns the new scenario and text. A value that is not a
 /// TOML value (`ff-nic`) is taken as a string.
@@ -474,6 +515,21 @@ mod tests {
     fn line_col_counts_from_one() {
         assert_eq!(line_col("ab\ncd", 0), (1, 1));
         assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn resolved_scenarios_of_older_versions_upgrade() {
+        let old = "[env]\nkind = \"navigation\"\n[env.navigation]\nagents = 2\n[env.left_turn]\ntimeout_s = 60.0\n\
+                   [run]\nenvs = 3\noutput_dir = \"out\"\nname = \"x\"\nkeep_checkpoints = 5\n";
+        assert!(parse(Path::new("old.toml"), old).is_err());
+        let s = parse(Path::new("old.toml"), &upgrade_resolved(old)).unwrap();
+        assert_eq!(s.env.config::<macrpo_native::NavigationKind>().map(|c| c.agents), Some(2));
+        assert_eq!(
+            (s.run.envs, s.output.dir.as_str(), s.output.name.as_str(), s.output.keep_checkpoints),
+            (3, "out", "x", 5)
+        );
+        let new = s.to_toml();
+        assert_eq!(upgrade_resolved(&new), new);
     }
 
     #[test]

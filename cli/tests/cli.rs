@@ -105,6 +105,29 @@ fn tiny_run(dir: &std::path::Path) -> String {
     run_s
 }
 
+#[test]
+fn eval_and_record_work_from_a_checkpoint_file_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run(dir.path());
+    let (code, logged, err) = macrpo(&["eval", &run, "--episodes", "6"]);
+    assert_eq!(code, 0, "{err}");
+    // Only the checkpoint file, moved away from its deleted run directory.
+    let alone = dir.path().join("elsewhere/policy.safetensors");
+    std::fs::create_dir_all(alone.parent().unwrap()).unwrap();
+    std::fs::copy(std::path::Path::new(&run).join("checkpoints/iter-000001.safetensors"), &alone).unwrap();
+    std::fs::remove_dir_all(&run).unwrap();
+    let alone_s = alone.to_str().unwrap();
+    let (code, out, err) = macrpo(&["eval", alone_s, "--episodes", "6"]);
+    assert_eq!(code, 0, "{err}");
+    let scores = |s: &str| s.split_once("episodes 6").map(|(_, r)| r.to_string()).unwrap_or_default();
+    assert_eq!(scores(&out), scores(&logged), "the same scores as from the run directory");
+    let mcap = dir.path().join("alone.mcap");
+    let (code, out, err) = macrpo(&["record", alone_s, "--episodes", "1", "--out", mcap.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("recorded 1 episodes"), "{out}");
+    assert!(!readable_messages(&mcap).is_empty());
+}
+
 /// Messages readable from the start of an MCAP file, up to the first error (a file cut short
 /// ends with one).
 fn readable_messages(path: &std::path::Path) -> Vec<(String, u64)> {

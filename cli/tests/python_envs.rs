@@ -87,6 +87,41 @@ fn multiwalker_trains_two_iterations_through_workers_and_resumes() {
 }
 
 #[test]
+fn a_moved_run_directory_keeps_its_hooks_and_eval_builds_only_the_evaluation_envs() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("hooks")).unwrap();
+    std::fs::write(
+        dir.path().join("hooks/t.py"),
+        "def episode_metrics(env):\n    return {\"steps\": float(env.unwrapped.t)}\n",
+    )
+    .unwrap();
+    let log = dir.path().join("created.log");
+    let sc = faulty_scenario(dir.path(), &format!("created_log = \"{}\"", log.display()), 1);
+    let text = std::fs::read_to_string(&sc)
+        .unwrap()
+        .replace("workers = 1\n", "workers = 1\nepisode_metrics = \"hooks/t.py:episode_metrics\"\n");
+    std::fs::write(&sc, text).unwrap();
+    let out = dir.path().join("run");
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    // The run directory holds its copy of the hook and names it relative to itself.
+    let resolved = std::fs::read_to_string(out.join("scenario.toml")).unwrap();
+    assert!(resolved.contains("episode_metrics = \"hooks/t.py:episode_metrics\""), "{resolved}");
+    // Moved, with the scenario's own hook gone: training's 2 envs and 2 evaluation envs were
+    // made; eval makes the 2 evaluation envs only, and the hook still reports.
+    let moved = dir.path().join("moved/run");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    std::fs::rename(&out, &moved).unwrap();
+    std::fs::remove_dir_all(dir.path().join("hooks")).unwrap();
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 4);
+    std::fs::remove_file(&log).unwrap();
+    let (code, stdout, err) = run(&["eval", moved.to_str().unwrap(), "--episodes", "2"], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("steps 20.00"), "{stdout}");
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 2);
+}
+
+#[test]
 fn a_python_exception_stops_training_with_its_traceback_and_keeps_the_checkpoints() {
     let dir = tempfile::tempdir().unwrap();
     // Each env instance raises at its 50th step: in the third iteration's rollout (20 steps each).

@@ -41,8 +41,8 @@ pub struct RunConfig {
     /// Threads for env stepping (0 = one per core).
     pub threads: usize,
     /// Threads of the learner (the fused kernels spread each minibatch over them; candle's stock
-    /// ops read the same number). 0 = one per core, the default: two threads halve the update
-    /// here (BENCHMARKS.md). Same thread count, same results.
+    /// ops read the same number). 0 = one per core, the default (BENCHMARKS.md has the update's
+    /// time on 1 and 2 threads). Same thread count, same results.
     pub tensor_threads: usize,
 }
 

@@ -1,7 +1,9 @@
 """PettingZoo Parallel envs made to fail, for the fault tests (tests/python_faults.rs).
 
 `Faulty` counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sleeps
-`sleep_s` (so that a test can kill its worker mid-run). The module lives
+`sleep_s` (so that a test can kill its worker mid-run); with `created_log`, every instance
+appends a line to that file when it is made (so a test can count the envs a command built). The
+module lives
 outside the venv: scenarios reach it through `env.pettingzoo.python_path`.
 """
 
@@ -15,7 +17,10 @@ from pettingzoo import ParallelEnv
 class Faulty(ParallelEnv):
     metadata = {"name": "faulty_v0"}
 
-    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0):
+    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0, created_log=""):
+        if created_log:
+            with open(created_log, "a") as f:
+                f.write("created\n")
         self.sleep_s = sleep_s
         self.possible_agents = ["agent_0", "agent_1"]
         self.raise_at = raise_at

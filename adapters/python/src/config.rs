@@ -36,9 +36,9 @@ pub struct PettingZooConfig {
     pub workers: usize,
     /// Pin worker k, and env thread k, to CPU k of those this process may use. Envs go to
     /// workers in contiguous blocks and the env threads mostly split them the same way, so a
-    /// request and its reply mostly stay on one core, which on a VM makes a round trip about
-    /// 3 us instead of about 45 us (work stealing can still hand a thread another worker's env:
-    /// that costs speed, not correctness). Turn it off to run several trainings on one machine.
+    /// request and its reply mostly stay on one core, which on a VM makes a round trip much
+    /// cheaper (BENCHMARKS.md; work stealing can still hand a thread another worker's env: that
+    /// costs speed, not correctness). Turn it off to run several trainings on one machine.
     pub pin_cpus: bool,
     /// Worker restarts after crashes allowed per worker before the run stops with an error.
     pub max_restarts: usize,
