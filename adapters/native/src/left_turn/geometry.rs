@@ -109,3 +109,31 @@ pub fn segments_intersect(a1: [f64; 2], a2: [f64; 2], b1: [f64; 2], b2: [f64; 2]
 pub fn rectangles_collide(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
     (0..4).any(|i| (0..4).any(|j| segments_intersect(a[i], a[(i + 1) % 4], b[j], b[(j + 1) % 4])))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::left_turn::car::tests::straight_car;
+    use crate::left_turn::{CAR_LENGTH, CAR_WIDTH};
+
+    #[test]
+    fn rectangles_touching_collide_and_separated_do_not() {
+        let a = [[2.0, 1.0], [2.0, -1.0], [-2.0, -1.0], [-2.0, 1.0]];
+        let shift = |r: [[f64; 2]; 4], dx: f64, dy: f64| r.map(|p| [p[0] + dx, p[1] + dy]);
+        assert!(rectangles_collide(&a, &shift(a, 4.0, 0.0)), "sharing an edge");
+        assert!(rectangles_collide(&a, &shift(a, 4.0, 2.0)), "sharing a corner");
+        assert!(!rectangles_collide(&a, &shift(a, 4.0 + 1e-9, 0.0)));
+        assert!(!rectangles_collide(&a, &shift(a, 0.0, 2.000_001)));
+        assert!(rectangles_collide(&a, &shift(a, 1.0, 0.5)), "overlapping");
+        // Cars: one rotated 90 degrees, its nose 1 cm into the other's side, then 1 cm away.
+        let mut c0 = straight_car(0.0);
+        let mut c1 = straight_car(0.0);
+        c1.heading = PI / 2.0;
+        c1.pos = [0.0, -(CAR_WIDTH / 2.0 + CAR_LENGTH / 2.0) + 0.01];
+        assert!(rectangles_collide(&c0.corners(), &c1.corners()));
+        c1.pos[1] -= 0.02;
+        assert!(!rectangles_collide(&c0.corners(), &c1.corners()));
+        c0.heading = 0.3;
+        assert_eq!(c0.corners().len(), 4);
+    }
+}
