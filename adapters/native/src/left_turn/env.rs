@@ -1,98 +1,21 @@
-//! The paper's first benchmark, an unprotected left turn at an intersection (DeepDrive-Zero's
-//! `intersection_2_agents`), ported natively from `shared/spec/environments.md` section 3.
-//!
-//! Car 0 comes from the south and turns left across the path of car 1, which comes from the
-//! north and drives straight south. Both cars act **simultaneously** every 0.1 s (the original
-//! steps the cars in alternating turns, so one car always sees the other one action late).
-//!
-//! Conventions of this port: world x east, y north, metres; a heading is measured from +x,
-//! counter-clockwise, radians. Each action is held for `ticks_per_action` physics ticks of
-//! `tick_s`, and the applied controls ramp linearly over those ticks from the previous action's
-//! targets to the new ones. Per tick (bicycle model with DeepDrive-Zero's frictions):
-//! slip `b = atan(La / (La + Lb) * tan(steer))`; yaw change `w += dt * v / Lb * sin(b)`;
-//! `v += dt * accel`; then `w *= 0.95`, `v *= 0.999`, `v *= 0.96^brake`; the heading advances
-//! by `w` and the position by `v * dt` along `heading + b`.
+//! The env: the two cars' simultaneous actions, the episode (reset, the physics ticks of a step,
+//! the rewards and the terminations), the observations and the episode's metrics.
 
+use super::geometry::{box_distance, dist, routes};
+use super::{BOX, Car, LeftTurnActions, LeftTurnConfig, rectangles_collide, wrap};
 use crate::Result;
-use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Scene, SceneObject, Shape, Space, Transition};
+use macrpo_env::{AgentStep, EnvSpec, MultiAgentEnv, Scene, Space, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// Centre of gravity to front axle (m).
-pub const LA: f64 = 0.74772;
-/// Centre of gravity to rear axle (m).
-pub const LB: f64 = 0.97779;
-/// Car width (m).
-pub const CAR_WIDTH: f64 = 2.300676;
-/// Car length (m).
-pub const CAR_LENGTH: f64 = 5.17652;
-/// Lane width (m).
-pub const LANE_WIDTH: f64 = 3.048;
-/// The intersection box: x and y both within these bounds (m).
-pub const BOX: [f64; 2] = [22.515, 28.611];
 /// Standard gravity (m/s^2), for g-forces.
 const G: f64 = 9.81;
 /// Observation width.
 pub const OBSERVATION_WIDTH: usize = 29;
 /// Action width: steer, accel, brake, each in [-1, 1].
 pub const ACTION_WIDTH: usize = 3;
-
-/// Weights of the reward terms (the scenario's curriculum stages change them).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LeftTurnRewards {
-    /// Per metre of progress along the route.
-    pub progress: f64,
-    /// Once, on reaching the end of the route.
-    pub goal: f64,
-    /// Once, on a collision (subtracted).
-    pub collision: f64,
-    /// Per g of acceleration above `gforce_threshold` (subtracted, per step).
-    pub gforce: f64,
-    /// g-forces at or below this are free (g).
-    pub gforce_threshold: f64,
-    /// Per m/s^3 of jerk (subtracted, per step).
-    pub jerk: f64,
-    /// Per radian of change of the steering target between actions (subtracted).
-    pub steer_change: f64,
-    /// Per m/s^2 of change of the acceleration target between actions (subtracted).
-    pub accel_change: f64,
-    /// Per metre outside the lane, summed over both lane edges (subtracted, per step).
-    pub lane: f64,
-}
-
-impl Default for LeftTurnRewards {
-    /// The weights of `shared/spec/environments.md` section 3.
-    fn default() -> Self {
-        LeftTurnRewards {
-            progress: 0.5,
-            goal: 1.0,
-            collision: 4.0,
-            gforce: 6e-6,
-            gforce_threshold: 0.05,
-            jerk: 3.3e-6,
-            steer_change: 0.0,
-            accel_change: 0.0,
-            lane: 0.1,
-        }
-    }
-}
-
-/// How the cars are driven.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum LeftTurnActions {
-    /// Steer, accel, brake, each in [-1, 1] (the paper's setting).
-    #[default]
-    Continuous,
-    /// DeepDrive-Zero's 16 "comfortable" discrete actions (for discrete-action baselines):
-    /// idle, or one of 5 steering choices (decay, 1 degree left / right, a comfortable large
-    /// turn left / right) times 3 speed choices (maintain, decrease, increase); see
-    /// [`comfortable_targets`].
-    Comfortable,
-}
 
 /// Number of comfortable discrete actions.
 pub const COMFORTABLE_ACTIONS: usize = 16;
@@ -134,103 +57,6 @@ pub fn comfortable_targets(a: usize, prev: [f64; 3], speed_before: f64, speed: f
     [steer, accel, brake]
 }
 
-/// Configuration of the unprotected left turn.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LeftTurnConfig {
-    /// Physics tick (s).
-    pub tick_s: f64,
-    /// Ticks per action (the controls ramp over them).
-    pub ticks_per_action: usize,
-    /// Episode time limit (s); reaching it truncates both cars.
-    pub timeout_s: f64,
-    /// Reward weights.
-    pub reward: LeftTurnRewards,
-    /// End a car's episode when it leaves its lane (the paper's last curriculum stage).
-    pub end_on_lane_violation: bool,
-    /// End an episode when a car's heading has turned more than this from its start (degrees).
-    pub max_heading_change_deg: f64,
-    /// End an episode when a car falls this far behind its best progress (m).
-    pub max_backwards_m: f64,
-    /// A waypoint passed farther than this from it counts as skipped, ending the episode (m).
-    pub waypoint_tolerance_m: f64,
-    /// A car within this distance of its route's end has reached its goal (m).
-    pub goal_radius_m: f64,
-    /// Car 0's start y is drawn uniformly from this range (m).
-    pub car0_start_y: [f64; 2],
-    /// Car 1's start y is drawn uniformly from this range (m).
-    pub car1_start_y: [f64; 2],
-    /// Continuous controls or the 16 comfortable discrete actions.
-    pub actions: LeftTurnActions,
-}
-
-impl Default for LeftTurnConfig {
-    fn default() -> Self {
-        LeftTurnConfig {
-            tick_s: 1.0 / 60.0,
-            ticks_per_action: 6,
-            timeout_s: 60.0,
-            reward: LeftTurnRewards::default(),
-            end_on_lane_violation: false,
-            max_heading_change_deg: 400.0,
-            max_backwards_m: 2.0,
-            waypoint_tolerance_m: LANE_WIDTH,
-            goal_radius_m: 1.0,
-            car0_start_y: [6.0, 18.0],
-            car1_start_y: [33.0, 47.0],
-            actions: LeftTurnActions::Continuous,
-        }
-    }
-}
-
-impl LeftTurnConfig {
-    /// Checks ranges; the error names the field.
-    pub fn validate(&self) -> std::result::Result<(), macrpo_env::FieldError> {
-        let bad = |f: &str, m: &str| Err(macrpo_env::FieldError::new(f, m));
-        if !(self.tick_s > 0.0 && self.tick_s < 1.0) {
-            return bad("tick_s", "must be in (0, 1) seconds");
-        }
-        if self.ticks_per_action == 0 {
-            return bad("ticks_per_action", "must be at least 1");
-        }
-        if !(self.timeout_s > 0.0 && self.timeout_s.is_finite()) {
-            return bad("timeout_s", "must be a positive number of seconds");
-        }
-        for (name, v) in [
-            ("max_heading_change_deg", self.max_heading_change_deg),
-            ("max_backwards_m", self.max_backwards_m),
-            ("waypoint_tolerance_m", self.waypoint_tolerance_m),
-            ("goal_radius_m", self.goal_radius_m),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return bad(name, "must be positive");
-            }
-        }
-        for (name, r) in [("car0_start_y", self.car0_start_y), ("car1_start_y", self.car1_start_y)] {
-            if !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite()) {
-                return bad(name, "must be [low, high] with low <= high");
-            }
-        }
-        let w = &self.reward;
-        for (name, v) in [
-            ("reward.progress", w.progress),
-            ("reward.goal", w.goal),
-            ("reward.collision", w.collision),
-            ("reward.gforce", w.gforce),
-            ("reward.gforce_threshold", w.gforce_threshold),
-            ("reward.jerk", w.jerk),
-            ("reward.steer_change", w.steer_change),
-            ("reward.accel_change", w.accel_change),
-            ("reward.lane", w.lane),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return bad(name, "must be a number >= 0");
-            }
-        }
-        Ok(())
-    }
-}
-
 /// Why a car's episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -251,213 +77,17 @@ pub enum Outcome {
     Timeout,
 }
 
-/// A route: its waypoints and the arc length at each.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Route {
-    /// Waypoints (m), start first.
-    pub points: Vec<[f64; 2]>,
-    /// Arc length from the start to each waypoint (m).
-    pub at: Vec<f64>,
-}
-
-impl Route {
-    /// The polyline through `points`.
-    pub fn new(points: Vec<[f64; 2]>) -> Self {
-        let mut at = vec![0.0];
-        for w in points.windows(2) {
-            let last = *at.last().unwrap_or(&0.0);
-            at.push(last + dist(w[0], w[1]));
-        }
-        Route { points, at }
-    }
-
-    /// Total length (m).
-    pub fn length(&self) -> f64 {
-        *self.at.last().unwrap_or(&0.0)
-    }
-
-    /// The closest point of the route to `p`: (arc length there, signed lateral offset, left
-    /// of the direction of travel positive).
-    pub fn project(&self, p: [f64; 2]) -> (f64, f64) {
-        let mut best = (f64::INFINITY, 0.0, 0.0);
-        for (j, w) in self.points.windows(2).enumerate() {
-            let (a, b) = (w[0], w[1]);
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let len2 = d[0] * d[0] + d[1] * d[1];
-            let u =
-                if len2 > 0.0 { (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
-            let q = [a[0] + u * d[0], a[1] + u * d[1]];
-            let e = dist(p, q);
-            if e < best.0 {
-                let cross = d[0] * (p[1] - a[1]) - d[1] * (p[0] - a[0]);
-                best = (e, self.at[j] + u * len2.sqrt(), if cross >= 0.0 { e } else { -e });
-            }
-        }
-        (best.1, best.2)
-    }
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-}
-
-/// `a` wrapped to (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let mut a = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if a <= -PI {
-        a += 2.0 * PI;
-    }
-    a
-}
-
-/// One car's state.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Car {
-    /// Centre (m).
-    pub pos: [f64; 2],
-    /// Heading (rad from +x, counter-clockwise).
-    pub heading: f64,
-    /// Speed (m/s).
-    pub speed: f64,
-    /// Yaw change per tick, decaying (rad).
-    pub yaw_change: f64,
-    /// Controls applied at the last tick: steer (rad), accel (m/s^2), brake.
-    pub applied: [f64; 3],
-    /// Targets of the last action (the ramp's start): steer (rad), accel (m/s^2), brake.
-    pub target: [f64; 3],
-    /// World velocity (m/s).
-    pub velocity: [f64; 2],
-    /// World acceleration over the last action (m/s^2).
-    pub acceleration: [f64; 2],
-    /// Its route.
-    pub route: Route,
-    /// Index of the next waypoint to reach.
-    pub next: usize,
-    /// Best arc length reached (m).
-    pub best_progress: f64,
-    /// Arc length now (m).
-    pub progress: f64,
-    /// Heading at the start (rad), for the spin check.
-    pub start_heading: f64,
-    /// Total heading change so far, unwrapped (rad).
-    pub turned: f64,
-    /// Speed when the last action began (m/s).
-    pub speed_before: f64,
-    /// Whether it still takes part.
-    pub active: bool,
-    /// How its episode ended.
-    pub outcome: Option<Outcome>,
-}
-
-impl Car {
-    /// A car at rest at the start of `route`, heading to its second waypoint.
-    pub fn at_start(route: Route) -> Self {
-        let (a, b) = (route.points[0], route.points[1]);
-        let heading = (b[1] - a[1]).atan2(b[0] - a[0]);
-        Car {
-            pos: a,
-            heading,
-            speed: 0.0,
-            yaw_change: 0.0,
-            applied: [0.0; 3],
-            target: [0.0; 3],
-            velocity: [0.0; 2],
-            acceleration: [0.0; 2],
-            next: 1,
-            best_progress: 0.0,
-            progress: 0.0,
-            start_heading: heading,
-            turned: 0.0,
-            speed_before: 0.0,
-            active: true,
-            outcome: None,
-            route,
-        }
-    }
-
-    /// Puts the car at `pos` with `heading`, its progress and next waypoint as if it had
-    /// driven there along its route.
-    pub fn place(&mut self, pos: [f64; 2], heading: f64) {
-        self.pos = pos;
-        self.heading = heading;
-        let (s, _) = self.route.project(pos);
-        self.progress = s;
-        self.best_progress = s;
-        self.next = self.route.at.iter().position(|a| *a > s).unwrap_or(self.route.points.len());
-    }
-
-    /// Corners of its rectangle, front-left, front-right, rear-right, rear-left (m).
-    pub fn corners(&self) -> [[f64; 2]; 4] {
-        let (c, s) = (self.heading.cos(), self.heading.sin());
-        let (hl, hw) = (CAR_LENGTH / 2.0, CAR_WIDTH / 2.0);
-        let at = |f: f64, l: f64| [self.pos[0] + f * c - l * s, self.pos[1] + f * s + l * c];
-        [at(hl, hw), at(hl, -hw), at(-hl, -hw), at(-hl, hw)]
-    }
-
-    /// One physics tick with controls steer (rad), accel (m/s^2), brake.
-    pub fn tick(&mut self, steer: f64, accel: f64, brake: f64, dt: f64) {
-        let slip = (LA / (LA + LB) * steer.tan()).atan();
-        self.yaw_change += dt * self.speed / LB * slip.sin();
-        // No throttle above 100 m/s.
-        let accel = if self.speed > 100.0 && accel > 0.0 { 0.0 } else { accel };
-        self.speed += dt * accel;
-        self.yaw_change *= 0.95;
-        self.speed *= 0.999;
-        self.speed *= 0.96f64.powf(brake);
-        self.heading += self.yaw_change;
-        self.turned += self.yaw_change;
-        let dir = self.heading + slip;
-        self.velocity = [self.speed * dir.cos(), self.speed * dir.sin()];
-        self.pos[0] += self.velocity[0] * dt;
-        self.pos[1] += self.velocity[1] * dt;
-        self.applied = [steer, accel, brake];
-    }
-
-    /// Distances to the left and right lane edges (m; negative outside the lane).
-    pub fn lane_distances(&self) -> [f64; 2] {
-        let (_, lateral) = self.route.project(self.pos);
-        let half = LANE_WIDTH / 2.0;
-        [half - lateral, half + lateral]
-    }
-}
-
-/// Whether segments `a1-a2` and `b1-b2` meet (touching counts).
-pub fn segments_intersect(a1: [f64; 2], a2: [f64; 2], b1: [f64; 2], b2: [f64; 2]) -> bool {
-    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
-    let on = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
-        r[0] >= p[0].min(q[0]) - 1e-12
-            && r[0] <= p[0].max(q[0]) + 1e-12
-            && r[1] >= p[1].min(q[1]) - 1e-12
-            && r[1] <= p[1].max(q[1]) + 1e-12
-    };
-    let (d1, d2) = (orient(b1, b2, a1), orient(b1, b2, a2));
-    let (d3, d4) = (orient(a1, a2, b1), orient(a1, a2, b2));
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
-        return true;
-    }
-    (d1 == 0.0 && on(b1, b2, a1))
-        || (d2 == 0.0 && on(b1, b2, a2))
-        || (d3 == 0.0 && on(a1, a2, b1))
-        || (d4 == 0.0 && on(a1, a2, b2))
-}
-
-/// Whether two rectangles (corners in order) collide: some edge of one meets an edge of the
-/// other (the original's test; equal-size cars cannot contain one another).
-pub fn rectangles_collide(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
-    (0..4).any(|i| (0..4).any(|j| segments_intersect(a[i], a[(i + 1) % 4], b[j], b[(j + 1) % 4])))
-}
-
 /// The left-turn env.
 #[derive(Debug, Clone)]
 pub struct LeftTurn {
     config: LeftTurnConfig,
-    spec: EnvSpec,
+    pub(super) spec: EnvSpec,
     rng: ChaCha8Rng,
     /// The two cars: 0 turns left, 1 goes straight.
     pub cars: [Car; 2],
     /// Actions taken.
     pub steps: usize,
-    last_terms: [Vec<(String, f64)>; 2],
+    pub(super) last_terms: [Vec<(String, f64)>; 2],
     /// What the episode's metrics need: per car, whether it ever left its lane, when it first
     /// came within `ARRIVAL_M` of the intersection box and when it first entered it (s).
     pub left_lane: [bool; 2],
@@ -472,18 +102,6 @@ pub const ARRIVAL_M: f64 = 10.0;
 /// Cars arriving within this many seconds of one another arrive together (a contested
 /// crossing, where the turning car should yield).
 pub const TOGETHER_S: f64 = 2.0;
-
-fn box_distance(p: [f64; 2]) -> f64 {
-    let d = |v: f64| (BOX[0] - v).max(v - BOX[1]).max(0.0);
-    (d(p[0]).powi(2) + d(p[1]).powi(2)).sqrt()
-}
-
-fn routes(car0_y: f64, car1_y: f64) -> [Route; 2] {
-    [
-        Route::new(vec![[27.077, car0_y], [27.087, 22.515], [22.515, 27.087], [1.8405, 27.087]]),
-        Route::new(vec![[24.039, car1_y], [24.039, 4.139]]),
-    ]
-}
 
 impl LeftTurn {
     /// Creates the env; it needs a `reset` before stepping.
@@ -795,63 +413,21 @@ impl MultiAgentEnv for LeftTurn {
     }
 
     fn scene(&self) -> Option<Scene> {
-        let mut objects = Vec::new();
-        let colours = [[0.2, 0.7, 0.3, 1.0], [0.95, 0.55, 0.15, 1.0]];
-        for (i, car) in self.cars.iter().enumerate() {
-            let pts: Vec<[f64; 3]> = car.route.points.iter().map(|p| [p[0], p[1], 0.0]).collect();
-            let mut faded = colours[i];
-            faded[3] = 0.5;
-            objects.push(SceneObject {
-                id: format!("route_{i}"),
-                shape: Shape::Line { points: pts, thickness: 0.2, closed: false },
-                position: [0.0; 3],
-                yaw: 0.0,
-                color: faded,
-                label: None,
-            });
-            if car.active || car.outcome.is_some() {
-                objects.push(SceneObject {
-                    id: format!("car_{i}"),
-                    shape: Shape::Box { length: CAR_LENGTH, width: CAR_WIDTH, height: 1.5 },
-                    position: [car.pos[0], car.pos[1], 0.75],
-                    yaw: car.heading,
-                    color: colours[i],
-                    label: Some(format!("{} {:.1} m/s", self.spec.agents[i], car.speed)),
-                });
-            }
-        }
-        let b = BOX;
-        objects.push(SceneObject {
-            id: "intersection".into(),
-            shape: Shape::Line {
-                points: vec![[b[0], b[0], 0.0], [b[1], b[0], 0.0], [b[1], b[1], 0.0], [b[0], b[1], 0.0]],
-                thickness: 0.1,
-                closed: true,
-            },
-            position: [0.0; 3],
-            yaw: 0.0,
-            color: [0.7, 0.7, 0.7, 1.0],
-            label: None,
-        });
-        Some(Scene { time_s: self.time_s(), objects, reward_terms: self.last_terms.to_vec() })
+        self.scene_description()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::left_turn::car::tests::straight_car;
+    use crate::left_turn::{CAR_LENGTH, LANE_WIDTH, Route};
 
     fn env() -> LeftTurn {
         let mut e = LeftTurn::new(LeftTurnConfig::default()).unwrap();
         let mut tr = Transition::default();
         e.reset(Some(3), &mut tr).unwrap();
         e
-    }
-
-    fn straight_car(speed: f64) -> Car {
-        let mut c = Car::at_start(Route::new(vec![[0.0, 0.0], [100.0, 0.0]]));
-        c.speed = speed;
-        c
     }
 
     #[test]
@@ -874,77 +450,6 @@ mod tests {
         assert_eq!(c.applied, [0.0, 3.625, 0.0]);
         // About dt * 3.625 * (1 + ... + 6) / 6 = 0.2115 m/s, less the friction.
         assert!((v - 0.2109).abs() < 1e-4, "{v}");
-    }
-
-    #[test]
-    fn brake_decays_speed_geometrically() {
-        // Full brake (3.625) with no throttle: v <- 0.999 * 0.96^3.625 * v each tick.
-        let mut c = straight_car(10.0);
-        for _ in 0..6 {
-            c.tick(0.0, 0.0, 3.625, 1.0 / 60.0);
-        }
-        let per_tick = 0.999 * 0.96f64.powf(3.625);
-        assert!((c.speed - 10.0 * per_tick.powi(6)).abs() < 1e-12);
-        assert!((per_tick - 0.8619).abs() < 1e-3);
-    }
-
-    #[test]
-    fn constant_steer_drives_a_circle_of_the_hand_computed_radius() {
-        // Hold 10 m/s (accel balances the 0.999 friction: a = v (1/0.999 - 1) / dt) and steer
-        // 0.1 rad. The yaw change settles at w = 0.95 (w + d), d = dt v / Lb sin(b), so w = 19 d
-        // and the radius is v dt / w = Lb / (19 sin b).
-        let (dt, v, steer) = (1.0 / 60.0, 10.0, 0.1f64);
-        let b = (LA / (LA + LB) * steer.tan()).atan();
-        let want = LB / (19.0 * b.sin());
-        let mut c = straight_car(v);
-        let accel = v * (1.0 / 0.999 - 1.0) / dt;
-        for _ in 0..2000 {
-            c.tick(steer, accel, 0.0, dt);
-        }
-        assert!((c.speed - v).abs() < 1e-9);
-        let w = c.yaw_change;
-        assert!((v * dt / w - want).abs() < 1e-6, "radius {} want {want}", v * dt / w);
-        // The path is that circle: three points a quarter-turn apart are `want` from its centre.
-        let mut pts = Vec::new();
-        for _ in 0..3 {
-            pts.push(c.pos);
-            for _ in 0..40 {
-                c.tick(steer, accel, 0.0, dt);
-            }
-        }
-        let [a, bb, cc] = [pts[0], pts[1], pts[2]];
-        let d = 2.0 * (a[0] * (bb[1] - cc[1]) + bb[0] * (cc[1] - a[1]) + cc[0] * (a[1] - bb[1]));
-        let sq = |p: [f64; 2]| p[0] * p[0] + p[1] * p[1];
-        let ux = (sq(a) * (bb[1] - cc[1]) + sq(bb) * (cc[1] - a[1]) + sq(cc) * (a[1] - bb[1])) / d;
-        let uy = (sq(a) * (cc[0] - bb[0]) + sq(bb) * (a[0] - cc[0]) + sq(cc) * (bb[0] - a[0])) / d;
-        // The ticks are chords of length v dt turning by w: the points lie on a circle of radius
-        // (v dt / 2) / sin(w / 2), the polygon's circumradius.
-        let r = dist(a, [ux, uy]);
-        let chords = (v * dt / 2.0) / (w / 2.0).sin();
-        assert!((r - chords).abs() < 1e-6, "circle radius {r} want {chords}");
-        // 1.18 m: the decaying yaw sum turns 19 times tighter than the bare bicycle model.
-        assert!((want - 1.1848).abs() < 1e-3, "{want}");
-    }
-
-    #[test]
-    fn rectangles_touching_collide_and_separated_do_not() {
-        let a = [[2.0, 1.0], [2.0, -1.0], [-2.0, -1.0], [-2.0, 1.0]];
-        let shift = |r: [[f64; 2]; 4], dx: f64, dy: f64| r.map(|p| [p[0] + dx, p[1] + dy]);
-        assert!(rectangles_collide(&a, &shift(a, 4.0, 0.0)), "sharing an edge");
-        assert!(rectangles_collide(&a, &shift(a, 4.0, 2.0)), "sharing a corner");
-        assert!(!rectangles_collide(&a, &shift(a, 4.0 + 1e-9, 0.0)));
-        assert!(!rectangles_collide(&a, &shift(a, 0.0, 2.000_001)));
-        assert!(rectangles_collide(&a, &shift(a, 1.0, 0.5)), "overlapping");
-        // Cars: one rotated 90 degrees, its nose 1 cm into the other's side, then 1 cm away.
-        let mut c0 = straight_car(0.0);
-        let mut c1 = straight_car(0.0);
-        c1.heading = PI / 2.0;
-        c1.pos = [0.0, -(CAR_WIDTH / 2.0 + CAR_LENGTH / 2.0) + 0.01];
-        assert!(rectangles_collide(&c0.corners(), &c1.corners()));
-        c1.pos[1] -= 0.02;
-        assert!(!rectangles_collide(&c0.corners(), &c1.corners()));
-        c0.heading = 0.3;
-        assert_eq!(c0.corners().len(), 4);
     }
 
     #[test]
