@@ -574,8 +574,7 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
     let origin = run_dir
         .join(format!("{} (embedded scenario)", ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")));
     let s = scenario::parse(&origin, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
-    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads)
-        .with_context(|| format!("loading the policy of {}", ckpt.display()))?;
+    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads)?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
     let staged = Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)?;
     Ok(LoadedRun {
