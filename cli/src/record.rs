@@ -10,8 +10,8 @@
 use anyhow::{Context, Result, bail};
 use macrpo_core::config::AlgorithmConfig;
 use macrpo_core::episode::{Choice, CriticStepper, Driver, Hooks, play};
+use macrpo_core::inference::ActorRef;
 use macrpo_core::ppo::Learner;
-use macrpo_core::rollout::ActorRef;
 use macrpo_env::{MultiAgentEnv, Scene, SceneObject, Shape, Transition, VecEnv};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -249,6 +249,7 @@ pub fn record(
         steps: 0,
         values: vec![f64::NAN; n],
         interrupted: false,
+        failed: None,
     };
     let choice = if stochastic { Choice::Sample } else { Choice::Mode };
     let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
@@ -266,6 +267,9 @@ pub fn record(
         hooks.now = hooks.offset + start.time_s;
         hooks.rec.scene(&start, hooks.now, true)?;
         play(&mut envs, &mut driver, choice, &mut rng, &mut hooks)?;
+        if let Some(e) = hooks.failed.take() {
+            return Err(e.context(format!("recording episode {episode} to {}", out.display())));
+        }
         report.steps = hooks.steps;
         if hooks.interrupted {
             report.interrupted = true;
@@ -300,6 +304,8 @@ struct Scribe<'a, W: Write + Seek> {
     steps: usize,
     values: Vec<f64>,
     interrupted: bool,
+    /// Why writing the last step failed.
+    failed: Option<anyhow::Error>,
 }
 
 impl<W: Write + Seek> Hooks for Scribe<'_, W> {
@@ -308,13 +314,14 @@ impl<W: Write + Seek> Hooks for Scribe<'_, W> {
     }
 
     fn stepped(&mut self, driver: &Driver<'_>, envs: &VecEnv) -> macrpo_core::Result<bool> {
-        self.write_step(driver, envs).map_err(|e| {
-            macrpo_core::CoreError::Env(macrpo_env::EnvError::Simulator {
-                env: envs.spec().name.clone(),
-                agent: None,
-                message: format!("recording failed: {e:#}"),
-            })
-        })
+        // A failure to write stops the episode loop; `record` reports it.
+        match self.write_step(driver, envs) {
+            Ok(go_on) => Ok(go_on),
+            Err(e) => {
+                self.failed = Some(e);
+                Ok(false)
+            }
+        }
     }
 }
 

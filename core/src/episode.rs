@@ -9,9 +9,9 @@
 //! states zeroed before the actor runs.
 
 use crate::config::{AlgorithmConfig, CriticInput};
+use crate::inference::{ActorRef, HostState, StepNet, critic_input_width, write_critic_input};
 use crate::nn::Net;
 use crate::policy::ActionHead;
-use crate::rollout::{ActorRef, HostState, StepNet, write_critic_input};
 use crate::{Result, config::Kernels};
 use macrpo_env::VecEnv;
 use rand_chacha::ChaCha8Rng;
@@ -249,7 +249,7 @@ impl<'a> CriticStepper<'a> {
             head,
             state: HostState::zeros(if meta { envs } else { envs * agents }, hidden),
             prev: vec![None; envs * agents],
-            row: vec![0.0; crate::rollout::critic_input_width(obs_dim, algo.critic_input, head)],
+            row: vec![0.0; critic_input_width(obs_dim, algo.critic_input, head)],
             one: HostState::zeros(1, hidden),
             value: Vec::with_capacity(1),
         })

@@ -3,9 +3,17 @@
 use crate::{LeftTurn, LeftTurnConfig, NativeError, Navigation, NavigationConfig};
 use macrpo_env::{EnvError, EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv};
 
-/// A native env's construction error as an env error of kind `kind`.
-fn config_error(kind: &str, e: NativeError) -> EnvError {
-    EnvError::Config { env: kind.to_string(), detail: e.to_string() }
+/// The factory of a native env: every env of a run is `new(config)`, its own seeded copy.
+fn factory_of<C, E>(kind: &'static str, config: &C, new: fn(C) -> Result<E, NativeError>) -> EnvFactory
+where
+    C: Clone + Send + Sync + 'static,
+    E: MultiAgentEnv + 'static,
+{
+    let config = config.clone();
+    Box::new(move |_| {
+        let env = new(config.clone()).map_err(|e| EnvError::Config { env: kind.to_string(), detail: e.to_string() })?;
+        Ok(Box::new(env) as Box<dyn MultiAgentEnv>)
+    })
 }
 
 /// `kind = "navigation"`, settings in `[env.navigation]`: the paper's cooperative navigation.
@@ -22,11 +30,7 @@ impl EnvKind for NavigationKind {
     }
 
     fn factory(config: &NavigationConfig, _plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
-        let config = config.clone();
-        Ok(Box::new(move |_| {
-            let env = Navigation::new(config.clone()).map_err(|e| config_error(Self::KIND, e))?;
-            Ok(Box::new(env) as Box<dyn MultiAgentEnv>)
-        }))
+        Ok(factory_of(Self::KIND, config, Navigation::new))
     }
 }
 
@@ -44,10 +48,6 @@ impl EnvKind for LeftTurnKind {
     }
 
     fn factory(config: &LeftTurnConfig, _plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
-        let config = config.clone();
-        Ok(Box::new(move |_| {
-            let env = LeftTurn::new(config.clone()).map_err(|e| config_error(Self::KIND, e))?;
-            Ok(Box::new(env) as Box<dyn MultiAgentEnv>)
-        }))
+        Ok(factory_of(Self::KIND, config, LeftTurn::new))
     }
 }
