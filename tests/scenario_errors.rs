@@ -88,6 +88,13 @@ fn wrong_type_in_an_env_table_points_at_the_value() {
 }
 
 #[test]
+fn wrong_type_in_an_inline_env_table_points_at_the_value() {
+    let text = "[env]\nkind = \"navigation\"\nnavigation = { agents = \"three\" }\n";
+    let e = scenario::parse(Path::new("bad.toml"), text).unwrap_err();
+    expect(&e, 3, 25, "env.navigation.agents", "invalid type");
+}
+
+#[test]
 fn unknown_key_in_an_env_table() {
     expect(&err("[env.navigation]\nagents = 3\nagentz = 3\n"), 6, 1, "env.navigation.agentz", "unknown field `agentz`");
 }

@@ -2,7 +2,7 @@
 //! iteration, at the sizes of a scenario. Numbers go to BENCHMARKS.md; nothing here asserts.
 
 use crate::scenario::Scenario;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use macrpo_core::bench::TORCH_CASES;
 use macrpo_core::config::Kernels;
 use macrpo_core::ppo::UpdateStats;
@@ -184,7 +184,6 @@ fn fill_random(spec: &macrpo_env::EnvSpec, rng: &mut rand_chacha::ChaCha8Rng, ac
 
 /// Joint steps per second of the same env in a plain Python loop (`scripts/bench_pettingzoo.py`).
 fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    use anyhow::Context;
     use std::io::Write;
     let venv = macrpo_python::locate::find_venv()?;
     let script = std::env::current_dir()?.join("scripts/bench_pettingzoo.py");
@@ -209,7 +208,7 @@ fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
 /// [`VecEnv`] on `workers` worker processes, random actions.
 fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
     let mut s = s.clone();
-    pettingzoo(&mut s)?.workers = workers;
+    s.env.config_mut::<PettingZooKind>().context("not a PettingZoo scenario")?.workers = workers;
     let make = s.env_factory()?;
     let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
@@ -229,17 +228,13 @@ fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
     Ok((steps * vec.len()) as f64 / t.elapsed().as_secs_f64())
 }
 
-/// The `[env.pettingzoo]` settings of a scenario that must have them.
-fn pettingzoo(s: &mut Scenario) -> Result<&mut macrpo_python::PettingZooConfig> {
-    s.env
-        .config_mut::<PettingZooKind>()
-        .ok_or_else(|| anyhow::anyhow!("--bridge times a Python env: the scenario's env.kind must be `pettingzoo`"))
-}
-
 /// `macrpo bench SCENARIO --bridge`: a Python env's joint steps/s in plain Python against
 /// through the env worker (alternating, `rounds` each), then the scenario's envs on 1 and 2 workers.
 pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
-    let pz = pettingzoo(&mut s.clone())?.clone();
+    let pz = s
+        .env
+        .config::<PettingZooKind>()
+        .context("--bridge times a Python env: the scenario's env.kind must be `pettingzoo`")?;
     println!(
         "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
         pz.module, steps, pz.pin_cpus

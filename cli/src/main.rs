@@ -26,7 +26,7 @@ enum Command {
         /// Continue the run in this directory from its newest checkpoint.
         #[arg(long, conflicts_with = "scenario")]
         resume: Option<PathBuf>,
-        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* and output.* fields).
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* fields and output.keep_checkpoints).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
         /// Run directory to create (default: output.dir/output.name).
@@ -255,10 +255,13 @@ fn train(
         (None, Some(path)) => {
             let dir = RunDir::open(path)?;
             if !overrides.is_empty() {
-                let allowed = |o: &&String| ["run.", "output."].iter().any(|p| o.trim_start().starts_with(p));
+                let allowed = |o: &&String| {
+                    let o = o.trim_start();
+                    o.starts_with("run.") || o.starts_with("output.keep_checkpoints")
+                };
                 if let Some(bad) = overrides.iter().find(|o| !allowed(o)) {
                     bail!(
-                        "--set {bad}: only run.* fields (and output.*) can change when resuming (the rest would change the run)"
+                        "--set {bad}: only run.* fields (and output.keep_checkpoints) can change when resuming (the rest would change the run, or where it is)"
                     );
                 }
                 let file = dir.path.join("scenario.toml");

@@ -250,6 +250,7 @@ pub fn record(
         values: vec![f64::NAN; n],
         interrupted: false,
         failed: None,
+        last_scene: None,
     };
     let choice = if stochastic { Choice::Sample } else { Choice::Mode };
     let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
@@ -275,7 +276,8 @@ pub fn record(
             report.interrupted = true;
             break;
         }
-        let scene = envs.scene(0).context("the env stopped describing its scene")?;
+        // The episode's final state, as the last step left it.
+        let scene = hooks.last_scene.take().context("the env stopped describing its scene")?;
         hooks.rec.scene(&scene, hooks.offset + scene.time_s, false)?;
         hooks.offset += scene.time_s + 1.0;
         report.episodes += 1;
@@ -306,6 +308,8 @@ struct Scribe<'a, W: Write + Seek> {
     interrupted: bool,
     /// Why writing the last step failed.
     failed: Option<anyhow::Error>,
+    /// The scene after the last step.
+    last_scene: Option<Scene>,
 }
 
 impl<W: Write + Seek> Hooks for Scribe<'_, W> {
@@ -354,15 +358,15 @@ impl<W: Write + Seek> Scribe<'_, W> {
         }
         self.t += 1;
         if slot.last.episode_over() {
+            self.last_scene = Some(after);
             return Ok(false);
         }
         if self.stop.load(Ordering::SeqCst) {
             self.interrupted = true;
             return Ok(false);
         }
-        let scene = after;
-        self.now = self.offset + scene.time_s;
-        self.rec.scene(&scene, self.now, false)?;
+        self.now = self.offset + after.time_s;
+        self.rec.scene(&after, self.now, false)?;
         Ok(true)
     }
 }

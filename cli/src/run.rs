@@ -5,12 +5,13 @@
 //! runs/NAME/
 //!   scenario.toml                    resolved scenario (every default written out)
 //!   metrics.csv                      one row per iteration
-//!   checkpoints/iter-000012.safetensors   the newest `run.keep_checkpoints` checkpoints
+//!   checkpoints/iter-000012.safetensors   the newest `output.keep_checkpoints` checkpoints
+//!   hooks/...                        copies of the files the scenario names
 //! ```
 
 use crate::scenario::{self, Scenario};
 use anyhow::{Context, Result, bail};
-use macrpo_core::checkpoint::{self, CurriculumState};
+use macrpo_core::checkpoint::{self, CurriculumState, GroupMeta};
 use macrpo_core::ppo::Learner;
 use macrpo_core::{EvalPolicy, EvalReport, IterationReport, Trainer};
 use macrpo_env::{FieldError, MultiAgentEnv, PathUse};
@@ -174,42 +175,55 @@ impl RunDir {
 
 /// `s` as it reads from a run directory `dir`: every file it names is copied into `dir` (a
 /// relative path inside the scenario's directory keeps its place, e.g. `hooks/x.py`; any other
-/// goes to `files/`) and named relative to `dir`; directories become absolute paths.
+/// goes to `files/`, under a name of its own) and named relative to `dir`; directories become
+/// absolute paths.
 fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     let mut moved = s.clone();
+    let table = s.env.kind().table;
     let mut failure: Option<anyhow::Error> = None;
-    let base = s.base_dir.clone();
+    let mut copied: Vec<(PathBuf, PathBuf)> = Vec::new();
     let mut copy = |field: &str, use_: PathUse, p: &mut PathBuf| -> std::result::Result<(), FieldError> {
-        let source = if p.is_relative() { base.join(&*p) } else { p.clone() };
-        match use_ {
-            PathUse::Directory => *p = source,
-            PathUse::File => {
-                let inside = p.is_relative() && p.components().all(|c| matches!(c, std::path::Component::Normal(_)));
-                let target = if inside {
-                    p.clone()
-                } else {
-                    Path::new("files").join(source.file_name().unwrap_or_else(|| std::ffi::OsStr::new(field)))
-                };
-                let dest = dir.join(&target);
-                let copied = dest
-                    .parent()
-                    .map_or(Ok(()), std::fs::create_dir_all)
-                    .and_then(|_| std::fs::copy(&source, &dest).map(|_| ()));
-                if let Err(e) = copied {
-                    failure = Some(anyhow::anyhow!(
-                        "copying `{field}` ({}) into the run directory as {}: {e}",
-                        source.display(),
-                        dest.display()
-                    ));
-                    return Err(FieldError::new(field, "could not be copied"));
+        let source = s.base_dir.join(&*p);
+        if use_ == PathUse::Directory {
+            *p = source;
+            return Ok(());
+        }
+        let inside = p.components().all(|c| matches!(c, std::path::Component::Normal(_)));
+        let target = match copied.iter().find(|(from, _)| *from == source) {
+            Some((_, to)) => to.clone(),
+            None if inside => p.clone(),
+            None => {
+                let name = source.file_name().map_or_else(|| "hook".into(), |n| n.to_string_lossy().into_owned());
+                let mut target = Path::new("files").join(&name);
+                let mut k = 1;
+                while copied.iter().any(|(_, to)| *to == target) {
+                    k += 1;
+                    target = Path::new("files").join(format!("{k}-{name}"));
                 }
-                *p = target;
+                target
+            }
+        };
+        let dest = dir.join(&target);
+        let same =
+            std::fs::canonicalize(&source).ok().zip(std::fs::canonicalize(&dest).ok()).is_some_and(|(a, b)| a == b);
+        if !same {
+            let result =
+                dest.parent().map_or(Ok(()), std::fs::create_dir_all).and_then(|_| std::fs::copy(&source, &dest));
+            if let Err(e) = result {
+                failure = Some(anyhow::anyhow!(
+                    "copying `env.{table}.{field}` ({}) into the run directory as {}: {e}",
+                    source.display(),
+                    dest.display()
+                ));
+                return Err(FieldError::new(field, "could not be copied"));
             }
         }
+        copied.push((source, target.clone()));
+        *p = target;
         Ok(())
     };
     if let Err(e) = moved.env.visit_paths(&mut copy) {
-        return Err(failure.unwrap_or_else(|| anyhow::anyhow!("{e}")));
+        return Err(failure.unwrap_or_else(|| anyhow::anyhow!("{}", e.within(&format!("env.{table}")))));
     }
     moved.base_dir = dir.to_path_buf();
     Ok(moved)
@@ -536,13 +550,17 @@ pub struct LoadedRun {
     pub iteration: usize,
     /// Its curriculum position.
     pub curriculum: CurriculumState,
+    /// The agents and spaces the networks were trained for.
+    pub group: GroupMeta,
 }
 
 impl LoadedRun {
     /// The run's evaluation envs (as many as training evaluates on).
     pub fn eval_envs(&self) -> Result<macrpo_env::VecEnv> {
         let make = self.scenario.env_factory()?;
-        Ok(macrpo_core::trainer::eval_envs(&self.scenario.run, &*make)?)
+        let envs = macrpo_core::trainer::eval_envs(&self.scenario.run, &*make)?;
+        self.check(envs.spec())?;
+        Ok(envs)
     }
 
     /// Plays `episodes` on `envs` (from [`LoadedRun::eval_envs`]), from the seeds training
@@ -554,12 +572,37 @@ impl LoadedRun {
     /// The run's first evaluation env.
     pub fn env(&self) -> Result<Box<dyn MultiAgentEnv>> {
         let make = self.scenario.env_factory()?;
-        Ok(make(self.scenario.run.envs)?)
+        let env = make(self.scenario.run.envs)?;
+        self.check(env.spec())?;
+        Ok(env)
+    }
+
+    /// The env has the agents and spaces the networks were trained for.
+    fn check(&self, spec: &macrpo_env::EnvSpec) -> Result<()> {
+        let now = GroupMeta::for_spec(spec)?;
+        if now.agents != self.group.agents
+            || now.observation_width != self.group.observation_width
+            || now.head != self.group.head
+        {
+            bail!(
+                "{} was trained for agents {:?} with observations of {} numbers and a {:?} head; env `{}` now has agents {:?}, observations of {} and a {:?} head",
+                self.checkpoint.display(),
+                self.group.agents,
+                self.group.observation_width,
+                self.group.head,
+                spec.name,
+                now.agents,
+                now.observation_width,
+                now.head
+            );
+        }
+        Ok(())
     }
 }
 
 /// Loads the policy of a checkpoint file or of a run directory's newest checkpoint. The
-/// embedded scenario's paths are relative to the run directory the checkpoint is in.
+/// embedded scenario's paths are relative to the run directory the checkpoint is in
+/// (`DIR/checkpoints/iter-N.safetensors` belongs to `DIR`), else to the checkpoint's directory.
 pub fn load_run(target: &Path) -> Result<LoadedRun> {
     let ckpt = if target.is_dir() {
         RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))?
@@ -567,21 +610,33 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
         target.to_path_buf()
     };
     let loaded = checkpoint::load(&ckpt)?;
-    // `DIR/checkpoints/iter-N.safetensors` belongs to the run directory DIR.
-    let parent = ckpt.parent().unwrap_or_else(|| Path::new("."));
-    let run_dir =
-        if parent.file_name().is_some_and(|n| n == "checkpoints") { parent.parent().unwrap_or(parent) } else { parent };
-    let origin = run_dir
-        .join(format!("{} (embedded scenario)", ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")));
-    let s = scenario::parse(&origin, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
-    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads)?;
+    let absolute = std::path::absolute(&ckpt).unwrap_or_else(|_| ckpt.clone());
+    let parent = absolute.parent().unwrap_or_else(|| Path::new("."));
+    let run_dir = match parent.parent() {
+        Some(dir) if parent.file_name().is_some_and(|n| n == "checkpoints") && dir.join("scenario.toml").is_file() => {
+            dir
+        }
+        _ => parent,
+    };
+    let origin = ckpt.with_file_name(format!(
+        "{} (embedded scenario)",
+        ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")
+    ));
+    let s = scenario::parse_relative_to(&origin, run_dir, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
     let staged = Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)?;
+    let group = match checkpoint::stored_group(&loaded)? {
+        Some(g) => g.clone(),
+        // Format 1 stored no shapes: they are the env's, as they were when it was trained.
+        None => GroupMeta::for_spec(staged.env_factory()?(staged.run.envs)?.spec())?,
+    };
+    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads, &group)?;
     Ok(LoadedRun {
         learner,
         scenario: staged,
         checkpoint: ckpt,
         iteration: loaded.meta.iteration,
         curriculum: loaded.meta.curriculum.clone(),
+        group,
     })
 }

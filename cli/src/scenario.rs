@@ -196,6 +196,17 @@ type KeyAt = (String, usize);
 
 /// Every key of a document (and every `[section]` header) with where it is written.
 fn key_spans(doc: &toml_edit::Document<String>) -> Vec<KeyAt> {
+    fn walk_inline(prefix: &str, table: &toml_edit::InlineTable, out: &mut Vec<KeyAt>) {
+        for (k, value) in table.iter() {
+            let path = format!("{prefix}.{k}");
+            if let Some(span) = table.key(k).and_then(|key| key.span()) {
+                out.push((path.clone(), span.start));
+            }
+            if let Some(t) = value.as_inline_table() {
+                walk_inline(&path, t, out);
+            }
+        }
+    }
     fn walk(prefix: &str, table: &toml_edit::Table, out: &mut Vec<KeyAt>) {
         for (k, item) in table.iter() {
             let path = if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
@@ -205,6 +216,8 @@ fn key_spans(doc: &toml_edit::Document<String>) -> Vec<KeyAt> {
             }
             if let Some(t) = item.as_table() {
                 walk(&path, t, out);
+            } else if let Some(t) = item.as_inline_table() {
+                walk_inline(&path, t, out);
             }
         }
     }
@@ -240,6 +253,11 @@ fn located(file: &Path, text: &str, offset: Option<usize>, field: String, messag
 /// the file's directory.
 pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
     parse_in(file, &base_dir(file), text)
+}
+
+/// Like [`parse`], with relative paths relative to `base` (the file is only named in messages).
+pub fn parse_relative_to(file: &Path, base: &Path, text: &str) -> Result<Scenario, ScenarioError> {
+    parse_in(file, base, text)
 }
 
 fn base_dir(file: &Path) -> PathBuf {
@@ -391,27 +409,28 @@ pub fn load(file: &Path) -> Result<(Scenario, String), ScenarioError> {
     Ok((s, text))
 }
 
+/// Removes from `[env]` the tables of registered kinds other than the chosen one; true when
+/// there were any.
+fn drop_other_kinds(doc: &mut toml_edit::DocumentMut) -> bool {
+    let Some(env) = doc.get_mut("env").and_then(|e| e.as_table_like_mut()) else { return false };
+    let Some(table) = env.get("kind").and_then(|k| k.as_str()).and_then(Kind::named).map(|k| k.table) else {
+        return false;
+    };
+    let foreign: Vec<String> =
+        env.iter().map(|(k, _)| k.to_string()).filter(|k| k != table && Kind::with_table(k).is_some()).collect();
+    for k in &foreign {
+        env.remove(k);
+    }
+    !foreign.is_empty()
+}
+
 /// A resolved scenario written by an older macrpo (a run directory's `scenario.toml`, a
 /// checkpoint's embedded scenario) in today's form: the tables of the kinds it did not choose
 /// (older versions wrote every kind's defaults) are dropped, and `run.output_dir`, `run.name`
 /// and `run.keep_checkpoints` move to `[output]`. Text in today's form comes back unchanged.
 pub fn upgrade_resolved(text: &str) -> String {
     let Ok(mut doc) = text.parse::<toml_edit::DocumentMut>() else { return text.to_string() };
-    let mut changed = false;
-    if let Some(env) = doc.get_mut("env").and_then(|e| e.as_table_like_mut()) {
-        let chosen = env.get("kind").and_then(|k| k.as_str()).and_then(Kind::named).map(|k| k.table);
-        if let Some(table) = chosen {
-            let foreign: Vec<String> = env
-                .iter()
-                .map(|(k, _)| k.to_string())
-                .filter(|k| k != table && Kind::with_table(k).is_some())
-                .collect();
-            for k in foreign {
-                env.remove(&k);
-                changed = true;
-            }
-        }
-    }
+    let mut changed = drop_other_kinds(&mut doc);
     let mut moved = Vec::new();
     if let Some(run) = doc.get_mut("run").and_then(|r| r.as_table_like_mut()) {
         for (old, new) in [("output_dir", "dir"), ("name", "name"), ("keep_checkpoints", "keep_checkpoints")] {
@@ -436,9 +455,18 @@ pub fn upgrade_resolved(text: &str) -> String {
 /// text, validating after each, and returns the new scenario and text. A value that is not a
 /// TOML value (`ff-nic`) is taken as a string.
 pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<(Scenario, String), ScenarioError> {
+    overrides_in(file, &base_dir(file), text, overrides)
+}
+
+/// Like [`apply_overrides`], with relative paths relative to `base`.
+fn overrides_in(
+    file: &Path,
+    base: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<(Scenario, String), ScenarioError> {
     let mut text = text.to_string();
-    let base = base_dir(file);
-    let mut scenario = parse(file, &text)?;
+    let mut scenario = parse_in(file, base, &text)?;
     for ov in overrides {
         let origin = PathBuf::from(format!("--set {ov}"));
         let fail = |field: &str, message: String| ScenarioError {
@@ -470,8 +498,12 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
             }
         }
         item[parts[parts.len() - 1]] = toml_edit::Item::Value(value);
+        if key == "env.kind" {
+            // Switching the kind drops the tables of the others (the old kind's settings).
+            drop_other_kinds(&mut doc);
+        }
         let new_text = doc.to_string();
-        scenario = parse_in(&origin, &base, &new_text).map_err(|mut e| {
+        scenario = parse_in(&origin, base, &new_text).map_err(|mut e| {
             // Positions in the rewritten text mean nothing to the user: the override is the place.
             e.line = 0;
             e.column = 0;
@@ -500,7 +532,7 @@ pub fn stage_scenario(file: &Path, base: &Scenario, stage: usize) -> Result<Scen
         "{} (curriculum stage {stage} `{name}`)",
         file.file_name().and_then(|n| n.to_str()).unwrap_or("scenario")
     ));
-    apply_overrides(&origin, &text, &overrides).map(|(s, _)| s).map_err(|mut e| {
+    overrides_in(&origin, &base.base_dir, &text, &overrides).map(|(s, _)| s).map_err(|mut e| {
         // Name the stage rather than the `--set` the override machinery reports.
         e.file = origin.clone();
         e

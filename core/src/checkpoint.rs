@@ -60,13 +60,13 @@ pub struct GroupMeta {
 }
 
 impl GroupMeta {
-    /// The one group of a learner whose actor all agents of `spec` share.
-    pub fn shared(spec: &macrpo_env::EnvSpec, learner: &Learner) -> Result<Self> {
+    /// The one group of an env whose agents all share the actor.
+    pub fn for_spec(spec: &macrpo_env::EnvSpec) -> Result<Self> {
         Ok(GroupMeta {
             name: "shared".into(),
             agents: spec.agents.clone(),
             observation_width: spec.shared_observation_width()?,
-            head: learner.head,
+            head: ActionHead::for_space(spec.shared_action_space()?)?,
         })
     }
 }
@@ -144,27 +144,24 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
     Ok(())
 }
 
-/// The learner of a checkpoint alone, its networks shaped by the stored groups and `algo` (the
-/// checkpoint's scenario's `[algorithm]`), running on `threads` learner threads (0: one per
+/// The group a checkpoint stores: `None` for format 1, which stored none (its shapes are the
+/// env's: [`GroupMeta::for_spec`]).
+pub fn stored_group(loaded: &Loaded) -> Result<Option<&GroupMeta>> {
+    match loaded.meta.groups.as_slice() {
+        [one] => Ok(Some(one)),
+        [] => Ok(None),
+        more => Err(CoreError::Checkpoint(format!(
+            "{}: {} agent groups; this version trains one shared actor",
+            loaded.path.display(),
+            more.len()
+        ))),
+    }
+}
+
+/// The learner of a checkpoint, its networks shaped by `group` (see [`stored_group`]) and `algo`
+/// (the checkpoint's scenario's `[algorithm]`), running on `threads` learner threads (0: one per
 /// core). No env is needed.
-pub fn load_learner(loaded: &Loaded, algo: &AlgorithmConfig, threads: usize) -> Result<Learner> {
-    let group = match loaded.meta.groups.as_slice() {
-        [one] => one,
-        [] => {
-            return Err(CoreError::Checkpoint(format!(
-                "{}: format {} does not store the networks' shapes; resume the run once to write a checkpoint of format {FORMAT_VERSION}",
-                loaded.path.display(),
-                loaded.meta.format
-            )));
-        }
-        more => {
-            return Err(CoreError::Checkpoint(format!(
-                "{}: {} agent groups; this version trains one shared actor",
-                loaded.path.display(),
-                more.len()
-            )));
-        }
-    };
+pub fn load_learner(loaded: &Loaded, algo: &AlgorithmConfig, threads: usize, group: &GroupMeta) -> Result<Learner> {
     // The seed does not matter: every weight is overwritten.
     let mut learner = Learner::new(algo, group.observation_width, group.head, 0, candle_core::DType::F32)?;
     learner.set_threads(threads)?;

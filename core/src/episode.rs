@@ -213,10 +213,11 @@ pub fn play(
     }
 }
 
-/// The critic run along live episodes as the training pass runs it: over the meta-trajectory
-/// (one state per env, carried across its agents in agent order) or with one state per agent,
-/// with the previous action as input where the algorithm says so. Recordings use it for the
-/// value estimate of every agent step.
+/// The critic run along live episodes the way the training pass runs it: over the
+/// meta-trajectory (one state per env, carried across its agents, here in index order where
+/// training draws an order per rollout when N > 2) or with one state per agent, with the
+/// previous action as input where the algorithm says so. Recordings use it for the value
+/// estimate of every agent step.
 #[derive(Debug)]
 pub struct CriticStepper<'a> {
     net: StepNet<'a>,

@@ -159,6 +159,9 @@ pub fn collect(
         episode_begin: vec![0; e_count],
         discarded: false,
     };
+    if steps == 0 {
+        return Ok(c.r);
+    }
     let mut driver = Driver::new(actor, e_count, n, obs_dim)?;
     play(vec, &mut driver, Choice::Sample, rng, &mut c)?;
     if c.discarded {

@@ -358,7 +358,7 @@ impl Trainer {
             actor_adam_step: self.learner.actor_opt.step,
             critic_adam_step: self.learner.critic_opt.step,
             scenario: scenario.to_string(),
-            groups: vec![GroupMeta::shared(self.envs.spec(), &self.learner)?],
+            groups: vec![GroupMeta::for_spec(self.envs.spec())?],
             curriculum: self.curriculum.clone(),
         };
         checkpoint::save(path, &checkpoint::learner_tensors(&self.learner)?, &meta)

@@ -11,7 +11,10 @@ where
 {
     let config = config.clone();
     Box::new(move |_| {
-        let env = new(config.clone()).map_err(|e| EnvError::Config { env: kind.to_string(), detail: e.to_string() })?;
+        let env = new(config.clone()).map_err(|NativeError::Config(field)| EnvError::Config {
+            env: kind.to_string(),
+            detail: field.to_string(),
+        })?;
         Ok(Box::new(env) as Box<dyn MultiAgentEnv>)
     })
 }
