@@ -2,9 +2,9 @@
 //! states, mask, and the per-step values each loss needs), the cut of the shuffled windows
 //! into minibatches, and the advantage normalisation.
 
-use super::learner::Learner;
 use crate::config::AlgorithmConfig;
 use crate::fused::WindowBatch;
+use crate::policy::ActionHead;
 use crate::rollout::{Rollout, Window};
 
 /// A minibatch of windows on the host, batch-major (row `b * L + t`).
@@ -95,49 +95,46 @@ fn gather(all: &[Window], windows: &[usize], seq_len: usize, f: impl Fn(usize) -
     out
 }
 
-/// The learner's two batch builders.
-impl Learner {
-    /// The actor's window batch and its steps' actions, old log-probabilities and advantages.
-    pub(super) fn actor_inputs(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> ActorInputs {
-        let l = cfg.sequence_length;
-        let d = r.obs_dim;
-        let batch =
-            batch_common(&r.actor_windows, &r.actor_states, windows, l, d, self.actor.hidden(), &mut |i, out| {
-                out.copy_from_slice(&r.obs[i * d..(i + 1) * d])
-            });
-        let aw = r.action_width;
-        let mut actions = vec![0.0f32; windows.len() * l * aw];
-        for (j, &w) in windows.iter().enumerate() {
-            for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
-                actions[(j * l + t) * aw..(j * l + t + 1) * aw].copy_from_slice(&r.actions[i * aw..(i + 1) * aw]);
-            }
+/// The actor's window batch (of an actor with `hidden` units) and its steps' actions, old
+/// log-probabilities and advantages.
+pub(super) fn actor_inputs(r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig, hidden: usize) -> ActorInputs {
+    let l = cfg.sequence_length;
+    let d = r.obs_dim;
+    let batch = batch_common(&r.actor_windows, &r.actor_states, windows, l, d, hidden, &mut |i, out| {
+        out.copy_from_slice(&r.obs[i * d..(i + 1) * d])
+    });
+    let aw = r.action_width;
+    let mut actions = vec![0.0f32; windows.len() * l * aw];
+    for (j, &w) in windows.iter().enumerate() {
+        for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
+            actions[(j * l + t) * aw..(j * l + t + 1) * aw].copy_from_slice(&r.actions[i * aw..(i + 1) * aw]);
         }
-        let old = gather(&r.actor_windows, windows, l, |i| r.log_probs[i]);
-        let mut adv = gather(&r.actor_windows, windows, l, |i| r.advantages[i]);
-        if cfg.normalize_advantages {
-            normalize(&mut adv, &batch.mask);
-        }
-        ActorInputs { batch, actions, width: aw, old, adv }
     }
+    let old = gather(&r.actor_windows, windows, l, |i| r.log_probs[i]);
+    let mut adv = gather(&r.actor_windows, windows, l, |i| r.advantages[i]);
+    if cfg.normalize_advantages {
+        normalize(&mut adv, &batch.mask);
+    }
+    ActorInputs { batch, actions, width: aw, old, adv }
+}
 
-    /// The critic's window batch and its steps' returns and old values.
-    pub(super) fn critic_inputs(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> CriticInputs {
-        let l = cfg.sequence_length;
-        let width = r.critic_width(cfg.critic_input, self.head);
-        let head = self.head;
-        let batch = batch_common(
-            &r.critic_windows,
-            &r.critic_states,
-            windows,
-            l,
-            width,
-            self.critic.hidden(),
-            &mut |i, out| r.critic_row(i, cfg.critic_input, head, out),
-        );
-        let returns = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
-        let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
-        CriticInputs { batch, returns, old }
-    }
+/// The critic's window batch (of a critic with `hidden` units, the actor's head `head`) and its
+/// steps' returns and old values.
+pub(super) fn critic_inputs(
+    r: &Rollout,
+    windows: &[usize],
+    cfg: &AlgorithmConfig,
+    head: ActionHead,
+    hidden: usize,
+) -> CriticInputs {
+    let l = cfg.sequence_length;
+    let width = r.critic_width(cfg.critic_input, head);
+    let batch = batch_common(&r.critic_windows, &r.critic_states, windows, l, width, hidden, &mut |i, out| {
+        r.critic_row(i, cfg.critic_input, head, out)
+    });
+    let returns = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
+    let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);
+    CriticInputs { batch, returns, old }
 }
 
 /// Part `j` of `len` items cut into `parts` near-equal contiguous parts (every item in one).

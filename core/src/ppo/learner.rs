@@ -2,7 +2,7 @@
 //! tape, or the fused step on the host kernels) and the update loop of K epochs over the
 //! rollout's windows.
 
-use super::batching::{ActorInputs, Batch, CriticInputs, part};
+use super::batching::{ActorInputs, Batch, CriticInputs, actor_inputs, critic_inputs, part};
 use super::losses::{eq7_actor_loss, eq8_critic_loss, kl_and_clip_fraction};
 use super::optimizer::{Adam, Grad, clip_coefficient, global_norm_of, gradients};
 use crate::config::{AlgorithmConfig, Kernels};
@@ -240,7 +240,7 @@ impl Learner {
     /// The actor loss of a set of actor windows (building the batch from the rollout) and its
     /// diagnostics `[loss, entropy, approx KL, clip fraction]`.
     pub fn actor_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
-        let inputs = self.actor_inputs(r, windows, cfg);
+        let inputs = actor_inputs(r, windows, cfg, self.actor.hidden());
         let out = forward(&self.actor, self.kernels, &inputs.batch, &self.actor_cache)?;
         self.actor_objective(&inputs, &out, cfg)
     }
@@ -272,7 +272,7 @@ impl Learner {
 
     /// The critic loss of a set of critic windows.
     pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
-        let inputs = self.critic_inputs(r, windows, cfg);
+        let inputs = critic_inputs(r, windows, cfg, self.head, self.critic.hidden());
         let v = forward(&self.critic, self.kernels, &inputs.batch, &self.critic_cache)?;
         self.critic_objective(&inputs, &v, cfg)
     }
@@ -363,7 +363,10 @@ impl Learner {
         a_net: &HostNet,
         c_net: &HostNet,
     ) -> Result<FusedStep> {
-        let (a_in, c_in) = rayon::join(|| self.actor_inputs(r, a_ids, cfg), || self.critic_inputs(r, c_ids, cfg));
+        let (a_in, c_in) = rayon::join(
+            || actor_inputs(r, a_ids, cfg, self.actor.hidden()),
+            || critic_inputs(r, c_ids, cfg, self.head, self.critic.hidden()),
+        );
         let (mut a_cache, mut c_cache) = (take_cache(&self.actor_cache), take_cache(&self.critic_cache));
         let (a_view, c_view) = (a_in.batch.view(), c_in.batch.view());
         // The critic first in each pair: it is the larger net.
