@@ -213,7 +213,7 @@ fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
     let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
     let spec = vec.spec().clone();
-    let width = vec.action_width();
+    let width = vec.action_stride();
     let per_env = spec.num_agents() * width;
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
     let mut actions = vec![0.0f32; per_env * vec.len()];

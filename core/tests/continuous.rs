@@ -36,6 +36,7 @@ impl Line {
                 agents: vec!["a".into(), "b".into()],
                 observation_spaces: vec![Space::uniform_box(2, -5.0, 5.0); 2],
                 action_spaces: vec![Space::uniform_box(1, -1.0, 1.0); 2],
+                groups: Vec::new(),
             },
             rng: ChaCha8Rng::seed_from_u64(0),
             x: [0.0; 2],
@@ -86,6 +87,7 @@ impl MultiAgentEnv for Line {
                 reward: -d,
                 terminated,
                 truncated: !terminated && self.t >= 20,
+                ..Default::default()
             };
         }
         Ok(())

@@ -8,12 +8,26 @@
 //!   a reward, and two flags: `terminated` (the episode ended for it inside the MDP: no bootstrap)
 //!   and `truncated` (it was cut off from outside, e.g. a time limit: its observation is the final
 //!   observation, to bootstrap from);
-//! - an agent whose `terminated` or `truncated` flag is set leaves and never comes back in that
-//!   episode; the episode is over when no agent is active.
+//! - an agent whose `terminated` or `truncated` flag is set leaves;
+//! - agents may **join mid-episode** (PettingZoo agents that appear in `env.agents` after the
+//!   reset, vehicles that enter a network): a step's result marks a slot that was empty before
+//!   it [`AgentStep::joined`], with the new agent's first observation. A slot may host several
+//!   agents in turn within one episode (vehicle A arrives, vehicle B enters the same slot); each
+//!   is its own *life*: its own recurrent state, its own return chain and its own name
+//!   ([`AgentStep::life`], e.g. the vehicle id). A slot whose agent leaves at a step is empty in
+//!   that step's result; the next life may join it from the following step on;
+//! - the episode is over when no agent is active after a step.
 //!
-//! Actions travel as flat `f32` slices, `action_width` numbers per agent: a box action is its
-//! vector, a discrete action is its index stored as an `f32` (exact below 2^24). This keeps the
-//! step loop free of allocation and maps directly onto the worker protocol of Python adapters.
+//! Agents belong to **groups** ([`EnvSpec::groups`]): a group's agents share an actor, so they
+//! share one observation width and one action space; different groups may differ in both.
+//! A discrete agent may carry an **action mask** with its observation
+//! ([`AgentStep::action_mask`], PettingZoo's `action_mask`): the actions it may take next.
+//!
+//! Actions travel as flat `f32` slices, [`EnvSpec::action_stride`] numbers per agent slot (the
+//! widest action of any agent; a narrower agent's action is at the start of its part): a box
+//! action is its vector, a discrete action is its index stored as an `f32` (exact below 2^24).
+//! This keeps the step loop free of allocation and maps directly onto the worker protocol of
+//! Python adapters.
 
 pub mod kind;
 pub mod scene;
@@ -123,12 +137,52 @@ pub struct EnvSpec {
     pub observation_spaces: Vec<Space>,
     /// Action space of each possible agent.
     pub action_spaces: Vec<Space>,
+    /// The group of each possible agent (same order as `agents`), as the env declares it (a
+    /// PettingZoo env's agent-name prefixes); empty: every agent is in one group, `shared`.
+    /// A scenario may regroup agents (`[algorithm.groups]`).
+    #[serde(default)]
+    pub groups: Vec<String>,
 }
 
 impl EnvSpec {
     /// Number of possible agents.
     pub fn num_agents(&self) -> usize {
         self.agents.len()
+    }
+
+    /// The group the env declares agent `k` in (`shared` when it declares none).
+    pub fn group_of(&self, k: usize) -> &str {
+        self.groups.get(k).map_or("shared", String::as_str)
+    }
+
+    /// Numbers per agent slot in an action buffer: the widest action of any agent.
+    pub fn action_stride(&self) -> usize {
+        self.action_spaces.iter().map(Space::width).max().unwrap_or(0)
+    }
+
+    /// Checks the spec's own consistency: one space and one group per agent, unique names.
+    pub fn validate(&self) -> Result<()> {
+        let protocol = |detail: String| EnvError::Protocol { env: self.name.clone(), detail };
+        let n = self.agents.len();
+        if n == 0 {
+            return Err(protocol("the env has no agents".into()));
+        }
+        if self.observation_spaces.len() != n || self.action_spaces.len() != n {
+            return Err(protocol(format!(
+                "{n} agents but {} observation and {} action spaces",
+                self.observation_spaces.len(),
+                self.action_spaces.len()
+            )));
+        }
+        if !self.groups.is_empty() && self.groups.len() != n {
+            return Err(protocol(format!("{n} agents but {} group names", self.groups.len())));
+        }
+        for (k, a) in self.agents.iter().enumerate() {
+            if self.agents[..k].contains(a) {
+                return Err(protocol(format!("agent name {a} appears twice")));
+            }
+        }
+        Ok(())
     }
 
     /// The observation width shared by all agents, or an error if they differ (the shared actor
@@ -183,6 +237,16 @@ pub struct AgentStep {
     pub terminated: bool,
     /// Its episode was cut off (time limit); it leaves; bootstrap from `obs`.
     pub truncated: bool,
+    /// A new life starts in this slot at this step (the slot was empty before it): `obs` is its
+    /// first observation, `reward` is 0 and it is not done. Never set by a reset (every agent of
+    /// a reset starts a life).
+    pub joined: bool,
+    /// The name of the life that starts here (at a reset or a join), e.g. a vehicle id; `None`:
+    /// the slot's agent name. Ignored at other steps.
+    pub life: Option<String>,
+    /// For a discrete agent: which actions it may take next (PettingZoo's `action_mask`), one
+    /// flag per action with at least one set; empty: all of them. Always empty for box actions.
+    pub action_mask: Vec<bool>,
 }
 
 impl AgentStep {
@@ -245,7 +309,23 @@ pub trait MultiAgentEnv: Send {
     }
 }
 
-/// Checks a transition against the rules of the trait; used by [`VecEnv`] and the
+/// Checks a reset's result against the rules of the trait: no agent joins (every agent of a
+/// reset starts a life), at least one is active, and the per-agent checks of
+/// [`check_transition`].
+pub fn check_reset(spec: &EnvSpec, out: &Transition) -> Result<()> {
+    let protocol = |detail: String| EnvError::Protocol { env: spec.name.clone(), detail };
+    if let Some(k) = out.agents.iter().position(|a| a.joined) {
+        return Err(protocol(format!("agent {} is marked joined by a reset", spec.agents[k])));
+    }
+    let active: Vec<bool> = out.agents.iter().map(|a| a.active).collect();
+    check_transition(spec, &active, out)?;
+    if !active.iter().any(|a| *a) {
+        return Err(protocol("reset started an episode with no active agent".into()));
+    }
+    Ok(())
+}
+
+/// Checks a step's result against the rules of the trait; used by [`VecEnv`] and the
 /// conformance tests. `was_active` holds which agents were active before the step.
 pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -> Result<()> {
     let protocol = |detail: String| EnvError::Protocol { env: spec.name.clone(), detail };
@@ -257,22 +337,52 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
         )));
     }
     for (k, a) in out.agents.iter().enumerate() {
+        let name = &spec.agents[k];
         if !a.active && was_active[k] {
-            return Err(protocol(format!("agent {} vanished without being terminated or truncated", spec.agents[k])));
+            return Err(protocol(format!("agent {name} vanished without being terminated or truncated")));
         }
-        if a.active && !was_active[k] {
-            return Err(protocol(format!("agent {} came back after it left the episode", spec.agents[k])));
-        }
-        if a.active && a.obs.len() != spec.observation_spaces[k].width() {
+        if a.active && !was_active[k] && !a.joined {
             return Err(protocol(format!(
-                "agent {}: observation of width {}, its space has {}",
-                spec.agents[k],
-                a.obs.len(),
-                spec.observation_spaces[k].width()
+                "agent {name} came back after it left the episode without `joined` (a new life must say it joins)"
             )));
         }
-        if a.active && a.obs.iter().any(|v| !v.is_finite()) {
-            return Err(protocol(format!("agent {}: observation is not finite", spec.agents[k])));
+        if a.joined && was_active[k] {
+            return Err(protocol(format!("agent {name} joined a slot whose agent had not left")));
+        }
+        if a.joined && (!a.active || a.done()) {
+            return Err(protocol(format!("agent {name} joined already done (or inactive)")));
+        }
+        if !a.active {
+            continue;
+        }
+        let (obs_space, act_space) = (&spec.observation_spaces[k], &spec.action_spaces[k]);
+        if a.obs.len() != obs_space.width() {
+            return Err(protocol(format!(
+                "agent {name}: observation of width {}, its space has {}",
+                a.obs.len(),
+                obs_space.width()
+            )));
+        }
+        if a.obs.iter().any(|v| !v.is_finite()) {
+            return Err(protocol(format!("agent {name}: observation is not finite")));
+        }
+        if !a.action_mask.is_empty() {
+            match act_space {
+                Space::Discrete { n } if a.action_mask.len() == *n => {
+                    if !a.done() && !a.action_mask.iter().any(|m| *m) {
+                        return Err(protocol(format!("agent {name}: its action mask allows no action")));
+                    }
+                }
+                Space::Discrete { n } => {
+                    return Err(protocol(format!(
+                        "agent {name}: action mask of {} flags, its space has {n} actions",
+                        a.action_mask.len()
+                    )));
+                }
+                Space::Box { .. } => {
+                    return Err(protocol(format!("agent {name}: an action mask on a box action space")));
+                }
+            }
         }
     }
     Ok(())
@@ -294,6 +404,11 @@ pub struct EnvSlot {
     /// The last step lost the episode ([`Transition::aborted`]): discard it; `reset` holds the
     /// next episode's start.
     pub aborted: bool,
+    /// Which agents start a life with their current observation (every active agent of a new
+    /// episode; the agents that joined at the last step).
+    pub starting: Vec<bool>,
+    /// The name of each slot's current (or last) life: [`AgentStep::life`] or the agent's name.
+    pub lives: Vec<String>,
 }
 
 impl EnvSlot {
@@ -308,7 +423,7 @@ pub struct VecEnv {
     envs: Vec<Box<dyn MultiAgentEnv>>,
     slots: Vec<EnvSlot>,
     spec: EnvSpec,
-    action_width: usize,
+    action_stride: usize,
     auto_reset: bool,
 }
 
@@ -331,9 +446,10 @@ impl VecEnv {
                 detail: format!("env {i} has another spec than env 0"),
             });
         }
-        let action_width = shared_width(&spec.name, "action", &spec.action_spaces)?;
+        spec.validate()?;
+        let action_stride = spec.action_stride();
         let slots = vec![EnvSlot::default(); envs.len()];
-        Ok(VecEnv { envs, slots, spec, action_width, auto_reset: true })
+        Ok(VecEnv { envs, slots, spec, action_stride, auto_reset: true })
     }
 
     /// With `false`, an env whose episode ended is left as it ended (its scene shows the end)
@@ -358,9 +474,9 @@ impl VecEnv {
         self.envs.is_empty()
     }
 
-    /// Numbers per agent action.
-    pub fn action_width(&self) -> usize {
-        self.action_width
+    /// Numbers per agent slot in an action buffer ([`EnvSpec::action_stride`]).
+    pub fn action_stride(&self) -> usize {
+        self.action_stride
     }
 
     /// Env `e`'s current scene (after an episode end: the next episode's start).
@@ -385,10 +501,10 @@ impl VecEnv {
             .try_for_each(|((env, slot), seed)| reset_slot(spec, env.as_mut(), slot, Some(*seed)))
     }
 
-    /// Steps every env; `actions` holds `num_agents * action_width` numbers per env. An env whose
+    /// Steps every env; `actions` holds `num_agents * action_stride` numbers per env. An env whose
     /// episode ends is reset (continuing its own RNG) and its new start is in [`EnvSlot::reset`].
     pub fn step(&mut self, actions: &[f32]) -> Result<()> {
-        let per_env = self.spec.num_agents() * self.action_width;
+        let per_env = self.spec.num_agents() * self.action_stride;
         if actions.len() != per_env * self.envs.len() {
             return Err(EnvError::Protocol {
                 env: self.spec.name.clone(),
@@ -416,8 +532,12 @@ impl VecEnv {
                     check_transition(spec, &slot.active, &slot.last)?;
                 }
                 slot.episode_steps += 1;
-                for (alive, a) in slot.active.iter_mut().zip(&slot.last.agents) {
-                    *alive = !slot.aborted && a.active && !a.done();
+                for (k, a) in slot.last.agents.iter().enumerate() {
+                    slot.active[k] = !slot.aborted && a.active && !a.done();
+                    slot.starting[k] = !slot.aborted && a.joined;
+                    if slot.starting[k] {
+                        set_life(spec, &mut slot.lives[k], k, a);
+                    }
                 }
                 if slot.active.iter().any(|a| *a) {
                     slot.reset = None;
@@ -448,15 +568,20 @@ fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, s
     Ok(())
 }
 
+/// The name of the life that starts in slot `k` with `a`.
+fn set_life(spec: &EnvSpec, name: &mut String, k: usize, a: &AgentStep) {
+    name.clear();
+    name.push_str(a.life.as_deref().unwrap_or(&spec.agents[k]));
+}
+
 fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result<()> {
-    check_transition(spec, &vec![true; spec.num_agents()], &start)?;
-    if !start.agents.iter().any(|a| a.active) {
-        return Err(EnvError::Protocol {
-            env: spec.name.clone(),
-            detail: "reset started an episode with no active agent".into(),
-        });
-    }
+    check_reset(spec, &start)?;
     slot.active = start.agents.iter().map(|a| a.active).collect();
+    slot.starting.clone_from(&slot.active);
+    slot.lives.resize(spec.num_agents(), String::new());
+    for (k, a) in start.agents.iter().enumerate() {
+        set_life(spec, &mut slot.lives[k], k, a);
+    }
     slot.episode_steps = 0;
     slot.reset = Some(start);
     Ok(())
@@ -471,6 +596,7 @@ mod tests {
         spec: EnvSpec,
         t: usize,
         comeback: bool,
+        rejoin: bool,
     }
 
     impl Toy {
@@ -481,9 +607,11 @@ mod tests {
                     agents: vec!["a".into(), "b".into()],
                     observation_spaces: vec![Space::uniform_box(1, -10.0, 10.0); 2],
                     action_spaces: vec![Space::Discrete { n: 2 }; 2],
+                    groups: Vec::new(),
                 },
                 t: 0,
                 comeback,
+                rejoin: false,
             }
         }
     }
@@ -511,6 +639,7 @@ mod tests {
                 reward: actions[0],
                 terminated: false,
                 truncated: t == 4,
+                ..Default::default()
             };
             if t <= 2 || self.comeback {
                 out.agents[1] = AgentStep {
@@ -519,7 +648,21 @@ mod tests {
                     reward: actions[1],
                     terminated: t == 2,
                     truncated: false,
+                    ..Default::default()
                 };
+            }
+            if self.rejoin && t == 3 {
+                // A new life in slot b, one step after the old one left.
+                out.agents[1] = AgentStep {
+                    active: true,
+                    obs: vec![30.0],
+                    joined: true,
+                    life: Some("b#2".into()),
+                    ..Default::default()
+                };
+            }
+            if self.rejoin && t == 4 {
+                out.agents[1] = AgentStep { active: true, obs: vec![40.0], truncated: true, ..Default::default() };
             }
             Ok(())
         }
@@ -556,6 +699,65 @@ mod tests {
         v.step(&[0.0, 0.0]).unwrap();
         let err = v.step(&[0.0, 0.0]).unwrap_err().to_string();
         assert!(err.contains("agent b came back"), "{err}");
+    }
+
+    #[test]
+    fn a_slot_hosts_a_new_life_that_joins_later() {
+        let mut toy = Toy::new(false);
+        toy.rejoin = true;
+        let mut v = VecEnv::new(vec![Box::new(toy)]).unwrap();
+        v.reset_all(&[1]).unwrap();
+        assert_eq!(v.slots()[0].starting, vec![true, true]);
+        assert_eq!(v.slots()[0].lives, vec!["a", "b"]);
+        v.step(&[0.0, 0.0]).unwrap();
+        assert_eq!(v.slots()[0].starting, vec![false, false]);
+        v.step(&[0.0, 0.0]).unwrap();
+        assert_eq!(v.slots()[0].active, vec![true, false], "b terminated at step 2");
+        v.step(&[0.0, 0.0]).unwrap();
+        let s = &v.slots()[0];
+        assert_eq!(s.active, vec![true, true], "a new life joined slot b");
+        assert_eq!(s.starting, vec![false, true]);
+        assert_eq!(s.lives[1], "b#2");
+        assert_eq!(s.current().agents[1].obs, vec![30.0]);
+        v.step(&[0.0, 0.0]).unwrap();
+        let s = &v.slots()[0];
+        assert!(s.reset.is_some(), "both truncated at step 4: the episode is over");
+        assert_eq!(s.lives, vec!["a", "b"], "the new episode's lives carry the slot names");
+    }
+
+    #[test]
+    fn joins_break_no_rule_silently() {
+        let spec = Toy::new(false).spec;
+        let obs = |v: f32| AgentStep { active: true, obs: vec![v], ..Default::default() };
+        let mut out = Transition { agents: vec![obs(0.0), obs(0.0)], aborted: false };
+        out.agents[1].joined = true;
+        let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
+        assert!(err.contains("agent b joined a slot whose agent had not left"), "{err}");
+        out.agents[1].truncated = true;
+        let err = check_transition(&spec, &[true, false], &out).unwrap_err().to_string();
+        assert!(err.contains("agent b joined already done"), "{err}");
+        let err = check_reset(&spec, &out).unwrap_err().to_string();
+        assert!(err.contains("marked joined by a reset"), "{err}");
+        // A reset may leave slots empty for agents that join later.
+        let start = Transition { agents: vec![obs(0.0), AgentStep::default()], aborted: false };
+        check_reset(&spec, &start).unwrap();
+    }
+
+    #[test]
+    fn action_masks_are_checked_against_the_space() {
+        let spec = Toy::new(false).spec;
+        let mut out = Transition {
+            agents: vec![AgentStep { active: true, obs: vec![0.0], ..Default::default() }; 2],
+            aborted: false,
+        };
+        out.agents[0].action_mask = vec![false, true];
+        check_transition(&spec, &[true, true], &out).unwrap();
+        out.agents[0].action_mask = vec![false, false];
+        let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
+        assert!(err.contains("agent a: its action mask allows no action"), "{err}");
+        out.agents[0].action_mask = vec![true, true, true];
+        let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
+        assert!(err.contains("action mask of 3 flags, its space has 2"), "{err}");
     }
 
     #[test]

@@ -135,6 +135,7 @@ impl Navigation {
             agents: (0..n).map(|i| format!("agent_{i}")).collect(),
             observation_spaces: vec![Space::uniform_box(obs_dim, f32::NEG_INFINITY, f32::INFINITY); n],
             action_spaces: vec![Space::Discrete { n: NAVIGATION_ACTIONS }; n],
+            groups: Vec::new(),
         };
         Ok(Navigation {
             state: NavigationState {

@@ -108,6 +108,7 @@ fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
         agents: w.agents,
         observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
         action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
+        groups: Vec::new(),
     })
 }
 

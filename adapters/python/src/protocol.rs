@@ -252,9 +252,23 @@ mod tests {
     fn transitions_round_trip_with_inactive_agents_and_metrics() {
         let t = Transition {
             agents: vec![
-                AgentStep { active: true, obs: vec![1.0, 2.0], reward: -100.0, terminated: true, truncated: false },
+                AgentStep {
+                    active: true,
+                    obs: vec![1.0, 2.0],
+                    reward: -100.0,
+                    terminated: true,
+                    truncated: false,
+                    ..Default::default()
+                },
                 AgentStep::default(),
-                AgentStep { active: true, obs: vec![3.0, f32::MAX], reward: 0.5, terminated: false, truncated: true },
+                AgentStep {
+                    active: true,
+                    obs: vec![3.0, f32::MAX],
+                    reward: 0.5,
+                    terminated: false,
+                    truncated: true,
+                    ..Default::default()
+                },
             ],
             aborted: false,
         };

@@ -116,6 +116,7 @@ impl LeftTurn {
             agents: vec!["left_turner".into(), "straight".into()],
             observation_spaces: vec![Space::uniform_box(OBSERVATION_WIDTH, f32::NEG_INFINITY, f32::INFINITY); 2],
             action_spaces: vec![action_space; 2],
+            groups: Vec::new(),
         };
         let [r0, r1] = routes(12.0, 40.0);
         Ok(LeftTurn {
@@ -220,7 +221,7 @@ impl MultiAgentEnv for LeftTurn {
         for i in 0..2 {
             let mut obs = std::mem::take(&mut out.agents[i].obs);
             self.observe(i, &mut obs);
-            out.agents[i] = AgentStep { active: true, obs, reward: 0.0, terminated: false, truncated: false };
+            out.agents[i] = AgentStep { active: true, obs, ..Default::default() };
         }
         Ok(())
     }
@@ -385,6 +386,7 @@ impl MultiAgentEnv for LeftTurn {
                 reward: rewards[i] as f32,
                 terminated: was_active[i] && outcome.is_some_and(|o| o != Outcome::Timeout),
                 truncated: was_active[i] && outcome == Some(Outcome::Timeout),
+                ..Default::default()
             };
         }
         Ok(())
