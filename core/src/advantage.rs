@@ -1,7 +1,16 @@
 //! The joint advantage and returns of the paper, eq. 3-6, for one env's rollout.
 //!
-//! Data are `[T][N]` arrays flattened as `t * N + k`. An agent that is not active at a step
-//! (it left the episode early) is masked out of every sum. `next_value` is `V(o_{t+1}^k)`:
+//! Data are `[T][N]` arrays flattened as `t * N + k` (N agent slots). An agent that is not
+//! active at a step (it has not joined yet, or it left) is masked out of every sum: "the
+//! others" of eq. 4 and 6 at step t are the agents active at step t. A slot that hosts several
+//! lives in turn is one column: a life ends where `continues` is false (its advantage and
+//! return chains stop there) and the next life's steps start a new chain.
+//!
+//! The divisor N of eq. 4 and 6 is, by default, the number of agents active at step t, `N_t`
+//! ([`Divisor::ActiveAgents`]): with 200 vehicle slots and 10 vehicles present, dividing by
+//! the slots would shrink every advantage 20x. For envs whose agents are all present at every
+//! step the two are equal; [`Divisor::PossibleAgents`] keeps the fixed N (what this code did
+//! before agents could join, and the paper's literal N). `next_value` is `V(o_{t+1}^k)`:
 //! the critic's value at that agent's next slot, or at its final observation when it was
 //! truncated or the rollout ended, and 0 when it terminated (no bootstrap).
 
@@ -63,24 +72,38 @@ pub struct EnvSteps<'a> {
     pub continues: &'a [bool],
 }
 
+/// The divisor N of eq. 4 and 6.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Divisor {
+    /// A fixed number (the possible agents; 1 for single-agent GAE).
+    Fixed(f64),
+    /// The number of agents active at the step, `N_t`.
+    ActiveAgents,
+}
+
 /// How agents' information is combined.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Combination {
     /// Weight of the other agents (beta of eq. 4, 6).
     pub beta: f64,
-    /// The divisor N of eq. 4, 6. Single-agent GAE is `beta = 0, divisor = 1`.
-    pub divisor: f64,
+    /// The divisor N of eq. 4, 6. Single-agent GAE is `beta = 0, divisor = Fixed(1)`.
+    pub divisor: Divisor,
 }
 
 impl Combination {
-    /// The paper's combination for N agents.
-    pub fn macrpo(beta: f64, agents: usize) -> Self {
-        Combination { beta, divisor: agents as f64 }
+    /// The paper's combination, dividing by the agents active at each step.
+    pub fn macrpo(beta: f64) -> Self {
+        Combination { beta, divisor: Divisor::ActiveAgents }
+    }
+
+    /// The paper's combination with the fixed divisor N (the possible agents).
+    pub fn macrpo_fixed(beta: f64, agents: usize) -> Self {
+        Combination { beta, divisor: Divisor::Fixed(agents as f64) }
     }
 
     /// Single-agent PPO GAE (the NIC ablations).
     pub fn independent() -> Self {
-        Combination { beta: 0.0, divisor: 1.0 }
+        Combination { beta: 0.0, divisor: Divisor::Fixed(1.0) }
     }
 }
 
@@ -107,6 +130,7 @@ pub fn joint_advantage_and_returns(
     let mut td_sum = vec![0.0f64; t_len];
     let mut reward_sum = vec![0.0f64; t_len];
     let mut next_value_sum = vec![0.0f64; t_len];
+    let mut active_count = vec![0.0f64; t_len];
     let td = |i: usize| steps.rewards[i] as f64 + gamma * steps.next_values[i] as f64 - steps.values[i] as f64;
     for t in 0..t_len {
         for k in 0..n {
@@ -115,9 +139,14 @@ pub fn joint_advantage_and_returns(
                 td_sum[t] += td(i);
                 reward_sum[t] += steps.rewards[i] as f64;
                 next_value_sum[t] += steps.next_values[i] as f64;
+                active_count[t] += 1.0;
             }
         }
     }
+    let n_at = |t: usize| match divisor {
+        Divisor::Fixed(n) => n,
+        Divisor::ActiveAgents => active_count[t],
+    };
     for k in 0..n {
         let idx: Vec<usize> = (0..t_len).map(|t| at(t, k)).filter(|&i| steps.active[i]).collect();
         if idx.is_empty() {
@@ -129,7 +158,7 @@ pub fn joint_advantage_and_returns(
         let mut continues = Vec::with_capacity(idx.len());
         for &i in &idx {
             let t = i / n;
-            let own_td = td(i);
+            let (own_td, divisor) = (td(i), n_at(t));
             deltas.push(eq6_delta(own_td, td_sum[t] - own_td, beta, divisor));
             let own_r = steps.rewards[i] as f64;
             mean_rewards.push(eq4_weighted_mean(own_r, reward_sum[t] - own_r, beta, divisor));
@@ -223,7 +252,7 @@ mod tests {
             // rbar t0 2, t1 1; tail 5. R t1 = 1 + 2.5 = 3.5, R t0 = 2 + 1.75 = 3.75.
             (1.0, [3.0, 3.0, 2.0, 2.0], [3.75, 3.75, 3.5, 3.5]),
         ] {
-            let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(beta, 2), 0.5, 1.0);
+            let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
             close(&a, &adv);
             close(&rt, &ret);
         }
@@ -240,7 +269,7 @@ mod tests {
         let steps = steps(2, &columns);
         // beta 1, gamma 0.5, lambda 1: td t1: a0 = 2 - 1 = 1, a1 = 0 - 2 = -2 -> delta -0.5 each.
         // t0 deltas as before: 2. A t0 = 2 - 0.25 = 1.75. Returns: R t1 = 1, R t0 = 2 + 0.5 = 2.5.
-        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(1.0, 2), 0.5, 1.0);
+        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(1.0, 2), 0.5, 1.0);
         close(&a, &[1.75, 1.75, -0.5, -0.5]);
         close(&rt, &[2.5, 2.5, 1.0, 1.0]);
     }
@@ -262,13 +291,83 @@ mod tests {
         // A: a0, a1 at t0 = 8/3 + 5/3 = 13/3; a2 at t0 = 8/3 (it does not continue); t1 = 5/3.
         // Returns: rbar t0 = 6/3 = 2 for all; t1 = 2/3. Tails at t1: (3 + 3)/3 = 2 for a0, a1.
         // R t1 = 2/3 + 2 = 8/3; R t0 (a0, a1) = 2 + 8/3 = 14/3; a2 terminated: R = 2.
-        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo(1.0, 3), 1.0, 1.0);
+        let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(1.0, 3), 1.0, 1.0);
         close(&a, &[13.0 / 3.0, 13.0 / 3.0, 8.0 / 3.0, 5.0 / 3.0, 5.0 / 3.0, 0.0]);
         close(&rt, &[14.0 / 3.0, 14.0 / 3.0, 2.0, 8.0 / 3.0, 8.0 / 3.0, 0.0]);
         // beta 0.5: delta t0 a0 = (2 + 0.5*6)/3 = 5/3, a1 = (4 + 0.5*4)/3 = 2, a2 = (2 + 0.5*6)/3 = 5/3;
         // t1 a0 = (3 + 1)/3 = 4/3, a1 = (2 + 1.5)/3 = 7/6.
-        let (a, _) = joint_advantage_and_returns(steps, Combination::macrpo(0.5, 3), 1.0, 1.0);
+        let (a, _) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(0.5, 3), 1.0, 1.0);
         close(&a, &[5.0 / 3.0 + 4.0 / 3.0, 2.0 + 7.0 / 6.0, 5.0 / 3.0, 4.0 / 3.0, 7.0 / 6.0, 0.0]);
+    }
+
+    /// Lives that join and leave: three slots, six steps, gamma 1, lambda 1, beta 1.
+    /// Slot 0: agent A, present all along (the rollout ends after step 5; V(o_6) = 3).
+    /// Slot 1: agent B joins at step 2, terminates at step 3; its slot is reused by D at step 5.
+    /// Slot 2: agent C joins at step 4.
+    #[test]
+    fn lives_that_join_and_leave_divide_by_the_agents_present() {
+        let (n, t_len) = (3, 6);
+        let mut c: Columns =
+            (vec![0.0; 18], vec![0.0; 18], vec![0.0; 18], vec![false; 18], vec![false; 18], vec![false; 18]);
+        let at = |t: usize, k: usize| t * n + k;
+        for t in 0..t_len {
+            c.0[at(t, 0)] = 1.0; // A's reward 1 at every step
+            c.3[at(t, 0)] = true;
+            c.5[at(t, 0)] = t < 5;
+        }
+        c.1[at(2, 0)] = 1.0; // V(A, 2) = 1, so A's next value at step 1 is 1
+        c.2[at(1, 0)] = 1.0;
+        c.2[at(5, 0)] = 3.0; // A's bootstrap at the rollout end
+        for (t, r, cont) in [(2, 2.0, true), (3, 4.0, false)] {
+            c.0[at(t, 1)] = r; // B
+            c.3[at(t, 1)] = true;
+            c.5[at(t, 1)] = cont;
+        }
+        c.4[at(3, 1)] = true; // B terminates: no bootstrap
+        c.0[at(5, 1)] = 6.0; // D, a new life in slot 1 (its chain does not join B's)
+        c.3[at(5, 1)] = true;
+        for (t, r, cont) in [(4, 0.0, true), (5, 3.0, false)] {
+            c.0[at(t, 2)] = r; // C
+            c.3[at(t, 2)] = true;
+            c.5[at(t, 2)] = cont;
+        }
+        let steps = steps(n, &c);
+        // Agents present N_t = 1, 1, 2, 2, 2, 3. TD errors r + V' - V:
+        // t0: A 1. t1: A 1 + 1 = 2. t2: A 1 - 1 = 0, B 2. t3: A 1, B 4. t4: A 1, C 0.
+        // t5: A 1 + 3 = 4, C 3, D 6.
+        // eq. 6, beta 1 (every present agent gets sum / N_t): 1, 2, 1, 2.5, 0.5, 13/3.
+        // eq. 5 backwards along each life:
+        // A: t5 13/3, t4 29/6, t3 22/3, t2 25/3, t1 31/3, t0 34/3. B: t3 2.5, t2 3.5.
+        // C: t5 13/3, t4 29/6. D: t5 13/3.
+        let (a, ret) = joint_advantage_and_returns(steps, Combination::macrpo(1.0), 1.0, 1.0);
+        let mut want_a = vec![0.0f64; 18];
+        for (t, v) in [34.0 / 3.0, 31.0 / 3.0, 25.0 / 3.0, 22.0 / 3.0, 29.0 / 6.0, 13.0 / 3.0].iter().enumerate() {
+            want_a[at(t, 0)] = *v;
+        }
+        want_a[at(2, 1)] = 3.5;
+        want_a[at(3, 1)] = 2.5;
+        want_a[at(5, 1)] = 13.0 / 3.0;
+        want_a[at(4, 2)] = 29.0 / 6.0;
+        want_a[at(5, 2)] = 13.0 / 3.0;
+        close(&a, &want_a);
+        // eq. 4 mean rewards: 1, 1, 1.5, 2.5, 0.5, 10/3; tails at step 5 (not terminated): the mean
+        // of the present agents' final values (3 + 0 + 0) / 3 = 1; B's tail is 0 (terminated).
+        // eq. 3: A: t5 13/3, t4 29/6, t3 22/3, t2 53/6, t1 59/6, t0 65/6. B: t3 2.5, t2 4.
+        // C: t5 13/3, t4 29/6. D: t5 13/3.
+        let mut want_r = vec![0.0f64; 18];
+        for (t, v) in [65.0 / 6.0, 59.0 / 6.0, 53.0 / 6.0, 22.0 / 3.0, 29.0 / 6.0, 13.0 / 3.0].iter().enumerate() {
+            want_r[at(t, 0)] = *v;
+        }
+        want_r[at(2, 1)] = 4.0;
+        want_r[at(3, 1)] = 2.5;
+        want_r[at(5, 1)] = 13.0 / 3.0;
+        want_r[at(4, 2)] = 29.0 / 6.0;
+        want_r[at(5, 2)] = 13.0 / 3.0;
+        close(&ret, &want_r);
+        // With the fixed N = 3 every delta is divided by 3 whoever is present: A's advantage at
+        // step 0 is (1 + 2 + 2 + 5 + 1 + 13) / 3 = 8 instead of 34/3.
+        let (fixed, _) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(1.0, 3), 1.0, 1.0);
+        assert!((fixed[0] - 8.0).abs() < 1e-5, "{}", fixed[0]);
     }
 
     #[test]

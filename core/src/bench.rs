@@ -140,6 +140,7 @@ impl TorchCase {
             truncated: vec![false; total],
             continues: vec![true; total],
             episode_start: (0..total).map(|i| i % t == 0).collect(),
+            life_start: (0..total).map(|i| i % t == 0).collect(),
             actor_windows: windows.clone(),
             actor_states: vec![0.0; b * 2 * self.actor_hidden],
             critic_windows: windows,

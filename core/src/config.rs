@@ -83,6 +83,17 @@ pub enum ReturnTarget {
     Lambda,
 }
 
+/// The divisor N of eq. 4 and 6 (`core::advantage::Divisor`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum AdvantageDivisor {
+    /// The agents active at each step, `N_t` (agents that joined and have not left).
+    #[default]
+    ActiveAgents,
+    /// The env's possible agents (agent slots), whoever is present.
+    PossibleAgents,
+}
+
 /// Which code computes the networks' forward and backward passes. Both give the same numbers
 /// (to f32 rounding; `core/tests/fused_vs_stock.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -103,6 +114,10 @@ pub struct AlgorithmConfig {
     pub variant: Variant,
     /// Weight of the other agents' rewards and values in eq. 4 and 6, in [0, 1].
     pub beta: f64,
+    /// The divisor N of eq. 4 and 6: `active-agents` (at each step, the agents present then)
+    /// or `possible-agents` (the env's agent slots). Equal for envs whose agents all stay
+    /// for the whole episode.
+    pub advantage_divisor: AdvantageDivisor,
     /// Actor hidden width (units of the Linear and LSTM layers).
     pub actor_hidden: usize,
     /// Critic hidden width.
@@ -155,6 +170,7 @@ impl Default for AlgorithmConfig {
         AlgorithmConfig {
             variant: Variant::LstmIcf,
             beta: 1.0,
+            advantage_divisor: AdvantageDivisor::ActiveAgents,
             actor_hidden: 128,
             critic_hidden: 128,
             batch_windows: 1500,

@@ -3,10 +3,12 @@
 //! ([`crate::trainer::evaluate`]) and recording (the CLI's `record`) are [`Hooks`] on [`play`];
 //! none of them has a step loop of its own.
 //!
-//! Rows are (env, agent) pairs, `row = e * N + k`. An agent that is not active this step has a
-//! row of zeros, takes no action (zeros) and draws nothing from the RNG. An env whose episode
+//! Rows are (env, agent slot) pairs, `row = e * N + k`. An agent that is not active this step has
+//! a row of zeros, takes no action (zeros) and draws nothing from the RNG. An env whose episode
 //! starts at this step (the first step, or after [`VecEnv`] reset it) has its agents' recurrent
-//! states zeroed before the actor runs.
+//! states zeroed before the actor runs, and so has a row where a new life joins: each life is
+//! its own sequence for the actor. A discrete agent's action mask, when its env gives one, is
+//! applied to its logits before sampling or the argmax.
 
 use crate::config::{AlgorithmConfig, CriticInput};
 use crate::inference::{ActorRef, HostState, StepNet, critic_input_width, write_critic_input};
@@ -42,6 +44,10 @@ pub struct Driver<'a> {
     obs: Vec<f32>,
     active: Vec<bool>,
     starts: Vec<bool>,
+    life_starts: Vec<bool>,
+    /// Per row, the allowed actions (`masked[row]`: the env gave a mask), `n` flags a row.
+    masks: Vec<bool>,
+    masked: Vec<bool>,
     out: Vec<f32>,
     actions: Vec<f32>,
     log_probs: Vec<f32>,
@@ -63,6 +69,9 @@ impl<'a> Driver<'a> {
             obs: vec![0.0; rows * obs_dim],
             active: vec![false; rows],
             starts: vec![true; envs],
+            life_starts: vec![false; rows],
+            masks: vec![true; rows * actor.head.mask_width()],
+            masked: vec![false; rows],
             out: Vec::with_capacity(rows * actor.head.outputs()),
             actions: vec![0.0; rows * actor.head.action_width()],
             log_probs: vec![0.0; rows],
@@ -83,16 +92,24 @@ impl<'a> Driver<'a> {
             let start = self.begin || slot.reset.is_some();
             self.starts[e] = start;
             let cur = slot.current();
+            let mw = self.head.mask_width();
             for k in 0..n {
                 let row = e * n + k;
-                if start {
+                let active = slot.active[k];
+                let life_start = active && (start || slot.starting[k]);
+                if start || life_start {
                     self.state.reset_row(row);
                 }
-                let active = slot.active[k];
                 self.active[row] = active;
+                self.life_starts[row] = life_start;
                 let dst = &mut self.obs[row * d..(row + 1) * d];
+                let mask = &cur.agents[k].action_mask;
+                self.masked[row] = active && !mask.is_empty() && mask.len() == mw;
                 if active {
                     dst.copy_from_slice(&cur.agents[k].obs);
+                    if self.masked[row] {
+                        self.masks[row * mw..(row + 1) * mw].copy_from_slice(mask);
+                    }
                 } else {
                     dst.fill(0.0);
                 }
@@ -116,14 +133,17 @@ impl<'a> Driver<'a> {
                 self.log_probs[row] = 0.0;
                 continue;
             }
+            let mw = self.head.mask_width();
+            let mask = self.masked[row].then(|| &self.masks[row * mw..(row + 1) * mw]);
             self.log_probs[row] = match choice {
                 Choice::Random => {
-                    self.head.random(rng, act);
+                    self.head.random(mask, rng, act);
                     0.0
                 }
                 Choice::Sample | Choice::Mode => self.head.sample(
                     &self.out[row * width..(row + 1) * width],
                     &self.log_std,
+                    mask,
                     choice == Choice::Mode,
                     rng,
                     act,
@@ -156,6 +176,17 @@ impl<'a> Driver<'a> {
     /// Whether the agent of `row` acts at this step.
     pub fn active(&self, row: usize) -> bool {
         self.active[row]
+    }
+
+    /// Whether a life starts in `row` at this step (its first step in the episode, or it joined).
+    pub fn life_starts(&self, row: usize) -> bool {
+        self.life_starts[row]
+    }
+
+    /// The action mask of `row` at this step, if its env gave one.
+    pub fn action_mask(&self, row: usize) -> Option<&[bool]> {
+        let mw = self.head.mask_width();
+        self.masked[row].then(|| &self.masks[row * mw..(row + 1) * mw])
     }
 
     /// The observation of `row` at this step (zeros when inactive).
@@ -264,10 +295,14 @@ impl<'a> CriticStepper<'a> {
         for e in 0..driver.envs() {
             for k in 0..n {
                 let row = e * n + k;
-                if driver.episode_starts(e) {
+                if driver.episode_starts(e) && self.meta && k == 0 {
+                    self.state.reset_row(e);
+                }
+                if driver.episode_starts(e) || driver.life_starts(row) {
+                    // A new life: no previous action, and its own sequence when per agent.
                     self.prev[row] = None;
-                    if !self.meta || k == 0 {
-                        self.state.reset_row(if self.meta { e } else { row });
+                    if !self.meta {
+                        self.state.reset_row(row);
                     }
                 }
                 values[row] = f64::NAN;

@@ -9,6 +9,21 @@ use rand_distr::{Distribution, StandardNormal};
 
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 
+/// What a masked-out action's logit becomes in training (added to it): its probability is 0 in
+/// f32 and f64 (`exp(-1e9)` underflows), so it contributes nothing to the log-softmax, the
+/// entropy or their gradients, and unlike `-inf` it never makes `0 * inf` in the entropy.
+pub const MASKED_LOGIT: f32 = -1.0e9;
+
+/// Adds [`MASKED_LOGIT`] to the logits of disallowed actions: `logits` and `allowed` are
+/// `[R, n]` row-major.
+pub fn mask_logits(logits: &mut [f32], allowed: &[bool]) {
+    for (l, ok) in logits.iter_mut().zip(allowed) {
+        if !ok {
+            *l += MASKED_LOGIT;
+        }
+    }
+}
+
 /// The actor's output head.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -43,6 +58,14 @@ impl ActionHead {
         match self {
             ActionHead::Categorical { n } => n,
             ActionHead::Gaussian { dim } => dim,
+        }
+    }
+
+    /// Flags of an action mask for this head: `n` for categorical, 0 for Gaussian (no masks).
+    pub fn mask_width(self) -> usize {
+        match self {
+            ActionHead::Categorical { n } => n,
+            ActionHead::Gaussian { .. } => 0,
         }
     }
 
@@ -85,29 +108,39 @@ impl ActionHead {
     }
 
     /// Picks an action from one agent's outputs into `action` and returns its log-probability.
-    /// `deterministic` takes the argmax or the mean.
+    /// `deterministic` takes the argmax or the mean. A categorical `mask` (`n` flags, at least
+    /// one set) restricts the choice to the allowed actions, renormalised over them; the
+    /// random number is drawn the same way with or without one.
     pub fn sample<R: Rng>(
         self,
         outputs: &[f32],
         log_std: &[f32],
+        mask: Option<&[bool]>,
         deterministic: bool,
         rng: &mut R,
         action: &mut [f32],
     ) -> f32 {
         match self {
             ActionHead::Categorical { .. } => {
-                let max = outputs.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-                let total: f64 = outputs.iter().map(|l| ((l - max) as f64).exp()).sum();
+                let allowed = |i: usize| mask.is_none_or(|m| m[i]);
+                let max = outputs
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| allowed(*i))
+                    .map(|(_, l)| *l)
+                    .fold(f32::NEG_INFINITY, f32::max);
+                let weight = |i: usize, l: f32| if allowed(i) { ((l - max) as f64).exp() } else { 0.0 };
+                let total: f64 = outputs.iter().enumerate().map(|(i, l)| weight(i, *l)).sum();
                 let log_z = max as f64 + total.ln();
                 let choice = if deterministic {
-                    argmax(outputs)
+                    argmax(outputs, mask)
                 } else {
                     let u: f64 = rng.random::<f64>() * total;
                     let mut acc = 0.0;
-                    let mut pick = outputs.len() - 1;
+                    let mut pick = (0..outputs.len()).rev().find(|i| allowed(*i)).unwrap_or(0);
                     for (i, l) in outputs.iter().enumerate() {
-                        acc += ((l - max) as f64).exp();
-                        if u < acc {
+                        acc += weight(i, *l);
+                        if allowed(i) && u < acc {
                             pick = i;
                             break;
                         }
@@ -130,23 +163,32 @@ impl ActionHead {
     }
 
     /// A uniformly random action (the random-policy baseline): uniform over the discrete
-    /// choices, or uniform in `[-1, 1]` per dimension.
-    pub fn random<R: Rng>(self, rng: &mut R, action: &mut [f32]) {
+    /// choices (the allowed ones under a mask), or uniform in `[-1, 1]` per dimension.
+    pub fn random<R: Rng>(self, mask: Option<&[bool]>, rng: &mut R, action: &mut [f32]) {
         match self {
-            ActionHead::Categorical { n } => action[0] = rng.random_range(0..n) as f32,
+            ActionHead::Categorical { n } => match mask {
+                None => action[0] = rng.random_range(0..n) as f32,
+                Some(m) => {
+                    let count = m.iter().filter(|ok| **ok).count().max(1);
+                    let j = rng.random_range(0..count);
+                    action[0] = m.iter().enumerate().filter(|(_, ok)| **ok).nth(j).map_or(0, |(i, _)| i) as f32;
+                }
+            },
             ActionHead::Gaussian { .. } => action.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0)),
         }
     }
 }
 
-fn argmax(v: &[f32]) -> usize {
-    let mut best = 0;
+/// The first index of the largest value (among the allowed ones under a mask).
+fn argmax(v: &[f32], mask: Option<&[bool]>) -> usize {
+    let allowed = |i: usize| mask.is_none_or(|m| m[i]);
+    let mut best: Option<usize> = None;
     for (i, x) in v.iter().enumerate() {
-        if *x > v[best] {
-            best = i;
+        if allowed(i) && best.is_none_or(|b| *x > v[b]) {
+            best = Some(i);
         }
     }
-    best
+    best.unwrap_or(0)
 }
 
 #[cfg(test)]
@@ -168,7 +210,7 @@ mod tests {
         assert!((ent - -(0.25 * 0.25f64.ln() + 0.75 * 0.75f64.ln())).abs() < 1e-12);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut a = [0.0];
-        let lp = ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], true, &mut rng, &mut a);
+        let lp = ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], None, true, &mut rng, &mut a);
         assert_eq!(a[0], 1.0);
         assert!((lp - 0.75f32.ln()).abs() < 1e-6);
     }
@@ -193,10 +235,52 @@ mod tests {
         let mut counts = [0usize; 2];
         let mut a = [0.0];
         for _ in 0..4000 {
-            ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], false, &mut rng, &mut a);
+            ActionHead::Categorical { n: 2 }.sample(&[0.0, 3.0f32.ln()], &[], None, false, &mut rng, &mut a);
             counts[a[0] as usize] += 1;
         }
         let frac = counts[1] as f64 / 4000.0;
         assert!((frac - 0.75).abs() < 0.03, "{frac}");
+    }
+
+    /// Logits [0, ln 2, ln 3, ln 4] (p = 0.1, 0.2, 0.3, 0.4), action 2 masked out: the allowed
+    /// ones renormalise to 1/7, 2/7, 4/7.
+    #[test]
+    fn masked_actions_are_never_taken_and_renormalise() {
+        let logits = [0.0f32, 2.0f32.ln(), 3.0f32.ln(), 4.0f32.ln()];
+        let mask = [true, true, false, true];
+        let head = ActionHead::Categorical { n: 4 };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut a = [0.0];
+        let mut counts = [0usize; 4];
+        for _ in 0..7000 {
+            let lp = head.sample(&logits, &[], Some(&mask), false, &mut rng, &mut a);
+            let k = a[0] as usize;
+            counts[k] += 1;
+            let want = [1.0f32 / 7.0, 2.0 / 7.0, 0.0, 4.0 / 7.0][k];
+            assert!((lp - want.ln()).abs() < 1e-5, "log-prob of {k}: {lp}");
+        }
+        assert_eq!(counts[2], 0, "a masked action was sampled");
+        assert!((counts[3] as f64 / 7000.0 - 4.0 / 7.0).abs() < 0.02, "{counts:?}");
+        // The argmax skips the masked best action.
+        let lp = head.sample(&[0.0, 5.0, 1.0, 0.5], &[], Some(&[true, false, true, true]), true, &mut rng, &mut a);
+        assert_eq!(a[0], 2.0);
+        let z = 1.0f64 + 1.0f64.exp() + 0.5f64.exp();
+        assert!((lp as f64 - (1.0 - z.ln())).abs() < 1e-6);
+        for _ in 0..200 {
+            head.random(Some(&mask), &mut rng, &mut a);
+            assert_ne!(a[0], 2.0, "the random baseline took a masked action");
+        }
+        // Training: the masked log-probability and entropy, by hand.
+        let mut masked = logits.to_vec();
+        mask_logits(&mut masked, &mask);
+        let dev = Device::Cpu;
+        let out = Tensor::from_slice(&masked, (1, 4), &dev).unwrap();
+        let act = Tensor::new(&[[3.0f32]], &dev).unwrap();
+        let (lp, ent) = head.log_prob_entropy(&out, &act, None).unwrap();
+        let (lp, ent) = (lp.to_vec1::<f32>().unwrap()[0] as f64, ent.to_vec1::<f32>().unwrap()[0] as f64);
+        assert!((lp - (4.0f64 / 7.0).ln()).abs() < 1e-6, "{lp}");
+        let p = [1.0f64 / 7.0, 2.0 / 7.0, 4.0 / 7.0];
+        let want: f64 = -p.iter().map(|p| p * p.ln()).sum::<f64>();
+        assert!((ent - want).abs() < 1e-6, "{ent} vs {want}");
     }
 }

@@ -7,7 +7,7 @@
 //! a window shorter than `L` (end of a segment) is padded and masked when batched.
 
 use crate::advantage::{Combination, EnvSteps, joint_advantage_and_returns};
-use crate::config::{AlgorithmConfig, CriticInput};
+use crate::config::{AdvantageDivisor, AlgorithmConfig, CriticInput};
 use crate::episode::{Choice, Driver, Hooks, play};
 pub use crate::inference::{
     ActorRef, HostState, StepNet, action_input_width, critic_input_width, encode_action, write_critic_input,
@@ -66,6 +66,14 @@ pub struct Rollout {
     pub continues: Vec<bool>,
     /// `[E*T]`: the env started an episode at this step.
     pub episode_start: Vec<bool>,
+    /// A life starts in this slot at this step (its first step in the episode, or it joined):
+    /// its own actor sequence and, without a previous action, its first critic input.
+    pub life_start: Vec<bool>,
+    /// The allowed actions of each agent-step, `mask_width` flags each (`[E*T*N, n]`), when
+    /// any agent of the rollout had an action mask; empty otherwise (all allowed).
+    pub masks: Vec<bool>,
+    /// Flags per agent-step in `masks` (the categorical head's `n`).
+    pub mask_width: usize,
     /// Final observations to value (truncations and the rollout end).
     pub peeks: Vec<Peek>,
     /// The actor's windows, one sequence per (env, agent).
@@ -109,7 +117,7 @@ impl Rollout {
         let d = self.obs_dim;
         let t = (i / self.agents) % self.steps;
         let e = i / (self.agents * self.steps);
-        let first = t == 0 || self.episode_start[e * self.steps + t];
+        let first = t == 0 || self.episode_start[e * self.steps + t] || self.life_start[i];
         let aw = self.action_width;
         let prev = (!first).then(|| &self.actions[(i - self.agents) * aw..][..aw]);
         write_critic_input(&self.obs[i * d..(i + 1) * d], prev, input, head, out);
@@ -148,6 +156,8 @@ pub fn collect(
             truncated: vec![false; total],
             continues: vec![false; total],
             episode_start: vec![false; e_count * steps],
+            life_start: vec![false; total],
+            mask_width: actor.head.mask_width(),
             ..Default::default()
         },
         t: 0,
@@ -200,11 +210,19 @@ impl Hooks for Collector {
                 let i = r.index(e, t, k);
                 let active = d.active(row);
                 r.active[i] = active;
-                if start {
+                r.life_start[i] = d.life_starts(row);
+                if start || r.life_start[i] {
                     self.seg_pos[row] = 0;
                 }
                 if active {
                     r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(d.obs(row));
+                    if let Some(mask) = d.action_mask(row) {
+                        let mw = r.mask_width;
+                        if r.masks.is_empty() {
+                            r.masks = vec![true; r.active.len() * mw];
+                        }
+                        r.masks[i * mw..(i + 1) * mw].copy_from_slice(mask);
+                    }
                     if self.seg_pos[row].is_multiple_of(self.seq_len) {
                         self.open_window[row] = r.actor_windows.len();
                         r.actor_windows.push(Window::default());
@@ -327,11 +345,13 @@ fn critic_sequences(r: &Rollout, meta: bool) -> Vec<Vec<Item>> {
     for (e, agents) in groups {
         let mut items = Vec::with_capacity(r.steps * agents.len() + 8);
         for t in 0..r.steps {
+            // Over the meta-trajectory the state is the env's: it restarts with the episode.
+            // Per agent it is the life's: it restarts with each life.
             let mut reset = r.episode_start[e * r.steps + t];
             for &k in &agents {
                 let i = r.index(e, t, k);
                 if r.active[i] {
-                    items.push(Item::Real { i, reset });
+                    items.push(Item::Real { i, reset: reset || (!meta && r.life_start[i]) });
                     reset = false;
                 }
             }
@@ -435,8 +455,11 @@ pub fn evaluate_critic_and_advantages(
         r.next_values[peek.at] = peek_values[p];
     }
     // Eq. 3-6, env by env.
-    let combination =
-        if cfg.variant.combines_advantage() { Combination::macrpo(cfg.beta, n) } else { Combination::independent() };
+    let combination = match (cfg.variant.combines_advantage(), cfg.advantage_divisor) {
+        (false, _) => Combination::independent(),
+        (true, AdvantageDivisor::ActiveAgents) => Combination::macrpo(cfg.beta),
+        (true, AdvantageDivisor::PossibleAgents) => Combination::macrpo_fixed(cfg.beta, n),
+    };
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
     let per_env = r.steps * n;
@@ -587,6 +610,7 @@ mod tests {
             truncated: vec![false; total],
             continues: vec![true; total],
             episode_start: vec![true, false, true, false],
+            life_start: vec![false; total],
             agent_order: vec![vec![2, 0, 1]],
             ..Default::default()
         };

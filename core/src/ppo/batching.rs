@@ -44,6 +44,9 @@ pub(super) struct ActorInputs {
     pub(super) old: Vec<f32>,
     /// `[B * L]` advantages (normalised if configured).
     pub(super) adv: Vec<f32>,
+    /// `[B * L, n]` flags of the allowed actions when the rollout has action masks (padding
+    /// rows allow all), else empty: [`crate::policy::mask_logits`] applies them to the logits.
+    pub(super) allowed: Vec<bool>,
 }
 
 /// What the critic loss needs of a minibatch besides the critic's outputs.
@@ -115,7 +118,17 @@ pub(super) fn actor_inputs(r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig
     if cfg.normalize_advantages {
         normalize(&mut adv, &batch.mask);
     }
-    ActorInputs { batch, actions, width: aw, old, adv }
+    let mut allowed = Vec::new();
+    if !r.masks.is_empty() {
+        let mw = r.mask_width;
+        allowed = vec![true; windows.len() * l * mw];
+        for (j, &w) in windows.iter().enumerate() {
+            for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
+                allowed[(j * l + t) * mw..(j * l + t + 1) * mw].copy_from_slice(&r.masks[i * mw..(i + 1) * mw]);
+            }
+        }
+    }
+    ActorInputs { batch, actions, width: aw, old, adv, allowed }
 }
 
 /// The critic's window batch (of a critic with `hidden` units, the actor's head `head`) and its

@@ -9,7 +9,7 @@ use crate::config::{AlgorithmConfig, Kernels};
 use crate::fused::objective::{ActorTerms, eq7_actor_objective, eq8_critic_objective};
 use crate::fused::{HostNet, Pass, WindowCache};
 use crate::nn::{LstmState, Net, Param};
-use crate::policy::ActionHead;
+use crate::policy::{ActionHead, mask_logits};
 use crate::rollout::{Rollout, critic_input_width, shuffled};
 use crate::{CoreError, Result};
 use candle_core::{DType, Device, Tensor, Var};
@@ -253,6 +253,15 @@ impl Learner {
         let n = inputs.old.len();
         let act = Tensor::from_slice(&inputs.actions, (n, inputs.width), dev)?.to_dtype(dt)?;
         let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
+        let masked;
+        let out = if inputs.allowed.is_empty() {
+            out
+        } else {
+            let mut offsets = vec![0.0f32; inputs.allowed.len()];
+            mask_logits(&mut offsets, &inputs.allowed);
+            masked = out.broadcast_add(&Tensor::from_vec(offsets, out.dims(), dev)?.to_dtype(dt)?)?;
+            &masked
+        };
         let (logp, ent) = self.head.log_prob_entropy(out, &act, log_std)?;
         let old_t = Tensor::from_slice(&inputs.old, n, dev)?.to_dtype(dt)?;
         let adv_t = Tensor::from_slice(&inputs.adv, n, dev)?.to_dtype(dt)?;
@@ -375,7 +384,9 @@ impl Learner {
             Pass { net: a_net, batch: &a_view, cache: &mut a_cache },
         )?;
         let log_std = self.log_std_host()?;
-        let (a_out, c_out) = (a_cache.outputs(), c_cache.outputs());
+        let (mut a_out, c_out) = (a_cache.outputs(), c_cache.outputs());
+        // Masked actions' logits are pushed out of the distribution: their gradient is 0.
+        mask_logits(&mut a_out, &a_in.allowed);
         let (actor, (critic_loss, d_critic)) = rayon::join(
             || {
                 eq7_actor_objective(&ActorTerms {
