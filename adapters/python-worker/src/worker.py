@@ -4,6 +4,21 @@ The Rust binary initialises the interpreter with the project's venv and calls `m
 then on this module speaks the worker protocol on the process's stdin and stdout; the format
 is specified in adapters/python/src/protocol.rs, the trainer's side. Everything a simulator
 prints goes to stderr: fd 1 is moved away before any simulator is imported.
+
+How PettingZoo's Parallel API maps onto the trainer's env trait (adapters/env/src/lib.rs):
+- each of `possible_agents` is a slot; an agent acts while it is in the returned dicts and
+  leaves when terminated or truncated; agents absent at a reset are empty slots;
+- an agent that appears in a step's observations without having acted *joins*: a new life in
+  its slot (flag JOINED), also when it had left earlier in the episode (PettingZoo names a
+  returning agent as before, so a reused slot is the same agent name reappearing). Its reward
+  at that step is not sent (0: it took no action to earn it). One that appears already
+  terminated or truncated never acts: its slot stays empty;
+- action masks (discrete agents only): the `action_mask` entry of a Dict observation
+  `{"observation": ..., "action_mask": ...}` (whose `observation` entry is then the agent's
+  observation space), else `infos[agent]["action_mask"]`; n flags of 0/1 with one allowed, sent
+  for the agents that act next; an action the last mask forbids is an error;
+- actions arrive `stride` numbers per slot (the widest action of any agent), agent k's first
+  `width_k` of them at `k * stride`.
 """
 
 import importlib
@@ -14,7 +29,7 @@ import struct
 import sys
 import traceback
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAGIC = b"MACRPO-ENV-WORKER\x00"
 
 # Trainer -> worker.
@@ -22,7 +37,7 @@ CREATE, RESET, STEP, CLOSE, SCENE_REQUEST = 0x01, 0x02, 0x03, 0x04, 0x05
 # Worker -> trainer.
 HELLO, SPEC, TRANSITION, SCENE, ERROR = 0x81, 0x82, 0x83, 0x84, 0x8F
 
-ACTIVE, TERMINATED, TRUNCATED = 1, 2, 4
+ACTIVE, TERMINATED, TRUNCATED, JOINED, MASK = 1, 2, 4, 8, 16
 
 
 class AgentError(Exception):
@@ -75,6 +90,27 @@ def _describe_space(space, agent, what):
     raise AgentError(agent, f"{what} space {space!r} is not supported (Box and Discrete are)")
 
 
+def _observation_entry(space, agent, action_space):
+    """(the space observations are read from, whether observations are PettingZoo's
+    `{"observation", "action_mask"}` dicts); checks the mask entry against the action space."""
+    from gymnasium import spaces
+
+    if not isinstance(space, spaces.Dict):
+        return space, False
+    keys = set(space.spaces)
+    if "observation" not in keys or not keys <= {"observation", "action_mask"}:
+        raise AgentError(agent, f"Dict observation space with entries {sorted(keys)}: only PettingZoo's "
+                                "{'observation', 'action_mask'} is supported")
+    if "action_mask" in keys:
+        if not isinstance(action_space, spaces.Discrete):
+            raise AgentError(agent, f"an action mask for the action space {action_space} (only Discrete ones take masks)")
+        shape = tuple(space["action_mask"].shape or ())
+        if shape != (int(action_space.n),):
+            raise AgentError(agent, f"action mask space of shape {shape}, its action space {action_space} "
+                                    f"needs ({int(action_space.n)},)")
+    return space["observation"], True
+
+
 def _load_hook(spec, what):
     """`FILE.py:FUNCTION` -> the function."""
     path, _, name = spec.rpartition(":")
@@ -111,7 +147,9 @@ class PettingZooAdapter:
                 raise TypeError(f"{cfg['module']}.{cfg.get('constructor')}(...) is not a PettingZoo Parallel env (no `{needed}`)")
         self.agents = list(self.env.possible_agents)
         self.index = {a: k for k, a in enumerate(self.agents)}
-        self.obs_spaces = [_describe_space(self.env.observation_space(a), a, "observation") for a in self.agents]
+        entries = [_observation_entry(self.env.observation_space(a), a, self.env.action_space(a)) for a in self.agents]
+        self.dict_obs = [d for _, d in entries]
+        self.obs_spaces = [_describe_space(space, a, "observation") for (space, _), a in zip(entries, self.agents)]
         self.act_spaces = [_describe_space(self.env.action_space(a), a, "action") for a in self.agents]
         self.agent_index = bool(cfg.get("append_agent_index"))
         if self.agent_index:
@@ -123,6 +161,11 @@ class PettingZooAdapter:
                 s["high"].append(1.0)
         self.obs_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.obs_spaces]
         self.act_width = [int(np.prod(s["shape"])) if s["kind"] == "box" else 1 for s in self.act_spaces]
+        # Numbers per slot in a STEP's actions (the trainer's EnvSpec::action_stride).
+        self.stride = max(self.act_width)
+        self.mask_n = [s["n"] if s["kind"] == "discrete" else 0 for s in self.act_spaces]
+        # Per slot: the mask its next action must respect (None: every action allowed).
+        self.masks = [None] * len(self.agents)
         self.act_low = [np.array(s["low"], dtype=np.float32) if s["kind"] == "box" else None for s in self.act_spaces]
         self.act_high = [np.array(s["high"], dtype=np.float32) if s["kind"] == "box" else None for s in self.act_spaces]
         self.act_shape = [tuple(s["shape"]) if s["kind"] == "box" else None for s in self.act_spaces]
@@ -137,6 +180,10 @@ class PettingZooAdapter:
 
     def _obs(self, agent, value):
         k = self.index[agent]
+        if self.dict_obs[k]:
+            if not hasattr(value, "keys") or "observation" not in value:
+                raise AgentError(agent, "observation is not a dict with an `observation` entry, its space says it is")
+            value = value["observation"]
         flat = self.np.asarray(value, dtype="<f4").ravel()
         width = flat.size + 1 if self.agent_index else flat.size
         if width != self.obs_width[k]:
@@ -149,23 +196,61 @@ class PettingZooAdapter:
         # The trainer's seeds are 64-bit; simulators that hand them to np.random.seed or to
         # SUMO's --seed accept 32 bits only.
         result = self.env.reset(seed=None if seed is None else seed & 0xFFFFFFFF)
-        obs = result[0] if isinstance(result, tuple) else result
+        obs, infos = (result[0], result[1]) if isinstance(result, tuple) else (result, {})
+        self._known(obs)
         self.active = [a for a in self.agents if a in obs]
+        self.masks = [None] * len(self.agents)
         parts = [struct.pack("<I", len(self.agents))]
         for k, agent in enumerate(self.agents):
             if agent in obs:
-                parts.append(struct.pack("<BfI", ACTIVE, 0.0, self.obs_width[k]))
+                mask = self._mask(agent, k, obs[agent], infos)
+                parts.append(struct.pack("<BfI", ACTIVE | (MASK if mask else 0), 0.0, self.obs_width[k]))
                 parts.append(self._obs(agent, obs[agent]))
+                parts.append(mask)
             else:
                 parts.append(struct.pack("<BfI", 0, 0.0, 0))
         parts.append(struct.pack("<I", 0))
         return b"".join(parts)
 
+    def _known(self, obs):
+        for agent in obs:
+            if agent not in self.index:
+                raise AgentError(agent, f"is not one of possible_agents {self.agents}")
+
+    def _mask(self, agent, k, value, infos):
+        """The wire bytes of the agent's action mask (empty without one); remembers it for
+        checking its next action."""
+        mask = None
+        if self.dict_obs[k] and hasattr(value, "keys") and "action_mask" in value:
+            mask = value["action_mask"]
+        else:
+            info = infos.get(agent) if infos else None
+            if isinstance(info, dict):
+                mask = info.get("action_mask")
+        if mask is None:
+            self.masks[k] = None
+            return b""
+        np = self.np
+        n = self.mask_n[k]
+        if n == 0:
+            raise AgentError(agent, "an action mask for a Box action space (only Discrete ones take masks)")
+        m = np.asarray(mask).ravel()
+        if m.size != n:
+            raise AgentError(agent, f"action mask of {m.size} flags, its action space Discrete({n}) has {n} actions")
+        if m.dtype != np.bool_:
+            if not np.isin(m, (0, 1)).all():
+                raise AgentError(agent, f"action mask {m.tolist()} has values other than 0 and 1")
+            m = m.astype(np.bool_)
+        if not m.any():
+            raise AgentError(agent, "action mask allows no action")
+        self.masks[k] = m
+        return struct.pack("<I", n) + m.astype(np.uint8).tobytes()
+
     def _actions(self, flat):
         np = self.np
-        width = max(self.act_width)
+        width = self.stride
         if flat.size != width * len(self.agents):
-            raise ValueError(f"{flat.size} action numbers for {len(self.agents)} agents of width {width}")
+            raise ValueError(f"{flat.size} action numbers for {len(self.agents)} agents of stride {width}")
         actions = {}
         finite = bool(np.isfinite(flat).all())
         for agent in self.active:
@@ -177,6 +262,9 @@ class PettingZooAdapter:
                 v = float(a[0])
                 if v != int(v) or not 0 <= v < self.act_spaces[k]["n"]:
                     raise AgentError(agent, f"action {v} is not in Discrete({self.act_spaces[k]['n']})")
+                mask = self.masks[k]
+                if mask is not None and not mask[int(v)]:
+                    raise AgentError(agent, f"action {int(v)} is masked out (allowed: {np.flatnonzero(mask).tolist()})")
                 actions[agent] = int(v)
             else:
                 # Gaussian policies are unbounded; the space's bounds are the simulator's contract.
@@ -185,26 +273,38 @@ class PettingZooAdapter:
 
     def step(self, flat):
         actions = self._actions(flat)
-        obs, rewards, terminations, truncations, _infos = self.env.step(actions)
+        obs, rewards, terminations, truncations, infos = self.env.step(actions)
         # The returned dicts say who is in the episode (reading env.agents would go through
         # PettingZoo's wrapper chain at every step).
         acted = set(self.active)
-        joined = [a for a in obs if a not in acted]
-        if joined:
-            raise AgentError(joined[0], "joined the episode after its start; agents must all start at reset")
+        self._known(obs)
         parts = [struct.pack("<I", len(self.agents))]
         remaining = []
         for k, agent in enumerate(self.agents):
-            if agent not in acted:
-                parts.append(struct.pack("<BfI", 0, 0.0, 0))
-                continue
             terminated = bool(terminations.get(agent, False))
             truncated = bool(truncations.get(agent, False))
+            if agent not in acted:
+                if agent not in obs or terminated or truncated:
+                    # Empty; or a life that ends where it starts (it never acts): left out.
+                    self.masks[k] = None
+                    parts.append(struct.pack("<BfI", 0, 0.0, 0))
+                    continue
+                # A new life joins this slot; its reward is for no action of its own.
+                mask = self._mask(agent, k, obs[agent], infos)
+                parts.append(struct.pack("<BfI", ACTIVE | JOINED | (MASK if mask else 0), 0.0, self.obs_width[k]))
+                parts.append(self._obs(agent, obs[agent]))
+                parts.append(mask)
+                remaining.append(agent)
+                continue
+            mask = b""
             if not (terminated or truncated):
                 if agent not in obs:
                     raise AgentError(agent, "left the episode without being terminated or truncated")
                 remaining.append(agent)
-            flags = ACTIVE | (TERMINATED if terminated else 0) | (TRUNCATED if truncated else 0)
+                mask = self._mask(agent, k, obs[agent], infos)
+            else:
+                self.masks[k] = None
+            flags = ACTIVE | (TERMINATED if terminated else 0) | (TRUNCATED if truncated else 0) | (MASK if mask else 0)
             if agent in obs:
                 data = self._obs(agent, obs[agent])
             elif terminated:
@@ -213,6 +313,7 @@ class PettingZooAdapter:
                 raise AgentError(agent, "no observation returned for an agent that goes on or is truncated")
             parts.append(struct.pack("<BfI", flags, float(rewards.get(agent, 0.0)), self.obs_width[k]))
             parts.append(data)
+            parts.append(mask)
         self.active = remaining
         metrics = {}
         if not remaining and self.hook is not None:

@@ -13,7 +13,7 @@
 //! |------|--------|--------------------------------------------------|------------|
 //! | 0x01 | CREATE | UTF-8 JSON of the env's [`crate::WorkerEnvConfig`] | SPEC       |
 //! | 0x02 | RESET  | slot:u32 has_seed:u8 seed:u64                    | TRANSITION |
-//! | 0x03 | STEP   | slot:u32 then f32 actions, `width` per possible agent | TRANSITION |
+//! | 0x03 | STEP   | slot:u32 then f32 actions, `stride` per possible agent (below) | TRANSITION |
 //! | 0x04 | CLOSE  | empty                                            | none; the worker exits |
 //! | 0x05 | SCENE  | slot:u32                                         | SCENE      |
 //!
@@ -23,19 +23,27 @@
 //! |------|------------|------|
 //! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
 //! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces}`, a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
-//! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width` (flags: 1 active, 2 terminated, 4 truncated; an inactive agent has width 0), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
+//! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n]` (flags below; an inactive agent has width 0; the mask only with flag 16), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
 //! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the env's scene hook, or `null` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module}` |
 //!
+//! A TRANSITION's flags: 1 active, 2 terminated, 4 truncated, 8 joined (a new life starts in
+//! the slot: [`macrpo_env::AgentStep::joined`]), 16 an action mask follows the observation
+//! (`n` bytes, each 0 or 1: [`macrpo_env::AgentStep::action_mask`]); other bits are an error.
+//! A STEP's `stride` is the widest action of any agent ([`macrpo_env::EnvSpec::action_stride`]):
+//! agent k's action is its first `width_k` numbers at `k * stride`, the rest is padding.
+//!
 //! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
 //! be answered by ERROR. A closed pipe is a dead worker.
+//!
+//! Versions: 1 had no joined flag and no masks (every agent started at a reset); 2 adds them.
 
 use crate::{BridgeError, Result};
 use macrpo_env::Transition;
 use std::io::{Read, Write};
 
 /// Version of this protocol; the worker's HELLO must carry the same.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// The bytes a HELLO body starts with.
 pub const MAGIC: &[u8; 18] = b"MACRPO-ENV-WORKER\0";
 
@@ -63,6 +71,10 @@ pub const ERROR: u8 = 0x8F;
 const ACTIVE: u8 = 1;
 const TERMINATED: u8 = 2;
 const TRUNCATED: u8 = 4;
+const JOINED: u8 = 8;
+const MASK: u8 = 16;
+/// Every flag bit of this version.
+const ALL_FLAGS: u8 = ACTIVE | TERMINATED | TRUNCATED | JOINED | MASK;
 
 /// Largest frame accepted (a sanity bound against a corrupted stream).
 const MAX_FRAME: usize = 256 << 20;
@@ -163,16 +175,37 @@ pub fn decode_transition(body: &[u8], out: &mut Transition, metrics: &mut Vec<(S
         return Err(BridgeError::Protocol(format!("TRANSITION claims {n} agents")));
     }
     out.agents.resize_with(n, Default::default);
-    for a in &mut out.agents {
+    for (k, a) in out.agents.iter_mut().enumerate() {
         let flags = c.u8()?;
+        if flags & !ALL_FLAGS != 0 {
+            return Err(BridgeError::Protocol(format!(
+                "TRANSITION: agent slot {k} has unknown flags {flags:#04x} (protocol version {PROTOCOL_VERSION})"
+            )));
+        }
         a.active = flags & ACTIVE != 0;
         a.terminated = flags & TERMINATED != 0;
         a.truncated = flags & TRUNCATED != 0;
+        a.joined = flags & JOINED != 0;
+        a.life = None;
         a.reward = c.f32()?;
         let width = c.u32()? as usize;
         let raw = c.take(width.checked_mul(4).ok_or_else(|| BridgeError::Protocol("observation too wide".into()))?)?;
         a.obs.clear();
         a.obs.extend(raw.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+        a.action_mask.clear();
+        if flags & MASK != 0 {
+            let n = c.u32()? as usize;
+            for &m in c.take(n)? {
+                match m {
+                    0 | 1 => a.action_mask.push(m == 1),
+                    _ => {
+                        return Err(BridgeError::Protocol(format!(
+                            "TRANSITION: agent slot {k} has an action mask byte {m} (0 or 1 expected)"
+                        )));
+                    }
+                }
+            }
+        }
     }
     metrics.clear();
     let m = c.u32()? as usize;
@@ -187,19 +220,26 @@ pub fn decode_transition(body: &[u8], out: &mut Transition, metrics: &mut Vec<(S
     Ok(())
 }
 
-/// Encodes a transition as the worker does (used by tests of the decoder).
+/// Encodes a transition as the worker does (used by tests of the decoder); life names do not
+/// travel (a Python life is named by its slot's agent).
 pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&(t.agents.len() as u32).to_le_bytes());
     for a in &t.agents {
         let flags = (if a.active { ACTIVE } else { 0 })
             | (if a.terminated { TERMINATED } else { 0 })
-            | (if a.truncated { TRUNCATED } else { 0 });
+            | (if a.truncated { TRUNCATED } else { 0 })
+            | (if a.joined { JOINED } else { 0 })
+            | (if a.action_mask.is_empty() { 0 } else { MASK });
         out.push(flags);
         out.extend_from_slice(&a.reward.to_le_bytes());
         out.extend_from_slice(&(a.obs.len() as u32).to_le_bytes());
         for v in &a.obs {
             out.extend_from_slice(&v.to_le_bytes());
+        }
+        if !a.action_mask.is_empty() {
+            out.extend_from_slice(&(a.action_mask.len() as u32).to_le_bytes());
+            out.extend(a.action_mask.iter().map(|m| u8::from(*m)));
         }
     }
     out.extend_from_slice(&(metrics.len() as u32).to_le_bytes());
@@ -249,7 +289,7 @@ mod tests {
     }
 
     #[test]
-    fn transitions_round_trip_with_inactive_agents_and_metrics() {
+    fn transitions_round_trip_with_inactive_agents_joins_masks_and_metrics() {
         let t = Transition {
             agents: vec![
                 AgentStep {
@@ -269,11 +309,24 @@ mod tests {
                     truncated: true,
                     ..Default::default()
                 },
+                AgentStep {
+                    active: true,
+                    obs: vec![-1.0],
+                    joined: true,
+                    action_mask: vec![false, true, true],
+                    ..Default::default()
+                },
             ],
             aborted: false,
         };
         let metrics = vec![("package_distance".to_string(), 12.25)];
         let body = encode_transition(&t, &metrics);
+        // The joined agent (after the count and three agents of 17, 9 and 17 bytes): flags
+        // 1 | 8 | 16, reward, width 1, one float, then n = 3 and the flags 0 1 1.
+        let joined = &body[4 + 17 + 9 + 17..];
+        assert_eq!(joined[0], 1 | 8 | 16);
+        assert_eq!(&joined[9..13], &(-1.0f32).to_le_bytes());
+        assert_eq!(&joined[13..20], &[3, 0, 0, 0, 0, 1, 1]);
         let (mut back, mut m) = (Transition::with_agents(7), Vec::new());
         decode_transition(&body, &mut back, &mut m).unwrap();
         assert_eq!(back, t);
@@ -282,5 +335,50 @@ mod tests {
         let mut longer = body.clone();
         longer.push(0);
         assert!(decode_transition(&longer, &mut back, &mut m).unwrap_err().to_string().contains("stray"));
+    }
+
+    #[test]
+    fn a_reused_transition_loses_the_last_masks_and_joins() {
+        let with = Transition {
+            agents: vec![AgentStep {
+                active: true,
+                obs: vec![0.0],
+                joined: true,
+                life: Some("old".into()),
+                action_mask: vec![true, false],
+                ..Default::default()
+            }],
+            aborted: false,
+        };
+        let without = Transition {
+            agents: vec![AgentStep { active: true, obs: vec![1.0], ..Default::default() }],
+            aborted: false,
+        };
+        let (mut back, mut m) = (Transition::default(), Vec::new());
+        decode_transition(&encode_transition(&with, &[]), &mut back, &mut m).unwrap();
+        back.agents[0].life = Some("old".into());
+        assert_eq!(back, with);
+        decode_transition(&encode_transition(&without, &[]), &mut back, &mut m).unwrap();
+        assert_eq!(back, without, "no mask, no join and no life name carried over");
+    }
+
+    #[test]
+    fn unknown_flags_and_mask_bytes_other_than_0_and_1_are_errors() {
+        let t = Transition {
+            agents: vec![AgentStep { active: true, obs: vec![], action_mask: vec![true], ..Default::default() }],
+            aborted: false,
+        };
+        let body = encode_transition(&t, &[]);
+        let (mut back, mut m) = (Transition::default(), Vec::new());
+        let mut bad = body.clone();
+        bad[4] |= 32;
+        let err = decode_transition(&bad, &mut back, &mut m).unwrap_err().to_string();
+        assert!(err.contains("agent slot 0 has unknown flags 0x31"), "{err}");
+        let mut bad = body;
+        let at = 4 + 1 + 4 + 4 + 4;
+        assert_eq!(bad[at], 1);
+        bad[at] = 2;
+        let err = decode_transition(&bad, &mut back, &mut m).unwrap_err().to_string();
+        assert!(err.contains("agent slot 0 has an action mask byte 2"), "{err}");
     }
 }
