@@ -2,6 +2,7 @@
 //! [`PythonEnv`] is one env hosted by a worker.
 
 use crate::config::PettingZooConfig;
+use crate::groups::groups_from_names;
 use crate::locate;
 use crate::protocol::{
     self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
@@ -100,16 +101,21 @@ fn space(s: &WireSpace) -> Result<Space> {
     })
 }
 
+/// The env's spec from a SPEC body; the groups are the agent names' prefixes
+/// ([`groups_from_names`]: agents of one prefix must have equal spaces).
 fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
     let w: WireSpec =
         serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
-    Ok(EnvSpec {
+    let mut spec = EnvSpec {
         name: w.name,
         agents: w.agents,
         observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
         action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
         groups: Vec::new(),
-    })
+    };
+    spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
+    spec.groups = groups_from_names(&spec.agents, &spec.observation_spaces, &spec.action_spaces)?;
+    Ok(spec)
 }
 
 fn python_error(body: &[u8]) -> BridgeError {
@@ -500,6 +506,18 @@ impl MultiAgentEnv for PythonEnv {
             out.aborted = true;
             metrics.clear();
         };
+        let expected = self.spec.num_agents() * self.spec.action_stride();
+        if actions.len() != expected {
+            return Err(macrpo_env::EnvError::Protocol {
+                env: self.label(&w),
+                detail: format!(
+                    "{} action numbers, {expected} expected ({} agents, stride {})",
+                    actions.len(),
+                    self.spec.num_agents(),
+                    self.spec.action_stride()
+                ),
+            });
+        }
         if std::mem::take(&mut w.lost[self.slot]) {
             // The worker was restarted under this env: the episode it was in is gone.
             self.recover_seed = Some(recovery_seed(self.slot, w.restarts));

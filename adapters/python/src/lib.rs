@@ -17,6 +17,7 @@
 
 pub mod client;
 pub mod config;
+pub mod groups;
 pub mod kind;
 pub mod locate;
 pub mod protocol;
@@ -44,6 +45,21 @@ pub enum BridgeError {
     /// The worker said something the protocol does not allow.
     #[error("worker protocol: {0}")]
     Protocol(String),
+    /// Two agents of one declared group (the same name prefix) have different spaces.
+    #[error(
+        "agents {first} and {second} are both in group `{group}` (their names without the trailing `_<index>`) \
+         but have different {what} spaces"
+    )]
+    GroupSpaces {
+        /// The group.
+        group: String,
+        /// The group's first agent.
+        first: String,
+        /// The agent whose space differs from the first's.
+        second: String,
+        /// `observation` or `action`.
+        what: &'static str,
+    },
     /// The worker died and could not be brought back.
     #[error("{0}")]
     Died(String),
@@ -102,6 +118,7 @@ impl BridgeError {
                 },
             },
             BridgeError::Setup(detail) => EnvError::Config { env: env.to_string(), detail },
+            e @ BridgeError::GroupSpaces { .. } => EnvError::Config { env: env.to_string(), detail: e.to_string() },
             other => EnvError::Simulator { env: env.to_string(), agent: None, message: other.to_string() },
         }
     }
