@@ -1,10 +1,14 @@
-"""PettingZoo Parallel envs made to fail, for the fault tests (tests/python_faults.rs).
+"""Scripted PettingZoo Parallel envs for the tests; the module lives outside the venv:
+scenarios and tests reach it through `env.pettingzoo.python_path`.
 
-`Faulty` counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sleeps
-`sleep_s` (so that a test can kill its worker mid-run); with `created_log`, every instance
-appends a line to that file when it is made (so a test can count the envs a command built). The
-module lives
-outside the venv: scenarios reach it through `env.pettingzoo.python_path`.
+`Faulty` (`parallel_env`), made to fail, for the fault tests (cli/tests/python_envs.rs): it
+counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sleeps `sleep_s` (so
+that a test can kill its worker mid-run); with `created_log`, every instance appends a line to
+that file when it is made (so a test can count the envs a command built).
+
+`Joining` (`joining_env`) and `InfoMasks` (`info_masks_env`), for the conformance suite
+(tests/conformance.rs): agents that join mid-episode, slots reused by new lives, action masks in
+the observation dict and in the infos. Both are deterministic from the reset's seed.
 """
 
 import time
@@ -62,3 +66,177 @@ class Faulty(ParallelEnv):
 
 def parallel_env(**kwargs):
     return Faulty(**kwargs)
+
+
+class Joining(ParallelEnv):
+    """Agents come and go on a fixed script; discrete actions with masks in the observations.
+
+    possible_agents are fixed (PettingZoo's rule), so a slot reused by a new life is the same
+    agent name reappearing after it left. Step t is the t-th call of `step`:
+
+    - reset: car_0 and car_1; car_2 and car_3 are not there yet;
+    - step 2: car_2 joins;  step 3: car_1 terminates;  step 4: car_3 joins;
+    - step 5: car_1 comes back (a new life in its old slot);
+    - step 6: car_3 terminates (a life that joined and left within the episode);
+    - step `episode_length` (8): everyone is truncated, and car_3 reappears already truncated.
+
+    Observations are `{"observation": [t / episode_length, k / 4, noise], "action_mask": 4
+    flags}`; masks and noise come from the reset's seed, and a masked action raises ValueError.
+    An agent that acted earns `0.5 * action - 0.1 * k`; every agent present after a step, a
+    joining one too, pays 0.1 (so a join reports a reward that no action earned).
+
+    `bad_mask` breaks car_0's mask at step 1: "short" (3 flags), "values" (a 2), "none" (all 0).
+    `odd_spaces` gives car_1 a wider observation than the other cars.
+    """
+
+    metadata = {"name": "joining_v0"}
+    joins = {2: ["car_2"], 4: ["car_3"], 5: ["car_1"]}
+    leaves = {3: ["car_1"], 6: ["car_3"]}
+
+    def __init__(self, episode_length=8, bad_mask="", odd_spaces=False):
+        self.possible_agents = ["car_0", "car_1", "car_2", "car_3"]
+        self.episode_length = episode_length
+        self.bad_mask = bad_mask
+        self.odd_spaces = odd_spaces
+        self.observation_spaces = {
+            a: spaces.Dict({
+                "observation": spaces.Box(-1.0, 1.0, shape=(4 if odd_spaces and a == "car_1" else 3,), dtype=np.float32),
+                "action_mask": spaces.Box(0, 1, shape=(4,), dtype=np.int8),
+            })
+            for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(4) for a in self.possible_agents}
+        self.rng = np.random.default_rng(0)
+        self.agents = []
+        self.masks = {}
+        self.t = 0
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def _observe(self, agent):
+        k = self.possible_agents.index(agent)
+        mask = self.rng.integers(0, 2, size=4).astype(np.int8)
+        if not mask.any():
+            mask[(self.t + k) % 4] = 1
+        if self.bad_mask and agent == "car_0" and self.t == 1:
+            mask = {"short": mask[:3], "values": np.array([2, 0, 1, 0]), "none": np.zeros(4, np.int8)}[self.bad_mask]
+        self.masks[agent] = mask
+        values = [self.t / self.episode_length, k / 4, self.rng.uniform(-1.0, 1.0)]
+        if self.odd_spaces and agent == "car_1":
+            values.append(0.0)
+        return {"observation": np.array(values, dtype=np.float32), "action_mask": mask}
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.t = 0
+        self.agents = ["car_0", "car_1"]
+        return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        if set(actions) != set(self.agents):
+            raise ValueError(f"actions for {sorted(actions)}, the agents are {self.agents}")
+        rewards = {}
+        for agent, action in actions.items():
+            if not self.masks[agent][int(action)]:
+                raise ValueError(f"{agent} took the masked action {action}")
+            rewards[agent] = 0.5 * int(action) - 0.1 * self.possible_agents.index(agent)
+        self.t += 1
+        last = self.t >= self.episode_length
+        leaving = self.leaves.get(self.t, [])
+        joining = self.joins.get(self.t, []) + (["car_3"] if last else [])
+        present = self.agents + [a for a in joining if a not in self.agents]
+        obs = {a: self._observe(a) for a in present}
+        for agent in present:
+            rewards[agent] = rewards.get(agent, 0.0) - 0.1
+        terminations = {a: a in leaving for a in present}
+        truncations = {a: last for a in present}
+        self.agents = [a for a in self.possible_agents if a in present and not (last or a in leaving)]
+        return obs, rewards, terminations, truncations, {a: {} for a in present}
+
+
+class InfoMasks(ParallelEnv):
+    """Two discrete pilots with masks in `infos[agent]["action_mask"]` and a drone with a Box
+    action of two numbers (so the trainer's action stride, 2, is wider than a pilot's action).
+
+    pilot_1 terminates at step 3 with an all-zero mask (as board games mark a finished player);
+    everyone else is truncated at step `episode_length` (6). Observations: a pilot's
+    `[t / episode_length, noise]`, the drone's `[t / episode_length, noise, noise]`. A pilot earns
+    `0.5 * action`, the drone `-(a0 - 0.5)^2 - (a1 + 0.5)^2`, from its action as sent.
+    """
+
+    metadata = {"name": "info_masks_v0"}
+
+    def __init__(self, episode_length=6):
+        self.possible_agents = ["pilot_0", "pilot_1", "drone_0"]
+        self.episode_length = episode_length
+        self.observation_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(3 if a == "drone_0" else 2,), dtype=np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {
+            "pilot_0": spaces.Discrete(3),
+            "pilot_1": spaces.Discrete(3),
+            "drone_0": spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32),
+        }
+        self.rng = np.random.default_rng(0)
+        self.agents = []
+        self.masks = {}
+        self.t = 0
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def _observe(self, agent):
+        values = [self.t / self.episode_length] + list(self.rng.uniform(-1.0, 1.0, size=2 if agent == "drone_0" else 1))
+        return np.array(values, dtype=np.float32)
+
+    def _info(self, agent, finished):
+        if agent == "drone_0":
+            return {}
+        mask = np.zeros(3, np.int8) if finished else self.rng.integers(0, 2, size=3).astype(np.int8)
+        if not finished and not mask.any():
+            mask[self.t % 3] = 1
+        self.masks[agent] = mask
+        return {"action_mask": mask}
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.t = 0
+        self.agents = self.possible_agents[:]
+        return {a: self._observe(a) for a in self.agents}, {a: self._info(a, False) for a in self.agents}
+
+    def step(self, actions):
+        rewards = {}
+        for agent, action in actions.items():
+            if agent == "drone_0":
+                a = np.asarray(action, dtype=np.float64).ravel()
+                rewards[agent] = float(-(a[0] - 0.5) ** 2 - (a[1] + 0.5) ** 2)
+            else:
+                if not self.masks[agent][int(action)]:
+                    raise ValueError(f"{agent} took the masked action {action}")
+                rewards[agent] = 0.5 * int(action)
+        self.t += 1
+        last = self.t >= self.episode_length
+        present = self.agents
+        terminations = {a: a == "pilot_1" and self.t == 3 for a in present}
+        truncations = {a: last for a in present}
+        obs = {a: self._observe(a) for a in present}
+        infos = {a: self._info(a, terminations[a] or last) for a in present}
+        self.agents = [a for a in present if not (terminations[a] or truncations[a])]
+        return obs, rewards, terminations, truncations, infos
+
+
+def joining_env(**kwargs):
+    return Joining(**kwargs)
+
+
+def info_masks_env(**kwargs):
+    return InfoMasks(**kwargs)

@@ -1,10 +1,13 @@
 """Plays one PettingZoo Parallel episode directly, without the worker, for the conformance
 suite (tests/conformance.rs) to compare the adapter against.
 
-stdin: JSON {"module", "constructor", "kwargs", "seed", "actions": [[per possible agent: a list
-of numbers, or null when the agent does not act], one list per step]}.
-stdout: JSON {"agents": possible agents, "reset": {agent: obs}, "steps": [{agent: {"obs",
-"reward", "terminated", "truncated"}}]} with every agent the env reported at that step.
+stdin: JSON {"module", "constructor", "kwargs", "python_path", "seed", "actions": [[per possible
+agent: a list of numbers, or null when the agent does not act], one list per step]}.
+stdout: JSON {"agents": possible agents, "reset": {agent: {"obs", "mask"}}, "steps": [{agent:
+{"obs", "mask", "reward", "terminated", "truncated"}}]} with every agent the env reported at that
+step. "obs" is the flat observation (of a `{"observation", "action_mask"}` dict its
+`observation`), "mask" the agent's action mask as 0/1 (the dict's `action_mask`, else
+`infos[agent]["action_mask"]`) or null.
 """
 
 import importlib
@@ -14,13 +17,28 @@ import sys
 import numpy as np
 
 
+def observation(o):
+    if isinstance(o, dict):
+        o = o["observation"]
+    return np.asarray(o, dtype=np.float32).ravel().tolist()
+
+
+def mask(o, info):
+    m = o.get("action_mask") if isinstance(o, dict) else None
+    if m is None and isinstance(info, dict):
+        m = info.get("action_mask")
+    return None if m is None else [int(v) for v in np.asarray(m).ravel()]
+
+
 def main():
     request = json.load(sys.stdin)
+    sys.path[:0] = request.get("python_path", [])
     module = importlib.import_module(request["module"])
     env = getattr(module, request["constructor"])(**request["kwargs"])
     agents = list(env.possible_agents)
-    obs, _ = env.reset(seed=request["seed"])
-    out = {"agents": agents, "reset": {a: np.asarray(o, dtype=np.float32).ravel().tolist() for a, o in obs.items()}, "steps": []}
+    obs, infos = env.reset(seed=request["seed"])
+    reset = {a: {"obs": observation(o), "mask": mask(o, infos.get(a))} for a, o in obs.items()}
+    out = {"agents": agents, "reset": reset, "steps": []}
     for step in request["actions"]:
         actions = {}
         for agent, a in zip(agents, step):
@@ -31,11 +49,12 @@ def main():
                 actions[agent] = int(a[0])
             else:
                 actions[agent] = np.asarray(a, dtype=np.float32).reshape(space.shape)
-        obs, rewards, terminations, truncations, _ = env.step(actions)
+        obs, rewards, terminations, truncations, infos = env.step(actions)
         record = {}
         for agent in set(obs) | set(rewards) | set(terminations) | set(truncations):
             record[agent] = {
-                "obs": np.asarray(obs[agent], dtype=np.float32).ravel().tolist() if agent in obs else None,
+                "obs": observation(obs[agent]) if agent in obs else None,
+                "mask": mask(obs.get(agent), infos.get(agent)),
                 "reward": float(rewards.get(agent, 0.0)),
                 "terminated": bool(terminations.get(agent, False)),
                 "truncated": bool(truncations.get(agent, False)),
