@@ -64,7 +64,7 @@ fn resume_after_a_stop_matches_the_uninterrupted_run() {
     let a = checkpoint::load(&full.checkpoint_path(3)).unwrap();
     let b = checkpoint::load(&resumed.checkpoint_path(3)).unwrap();
     assert_eq!(a.meta, b.meta);
-    for name in ["actor.lstm.weight_hh_l0", "critic.out.weight", "adam.actor.fc.weight.v"] {
+    for name in ["actors.shared.lstm.weight_hh_l0", "critic.out.weight", "adam.actors.shared.fc.weight.v"] {
         let x = a.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let y = b.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert_eq!(x, y, "{name}");
@@ -97,4 +97,43 @@ fn eval_of_a_checkpoint_reproduces_the_logged_score() {
     std::fs::write(&ckpt, b"not a checkpoint").unwrap();
     let e = run::load_run(&ckpt).unwrap_err().to_string();
     assert!(e.contains("iter-000001.safetensors"), "{e}");
+}
+
+#[test]
+fn per_agent_actors_repeat_resume_and_evaluate_like_a_shared_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::tiny(&["algorithm.groups.by=per-agent", "run.iterations=2"]);
+    let full = train(&s, &tmp.path().join("full"));
+    let again = train(&s, &tmp.path().join("again"));
+    assert_eq!(common::metrics(&full.path), common::metrics(&again.path), "same seed, different metrics");
+    let shared = train(&common::tiny(&["run.iterations=2"]), &tmp.path().join("shared"));
+    assert_ne!(common::metrics(&full.path), common::metrics(&shared.path), "per-agent actors trained the shared one");
+    // One actor per agent in the checkpoint, named by group.
+    let ckpt = checkpoint::load(&full.checkpoint_path(2)).unwrap();
+    let names: Vec<&str> = ckpt.meta.groups.iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(names, vec!["agent_0", "agent_1", "agent_2"]);
+    for g in &names {
+        ckpt.get(&format!("actors.{g}.lstm.weight_hh_l0")).unwrap();
+        ckpt.get(&format!("adam.actors.{g}.fc.weight.m")).unwrap();
+    }
+    // Stopped after iteration 1 and resumed: the uninterrupted run.
+    let d = RunDir::create(&s, Some(&tmp.path().join("stopped"))).unwrap();
+    let stop = AtomicBool::new(false);
+    let out = run::train(&d, &stop, &mut |r, _| {
+        if r.iteration == 1 {
+            stop.store(true, Ordering::SeqCst);
+        }
+    })
+    .unwrap();
+    assert!(out.interrupted);
+    let resumed = RunDir::open(&d.path).unwrap();
+    run::train(&resumed, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(common::metrics(&full.path), common::metrics(&resumed.path));
+    // The checkpoint alone evaluates to the logged score.
+    let logged: f64 = common::metrics(&full.path)[1][3].parse().unwrap();
+    let loaded = run::load_run(&full.path).unwrap();
+    assert_eq!(loaded.learner.actors.len(), 3);
+    let mut envs = loaded.eval_envs().unwrap();
+    let score = loaded.evaluate(&mut envs, s.run.eval_episodes, macrpo_core::EvalPolicy::Deterministic).unwrap();
+    assert!((score.mean - logged).abs() < 1e-9, "{} vs {logged}", score.mean);
 }

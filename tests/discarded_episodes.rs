@@ -2,7 +2,7 @@
 //! discarded: its steps are neither trained on nor scored, in rollouts and in evaluation.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use macrpo_core::policy::ActionHead;
+use macrpo_core::groups::GroupPlan;
 use macrpo_core::ppo::Learner;
 use macrpo_core::rollout::{self, ActorRef};
 use macrpo_core::{AlgorithmConfig, EvalPolicy};
@@ -52,16 +52,9 @@ fn a_lost_episode_is_dropped_from_the_rollout() {
     let mut vec = envs(7);
     vec.reset_all(&[1, 2]).unwrap();
     let algo = AlgorithmConfig { actor_hidden: 8, critic_hidden: 8, sequence_length: 3, ..Default::default() };
-    let spec = vec.spec().clone();
-    let head = ActionHead::for_space(spec.shared_action_space().unwrap()).unwrap();
-    let learner =
-        Learner::new(&algo, spec.shared_observation_width().unwrap(), head, 3, candle_core::DType::F32).unwrap();
-    let actor = ActorRef {
-        net: &learner.actor,
-        kernels: learner.kernels,
-        head: learner.head,
-        log_std: learner.log_std_host().unwrap(),
-    };
+    let plan = GroupPlan::resolve(vec.spec(), &algo).unwrap();
+    let learner = Learner::new(&algo, &plan, 3, candle_core::DType::F32).unwrap();
+    let actor = ActorRef::of(&learner).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let r = rollout::collect(&mut vec, &actor, 60, 3, &mut rng).unwrap();
     assert_eq!(r.discarded_episodes, 1);
@@ -73,16 +66,16 @@ fn a_lost_episode_is_dropped_from_the_rollout() {
     assert!(r.episode_start[7]);
     assert!((0..n).all(|k| r.active[r.index(0, 7, k)]));
     assert!((0..n).all(|k| r.active[r.index(1, 3, k)]), "the other env is untouched");
-    for w in &r.actor_windows {
+    for w in &r.actor[0].windows {
         assert!(w.steps.iter().all(|&i| r.active[i]));
     }
-    assert_eq!(r.actor_states.len(), r.actor_windows.len() * 2 * 8);
+    assert_eq!(r.actor[0].states.len(), r.actor[0].windows.len() * 2 * 8);
     assert!(r.peeks.iter().all(|p| r.active[p.at]));
     // Navigation episodes last 25 steps: env 0 finishes 2 after the lost one (7..32, 32..57), env 1 two.
     assert_eq!(r.episode_scores.len(), 4);
     let mut r = r;
     r.agent_order = vec![(0..n).collect(); 2];
-    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, learner.head, &algo).unwrap();
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &algo).unwrap();
     assert!(r.advantages.iter().all(|a| a.is_finite()));
 }
 
@@ -90,10 +83,8 @@ fn a_lost_episode_is_dropped_from_the_rollout() {
 fn a_lost_evaluation_episode_is_not_scored_and_another_is_played() {
     let algo = AlgorithmConfig { actor_hidden: 8, critic_hidden: 8, ..Default::default() };
     let mut vec = envs(5);
-    let spec = vec.spec().clone();
-    let head = ActionHead::for_space(spec.shared_action_space().unwrap()).unwrap();
-    let learner =
-        Learner::new(&algo, spec.shared_observation_width().unwrap(), head, 3, candle_core::DType::F32).unwrap();
+    let plan = GroupPlan::resolve(vec.spec(), &algo).unwrap();
+    let learner = Learner::new(&algo, &plan, 3, candle_core::DType::F32).unwrap();
     let report = macrpo_core::trainer::evaluate(&mut vec, &learner, 4, EvalPolicy::Deterministic, 1).unwrap();
     assert_eq!(report.episodes, 4, "four whole episodes scored");
 }

@@ -84,16 +84,27 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
         || rollout::collect(&mut vec, &actor, s.run.steps_per_iteration, s.algorithm.sequence_length, &mut rng),
         Ok,
     )?;
-    if r.actor_windows.len() < s.algorithm.batch_windows {
+    if r.actor_window_count() < s.algorithm.batch_windows {
         vec.reset_all(&seeds)?;
         r = rollout::collect(&mut vec, &actor, s.run.steps_per_iteration, s.algorithm.sequence_length, &mut rng)?;
     }
     r.agent_order = rollout::agent_orders(r.envs, n, s.algorithm.randomize_agent_order, &mut rng);
     let t = Instant::now();
-    rollout::evaluate_critic_and_advantages(&mut r, &l.critic, l.head, &s.algorithm)?;
+    rollout::evaluate_critic_and_advantages(&mut r, &l.critic, &l.layout, &s.algorithm)?;
     println!("critic pass + eq. 3-6 over {} agent-steps: {:.3} s", r.envs * r.steps * n, t.elapsed().as_secs_f64());
-    let b = s.algorithm.batch_windows.min(r.actor_windows.len());
-    let a_ids: Vec<usize> = (0..b).collect();
+    // The first batch_windows actor windows of all groups, group by group.
+    let b = s.algorithm.batch_windows.min(r.actor_window_count());
+    let mut left = b;
+    let a_ids: Vec<Vec<usize>> = r
+        .actor
+        .iter()
+        .map(|g| {
+            let take = left.min(g.windows.len());
+            left -= take;
+            (0..take).collect()
+        })
+        .collect();
+    let a_ids: Vec<&[usize]> = a_ids.iter().map(Vec::as_slice).collect();
     let c_ids: Vec<usize> = (0..b.min(r.critic_windows.len())).collect();
     let mut stats = UpdateStats::default();
     let mut times = Vec::new();

@@ -33,7 +33,9 @@ pub const AGENT_STEP_SCHEMA: &str = include_str!("schemas/macrpo.AgentStep.json"
 pub struct Recorder<W: Write + Seek> {
     writer: mcap::Writer<W>,
     scene_channel: u16,
-    agent_channels: Vec<u16>,
+    agent_schema: u16,
+    /// Per life name (an agent slot's name, or the name of a life that joined it), its channel.
+    agent_channels: BTreeMap<String, u16>,
     sequence: u32,
 }
 
@@ -133,7 +135,8 @@ pub fn scene_update_json(scene: &Scene, time_s: f64, clear: bool) -> Value {
 }
 
 impl<W: Write + Seek> Recorder<W> {
-    /// Starts a recording with one agent channel per name.
+    /// Starts a recording with one agent channel per name (a life that joins later with a
+    /// name of its own gets its channel when it first acts).
     pub fn new(out: W, agents: &[String]) -> Result<Self> {
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -143,11 +146,12 @@ impl<W: Write + Seek> Recorder<W> {
         let scene_schema = writer.add_schema("foxglove.SceneUpdate", "jsonschema", SCENE_UPDATE_SCHEMA.as_bytes())?;
         let agent_schema = writer.add_schema("macrpo.AgentStep", "jsonschema", AGENT_STEP_SCHEMA.as_bytes())?;
         let scene_channel = writer.add_channel(scene_schema, "/scene", "json", &BTreeMap::new())?;
-        let agent_channels = agents
-            .iter()
-            .map(|a| writer.add_channel(agent_schema, &format!("/agents/{a}"), "json", &BTreeMap::new()))
-            .collect::<mcap::McapResult<Vec<_>>>()?;
-        Ok(Recorder { writer, scene_channel, agent_channels, sequence: 0 })
+        let mut agent_channels = BTreeMap::new();
+        for a in agents {
+            let ch = writer.add_channel(agent_schema, &format!("/agents/{a}"), "json", &BTreeMap::new())?;
+            agent_channels.insert(a.clone(), ch);
+        }
+        Ok(Recorder { writer, scene_channel, agent_schema, agent_channels, sequence: 0 })
     }
 
     fn write(&mut self, channel: u16, time_s: f64, message: &Value) -> Result<()> {
@@ -165,9 +169,17 @@ impl<W: Write + Seek> Recorder<W> {
         self.write(self.scene_channel, time_s, &scene_update_json(scene, time_s, clear))
     }
 
-    /// Writes agent `k`'s step.
-    pub fn agent(&mut self, k: usize, time_s: f64, message: &Value) -> Result<()> {
-        let ch = *self.agent_channels.get(k).context("no such agent channel")?;
+    /// Writes a step of the life `name` (topic `/agents/<name>`).
+    pub fn agent(&mut self, name: &str, time_s: f64, message: &Value) -> Result<()> {
+        let ch = match self.agent_channels.get(name) {
+            Some(ch) => *ch,
+            None => {
+                let ch =
+                    self.writer.add_channel(self.agent_schema, &format!("/agents/{name}"), "json", &BTreeMap::new())?;
+                self.agent_channels.insert(name.to_string(), ch);
+                ch
+            }
+        };
         self.write(ch, time_s, message)
     }
 
@@ -222,7 +234,6 @@ pub fn record(
     let RecordOptions { episodes, stochastic, seed } = opts;
     let spec = env.spec().clone();
     let n = spec.num_agents();
-    let obs_dim = spec.shared_observation_width()?;
     // Some envs (Python ones) have a scene only once an episode has started.
     let mut probe = Transition::default();
     env.reset(Some(seed), &mut probe)?;
@@ -233,8 +244,8 @@ pub fn record(
     let mut envs = VecEnv::new(vec![env])?;
     envs.set_auto_reset(false);
     let actor = ActorRef::of(learner)?;
-    let mut driver = Driver::new(&actor, 1, n, obs_dim)?;
-    let critic = CriticStepper::new(&learner.critic, learner.kernels, algo, learner.head, (1, n, obs_dim))?;
+    let mut driver = Driver::new(&actor, 1)?;
+    let critic = CriticStepper::new(&learner.critic, learner.kernels, algo, &learner.layout, (1, n))?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x007e_c07d);
     let mut hooks = Scribe {
         rec: Recorder::new(BufWriter::new(file), &spec.agents)?,
@@ -345,7 +356,8 @@ impl<W: Write + Seek> Scribe<'_, W> {
                 "episode": self.episode,
                 "step": self.t,
                 "time": time_json(self.now),
-                "agent": self.agents[k],
+                "agent": slot.lives[k],
+                "slot": self.agents[k],
                 "observation": driver.obs(k),
                 "action": driver.action(k),
                 "reward": a.reward,
@@ -354,7 +366,7 @@ impl<W: Write + Seek> Scribe<'_, W> {
                 "terminated": a.terminated,
                 "truncated": a.truncated,
             });
-            self.rec.agent(k, self.now, &message)?;
+            self.rec.agent(&slot.lives[k], self.now, &message)?;
         }
         self.t += 1;
         if slot.last.episode_over() {

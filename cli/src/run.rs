@@ -11,7 +11,8 @@
 
 use crate::scenario::{self, Scenario};
 use anyhow::{Context, Result, bail};
-use macrpo_core::checkpoint::{self, CurriculumState, GroupMeta};
+use macrpo_core::checkpoint::{self, CurriculumState};
+use macrpo_core::groups::GroupPlan;
 use macrpo_core::ppo::Learner;
 use macrpo_core::{EvalPolicy, EvalReport, IterationReport, Trainer};
 use macrpo_env::{FieldError, MultiAgentEnv, PathUse};
@@ -550,8 +551,8 @@ pub struct LoadedRun {
     pub iteration: usize,
     /// Its curriculum position.
     pub curriculum: CurriculumState,
-    /// The agents and spaces the networks were trained for.
-    pub group: GroupMeta,
+    /// The env's agent names the networks were trained for, in slot order.
+    pub agents: Vec<String>,
 }
 
 impl LoadedRun {
@@ -577,23 +578,17 @@ impl LoadedRun {
         Ok(env)
     }
 
-    /// The env has the agents and spaces the networks were trained for.
+    /// The env has the agents, groups and spaces the networks were trained for.
     fn check(&self, spec: &macrpo_env::EnvSpec) -> Result<()> {
-        let now = GroupMeta::for_spec(spec)?;
-        if now.agents != self.group.agents
-            || now.observation_width != self.group.observation_width
-            || now.head != self.group.head
-        {
+        let now = GroupPlan::resolve(spec, &self.scenario.algorithm)?;
+        let trained = &self.learner.plan;
+        if !now.same_spaces(trained) || spec.num_agents() != self.agents.len() || spec.agents != self.agents {
             bail!(
-                "{} was trained for agents {:?} with observations of {} numbers and a {:?} head; env `{}` now has agents {:?}, observations of {} and a {:?} head",
+                "{} was trained for {}; env `{}` now has {}",
                 self.checkpoint.display(),
-                self.group.agents,
-                self.group.observation_width,
-                self.group.head,
+                trained.describe(&self.agents),
                 spec.name,
-                now.agents,
-                now.observation_width,
-                now.head
+                now.describe(&spec.agents)
             );
         }
         Ok(())
@@ -625,18 +620,36 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
     let s = scenario::parse_relative_to(&origin, run_dir, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
     let staged = Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)?;
-    let group = match checkpoint::stored_group(&loaded)? {
-        Some(g) => g.clone(),
+    let (plan, agents) = match checkpoint::stored_plan(&loaded, &s.algorithm)? {
+        Some(plan) => {
+            let mut agents = vec![String::new(); plan.agents()];
+            for g in &loaded.meta.groups {
+                for (slot, name) in plan
+                    .groups
+                    .iter()
+                    .find(|p| p.name == g.name)
+                    .map_or(&[][..], |p| &p.agents[..])
+                    .iter()
+                    .zip(&g.agents)
+                {
+                    agents[*slot] = name.clone();
+                }
+            }
+            (plan, agents)
+        }
         // Format 1 stored no shapes: they are the env's, as they were when it was trained.
-        None => GroupMeta::for_spec(staged.env_factory()?(staged.run.envs)?.spec())?,
+        None => {
+            let env = staged.env_factory()?(staged.run.envs)?;
+            (GroupPlan::resolve(env.spec(), &s.algorithm)?, env.spec().agents.clone())
+        }
     };
-    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads, &group)?;
+    let learner = checkpoint::load_learner(&loaded, &s.algorithm, s.run.tensor_threads, &plan)?;
     Ok(LoadedRun {
         learner,
         scenario: staged,
         checkpoint: ckpt,
         iteration: loaded.meta.iteration,
         curriculum: loaded.meta.curriculum.clone(),
-        group,
+        agents,
     })
 }

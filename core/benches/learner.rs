@@ -21,7 +21,7 @@ fn minibatch(c: &mut Criterion) {
             // In one session, as `Learner::update` runs its minibatches.
             let mut session = learner.session();
             group.bench_function(format!("{}/{name}/1-thread", case.name), |b| {
-                b.iter(|| session.minibatch(&r, &ids, &ids, &cfg, &mut stats).unwrap())
+                b.iter(|| session.minibatch(&r, &[&ids], &ids, &cfg, &mut stats).unwrap())
             });
         }
     }

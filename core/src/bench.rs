@@ -5,9 +5,10 @@
 
 use crate::Result;
 use crate::config::{AlgorithmConfig, CriticInput, Kernels};
+use crate::groups::GroupPlan;
 use crate::policy::ActionHead;
 use crate::ppo::{Learner, UpdateStats};
-use crate::rollout::{Rollout, Window};
+use crate::rollout::{ActorWindows, Rollout, Window};
 use candle_core::DType;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -107,7 +108,8 @@ impl TorchCase {
             kernels,
             ..AlgorithmConfig::default()
         };
-        let mut learner = Learner::new(&cfg, self.obs, self.head, seed, DType::F32)?;
+        let plan = GroupPlan::single(1, self.obs, self.head, cfg.actor_hidden, cfg.actor_lr);
+        let mut learner = Learner::new(&cfg, &plan, seed, DType::F32)?;
         learner.set_threads(threads)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (b, t) = (self.batch, self.len);
@@ -129,8 +131,10 @@ impl TorchCase {
             envs: b,
             steps: t,
             agents: 1,
-            obs_dim: self.obs,
-            action_width: aw,
+            obs_stride: self.obs,
+            action_stride: aw,
+            mask_stride: self.head.mask_width(),
+            plan,
             obs,
             actions,
             log_probs,
@@ -141,8 +145,11 @@ impl TorchCase {
             continues: vec![true; total],
             episode_start: (0..total).map(|i| i % t == 0).collect(),
             life_start: (0..total).map(|i| i % t == 0).collect(),
-            actor_windows: windows.clone(),
-            actor_states: vec![0.0; b * 2 * self.actor_hidden],
+            actor: vec![ActorWindows {
+                windows: windows.clone(),
+                states: vec![0.0; b * 2 * self.actor_hidden],
+                hidden: self.actor_hidden,
+            }],
             critic_windows: windows,
             critic_states: vec![0.0; b * 2 * self.critic_hidden],
             values: vec![0.0; total],
@@ -166,7 +173,7 @@ impl TorchCase {
         let mut session = learner.session();
         for j in 0..warmup + runs {
             let t = Instant::now();
-            session.minibatch(&r, &ids, &ids, &cfg, &mut stats)?;
+            session.minibatch(&r, &[&ids], &ids, &cfg, &mut stats)?;
             if j >= warmup {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
             }

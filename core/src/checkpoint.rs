@@ -1,11 +1,13 @@
-//! Checkpoints: one safetensors file with the actor's and critic's weights (PyTorch names,
-//! prefixed `actor.` / `critic.`), both optimizers' moments (`adam.actor.*`, `adam.critic.*`),
-//! and a JSON header entry `macrpo` with the iteration, RNG state, optimizer step counts, the
-//! networks' shapes (so that a checkpoint alone rebuilds the learner), the curriculum position
-//! and the resolved scenario. Written to a temporary file, synced, then renamed: a killed run
+//! Checkpoints: one safetensors file with every group's actor weights and the critic's
+//! (PyTorch names, prefixed `actors.<group>.` / `critic.`), the optimizers' moments
+//! (`adam.actors.<group>.*`, `adam.critic.*`), and a JSON header entry `macrpo` with the
+//! iteration, RNG state, optimizer step counts, the agent groups and their networks' shapes (so
+//! that a checkpoint alone rebuilds the learner), the curriculum position and the resolved
+//! scenario. Formats 1 and 2 (one shared actor, `actor.*` and `adam.actor.*`) are still read. Written to a temporary file, synced, then renamed: a killed run
 //! leaves either the old checkpoint or the new one, never a torn file.
 
 use crate::config::AlgorithmConfig;
+use crate::groups::{GroupPlan, GroupSpec};
 use crate::policy::ActionHead;
 use crate::ppo::Learner;
 use crate::{CoreError, Result};
@@ -16,9 +18,10 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Format version written into every checkpoint. Format 1 (before the networks' shapes and the
-/// typed curriculum state) is still read: it resumes, but cannot be evaluated on its own.
-pub const FORMAT_VERSION: u32 = 2;
+/// Format version written into every checkpoint. Format 3 names the actors by group; format 2
+/// (one shared actor) is read as one group; format 1 (before the networks' shapes and the typed
+/// curriculum state) is still read: it resumes, but cannot be evaluated on its own.
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Everything a checkpoint holds besides tensors.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -31,14 +34,13 @@ pub struct CheckpointMeta {
     pub env_steps: u64,
     /// The run's RNG after the last completed iteration.
     pub rng: ChaCha8Rng,
-    /// Adam steps of the actor's optimizer.
+    /// Adam steps of the first group's actor optimizer (each group's: [`GroupMeta::adam_step`]).
     pub actor_adam_step: u64,
     /// Adam steps of the critic's optimizer.
     pub critic_adam_step: u64,
     /// The resolved scenario (TOML) the run was started with.
     pub scenario: String,
-    /// The agent groups and the shape of their networks (one group today: every agent shares
-    /// the actor). Empty in format 1.
+    /// The agent groups and the shape of their networks. Empty in format 1.
     #[serde(default)]
     pub groups: Vec<GroupMeta>,
     /// Where the run is in its scenario's curriculum.
@@ -49,26 +51,88 @@ pub struct CheckpointMeta {
 /// A group of agents sharing one actor, and what its networks read and write.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct GroupMeta {
-    /// The group's name (`shared`: all agents).
+    /// The group's name (`shared`: all agents of an env that declares no groups).
     pub name: String,
     /// The env's agents in the group, in slot order.
     pub agents: Vec<String>,
+    /// Their slots in the env (format 2: `0..agents.len()`, it had one group).
+    #[serde(default)]
+    pub slots: Vec<usize>,
     /// Observation width (numbers per agent observation).
     pub observation_width: usize,
     /// The actor's head.
     pub head: ActionHead,
+    /// The actor's hidden width (0 in format 2: the scenario's `algorithm.actor_hidden`).
+    #[serde(default)]
+    pub hidden: usize,
+    /// Adam steps of the group's actor optimizer (format 2: `actor_adam_step`).
+    #[serde(default)]
+    pub adam_step: u64,
 }
 
 impl GroupMeta {
-    /// The one group of an env whose agents all share the actor.
+    /// The one group of an env whose agents all share the actor (format 1 checkpoints, which
+    /// stored none, take their shapes from the env).
     pub fn for_spec(spec: &macrpo_env::EnvSpec) -> Result<Self> {
         Ok(GroupMeta {
             name: "shared".into(),
             agents: spec.agents.clone(),
+            slots: (0..spec.num_agents()).collect(),
             observation_width: spec.shared_observation_width()?,
             head: ActionHead::for_space(spec.shared_action_space()?)?,
+            hidden: 0,
+            adam_step: 0,
         })
     }
+
+    /// The groups of a learner, as a checkpoint stores them (`agents`: the env's agent names).
+    pub fn of_learner(learner: &Learner, agents: &[String]) -> Vec<Self> {
+        learner
+            .plan
+            .groups
+            .iter()
+            .zip(&learner.actors)
+            .map(|(g, a)| GroupMeta {
+                name: g.name.clone(),
+                agents: g.agents.iter().map(|k| agents.get(*k).cloned().unwrap_or_default()).collect(),
+                slots: g.agents.clone(),
+                observation_width: g.obs_dim,
+                head: g.head,
+                hidden: g.hidden,
+                adam_step: a.opt.step,
+            })
+            .collect()
+    }
+}
+
+/// The plan of stored groups under `algo` (per-group learning rates, and hidden widths where the
+/// checkpoint predates storing them). Slot order: the stored slots, or for one group without
+/// them, its agents in order.
+pub fn plan_of(groups: &[GroupMeta], algo: &AlgorithmConfig) -> Result<GroupPlan> {
+    let n: usize = groups.iter().map(|g| g.agents.len()).sum();
+    let mut of_agent = vec![usize::MAX; n];
+    let mut specs = Vec::with_capacity(groups.len());
+    for (i, g) in groups.iter().enumerate() {
+        let slots =
+            if g.slots.is_empty() && groups.len() == 1 { (0..g.agents.len()).collect() } else { g.slots.clone() };
+        if slots.len() != g.agents.len() || slots.iter().any(|k| *k >= n || of_agent[*k] != usize::MAX) {
+            return Err(CoreError::Checkpoint(format!("group `{}`: its agent slots {slots:?} do not fit", g.name)));
+        }
+        slots.iter().for_each(|k| of_agent[*k] = i);
+        let actor = algo.groups.actor.get(&g.name).cloned().unwrap_or_default();
+        specs.push(GroupSpec {
+            name: g.name.clone(),
+            agents: slots,
+            obs_dim: g.observation_width,
+            head: g.head,
+            hidden: if g.hidden > 0 { g.hidden } else { actor.hidden.unwrap_or(algo.actor_hidden) },
+            lr: actor.lr.unwrap_or(algo.actor_lr),
+        });
+    }
+    if specs.is_empty() {
+        return Err(CoreError::Checkpoint("no agent groups".into()));
+    }
+    Ok(GroupPlan { groups: specs, of_agent })
 }
 
 /// A run's position in its scenario's curriculum (stage 0 when it has none).
@@ -101,17 +165,21 @@ fn legacy_curriculum(json: &str) -> CurriculumState {
     state
 }
 
-/// The tensors of a learner's checkpoint: both nets' weights (`actor.*`, `critic.*`, PyTorch
-/// names) and both Adams' moments (`adam.actor.*`, `adam.critic.*`).
+/// The tensors of a learner's checkpoint: every net's weights (`actors.<group>.*`, `critic.*`,
+/// PyTorch names) and every Adam's moments (`adam.actors.<group>.*`, `adam.critic.*`).
 pub fn learner_tensors(l: &Learner) -> Result<Vec<(String, Tensor)>> {
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
-    for p in l.actor_opt.params() {
-        tensors.push((format!("actor.{}", p.name), p.var.as_tensor().clone()));
+    for a in &l.actors {
+        for p in a.opt.params() {
+            tensors.push((format!("actors.{}.{}", a.name, p.name), p.var.as_tensor().clone()));
+        }
     }
     for p in l.critic_opt.params() {
         tensors.push((format!("critic.{}", p.name), p.var.as_tensor().clone()));
     }
-    tensors.extend(l.actor_opt.state("adam.actor")?);
+    for a in &l.actors {
+        tensors.extend(a.opt.state(&format!("adam.actors.{}", a.name))?);
+    }
     tensors.extend(l.critic_opt.state("adam.critic")?);
     Ok(tensors)
 }
@@ -134,36 +202,52 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
         }
         Ok(())
     };
-    set("actor", learner.actor_opt.params())?;
-    set("critic", learner.critic_opt.params())?;
     let get = |n: &str| loaded.get(n);
-    learner.actor_opt.load_state("adam.actor", &get)?;
+    let legacy = loaded.meta.format < 3;
+    if legacy && learner.actors.len() != 1 {
+        return Err(CoreError::Checkpoint(format!(
+            "{}: format {} holds one shared actor, the scenario trains {} groups",
+            loaded.path.display(),
+            loaded.meta.format,
+            learner.actors.len()
+        )));
+    }
+    for (g, a) in learner.actors.iter_mut().enumerate() {
+        let (weights, adam) = if legacy {
+            ("actor".to_string(), "adam.actor".to_string())
+        } else {
+            (format!("actors.{}", a.name), format!("adam.actors.{}", a.name))
+        };
+        set(&weights, a.opt.params())?;
+        a.opt.load_state(&adam, &get)?;
+        a.opt.step = match loaded.meta.groups.get(g) {
+            Some(m) if !legacy => m.adam_step,
+            _ => loaded.meta.actor_adam_step,
+        };
+    }
+    set("critic", learner.critic_opt.params())?;
     learner.critic_opt.load_state("adam.critic", &get)?;
-    learner.actor_opt.step = loaded.meta.actor_adam_step;
     learner.critic_opt.step = loaded.meta.critic_adam_step;
     Ok(())
 }
 
-/// The group a checkpoint stores: `None` for format 1, which stored none (its shapes are the
-/// env's: [`GroupMeta::for_spec`]).
-pub fn stored_group(loaded: &Loaded) -> Result<Option<&GroupMeta>> {
-    match loaded.meta.groups.as_slice() {
-        [one] => Ok(Some(one)),
-        [] => Ok(None),
-        more => Err(CoreError::Checkpoint(format!(
-            "{}: {} agent groups; this version trains one shared actor",
-            loaded.path.display(),
-            more.len()
-        ))),
+/// The groups a checkpoint stores as a plan under `algo` (the checkpoint's scenario's
+/// `[algorithm]`): `None` for format 1, which stored none (its shapes are the env's:
+/// [`GroupMeta::for_spec`]).
+pub fn stored_plan(loaded: &Loaded, algo: &AlgorithmConfig) -> Result<Option<GroupPlan>> {
+    if loaded.meta.groups.is_empty() {
+        return Ok(None);
     }
+    plan_of(&loaded.meta.groups, algo)
+        .map(Some)
+        .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", loaded.path.display())))
 }
 
-/// The learner of a checkpoint, its networks shaped by `group` (see [`stored_group`]) and `algo`
-/// (the checkpoint's scenario's `[algorithm]`), running on `threads` learner threads (0: one per
-/// core). No env is needed.
-pub fn load_learner(loaded: &Loaded, algo: &AlgorithmConfig, threads: usize, group: &GroupMeta) -> Result<Learner> {
+/// The learner of a checkpoint, its networks shaped by `plan` (see [`stored_plan`]) and `algo`,
+/// running on `threads` learner threads (0: one per core). No env is needed.
+pub fn load_learner(loaded: &Loaded, algo: &AlgorithmConfig, threads: usize, plan: &GroupPlan) -> Result<Learner> {
     // The seed does not matter: every weight is overwritten.
-    let mut learner = Learner::new(algo, group.observation_width, group.head, 0, candle_core::DType::F32)?;
+    let mut learner = Learner::new(algo, plan, 0, candle_core::DType::F32)?;
     learner.set_threads(threads)?;
     restore_learner(&mut learner, loaded)?;
     Ok(learner)
@@ -237,9 +321,9 @@ pub fn load(path: &Path) -> Result<Loaded> {
         .ok_or_else(|| err("no `macrpo` metadata: not a macrpo checkpoint".into()))?;
     let mut meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| err(format!("bad metadata: {e}")))?;
     match meta.format {
-        FORMAT_VERSION => {}
+        FORMAT_VERSION | 2 => {}
         1 => meta.curriculum = legacy_curriculum(json),
-        other => return Err(err(format!("format {other} is not one this version reads (1, {FORMAT_VERSION})"))),
+        other => return Err(err(format!("format {other} is not one this version reads (1 to {FORMAT_VERSION})"))),
     }
     let st = safetensors::SafeTensors::deserialize(&data).map_err(|e| err(e.to_string()))?;
     let mut tensors = HashMap::new();
@@ -278,8 +362,11 @@ mod tests {
             groups: vec![GroupMeta {
                 name: "shared".into(),
                 agents: vec!["a".into()],
+                slots: vec![0],
                 observation_width: 2,
                 head: ActionHead::Categorical { n: 2 },
+                hidden: 4,
+                adam_step: 7,
             }],
             curriculum: CurriculumState {
                 stage: 2,

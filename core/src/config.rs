@@ -163,6 +163,9 @@ pub struct AlgorithmConfig {
     /// Implementation of the networks (`fused` CPU kernels or candle's `stock` ops); not a
     /// hyperparameter: both compute the same function.
     pub kernels: Kernels,
+    /// Which agents share an actor (`[algorithm.groups]`, `crate::groups`): by the env's own
+    /// groups, one shared actor, one per agent, or a map; per-group actor sizes and rates.
+    pub groups: crate::groups::GroupsConfig,
 }
 
 impl Default for AlgorithmConfig {
@@ -193,6 +196,7 @@ impl Default for AlgorithmConfig {
             value_clip: 0.0,
             initial_log_std: 0.0,
             kernels: Kernels::Fused,
+            groups: crate::groups::GroupsConfig::default(),
         }
     }
 }
@@ -240,6 +244,7 @@ impl AlgorithmConfig {
         if !self.initial_log_std.is_finite() || self.initial_log_std.abs() > 10.0 {
             return Err(FieldError::new("initial_log_std", "must be within [-10, 10]".to_string()));
         }
+        self.groups.validate().map_err(|e| e.within("groups"))?;
         Ok(())
     }
 

@@ -10,8 +10,9 @@
 //! its own sequence for the actor. A discrete agent's action mask, when its env gives one, is
 //! applied to its logits before sampling or the argmax.
 
-use crate::config::{AlgorithmConfig, CriticInput};
-use crate::inference::{ActorRef, HostState, StepNet, critic_input_width, write_critic_input};
+use crate::config::AlgorithmConfig;
+use crate::groups::CriticLayout;
+use crate::inference::{ActorRef, HostState, StepNet};
 use crate::nn::Net;
 use crate::policy::ActionHead;
 use crate::{Result, config::Kernels};
@@ -29,51 +30,81 @@ pub enum Choice {
     Random,
 }
 
-/// The actor stepping every agent of a batch of envs, with the buffers of one step.
+/// One group's actor and its rows: the batched inference of the group's agents of every env.
 #[derive(Debug)]
-pub struct Driver<'a> {
+struct GroupRows<'a> {
     net: StepNet<'a>,
     head: ActionHead,
     log_std: Vec<f32>,
+    obs_dim: usize,
+    /// The rows (`e * N + k`) of the group's agents, env-major.
+    rows: Vec<usize>,
+    /// The recurrent state of each of `rows`.
+    state: HostState,
+    /// `[rows, obs_dim]`.
+    obs: Vec<f32>,
+    out: Vec<f32>,
+}
+
+/// Every group's actor stepping its agents of a batch of envs, with the buffers of one step.
+#[derive(Debug)]
+pub struct Driver<'a> {
+    groups: Vec<GroupRows<'a>>,
+    /// Per row, its group and its place among the group's rows.
+    place: Vec<(usize, usize)>,
     envs: usize,
     agents: usize,
-    obs_dim: usize,
-    /// The actor's recurrent state of every row; after [`Driver::observe`], the state the actor
-    /// steps from (episode starts already zeroed).
-    pub state: HostState,
-    obs: Vec<f32>,
+    action_stride: usize,
+    mask_stride: usize,
     active: Vec<bool>,
     starts: Vec<bool>,
     life_starts: Vec<bool>,
-    /// Per row, the allowed actions (`masked[row]`: the env gave a mask), `n` flags a row.
+    /// Per row, the allowed actions (`masked[row]`: the env gave a mask), `mask_stride` a row.
     masks: Vec<bool>,
     masked: Vec<bool>,
-    out: Vec<f32>,
     actions: Vec<f32>,
     log_probs: Vec<f32>,
     begin: bool,
 }
 
 impl<'a> Driver<'a> {
-    /// A driver of `actor` for `envs` envs of `agents` agents with observations of `obs_dim`.
-    pub fn new(actor: &ActorRef<'a>, envs: usize, agents: usize, obs_dim: usize) -> Result<Self> {
-        let rows = envs * agents;
+    /// A driver of `actor` (every group's) for `envs` envs of its plan's agents.
+    pub fn new(actor: &ActorRef<'a>, envs: usize) -> Result<Self> {
+        let plan = actor.plan;
+        let n = plan.agents();
+        let rows = envs * n;
+        let mut place = vec![(0, 0); rows];
+        let mut groups = Vec::with_capacity(plan.groups.len());
+        for (g, (spec, a)) in plan.groups.iter().zip(&actor.groups).enumerate() {
+            let members: Vec<usize> = (0..envs).flat_map(|e| spec.agents.iter().map(move |k| e * n + k)).collect();
+            for (p, row) in members.iter().enumerate() {
+                place[*row] = (g, p);
+            }
+            groups.push(GroupRows {
+                net: StepNet::new(a.net, actor.kernels)?,
+                head: a.head,
+                log_std: a.log_std.clone(),
+                obs_dim: spec.obs_dim,
+                state: HostState::zeros(members.len(), a.net.hidden()),
+                obs: vec![0.0; members.len() * spec.obs_dim],
+                out: Vec::with_capacity(members.len() * a.head.outputs()),
+                rows: members,
+            });
+        }
+        let (action_stride, mask_stride) = (plan.action_stride(), plan.mask_stride());
         Ok(Driver {
-            net: StepNet::new(actor.net, actor.kernels)?,
-            head: actor.head,
-            log_std: actor.log_std.clone(),
+            groups,
+            place,
             envs,
-            agents,
-            obs_dim,
-            state: HostState::zeros(rows, actor.net.hidden()),
-            obs: vec![0.0; rows * obs_dim],
+            agents: n,
+            action_stride,
+            mask_stride,
             active: vec![false; rows],
             starts: vec![true; envs],
             life_starts: vec![false; rows],
-            masks: vec![true; rows * actor.head.mask_width()],
+            masks: vec![true; rows * mask_stride],
             masked: vec![false; rows],
-            out: Vec::with_capacity(rows * actor.head.outputs()),
-            actions: vec![0.0; rows * actor.head.action_width()],
+            actions: vec![0.0; rows * action_stride],
             log_probs: vec![0.0; rows],
             begin: true,
         })
@@ -85,30 +116,34 @@ impl<'a> Driver<'a> {
     }
 
     /// Reads the envs' current observations (zeros for inactive agents) and zeroes the state of
-    /// every env whose episode starts now.
+    /// every env whose episode starts now and of every row where a life joins.
     pub fn observe(&mut self, envs: &VecEnv) {
-        let (n, d) = (self.agents, self.obs_dim);
+        let n = self.agents;
+        let ms = self.mask_stride;
         for (e, slot) in envs.slots().iter().enumerate() {
             let start = self.begin || slot.reset.is_some();
             self.starts[e] = start;
             let cur = slot.current();
-            let mw = self.head.mask_width();
             for k in 0..n {
                 let row = e * n + k;
+                let (g, p) = self.place[row];
+                let group = &mut self.groups[g];
                 let active = slot.active[k];
                 let life_start = active && (start || slot.starting[k]);
                 if start || life_start {
-                    self.state.reset_row(row);
+                    group.state.reset_row(p);
                 }
                 self.active[row] = active;
                 self.life_starts[row] = life_start;
-                let dst = &mut self.obs[row * d..(row + 1) * d];
+                let d = group.obs_dim;
+                let dst = &mut group.obs[p * d..(p + 1) * d];
                 let mask = &cur.agents[k].action_mask;
+                let mw = group.head.mask_width();
                 self.masked[row] = active && !mask.is_empty() && mask.len() == mw;
                 if active {
                     dst.copy_from_slice(&cur.agents[k].obs);
                     if self.masked[row] {
-                        self.masks[row * mw..(row + 1) * mw].copy_from_slice(mask);
+                        self.masks[row * ms..row * ms + mw].copy_from_slice(mask);
                     }
                 } else {
                     dst.fill(0.0);
@@ -118,31 +153,35 @@ impl<'a> Driver<'a> {
         self.begin = false;
     }
 
-    /// Runs the actor on the observed rows (advancing the state) and chooses the active agents'
-    /// actions, drawing from `rng` row by row.
+    /// Runs every group's actor on its observed rows (advancing their states) and chooses the
+    /// active agents' actions, drawing from `rng` row by row in row order.
     pub fn act(&mut self, choice: Choice, rng: &mut ChaCha8Rng) -> Result<()> {
-        let rows = self.envs * self.agents;
         if choice != Choice::Random {
-            self.net.step(&self.obs, rows, &mut self.state, &mut self.out)?;
+            for g in &mut self.groups {
+                g.net.step(&g.obs, g.rows.len(), &mut g.state, &mut g.out)?;
+            }
         }
-        let (aw, width) = (self.head.action_width(), self.head.outputs());
-        for row in 0..rows {
+        let (aw, ms) = (self.action_stride, self.mask_stride);
+        for row in 0..self.envs * self.agents {
             let act = &mut self.actions[row * aw..(row + 1) * aw];
             if !self.active[row] {
                 act.fill(0.0);
                 self.log_probs[row] = 0.0;
                 continue;
             }
-            let mw = self.head.mask_width();
-            let mask = self.masked[row].then(|| &self.masks[row * mw..(row + 1) * mw]);
+            let (g, p) = self.place[row];
+            let group = &self.groups[g];
+            let (width, mw) = (group.head.outputs(), group.head.mask_width());
+            let act = &mut act[..group.head.action_width()];
+            let mask = self.masked[row].then(|| &self.masks[row * ms..row * ms + mw]);
             self.log_probs[row] = match choice {
                 Choice::Random => {
-                    self.head.random(mask, rng, act);
+                    group.head.random(mask, rng, act);
                     0.0
                 }
-                Choice::Sample | Choice::Mode => self.head.sample(
-                    &self.out[row * width..(row + 1) * width],
-                    &self.log_std,
+                Choice::Sample | Choice::Mode => group.head.sample(
+                    &group.out[p * width..(p + 1) * width],
+                    &group.log_std,
                     mask,
                     choice == Choice::Mode,
                     rng,
@@ -163,7 +202,7 @@ impl<'a> Driver<'a> {
         self.envs
     }
 
-    /// Agents per env.
+    /// Agent slots per env.
     pub fn agents(&self) -> usize {
         self.agents
     }
@@ -183,21 +222,39 @@ impl<'a> Driver<'a> {
         self.life_starts[row]
     }
 
+    /// The group of `row`'s agent.
+    pub fn group(&self, row: usize) -> usize {
+        self.place[row].0
+    }
+
     /// The action mask of `row` at this step, if its env gave one.
     pub fn action_mask(&self, row: usize) -> Option<&[bool]> {
-        let mw = self.head.mask_width();
-        self.masked[row].then(|| &self.masks[row * mw..(row + 1) * mw])
+        let (g, _) = self.place[row];
+        let (ms, mw) = (self.mask_stride, self.groups[g].head.mask_width());
+        self.masked[row].then(|| &self.masks[row * ms..row * ms + mw])
     }
 
-    /// The observation of `row` at this step (zeros when inactive).
+    /// The observation of `row` at this step (zeros when inactive), its group's width.
     pub fn obs(&self, row: usize) -> &[f32] {
-        &self.obs[row * self.obs_dim..(row + 1) * self.obs_dim]
+        let (g, p) = self.place[row];
+        let d = self.groups[g].obs_dim;
+        &self.groups[g].obs[p * d..(p + 1) * d]
     }
 
-    /// The action chosen for `row` (zeros when inactive).
+    /// The recurrent state `(h, c)` `row`'s actor steps from at this step (after
+    /// [`Driver::observe`]: episode and life starts already zeroed).
+    pub fn actor_state(&self, row: usize) -> (&[f32], &[f32]) {
+        let (g, p) = self.place[row];
+        let s = &self.groups[g].state;
+        let hd = s.hidden;
+        (&s.h[p * hd..(p + 1) * hd], &s.c[p * hd..(p + 1) * hd])
+    }
+
+    /// The action chosen for `row` (zeros when inactive), its group's width.
     pub fn action(&self, row: usize) -> &[f32] {
-        let aw = self.head.action_width();
-        &self.actions[row * aw..(row + 1) * aw]
+        let (g, _) = self.place[row];
+        let aw = self.action_stride;
+        &self.actions[row * aw..row * aw + self.groups[g].head.action_width()]
     }
 
     /// The log-probability of `row`'s action under the policy (0 when inactive or random).
@@ -232,6 +289,20 @@ pub fn play(
     rng: &mut ChaCha8Rng,
     hooks: &mut impl Hooks,
 ) -> Result<()> {
+    let spec = envs.spec();
+    if spec.num_agents() != driver.agents() || envs.len() != driver.envs() {
+        return Err(crate::CoreError::Config(macrpo_env::FieldError::new(
+            "env",
+            format!(
+                "{} envs of `{}` with {} agents, the actors were built for {} envs of {} agents",
+                envs.len(),
+                spec.name,
+                spec.num_agents(),
+                driver.envs(),
+                driver.agents()
+            ),
+        )));
+    }
     loop {
         driver.observe(envs);
         hooks.observed(driver)?;
@@ -252,9 +323,8 @@ pub fn play(
 #[derive(Debug)]
 pub struct CriticStepper<'a> {
     net: StepNet<'a>,
-    input: CriticInput,
+    layout: CriticLayout,
     meta: bool,
-    head: ActionHead,
     state: HostState,
     prev: Vec<Option<Vec<f32>>>,
     row: Vec<f32>,
@@ -263,25 +333,24 @@ pub struct CriticStepper<'a> {
 }
 
 impl<'a> CriticStepper<'a> {
-    /// The critic `net` of a learner trained with `algo`, for the rows of a [`Driver`] of `envs`
-    /// envs, `agents` agents and observations of `obs_dim`.
+    /// The critic `net` of a learner trained with `algo`, whose input rows are laid out by
+    /// `layout`, for the rows of a [`Driver`] of `envs` envs of `agents` agent slots.
     pub fn new(
         net: &'a Net,
         kernels: Kernels,
         algo: &AlgorithmConfig,
-        head: ActionHead,
-        (envs, agents, obs_dim): (usize, usize, usize),
+        layout: &CriticLayout,
+        (envs, agents): (usize, usize),
     ) -> Result<Self> {
         let meta = algo.variant.meta_trajectory();
         let hidden = net.hidden();
         Ok(CriticStepper {
             net: StepNet::new(net, kernels)?,
-            input: algo.critic_input,
+            layout: layout.clone(),
             meta,
-            head,
             state: HostState::zeros(if meta { envs } else { envs * agents }, hidden),
             prev: vec![None; envs * agents],
-            row: vec![0.0; critic_input_width(obs_dim, algo.critic_input, head)],
+            row: vec![0.0; layout.width],
             one: HostState::zeros(1, hidden),
             value: Vec::with_capacity(1),
         })
@@ -309,7 +378,7 @@ impl<'a> CriticStepper<'a> {
                 if !driver.active(row) {
                     continue;
                 }
-                write_critic_input(driver.obs(row), self.prev[row].as_deref(), self.input, self.head, &mut self.row);
+                self.layout.write(driver.group(row), driver.obs(row), self.prev[row].as_deref(), &mut self.row);
                 let slot = if self.meta { e } else { row };
                 self.one.h.copy_from_slice(&self.state.h[slot * hd..(slot + 1) * hd]);
                 self.one.c.copy_from_slice(&self.state.c[slot * hd..(slot + 1) * hd]);

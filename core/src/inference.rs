@@ -4,31 +4,12 @@
 //! ([`crate::rollout::evaluate_critic_and_advantages`]).
 
 use crate::Result;
-use crate::config::{CriticInput, Kernels};
+use crate::config::Kernels;
 use crate::fused::{HostNet, StepScratch};
+use crate::groups::GroupPlan;
 use crate::nn::{LstmState, Net};
 use crate::policy::ActionHead;
 use candle_core::Tensor;
-
-/// Writes a critic input row into `out`: the observation, then, if the critic reads it, the
-/// agent's previous action in its episode ([`encode_action`]; zeros when it has none).
-pub fn write_critic_input(
-    obs: &[f32],
-    prev_action: Option<&[f32]>,
-    input: CriticInput,
-    head: ActionHead,
-    out: &mut [f32],
-) {
-    let d = obs.len();
-    out[..d].copy_from_slice(obs);
-    if input == CriticInput::ObservationAndPreviousAction {
-        let rest = &mut out[d..];
-        rest.fill(0.0);
-        if let Some(a) = prev_action {
-            encode_action(head, a, rest);
-        }
-    }
-}
 
 /// Writes an action as critic input: one-hot for discrete, the vector for continuous.
 pub fn encode_action(head: ActionHead, action: &[f32], out: &mut [f32]) {
@@ -43,41 +24,37 @@ pub fn encode_action(head: ActionHead, action: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Width of the critic's input for observations of `obs_dim` numbers.
-pub fn critic_input_width(obs_dim: usize, input: CriticInput, head: ActionHead) -> usize {
-    match input {
-        CriticInput::Observation => obs_dim,
-        CriticInput::ObservationAndPreviousAction => obs_dim + action_input_width(head),
-    }
-}
-
-/// Numbers an action takes as critic input.
-pub fn action_input_width(head: ActionHead) -> usize {
-    head.outputs()
-}
-
-/// The actor as the episode loop uses it.
+/// One group's actor as the episode loop uses it.
 #[derive(Debug)]
-pub struct ActorRef<'a> {
+pub struct GroupActorRef<'a> {
     /// The actor network.
     pub net: &'a Net,
-    /// Which implementation runs it.
-    pub kernels: Kernels,
     /// Its head.
     pub head: ActionHead,
     /// The Gaussian log-std (empty for categorical).
     pub log_std: Vec<f32>,
 }
 
+/// Every group's actor as the episode loop uses it.
+#[derive(Debug)]
+pub struct ActorRef<'a> {
+    /// Per group, its actor.
+    pub groups: Vec<GroupActorRef<'a>>,
+    /// Which agent is in which group.
+    pub plan: &'a GroupPlan,
+    /// Which implementation runs them.
+    pub kernels: Kernels,
+}
+
 impl<'a> ActorRef<'a> {
-    /// The actor of `learner` as it is now.
+    /// The actors of `learner` as they are now.
     pub fn of(learner: &'a crate::ppo::Learner) -> Result<Self> {
-        Ok(ActorRef {
-            net: &learner.actor,
-            kernels: learner.kernels,
-            head: learner.head,
-            log_std: learner.log_std_host()?,
-        })
+        let groups = learner
+            .actors
+            .iter()
+            .map(|a| Ok(GroupActorRef { net: &a.net, head: a.head, log_std: a.log_std_host()? }))
+            .collect::<Result<_>>()?;
+        Ok(ActorRef { groups, plan: &learner.plan, kernels: learner.kernels })
     }
 }
 

@@ -10,6 +10,7 @@ pub mod config;
 pub mod episode;
 pub mod error;
 pub mod fused;
+pub mod groups;
 pub mod inference;
 pub mod nn;
 pub mod policy;

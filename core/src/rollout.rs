@@ -7,13 +7,11 @@
 //! a window shorter than `L` (end of a segment) is padded and masked when batched.
 
 use crate::advantage::{Combination, EnvSteps, joint_advantage_and_returns};
-use crate::config::{AdvantageDivisor, AlgorithmConfig, CriticInput};
+use crate::config::{AdvantageDivisor, AlgorithmConfig};
 use crate::episode::{Choice, Driver, Hooks, play};
-pub use crate::inference::{
-    ActorRef, HostState, StepNet, action_input_width, critic_input_width, encode_action, write_critic_input,
-};
+use crate::groups::{CriticLayout, GroupPlan};
+pub use crate::inference::{ActorRef, GroupActorRef, HostState, StepNet, encode_action};
 use crate::nn::Net;
-use crate::policy::ActionHead;
 use crate::{CoreError, Result};
 use macrpo_env::VecEnv;
 use rand::seq::SliceRandom;
@@ -35,6 +33,17 @@ pub struct Peek {
     pub input: Vec<f32>,
 }
 
+/// One group's actor windows: one sequence per life of each of its agents.
+#[derive(Debug, Clone, Default)]
+pub struct ActorWindows {
+    /// The windows.
+    pub windows: Vec<Window>,
+    /// The actor state at each window's start: `h` then `c`, `2 * hidden` numbers per window.
+    pub states: Vec<f32>,
+    /// The group actor's hidden width.
+    pub hidden: usize,
+}
+
 /// One iteration's data.
 #[derive(Debug, Clone, Default)]
 pub struct Rollout {
@@ -42,15 +51,18 @@ pub struct Rollout {
     pub envs: usize,
     /// Steps T per env.
     pub steps: usize,
-    /// Possible agents N.
+    /// Agent slots N.
     pub agents: usize,
-    /// Observation width.
-    pub obs_dim: usize,
-    /// Action width (1 for discrete).
-    pub action_width: usize,
-    /// Observations `[E*T*N, obs_dim]` (zeros where inactive).
+    /// Numbers per agent-step in `obs`: the widest group's observation (a narrower group's
+    /// observation is at the start of its row).
+    pub obs_stride: usize,
+    /// Numbers per agent-step in `actions`: the widest group's action (1 for discrete).
+    pub action_stride: usize,
+    /// Per agent slot, its group (`plan.of_agent`), with each group's widths and head.
+    pub plan: GroupPlan,
+    /// Observations `[E*T*N, obs_stride]` (zeros where inactive).
     pub obs: Vec<f32>,
-    /// Actions taken `[E*T*N, action_width]`.
+    /// Actions taken `[E*T*N, action_stride]`.
     pub actions: Vec<f32>,
     /// Log-probabilities of the actions under the collecting policy.
     pub log_probs: Vec<f32>,
@@ -69,17 +81,15 @@ pub struct Rollout {
     /// A life starts in this slot at this step (its first step in the episode, or it joined):
     /// its own actor sequence and, without a previous action, its first critic input.
     pub life_start: Vec<bool>,
-    /// The allowed actions of each agent-step, `mask_width` flags each (`[E*T*N, n]`), when
-    /// any agent of the rollout had an action mask; empty otherwise (all allowed).
+    /// The allowed actions of each agent-step, `mask_stride` flags each, when any agent of
+    /// the rollout had an action mask; empty otherwise (all allowed).
     pub masks: Vec<bool>,
-    /// Flags per agent-step in `masks` (the categorical head's `n`).
-    pub mask_width: usize,
+    /// Flags per agent-step in `masks` (the most actions of any categorical group).
+    pub mask_stride: usize,
     /// Final observations to value (truncations and the rollout end).
     pub peeks: Vec<Peek>,
-    /// The actor's windows, one sequence per (env, agent).
-    pub actor_windows: Vec<Window>,
-    /// Actor state at each window's start: `h` then `c`, `2 * H` numbers per window.
-    pub actor_states: Vec<f32>,
+    /// Per group, its actor's windows.
+    pub actor: Vec<ActorWindows>,
     /// The critic's windows, over the meta-trajectory or per agent.
     pub critic_windows: Vec<Window>,
     /// Critic state at each critic window's start, `2 * Hc` numbers per window.
@@ -106,21 +116,36 @@ impl Rollout {
         (e * self.steps + t) * self.agents + k
     }
 
-    /// Width of a critic input row.
-    pub fn critic_width(&self, input: CriticInput, head: ActionHead) -> usize {
-        critic_input_width(self.obs_dim, input, head)
+    /// The group of the agent of step `i`.
+    pub fn group_of_step(&self, i: usize) -> usize {
+        self.plan.of_agent[i % self.agents]
     }
 
-    /// Writes the critic's input row for step `i` into `out` ([`write_critic_input`] with the
-    /// agent's previous action in this episode).
-    pub fn critic_row(&self, i: usize, input: CriticInput, head: ActionHead, out: &mut [f32]) {
-        let d = self.obs_dim;
+    /// The observation of step `i`, its group's width.
+    pub fn obs_of(&self, i: usize) -> &[f32] {
+        let d = self.plan.groups[self.group_of_step(i)].obs_dim;
+        &self.obs[i * self.obs_stride..i * self.obs_stride + d]
+    }
+
+    /// The action of step `i`, its group's width.
+    pub fn action_of(&self, i: usize) -> &[f32] {
+        let w = self.plan.groups[self.group_of_step(i)].head.action_width();
+        &self.actions[i * self.action_stride..i * self.action_stride + w]
+    }
+
+    /// Writes the critic's input row for step `i` into `out` (`layout` with the agent's
+    /// previous action in its life).
+    pub fn critic_row(&self, i: usize, layout: &CriticLayout, out: &mut [f32]) {
         let t = (i / self.agents) % self.steps;
         let e = i / (self.agents * self.steps);
         let first = t == 0 || self.episode_start[e * self.steps + t] || self.life_start[i];
-        let aw = self.action_width;
-        let prev = (!first).then(|| &self.actions[(i - self.agents) * aw..][..aw]);
-        write_critic_input(&self.obs[i * d..(i + 1) * d], prev, input, head, out);
+        let prev = (!first).then(|| self.action_of(i - self.agents));
+        layout.write(self.group_of_step(i), self.obs_of(i), prev, out);
+    }
+
+    /// Actor windows of every group.
+    pub fn actor_window_count(&self) -> usize {
+        self.actor.iter().map(|a| a.windows.len()).sum()
     }
 }
 
@@ -133,21 +158,31 @@ pub fn collect(
     seq_len: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<Rollout> {
-    let spec = vec.spec().clone();
-    let n = spec.num_agents();
+    let plan = actor.plan.clone();
+    let n = plan.agents();
     let e_count = vec.len();
-    let obs_dim = spec.shared_observation_width()?;
-    let aw = actor.head.action_width();
+    if vec.spec().num_agents() != n {
+        return Err(CoreError::Config(macrpo_env::FieldError::new(
+            "env",
+            format!("env `{}` has {} agents, the actors' groups {n}", vec.spec().name, vec.spec().num_agents()),
+        )));
+    }
+    let (obs_stride, aw) = (plan.obs_stride(), plan.action_stride());
     let total = e_count * steps * n;
     let rows = e_count * n;
+    let actor_windows =
+        actor.groups.iter().map(|a| ActorWindows { hidden: a.net.hidden(), ..Default::default() }).collect();
     let mut c = Collector {
         r: Rollout {
             envs: e_count,
             steps,
             agents: n,
-            obs_dim,
-            action_width: aw,
-            obs: vec![0.0; total * obs_dim],
+            obs_stride,
+            action_stride: aw,
+            mask_stride: plan.mask_stride(),
+            plan,
+            actor: actor_windows,
+            obs: vec![0.0; total * obs_stride],
             actions: vec![0.0; total * aw],
             log_probs: vec![0.0; total],
             rewards: vec![0.0; total],
@@ -157,12 +192,10 @@ pub fn collect(
             continues: vec![false; total],
             episode_start: vec![false; e_count * steps],
             life_start: vec![false; total],
-            mask_width: actor.head.mask_width(),
             ..Default::default()
         },
         t: 0,
         seq_len,
-        hidden: actor.net.hidden(),
         seg_pos: vec![0; rows],
         open_window: vec![usize::MAX; rows],
         scores: vec![0.0; e_count],
@@ -172,10 +205,10 @@ pub fn collect(
     if steps == 0 {
         return Ok(c.r);
     }
-    let mut driver = Driver::new(actor, e_count, n, obs_dim)?;
+    let mut driver = Driver::new(actor, e_count)?;
     play(vec, &mut driver, Choice::Sample, rng, &mut c)?;
     if c.discarded {
-        drop_discarded_steps(&mut c.r, c.hidden);
+        drop_discarded_steps(&mut c.r);
     }
     Ok(c.r)
 }
@@ -186,7 +219,6 @@ struct Collector {
     /// The step being played.
     t: usize,
     seq_len: usize,
-    hidden: usize,
     /// Per row: steps into the current episode segment.
     seg_pos: Vec<usize>,
     /// Per row: the actor window being filled.
@@ -200,8 +232,8 @@ struct Collector {
 
 impl Hooks for Collector {
     fn observed(&mut self, d: &Driver<'_>) -> Result<()> {
-        let (r, t, hd) = (&mut self.r, self.t, self.hidden);
-        let (n, obs_dim) = (r.agents, r.obs_dim);
+        let (r, t) = (&mut self.r, self.t);
+        let (n, stride) = (r.agents, r.obs_stride);
         for e in 0..r.envs {
             let start = d.episode_starts(e);
             r.episode_start[e * r.steps + t] = start;
@@ -215,21 +247,24 @@ impl Hooks for Collector {
                     self.seg_pos[row] = 0;
                 }
                 if active {
-                    r.obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(d.obs(row));
+                    let obs = d.obs(row);
+                    r.obs[i * stride..i * stride + obs.len()].copy_from_slice(obs);
                     if let Some(mask) = d.action_mask(row) {
-                        let mw = r.mask_width;
+                        let ms = r.mask_stride;
                         if r.masks.is_empty() {
-                            r.masks = vec![true; r.active.len() * mw];
+                            r.masks = vec![true; r.active.len() * ms];
                         }
-                        r.masks[i * mw..(i + 1) * mw].copy_from_slice(mask);
+                        r.masks[i * ms..i * ms + mask.len()].copy_from_slice(mask);
                     }
+                    let group = &mut r.actor[d.group(row)];
                     if self.seg_pos[row].is_multiple_of(self.seq_len) {
-                        self.open_window[row] = r.actor_windows.len();
-                        r.actor_windows.push(Window::default());
-                        r.actor_states.extend_from_slice(&d.state.h[row * hd..(row + 1) * hd]);
-                        r.actor_states.extend_from_slice(&d.state.c[row * hd..(row + 1) * hd]);
+                        self.open_window[row] = group.windows.len();
+                        group.windows.push(Window::default());
+                        let (h, c) = d.actor_state(row);
+                        group.states.extend_from_slice(h);
+                        group.states.extend_from_slice(c);
                     }
-                    r.actor_windows[self.open_window[row]].steps.push(i);
+                    group.windows[self.open_window[row]].steps.push(i);
                     self.seg_pos[row] += 1;
                 }
             }
@@ -239,12 +274,13 @@ impl Hooks for Collector {
 
     fn acted(&mut self, d: &Driver<'_>) -> Result<()> {
         let (r, t) = (&mut self.r, self.t);
-        let aw = r.action_width;
+        let aw = r.action_stride;
         for row in 0..r.envs * r.agents {
             let i = r.index(row / r.agents, t, row % r.agents);
             if r.active[i] {
                 r.log_probs[i] = d.log_prob(row);
-                r.actions[i * aw..(i + 1) * aw].copy_from_slice(d.action(row));
+                let a = d.action(row);
+                r.actions[i * aw..i * aw + a.len()].copy_from_slice(a);
             }
         }
         Ok(())
@@ -302,17 +338,20 @@ impl Hooks for Collector {
 
 /// Removes the actor windows and final-observation peeks of steps marked inactive after
 /// collection (a lost episode's): a window lies inside one episode, so it goes whole.
-fn drop_discarded_steps(r: &mut Rollout, hidden: usize) {
-    let keep: Vec<bool> = r.actor_windows.iter().map(|w| w.steps.iter().all(|&i| r.active[i])).collect();
-    let mut states = Vec::with_capacity(r.actor_states.len());
-    for (w, kept) in keep.iter().enumerate() {
-        if *kept {
-            states.extend_from_slice(&r.actor_states[w * 2 * hidden..(w + 1) * 2 * hidden]);
+fn drop_discarded_steps(r: &mut Rollout) {
+    for group in &mut r.actor {
+        let hidden = group.hidden;
+        let keep: Vec<bool> = group.windows.iter().map(|w| w.steps.iter().all(|&i| r.active[i])).collect();
+        let mut states = Vec::with_capacity(group.states.len());
+        for (w, kept) in keep.iter().enumerate() {
+            if *kept {
+                states.extend_from_slice(&group.states[w * 2 * hidden..(w + 1) * 2 * hidden]);
+            }
         }
+        let mut kept = keep.iter();
+        group.windows.retain(|_| kept.next().copied().unwrap_or(false));
+        group.states = states;
     }
-    let mut kept = keep.iter();
-    r.actor_windows.retain(|_| kept.next().copied().unwrap_or(false));
-    r.actor_states = states;
     let active = &r.active;
     r.peeks.retain(|p| active[p.at]);
 }
@@ -375,12 +414,11 @@ fn critic_sequences(r: &Rollout, meta: bool) -> Vec<Vec<Item>> {
 pub fn evaluate_critic_and_advantages(
     r: &mut Rollout,
     critic: &Net,
-    head: ActionHead,
+    layout: &CriticLayout,
     cfg: &AlgorithmConfig,
 ) -> Result<()> {
     let meta = cfg.variant.meta_trajectory();
-    let input = cfg.critic_input;
-    let cw = r.critic_width(input, head);
+    let cw = layout.width;
     let seqs = critic_sequences(r, meta);
     let hd = critic.hidden();
     let total = r.envs * r.steps * r.agents;
@@ -413,11 +451,10 @@ pub fn evaluate_critic_and_advantages(
     r.critic_states = vec![0.0; r.critic_windows.len() * 2 * hd];
     let mut row = vec![0.0f32; cw];
     let fill = |r: &Rollout, item: Item, row: &mut [f32]| match item {
-        Item::Real { i, .. } => r.critic_row(i, input, head, row),
+        Item::Real { i, .. } => r.critic_row(i, layout, row),
         Item::Peek { p, .. } => {
             let peek = &r.peeks[p];
-            let aw = r.action_width;
-            write_critic_input(&peek.input, Some(&r.actions[peek.at * aw..(peek.at + 1) * aw]), input, head, row);
+            layout.write(r.group_of_step(peek.at), &peek.input, Some(r.action_of(peek.at)), row);
         }
     };
     if !cfg.variant.recurrent() {
@@ -578,7 +615,7 @@ pub fn shuffled(count: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
 
 /// Checks that a rollout has data to train on.
 pub fn ensure_trainable(r: &Rollout) -> Result<()> {
-    if r.actor_windows.is_empty() || r.critic_windows.is_empty() {
+    if r.actor_window_count() == 0 || r.critic_windows.is_empty() {
         return Err(CoreError::Config(macrpo_env::FieldError::new(
             "run.steps_per_iteration",
             "the rollout produced no training windows",
@@ -599,8 +636,9 @@ mod tests {
             envs: e,
             steps: t,
             agents: n,
-            obs_dim: 1,
-            action_width: 1,
+            obs_stride: 1,
+            action_stride: 1,
+            plan: GroupPlan::single(n, 1, crate::policy::ActionHead::Categorical { n: 2 }, 4, 1e-3),
             obs: (0..total).map(|i| i as f32).collect(),
             actions: vec![0.0; total],
             log_probs: vec![0.0; total],
@@ -665,7 +703,8 @@ mod tests {
         let mut r = tiny_rollout();
         let critic = Net::new(0, 1, 4, 1, true, 1.0, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
         let cfg = AlgorithmConfig { sequence_length: 2, ..Default::default() };
-        evaluate_critic_and_advantages(&mut r, &critic, ActionHead::Categorical { n: 2 }, &cfg).unwrap();
+        let layout = r.plan.critic_layout(cfg.critic_input);
+        evaluate_critic_and_advantages(&mut r, &critic, &layout, &cfg).unwrap();
         let w: Vec<Vec<usize>> = r.critic_windows.iter().map(|w| w.steps.clone()).collect();
         assert_eq!(w, vec![vec![2, 0], vec![1, 5], vec![3], vec![8, 6], vec![7, 11], vec![9, 10]]);
         // Windows that start an episode start from the zero state.

@@ -8,7 +8,7 @@
 use crate::checkpoint::{self, CheckpointMeta, CurriculumState, FORMAT_VERSION, GroupMeta};
 use crate::config::AlgorithmConfig;
 use crate::episode::{Choice, Driver, Hooks, play};
-use crate::policy::ActionHead;
+use crate::groups::GroupPlan;
 use crate::ppo::{Learner, UpdateStats};
 use crate::rollout::{self, ActorRef};
 use crate::{CoreError, Result};
@@ -239,12 +239,10 @@ impl Trainer {
         run.validate().map_err(|e| e.within("run"))?;
         let envs = envs_in(0..run.envs, make_env)?;
         let eval_envs = eval_envs(&run, make_env)?;
-        let spec = envs.spec();
-        let obs_dim = spec.shared_observation_width()?;
-        let head = ActionHead::for_space(spec.shared_action_space()?)?;
+        let plan = GroupPlan::resolve(envs.spec(), &algo)?;
         let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
         let net_seed: u64 = rng.random();
-        let mut learner = Learner::new(&algo, obs_dim, head, net_seed, DType::F32)?;
+        let mut learner = Learner::new(&algo, &plan, net_seed, DType::F32)?;
         learner.set_threads(run.tensor_threads)?;
         Ok(Trainer {
             algo,
@@ -261,15 +259,12 @@ impl Trainer {
 
     /// Rebuilds the training and evaluation envs from `make_env` (a curriculum stage changed
     /// their settings); the networks, optimizers and RNG stay. The new envs must have the same
-    /// agents, observation width and action space.
+    /// agents, groups and spaces.
     pub fn replace_envs(&mut self, make_env: EnvFactory<'_>) -> Result<()> {
         let envs = envs_in(0..self.run.envs, make_env)?;
         let eval_envs = eval_envs(&self.run, make_env)?;
         let (old, new) = (self.envs.spec(), envs.spec());
-        if old.agents != new.agents
-            || old.shared_observation_width()? != new.shared_observation_width()?
-            || old.shared_action_space()? != new.shared_action_space()?
-        {
+        if old.agents != new.agents || GroupPlan::resolve(new, &self.algo)? != self.learner.plan {
             return Err(CoreError::Config(FieldError::new(
                 "env",
                 format!("the new env settings change the agents or spaces of `{}`", old.name),
@@ -313,12 +308,11 @@ impl Trainer {
             return Ok(None);
         }
         let t1 = Instant::now();
-        rollout::evaluate_critic_and_advantages(&mut r, &self.learner.critic, self.learner.head, cfg)?;
+        rollout::evaluate_critic_and_advantages(&mut r, &self.learner.critic, &self.learner.layout, cfg)?;
         rollout::ensure_trainable(&r)?;
         report.advantage_s = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
-        let lr = (report.actor_lr, report.critic_lr);
-        match self.learner.update(&r, cfg, &mut self.rng, lr, stop)? {
+        match self.learner.update(&r, cfg, &mut self.rng, self.iteration, stop)? {
             Some(stats) => report.update = stats,
             None => return Ok(None),
         }
@@ -355,10 +349,10 @@ impl Trainer {
             iteration: self.iteration,
             env_steps: self.env_steps,
             rng: self.rng.clone(),
-            actor_adam_step: self.learner.actor_opt.step,
+            actor_adam_step: self.learner.actors.first().map_or(0, |a| a.opt.step),
             critic_adam_step: self.learner.critic_opt.step,
             scenario: scenario.to_string(),
-            groups: vec![GroupMeta::for_spec(self.envs.spec())?],
+            groups: GroupMeta::of_learner(&self.learner, &self.envs.spec().agents),
             curriculum: self.curriculum.clone(),
         };
         checkpoint::save(path, &checkpoint::learner_tensors(&self.learner)?, &meta)
@@ -420,8 +414,6 @@ pub fn evaluate(
         return Ok(EvalReport::default());
     }
     let e_count = envs.len();
-    let n = envs.spec().num_agents();
-    let obs_dim = envs.spec().shared_observation_width()?;
     let mut eval_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e7a1);
     let seeds: Vec<u64> = (0..e_count).map(|_| eval_rng.random()).collect();
     envs.reset_all(&seeds)?;
@@ -437,7 +429,7 @@ pub fn evaluate(
         EvalPolicy::Stochastic => Choice::Sample,
         EvalPolicy::Random => Choice::Random,
     };
-    let mut driver = Driver::new(&ActorRef::of(learner)?, e_count, n, obs_dim)?;
+    let mut driver = Driver::new(&ActorRef::of(learner)?, e_count)?;
     play(envs, &mut driver, choice, &mut eval_rng, &mut scorer)?;
     Ok(EvalReport::of(&scorer.scores).with_metrics(&scorer.metrics))
 }

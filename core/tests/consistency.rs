@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
 use macrpo_core::config::{AlgorithmConfig, Variant};
+use macrpo_core::groups::GroupPlan;
 use macrpo_core::policy::ActionHead;
 use macrpo_core::ppo::Learner;
 use macrpo_core::rollout::{self, ActorRef};
@@ -23,14 +24,15 @@ fn check(variant: Variant, seq_len: usize) {
         critic_hidden: 16,
         ..Default::default()
     };
-    let learner = Learner::new(&cfg, 18, ActionHead::Categorical { n: 5 }, 9, candle_core::DType::F32).unwrap();
+    let plan = GroupPlan::single(3, 18, ActionHead::Categorical { n: 5 }, cfg.actor_hidden, cfg.actor_lr);
+    let learner = Learner::new(&cfg, &plan, 9, candle_core::DType::F32).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-    let actor = ActorRef { net: &learner.actor, kernels: learner.kernels, head: learner.head, log_std: vec![] };
+    let actor = ActorRef::of(&learner).unwrap();
     let mut r = rollout::collect(&mut vec, &actor, 60, seq_len, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(3, 3, true, &mut rng);
-    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, learner.head, &cfg).unwrap();
-    let all: Vec<usize> = (0..r.actor_windows.len()).collect();
-    let (_, stats) = learner.actor_loss(&r, &all, &cfg).unwrap();
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
+    let all: Vec<usize> = (0..r.actor[0].windows.len()).collect();
+    let (_, stats) = learner.actor_loss(&r, 0, &all, &cfg).unwrap();
     assert!(stats[2].abs() < 1e-5, "approx kl before any update: {}", stats[2]);
     assert_eq!(stats[3], 0.0, "clip fraction before any update");
     // Critic: with targets = values the loss is 0 when windows reproduce the rollout's values.
@@ -41,7 +43,7 @@ fn check(variant: Variant, seq_len: usize) {
     assert!(loss < 1e-10, "critic windows disagree with the rollout's values: {loss}");
     // Windows cover every active step exactly once.
     let mut seen = vec![0; r.active.len()];
-    for w in &r.actor_windows {
+    for w in &r.actor[0].windows {
         assert!(w.steps.len() <= seq_len && !w.steps.is_empty());
         w.steps.iter().for_each(|&i| seen[i] += 1);
     }
@@ -49,10 +51,10 @@ fn check(variant: Variant, seq_len: usize) {
     // Actor windows start from the zero state exactly at episode starts (state stored after
     // the reset), and from the carried state elsewhere.
     let hd = 16;
-    for (w, win) in r.actor_windows.iter().enumerate() {
+    for (w, win) in r.actor[0].windows.iter().enumerate() {
         let i = win.steps[0];
         let (e, t) = (i / (r.agents * r.steps), (i / r.agents) % r.steps);
-        let state = &r.actor_states[w * 2 * hd..(w + 1) * 2 * hd];
+        let state = &r.actor[0].states[w * 2 * hd..(w + 1) * 2 * hd];
         if r.episode_start[e * r.steps + t] {
             assert!(state.iter().all(|v| *v == 0.0), "window {w} at an episode start has a state");
         } else if variant.recurrent() {
@@ -71,4 +73,73 @@ fn training_forward_reproduces_the_rollout_lstm_icf() {
 fn training_forward_reproduces_the_rollout_other_variants() {
     check(Variant::LstmIca, 4);
     check(Variant::FfNic, 3);
+}
+
+mod common;
+
+/// Two groups (a masked discrete pilot, Gaussian cargo agents) and lives that join, leave and
+/// reuse a slot: before any update every group's ratios are 1, the critic's windows reproduce
+/// the rollout's values, and the windows cover every step of every life exactly once.
+#[test]
+fn training_forward_reproduces_the_rollout_with_groups_and_joins() {
+    use common::relay::{RELAY_STEPS, Relay};
+    let envs: Vec<Box<dyn MultiAgentEnv>> =
+        (0..3).map(|_| Box::new(Relay::default()) as Box<dyn MultiAgentEnv>).collect();
+    let mut vec = VecEnv::new(envs).unwrap();
+    vec.reset_all(&[1, 2, 3]).unwrap();
+    let seq_len = 3;
+    let cfg = AlgorithmConfig { sequence_length: seq_len, actor_hidden: 8, critic_hidden: 8, ..Default::default() };
+    let plan = GroupPlan::resolve(vec.spec(), &cfg).unwrap();
+    assert_eq!(plan.groups.iter().map(|g| g.name.as_str()).collect::<Vec<_>>(), vec!["pilot", "cargo"]);
+    let learner = Learner::new(&cfg, &plan, 9, candle_core::DType::F32).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let actor = ActorRef::of(&learner).unwrap();
+    let steps = 2 * RELAY_STEPS + 5;
+    let mut r = rollout::collect(&mut vec, &actor, steps, seq_len, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(3, 3, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
+    // The script's lives: slot 1 starts lives after steps 2 and 7 of each episode, slot 2 after 4.
+    for t in 0..steps {
+        let at = t % RELAY_STEPS;
+        assert_eq!(r.life_start[r.index(0, t, 1)], at == 2 || at == 7, "slot 1 at step {t}");
+        assert_eq!(r.life_start[r.index(0, t, 2)], at == 4, "slot 2 at step {t}");
+        assert_eq!(r.active[r.index(0, t, 1)], (2..5).contains(&at) || (7..9).contains(&at), "slot 1 at {t}");
+    }
+    // Masked actions were never taken (the env asserts it too) and the masks were stored.
+    assert!(!r.masks.is_empty());
+    for g in 0..2 {
+        let all: Vec<usize> = (0..r.actor[g].windows.len()).collect();
+        let (_, stats) = learner.actor_loss(&r, g, &all, &cfg).unwrap();
+        assert!(stats[2].abs() < 1e-5, "group {g}: approx kl before any update: {}", stats[2]);
+        assert_eq!(stats[3], 0.0, "group {g}: clip fraction before any update");
+    }
+    let mut r2 = r.clone();
+    r2.returns = r2.values.clone();
+    let all_c: Vec<usize> = (0..r2.critic_windows.len()).collect();
+    let loss = learner.critic_loss(&r2, &all_c, &cfg).unwrap().to_scalar::<f32>().unwrap();
+    assert!(loss < 1e-10, "critic windows disagree with the rollout's values: {loss}");
+    // Every active step in exactly one actor window, of its own group; a window never spans two
+    // lives; windows that start a life start from the zero state.
+    let mut seen = vec![0; r.active.len()];
+    for (g, group) in r.actor.iter().enumerate() {
+        let hd = group.hidden;
+        for (w, win) in group.windows.iter().enumerate() {
+            assert!(!win.steps.is_empty() && win.steps.len() <= seq_len);
+            assert!(win.steps[1..].iter().all(|&i| !r.life_start[i]), "a window spans two lives");
+            for &i in &win.steps {
+                assert_eq!(plan.of_agent[i % r.agents], g, "step {i} in another group's window");
+                seen[i] += 1;
+            }
+            let state = &group.states[w * 2 * hd..(w + 1) * 2 * hd];
+            if r.life_start[win.steps[0]] {
+                assert!(state.iter().all(|v| *v == 0.0), "group {g} window {w} at a life start has a state");
+            } else {
+                assert!(state.iter().any(|v| *v != 0.0), "group {g} window {w} inside a life lost its state");
+            }
+        }
+    }
+    assert!(seen.iter().zip(&r.active).all(|(s, a)| *s == usize::from(*a)));
+    let mut critic_seen = vec![0; r.active.len()];
+    r.critic_windows.iter().flat_map(|w| &w.steps).for_each(|&i| critic_seen[i] += 1);
+    assert_eq!(critic_seen, seen, "critic windows cover the same steps once");
 }

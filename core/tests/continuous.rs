@@ -4,6 +4,7 @@
 
 use candle_core::{DType, Tensor};
 use macrpo_core::config::{AlgorithmConfig, LrSchedule};
+use macrpo_core::groups::GroupPlan;
 use macrpo_core::policy::ActionHead;
 use macrpo_core::ppo::{Learner, gradients};
 use macrpo_core::rollout::{self, ActorRef};
@@ -104,22 +105,27 @@ fn gaussian_loss_gradients_match_finite_differences() {
     vec.reset_all(&[3, 4]).unwrap();
     let cfg = AlgorithmConfig { actor_hidden: 3, critic_hidden: 3, sequence_length: 4, ..Default::default() };
     let head = ActionHead::Gaussian { dim: 1 };
-    let learner = Learner::new(&cfg, 2, head, 5, DType::F64).unwrap();
-    learner.log_std.as_ref().unwrap().set(&Tensor::new(&[-0.3f64], &candle_core::Device::Cpu).unwrap()).unwrap();
+    let plan = GroupPlan::single(2, 2, head, cfg.actor_hidden, cfg.actor_lr);
+    let learner = Learner::new(&cfg, &plan, 5, DType::F64).unwrap();
+    learner.actors[0]
+        .log_std
+        .as_ref()
+        .unwrap()
+        .set(&Tensor::new(&[-0.3f64], &candle_core::Device::Cpu).unwrap())
+        .unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let actor =
-        ActorRef { net: &learner.actor, kernels: learner.kernels, head, log_std: learner.log_std_host().unwrap() };
+    let actor = ActorRef::of(&learner).unwrap();
     let mut r = rollout::collect(&mut vec, &actor, 30, 4, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(2, 2, true, &mut rng);
-    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
     assert!(r.terminated.iter().any(|t| *t) || r.truncated.iter().any(|t| *t));
     for (i, lp) in r.log_probs.iter_mut().enumerate() {
         *lp += [0.04, -0.07, 0.6][i % 3];
     }
-    let ids: Vec<usize> = (0..r.actor_windows.len()).collect();
-    let loss_of = |l: &Learner| l.actor_loss(&r, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
-    let (loss, _) = learner.actor_loss(&r, &ids, &cfg).unwrap();
-    let params = learner.actor_opt.params().to_vec();
+    let ids: Vec<usize> = (0..r.actor[0].windows.len()).collect();
+    let loss_of = |l: &Learner| l.actor_loss(&r, 0, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
+    let (loss, _) = learner.actor_loss(&r, 0, &ids, &cfg).unwrap();
+    let params = learner.actors[0].opt.params().to_vec();
     assert_eq!(params.last().unwrap().name, "log_std");
     let grads = gradients(&loss, &params).unwrap();
     check(&loss_of, &learner, &params, &grads);

@@ -4,6 +4,7 @@
 
 use candle_core::DType;
 use macrpo_core::config::AlgorithmConfig;
+use macrpo_core::groups::GroupPlan;
 use macrpo_core::policy::ActionHead;
 use macrpo_core::ppo::{Learner, gradients};
 use macrpo_core::rollout::{self, ActorRef, Rollout};
@@ -28,12 +29,13 @@ fn setup() -> (Learner, Rollout, AlgorithmConfig) {
         ..Default::default()
     };
     let head = ActionHead::Categorical { n: 5 };
-    let learner = Learner::new(&cfg, 18, head, 3, DType::F64).unwrap();
+    let plan = GroupPlan::single(3, 18, head, cfg.actor_hidden, cfg.actor_lr);
+    let learner = Learner::new(&cfg, &plan, 3, DType::F64).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-    let actor = ActorRef { net: &learner.actor, kernels: learner.kernels, head, log_std: vec![] };
+    let actor = ActorRef::of(&learner).unwrap();
     let mut r = rollout::collect(&mut vec, &actor, 30, 3, &mut rng).unwrap();
     r.agent_order = rollout::agent_orders(2, 3, true, &mut rng);
-    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, head, &cfg).unwrap();
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
     // Move the stored log-probs so ratios are away from 1 (the min() kink) yet some are
     // clipped: both regions of eq. 7 are exercised.
     for (i, lp) in r.log_probs.iter_mut().enumerate() {
@@ -45,11 +47,11 @@ fn setup() -> (Learner, Rollout, AlgorithmConfig) {
 #[test]
 fn actor_loss_gradients_match_finite_differences() {
     let (learner, r, cfg) = setup();
-    let ids: Vec<usize> = (0..r.actor_windows.len()).step_by(3).collect();
-    let (loss, _) = learner.actor_loss(&r, &ids, &cfg).unwrap();
-    let params = learner.actor_opt.params().to_vec();
+    let ids: Vec<usize> = (0..r.actor[0].windows.len()).step_by(3).collect();
+    let (loss, _) = learner.actor_loss(&r, 0, &ids, &cfg).unwrap();
+    let params = learner.actors[0].opt.params().to_vec();
     let analytic = gradients(&loss, &params).unwrap();
-    let loss_of = |l: &Learner| l.actor_loss(&r, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
+    let loss_of = |l: &Learner| l.actor_loss(&r, 0, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
     check(&loss_of, &learner, &params, &analytic);
 }
 
@@ -57,6 +59,48 @@ fn actor_loss_gradients_match_finite_differences() {
 fn critic_loss_gradients_match_finite_differences() {
     let (learner, r, cfg) = setup();
     let ids: Vec<usize> = (0..r.critic_windows.len()).step_by(2).collect();
+    let loss = learner.critic_loss(&r, &ids, &cfg).unwrap();
+    let params = learner.critic_opt.params().to_vec();
+    let analytic = gradients(&loss, &params).unwrap();
+    let loss_of = |l: &Learner| l.critic_loss(&r, &ids, &cfg).unwrap().to_scalar::<f64>().unwrap();
+    check(&loss_of, &learner, &params, &analytic);
+}
+
+/// A two-group model (a masked categorical pilot, a Gaussian cargo group) over a rollout whose
+/// lives join and leave: both actors' and the critic's gradients against finite differences.
+#[test]
+fn two_group_gradients_match_finite_differences() {
+    use common::relay::Relay;
+    let envs: Vec<Box<dyn MultiAgentEnv>> =
+        (0..2).map(|_| Box::new(Relay::default()) as Box<dyn MultiAgentEnv>).collect();
+    let mut vec = VecEnv::new(envs).unwrap();
+    vec.reset_all(&[5, 6]).unwrap();
+    let cfg = AlgorithmConfig {
+        actor_hidden: 4,
+        critic_hidden: 5,
+        sequence_length: 3,
+        entropy_coef: 0.1,
+        ..Default::default()
+    };
+    let plan = GroupPlan::resolve(vec.spec(), &cfg).unwrap();
+    let learner = Learner::new(&cfg, &plan, 3, DType::F64).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let actor = ActorRef::of(&learner).unwrap();
+    let mut r = rollout::collect(&mut vec, &actor, 20, 3, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(2, 3, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
+    for (i, lp) in r.log_probs.iter_mut().enumerate() {
+        *lp += [0.05, -0.08, 0.5, -0.03][i % 4];
+    }
+    for g in 0..2 {
+        let ids: Vec<usize> = (0..r.actor[g].windows.len()).collect();
+        let (loss, _) = learner.actor_loss(&r, g, &ids, &cfg).unwrap();
+        let params = learner.actors[g].opt.params().to_vec();
+        let analytic = gradients(&loss, &params).unwrap();
+        let loss_of = |l: &Learner| l.actor_loss(&r, g, &ids, &cfg).unwrap().0.to_scalar::<f64>().unwrap();
+        check(&loss_of, &learner, &params, &analytic);
+    }
+    let ids: Vec<usize> = (0..r.critic_windows.len()).collect();
     let loss = learner.critic_loss(&r, &ids, &cfg).unwrap();
     let params = learner.critic_opt.params().to_vec();
     let analytic = gradients(&loss, &params).unwrap();

@@ -8,6 +8,8 @@ use macrpo_core::nn::{LstmState, Net};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod common;
+
 struct Case {
     batch: usize,
     len: usize,
@@ -161,14 +163,14 @@ fn learner_gradients_fused_equal_stock_on_the_reference_cases() {
         let (cfg, mut fused, r) = case.setup(Kernels::Fused, 2, 7).unwrap();
         let (cfg_s, mut stock, _) = case.setup(Kernels::Stock, 2, 7).unwrap();
         let ids: Vec<usize> = (0..case.batch).collect();
-        let f = fused.minibatch_gradients(&r, &ids, &ids, &cfg).unwrap();
-        let s = stock.minibatch_gradients(&r, &ids, &ids, &cfg_s).unwrap();
-        let (fa, fc, fs, fv) = (f.actor, f.critic, f.actor_stats, f.critic_loss);
-        let (sa, sc, ss, sv) = (s.actor, s.critic, s.actor_stats, s.critic_loss);
+        let f = fused.minibatch_gradients(&r, &[&ids], &ids, &cfg).unwrap();
+        let s = stock.minibatch_gradients(&r, &[&ids], &ids, &cfg_s).unwrap();
+        let (fa, fc, fs, fv) = (f.actor[0].clone().unwrap(), f.critic, f.actor_stats, f.critic_loss);
+        let (sa, sc, ss, sv) = (s.actor[0].clone().unwrap(), s.critic, s.actor_stats, s.critic_loss);
         assert!((fs[0] - ss[0]).abs() <= 1e-5 * ss[0].abs().max(1.0), "{}: actor loss {fs:?} vs {ss:?}", case.name);
         assert!((fv - sv).abs() <= 1e-5 * sv.abs().max(1.0), "{}: critic loss {fv} vs {sv}", case.name);
         let names: Vec<String> =
-            fused.actor_opt.params().iter().chain(fused.critic_opt.params()).map(|p| p.name.clone()).collect();
+            fused.actors[0].opt.params().iter().chain(fused.critic_opt.params()).map(|p| p.name.clone()).collect();
         for ((f, s), name) in fa.iter().chain(&fc).zip(sa.iter().chain(&sc)).zip(names) {
             let f = f.flatten_all().unwrap().to_vec1::<f32>().unwrap();
             let s: Vec<f64> = s.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| *v as f64).collect();
@@ -192,13 +194,14 @@ fn a_session_of_minibatches_equals_minibatches_one_by_one() {
         let (mut s1, mut s2) = (UpdateStats::default(), UpdateStats::default());
         let mut session = in_session.session();
         for _ in 0..3 {
-            one_by_one.minibatch(&r, &ids, &ids, &cfg, &mut s1).unwrap();
-            session.minibatch(&r, &ids, &ids, &cfg, &mut s2).unwrap();
+            one_by_one.minibatch(&r, &[&ids], &ids, &cfg, &mut s1).unwrap();
+            session.minibatch(&r, &[&ids], &ids, &cfg, &mut s2).unwrap();
         }
         drop(session);
         assert_eq!(s1, s2, "{}", case.name);
         let params = |l: &macrpo_core::ppo::Learner| -> Vec<Vec<f32>> {
-            l.actor_opt
+            l.actors[0]
+                .opt
                 .params()
                 .iter()
                 .chain(l.critic_opt.params())
@@ -235,4 +238,59 @@ fn a_failed_paired_forward_leaves_no_cache_to_run_backward() {
     );
     assert!(paired.is_err());
     assert!(ha.backward(&good, &mut ca, &[0.0; 4 * 2 * 2]).is_err());
+}
+
+/// Two groups (masked categorical and Gaussian) with lives that join and leave: the fused
+/// minibatch gives the stock one's gradients, losses included (the fused path runs every group).
+#[test]
+fn two_groups_with_masks_fused_equal_stock() {
+    use common::relay::Relay;
+    use macrpo_core::config::{AlgorithmConfig, Kernels};
+    use macrpo_core::groups::GroupPlan;
+    use macrpo_core::ppo::Learner;
+    use macrpo_core::rollout::{self, ActorRef};
+    use macrpo_env::{MultiAgentEnv, VecEnv};
+    let envs: Vec<Box<dyn MultiAgentEnv>> =
+        (0..4).map(|_| Box::new(Relay::default()) as Box<dyn MultiAgentEnv>).collect();
+    let mut vec = VecEnv::new(envs).unwrap();
+    vec.reset_all(&[1, 2, 3, 4]).unwrap();
+    let cfg = AlgorithmConfig { actor_hidden: 16, critic_hidden: 16, sequence_length: 4, ..Default::default() };
+    let cfg_s = AlgorithmConfig { kernels: Kernels::Stock, ..cfg.clone() };
+    let plan = GroupPlan::resolve(vec.spec(), &cfg).unwrap();
+    let mut fused = Learner::new(&cfg, &plan, 7, DType::F32).unwrap();
+    let mut stock = Learner::new(&cfg_s, &plan, 7, DType::F32).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut r = rollout::collect(&mut vec, &ActorRef::of(&fused).unwrap(), 30, 4, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(4, 3, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &fused.critic, &fused.layout, &cfg).unwrap();
+    for (i, lp) in r.log_probs.iter_mut().enumerate() {
+        *lp += [0.05, -0.08, 0.5, -0.03][i % 4];
+    }
+    let ids: Vec<Vec<usize>> = r.actor.iter().map(|g| (0..g.windows.len()).collect()).collect();
+    let a_ids: Vec<&[usize]> = ids.iter().map(Vec::as_slice).collect();
+    let c_ids: Vec<usize> = (0..r.critic_windows.len()).collect();
+    let f = fused.minibatch_gradients(&r, &a_ids, &c_ids, &cfg).unwrap();
+    let s = stock.minibatch_gradients(&r, &a_ids, &c_ids, &cfg_s).unwrap();
+    for (k, (x, y)) in f.actor_stats.iter().zip(&s.actor_stats).enumerate() {
+        assert!((x - y).abs() <= 1e-5 * y.abs().max(1.0), "actor stat {k}: {x} vs {y}");
+    }
+    assert!((f.critic_loss - s.critic_loss).abs() <= 1e-5 * s.critic_loss.abs().max(1.0));
+    let mut compared = 0;
+    for (g, (fa, sa)) in f.actor.iter().zip(&s.actor).enumerate() {
+        let (fa, sa) = (fa.as_ref().unwrap(), sa.as_ref().unwrap());
+        let names = fused.actors[g].opt.params().iter().map(|p| p.name.clone());
+        for ((x, y), name) in fa.iter().zip(sa).zip(names) {
+            let x = x.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let y: Vec<f64> = y.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| *v as f64).collect();
+            let e = rel_error(&x, &y);
+            assert!(e < 1e-5, "group {g}: gradient of {name} differs by {e:e}");
+            compared += 1;
+        }
+    }
+    for (x, y) in f.critic.iter().zip(&s.critic) {
+        let x = x.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let y: Vec<f64> = y.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| *v as f64).collect();
+        assert!(rel_error(&x, &y) < 1e-5);
+    }
+    assert!(compared >= 10, "both groups' actors compared");
 }

@@ -140,6 +140,53 @@ impl HostNet {
             .collect()
     }
 
+    /// The forward passes of any number of nets (the critic and every group's actor) in one
+    /// parallel loop, task `i` running chunk `i` of each, as [`HostNet::forward_pair`] does
+    /// for two.
+    pub fn forward_all(passes: &mut [Pass<'_, '_>]) -> Result<()> {
+        for p in passes.iter_mut() {
+            p.net.prepare(p.batch, p.cache)?;
+        }
+        let nets: Vec<(&HostNet, &WindowBatch<'_>)> = passes.iter().map(|p| (p.net, p.batch)).collect();
+        interleaved(passes.iter_mut().map(|p| &mut *p.cache))
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|task| {
+                for (j, c) in task {
+                    nets[j].0.forward_chunk(nets[j].1, c)?;
+                }
+                Ok(())
+            })
+            .collect()
+    }
+
+    /// The backward passes of any number of nets in one parallel loop, as
+    /// [`HostNet::forward_all`]; `d_out[j]` is net `j`'s output gradient. The gradients stay
+    /// in each cache ([`WindowCache::gradients`]).
+    pub fn backward_all(passes: &mut [Pass<'_, '_>], d_out: &[&[f32]]) -> Result<()> {
+        if passes.len() != d_out.len() {
+            return Err(CoreError::Kernel(format!("{} nets, {} output gradients", passes.len(), d_out.len())));
+        }
+        for (p, d) in passes.iter().zip(d_out) {
+            p.net.check_backward(p.batch, p.cache, d)?;
+        }
+        let nets: Vec<(&HostNet, &WindowBatch<'_>)> = passes.iter().map(|p| (p.net, p.batch)).collect();
+        interleaved(passes.iter_mut().map(|p| &mut *p.cache))
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|task| {
+                for (j, c) in task {
+                    nets[j].0.backward_chunk(nets[j].1, c, d_out[j])?;
+                }
+                Ok(())
+            })
+            .collect::<Result<()>>()?;
+        for p in passes.iter_mut() {
+            sum_chunk_gradients(p.cache)?;
+        }
+        Ok(())
+    }
+
     /// Checks the batch and cuts it into chunks, each with its range of sequences.
     fn prepare(&self, b: &WindowBatch<'_>, cache: &mut WindowCache) -> Result<()> {
         let hd = self.hidden;
@@ -522,6 +569,20 @@ fn paired<'c>(first: &'c mut WindowCache, second: &'c mut WindowCache) -> Vec<Ch
     let n = first.chunks.len().max(second.chunks.len());
     let (mut xs, mut ys) = (first.chunks.iter_mut(), second.chunks.iter_mut());
     (0..n).map(|_| (xs.next(), ys.next())).collect()
+}
+
+/// Task `i`: chunk `i` of every cache that has one, with the cache's index.
+fn interleaved<'c>(caches: impl Iterator<Item = &'c mut WindowCache>) -> Vec<Vec<(usize, &'c mut ChunkCache)>> {
+    let mut tasks: Vec<Vec<(usize, &'c mut ChunkCache)>> = Vec::new();
+    for (j, cache) in caches.enumerate() {
+        for (i, c) in cache.chunks.iter_mut().enumerate() {
+            if tasks.len() <= i {
+                tasks.push(Vec::new());
+            }
+            tasks[i].push((j, c));
+        }
+    }
+    tasks
 }
 
 /// Sums the chunks' gradients into the first, in chunk order (reproducible).

@@ -4,7 +4,7 @@
 
 use crate::config::AlgorithmConfig;
 use crate::fused::WindowBatch;
-use crate::policy::ActionHead;
+use crate::groups::CriticLayout;
 use crate::rollout::{Rollout, Window};
 
 /// A minibatch of windows on the host, batch-major (row `b * L + t`).
@@ -98,52 +98,54 @@ fn gather(all: &[Window], windows: &[usize], seq_len: usize, f: impl Fn(usize) -
     out
 }
 
-/// The actor's window batch (of an actor with `hidden` units) and its steps' actions, old
-/// log-probabilities and advantages.
-pub(super) fn actor_inputs(r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig, hidden: usize) -> ActorInputs {
+/// Group `g`'s actor window batch (windows `windows` of its list) and its steps' actions, old
+/// log-probabilities, advantages and action masks.
+pub(super) fn actor_inputs(r: &Rollout, g: usize, windows: &[usize], cfg: &AlgorithmConfig) -> ActorInputs {
     let l = cfg.sequence_length;
-    let d = r.obs_dim;
-    let batch = batch_common(&r.actor_windows, &r.actor_states, windows, l, d, hidden, &mut |i, out| {
-        out.copy_from_slice(&r.obs[i * d..(i + 1) * d])
+    let group = &r.actor[g];
+    let spec = &r.plan.groups[g];
+    let d = spec.obs_dim;
+    let batch = batch_common(&group.windows, &group.states, windows, l, d, group.hidden, &mut |i, out| {
+        out.copy_from_slice(r.obs_of(i))
     });
-    let aw = r.action_width;
+    let aw = spec.head.action_width();
     let mut actions = vec![0.0f32; windows.len() * l * aw];
     for (j, &w) in windows.iter().enumerate() {
-        for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
-            actions[(j * l + t) * aw..(j * l + t + 1) * aw].copy_from_slice(&r.actions[i * aw..(i + 1) * aw]);
+        for (t, &i) in group.windows[w].steps.iter().enumerate() {
+            actions[(j * l + t) * aw..(j * l + t + 1) * aw].copy_from_slice(r.action_of(i));
         }
     }
-    let old = gather(&r.actor_windows, windows, l, |i| r.log_probs[i]);
-    let mut adv = gather(&r.actor_windows, windows, l, |i| r.advantages[i]);
+    let old = gather(&group.windows, windows, l, |i| r.log_probs[i]);
+    let mut adv = gather(&group.windows, windows, l, |i| r.advantages[i]);
     if cfg.normalize_advantages {
         normalize(&mut adv, &batch.mask);
     }
     let mut allowed = Vec::new();
-    if !r.masks.is_empty() {
-        let mw = r.mask_width;
+    let mw = spec.head.mask_width();
+    if !r.masks.is_empty() && mw > 0 {
+        let ms = r.mask_stride;
         allowed = vec![true; windows.len() * l * mw];
         for (j, &w) in windows.iter().enumerate() {
-            for (t, &i) in r.actor_windows[w].steps.iter().enumerate() {
-                allowed[(j * l + t) * mw..(j * l + t + 1) * mw].copy_from_slice(&r.masks[i * mw..(i + 1) * mw]);
+            for (t, &i) in group.windows[w].steps.iter().enumerate() {
+                allowed[(j * l + t) * mw..(j * l + t + 1) * mw].copy_from_slice(&r.masks[i * ms..i * ms + mw]);
             }
         }
     }
     ActorInputs { batch, actions, width: aw, old, adv, allowed }
 }
 
-/// The critic's window batch (of a critic with `hidden` units, the actor's head `head`) and its
-/// steps' returns and old values.
+/// The critic's window batch (of a critic with `hidden` units reading rows laid out by
+/// `layout`) and its steps' returns and old values.
 pub(super) fn critic_inputs(
     r: &Rollout,
     windows: &[usize],
     cfg: &AlgorithmConfig,
-    head: ActionHead,
+    layout: &CriticLayout,
     hidden: usize,
 ) -> CriticInputs {
     let l = cfg.sequence_length;
-    let width = r.critic_width(cfg.critic_input, head);
-    let batch = batch_common(&r.critic_windows, &r.critic_states, windows, l, width, hidden, &mut |i, out| {
-        r.critic_row(i, cfg.critic_input, head, out)
+    let batch = batch_common(&r.critic_windows, &r.critic_states, windows, l, layout.width, hidden, &mut |i, out| {
+        r.critic_row(i, layout, out)
     });
     let returns = gather(&r.critic_windows, windows, l, |i| r.returns[i]);
     let old = gather(&r.critic_windows, windows, l, |i| r.values[i]);

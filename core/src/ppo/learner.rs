@@ -1,6 +1,6 @@
-//! The learner: actor, critic and their optimizers, one minibatch (the stock path on candle's
-//! tape, or the fused step on the host kernels) and the update loop of K epochs over the
-//! rollout's windows.
+//! The learner: every group's actor, the critic and their optimizers, one minibatch (the stock
+//! path on candle's tape, or the fused step on the host kernels) and the update loop of K
+//! epochs over the rollout's windows.
 
 use super::batching::{ActorInputs, Batch, CriticInputs, actor_inputs, critic_inputs, part};
 use super::losses::{eq7_actor_loss, eq8_critic_loss, kl_and_clip_fraction};
@@ -8,9 +8,10 @@ use super::optimizer::{Adam, Grad, clip_coefficient, global_norm_of, gradients};
 use crate::config::{AlgorithmConfig, Kernels};
 use crate::fused::objective::{ActorTerms, eq7_actor_objective, eq8_critic_objective};
 use crate::fused::{HostNet, Pass, WindowCache};
+use crate::groups::{CriticLayout, GroupPlan};
 use crate::nn::{LstmState, Net, Param};
 use crate::policy::{ActionHead, mask_logits};
-use crate::rollout::{Rollout, critic_input_width, shuffled};
+use crate::rollout::{Rollout, shuffled};
 use crate::{CoreError, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
@@ -62,11 +63,13 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Resu
 /// The unclipped gradients of one minibatch and its losses.
 #[derive(Debug)]
 pub struct MinibatchGradients {
-    /// Actor parameters then the log-std, in the actor optimizer's order.
-    pub actor: Vec<Tensor>,
+    /// Per group with windows in the minibatch (None: none), its actor's parameters then the
+    /// log-std, in its optimizer's order.
+    pub actor: Vec<Option<Vec<Tensor>>>,
     /// Critic parameters, in the critic optimizer's order.
     pub critic: Vec<Tensor>,
-    /// `[loss, entropy, approx KL, clip fraction]` of the actor.
+    /// `[loss, entropy, approx KL, clip fraction]` of the actors (with several groups, their
+    /// means weighted by the groups' steps in the minibatch).
     pub actor_stats: [f64; 4],
     /// The critic loss (eq. 8).
     pub critic_loss: f64,
@@ -85,7 +88,7 @@ pub struct UpdateStats {
     pub approx_kl: f64,
     /// Fraction of steps whose ratio was clipped.
     pub clip_fraction: f64,
-    /// Mean actor gradient norm before clipping.
+    /// Mean actor gradient norm before clipping (with several groups: the mean of theirs).
     pub actor_grad_norm: f64,
     /// Mean critic gradient norm before clipping.
     pub critic_grad_norm: f64,
@@ -93,142 +96,27 @@ pub struct UpdateStats {
     pub minibatches: usize,
 }
 
-/// A fused minibatch's results before the optimizer steps: the two nets' caches, holding their
-/// summed gradients; the tape's gradients of the actor optimizer's other parameters (the
-/// log-std); the actor's diagnostics and the critic loss.
+/// One group's actor: its network, Gaussian log-std, head, optimizer and initial rate.
 #[derive(Debug)]
-struct FusedStep {
-    a_cache: WindowCache,
-    c_cache: WindowCache,
-    a_extra: Vec<Vec<f32>>,
-    actor_stats: [f64; 4],
-    critic_loss: f64,
-}
-
-impl FusedStep {
-    /// The actor optimizer's gradients: the net's (host) then the others (tape).
-    fn actor_grads(&self) -> Result<Vec<Grad<'_>>> {
-        let mut g: Vec<Grad<'_>> = self.a_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect();
-        g.extend(self.a_extra.iter().map(|g| Grad::Host(g)));
-        Ok(g)
-    }
-
-    /// The critic optimizer's gradients.
-    fn critic_grads(&self) -> Result<Vec<Grad<'_>>> {
-        Ok(self.c_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect())
-    }
-}
-
-/// A run of minibatch updates on one learner. With the fused kernels it keeps host copies of
-/// both nets' weights, updated in place by each optimizer step (which then sets the nets from
-/// them), so a minibatch neither copies the weights out of the nets nor allocates their
-/// transposes afresh (what that cost, in the minibatch and in the optimizer's step:
-/// BENCHMARKS.md). Holding the learner mutably, nothing else can change the weights while the
-/// copies live.
-#[derive(Debug)]
-pub struct UpdateSession<'l> {
-    learner: &'l mut Learner,
-    /// The actor's and the critic's host copies, once a fused minibatch has made them.
-    hosts: Option<(HostNet, HostNet)>,
-}
-
-impl UpdateSession<'_> {
-    /// One minibatch, as [`Learner::minibatch`].
-    pub fn minibatch(
-        &mut self,
-        r: &Rollout,
-        a_ids: &[usize],
-        c_ids: &[usize],
-        cfg: &AlgorithmConfig,
-        s: &mut UpdateStats,
-    ) -> Result<()> {
-        let hosts = &mut self.hosts;
-        self.learner.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s, hosts))
-    }
-}
-
-/// Actor, critic and their optimizers.
-#[derive(Debug)]
-pub struct Learner {
-    /// The shared actor.
-    pub actor: Net,
+pub struct Actor {
+    /// The group's name.
+    pub name: String,
+    /// The network, shared by the group's agents.
+    pub net: Net,
     /// Gaussian log-std (None for categorical heads).
     pub log_std: Option<Var>,
-    /// The centralized critic.
-    pub critic: Net,
     /// Action head.
     pub head: ActionHead,
-    /// The actor's optimizer.
-    pub actor_opt: Adam,
-    /// The critic's optimizer.
-    pub critic_opt: Adam,
+    /// Its optimizer.
+    pub opt: Adam,
     /// Observation width.
     pub obs_dim: usize,
-    /// Which implementation runs the nets (from the configuration).
-    pub kernels: Kernels,
-    /// The threads the fused kernels spread a minibatch over (None: the caller's rayon pool).
-    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-    /// The fused kernels' buffers of the actor and the critic.
-    actor_cache: CacheSlot,
-    critic_cache: CacheSlot,
+    /// Initial learning rate (the schedule starts from it).
+    pub lr: f64,
+    cache: CacheSlot,
 }
 
-impl Learner {
-    /// Fresh networks for `obs_dim` observations and `head`, seeded.
-    pub fn new(cfg: &AlgorithmConfig, obs_dim: usize, head: ActionHead, seed: u64, dtype: DType) -> Result<Self> {
-        let dev = Device::Cpu;
-        let recurrent = cfg.variant.recurrent();
-        let actor = Net::new(seed, obs_dim, cfg.actor_hidden, head.outputs(), recurrent, 1.0, dtype, &dev)?;
-        let critic_in = critic_input_width(obs_dim, cfg.critic_input, head);
-        let critic = Net::new(seed.wrapping_add(1), critic_in, cfg.critic_hidden, 1, recurrent, 1.0, dtype, &dev)?;
-        let log_std = match head {
-            ActionHead::Gaussian { dim } => {
-                Some(Var::from_tensor(&Tensor::full(cfg.initial_log_std, dim, &dev)?.to_dtype(dtype)?)?)
-            }
-            ActionHead::Categorical { .. } => None,
-        };
-        let mut actor_params = actor.params();
-        if let Some(ls) = &log_std {
-            actor_params.push(Param { name: "log_std".into(), var: ls.clone() });
-        }
-        let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
-        let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
-        Ok(Learner {
-            actor,
-            log_std,
-            critic,
-            head,
-            actor_opt,
-            critic_opt,
-            obs_dim,
-            kernels: cfg.kernels,
-            pool: None,
-            actor_cache: CacheSlot::default(),
-            critic_cache: CacheSlot::default(),
-        })
-    }
-
-    /// Runs the fused kernels' minibatch work on `threads` threads of their own (0 = one per
-    /// core), apart from the env threads, so `run.tensor_threads` means what it says.
-    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
-        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("macrpo-learner-{i}"))
-            .build()
-            .map_err(|e| CoreError::Kernel(format!("starting {threads} learner threads: {e}")))?;
-        self.pool = Some(std::sync::Arc::new(pool));
-        Ok(())
-    }
-
-    /// Runs `f` on the learner's threads.
-    fn on_threads<T: Send>(&mut self, f: impl FnOnce(&mut Self) -> T + Send) -> T {
-        match self.pool.clone() {
-            Some(pool) => pool.install(|| f(self)),
-            None => f(self),
-        }
-    }
-
+impl Actor {
     /// The Gaussian log-std on the host (empty for categorical).
     pub fn log_std_host(&self) -> Result<Vec<f32>> {
         match &self.log_std {
@@ -237,19 +125,11 @@ impl Learner {
         }
     }
 
-    /// The actor loss of a set of actor windows (building the batch from the rollout) and its
-    /// diagnostics `[loss, entropy, approx KL, clip fraction]`.
-    pub fn actor_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
-        let inputs = actor_inputs(r, windows, cfg, self.actor.hidden());
-        let out = forward(&self.actor, self.kernels, &inputs.batch, &self.actor_cache)?;
-        self.actor_objective(&inputs, &out, cfg)
-    }
-
     /// The actor loss (eq. 7) of the actor's outputs `out` on `inputs`, and its diagnostics
     /// `[loss, entropy, approx KL, clip fraction]`.
-    fn actor_objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
-        let dev = self.actor.device();
-        let dt = self.actor.dtype();
+    fn objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
+        let dev = self.net.device();
+        let dt = self.net.dtype();
         let n = inputs.old.len();
         let act = Tensor::from_slice(&inputs.actions, (n, inputs.width), dev)?.to_dtype(dt)?;
         let log_std = self.log_std.as_ref().map(|v| v.as_tensor());
@@ -278,10 +158,203 @@ impl Learner {
         ];
         Ok((loss, stats))
     }
+}
+
+/// One group's gradients, diagnostics and steps in a minibatch.
+type GroupGradients = (Vec<Tensor>, [f64; 4], f64);
+
+/// Steps of a batch (its mask's sum), the weight of its group's diagnostics.
+fn steps_of(inputs: &ActorInputs) -> f64 {
+    inputs.batch.mask.iter().map(|m| *m as f64).sum()
+}
+
+/// The groups' diagnostics `(stats, steps)` as one: with one group its own, else the means
+/// weighted by steps.
+fn combined_stats(parts: &[([f64; 4], f64)]) -> [f64; 4] {
+    if let [(one, _)] = parts {
+        return *one;
+    }
+    let total: f64 = parts.iter().map(|(_, w)| w).sum::<f64>().max(1.0);
+    let mut out = [0.0; 4];
+    for (st, w) in parts {
+        for (o, v) in out.iter_mut().zip(st) {
+            *o += v * w / total;
+        }
+    }
+    out
+}
+
+/// A fused minibatch's results before the optimizer steps: the nets' caches, holding their
+/// summed gradients; the tape's gradients of each actor optimizer's other parameters (the
+/// log-std); the actors' diagnostics and the critic loss.
+#[derive(Debug)]
+struct FusedStep {
+    /// Per group: None when it had no windows in the minibatch.
+    a_caches: Vec<Option<WindowCache>>,
+    c_cache: WindowCache,
+    a_extra: Vec<Vec<Vec<f32>>>,
+    actor_stats: [f64; 4],
+    critic_loss: f64,
+}
+
+impl FusedStep {
+    /// Group `g`'s actor optimizer's gradients: the net's (host) then the others (tape).
+    fn actor_grads(&self, g: usize) -> Result<Option<Vec<Grad<'_>>>> {
+        let Some(cache) = &self.a_caches[g] else { return Ok(None) };
+        let mut grads: Vec<Grad<'_>> = cache.gradients()?.iter().map(|g| Grad::Host(g)).collect();
+        grads.extend(self.a_extra[g].iter().map(|g| Grad::Host(g)));
+        Ok(Some(grads))
+    }
+
+    /// The critic optimizer's gradients.
+    fn critic_grads(&self) -> Result<Vec<Grad<'_>>> {
+        Ok(self.c_cache.gradients()?.iter().map(|g| Grad::Host(g)).collect())
+    }
+}
+
+/// Host copies of the actors' and the critic's weights.
+type Hosts = (Vec<HostNet>, HostNet);
+
+/// A run of minibatch updates on one learner. With the fused kernels it keeps host copies of
+/// every net's weights, updated in place by each optimizer step (which then sets the nets from
+/// them), so a minibatch neither copies the weights out of the nets nor allocates their
+/// transposes afresh (what that cost, in the minibatch and in the optimizer's step:
+/// BENCHMARKS.md). Holding the learner mutably, nothing else can change the weights while the
+/// copies live.
+#[derive(Debug)]
+pub struct UpdateSession<'l> {
+    learner: &'l mut Learner,
+    /// The host copies, once a fused minibatch has made them.
+    hosts: Option<Hosts>,
+}
+
+impl UpdateSession<'_> {
+    /// One minibatch, as [`Learner::minibatch`].
+    pub fn minibatch(
+        &mut self,
+        r: &Rollout,
+        a_ids: &[&[usize]],
+        c_ids: &[usize],
+        cfg: &AlgorithmConfig,
+        s: &mut UpdateStats,
+    ) -> Result<()> {
+        let hosts = &mut self.hosts;
+        self.learner.on_threads(|l| l.minibatch_here(r, a_ids, c_ids, cfg, s, hosts))
+    }
+}
+
+/// Every group's actor, the critic and their optimizers.
+#[derive(Debug)]
+pub struct Learner {
+    /// Per group, its actor (in the plan's group order).
+    pub actors: Vec<Actor>,
+    /// The centralized critic.
+    pub critic: Net,
+    /// The critic's optimizer.
+    pub critic_opt: Adam,
+    /// Which agent is in which group.
+    pub plan: GroupPlan,
+    /// How an agent's observation enters the critic.
+    pub layout: CriticLayout,
+    /// Which implementation runs the nets (from the configuration).
+    pub kernels: Kernels,
+    /// The threads the fused kernels spread a minibatch over (None: the caller's rayon pool).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// The fused kernels' buffers of the critic.
+    critic_cache: CacheSlot,
+}
+
+impl Learner {
+    /// Fresh networks for the groups of `plan`, seeded: group g's actor from
+    /// `seed + g * 2^32`, the critic from `seed + 1`.
+    pub fn new(cfg: &AlgorithmConfig, plan: &GroupPlan, seed: u64, dtype: DType) -> Result<Self> {
+        let dev = Device::Cpu;
+        let recurrent = cfg.variant.recurrent();
+        let mut actors = Vec::with_capacity(plan.groups.len());
+        for (g, spec) in plan.groups.iter().enumerate() {
+            let head = spec.head;
+            let seed_g = seed.wrapping_add((g as u64) << 32);
+            let net = Net::new(seed_g, spec.obs_dim, spec.hidden, head.outputs(), recurrent, 1.0, dtype, &dev)?;
+            let log_std = match head {
+                ActionHead::Gaussian { dim } => {
+                    Some(Var::from_tensor(&Tensor::full(cfg.initial_log_std, dim, &dev)?.to_dtype(dtype)?)?)
+                }
+                ActionHead::Categorical { .. } => None,
+            };
+            let mut params = net.params();
+            if let Some(ls) = &log_std {
+                params.push(Param { name: "log_std".into(), var: ls.clone() });
+            }
+            actors.push(Actor {
+                name: spec.name.clone(),
+                opt: Adam::new(params, spec.lr)?,
+                net,
+                log_std,
+                head,
+                obs_dim: spec.obs_dim,
+                lr: spec.lr,
+                cache: CacheSlot::default(),
+            });
+        }
+        let layout = plan.critic_layout(cfg.critic_input);
+        let critic = Net::new(seed.wrapping_add(1), layout.width, cfg.critic_hidden, 1, recurrent, 1.0, dtype, &dev)?;
+        let critic_opt = Adam::new(critic.params(), cfg.critic_lr)?;
+        Ok(Learner {
+            actors,
+            critic,
+            critic_opt,
+            plan: plan.clone(),
+            layout,
+            kernels: cfg.kernels,
+            pool: None,
+            critic_cache: CacheSlot::default(),
+        })
+    }
+
+    /// Runs the fused kernels' minibatch work on `threads` threads of their own (0 = one per
+    /// core), apart from the env threads, so `run.tensor_threads` means what it says.
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("macrpo-learner-{i}"))
+            .build()
+            .map_err(|e| CoreError::Kernel(format!("starting {threads} learner threads: {e}")))?;
+        self.pool = Some(std::sync::Arc::new(pool));
+        Ok(())
+    }
+
+    /// Runs `f` on the learner's threads.
+    fn on_threads<T: Send>(&mut self, f: impl FnOnce(&mut Self) -> T + Send) -> T {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| f(self)),
+            None => f(self),
+        }
+    }
+
+    /// Whether every net runs on the fused kernels.
+    fn all_fused(&self) -> bool {
+        uses_fused(&self.critic, self.kernels) && self.actors.iter().all(|a| uses_fused(&a.net, self.kernels))
+    }
+
+    /// Group `g`'s actor loss on its actor windows `windows` (building the batch from the
+    /// rollout) and its diagnostics `[loss, entropy, approx KL, clip fraction]`.
+    pub fn actor_loss(
+        &self,
+        r: &Rollout,
+        g: usize,
+        windows: &[usize],
+        cfg: &AlgorithmConfig,
+    ) -> Result<(Tensor, [f64; 4])> {
+        let a = &self.actors[g];
+        let inputs = actor_inputs(r, g, windows, cfg);
+        let out = forward(&a.net, self.kernels, &inputs.batch, &a.cache)?;
+        a.objective(&inputs, &out, cfg)
+    }
 
     /// The critic loss of a set of critic windows.
     pub fn critic_loss(&self, r: &Rollout, windows: &[usize], cfg: &AlgorithmConfig) -> Result<Tensor> {
-        let inputs = critic_inputs(r, windows, cfg, self.head, self.critic.hidden());
+        let inputs = critic_inputs(r, windows, cfg, &self.layout, self.critic.hidden());
         let v = forward(&self.critic, self.kernels, &inputs.batch, &self.critic_cache)?;
         self.critic_objective(&inputs, &v, cfg)
     }
@@ -298,12 +371,13 @@ impl Learner {
         eq8_critic_loss(&v, &targets, &old, &mask, cfg.value_clip)
     }
 
-    /// One minibatch: an actor step on actor windows `a_ids` and a critic step on critic windows
-    /// `c_ids`, each with its own gradient clipping and Adam; adds to the running sums in `s`.
+    /// One minibatch: for each group an actor step on its actor windows `a_ids[g]` (none when
+    /// empty) and a critic step on critic windows `c_ids`, each with its own gradient clipping
+    /// and Adam; adds to the running sums in `s`.
     pub fn minibatch(
         &mut self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
@@ -317,14 +391,13 @@ impl Learner {
         UpdateSession { learner: self, hosts: None }
     }
 
-    /// The unclipped gradients of a minibatch's actor loss (actor windows `a_ids`; actor
-    /// parameters then the log-std) and critic loss (critic windows `c_ids`), with the actor's
-    /// diagnostics `[loss, entropy, approx KL, clip fraction]` and the critic loss. Runs on the
-    /// learner's threads.
+    /// The unclipped gradients of a minibatch's actor losses (group g's actor windows
+    /// `a_ids[g]`; parameters then the log-std) and critic loss (critic windows `c_ids`), with
+    /// the actors' diagnostics and the critic loss. Runs on the learner's threads.
     pub fn minibatch_gradients(
         &mut self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<MinibatchGradients> {
@@ -334,19 +407,29 @@ impl Learner {
     fn gradients_here(
         &self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<MinibatchGradients> {
-        if uses_fused(&self.actor, self.kernels) && uses_fused(&self.critic, self.kernels) {
+        if self.all_fused() {
             return self.fused_gradients(r, a_ids, c_ids, cfg);
         }
-        // The actor's and the critic's steps are independent (the advantages are fixed for the
+        // The actors' and the critic's steps are independent (the advantages are fixed for the
         // iteration): they run side by side, each also spread over the threads.
-        let (actor, critic) = rayon::join(
-            || -> Result<(Vec<Tensor>, [f64; 4])> {
-                let (loss, st) = self.actor_loss(r, a_ids, cfg)?;
-                Ok((gradients(&loss, self.actor_opt.params())?, st))
+        let (actors, critic) = rayon::join(
+            || -> Result<Vec<Option<GroupGradients>>> {
+                let mut out = Vec::with_capacity(self.actors.len());
+                for (g, ids) in a_ids.iter().enumerate() {
+                    if ids.is_empty() {
+                        out.push(None);
+                        continue;
+                    }
+                    let (loss, st) = self.actor_loss(r, g, ids, cfg)?;
+                    let steps: usize =
+                        ids.iter().map(|w| r.actor[g].windows[*w].steps.len().min(cfg.sequence_length)).sum();
+                    out.push(Some((gradients(&loss, self.actors[g].opt.params())?, st, steps as f64)));
+                }
+                Ok(out)
             },
             || -> Result<(Vec<Tensor>, f64)> {
                 let vloss = self.critic_loss(r, c_ids, cfg)?;
@@ -354,83 +437,135 @@ impl Learner {
                 Ok((g, vloss.to_dtype(DType::F64)?.to_scalar::<f64>()?))
             },
         );
-        let ((actor, actor_stats), (critic, critic_loss)) = (actor?, critic?);
+        let (actors, (critic, critic_loss)) = (actors?, critic?);
+        let parts: Vec<([f64; 4], f64)> = actors.iter().flatten().map(|(_, st, w)| (*st, *w)).collect();
+        let actor_stats = combined_stats(&parts);
+        let actor = actors.into_iter().map(|a| a.map(|(g, _, _)| g)).collect();
         Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
 
-    /// [`Learner::gradients_here`] with both nets on the fused kernels, in three balanced
-    /// phases: the two forwards, paired chunk by chunk over the threads; the two losses and
-    /// their output gradients (candle's tape), side by side; the two backwards, paired again.
-    /// The nets' gradients stay in the returned caches, on the host.
+    /// [`Learner::gradients_here`] with every net on the fused kernels, in three balanced
+    /// phases: the forwards of the critic and every group's actor, chunk by chunk over the
+    /// threads; the losses and their output gradients (candle's tape), the actors' beside the
+    /// critic's; the backwards, interleaved again. The nets' gradients stay in the returned
+    /// caches, on the host.
     #[allow(clippy::too_many_arguments)]
     fn fused_step(
         &self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
-        a_net: &HostNet,
+        a_nets: &[HostNet],
         c_net: &HostNet,
     ) -> Result<FusedStep> {
         let (a_in, c_in) = rayon::join(
-            || actor_inputs(r, a_ids, cfg, self.actor.hidden()),
-            || critic_inputs(r, c_ids, cfg, self.head, self.critic.hidden()),
+            || -> Vec<Option<ActorInputs>> {
+                a_ids
+                    .iter()
+                    .enumerate()
+                    .map(|(g, ids)| (!ids.is_empty()).then(|| actor_inputs(r, g, ids, cfg)))
+                    .collect()
+            },
+            || critic_inputs(r, c_ids, cfg, &self.layout, self.critic.hidden()),
         );
-        let (mut a_cache, mut c_cache) = (take_cache(&self.actor_cache), take_cache(&self.critic_cache));
-        let (a_view, c_view) = (a_in.batch.view(), c_in.batch.view());
-        // The critic first in each pair: it is the larger net.
-        HostNet::forward_pair(
-            Pass { net: c_net, batch: &c_view, cache: &mut c_cache },
-            Pass { net: a_net, batch: &a_view, cache: &mut a_cache },
-        )?;
-        let log_std = self.log_std_host()?;
-        let (mut a_out, c_out) = (a_cache.outputs(), c_cache.outputs());
-        // Masked actions' logits are pushed out of the distribution: their gradient is 0.
-        mask_logits(&mut a_out, &a_in.allowed);
-        let (actor, (critic_loss, d_critic)) = rayon::join(
-            || {
-                eq7_actor_objective(&ActorTerms {
-                    head: self.head,
-                    out: &a_out,
-                    actions: &a_in.actions,
-                    log_std: &log_std,
-                    old: &a_in.old,
-                    adv: &a_in.adv,
-                    mask: &a_in.batch.mask,
-                    clip: cfg.clip,
-                    entropy_coef: cfg.entropy_coef,
+        let mut c_cache = take_cache(&self.critic_cache);
+        let mut a_caches: Vec<Option<WindowCache>> =
+            self.actors.iter().zip(&a_in).map(|(a, inp)| inp.as_ref().map(|_| take_cache(&a.cache))).collect();
+        let c_view = c_in.batch.view();
+        let a_views: Vec<Option<crate::fused::WindowBatch<'_>>> =
+            a_in.iter().map(|inp| inp.as_ref().map(|i| i.batch.view())).collect();
+        // The critic first: it is the larger net.
+        let present: Vec<usize> = (0..a_in.len()).filter(|g| a_in[*g].is_some()).collect();
+        {
+            let mut passes = vec![Pass { net: c_net, batch: &c_view, cache: &mut c_cache }];
+            for (g, (cache, view)) in a_caches.iter_mut().zip(&a_views).enumerate() {
+                if let (Some(cache), Some(view)) = (cache.as_mut(), view.as_ref()) {
+                    passes.push(Pass { net: &a_nets[g], batch: view, cache });
+                }
+            }
+            HostNet::forward_all(&mut passes)?;
+        }
+        let log_stds = self.actors.iter().map(Actor::log_std_host).collect::<Result<Vec<_>>>()?;
+        let c_out = c_cache.outputs();
+        let a_outs: Vec<Option<Vec<f32>>> = a_caches
+            .iter()
+            .zip(&a_in)
+            .map(|(c, inp)| {
+                c.as_ref().zip(inp.as_ref()).map(|(c, inp)| {
+                    let mut out = c.outputs();
+                    // Masked actions' logits are pushed out of the distribution: their gradient is 0.
+                    mask_logits(&mut out, &inp.allowed);
+                    out
                 })
+            })
+            .collect();
+        let (objectives, (critic_loss, d_critic)) = rayon::join(
+            || {
+                present
+                    .iter()
+                    .map(|&g| {
+                        let (inp, out) = (a_in[g].as_ref(), a_outs[g].as_ref());
+                        let (Some(inp), Some(out)) = (inp, out) else { unreachable!("present groups have inputs") };
+                        eq7_actor_objective(&ActorTerms {
+                            head: self.actors[g].head,
+                            out,
+                            actions: &inp.actions,
+                            log_std: &log_stds[g],
+                            old: &inp.old,
+                            adv: &inp.adv,
+                            mask: &inp.batch.mask,
+                            clip: cfg.clip,
+                            entropy_coef: cfg.entropy_coef,
+                        })
+                    })
+                    .collect::<Vec<_>>()
             },
             || eq8_critic_objective(&c_out, &c_in.returns, &c_in.old, &c_in.batch.mask, cfg.value_clip),
         );
-        let (kl, clipped) = kl_and_clip_fraction(&a_in.batch.mask, &actor.log_probs, &a_in.old, cfg.clip);
-        let actor_stats = [actor.loss, actor.entropy, kl, clipped];
-        // The actor optimizer's parameters after the net's: the log-std of a Gaussian head.
-        let extra = self.actor_opt.params().len() - self.actor.params().len();
-        let a_extra = if extra == 0 { Vec::new() } else { vec![actor.d_log_std] };
-        if a_extra.len() != extra {
-            return Err(CoreError::Kernel(format!("{extra} actor parameters outside the net, expected the log-std")));
+        let mut parts = Vec::with_capacity(present.len());
+        let mut a_extra = vec![Vec::new(); self.actors.len()];
+        for (&g, actor) in present.iter().zip(&objectives) {
+            let inp = a_in[g].as_ref().ok_or_else(|| CoreError::Kernel("a group lost its inputs".into()))?;
+            let (kl, clipped) = kl_and_clip_fraction(&inp.batch.mask, &actor.log_probs, &inp.old, cfg.clip);
+            parts.push(([actor.loss, actor.entropy, kl, clipped], steps_of(inp)));
+            // The actor optimizer's parameters after the net's: the log-std of a Gaussian head.
+            let a = &self.actors[g];
+            let extra = a.opt.params().len() - a.net.params().len();
+            a_extra[g] = if extra == 0 { Vec::new() } else { vec![actor.d_log_std.clone()] };
+            if a_extra[g].len() != extra {
+                return Err(CoreError::Kernel(format!(
+                    "{extra} parameters of actor `{}` outside the net, expected the log-std",
+                    a.name
+                )));
+            }
         }
-        let d_actor = actor.d_out;
-        HostNet::backward_pair(
-            Pass { net: c_net, batch: &c_view, cache: &mut c_cache },
-            &d_critic,
-            Pass { net: a_net, batch: &a_view, cache: &mut a_cache },
-            &d_actor,
-        )?;
-        Ok(FusedStep { a_cache, c_cache, a_extra, actor_stats, critic_loss })
+        {
+            let mut passes = vec![Pass { net: c_net, batch: &c_view, cache: &mut c_cache }];
+            let mut d_outs: Vec<&[f32]> = vec![&d_critic];
+            let mut objective = objectives.iter();
+            for (g, (cache, view)) in a_caches.iter_mut().zip(&a_views).enumerate() {
+                if let (Some(cache), Some(view)) = (cache.as_mut(), view.as_ref()) {
+                    passes.push(Pass { net: &a_nets[g], batch: view, cache });
+                    let o = objective.next().ok_or_else(|| CoreError::Kernel("an actor lost its objective".into()))?;
+                    d_outs.push(&o.d_out);
+                }
+            }
+            HostNet::backward_all(&mut passes, &d_outs)?;
+        }
+        Ok(FusedStep { a_caches, c_cache, a_extra, actor_stats: combined_stats(&parts), critic_loss })
     }
 
     /// A fused step's gradients as tensors, in the optimizers' orders.
     fn fused_gradients(
         &self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
     ) -> Result<MinibatchGradients> {
-        let (a_net, c_net) = self.host_nets()?;
-        let step = self.fused_step(r, a_ids, c_ids, cfg, &a_net, &c_net)?;
+        let (a_nets, c_net) = self.host_nets()?;
+        let step = self.fused_step(r, a_ids, c_ids, cfg, &a_nets, &c_net)?;
         let tensors = |grads: Vec<Grad<'_>>, params: &[Param]| -> Result<Vec<Tensor>> {
             grads
                 .iter()
@@ -441,32 +576,45 @@ impl Learner {
                 })
                 .collect()
         };
-        let actor = tensors(step.actor_grads()?, self.actor_opt.params())?;
+        let mut actor = Vec::with_capacity(self.actors.len());
+        for (g, a) in self.actors.iter().enumerate() {
+            actor.push(match step.actor_grads(g)? {
+                Some(grads) => Some(tensors(grads, a.opt.params())?),
+                None => None,
+            });
+        }
         let critic = tensors(step.critic_grads()?, self.critic_opt.params())?;
         let (actor_stats, critic_loss) = (step.actor_stats, step.critic_loss);
         self.return_caches(step);
         Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
 
-    /// Host copies of both nets' current weights.
-    fn host_nets(&self) -> Result<(HostNet, HostNet)> {
-        let (a, c) = rayon::join(|| HostNet::from_net(&self.actor), || HostNet::from_net(&self.critic));
+    /// Host copies of every net's current weights.
+    fn host_nets(&self) -> Result<Hosts> {
+        let (a, c) = rayon::join(
+            || self.actors.iter().map(|a| HostNet::from_net(&a.net)).collect::<Result<Vec<_>>>(),
+            || HostNet::from_net(&self.critic),
+        );
         Ok((a?, c?))
     }
 
     fn return_caches(&self, step: FusedStep) {
-        return_cache(&self.actor_cache, step.a_cache);
+        for (a, cache) in self.actors.iter().zip(step.a_caches) {
+            if let Some(cache) = cache {
+                return_cache(&a.cache, cache);
+            }
+        }
         return_cache(&self.critic_cache, step.c_cache);
     }
 
     fn minibatch_here(
         &mut self,
         r: &Rollout,
-        a_ids: &[usize],
+        a_ids: &[&[usize]],
         c_ids: &[usize],
         cfg: &AlgorithmConfig,
         s: &mut UpdateStats,
-        hosts: &mut Option<(HostNet, HostNet)>,
+        hosts: &mut Option<Hosts>,
     ) -> Result<()> {
         let max = cfg.max_grad_norm;
         let step = |opt: &mut Adam, g: &[Grad<'_>], host: &mut [Vec<f32>]| -> Result<f64> {
@@ -474,21 +622,27 @@ impl Learner {
             opt.apply_host(g, clip_coefficient(norm, max), host)?;
             Ok(norm)
         };
-        let (norms, st, vloss) = if uses_fused(&self.actor, self.kernels) && uses_fused(&self.critic, self.kernels) {
+        let (norms, st, vloss) = if self.all_fused() {
             // The fused kernels' gradients go to the optimizers straight from the host, and
             // the optimizers update the host copies the next minibatch runs on.
-            let (mut a_net, mut c_net) = match hosts.take() {
+            let (mut a_nets, mut c_net) = match hosts.take() {
                 Some(h) => h,
                 None => self.host_nets()?,
             };
-            let fused = self.fused_step(r, a_ids, c_ids, cfg, &a_net, &c_net)?;
-            let (ga, gc) = (fused.actor_grads()?, fused.critic_grads()?);
-            let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
+            let fused = self.fused_step(r, a_ids, c_ids, cfg, &a_nets, &c_net)?;
+            let ga = (0..self.actors.len()).map(|g| fused.actor_grads(g)).collect::<Result<Vec<_>>>()?;
+            let gc = fused.critic_grads()?;
+            let (actors, critic_opt) = (&mut self.actors, &mut self.critic_opt);
             let norms = rayon::join(
-                || {
-                    let norm = step(actor_opt, &ga, a_net.params_mut());
-                    a_net.derive();
-                    norm
+                || -> Result<Vec<f64>> {
+                    let mut norms = Vec::new();
+                    for ((a, net), g) in actors.iter_mut().zip(a_nets.iter_mut()).zip(&ga) {
+                        if let Some(g) = g {
+                            norms.push(step(&mut a.opt, g, net.params_mut())?);
+                            net.derive();
+                        }
+                    }
+                    Ok(norms)
                 },
                 || {
                     let norm = step(critic_opt, &gc, c_net.params_mut());
@@ -500,18 +654,35 @@ impl Learner {
             drop((ga, gc));
             self.return_caches(fused);
             if out.0.0.is_ok() && out.0.1.is_ok() {
-                *hosts = Some((a_net, c_net));
+                *hosts = Some((a_nets, c_net));
             }
             out
         } else {
             let MinibatchGradients { actor: ga, critic: gc, actor_stats, critic_loss } =
                 self.gradients_here(r, a_ids, c_ids, cfg)?;
-            let (ga, gc): (Vec<Grad<'_>>, Vec<Grad<'_>>) =
-                (ga.iter().map(Grad::Tensor).collect(), gc.iter().map(Grad::Tensor).collect());
-            let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
-            (rayon::join(|| step(actor_opt, &ga, &mut []), || step(critic_opt, &gc, &mut [])), actor_stats, critic_loss)
+            let ga: Vec<Option<Vec<Grad<'_>>>> =
+                ga.iter().map(|g| g.as_ref().map(|g| g.iter().map(Grad::Tensor).collect())).collect();
+            let gc: Vec<Grad<'_>> = gc.iter().map(Grad::Tensor).collect();
+            let (actors, critic_opt) = (&mut self.actors, &mut self.critic_opt);
+            let norms = rayon::join(
+                || -> Result<Vec<f64>> {
+                    let mut norms = Vec::new();
+                    for (a, g) in actors.iter_mut().zip(&ga) {
+                        if let Some(g) = g {
+                            norms.push(step(&mut a.opt, g, &mut [])?);
+                        }
+                    }
+                    Ok(norms)
+                },
+                || step(critic_opt, &gc, &mut []),
+            );
+            (norms, actor_stats, critic_loss)
         };
-        s.actor_grad_norm += norms.0?;
+        let actor_norms = norms.0?;
+        s.actor_grad_norm += match actor_norms.as_slice() {
+            [one] => *one,
+            many => many.iter().sum::<f64>() / many.len().max(1) as f64,
+        };
         s.critic_grad_norm += norms.1?;
         s.actor_loss += st[0];
         s.entropy += st[1];
@@ -522,34 +693,39 @@ impl Learner {
         Ok(())
     }
 
-    /// K epochs of minibatch updates over the rollout's windows at the given learning rates.
-    /// Returns `None` when `stop` is raised between two minibatches.
+    /// K epochs of minibatch updates over the rollout's windows at the learning rates of
+    /// `iteration` (each actor's schedule from its group's initial rate). Every group's windows
+    /// are cut into as many minibatches as the actor windows of all groups fill
+    /// (`algorithm.batch_windows` each), and so are the critic's. Returns `None` when `stop`
+    /// is raised between two minibatches.
     pub fn update(
         &mut self,
         r: &Rollout,
         cfg: &AlgorithmConfig,
         rng: &mut ChaCha8Rng,
-        lr: (f64, f64),
+        iteration: usize,
         stop: &AtomicBool,
     ) -> Result<Option<UpdateStats>> {
-        self.actor_opt.lr = lr.0;
-        self.critic_opt.lr = lr.1;
-        let batches = r.actor_windows.len().div_ceil(cfg.batch_windows).max(1);
+        for a in &mut self.actors {
+            a.opt.lr = cfg.learning_rate(a.lr, iteration);
+        }
+        self.critic_opt.lr = cfg.learning_rate(cfg.critic_lr, iteration);
+        let batches = r.actor_window_count().div_ceil(cfg.batch_windows).max(1);
         let mut s = UpdateStats::default();
         let mut session = self.session();
         for _ in 0..cfg.epochs {
-            let a_order = shuffled(r.actor_windows.len(), rng);
+            let a_orders: Vec<Vec<usize>> = r.actor.iter().map(|g| shuffled(g.windows.len(), rng)).collect();
             let c_order = shuffled(r.critic_windows.len(), rng);
             for j in 0..batches {
                 if stop.load(Ordering::SeqCst) {
                     return Ok(None);
                 }
-                let a_ids = &a_order[part(a_order.len(), batches, j)];
+                let a_ids: Vec<&[usize]> = a_orders.iter().map(|o| &o[part(o.len(), batches, j)]).collect();
                 let c_ids = &c_order[part(c_order.len(), batches, j)];
-                if a_ids.is_empty() || c_ids.is_empty() {
+                if a_ids.iter().all(|ids| ids.is_empty()) || c_ids.is_empty() {
                     continue;
                 }
-                session.minibatch(r, a_ids, c_ids, cfg, &mut s)?;
+                session.minibatch(r, &a_ids, c_ids, cfg, &mut s)?;
             }
         }
         let m = s.minibatches.max(1) as f64;

@@ -33,3 +33,5 @@ pub fn check(loss_of: &dyn Fn(&Learner) -> f64, learner: &Learner, params: &[Par
     }
     assert!(checked >= 3 * params.len());
 }
+
+pub mod relay;
