@@ -290,3 +290,122 @@ fn plot_of_two_runs_is_an_image_of_the_asked_size_with_both_curves() {
         macrpo::plot::plot(&runs, &tmp.path().join("x.jpg"), macrpo::plot::XAxis::Iterations, (10, 10)).unwrap_err();
     assert!(err.to_string().contains(".png or .svg"), "{err}");
 }
+
+/// Two lanes: `lane_0`'s agent drives the whole episode (10 steps); in `lane_1` the life
+/// `car-17` joins after step 2 and arrives at step 4, then `car-18` joins after step 6 and is
+/// cut off with everyone at step 10.
+struct Lanes {
+    spec: macrpo_env::EnvSpec,
+    t: usize,
+    alive: [bool; 2],
+}
+
+impl Lanes {
+    fn new() -> Self {
+        Lanes {
+            spec: macrpo_env::EnvSpec {
+                name: "lanes".into(),
+                agents: vec!["lane_0".into(), "lane_1".into()],
+                observation_spaces: vec![macrpo_env::Space::uniform_box(2, -1.0, 20.0); 2],
+                action_spaces: vec![macrpo_env::Space::Discrete { n: 3 }; 2],
+                groups: Vec::new(),
+            },
+            t: 0,
+            alive: [false; 2],
+        }
+    }
+}
+
+impl MultiAgentEnv for Lanes {
+    fn spec(&self) -> &macrpo_env::EnvSpec {
+        &self.spec
+    }
+    fn reset(&mut self, _seed: Option<u64>, out: &mut Transition) -> macrpo_env::Result<()> {
+        self.t = 0;
+        self.alive = [true, false];
+        *out = Transition::with_agents(2);
+        out.agents[0] = macrpo_env::AgentStep { active: true, obs: vec![0.0, 0.0], ..Default::default() };
+        Ok(())
+    }
+    fn step(&mut self, _actions: &[f32], out: &mut Transition) -> macrpo_env::Result<()> {
+        let was = self.alive;
+        self.t += 1;
+        let t = self.t;
+        *out = Transition::with_agents(2);
+        for k in 0..2 {
+            let obs = vec![t as f32, k as f32];
+            if was[k] {
+                let arrived = k == 1 && t == 4;
+                out.agents[k] = macrpo_env::AgentStep {
+                    active: true,
+                    obs,
+                    reward: 1.0,
+                    terminated: arrived,
+                    truncated: !arrived && t == 10,
+                    ..Default::default()
+                };
+                self.alive[k] = !arrived && t < 10;
+            } else if k == 1 && (t == 2 || t == 6) {
+                let life = if t == 2 { "car-17" } else { "car-18" };
+                out.agents[k] = macrpo_env::AgentStep {
+                    active: true,
+                    obs,
+                    joined: true,
+                    life: Some(life.into()),
+                    ..Default::default()
+                };
+                self.alive[k] = true;
+            }
+        }
+        Ok(())
+    }
+    fn scene(&self) -> Option<macrpo_env::Scene> {
+        let objects = (0..2)
+            .filter(|k| self.alive[*k])
+            .map(|k| macrpo_env::SceneObject {
+                id: format!("lane_{k}"),
+                shape: macrpo_env::Shape::Sphere { radius: 0.5 },
+                position: [self.t as f64, k as f64, 0.0],
+                yaw: 0.0,
+                color: [1.0, 1.0, 1.0, 1.0],
+                label: None,
+            })
+            .collect();
+        Some(macrpo_env::Scene { time_s: self.t as f64 * 0.1, objects, reward_terms: Vec::new() })
+    }
+}
+
+#[test]
+fn each_life_that_joins_is_recorded_under_its_own_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let algo = macrpo_core::AlgorithmConfig { actor_hidden: 8, critic_hidden: 8, ..Default::default() };
+    let env = Lanes::new();
+    let plan = macrpo_core::groups::GroupPlan::resolve(env.spec(), &algo).unwrap();
+    let learner = macrpo_core::ppo::Learner::new(&algo, &plan, 1, candle_core::DType::F32).unwrap();
+    let file = tmp.path().join("lanes.mcap");
+    let opts = macrpo::record::RecordOptions { episodes: 2, stochastic: true, seed: 3 };
+    let report = macrpo::record::record(&learner, &algo, Box::new(env), opts, &file, &AtomicBool::new(false)).unwrap();
+    assert_eq!(report.episodes, 2);
+    let msgs = read(&file);
+    let steps_of = |topic: &str| -> Vec<(u64, String, String)> {
+        msgs.iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| {
+                let j = &m.json;
+                (j["step"].as_u64().unwrap(), j["agent"].as_str().unwrap().into(), j["slot"].as_str().unwrap().into())
+            })
+            .collect()
+    };
+    // car-17 acts at steps 2 and 3 of each episode, car-18 at steps 6 to 9, both in slot lane_1.
+    let car17 = steps_of("/agents/car-17");
+    assert_eq!(car17.iter().map(|s| s.0).collect::<Vec<_>>(), vec![2, 3, 2, 3]);
+    assert!(car17.iter().all(|s| s.1 == "car-17" && s.2 == "lane_1"));
+    let car18 = steps_of("/agents/car-18");
+    assert_eq!(car18.iter().map(|s| s.0).collect::<Vec<_>>(), vec![6, 7, 8, 9, 6, 7, 8, 9]);
+    assert!(car18.iter().all(|s| s.1 == "car-18" && s.2 == "lane_1"));
+    // The slot's own topic has no step: no life of that name ever joined it.
+    assert!(steps_of("/agents/lane_1").is_empty());
+    assert_eq!(steps_of("/agents/lane_0").len(), 20);
+    // Every step of a life that joined has a value estimate from the critic.
+    assert!(msgs.iter().filter(|m| m.topic == "/agents/car-18").all(|m| m.json["value"].as_f64().is_some()));
+}

@@ -175,7 +175,12 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
-            let n = s.env_factory()?(0)?.spec().num_agents();
+            let env = s.env_factory()?(0)?;
+            let spec = env.spec();
+            let n = spec.num_agents();
+            // The groups need the env's agents and spaces: checked here, not only at training.
+            let plan = macrpo_core::groups::GroupPlan::resolve(spec, &s.algorithm)
+                .with_context(|| format!("{}: [algorithm.groups]", file.display()))?;
             println!(
                 "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
@@ -186,6 +191,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 s.run.envs,
                 s.run.steps_per_iteration
             );
+            println!("groups: {}", plan.describe(&spec.agents));
             if print {
                 print!("{}", s.to_toml());
             }

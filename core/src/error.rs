@@ -7,13 +7,13 @@ use macrpo_env::FieldError;
 pub enum CoreError {
     /// A tensor operation failed.
     #[error("tensor error: {0}")]
-    Tensor(#[from] candle_core::Error),
+    Tensor(candle_core::Error),
     /// The env failed.
     #[error(transparent)]
     Env(#[from] macrpo_env::EnvError),
     /// A configuration value is unusable (the field is dotted from the scenario's top level).
     #[error("invalid configuration: {0}")]
-    Config(#[from] FieldError),
+    Config(FieldError),
     /// A checkpoint could not be written or read.
     #[error("checkpoint {0}")]
     Checkpoint(String),
@@ -24,3 +24,17 @@ pub enum CoreError {
 
 /// Result alias of the core.
 pub type Result<T> = std::result::Result<T, CoreError>;
+
+// By hand rather than `#[from]`, which would also make the wrapped error the `source`: its
+// text is already in the message, and `{:#}` chains would print it twice.
+impl From<FieldError> for CoreError {
+    fn from(e: FieldError) -> Self {
+        CoreError::Config(e)
+    }
+}
+
+impl From<candle_core::Error> for CoreError {
+    fn from(e: candle_core::Error) -> Self {
+        CoreError::Tensor(e)
+    }
+}
