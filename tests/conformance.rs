@@ -491,13 +491,18 @@ fn bad_masks_and_masked_actions_are_errors_naming_the_agent() {
 }
 
 #[test]
-fn agents_of_one_prefix_with_different_spaces_are_an_error_naming_both() {
+fn agents_of_one_prefix_with_different_spaces_are_an_error_naming_both_unless_regrouped() {
+    use macrpo_core::groups::{GroupPlan, Grouping, GroupsConfig};
     let pool = WorkerPool::new(scripted("joining_env", serde_json::json!({"odd_spaces": true})), 1).unwrap();
-    let err = pool.make(0).unwrap_err();
-    assert!(matches!(err, macrpo_env::EnvError::Config { .. }), "{err}");
-    let err = err.to_string();
-    assert!(
-        err.contains("agents car_0 and car_1 are both in group `car`") && err.contains("different observation spaces"),
-        "{err}"
-    );
+    let env = pool.make(0).unwrap();
+    let spec = env.spec();
+    assert_eq!(spec.groups[0], "car");
+    let err = GroupPlan::resolve(spec, &macrpo_core::AlgorithmConfig::default()).unwrap_err().to_string();
+    assert!(err.contains("agents `car_0` and `car_1` of group `car` have different spaces"), "{err}");
+    // One actor per agent is a grouping under which they may differ.
+    let per_agent = macrpo_core::AlgorithmConfig {
+        groups: GroupsConfig { by: Grouping::PerAgent, ..Default::default() },
+        ..Default::default()
+    };
+    GroupPlan::resolve(spec, &per_agent).unwrap();
 }

@@ -26,3 +26,38 @@ fn lstm_icf_beats_random_by_25_on_quick_navigation() {
     }
     panic!("no improvement of 25 over random {random:.1} in {} iterations: {scores:.1?}", s.run.iterations);
 }
+
+/// Two agent groups with their own actors, through the env workers: on MPE's
+/// simple_speaker_listener (speaker and listener differ in observations and actions) MACRPO
+/// beats the random policy's evaluation score by at least 30 in two evaluations in a row
+/// (50 episodes each, the same seeds) within 20 iterations of 2,000 env steps. Random scores
+/// about -88 on average; see the test's output for the measured curve.
+#[test]
+fn two_groups_beat_random_by_30_on_speaker_listener() {
+    let s = common::scenario_with(
+        "speaker-listener.toml",
+        &[
+            "run.envs=8",
+            "run.steps_per_iteration=250",
+            "run.iterations=20",
+            "run.eval_episodes=50",
+            "algorithm.batch_windows=200",
+        ],
+    );
+    let make = s.env_factory().unwrap();
+    let mut t = Trainer::new(s.algorithm.clone(), s.run.clone(), &*make).unwrap();
+    assert_eq!(t.learner.actors.iter().map(|a| a.name.as_str()).collect::<Vec<_>>(), vec!["speaker", "listener"]);
+    let random = t.evaluate(s.run.eval_episodes, EvalPolicy::Random).unwrap().mean;
+    let stop = AtomicBool::new(false);
+    let mut scores = Vec::new();
+    for _ in 0..s.run.iterations {
+        let r = t.iterate(&stop).unwrap().unwrap();
+        let score = r.eval.unwrap().mean;
+        scores.push(score);
+        if scores.len() >= 2 && scores[scores.len() - 2..].iter().all(|s| *s >= random + 30.0) {
+            eprintln!("random {random:.1}; scores {scores:.1?}");
+            return;
+        }
+    }
+    panic!("no two evaluations 30 above random {random:.1} in {} iterations: {scores:.1?}", s.run.iterations);
+}

@@ -167,6 +167,33 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str) -> Result<()> {
     Ok(())
 }
 
+/// Each reference case's minibatch with its windows in `groups` agent groups (an actor each,
+/// the same total size) against one group, in alternating rounds: the medians and their ratio.
+pub fn groups_against_one(threads: &[usize], kernels: &str, only: &str, groups: usize) -> Result<()> {
+    let kernels: Kernels = match kernels {
+        "fused" => Kernels::Fused,
+        "stock" => Kernels::Stock,
+        other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
+    };
+    for &th in threads {
+        for case in TORCH_CASES.iter().filter(|c| c.name.contains(only)) {
+            let (mut one, mut many) = (Vec::new(), Vec::new());
+            for _ in 0..5 {
+                one.push(case.time_ms_groups(kernels, th, 5, 21, 1)?);
+                many.push(case.time_ms_groups(kernels, th, 5, 21, groups)?);
+            }
+            let (a, b) = (median(one.clone()), median(many.clone()));
+            println!(
+                "macrpo {} {} threads={th} one_group_ms={a:.2} groups={groups} groups_ms={b:.2} ratio={:.3} (median of 5 alternating rounds, each a median of 21)",
+                kernels_name(kernels),
+                case.name,
+                b / a
+            );
+        }
+    }
+    Ok(())
+}
+
 fn kernels_name(k: Kernels) -> &'static str {
     match k {
         Kernels::Fused => "fused",

@@ -108,6 +108,11 @@ enum Command {
         /// Only the --torch-cases whose name contains this.
         #[arg(long, default_value = "")]
         case: String,
+        /// With --torch-cases: also time each case with its windows shared among this many agent
+        /// groups (one actor each, the same total size), alternating with one group, and print
+        /// the ratio (1: off).
+        #[arg(long, default_value_t = 1)]
+        groups: usize,
         /// Instead, for a Python (pettingzoo) scenario: the env's joint steps/s in plain Python
         /// against through the env worker, and its envs on 1 and 2 workers.
         #[arg(long)]
@@ -180,7 +185,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             let n = spec.num_agents();
             // The groups need the env's agents and spaces: checked here, not only at training.
             let plan = macrpo_core::groups::GroupPlan::resolve(spec, &s.algorithm)
-                .with_context(|| format!("{}: [algorithm.groups]", file.display()))?;
+                .with_context(|| file.display().to_string())?;
             println!(
                 "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
@@ -197,8 +202,12 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
-        Command::Bench { torch_cases: true, threads, kernels, case, .. } => {
-            macrpo::bench::torch_cases(&threads, &kernels, &case)?;
+        Command::Bench { torch_cases: true, threads, kernels, case, groups, .. } => {
+            if groups > 1 {
+                macrpo::bench::groups_against_one(&threads, &kernels, &case, groups)?;
+            } else {
+                macrpo::bench::torch_cases(&threads, &kernels, &case)?;
+            }
             Ok(0)
         }
         Command::Bench { scenario, bridge: true, steps, rounds, overrides, .. } => {

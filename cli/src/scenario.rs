@@ -426,8 +426,10 @@ fn drop_other_kinds(doc: &mut toml_edit::DocumentMut) -> bool {
 
 /// A resolved scenario written by an older macrpo (a run directory's `scenario.toml`, a
 /// checkpoint's embedded scenario) in today's form: the tables of the kinds it did not choose
-/// (older versions wrote every kind's defaults) are dropped, and `run.output_dir`, `run.name`
-/// and `run.keep_checkpoints` move to `[output]`. Text in today's form comes back unchanged.
+/// (older versions wrote every kind's defaults) are dropped, `run.output_dir`, `run.name`
+/// and `run.keep_checkpoints` move to `[output]`, and a scenario from before agent groups gets
+/// `algorithm.groups.by = "shared"` and `algorithm.advantage_divisor = "possible-agents"` (how
+/// it was trained, so it resumes as it would have). Text in today's form comes back unchanged.
 pub fn upgrade_resolved(text: &str) -> String {
     let Ok(mut doc) = text.parse::<toml_edit::DocumentMut>() else { return text.to_string() };
     let mut changed = drop_other_kinds(&mut doc);
@@ -446,6 +448,20 @@ pub fn upgrade_resolved(text: &str) -> String {
         }
         for (new, v) in moved {
             doc["output"][new] = v;
+        }
+    }
+    // Resolved before agent groups and the N_t divisor existed: one shared actor and the fixed
+    // divisor, as the run was trained (a resolved scenario writes both out since).
+    if let Some(algo) = doc.get_mut("algorithm").and_then(|a| a.as_table_like_mut()) {
+        if algo.get("groups").is_none() {
+            let mut groups = toml_edit::InlineTable::new();
+            groups.insert("by", "shared".into());
+            algo.insert("groups", toml_edit::Item::Value(toml_edit::Value::InlineTable(groups)));
+            changed = true;
+        }
+        if algo.get("advantage_divisor").is_none() {
+            algo.insert("advantage_divisor", toml_edit::value("possible-agents"));
+            changed = true;
         }
     }
     if changed { doc.to_string() } else { text.to_string() }
@@ -562,6 +578,13 @@ mod tests {
         );
         let new = s.to_toml();
         assert_eq!(upgrade_resolved(&new), new);
+        // Before agent groups: one shared actor and the fixed divisor, as it was trained.
+        let before_groups = "[env]\nkind = \"navigation\"\n[algorithm]\nbeta = 1.0\n";
+        let s = parse(Path::new("old.toml"), &upgrade_resolved(before_groups)).unwrap();
+        assert_eq!(s.algorithm.groups.by, macrpo_core::groups::Grouping::Shared);
+        assert_eq!(s.algorithm.advantage_divisor, macrpo_core::config::AdvantageDivisor::PossibleAgents);
+        let new = s.to_toml();
+        assert_eq!(upgrade_resolved(&new), new, "today's resolved scenarios are left as they are");
     }
 
     #[test]

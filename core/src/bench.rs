@@ -91,6 +91,25 @@ impl TorchCase {
     /// and `len` steps, one actor and one critic window per env; random observations, actions,
     /// old log-probs, advantages and returns drawn as the script draws them.
     pub fn setup(&self, kernels: Kernels, threads: usize, seed: u64) -> Result<(AlgorithmConfig, Learner, Rollout)> {
+        self.setup_groups(kernels, threads, seed, 1)
+    }
+
+    /// [`TorchCase::setup`] with the same windows shared among `groups` agent groups of the
+    /// same sizes: `batch / groups` envs of `groups` agents, agent k in group k with an actor
+    /// of its own. The same numbers are drawn; one group is exactly [`TorchCase::setup`].
+    pub fn setup_groups(
+        &self,
+        kernels: Kernels,
+        threads: usize,
+        seed: u64,
+        groups: usize,
+    ) -> Result<(AlgorithmConfig, Learner, Rollout)> {
+        if groups == 0 || !self.batch.is_multiple_of(groups) {
+            return Err(crate::CoreError::Config(macrpo_env::FieldError::new(
+                "groups",
+                format!("{groups} groups do not divide the case's {} windows", self.batch),
+            )));
+        }
         let cfg = AlgorithmConfig {
             actor_hidden: self.actor_hidden,
             critic_hidden: self.critic_hidden,
@@ -108,7 +127,28 @@ impl TorchCase {
             kernels,
             ..AlgorithmConfig::default()
         };
-        let plan = GroupPlan::single(1, self.obs, self.head, cfg.actor_hidden, cfg.actor_lr);
+        let plan = if groups == 1 {
+            GroupPlan::single(1, self.obs, self.head, cfg.actor_hidden, cfg.actor_lr)
+        } else {
+            let spec = macrpo_env::EnvSpec {
+                name: self.name.into(),
+                agents: (0..groups).map(|k| format!("agent_{k}")).collect(),
+                observation_spaces: vec![macrpo_env::Space::uniform_box(self.obs, -1.0, 1.0); groups],
+                action_spaces: vec![
+                    match self.head {
+                        ActionHead::Categorical { n } => macrpo_env::Space::Discrete { n },
+                        ActionHead::Gaussian { dim } => macrpo_env::Space::uniform_box(dim, -1.0, 1.0),
+                    };
+                    groups
+                ],
+                groups: Vec::new(),
+            };
+            let cfg = AlgorithmConfig {
+                groups: crate::groups::GroupsConfig { by: crate::groups::Grouping::PerAgent, ..Default::default() },
+                ..cfg.clone()
+            };
+            GroupPlan::resolve(&spec, &cfg)?
+        };
         let mut learner = Learner::new(&cfg, &plan, seed, DType::F32)?;
         learner.set_threads(threads)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -126,11 +166,16 @@ impl TorchCase {
         let log_probs = if self.continuous() { normal(total, -4.0) } else { vec![-1.6; total] };
         let advantages = normal(total, 0.0);
         let returns = normal(total, 0.0);
-        let windows: Vec<Window> = (0..b).map(|e| Window { steps: (e * t..(e + 1) * t).collect() }).collect();
+        // Window (env e, agent k): steps (e * T + s) * G + k; group k holds agent k's windows.
+        let envs = b / groups;
+        let window = |e: usize, k: usize| Window { steps: (0..t).map(|s| (e * t + s) * groups + k).collect() };
+        let per_group: Vec<Vec<Window>> = (0..groups).map(|k| (0..envs).map(|e| window(e, k)).collect()).collect();
+        let windows: Vec<Window> =
+            (0..envs).flat_map(|e| (0..groups).map(move |k| (e, k))).map(|(e, k)| window(e, k)).collect();
         let r = Rollout {
-            envs: b,
+            envs,
             steps: t,
-            agents: 1,
+            agents: groups,
             obs_stride: self.obs,
             action_stride: aw,
             mask_stride: self.head.mask_width(),
@@ -143,20 +188,23 @@ impl TorchCase {
             terminated: vec![false; total],
             truncated: vec![false; total],
             continues: vec![true; total],
-            episode_start: (0..total).map(|i| i % t == 0).collect(),
-            life_start: (0..total).map(|i| i % t == 0).collect(),
-            actor: vec![ActorWindows {
-                windows: windows.clone(),
-                states: vec![0.0; b * 2 * self.actor_hidden],
-                hidden: self.actor_hidden,
-            }],
+            episode_start: (0..envs * t).map(|j| j % t == 0).collect(),
+            life_start: (0..total).map(|i| (i / groups) % t == 0).collect(),
+            actor: per_group
+                .into_iter()
+                .map(|windows| ActorWindows {
+                    states: vec![0.0; windows.len() * 2 * self.actor_hidden],
+                    windows,
+                    hidden: self.actor_hidden,
+                })
+                .collect(),
             critic_windows: windows,
             critic_states: vec![0.0; b * 2 * self.critic_hidden],
             values: vec![0.0; total],
             next_values: vec![0.0; total],
             advantages,
             returns,
-            agent_order: vec![vec![0]; b],
+            agent_order: vec![(0..groups).collect(); envs],
             ..Default::default()
         };
         Ok((cfg, learner, r))
@@ -165,15 +213,33 @@ impl TorchCase {
     /// Median milliseconds of one minibatch update over `runs` runs after `warmup` (the script
     /// uses 10 and 50).
     pub fn time_ms(&self, kernels: Kernels, threads: usize, warmup: usize, runs: usize) -> Result<f64> {
-        let (cfg, mut learner, r) = self.setup(kernels, threads, 0)?;
-        let ids: Vec<usize> = (0..self.batch).collect();
+        self.time_ms_groups(kernels, threads, warmup, runs, 1)
+    }
+
+    /// [`TorchCase::time_ms`] with the windows shared among `groups` groups
+    /// ([`TorchCase::setup_groups`]); an error if any net would leave the fused kernels.
+    pub fn time_ms_groups(
+        &self,
+        kernels: Kernels,
+        threads: usize,
+        warmup: usize,
+        runs: usize,
+        groups: usize,
+    ) -> Result<f64> {
+        let (cfg, mut learner, r) = self.setup_groups(kernels, threads, 0, groups)?;
+        if kernels == Kernels::Fused && !learner.runs_fused() {
+            return Err(crate::CoreError::Kernel(format!("{}: a net fell back to the stock ops", self.name)));
+        }
+        let ids: Vec<Vec<usize>> = r.actor.iter().map(|g| (0..g.windows.len()).collect()).collect();
+        let a_ids: Vec<&[usize]> = ids.iter().map(Vec::as_slice).collect();
+        let c_ids: Vec<usize> = (0..r.critic_windows.len()).collect();
         let mut stats = UpdateStats::default();
         let mut times = Vec::with_capacity(runs);
         // In one session, as `Learner::update` runs its minibatches.
         let mut session = learner.session();
         for j in 0..warmup + runs {
             let t = Instant::now();
-            session.minibatch(&r, &[&ids], &ids, &cfg, &mut stats)?;
+            session.minibatch(&r, &a_ids, &c_ids, &cfg, &mut stats)?;
             if j >= warmup {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
             }

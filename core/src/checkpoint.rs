@@ -71,8 +71,7 @@ pub struct GroupMeta {
 }
 
 impl GroupMeta {
-    /// The one group of an env whose agents all share the actor (format 1 checkpoints, which
-    /// stored none, take their shapes from the env).
+    /// The one group of an env whose agents all share the actor (what format 2 stored).
     pub fn for_spec(spec: &macrpo_env::EnvSpec) -> Result<Self> {
         Ok(GroupMeta {
             name: "shared".into(),
@@ -132,7 +131,7 @@ pub fn plan_of(groups: &[GroupMeta], algo: &AlgorithmConfig) -> Result<GroupPlan
     if specs.is_empty() {
         return Err(CoreError::Checkpoint("no agent groups".into()));
     }
-    Ok(GroupPlan { groups: specs, of_agent })
+    Ok(GroupPlan { groups: specs, of_agent, roles: algo.groups.by != crate::groups::Grouping::PerAgent })
 }
 
 /// A run's position in its scenario's curriculum (stage 0 when it has none).
@@ -212,7 +211,25 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
             learner.actors.len()
         )));
     }
-    for (g, a) in learner.actors.iter_mut().enumerate() {
+    if !legacy {
+        let stored: Vec<(&str, &[usize], usize, ActionHead)> = loaded
+            .meta
+            .groups
+            .iter()
+            .map(|m| (m.name.as_str(), m.slots.as_slice(), m.observation_width, m.head))
+            .collect();
+        let now: Vec<(&str, &[usize], usize, ActionHead)> =
+            learner.plan.groups.iter().map(|g| (g.name.as_str(), g.agents.as_slice(), g.obs_dim, g.head)).collect();
+        if stored != now {
+            return Err(CoreError::Checkpoint(format!(
+                "{}: its agent groups {:?} are not the scenario's {:?} (name, agent slots, observation width, head)",
+                loaded.path.display(),
+                stored,
+                now
+            )));
+        }
+    }
+    for a in learner.actors.iter_mut() {
         let (weights, adam) = if legacy {
             ("actor".to_string(), "adam.actor".to_string())
         } else {
@@ -220,7 +237,7 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
         };
         set(&weights, a.opt.params())?;
         a.opt.load_state(&adam, &get)?;
-        a.opt.step = match loaded.meta.groups.get(g) {
+        a.opt.step = match loaded.meta.groups.iter().find(|m| m.name == a.name) {
             Some(m) if !legacy => m.adam_step,
             _ => loaded.meta.actor_adam_step,
         };
@@ -238,9 +255,11 @@ pub fn stored_plan(loaded: &Loaded, algo: &AlgorithmConfig) -> Result<Option<Gro
     if loaded.meta.groups.is_empty() {
         return Ok(None);
     }
-    plan_of(&loaded.meta.groups, algo)
-        .map(Some)
-        .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", loaded.path.display())))
+    match plan_of(&loaded.meta.groups, algo) {
+        Ok(plan) => Ok(Some(plan)),
+        Err(CoreError::Checkpoint(m)) => Err(CoreError::Checkpoint(format!("{}: {m}", loaded.path.display()))),
+        Err(e) => Err(e),
+    }
 }
 
 /// The learner of a checkpoint, its networks shaped by `plan` (see [`stored_plan`]) and `algo`,

@@ -117,6 +117,9 @@ pub struct GroupPlan {
     pub groups: Vec<GroupSpec>,
     /// Per agent slot, its group.
     pub of_agent: Vec<usize>,
+    /// Whether groups are roles the critic must tell apart even when their spaces are alike
+    /// (every grouping but `per-agent`, whose groups are one role split into actors).
+    pub roles: bool,
 }
 
 fn group_error(field: &str, message: String) -> CoreError {
@@ -127,6 +130,7 @@ impl GroupPlan {
     /// The groups of `spec`'s agents under `cfg.groups`; every group's agents must share their
     /// spaces (the error names two agents that do not).
     pub fn resolve(spec: &EnvSpec, cfg: &AlgorithmConfig) -> Result<Self> {
+        spec.validate()?;
         let g = &cfg.groups;
         let names: Vec<String> = match g.by {
             Grouping::Env => (0..spec.num_agents()).map(|k| spec.group_of(k).to_string()).collect(),
@@ -193,7 +197,7 @@ impl GroupPlan {
                 format!("there is no group `{unknown}` (the groups are: {})", known.join(", ")),
             ));
         }
-        Ok(GroupPlan { groups, of_agent })
+        Ok(GroupPlan { groups, of_agent, roles: g.by != Grouping::PerAgent })
     }
 
     /// One group `shared` of `agents` agents with these spaces and actor settings (tests,
@@ -202,6 +206,7 @@ impl GroupPlan {
         GroupPlan {
             groups: vec![GroupSpec { name: "shared".into(), agents: (0..agents).collect(), obs_dim, head, hidden, lr }],
             of_agent: vec![0; agents],
+            roles: true,
         }
     }
 
@@ -293,13 +298,18 @@ impl CriticLayout {
             CriticInput::Observation => obs_dim,
             CriticInput::ObservationAndPreviousAction => obs_dim + head.outputs(),
         };
-        let first = &plan.groups[0];
+        let Some(first) = plan.groups.first() else {
+            return CriticLayout { width: 0, blocks: Vec::new(), onehot: None, input };
+        };
         if plan.groups.iter().all(|g| g.obs_dim == first.obs_dim && g.head == first.head) {
+            // One block; roles alike in their spaces still get a one-hot to tell them apart.
             let block = CriticBlock { offset: 0, obs_dim: first.obs_dim, head: first.head };
+            let width = block_width(first.obs_dim, first.head);
+            let onehot = (plan.roles && plan.groups.len() > 1).then_some(width);
             return CriticLayout {
-                width: block_width(first.obs_dim, first.head),
+                width: width + if onehot.is_some() { plan.groups.len() } else { 0 },
                 blocks: vec![block; plan.groups.len()],
-                onehot: None,
+                onehot,
                 input,
             };
         }
@@ -317,8 +327,13 @@ impl CriticLayout {
     /// has none), in its group's block; zeros elsewhere; the group one-hot.
     pub fn write(&self, group: usize, obs: &[f32], prev_action: Option<&[f32]>, out: &mut [f32]) {
         let b = self.blocks[group];
-        if self.onehot.is_some() {
-            out.fill(0.0);
+        if let Some(o) = self.onehot {
+            // Other groups' blocks (when apart) and the one-hot start from zero.
+            if b.offset != 0 || self.blocks.iter().any(|x| x.offset != b.offset) {
+                out.fill(0.0);
+            } else {
+                out[o..].fill(0.0);
+            }
         }
         let d = b.obs_dim;
         out[b.offset..b.offset + d].copy_from_slice(&obs[..d]);
@@ -410,5 +425,14 @@ mod tests {
         assert_eq!(plan.groups.iter().map(|g| g.name.as_str()).collect::<Vec<_>>(), vec!["a", "b"]);
         let layout = plan.critic_layout(CriticInput::Observation);
         assert_eq!((layout.width, layout.onehot), (4, None));
+        // The same agents as two roles (a map): one shared block, and a one-hot of the role.
+        let mut cfg = cfg;
+        cfg.groups.by = Grouping::Map;
+        cfg.groups.map = [("a", "red"), ("b", "blue")].map(|(a, g)| (a.to_string(), g.to_string())).into();
+        let layout = GroupPlan::resolve(&spec, &cfg).unwrap().critic_layout(CriticInput::Observation);
+        assert_eq!((layout.width, layout.onehot), (6, Some(4)));
+        let mut row = vec![9.0f32; 6];
+        layout.write(1, &[1.0, 2.0, 3.0, 4.0], None, &mut row);
+        assert_eq!(row, vec![1.0, 2.0, 3.0, 4.0, 0.0, 1.0]);
     }
 }

@@ -185,8 +185,8 @@ impl EnvSpec {
         Ok(())
     }
 
-    /// The observation width shared by all agents, or an error if they differ (the shared actor
-    /// and the critic need one width).
+    /// The observation width shared by all agents, or an error if they differ (for code that
+    /// handles one group only; the learner handles groups of different widths).
     pub fn shared_observation_width(&self) -> Result<usize> {
         shared_width(&self.name, "observation", &self.observation_spaces)
     }
@@ -291,8 +291,10 @@ pub trait MultiAgentEnv: Send {
     /// (resized by the env to one slot per possible agent).
     fn reset(&mut self, seed: Option<u64>, out: &mut Transition) -> Result<()>;
 
-    /// Applies one action per active agent (`actions` holds `action_width` numbers per possible
-    /// agent; inactive agents' numbers are ignored) and writes the result into `out`.
+    /// Applies one action per active agent (`actions` holds [`EnvSpec::action_stride`] numbers
+    /// per possible agent, a narrower agent's action at the start of its part; inactive agents'
+    /// numbers are ignored) and writes the result into `out`. An env that reuses `out` must
+    /// clear what no longer holds: `joined`, `life` and `action_mask` included.
     fn step(&mut self, actions: &[f32], out: &mut Transition) -> Result<()>;
 
     /// The current state as a scene for recordings (`None`: this env draws nothing).
@@ -343,7 +345,8 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
         }
         if a.active && !was_active[k] && !a.joined {
             return Err(protocol(format!(
-                "agent {name} came back after it left the episode without `joined` (a new life must say it joins)"
+                "agent {name} came back, or appeared, in a slot that was empty before the step without `joined` \
+                 (an agent that joins mid-episode, or a new life in a freed slot, must set it)"
             )));
         }
         if a.joined && was_active[k] {
@@ -351,6 +354,12 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
         }
         if a.joined && (!a.active || a.done()) {
             return Err(protocol(format!("agent {name} joined already done (or inactive)")));
+        }
+        if a.joined && a.reward != 0.0 {
+            return Err(protocol(format!(
+                "agent {name} joined with a reward of {} (a life earns none before it acts)",
+                a.reward
+            )));
         }
         if !a.active {
             continue;
@@ -407,8 +416,11 @@ pub struct EnvSlot {
     /// Which agents start a life with their current observation (every active agent of a new
     /// episode; the agents that joined at the last step).
     pub starting: Vec<bool>,
-    /// The name of each slot's current (or last) life: [`AgentStep::life`] or the agent's name.
+    /// The name of each slot's current (or last) life: [`AgentStep::life`], else the agent's
+    /// name for the slot's first life of the episode and `<agent>#<n>` for its n-th.
     pub lives: Vec<String>,
+    /// Lives started in each slot in this episode.
+    pub life_counts: Vec<usize>,
 }
 
 impl EnvSlot {
@@ -536,7 +548,8 @@ impl VecEnv {
                     slot.active[k] = !slot.aborted && a.active && !a.done();
                     slot.starting[k] = !slot.aborted && a.joined;
                     if slot.starting[k] {
-                        set_life(spec, &mut slot.lives[k], k, a);
+                        slot.life_counts[k] += 1;
+                        set_life(spec, &mut slot.lives[k], k, a, slot.life_counts[k]);
                     }
                 }
                 if slot.active.iter().any(|a| *a) {
@@ -568,10 +581,17 @@ fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, s
     Ok(())
 }
 
-/// The name of the life that starts in slot `k` with `a`.
-fn set_life(spec: &EnvSpec, name: &mut String, k: usize, a: &AgentStep) {
+/// The name of the `count`-th life of the episode that starts in slot `k` with `a`.
+fn set_life(spec: &EnvSpec, name: &mut String, k: usize, a: &AgentStep, count: usize) {
     name.clear();
-    name.push_str(a.life.as_deref().unwrap_or(&spec.agents[k]));
+    match &a.life {
+        Some(life) => name.push_str(life),
+        None if count <= 1 => name.push_str(&spec.agents[k]),
+        None => {
+            use std::fmt::Write;
+            let _ = write!(name, "{}#{count}", spec.agents[k]);
+        }
+    }
 }
 
 fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result<()> {
@@ -579,8 +599,10 @@ fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result
     slot.active = start.agents.iter().map(|a| a.active).collect();
     slot.starting.clone_from(&slot.active);
     slot.lives.resize(spec.num_agents(), String::new());
+    slot.life_counts.clear();
+    slot.life_counts.extend(start.agents.iter().map(|a| usize::from(a.active)));
     for (k, a) in start.agents.iter().enumerate() {
-        set_life(spec, &mut slot.lives[k], k, a);
+        set_life(spec, &mut slot.lives[k], k, a, 1);
     }
     slot.episode_steps = 0;
     slot.reset = Some(start);
@@ -653,13 +675,7 @@ mod tests {
             }
             if self.rejoin && t == 3 {
                 // A new life in slot b, one step after the old one left.
-                out.agents[1] = AgentStep {
-                    active: true,
-                    obs: vec![30.0],
-                    joined: true,
-                    life: Some("b#2".into()),
-                    ..Default::default()
-                };
+                out.agents[1] = AgentStep { active: true, obs: vec![30.0], joined: true, ..Default::default() };
             }
             if self.rejoin && t == 4 {
                 out.agents[1] = AgentStep { active: true, obs: vec![40.0], truncated: true, ..Default::default() };
@@ -717,7 +733,7 @@ mod tests {
         let s = &v.slots()[0];
         assert_eq!(s.active, vec![true, true], "a new life joined slot b");
         assert_eq!(s.starting, vec![false, true]);
-        assert_eq!(s.lives[1], "b#2");
+        assert_eq!(s.lives[1], "b#2", "an unnamed second life is numbered");
         assert_eq!(s.current().agents[1].obs, vec![30.0]);
         v.step(&[0.0, 0.0]).unwrap();
         let s = &v.slots()[0];

@@ -2,7 +2,7 @@
 //! [`PythonEnv`] is one env hosted by a worker.
 
 use crate::config::PettingZooConfig;
-use crate::groups::groups_from_names;
+use crate::groups::group_of_name;
 use crate::locate;
 use crate::protocol::{
     self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
@@ -102,7 +102,8 @@ fn space(s: &WireSpace) -> Result<Space> {
 }
 
 /// The env's spec from a SPEC body; the groups are the agent names' prefixes
-/// ([`groups_from_names`]: agents of one prefix must have equal spaces).
+/// ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
+/// groups are resolved (a scenario may regroup them: `macrpo_core::groups`).
 fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
     let w: WireSpec =
         serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
@@ -114,7 +115,7 @@ fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
         groups: Vec::new(),
     };
     spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
-    spec.groups = groups_from_names(&spec.agents, &spec.observation_spaces, &spec.action_spaces)?;
+    spec.groups = spec.agents.iter().map(|a| group_of_name(a).to_string()).collect();
     Ok(spec)
 }
 

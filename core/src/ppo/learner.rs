@@ -332,7 +332,11 @@ impl Learner {
         }
     }
 
-    /// Whether every net runs on the fused kernels.
+    /// Whether every net (the critic and every group's actor) runs on the fused kernels.
+    pub fn runs_fused(&self) -> bool {
+        self.all_fused()
+    }
+
     fn all_fused(&self) -> bool {
         uses_fused(&self.critic, self.kernels) && self.actors.iter().all(|a| uses_fused(&a.net, self.kernels))
     }
