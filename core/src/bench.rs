@@ -188,8 +188,8 @@ impl TorchCase {
             terminated: vec![false; total],
             truncated: vec![false; total],
             continues: vec![true; total],
-            episode_start: (0..envs * t).map(|j| j % t == 0).collect(),
-            life_start: (0..total).map(|i| (i / groups) % t == 0).collect(),
+            episode_start: (0..envs * t).map(|j| j.is_multiple_of(t)).collect(),
+            life_start: (0..total).map(|i| (i / groups).is_multiple_of(t)).collect(),
             actor: per_group
                 .into_iter()
                 .map(|windows| ActorWindows {
