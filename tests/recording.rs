@@ -332,9 +332,9 @@ impl MultiAgentEnv for Lanes {
         self.t += 1;
         let t = self.t;
         *out = Transition::with_agents(2);
-        for k in 0..2 {
+        for (k, was_alive) in was.into_iter().enumerate() {
             let obs = vec![t as f32, k as f32];
-            if was[k] {
+            if was_alive {
                 let arrived = k == 1 && t == 4;
                 out.agents[k] = macrpo_env::AgentStep {
                     active: true,
