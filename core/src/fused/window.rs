@@ -147,17 +147,7 @@ impl HostNet {
         for p in passes.iter_mut() {
             p.net.prepare(p.batch, p.cache)?;
         }
-        let nets: Vec<(&HostNet, &WindowBatch<'_>)> = passes.iter().map(|p| (p.net, p.batch)).collect();
-        interleaved(passes.iter_mut().map(|p| &mut *p.cache))
-            .into_par_iter()
-            .with_max_len(1)
-            .map(|task| {
-                for (j, c) in task {
-                    nets[j].0.forward_chunk(nets[j].1, c)?;
-                }
-                Ok(())
-            })
-            .collect()
+        on_chunks(passes, |net, batch, _, c| net.forward_chunk(batch, c))
     }
 
     /// The backward passes of any number of nets in one parallel loop, as
@@ -170,17 +160,7 @@ impl HostNet {
         for (p, d) in passes.iter().zip(d_out) {
             p.net.check_backward(p.batch, p.cache, d)?;
         }
-        let nets: Vec<(&HostNet, &WindowBatch<'_>)> = passes.iter().map(|p| (p.net, p.batch)).collect();
-        interleaved(passes.iter_mut().map(|p| &mut *p.cache))
-            .into_par_iter()
-            .with_max_len(1)
-            .map(|task| {
-                for (j, c) in task {
-                    nets[j].0.backward_chunk(nets[j].1, c, d_out[j])?;
-                }
-                Ok(())
-            })
-            .collect::<Result<()>>()?;
+        on_chunks(passes, |net, batch, j, c| net.backward_chunk(batch, c, d_out[j]))?;
         for p in passes.iter_mut() {
             sum_chunk_gradients(p.cache)?;
         }
@@ -569,6 +549,20 @@ fn paired<'c>(first: &'c mut WindowCache, second: &'c mut WindowCache) -> Vec<Ch
     let n = first.chunks.len().max(second.chunks.len());
     let (mut xs, mut ys) = (first.chunks.iter_mut(), second.chunks.iter_mut());
     (0..n).map(|_| (xs.next(), ys.next())).collect()
+}
+
+/// Runs `f(net, batch, j, chunk)` on every chunk of every pass `j` in one parallel loop, task
+/// `i` holding chunk `i` of each pass.
+fn on_chunks(
+    passes: &mut [Pass<'_, '_>],
+    f: impl Fn(&HostNet, &WindowBatch<'_>, usize, &mut ChunkCache) -> Result<()> + Sync,
+) -> Result<()> {
+    let nets: Vec<(&HostNet, &WindowBatch<'_>)> = passes.iter().map(|p| (p.net, p.batch)).collect();
+    interleaved(passes.iter_mut().map(|p| &mut *p.cache))
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|task| task.into_iter().try_for_each(|(j, c)| f(nets[j].0, nets[j].1, j, c)))
+        .collect()
 }
 
 /// Task `i`: chunk `i` of every cache that has one, with the cache's index.
