@@ -272,7 +272,7 @@ fn matches_python(config: &PettingZooConfig, ep: &Episode, spec: &EnvSpec) {
 
 /// The suite on a Python env, then the comparison with the simulator run directly.
 fn python_env(config: PettingZooConfig, max_steps: usize) -> (Episode, EnvSpec) {
-    let pool = WorkerPool::new(config.clone(), 1).unwrap();
+    let pool = WorkerPool::pettingzoo(&config, 1).unwrap();
     let make = || Box::new(pool.make(0).unwrap()) as Box<dyn MultiAgentEnv>;
     let ep = conformance(&make, max_steps);
     let spec = make().spec().clone();
@@ -446,7 +446,7 @@ fn scripted_masks_in_infos_and_a_box_action_wider_than_the_discrete_ones_conform
 
 /// Resets a scripted env, then steps it once with `actions`; the error of that step.
 fn step_error(config: PettingZooConfig, actions: &[f32]) -> macrpo_env::EnvError {
-    let pool = WorkerPool::new(config, 1).unwrap();
+    let pool = WorkerPool::pettingzoo(&config, 1).unwrap();
     let mut env = pool.make(0).unwrap();
     let mut out = Transition::default();
     env.reset(Some(11), &mut out).unwrap();
@@ -456,7 +456,7 @@ fn step_error(config: PettingZooConfig, actions: &[f32]) -> macrpo_env::EnvError
 #[test]
 fn bad_masks_and_masked_actions_are_errors_naming_the_agent() {
     // An action both reset masks allow (car_1 keeps its mask; car_0's next one is broken).
-    let pool = WorkerPool::new(scripted("joining_env", serde_json::json!({})), 1).unwrap();
+    let pool = WorkerPool::pettingzoo(&scripted("joining_env", serde_json::json!({})), 1).unwrap();
     let mut env = pool.make(0).unwrap();
     let mut start = Transition::default();
     env.reset(Some(11), &mut start).unwrap();
@@ -493,7 +493,7 @@ fn bad_masks_and_masked_actions_are_errors_naming_the_agent() {
 #[test]
 fn agents_of_one_prefix_with_different_spaces_are_an_error_naming_both_unless_regrouped() {
     use macrpo_core::groups::{GroupPlan, Grouping, GroupsConfig};
-    let pool = WorkerPool::new(scripted("joining_env", serde_json::json!({"odd_spaces": true})), 1).unwrap();
+    let pool = WorkerPool::pettingzoo(&scripted("joining_env", serde_json::json!({"odd_spaces": true})), 1).unwrap();
     let env = pool.make(0).unwrap();
     let spec = env.spec();
     assert_eq!(spec.groups[0], "car");

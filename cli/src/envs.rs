@@ -12,6 +12,7 @@ pub static KINDS: &[Kind] = &[
     Kind::of::<macrpo_native::NavigationKind>(),
     Kind::of::<macrpo_native::LeftTurnKind>(),
     Kind::of::<macrpo_python::PettingZooKind>(),
+    Kind::of::<macrpo_sumo::SumoKind>(),
 ];
 
 /// A registered env kind: its names and how to parse its table.
@@ -78,6 +79,10 @@ pub trait EnvConfig: std::fmt::Debug + Send + Sync {
     fn factory(&self, plan: EnvPlan) -> macrpo_env::Result<EnvFactory>;
     /// [`EnvKind::thread_start`].
     fn thread_start(&self) -> Option<ThreadStart>;
+    /// [`EnvKind::baselines`].
+    fn baselines(&self) -> &'static [&'static str];
+    /// [`EnvKind::with_baseline`].
+    fn with_baseline(&self, name: &str) -> Option<Box<dyn EnvConfig>>;
     /// The settings as a TOML table (every default written out).
     fn to_toml(&self) -> Result<toml::Table, toml::ser::Error>;
     /// A copy.
@@ -115,6 +120,14 @@ impl<K: EnvKind> EnvConfig for Configured<K> {
 
     fn thread_start(&self) -> Option<ThreadStart> {
         K::thread_start(&self.0)
+    }
+
+    fn baselines(&self) -> &'static [&'static str] {
+        K::baselines()
+    }
+
+    fn with_baseline(&self, name: &str) -> Option<Box<dyn EnvConfig>> {
+        K::with_baseline(&self.0, name).map(|c| Box::new(Configured::<K>(c)) as Box<dyn EnvConfig>)
     }
 
     fn to_toml(&self) -> Result<toml::Table, toml::ser::Error> {
@@ -198,6 +211,26 @@ impl EnvSection {
     /// What every env-stepping thread runs as it starts.
     pub fn thread_start(&self) -> Option<ThreadStart> {
         self.config.thread_start()
+    }
+
+    /// The same env driven by baseline `name` instead of the agents (`macrpo eval
+    /// --baseline`); the error lists the kind's baselines.
+    pub fn with_baseline(&self, name: &str) -> Result<EnvSection, String> {
+        match self.config.with_baseline(name) {
+            Some(config) => Ok(EnvSection { kind: self.kind, config }),
+            None => {
+                let known = self.config.baselines();
+                Err(if known.is_empty() {
+                    format!("env kind `{}` has no baseline controllers", self.kind.kind)
+                } else {
+                    format!(
+                        "`{name}` is not a baseline of env kind `{}` (it has: {})",
+                        self.kind.kind,
+                        known.join(", ")
+                    )
+                })
+            }
+        }
     }
 
     /// The section as TOML: `kind` and the kind's table, every default written out.

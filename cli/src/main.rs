@@ -33,9 +33,10 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Evaluate a checkpoint (or a run directory's newest one).
+    /// Evaluate a checkpoint (or a run directory's newest one), and baselines beside it.
     Eval {
-        /// Run directory or checkpoint file.
+        /// Run directory or checkpoint file; or a scenario file (.toml) to evaluate only
+        /// --baseline controllers.
         target: PathBuf,
         /// Episodes to play.
         #[arg(long, default_value_t = 100)]
@@ -46,6 +47,14 @@ enum Command {
         /// Also evaluate a uniformly random policy on the same episodes.
         #[arg(long)]
         random_baseline: bool,
+        /// Also evaluate the env's own controller NAME on the same episodes, the agents'
+        /// actions ignored (SUMO: `fixed-time`, the network's signal programs, or
+        /// `max-pressure`); repeatable. Prints every evaluation side by side.
+        #[arg(long = "baseline", value_name = "NAME")]
+        baselines: Vec<String>,
+        /// Override a field of the scenario (only with a scenario file as the target).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
     },
     /// Play evaluation episodes and write them to an MCAP file for Foxglove.
     Record {
@@ -164,8 +173,8 @@ fn main() {
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
-        Command::Eval { target, episodes, stochastic, random_baseline } => {
-            eval(target, episodes, stochastic, random_baseline)
+        Command::Eval { target, episodes, stochastic, random_baseline, baselines, overrides } => {
+            eval(target, episodes, stochastic, random_baseline, &baselines, &overrides)
         }
         Command::Record { target, episodes, out, stochastic, seed } => record(target, episodes, out, stochastic, seed),
         Command::Plot { runs, out, x, width, height } => {
@@ -403,31 +412,113 @@ fn metrics_text(e: &macrpo_core::EvalReport) -> String {
     format!(" | {}", parts.join(" "))
 }
 
-fn eval(target: PathBuf, episodes: usize, stochastic: bool, random_baseline: bool) -> Result<i32> {
+fn eval(
+    target: PathBuf,
+    episodes: usize,
+    stochastic: bool,
+    random_baseline: bool,
+    baselines: &[String],
+    overrides: &[String],
+) -> Result<i32> {
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let run = run::load_run(&target)?;
-    let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
-    let mut envs = run.eval_envs()?;
-    let r = run.evaluate(&mut envs, episodes, policy)?;
-    println!(
-        "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
-        run.checkpoint.display(),
-        run.iteration,
-        r.episodes,
-        r.mean,
-        r.std,
-        r.min,
-        r.max,
-        metrics_text(&r)
-    );
-    if random_baseline {
-        let b = run.evaluate(&mut envs, episodes, EvalPolicy::Random)?;
+    let scenario_only = target.extension().is_some_and(|e| e == "toml");
+    if !scenario_only && !overrides.is_empty() {
+        bail!("--set applies only to a scenario file as the target (a checkpoint keeps its settings)");
+    }
+    let mut columns: Vec<(String, macrpo_core::EvalReport)> = Vec::new();
+    let scenario = if scenario_only {
+        if baselines.is_empty() && !random_baseline {
+            bail!(
+                "{}: a scenario file has no policy to evaluate; give --baseline NAME or --random-baseline, or a run directory",
+                target.display()
+            );
+        }
+        let (s, _) = load_with(&target, overrides)?;
+        configure_threads(&s)?;
+        if random_baseline {
+            let make = s.env_factory()?;
+            let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
+            let r = macrpo_core::trainer::evaluate_random(&mut envs, &s.algorithm, episodes, s.run.seed)?;
+            columns.push(("random".into(), r));
+        }
+        s
+    } else {
+        let run = run::load_run(&target)?;
+        configure_threads(&run.scenario)?;
+        let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
+        let mut envs = run.eval_envs()?;
+        let r = run.evaluate(&mut envs, episodes, policy)?;
         println!(
-            "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
-            b.episodes, b.mean, b.std, b.min, b.max
+            "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
+            run.checkpoint.display(),
+            run.iteration,
+            r.episodes,
+            r.mean,
+            r.std,
+            r.min,
+            r.max,
+            metrics_text(&r)
         );
+        columns.push((format!("learned (it {})", run.iteration), r));
+        if random_baseline {
+            let b = run.evaluate(&mut envs, episodes, EvalPolicy::Random)?;
+            println!(
+                "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
+                b.episodes, b.mean, b.std, b.min, b.max
+            );
+            columns.push(("random".into(), b));
+        }
+        drop(envs);
+        run.scenario
+    };
+    for name in baselines {
+        let r = run::evaluate_baseline(&scenario, name, episodes).with_context(|| format!("--baseline {name}"))?;
+        columns.push((name.clone(), r));
+    }
+    if columns.len() > 1 || scenario_only {
+        print!("{}", side_by_side(&columns));
     }
     Ok(0)
+}
+
+/// Evaluations as a table: one column each, the score and every episode metric as rows.
+fn side_by_side(columns: &[(String, macrpo_core::EvalReport)]) -> String {
+    let mut rows: Vec<(String, Vec<String>)> = vec![
+        ("episodes".into(), columns.iter().map(|(_, r)| r.episodes.to_string()).collect()),
+        ("score".into(), columns.iter().map(|(_, r)| format!("{:.2} ± {:.2}", r.mean, r.std)).collect()),
+    ];
+    let mut names: Vec<&str> = Vec::new();
+    for (_, r) in columns {
+        for (n, _, _) in &r.metrics {
+            if !names.contains(&n.as_str()) {
+                names.push(n);
+            }
+        }
+    }
+    for n in names {
+        let cells = columns
+            .iter()
+            .map(|(_, r)| r.metrics.iter().find(|(m, _, _)| m == n).map_or("-".into(), |(_, v, _)| format!("{v:.2}")))
+            .collect();
+        rows.push((n.to_string(), cells));
+    }
+    let first = rows.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..columns.len())
+        .map(|c| rows.iter().map(|(_, v)| v[c].chars().count()).chain([columns[c].0.len()]).max().unwrap_or(0))
+        .collect();
+    let mut out = format!("{:first$}", "");
+    for (c, (name, _)) in columns.iter().enumerate() {
+        out += &format!("  {name:>w$}", w = widths[c]);
+    }
+    out.push('\n');
+    for (n, cells) in rows {
+        out += &format!("{n:first$}");
+        for (c, v) in cells.iter().enumerate() {
+            out += &format!("  {v:>w$}", w = widths[c]);
+        }
+        out.push('\n');
+    }
+    out
 }

@@ -176,8 +176,8 @@ impl RunDir {
 
 /// `s` as it reads from a run directory `dir`: every file it names is copied into `dir` (a
 /// relative path inside the scenario's directory keeps its place, e.g. `hooks/x.py`; any other
-/// goes to `files/`, under a name of its own) and named relative to `dir`; directories become
-/// absolute paths.
+/// goes to `files/`, under a name of its own) and named relative to `dir`; directories and
+/// referenced files (which name others relative to themselves) become absolute paths.
 fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     let mut moved = s.clone();
     let table = s.env.kind().table;
@@ -185,7 +185,7 @@ fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     let mut copied: Vec<(PathBuf, PathBuf)> = Vec::new();
     let mut copy = |field: &str, use_: PathUse, p: &mut PathBuf| -> std::result::Result<(), FieldError> {
         let source = s.base_dir.join(&*p);
-        if use_ == PathUse::Directory {
+        if matches!(use_, PathUse::Directory | PathUse::Referenced) {
             *p = source;
             return Ok(());
         }
@@ -533,6 +533,17 @@ pub fn train(
         reports,
         checkpoint: dir.checkpoint_path(trainer.iteration),
     })
+}
+
+/// `scenario`'s evaluation with its env driven by the env kind's baseline controller `name`
+/// (`macrpo eval --baseline`, e.g. SUMO's `fixed-time`): the same evaluation envs and seeds as
+/// training's evaluation, a random policy whose actions the controller ignores.
+pub fn evaluate_baseline(scenario: &Scenario, name: &str, episodes: usize) -> Result<EvalReport> {
+    let mut s = scenario.clone();
+    s.env = s.env.with_baseline(name).map_err(anyhow::Error::msg)?;
+    let make = s.env_factory()?;
+    let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
+    Ok(macrpo_core::trainer::evaluate_random(&mut envs, &s.algorithm, episodes, s.run.seed)?)
 }
 
 /// A trained policy loaded from a checkpoint alone: the learner, rebuilt from the shapes the

@@ -307,7 +307,7 @@ fn parse_in(file: &Path, base: &Path, text: &str) -> Result<Scenario, ScenarioEr
 fn check_path(base: &Path, field: &str, use_: PathUse, path: &mut PathBuf) -> Result<(), FieldError> {
     let full = if path.is_relative() { base.join(&*path) } else { path.clone() };
     match use_ {
-        PathUse::File if !full.is_file() => {
+        PathUse::File | PathUse::Referenced if !full.is_file() => {
             Err(FieldError::new(field, format!("the file {} does not exist", full.display())))
         }
         _ => Ok(()),

@@ -401,6 +401,15 @@ impl Hooks for Scorer {
     }
 }
 
+/// [`evaluate`] of a uniformly random policy (masks respected) on `envs`, with networks made
+/// only to know the agents' heads: the score of a random policy, or of an env whose own
+/// controller ignores the actions (a baseline).
+pub fn evaluate_random(envs: &mut VecEnv, algo: &AlgorithmConfig, episodes: usize, seed: u64) -> Result<EvalReport> {
+    let plan = GroupPlan::resolve(envs.spec(), algo)?;
+    let learner = Learner::new(algo, &plan, seed, DType::F32)?;
+    evaluate(envs, &learner, episodes, EvalPolicy::Random, seed)
+}
+
 /// Plays `episodes` episodes on `envs` (reset from seeds derived from `seed`) and returns the
 /// statistics of the per-episode sum of all agents' rewards.
 pub fn evaluate(

@@ -70,6 +70,9 @@ pub enum PathUse {
     File,
     /// A directory (an import path): referenced, not copied.
     Directory,
+    /// A file that must exist but names other files relative to itself (a `.sumocfg`):
+    /// referenced by its absolute path, not copied.
+    Referenced,
 }
 
 /// One simulator as scenario files name it. Implemented by a unit type in the adapter crate,
@@ -102,6 +105,20 @@ pub trait EnvKind: 'static {
     /// What every env-stepping thread runs as it starts (none by default).
     fn thread_start(config: &Self::Config) -> Option<ThreadStart> {
         let _ = config;
+        None
+    }
+
+    /// Names of the controllers that can drive the env in the agents' place, for `macrpo eval
+    /// --baseline NAME` (e.g. SUMO's `fixed-time`); none by default.
+    fn baselines() -> &'static [&'static str] {
+        &[]
+    }
+
+    /// The config in which baseline `name` drives the env (the agents' actions are then
+    /// ignored; observations, rewards and episode metrics are as usual); `None` for a name not
+    /// in [`EnvKind::baselines`].
+    fn with_baseline(config: &Self::Config, name: &str) -> Option<Self::Config> {
+        let _ = (config, name);
         None
     }
 }

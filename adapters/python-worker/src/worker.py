@@ -19,15 +19,26 @@ How PettingZoo's Parallel API maps onto the trainer's env trait (adapters/env/sr
   for the agents that act next; an action the last mask forbids is an error;
 - actions arrive `stride` numbers per slot (the widest action of any agent), agent k's first
   `width_k` of them at `k * stride`.
+
+Adapters of other crates (e.g. SUMO's, adapters/sumo/python/macrpo_sumo.py): a CREATE body of
+the form `{"adapter": {"module", "class", "source"}, "config": {...}}` makes the env as
+`module.class(config)`, the module being `source` run once per process under the name `module`
+(its tracebacks show its lines). Such a class has `spec()` (the SPEC dict, optionally with
+`groups`), `reset(seed)` and `step(actions)` returning `(agents, metrics)`: per possible agent
+`(flags, reward, obs, mask)` (flags ACTIVE/TERMINATED/TRUNCATED/JOINED, obs a float32 array or
+None, mask a bool array or None) and the episode metrics dict (empty until the episode ends),
+`scene()` (a dict or None), `close()`, and the list `active` (agents named in errors).
 """
 
 import importlib
 import importlib.util
 import json
+import linecache
 import os
 import struct
 import sys
 import traceback
+import types
 
 PROTOCOL_VERSION = 2
 MAGIC = b"MACRPO-ENV-WORKER\x00"
@@ -318,10 +329,7 @@ class PettingZooAdapter:
         metrics = {}
         if not remaining and self.hook is not None:
             metrics = self.hook(self.env) or {}
-        parts.append(struct.pack("<I", len(metrics)))
-        for name, value in metrics.items():
-            encoded = str(name).encode()
-            parts.append(struct.pack("<I", len(encoded)) + encoded + struct.pack("<d", float(value)))
+        parts.append(_encode_metrics(metrics))
         return b"".join(parts)
 
     def scene(self):
@@ -331,6 +339,80 @@ class PettingZooAdapter:
         close = getattr(self.env, "close", None)
         if close is not None:
             close()
+
+
+def _encode_metrics(metrics):
+    """The metrics part of a TRANSITION body."""
+    parts = [struct.pack("<I", len(metrics))]
+    for name, value in metrics.items():
+        encoded = str(name).encode()
+        parts.append(struct.pack("<I", len(encoded)) + encoded + struct.pack("<d", float(value)))
+    return b"".join(parts)
+
+
+def encode_transition(agents, metrics):
+    """A TRANSITION body from an adapter's `(agents, metrics)` (see the module docstring)."""
+    import numpy as np
+
+    parts = [struct.pack("<I", len(agents))]
+    for flags, reward, obs, mask in agents:
+        if flags & ~(ACTIVE | TERMINATED | TRUNCATED | JOINED):
+            raise ValueError(f"bad agent flags {flags:#x}")
+        obs = b"" if obs is None else np.ascontiguousarray(obs, dtype="<f4").ravel().tobytes()
+        flags |= MASK if mask is not None else 0
+        parts.append(struct.pack("<BfI", flags, float(reward), len(obs) // 4))
+        parts.append(obs)
+        if mask is not None:
+            m = np.asarray(mask, dtype=np.bool_).ravel()
+            parts.append(struct.pack("<I", m.size) + m.astype(np.uint8).tobytes())
+    parts.append(_encode_metrics(metrics))
+    return b"".join(parts)
+
+
+def _adapter_module(name, source):
+    """The module `name` made from `source`, run once per process."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__macrpo_source__", None) == source:
+        return module
+    filename = f"<{name}>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    module = types.ModuleType(name)
+    module.__file__ = filename
+    module.__macrpo_source__ = source
+    sys.modules[name] = module
+    exec(compile(source, filename, "exec"), module.__dict__)  # noqa: S102 - the kind's own adapter
+    return module
+
+
+class HostedAdapter:
+    """An env of an adapter shipped by another crate (see the module docstring)."""
+
+    def __init__(self, cfg):
+        adapter = cfg["adapter"]
+        module = _adapter_module(adapter["module"], adapter["source"])
+        cls = getattr(module, adapter["class"], None)
+        if cls is None:
+            raise AttributeError(f"adapter module {adapter['module']} has no class `{adapter['class']}`")
+        self.inner = cls(cfg["config"])
+
+    @property
+    def active(self):
+        return list(getattr(self.inner, "active", []))
+
+    def spec(self):
+        return self.inner.spec()
+
+    def reset(self, seed):
+        return encode_transition(*self.inner.reset(seed))
+
+    def step(self, flat):
+        return encode_transition(*self.inner.step(flat))
+
+    def scene(self):
+        return json.dumps(self.inner.scene()).encode()
+
+    def close(self):
+        self.inner.close()
 
 
 def _error(phase, exc, adapter):
@@ -407,7 +489,8 @@ def main(cpu=None):
         phase = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close", SCENE_REQUEST: "scene"}.get(tag, f"message {tag:#x}")
         try:
             if tag == CREATE:
-                adapter = PettingZooAdapter(json.loads(body))
+                cfg = json.loads(body)
+                adapter = HostedAdapter(cfg) if "adapter" in cfg else PettingZooAdapter(cfg)
                 envs.append(adapter)
                 _write_frame(out_fd, SPEC, json.dumps(adapter.spec()).encode())
             elif tag == RESET:

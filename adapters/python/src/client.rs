@@ -70,6 +70,9 @@ struct WireSpec {
     agents: Vec<String>,
     observation_spaces: Vec<WireSpace>,
     action_spaces: Vec<WireSpace>,
+    /// Each agent's group, when the adapter declares them (else the names' prefixes).
+    #[serde(default)]
+    groups: Option<Vec<String>>,
 }
 
 #[derive(Deserialize)]
@@ -101,8 +104,8 @@ fn space(s: &WireSpace) -> Result<Space> {
     })
 }
 
-/// The env's spec from a SPEC body; the groups are the agent names' prefixes
-/// ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
+/// The env's spec from a SPEC body; the groups are the declared ones, else the agent names'
+/// prefixes ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
 /// groups are resolved (a scenario may regroup them: `macrpo_core::groups`).
 fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
     let w: WireSpec =
@@ -115,7 +118,17 @@ fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
         groups: Vec::new(),
     };
     spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
-    spec.groups = spec.agents.iter().map(|a| group_of_name(a).to_string()).collect();
+    spec.groups = match w.groups {
+        Some(groups) if groups.len() == spec.agents.len() => groups,
+        Some(groups) => {
+            return Err(BridgeError::Protocol(format!(
+                "bad SPEC message: {} groups for {} agents",
+                groups.len(),
+                spec.agents.len()
+            )));
+        }
+        None => spec.agents.iter().map(|a| group_of_name(a).to_string()).collect(),
+    };
     Ok(spec)
 }
 
@@ -287,10 +300,71 @@ impl Drop for Worker {
     }
 }
 
+/// What the workers of a pool host: the CREATE message of each env and how the trainer names
+/// and treats the envs. Made by an env kind from its config ([`Hosted::pettingzoo`],
+/// [`Hosted::adapter`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hosted {
+    /// The CREATE body (UTF-8 JSON) of every env of the pool.
+    pub create_json: String,
+    /// The env kind in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
+    pub label: String,
+    /// Pin worker k to CPU k (see [`PettingZooConfig::pin_cpus`]).
+    pub pin_cpus: bool,
+    /// Restarts after crashes allowed per worker before the run stops with an error.
+    pub max_restarts: usize,
+    /// The env answers SCENE requests (recordings).
+    pub has_scene: bool,
+}
+
+impl Hosted {
+    /// A PettingZoo Parallel env, hosted by `worker.py`'s own adapter.
+    pub fn pettingzoo(config: &PettingZooConfig) -> Result<Self> {
+        Ok(Hosted {
+            create_json: serde_json::to_string(config).map_err(|e| BridgeError::Protocol(e.to_string()))?,
+            label: config.kind_label(),
+            pin_cpus: config.pin_cpus,
+            max_restarts: config.max_restarts,
+            has_scene: !config.scene.is_empty(),
+        })
+    }
+
+    /// An env of an adapter written in Python that ships with its kind's crate: the worker runs
+    /// `source` as module `module` (once per process) and makes each env as
+    /// `module.class(config)`, `config` being the serde form of `config` (see
+    /// `adapters/python-worker/src/worker.py`, "Adapters of other crates").
+    pub fn adapter(
+        adapter: PythonAdapter,
+        config: &impl serde::Serialize,
+        label: String,
+        max_restarts: usize,
+        pin_cpus: bool,
+    ) -> Result<Self> {
+        let config = serde_json::to_value(config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
+        let body = serde_json::json!({
+            "adapter": {"module": adapter.module, "class": adapter.class, "source": adapter.source},
+            "config": config,
+        });
+        Ok(Hosted { create_json: body.to_string(), label, pin_cpus, max_restarts, has_scene: adapter.has_scene })
+    }
+}
+
+/// A Python adapter that a kind's crate carries as source text (`include_str!`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PythonAdapter {
+    /// The module name it runs as, e.g. `macrpo_sumo`.
+    pub module: &'static str,
+    /// The class that makes one env from the config dict.
+    pub class: &'static str,
+    /// The module's source.
+    pub source: &'static str,
+    /// Its envs answer SCENE requests.
+    pub has_scene: bool,
+}
+
 /// Worker processes hosting the envs of one env configuration.
 pub struct WorkerPool {
-    config: PettingZooConfig,
-    create_json: String,
+    hosted: Hosted,
     venv: PathBuf,
     program: PathBuf,
     workers: Vec<Arc<Mutex<Worker>>>,
@@ -298,7 +372,7 @@ pub struct WorkerPool {
 
 impl std::fmt::Debug for WorkerPool {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WorkerPool").field("module", &self.config.module).field("workers", &self.workers.len()).finish()
+        f.debug_struct("WorkerPool").field("env", &self.hosted.label).field("workers", &self.workers.len()).finish()
     }
 }
 
@@ -311,16 +385,20 @@ fn lock(w: &Mutex<Worker>) -> MutexGuard<'_, Worker> {
 impl WorkerPool {
     /// A pool of `workers` processes (started when their first env is made) for `config`,
     /// with the venv and worker binary found by [`locate`].
-    pub fn new(config: PettingZooConfig, workers: usize) -> Result<Self> {
+    pub fn new(hosted: Hosted, workers: usize) -> Result<Self> {
         let venv = locate::find_venv()?;
         let program = locate::find_worker()?;
-        Self::with_paths(config, workers, venv, program)
+        Self::with_paths(hosted, workers, venv, program)
+    }
+
+    /// A pool of `workers` processes hosting the PettingZoo env of `config`.
+    pub fn pettingzoo(config: &PettingZooConfig, workers: usize) -> Result<Self> {
+        Self::new(Hosted::pettingzoo(config)?, workers)
     }
 
     /// Like [`WorkerPool::new`] with the venv and worker binary given.
-    pub fn with_paths(config: PettingZooConfig, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
-        let create_json = serde_json::to_string(&config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
-        let cpus = if config.pin_cpus { allowed_cpus() } else { Vec::new() };
+    pub fn with_paths(hosted: Hosted, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
+        let cpus = if hosted.pin_cpus { allowed_cpus() } else { Vec::new() };
         let workers = (0..workers.max(1))
             .map(|index| {
                 Arc::new(Mutex::new(Worker {
@@ -332,13 +410,13 @@ impl WorkerPool {
                     creates: Vec::new(),
                     lost: Vec::new(),
                     restarts: 0,
-                    max_restarts: config.max_restarts,
+                    max_restarts: hosted.max_restarts,
                     request: Vec::new(),
                     reply: Vec::new(),
                 }))
             })
             .collect();
-        Ok(WorkerPool { config, create_json, venv, program, workers })
+        Ok(WorkerPool { hosted, venv, program, workers })
     }
 
     /// Number of worker processes.
@@ -360,13 +438,13 @@ impl WorkerPool {
     pub fn make(&self, worker: usize) -> std::result::Result<PythonEnv, macrpo_env::EnvError> {
         let handle = Arc::clone(&self.workers[worker % self.workers.len()]);
         let mut w = lock(&handle);
-        let label = format!("{} ({})", self.config.kind_label(), w.label());
+        let label = format!("{} ({})", self.hosted.label, w.label());
         let fail = |e: BridgeError| e.into_env_error(&label, &self.venv);
         if w.process.is_none() {
             w.spawn().map_err(fail)?;
         }
         w.request.clear();
-        w.request.extend_from_slice(self.create_json.as_bytes());
+        w.request.extend_from_slice(self.hosted.create_json.as_bytes());
         let spec = match w.call(CREATE) {
             Ok(SPEC) => parse_spec(&w.reply).map_err(fail)?,
             Ok(t) => return Err(fail(BridgeError::Protocol(format!("CREATE answered with {t:#x}")))),
@@ -379,9 +457,9 @@ impl WorkerPool {
             Err(Failure::Error(e)) => return Err(fail(e)),
         };
         let slot = w.creates.len();
-        w.creates.push(self.create_json.clone());
+        w.creates.push(self.hosted.create_json.clone());
         w.lost.push(false);
-        let kind = self.config.kind_label();
+        let kind = self.hosted.label.clone();
         drop(w);
         Ok(PythonEnv {
             worker: handle,
@@ -391,7 +469,7 @@ impl WorkerPool {
             venv: self.venv.clone(),
             metrics: Vec::new(),
             recover_seed: None,
-            has_scene: !self.config.scene.is_empty(),
+            has_scene: self.hosted.has_scene,
         })
     }
 }

@@ -45,7 +45,7 @@ impl EnvKind for PettingZooKind {
             let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
             let pool = match guard.take() {
                 Some(p) => guard.insert(p),
-                None => guard.insert(WorkerPool::new(config.clone(), workers).map_err(|e| {
+                None => guard.insert(WorkerPool::pettingzoo(&config, workers).map_err(|e| {
                     let venv = locate::find_venv().unwrap_or_default();
                     e.into_env_error(&config.kind_label(), &venv)
                 })?),

@@ -1,0 +1,775 @@
+//! `[env.sumo]`: a SUMO network, its demand, how the simulation runs, which signals learn and
+//! what they see and are rewarded for. Every field has a default; `scenarios/README.md` is the
+//! guide to this format for traffic engineers.
+//!
+//! The range checks here need no simulator; what only SUMO can tell (an edge a flow names, a
+//! signal id, whether a route file loads) is checked when the env is made, by SUMO itself, and
+//! reported with the same dotted field names.
+
+use macrpo_env::{FieldError, PathUse};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// A SUMO scenario for traffic-signal control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SumoConfig {
+    /// Name of the env in messages and recordings (empty: `sumo`).
+    pub name: String,
+    /// The road network.
+    pub network: Network,
+    /// The traffic.
+    pub demand: Demand,
+    /// Time step, warm-up, horizon and SUMO's own options.
+    pub simulation: Simulation,
+    /// Which signals learn, their decisions, observations and rewards.
+    pub signals: Signals,
+    /// Numbers drawn anew for every episode, referenced by name from `demand.scale` and a
+    /// flow's `vehicles_per_hour`, e.g. `[env.sumo.parameters.demand] range = [0.8, 1.2]`.
+    pub parameters: BTreeMap<String, Parameter>,
+    /// Python functions for what this file cannot say.
+    pub hooks: Hooks,
+    /// Worker processes: each hosts exactly one simulation (libsumo allows no more), so there
+    /// is one per env; this field is fixed at 0 (one per env) and kept for the shape of
+    /// `[env.pettingzoo]`.
+    pub workers: usize,
+    /// Pin worker k to CPU k of those this process may use (off by default: a SUMO step costs
+    /// milliseconds, a pipe round trip microseconds).
+    pub pin_cpus: bool,
+    /// Worker restarts after crashes allowed per worker before the run stops with an error.
+    pub max_restarts: usize,
+}
+
+impl Default for SumoConfig {
+    fn default() -> Self {
+        SumoConfig {
+            name: String::new(),
+            network: Network::default(),
+            demand: Demand::default(),
+            simulation: Simulation::default(),
+            signals: Signals::default(),
+            parameters: BTreeMap::new(),
+            hooks: Hooks::default(),
+            workers: 0,
+            pin_cpus: false,
+            max_restarts: 10,
+        }
+    }
+}
+
+/// Where the network comes from: exactly one of `net_file`, `sumocfg`, `netgenerate`, or
+/// `nodes` with `edges`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Network {
+    /// A SUMO network (`.net.xml`), relative to the scenario file.
+    pub net_file: PathBuf,
+    /// A SUMO configuration (`.sumocfg`) as you bring it: its network, route files and other
+    /// options are used (the files it names are relative to it; `demand` adds to its routes).
+    pub sumocfg: PathBuf,
+    /// Options of SUMO's `netgenerate`, which makes the network when the env starts, e.g.
+    /// `["--grid", "--grid.number=2", "--grid.length=200", "--grid.attach-length=200", "--tls.guess"]`.
+    pub netgenerate: Vec<String>,
+    /// Plain nodes (`.nod.xml`) for `netconvert`, with `edges`.
+    pub nodes: PathBuf,
+    /// Plain edges (`.edg.xml`) for `netconvert`, with `nodes`.
+    pub edges: PathBuf,
+    /// Plain connections (`.con.xml`) for `netconvert` (optional).
+    pub connections: PathBuf,
+    /// Further `netconvert` options with `nodes` and `edges`, e.g. `["--tls.guess"]`.
+    pub netconvert: Vec<String>,
+}
+
+/// A number, or the name of a [`Parameter`] drawn per episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Number {
+    /// This value.
+    Value(f64),
+    /// The value of `[env.sumo.parameters.<name>]` in this episode.
+    Parameter(String),
+}
+
+impl Default for Number {
+    fn default() -> Self {
+        Number::Value(1.0)
+    }
+}
+
+/// The traffic: route files, flows declared here, or random trips; any mix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Demand {
+    /// SUMO route files (`.rou.xml`, sorted by departure time), relative to the scenario file.
+    pub route_files: Vec<PathBuf>,
+    /// Flows, written to a route file when the env starts (sorted by `begin`).
+    pub flows: Vec<Flow>,
+    /// Random trips from SUMO's `randomTrips.py`, new ones every episode (seeded by it).
+    pub random_trips: Option<RandomTrips>,
+    /// Multiplies all demand (SUMO's `--scale`): a number > 0 or a parameter's name.
+    pub scale: Number,
+}
+
+impl Default for Demand {
+    fn default() -> Self {
+        Demand { route_files: Vec::new(), flows: Vec::new(), random_trips: None, scale: Number::Value(1.0) }
+    }
+}
+
+/// A flow of vehicles, SUMO's `<flow>` with `vehsPerHour`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Flow {
+    /// Its id (vehicles are `<id>.<n>`); unique.
+    pub id: String,
+    /// Edge it starts on (with `to`; or give `route`).
+    pub from: String,
+    /// Edge it ends on.
+    pub to: String,
+    /// Edges it must pass between `from` and `to`.
+    pub via: Vec<String>,
+    /// The whole route as edge ids, instead of `from`/`to`.
+    pub route: Vec<String>,
+    /// Vehicles per hour (a number > 0 or a parameter's name).
+    pub vehicles_per_hour: Number,
+    /// A vehicle type defined in a route file (empty: SUMO's default car).
+    pub vehicle_type: String,
+    /// First departure, seconds of simulated time from the start (warm-up included).
+    pub begin: f64,
+    /// Last departure, seconds (0: until the episode ends).
+    pub end: f64,
+    /// SUMO's `departLane` (`best`, `random`, `free`, or a lane index).
+    pub depart_lane: String,
+    /// SUMO's `departSpeed` (`max`, `desired`, `random`, or m/s).
+    pub depart_speed: String,
+}
+
+impl Default for Flow {
+    fn default() -> Self {
+        Flow {
+            id: String::new(),
+            from: String::new(),
+            to: String::new(),
+            via: Vec::new(),
+            route: Vec::new(),
+            vehicles_per_hour: Number::Value(0.0),
+            vehicle_type: String::new(),
+            begin: 0.0,
+            end: 0.0,
+            depart_lane: "best".into(),
+            depart_speed: "max".into(),
+        }
+    }
+}
+
+/// SUMO's `randomTrips.py`, run for every episode with a seed of that episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomTrips {
+    /// Seconds between departures (`--period`; smaller is more traffic).
+    pub period: f64,
+    /// How much likelier trips start and end at the network's fringe (`--fringe-factor`).
+    pub fringe_factor: f64,
+    /// Shortest straight-line trip, metres (`--min-distance`).
+    pub min_distance: f64,
+    /// Further `randomTrips.py` options.
+    pub args: Vec<String>,
+}
+
+impl Default for RandomTrips {
+    fn default() -> Self {
+        RandomTrips { period: 2.0, fringe_factor: 5.0, min_distance: 100.0, args: Vec::new() }
+    }
+}
+
+/// What SUMO does with collisions (`--collision.action`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CollisionAction {
+    /// Teleport the vehicle behind (SUMO's default).
+    Teleport,
+    /// Only warn.
+    Warn,
+    /// Nothing.
+    None,
+    /// Remove both vehicles.
+    Remove,
+}
+
+/// How the simulation runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Simulation {
+    /// SUMO's time step, seconds.
+    pub step_length: f64,
+    /// Seconds simulated with the network's own signal programs before the agents act (so
+    /// the network is not empty when they start).
+    pub warmup: f64,
+    /// Seconds of simulated time the agents act after the warm-up; then the episode is
+    /// truncated.
+    pub horizon: f64,
+    /// A vehicle stuck this many seconds is teleported (SUMO's `--time-to-teleport`; -1:
+    /// never).
+    pub time_to_teleport: f64,
+    /// What SUMO does with a collision.
+    pub collision_action: CollisionAction,
+    /// Check collisions inside junctions too (`--collision.check-junctions`).
+    pub collision_check_junctions: bool,
+    /// A vehicle that cannot be inserted for this many seconds is dropped
+    /// (`--max-depart-delay`; -1: it waits). Dropped and waiting vehicles count in the delay.
+    pub max_depart_delay: f64,
+    /// Further SUMO options, e.g. `["--lateral-resolution", "0.8"]`.
+    pub sumo_args: Vec<String>,
+}
+
+impl Default for Simulation {
+    fn default() -> Self {
+        Simulation {
+            step_length: 1.0,
+            warmup: 0.0,
+            horizon: 3600.0,
+            time_to_teleport: -1.0,
+            collision_action: CollisionAction::Teleport,
+            collision_check_junctions: false,
+            max_depart_delay: -1.0,
+            sumo_args: Vec::new(),
+        }
+    }
+}
+
+/// Who drives the signals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Control {
+    /// The agents (training and evaluating policies).
+    Agents,
+    /// The network's own signal programs, untouched (the agents' actions are ignored).
+    FixedTime,
+    /// Max-pressure: at each decision the allowed green phase with the most queued vehicles
+    /// upstream minus downstream (the agents' actions are ignored).
+    MaxPressure,
+}
+
+/// An observation term of a signal; per incoming lane unless said otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservationTerm {
+    /// One-hot of the current green phase (the next one during yellow); per signal.
+    Phase,
+    /// 1 when the current green may end (it has lasted `min_green`); per signal.
+    MinGreen,
+    /// Seconds in the current green / `max_green`, in [0, 1]; per signal.
+    TimeInPhase,
+    /// Vehicles / the lane's capacity (length / 7.5 m), in [0, 1].
+    Density,
+    /// Halting vehicles (below 0.1 m/s) / the lane's capacity, in [0, 1].
+    Queue,
+    /// Moving vehicles within `approach_distance` of the stop line / (that distance / 7.5 m).
+    Approaching,
+    /// Accumulated waiting time of the lane's vehicles / 100 s, at most 10.
+    WaitingTime,
+}
+
+/// A reward term of a signal over one decision interval (sumo-rl's names where the meaning is
+/// the same).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardTerm {
+    /// Fall of the accumulated waiting time on the incoming lanes, / 100 s (sumo-rl's default).
+    DiffWaitingTime,
+    /// Minus the halting vehicles on the incoming lanes.
+    Queue,
+    /// Vehicles on the outgoing lanes minus those on the incoming lanes (sumo-rl's sign).
+    Pressure,
+    /// Mean speed / allowed speed of the vehicles on the incoming lanes (1 when empty).
+    AverageSpeed,
+    /// Vehicles that left the incoming lanes into the junction.
+    Throughput,
+    /// Minus the vehicles on the incoming lanes that braked harder than their type's `decel`.
+    EmergencyStops,
+}
+
+/// How signals form agent groups (one actor each unless `[algorithm.groups]` says otherwise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SignalGrouping {
+    /// Signals with the same number of green phases and incoming lanes form a group (`signals`
+    /// when all are alike, else `signals-<P>p<L>l`).
+    Layout,
+    /// One group `signals`: observations zero-padded to the widest, phases beyond a signal's
+    /// own masked out.
+    Shared,
+}
+
+/// The signals that learn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Signals {
+    /// Traffic-light ids (SUMO's `tlLogic` ids) that are agents; empty: every one.
+    pub ids: Vec<String>,
+    /// Who drives them: `agents`, or a baseline (`macrpo eval --baseline` sets it).
+    pub control: Control,
+    /// Seconds between decisions (sumo-rl's `delta_time`); a multiple of the step length.
+    pub decision_interval: f64,
+    /// Seconds of yellow between two greens (0: the duration of the yellow that follows the
+    /// green in the network's own program).
+    pub yellow_time: f64,
+    /// Seconds a green lasts at least.
+    pub min_green: f64,
+    /// Seconds a green lasts at most (then it must change).
+    pub max_green: f64,
+    /// What each signal observes, concatenated in this order.
+    pub observation: Vec<ObservationTerm>,
+    /// Metres before the stop line within which vehicles count as approaching.
+    pub approach_distance: f64,
+    /// Reward terms and their weights; each term is logged on its own in evaluation.
+    pub reward: BTreeMap<RewardTerm, f64>,
+    /// How signals form agent groups.
+    pub grouping: SignalGrouping,
+}
+
+impl Default for Signals {
+    fn default() -> Self {
+        Signals {
+            ids: Vec::new(),
+            control: Control::Agents,
+            decision_interval: 5.0,
+            yellow_time: 0.0,
+            min_green: 5.0,
+            max_green: 50.0,
+            observation: vec![
+                ObservationTerm::Phase,
+                ObservationTerm::MinGreen,
+                ObservationTerm::Density,
+                ObservationTerm::Queue,
+            ],
+            approach_distance: 100.0,
+            reward: BTreeMap::from([(RewardTerm::DiffWaitingTime, 1.0)]),
+            grouping: SignalGrouping::Layout,
+        }
+    }
+}
+
+/// A number drawn uniformly at every reset: from `range`, or one of `choice`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Parameter {
+    /// `[low, high]`, drawn uniformly.
+    pub range: Option<[f64; 2]>,
+    /// Values, one drawn with equal chance.
+    pub choice: Vec<f64>,
+}
+
+/// Python hooks, each `FILE.py:FUNCTION` relative to the scenario file (empty: none). They
+/// receive read-only state in SI units (`scenarios/README.md`, "Hooks").
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Hooks {
+    /// `reward(state) -> {signal_id: number}`, added to each signal's reward as term `hook`.
+    pub reward: String,
+    /// `observation(state) -> {signal_id: [numbers]}`, `observation_width` numbers appended
+    /// to each signal's observation.
+    pub observation: String,
+    /// Numbers the observation hook gives per signal.
+    pub observation_width: usize,
+    /// `reset(sumo, episode)`, called after each warm-up with the libsumo module (it may add
+    /// vehicles, close lanes, ...) and `{seed, parameters, time_s}`.
+    pub reset: String,
+}
+
+fn positive(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(FieldError::new(field, format!("must be > 0 {unit} (got {v})"))) }
+}
+
+fn non_negative(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("must be >= 0 {unit} (got {v})")))
+    }
+}
+
+fn off_or_non_negative(field: &str, v: f64) -> Result<(), FieldError> {
+    if v == -1.0 || (v.is_finite() && v >= 0.0) {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("must be -1 (off) or >= 0 seconds (got {v})")))
+    }
+}
+
+/// Whether `x` is a whole multiple of `step` (to a millionth of a step).
+fn multiple_of(x: f64, step: f64) -> bool {
+    let k = (x / step).round();
+    k >= 1.0 && (x - k * step).abs() <= 1e-6 * step
+}
+
+impl SumoConfig {
+    /// Range checks; the field is relative to `[env.sumo]`.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        self.validate_network().map_err(|e| e.within("network"))?;
+        self.validate_demand().map_err(|e| e.within("demand"))?;
+        self.validate_simulation().map_err(|e| e.within("simulation"))?;
+        self.validate_signals()?;
+        for (name, p) in &self.parameters {
+            let field = format!("parameters.{name}");
+            match (&p.range, p.choice.is_empty()) {
+                (Some([lo, hi]), true) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
+                (Some(r), true) => {
+                    return Err(FieldError::new(format!("{field}.range"), format!("{r:?} is not [low, high]")));
+                }
+                (None, false) if p.choice.iter().all(|v| v.is_finite()) => {}
+                (None, false) => return Err(FieldError::new(format!("{field}.choice"), "has a non-finite value")),
+                (Some(_), false) => return Err(FieldError::new(field, "gives both `range` and `choice`; give one")),
+                (None, true) => return Err(FieldError::new(field, "gives neither `range` nor `choice`")),
+            }
+        }
+        self.validate_hooks().map_err(|e| e.within("hooks"))?;
+        if self.workers != 0 {
+            return Err(FieldError::new(
+                "workers",
+                "must be 0: each SUMO simulation needs its own worker process (libsumo allows one per process)",
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_network(&self) -> Result<(), FieldError> {
+        let n = &self.network;
+        let given: Vec<&str> = [
+            ("net_file", !n.net_file.as_os_str().is_empty()),
+            ("sumocfg", !n.sumocfg.as_os_str().is_empty()),
+            ("netgenerate", !n.netgenerate.is_empty()),
+            ("nodes", !n.nodes.as_os_str().is_empty() || !n.edges.as_os_str().is_empty()),
+        ]
+        .into_iter()
+        .filter_map(|(name, set)| set.then_some(name))
+        .collect();
+        match given.as_slice() {
+            [] => {
+                return Err(FieldError::new(
+                    "",
+                    "names no network: give `net_file`, `sumocfg`, `netgenerate` options, or `nodes` and `edges`",
+                ));
+            }
+            [_] => {}
+            many => {
+                return Err(FieldError::new(
+                    "",
+                    format!("gives {} networks ({}); give exactly one", many.len(), many.join(", ")),
+                ));
+            }
+        }
+        if given[0] == "nodes" {
+            for (field, p) in [("nodes", &n.nodes), ("edges", &n.edges)] {
+                if p.as_os_str().is_empty() {
+                    return Err(FieldError::new(field, "is needed with `nodes` and `edges` (netconvert reads both)"));
+                }
+            }
+        } else if !n.connections.as_os_str().is_empty() || !n.netconvert.is_empty() {
+            return Err(FieldError::new(
+                if n.netconvert.is_empty() { "connections" } else { "netconvert" },
+                "applies only to a network made from `nodes` and `edges`",
+            ));
+        }
+        for (field, path, ext) in [
+            ("net_file", &n.net_file, ".net.xml"),
+            ("sumocfg", &n.sumocfg, ".sumocfg"),
+            ("nodes", &n.nodes, ".nod.xml"),
+        ] {
+            let s = path.to_string_lossy();
+            if !s.is_empty() && !s.ends_with(ext) && !s.ends_with(&format!("{ext}.gz")) {
+                return Err(FieldError::new(field, format!("`{s}` is not a {ext} file")));
+            }
+        }
+        Ok(())
+    }
+
+    fn parameter(&self, field: &str, n: &Number) -> Result<(), FieldError> {
+        match n {
+            Number::Value(v) => positive(field, *v, ""),
+            Number::Parameter(name) if self.parameters.contains_key(name) => Ok(()),
+            Number::Parameter(name) => {
+                let known: Vec<&str> = self.parameters.keys().map(String::as_str).collect();
+                Err(FieldError::new(
+                    field,
+                    format!(
+                        "names the parameter `{name}`, which [env.sumo.parameters] does not define (it has: {})",
+                        if known.is_empty() { "none".to_string() } else { known.join(", ") }
+                    ),
+                ))
+            }
+        }
+    }
+
+    fn validate_demand(&self) -> Result<(), FieldError> {
+        let d = &self.demand;
+        if d.route_files.is_empty()
+            && d.flows.is_empty()
+            && d.random_trips.is_none()
+            && self.network.sumocfg.as_os_str().is_empty()
+        {
+            return Err(FieldError::new(
+                "",
+                "has no traffic: give `route_files`, `[[env.sumo.demand.flows]]` or `[env.sumo.demand.random_trips]`",
+            ));
+        }
+        self.parameter("scale", &d.scale)?;
+        let mut ids = std::collections::BTreeSet::new();
+        for (k, f) in d.flows.iter().enumerate() {
+            let at = |field: &str| format!("flows[{k}].{field}");
+            let id_ok = !f.id.is_empty() && !f.id.contains(|c: char| c.is_whitespace() || "<>&\"'".contains(c));
+            if !id_ok {
+                return Err(FieldError::new(at("id"), format!("`{}` is not a usable flow id", f.id)));
+            }
+            if !ids.insert(f.id.as_str()) {
+                return Err(FieldError::new(at("id"), format!("`{}` is the id of an earlier flow too", f.id)));
+            }
+            match (f.route.is_empty(), f.from.is_empty(), f.to.is_empty()) {
+                (true, false, false) => {}
+                (false, true, true) if f.via.is_empty() => {}
+                (false, _, _) => {
+                    return Err(FieldError::new(
+                        at("route"),
+                        "gives the whole route: leave `from`, `to` and `via` out",
+                    ));
+                }
+                (true, true, _) => return Err(FieldError::new(at("from"), "is needed (or give `route`)")),
+                (true, false, true) => return Err(FieldError::new(at("to"), "is needed with `from`")),
+            }
+            self.parameter(&at("vehicles_per_hour"), &f.vehicles_per_hour)?;
+            non_negative(&at("begin"), f.begin, "seconds")?;
+            if f.end != 0.0 && !(f.end.is_finite() && f.end > f.begin) {
+                return Err(FieldError::new(
+                    at("end"),
+                    format!("must be 0 (the episode's end) or > begin ({})", f.begin),
+                ));
+            }
+        }
+        if let Some(r) = &d.random_trips {
+            positive("random_trips.period", r.period, "seconds")?;
+            if !(r.fringe_factor.is_finite() && r.fringe_factor >= 1.0) {
+                return Err(FieldError::new("random_trips.fringe_factor", "must be >= 1"));
+            }
+            non_negative("random_trips.min_distance", r.min_distance, "metres")?;
+        }
+        Ok(())
+    }
+
+    fn validate_simulation(&self) -> Result<(), FieldError> {
+        let s = &self.simulation;
+        positive("step_length", s.step_length, "seconds")?;
+        non_negative("warmup", s.warmup, "seconds")?;
+        positive("horizon", s.horizon, "seconds")?;
+        if s.warmup != 0.0 && !multiple_of(s.warmup, s.step_length) {
+            return Err(FieldError::new(
+                "warmup",
+                format!("{} s is not a multiple of step_length ({} s)", s.warmup, s.step_length),
+            ));
+        }
+        off_or_non_negative("time_to_teleport", s.time_to_teleport)?;
+        off_or_non_negative("max_depart_delay", s.max_depart_delay)?;
+        Ok(())
+    }
+
+    fn validate_signals(&self) -> Result<(), FieldError> {
+        let g = &self.signals;
+        let at = |f: &str| format!("signals.{f}");
+        positive(&at("decision_interval"), g.decision_interval, "seconds")?;
+        let step = self.simulation.step_length;
+        if !multiple_of(g.decision_interval, step) {
+            return Err(FieldError::new(
+                at("decision_interval"),
+                format!("{} s is not a multiple of simulation.step_length ({step} s)", g.decision_interval),
+            ));
+        }
+        if !multiple_of(self.simulation.horizon, g.decision_interval) {
+            return Err(FieldError::new(
+                "simulation.horizon",
+                format!(
+                    "{} s is not a multiple of signals.decision_interval ({} s)",
+                    self.simulation.horizon, g.decision_interval
+                ),
+            ));
+        }
+        non_negative(&at("yellow_time"), g.yellow_time, "seconds")?;
+        if g.yellow_time > 0.0 && g.yellow_time >= g.decision_interval {
+            return Err(FieldError::new(
+                at("decision_interval"),
+                format!("must exceed yellow_time ({} s): a change shows yellow, then the new green", g.yellow_time),
+            ));
+        }
+        non_negative(&at("min_green"), g.min_green, "seconds")?;
+        if !(g.max_green.is_finite() && g.max_green > g.min_green) {
+            return Err(FieldError::new(
+                at("max_green"),
+                format!("must be more than min_green ({} s), got {}", g.min_green, g.max_green),
+            ));
+        }
+        positive(&at("approach_distance"), g.approach_distance, "metres")?;
+        if g.observation.is_empty() && self.hooks.observation.is_empty() {
+            return Err(FieldError::new(at("observation"), "is empty: a signal must observe something"));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for (k, t) in g.observation.iter().enumerate() {
+            if !seen.insert(*t) {
+                return Err(FieldError::new(format!("signals.observation[{k}]"), format!("{t:?} is listed twice")));
+            }
+        }
+        if g.reward.is_empty() && self.hooks.reward.is_empty() {
+            return Err(FieldError::new(at("reward"), "has no term: give at least one weight"));
+        }
+        for (term, w) in &g.reward {
+            if !w.is_finite() {
+                let name = serde_json::to_value(term).ok().and_then(|v| v.as_str().map(str::to_string));
+                return Err(FieldError::new(
+                    format!("signals.reward.{}", name.unwrap_or_default()),
+                    format!("weight {w} is not finite"),
+                ));
+            }
+        }
+        for (k, id) in g.ids.iter().enumerate() {
+            if id.is_empty() || g.ids[..k].contains(id) {
+                return Err(FieldError::new(format!("signals.ids[{k}]"), format!("`{id}` is empty or listed twice")));
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_hooks(&self) -> Result<(), FieldError> {
+        let h = &self.hooks;
+        for (field, hook) in [("reward", &h.reward), ("observation", &h.observation), ("reset", &h.reset)] {
+            if !hook.is_empty() {
+                let (file, function) = hook.rsplit_once(':').unwrap_or(("", ""));
+                if file.is_empty() || function.is_empty() || !function.chars().all(|c| c.is_alphanumeric() || c == '_')
+                {
+                    return Err(FieldError::new(field, format!("`{hook}` is not FILE.py:FUNCTION")));
+                }
+            }
+        }
+        match (h.observation.is_empty(), h.observation_width) {
+            (true, 0) | (false, 1..) => Ok(()),
+            (true, _) => Err(FieldError::new("observation_width", "is set but no observation hook is given")),
+            (false, 0) => Err(FieldError::new("observation_width", "must be >= 1 with an observation hook")),
+        }
+    }
+
+    /// Calls `visit` with every file the config names (see
+    /// [`macrpo_env::EnvKind::visit_paths`]); a rewritten hook path keeps its `:FUNCTION`.
+    pub fn visit_paths(
+        &mut self,
+        visit: &mut dyn FnMut(&str, PathUse, &mut PathBuf) -> Result<(), FieldError>,
+    ) -> Result<(), FieldError> {
+        let n = &mut self.network;
+        for (field, use_, p) in [
+            ("network.net_file", PathUse::File, &mut n.net_file),
+            ("network.sumocfg", PathUse::Referenced, &mut n.sumocfg),
+            ("network.nodes", PathUse::File, &mut n.nodes),
+            ("network.edges", PathUse::File, &mut n.edges),
+            ("network.connections", PathUse::File, &mut n.connections),
+        ] {
+            if !p.as_os_str().is_empty() {
+                visit(field, use_, p)?;
+            }
+        }
+        for (k, p) in self.demand.route_files.iter_mut().enumerate() {
+            visit(&format!("demand.route_files[{k}]"), PathUse::File, p)?;
+        }
+        let h = &mut self.hooks;
+        for (field, hook) in
+            [("hooks.reward", &mut h.reward), ("hooks.observation", &mut h.observation), ("hooks.reset", &mut h.reset)]
+        {
+            if let Some((file, function)) = hook.rsplit_once(':') {
+                let mut path = PathBuf::from(file);
+                visit(field, PathUse::File, &mut path)?;
+                *hook = format!("{}:{function}", path.display());
+            }
+        }
+        Ok(())
+    }
+
+    /// The env's name in messages.
+    pub fn display_name(&self) -> &str {
+        if self.name.is_empty() { "sumo" } else { &self.name }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> SumoConfig {
+        SumoConfig {
+            network: Network { netgenerate: vec!["--grid".into()], ..Default::default() },
+            demand: Demand {
+                flows: vec![Flow {
+                    id: "ns".into(),
+                    from: "a".into(),
+                    to: "b".into(),
+                    vehicles_per_hour: Number::Value(300.0),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+    }
+
+    fn field_of(c: &SumoConfig) -> String {
+        c.validate().err().map(|e| e.field).unwrap_or_default()
+    }
+
+    #[test]
+    fn a_grid_with_a_flow_is_valid() {
+        assert_eq!(grid().validate(), Ok(()));
+    }
+
+    #[test]
+    fn each_range_error_names_its_field() {
+        let mut c = grid();
+        c.network.net_file = "x.net.xml".into();
+        assert_eq!(field_of(&c), "network");
+        let mut c = grid();
+        c.network.netgenerate.clear();
+        c.network.nodes = "a.nod.xml".into();
+        assert_eq!(field_of(&c), "network.edges");
+        let mut c = grid();
+        c.demand.flows[0].vehicles_per_hour = Number::Parameter("rate".into());
+        assert_eq!(field_of(&c), "demand.flows[0].vehicles_per_hour");
+        c.parameters.insert("rate".into(), Parameter { range: Some([100.0, 400.0]), choice: vec![] });
+        assert_eq!(c.validate(), Ok(()));
+        let mut c = grid();
+        c.signals.decision_interval = 2.5;
+        assert_eq!(field_of(&c), "signals.decision_interval");
+        let mut c = grid();
+        c.signals.yellow_time = 5.0;
+        assert_eq!(field_of(&c), "signals.decision_interval");
+        let mut c = grid();
+        c.signals.max_green = 4.0;
+        assert_eq!(field_of(&c), "signals.max_green");
+        let mut c = grid();
+        c.simulation.horizon = 1002.0;
+        assert_eq!(field_of(&c), "simulation.horizon");
+        let mut c = grid();
+        c.demand.flows.push(c.demand.flows[0].clone());
+        assert_eq!(field_of(&c), "demand.flows[1].id");
+        let mut c = grid();
+        c.hooks.observation = "h.py:obs".into();
+        assert_eq!(field_of(&c), "hooks.observation_width");
+        let mut c = grid();
+        c.workers = 2;
+        assert_eq!(field_of(&c), "workers");
+    }
+
+    #[test]
+    fn numbers_read_as_values_or_parameter_names() {
+        #[derive(Deserialize)]
+        struct T {
+            a: Number,
+            b: Number,
+        }
+        let t: T = toml::from_str("a = 300\nb = \"rate\"").unwrap();
+        assert_eq!(t.a, Number::Value(300.0));
+        assert_eq!(t.b, Number::Parameter("rate".into()));
+    }
+}

@@ -1,0 +1,84 @@
+//! `kind = "sumo"`: a SUMO network whose traffic lights learn, one simulation per env worker.
+
+use crate::config::{Control, SumoConfig};
+use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse};
+use macrpo_python::{Hosted, PythonAdapter, WorkerPool, locate};
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+/// The adapter's Python half, run by every worker that hosts a SUMO env.
+pub const ADAPTER: PythonAdapter = PythonAdapter {
+    module: "macrpo_sumo",
+    class: "SumoAdapter",
+    source: include_str!("../python/macrpo_sumo.py"),
+    has_scene: true,
+};
+
+/// The SUMO env kind, settings in `[env.sumo]`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SumoKind;
+
+impl SumoKind {
+    /// What the pool's workers host for `config`.
+    pub fn hosted(config: &SumoConfig) -> macrpo_python::Result<Hosted> {
+        Hosted::adapter(
+            ADAPTER,
+            config,
+            format!("sumo {}", config.display_name()),
+            config.max_restarts,
+            config.pin_cpus,
+        )
+    }
+}
+
+impl EnvKind for SumoKind {
+    const KIND: &'static str = "sumo";
+    const TABLE: &'static str = "sumo";
+    type Config = SumoConfig;
+
+    fn validate(config: &SumoConfig) -> Result<(), FieldError> {
+        config.validate()
+    }
+
+    fn visit_paths(
+        config: &mut SumoConfig,
+        visit: &mut dyn FnMut(&str, PathUse, &mut PathBuf) -> Result<(), FieldError>,
+    ) -> Result<(), FieldError> {
+        config.visit_paths(visit)
+    }
+
+    /// One worker process per env (training and evaluation), each started with its env (so a
+    /// run that fails earlier starts no process).
+    fn factory(config: &SumoConfig, plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
+        let hosted = Self::hosted(config).map_err(|e| e.into_env_error("sumo", &PathBuf::new()))?;
+        let label = hosted.label.clone();
+        let workers = plan.train + plan.eval;
+        let pool: Mutex<Option<WorkerPool>> = Mutex::new(None);
+        Ok(Box::new(move |index| {
+            let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
+            let pool = match guard.take() {
+                Some(p) => guard.insert(p),
+                None => guard.insert(WorkerPool::new(hosted.clone(), workers).map_err(|e| {
+                    let venv = locate::find_venv().unwrap_or_default();
+                    e.into_env_error(&label, &venv)
+                })?),
+            };
+            Ok(Box::new(pool.make(index)?) as Box<dyn MultiAgentEnv>)
+        }))
+    }
+
+    fn baselines() -> &'static [&'static str] {
+        &["fixed-time", "max-pressure"]
+    }
+
+    fn with_baseline(config: &SumoConfig, name: &str) -> Option<SumoConfig> {
+        let control = match name {
+            "fixed-time" => Control::FixedTime,
+            "max-pressure" => Control::MaxPressure,
+            _ => return None,
+        };
+        let mut c = config.clone();
+        c.signals.control = control;
+        Some(c)
+    }
+}
