@@ -218,6 +218,15 @@ fn key_spans(doc: &toml_edit::Document<String>) -> Vec<KeyAt> {
                 walk(&path, t, out);
             } else if let Some(t) = item.as_inline_table() {
                 walk_inline(&path, t, out);
+            } else if let Some(tables) = item.as_array_of_tables() {
+                // `[[a.b]]` tables are fields `a.b[k]`, each found at its header.
+                for (i, t) in tables.iter().enumerate() {
+                    let entry = format!("{path}[{i}]");
+                    if let Some(span) = t.span() {
+                        out.push((entry.clone(), span.start));
+                    }
+                    walk(&entry, t, out);
+                }
             }
         }
     }

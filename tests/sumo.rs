@@ -1,0 +1,185 @@
+//! SUMO scenarios (`kind = "sumo"`): bad files are errors naming the file, line, field and
+//! what is wrong, before any simulator starts; what only SUMO can tell (edges, signal ids,
+//! hooks) is reported by `macrpo scenario check`, which loads the network and routes with
+//! SUMO itself. The adapter's own checks (signal constraints, masks, metrics against SUMO's
+//! tripinfo and summary, flows, hooks) are `tests/python/sumo_checks.py`, run here.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+mod common;
+use macrpo::scenario::{self, ScenarioError};
+use std::path::Path;
+
+/// A valid SUMO scenario up to its signals table; tests append to it.
+const HEAD: &str = r#"name = "t"
+[env]
+kind = "sumo"
+[env.sumo.network]
+netgenerate = ["--grid", "--grid.number=2", "--tls.set=A0,A1,B0,B1"]
+[[env.sumo.demand.flows]]
+id = "we"
+from = "left0A0"
+to = "B0right0"
+vehicles_per_hour = 600
+"#;
+
+/// Lines of HEAD (the first appended line is HEAD_LINES + 1).
+const HEAD_LINES: usize = 10;
+
+fn err(body: &str) -> ScenarioError {
+    scenario::parse(Path::new("bad.toml"), &format!("{HEAD}{body}")).unwrap_err()
+}
+
+/// The error names bad.toml, `line` (relative to the appended body: 1 is its first line),
+/// `field`, and has `words` in its message.
+fn expect(e: &ScenarioError, line: usize, field: &str, words: &str) {
+    let shown = e.to_string();
+    assert_eq!(e.file, Path::new("bad.toml"), "{shown}");
+    assert_eq!(e.line, HEAD_LINES + line, "{shown}");
+    assert_eq!(e.field, field, "{shown}");
+    assert!(e.message.contains(words), "{shown}");
+}
+
+#[test]
+fn the_head_alone_is_valid() {
+    scenario::parse(Path::new("ok.toml"), HEAD).unwrap();
+}
+
+#[test]
+fn unknown_field_in_a_nested_table() {
+    expect(&err("[env.sumo.signals]\nmin_gren = 5\n"), 2, "env.sumo.signals.min_gren", "unknown field `min_gren`");
+}
+
+#[test]
+fn unknown_observation_term() {
+    let e = err("[env.sumo.signals]\nobservation = [\"phase\", \"queues\"]\n");
+    expect(&e, 2, "env.sumo.signals.observation", "unknown variant `queues`");
+    assert!(e.message.contains("waiting_time"), "the message lists the terms: {e}");
+}
+
+#[test]
+fn unknown_reward_term() {
+    expect(
+        &err("[env.sumo.signals.reward]\ndiff_waiting = 1.0\n"),
+        2,
+        "env.sumo.signals.reward.diff_waiting",
+        "unknown variant `diff_waiting`",
+    );
+}
+
+#[test]
+fn two_networks() {
+    let text = HEAD.replace("[[env.sumo.demand", "sumocfg = \"x.sumocfg\"\n[[env.sumo.demand");
+    let e = scenario::parse(Path::new("bad.toml"), &text).unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (4, "env.sumo.network"), "{e}");
+    assert!(e.message.contains("gives 2 networks (sumocfg, netgenerate)"), "{e}");
+}
+
+#[test]
+fn nodes_without_edges() {
+    let text = HEAD
+        .replace("netgenerate = [\"--grid\", \"--grid.number=2\", \"--tls.set=A0,A1,B0,B1\"]", "nodes = \"a.nod.xml\"");
+    let e = scenario::parse(Path::new("bad.toml"), &text).unwrap_err();
+    assert_eq!(e.field, "env.sumo.network.edges", "{e}");
+    assert!(e.message.contains("netconvert reads both"), "{e}");
+}
+
+#[test]
+fn no_demand() {
+    let text = &HEAD[..HEAD.find("[[env.sumo.demand.flows]]").unwrap()];
+    let e = scenario::parse(Path::new("bad.toml"), text).unwrap_err();
+    assert_eq!(e.field, "env.sumo.demand", "{e}");
+    assert!(e.message.contains("has no traffic"), "{e}");
+}
+
+#[test]
+fn flow_without_destination() {
+    expect(
+        &err("[[env.sumo.demand.flows]]\nid = \"x\"\nfrom = \"a\"\n"),
+        1,
+        "env.sumo.demand.flows[1].to",
+        "is needed",
+    );
+}
+
+#[test]
+fn duplicate_flow_id() {
+    let e = err("[[env.sumo.demand.flows]]\nid = \"we\"\nfrom = \"a\"\nto = \"b\"\nvehicles_per_hour = 10\n");
+    expect(&e, 2, "env.sumo.demand.flows[1].id", "earlier flow");
+}
+
+#[test]
+fn flow_rate_names_a_missing_parameter() {
+    let e = err("[[env.sumo.demand.flows]]\nid = \"x\"\nfrom = \"a\"\nto = \"b\"\nvehicles_per_hour = \"rush\"\n");
+    expect(&e, 5, "env.sumo.demand.flows[1].vehicles_per_hour", "parameter `rush`");
+}
+
+#[test]
+fn parameter_with_a_backwards_range() {
+    expect(
+        &err("[env.sumo.parameters.demand]\nrange = [1.2, 0.8]\n"),
+        2,
+        "env.sumo.parameters.demand.range",
+        "not [low, high]",
+    );
+}
+
+#[test]
+fn decision_interval_not_a_multiple_of_the_step() {
+    let e = err(
+        "[env.sumo.simulation]\nstep_length = 2.0\nhorizon = 1000.0\n[env.sumo.signals]\ndecision_interval = 5.0\n",
+    );
+    expect(&e, 5, "env.sumo.signals.decision_interval", "not a multiple of simulation.step_length");
+}
+
+#[test]
+fn yellow_longer_than_a_decision() {
+    let e = err("[env.sumo.signals]\ndecision_interval = 5.0\nyellow_time = 6.0\n");
+    expect(&e, 2, "env.sumo.signals.decision_interval", "must exceed yellow_time");
+}
+
+#[test]
+fn max_green_below_min_green() {
+    expect(
+        &err("[env.sumo.signals]\nmin_green = 10.0\nmax_green = 8.0\n"),
+        3,
+        "env.sumo.signals.max_green",
+        "more than min_green",
+    );
+}
+
+#[test]
+fn unknown_collision_action() {
+    let e = err("[env.sumo.simulation]\ncollision_action = \"explode\"\n");
+    expect(&e, 2, "env.sumo.simulation.collision_action", "unknown variant `explode`");
+}
+
+#[test]
+fn hook_without_a_function() {
+    expect(&err("[env.sumo.hooks]\nreward = \"hooks/r.py\"\n"), 2, "env.sumo.hooks.reward", "FILE.py:FUNCTION");
+}
+
+#[test]
+fn missing_network_file_names_the_field() {
+    let text = HEAD.replace(
+        "netgenerate = [\"--grid\", \"--grid.number=2\", \"--tls.set=A0,A1,B0,B1\"]",
+        "net_file = \"nowhere.net.xml\"",
+    );
+    let e = scenario::parse(Path::new("/tmp/bad.toml"), &text).unwrap_err();
+    assert_eq!(e.field, "env.sumo.network.net_file", "{e}");
+    assert!(e.message.contains("does not exist"), "{e}");
+    assert_eq!(e.line, 5, "{e}");
+}
+
+#[test]
+fn more_workers_than_one_per_simulation() {
+    expect(&err("[env.sumo]\nworkers = 2\n"), 2, "env.sumo.workers", "libsumo allows one per process");
+}
+
+#[test]
+fn a_resolved_sumo_scenario_reads_back_the_same() {
+    let s = common::scenario_with("sumo-grid2x2.toml", &[]);
+    let text = s.to_toml();
+    assert!(text.contains("[env.sumo.signals.reward]") && text.contains("diff_waiting_time = 1.0"), "{text}");
+    assert!(text.contains("scale = \"demand\""), "{text}");
+    assert_eq!(scenario::parse(Path::new("again.toml"), &text).unwrap().to_toml(), text);
+}
