@@ -506,3 +506,26 @@ fn agents_of_one_prefix_with_different_spaces_are_an_error_naming_both_unless_re
     };
     GroupPlan::resolve(spec, &per_agent).unwrap();
 }
+
+/// The SUMO grid of `scenarios/sumo-grid2x2.toml`, shortened: 4 signals, masks every step,
+/// truncated together at the horizon. Each env gets its own worker (libsumo: one simulation
+/// per process).
+#[test]
+fn sumo_signals_conform() {
+    let s = common::scenario_with(
+        "sumo-grid2x2.toml",
+        &["env.sumo.simulation.warmup=30", "env.sumo.simulation.horizon=100", "env.sumo.signals.min_green=10"],
+    );
+    let config = s.env.config::<macrpo_sumo::SumoKind>().unwrap().clone();
+    let hosted = macrpo_sumo::SumoKind::hosted(&config).unwrap();
+    let make = || Box::new(WorkerPool::new(hosted.clone(), 1).unwrap().make(0).unwrap()) as Box<dyn MultiAgentEnv>;
+    let ep = conformance(&make, 1000);
+    assert_eq!(ep.steps.len(), 20, "100 s of 5 s decisions");
+    assert!(last_flags(&ep).iter().all(|f| *f == (false, true)), "every signal truncated at the horizon");
+    for (t, step) in ep.steps[..19].iter().enumerate() {
+        for a in &step.agents {
+            assert!(a.active && !a.done(), "step {t}: a signal left early");
+            assert_eq!(a.action_mask.len(), 2, "step {t}: two green phases, masked every decision");
+        }
+    }
+}

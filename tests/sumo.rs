@@ -14,7 +14,7 @@ const HEAD: &str = r#"name = "t"
 [env]
 kind = "sumo"
 [env.sumo.network]
-netgenerate = ["--grid", "--grid.number=2", "--tls.set=A0,A1,B0,B1"]
+netgenerate = ["--grid", "--grid.number=2", "--grid.attach-length=100", "--tls.set=A0,A1,B0,B1"]
 [[env.sumo.demand.flows]]
 id = "we"
 from = "left0A0"
@@ -76,8 +76,10 @@ fn two_networks() {
 
 #[test]
 fn nodes_without_edges() {
-    let text = HEAD
-        .replace("netgenerate = [\"--grid\", \"--grid.number=2\", \"--tls.set=A0,A1,B0,B1\"]", "nodes = \"a.nod.xml\"");
+    let text = HEAD.replace(
+        "netgenerate = [\"--grid\", \"--grid.number=2\", \"--grid.attach-length=100\", \"--tls.set=A0,A1,B0,B1\"]",
+        "nodes = \"a.nod.xml\"",
+    );
     let e = scenario::parse(Path::new("bad.toml"), &text).unwrap_err();
     assert_eq!(e.field, "env.sumo.network.edges", "{e}");
     assert!(e.message.contains("netconvert reads both"), "{e}");
@@ -161,7 +163,7 @@ fn hook_without_a_function() {
 #[test]
 fn missing_network_file_names_the_field() {
     let text = HEAD.replace(
-        "netgenerate = [\"--grid\", \"--grid.number=2\", \"--tls.set=A0,A1,B0,B1\"]",
+        "netgenerate = [\"--grid\", \"--grid.number=2\", \"--grid.attach-length=100\", \"--tls.set=A0,A1,B0,B1\"]",
         "net_file = \"nowhere.net.xml\"",
     );
     let e = scenario::parse(Path::new("/tmp/bad.toml"), &text).unwrap_err();
@@ -182,4 +184,98 @@ fn a_resolved_sumo_scenario_reads_back_the_same() {
     assert!(text.contains("[env.sumo.signals.reward]") && text.contains("diff_waiting_time = 1.0"), "{text}");
     assert!(text.contains("scale = \"demand\""), "{text}");
     assert_eq!(scenario::parse(Path::new("again.toml"), &text).unwrap().to_toml(), text);
+}
+
+// ---- With SUMO: these start env workers (target/debug/macrpo-env-worker) on the venv. ----
+
+/// The adapter's own checks (tests/python/sumo_checks.py): signal constraints against what
+/// SUMO shows over long random-action runs, masks against the program, metrics against SUMO's
+/// tripinfo and summary output, flows to route XML, hooks, 27 bad configs, the baselines,
+/// determinism.
+#[test]
+fn adapter_checks_pass() {
+    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python/sumo_checks.py"))
+        .output()
+        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "sumo_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("all 10 checks passed"), "{stdout}");
+}
+
+/// What only SUMO can tell, reported when the env is made (as `macrpo scenario check` does),
+/// as a config error naming the field under `[env.sumo]`.
+#[test]
+fn sumo_load_errors_name_the_field() {
+    let cases = [
+        (HEAD.replace("from = \"left0A0\"", "from = \"nowhere\""), "`env.sumo.demand.flows[0].from`", "nowhere"),
+        (format!("{HEAD}[env.sumo.signals]\nids = [\"A0\", \"Z9\"]\n"), "`env.sumo.signals.ids", "Z9"),
+        (
+            format!(
+                "{HEAD}[env.sumo.hooks]\nreward = \"{}:no_such_function\"\n",
+                common::repo().join("tests/python/sumo_checks.py").display()
+            ),
+            "`env.sumo.hooks.reward`",
+            "no_such_function",
+        ),
+    ];
+    for (text, field, words) in cases {
+        let s = scenario::parse(&common::repo().join("scenarios/t.toml"), &text).unwrap();
+        let e = match s.env_factory().and_then(|make| make(0)) {
+            Ok(_) => panic!("no error for {field}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains(field) && e.contains(words), "{e}");
+        assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
+    }
+}
+
+/// Each shipped SUMO scenario trains two short iterations, evaluates, and writes its traffic
+/// metrics.
+#[test]
+fn each_shipped_sumo_scenario_trains_two_iterations() {
+    for file in ["sumo-intersection.toml", "sumo-grid2x2.toml", "sumo-corridor.toml"] {
+        let s = common::scenario_with(
+            file,
+            &[
+                "env.sumo.simulation.warmup=30",
+                "env.sumo.simulation.horizon=100",
+                "run.envs=2",
+                "run.steps_per_iteration=20",
+                "run.eval_episodes=2",
+                "run.eval_every=1",
+                "run.iterations=2",
+            ],
+        );
+        let tmp = tempfile::tempdir().unwrap();
+        let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+        let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+        assert_eq!(out.iteration, 2, "{file}");
+        assert_eq!(common::metrics(&d.path).len(), 2, "{file}");
+        let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
+        for metric in ["mean_delay_s", "throughput_per_h", "mean_queue", "reward_diff_waiting_time"] {
+            assert!(eval.contains(&format!("2,{metric},")), "{file}: no {metric} in\n{eval}");
+        }
+    }
+}
+
+/// `eval --baseline`: the network's programs and max-pressure on the evaluation seeds; the
+/// same baseline twice gives the same numbers, and the two baselines differ.
+#[test]
+fn baselines_are_deterministic_and_differ() {
+    let s = common::scenario_with(
+        "sumo-grid2x2.toml",
+        &["env.sumo.simulation.warmup=30", "env.sumo.simulation.horizon=200", "run.envs=2", "run.eval_episodes=2"],
+    );
+    let delay = |r: &macrpo_core::EvalReport| r.metrics.iter().find(|m| m.0 == "mean_delay_s").unwrap().1;
+    let fixed = macrpo::run::evaluate_baseline(&s, "fixed-time", 2).unwrap();
+    let again = macrpo::run::evaluate_baseline(&s, "fixed-time", 2).unwrap();
+    let pressure = macrpo::run::evaluate_baseline(&s, "max-pressure", 2).unwrap();
+    assert_eq!(fixed.metrics, again.metrics);
+    assert_ne!(delay(&fixed), delay(&pressure));
+    let e = macrpo::run::evaluate_baseline(&s, "webster", 2).unwrap_err().to_string();
+    assert!(e.contains("`webster` is not a baseline of env kind `sumo` (it has: fixed-time, max-pressure)"), "{e}");
+    let nav = common::tiny(&[]);
+    let e = macrpo::run::evaluate_baseline(&nav, "fixed-time", 2).unwrap_err().to_string();
+    assert!(e.contains("env kind `navigation` has no baseline controllers"), "{e}");
 }

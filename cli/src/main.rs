@@ -189,7 +189,9 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
             let (s, _) = load_with(&file, &overrides)?;
-            let env = s.env_factory()?(0)?;
+            // Making an env loads what only the simulator can check (SUMO: the network, routes,
+            // signal ids, hooks).
+            let env = s.env_factory().and_then(|make| make(0)).with_context(|| format!("{}", file.display()))?;
             let spec = env.spec();
             let n = spec.num_agents();
             // The groups need the env's agents and spaces: checked here, not only at training.

@@ -423,6 +423,8 @@ def _error(phase, exc, adapter):
         "traceback": "".join(traceback.format_exception(exc)),
         "agent": getattr(exc, "agent", None),
         "missing_module": exc.name if isinstance(exc, ModuleNotFoundError) else None,
+        # A config error of an adapter: the field of the env's settings it concerns.
+        "field": getattr(exc, "field", None),
     }
     if info["agent"] is None and adapter is not None:
         named = [a for a in adapter.active if a in info["message"]]

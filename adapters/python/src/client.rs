@@ -83,6 +83,8 @@ struct WireError {
     traceback: String,
     agent: Option<String>,
     missing_module: Option<String>,
+    #[serde(default)]
+    field: Option<String>,
 }
 
 fn bound(b: &WireBound) -> Result<f32> {
@@ -141,6 +143,7 @@ fn python_error(body: &[u8]) -> BridgeError {
             traceback: e.traceback,
             agent: e.agent,
             missing_module: e.missing_module,
+            field: e.field,
         })),
         Err(e) => BridgeError::Protocol(format!("bad ERROR message: {e}")),
     }
@@ -309,6 +312,9 @@ pub struct Hosted {
     pub create_json: String,
     /// The env kind in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
     pub label: String,
+    /// The scenario table of the env's settings, e.g. `env.sumo`: a config error the adapter
+    /// raises names its field below it.
+    pub table: String,
     /// Pin worker k to CPU k (see [`PettingZooConfig::pin_cpus`]).
     pub pin_cpus: bool,
     /// Restarts after crashes allowed per worker before the run stops with an error.
@@ -323,6 +329,7 @@ impl Hosted {
         Ok(Hosted {
             create_json: serde_json::to_string(config).map_err(|e| BridgeError::Protocol(e.to_string()))?,
             label: config.kind_label(),
+            table: "env.pettingzoo".into(),
             pin_cpus: config.pin_cpus,
             max_restarts: config.max_restarts,
             has_scene: !config.scene.is_empty(),
@@ -337,6 +344,7 @@ impl Hosted {
         adapter: PythonAdapter,
         config: &impl serde::Serialize,
         label: String,
+        table: String,
         max_restarts: usize,
         pin_cpus: bool,
     ) -> Result<Self> {
@@ -345,7 +353,7 @@ impl Hosted {
             "adapter": {"module": adapter.module, "class": adapter.class, "source": adapter.source},
             "config": config,
         });
-        Ok(Hosted { create_json: body.to_string(), label, pin_cpus, max_restarts, has_scene: adapter.has_scene })
+        Ok(Hosted { create_json: body.to_string(), label, table, pin_cpus, max_restarts, has_scene: adapter.has_scene })
     }
 }
 
@@ -439,7 +447,7 @@ impl WorkerPool {
         let handle = Arc::clone(&self.workers[worker % self.workers.len()]);
         let mut w = lock(&handle);
         let label = format!("{} ({})", self.hosted.label, w.label());
-        let fail = |e: BridgeError| e.into_env_error(&label, &self.venv);
+        let fail = |e: BridgeError| e.within(&self.hosted.table).into_env_error(&label, &self.venv);
         if w.process.is_none() {
             w.spawn().map_err(fail)?;
         }

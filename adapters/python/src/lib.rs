@@ -86,15 +86,32 @@ pub struct PythonException {
     pub agent: Option<String>,
     /// Set for a ModuleNotFoundError: the module.
     pub missing_module: Option<String>,
+    /// Set for an adapter's config error (an exception with a `field` attribute): the dotted
+    /// field of the env's settings it concerns.
+    pub field: Option<String>,
 }
 
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, BridgeError>;
 
 impl BridgeError {
+    /// A config error's field seen from the scenario: `field` becomes `table.field`.
+    pub fn within(mut self, table: &str) -> Self {
+        if let BridgeError::Python(e) = &mut self
+            && let Some(field) = &mut e.field
+        {
+            *field = if field.is_empty() { table.to_string() } else { format!("{table}.{field}") };
+        }
+        self
+    }
+
     /// As an env error of env `env` (a label naming the env kind, worker and slot).
     pub fn into_env_error(self, env: &str, venv: &std::path::Path) -> EnvError {
         match self {
+            BridgeError::Python(e) if e.field.is_some() => EnvError::Config {
+                env: env.to_string(),
+                detail: format!("`{}`: {}", e.field.unwrap_or_default(), e.message),
+            },
             BridgeError::Python(e) => match e.missing_module {
                 Some(module) => EnvError::Config {
                     env: env.to_string(),

@@ -25,7 +25,7 @@
 //! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?}` (`groups`: each agent's group, optional), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
 //! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n]` (flags below; an inactive agent has width 0; the mask only with flag 16), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
 //! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the env's scene hook, or `null` |
-//! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module}` |
+//! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module, field}` (`field`: the setting a config error concerns, relative to the env's table) |
 //!
 //! A TRANSITION's flags: 1 active, 2 terminated, 4 truncated, 8 joined (a new life starts in
 //! the slot: [`macrpo_env::AgentStep::joined`]), 16 an action mask follows the observation

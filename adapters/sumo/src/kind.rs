@@ -24,7 +24,8 @@ impl SumoKind {
         Hosted::adapter(
             ADAPTER,
             config,
-            format!("sumo {}", config.display_name()),
+            if config.name.is_empty() { "sumo".into() } else { format!("sumo {}", config.name) },
+            "env.sumo".into(),
             config.max_restarts,
             config.pin_cpus,
         )
