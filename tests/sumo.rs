@@ -279,3 +279,58 @@ fn baselines_are_deterministic_and_differ() {
     let e = macrpo::run::evaluate_baseline(&nav, "fixed-time", 2).unwrap_err().to_string();
     assert!(e.contains("env kind `navigation` has no baseline controllers"), "{e}");
 }
+
+/// `macrpo record` of a SUMO run: lanes as lines, vehicles as boxes that appear and are deleted
+/// when they leave, signals by colour; foxglove-sdk's SceneUpdate classes accept every scene.
+#[test]
+fn a_sumo_recording_shows_vehicles_coming_and_going() {
+    let s = common::scenario_with(
+        "sumo-grid2x2.toml",
+        &[
+            "env.sumo.simulation.warmup=30",
+            "env.sumo.simulation.horizon=150",
+            "run.envs=1",
+            "run.steps_per_iteration=10",
+            "run.eval_episodes=0",
+            "run.iterations=1",
+        ],
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+    macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    let loaded = macrpo::run::load_run(&d.path).unwrap();
+    let file = tmp.path().join("grid.mcap");
+    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
+    let report = macrpo::record::record(
+        &loaded.learner,
+        &loaded.scenario.algorithm,
+        loaded.env().unwrap(),
+        opts,
+        &file,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap();
+    assert_eq!(report.steps, 30, "150 s of 5 s decisions");
+    let bytes = std::fs::read(&file).unwrap();
+    let (mut cubes, mut lines, mut deleted) = (0, 0, 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/scene" {
+            continue;
+        }
+        let update: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        for e in update["entities"].as_array().unwrap() {
+            cubes += e["cubes"].as_array().unwrap().len();
+            lines += e["lines"].as_array().unwrap().len();
+        }
+        deleted += update["deletions"].as_array().unwrap().iter().filter(|d| d["type"] == 0).count();
+    }
+    assert!(cubes > 100 && lines > 50, "vehicles {cubes}, lane lines {lines}");
+    assert!(deleted > 0, "no vehicle left the scene in 150 s");
+    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python/check_recording.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -16,7 +16,7 @@ use macrpo_env::{MultiAgentEnv, Scene, SceneObject, Shape, Transition, VecEnv};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
@@ -37,6 +37,8 @@ pub struct Recorder<W: Write + Seek> {
     /// Per life name (an agent slot's name, or the name of a life that joined it), its channel.
     agent_channels: BTreeMap<String, u16>,
     sequence: u32,
+    /// Ids of the objects of the last scene written.
+    shown: BTreeSet<String>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
@@ -125,9 +127,14 @@ pub fn entity_json(o: &SceneObject, time_s: f64) -> Value {
 }
 
 /// A `foxglove.SceneUpdate` of `scene` at `time_s`; `clear` first deletes every entity
-/// (episode start).
-pub fn scene_update_json(scene: &Scene, time_s: f64, clear: bool) -> Value {
-    let deletions = if clear { vec![json!({ "timestamp": time_json(time_s), "type": 1, "id": "" })] } else { vec![] };
+/// (episode start), `gone` the entities of these ids (objects of the last scene that this one
+/// no longer has, e.g. vehicles that arrived).
+pub fn scene_update_json(scene: &Scene, time_s: f64, clear: bool, gone: &[&str]) -> Value {
+    let deletions: Vec<Value> = if clear {
+        vec![json!({ "timestamp": time_json(time_s), "type": 1, "id": "" })]
+    } else {
+        gone.iter().map(|id| json!({ "timestamp": time_json(time_s), "type": 0, "id": id })).collect()
+    };
     json!({
         "deletions": deletions,
         "entities": scene.objects.iter().map(|o| entity_json(o, time_s)).collect::<Vec<_>>(),
@@ -151,7 +158,7 @@ impl<W: Write + Seek> Recorder<W> {
             let ch = writer.add_channel(agent_schema, &format!("/agents/{a}"), "json", &BTreeMap::new())?;
             agent_channels.insert(a.clone(), ch);
         }
-        Ok(Recorder { writer, scene_channel, agent_schema, agent_channels, sequence: 0 })
+        Ok(Recorder { writer, scene_channel, agent_schema, agent_channels, sequence: 0, shown: BTreeSet::new() })
     }
 
     fn write(&mut self, channel: u16, time_s: f64, message: &Value) -> Result<()> {
@@ -164,9 +171,13 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
-    /// Writes a scene update.
+    /// Writes a scene update; objects of the previous scene that this one lacks are deleted.
     pub fn scene(&mut self, scene: &Scene, time_s: f64, clear: bool) -> Result<()> {
-        self.write(self.scene_channel, time_s, &scene_update_json(scene, time_s, clear))
+        let ids: BTreeSet<String> = scene.objects.iter().map(|o| o.id.clone()).collect();
+        let gone: Vec<&str> = self.shown.difference(&ids).map(String::as_str).collect();
+        let update = scene_update_json(scene, time_s, clear, &gone);
+        self.shown = ids;
+        self.write(self.scene_channel, time_s, &update)
     }
 
     /// Writes a step of the life `name` (topic `/agents/<name>`).
