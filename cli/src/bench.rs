@@ -9,6 +9,7 @@ use macrpo_core::ppo::UpdateStats;
 use macrpo_core::rollout::{self, ActorRef};
 use macrpo_env::{MultiAgentEnv, Transition, VecEnv};
 use macrpo_python::PettingZooKind;
+use macrpo_sumo::SumoKind;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -269,10 +270,13 @@ fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
 /// `macrpo bench SCENARIO --bridge`: a Python env's joint steps/s in plain Python against
 /// through the env worker (alternating, `rounds` each), then the scenario's envs on 1 and 2 workers.
 pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
+    if s.env.config::<SumoKind>().is_some() {
+        return bridge_sumo(s, steps, rounds);
+    }
     let pz = s
         .env
         .config::<PettingZooKind>()
-        .context("--bridge times a Python env: the scenario's env.kind must be `pettingzoo`")?;
+        .context("--bridge times a Python env: the scenario's env.kind must be `pettingzoo` or `sumo`")?;
     println!(
         "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
         pz.module, steps, pz.pin_cpus
@@ -303,4 +307,137 @@ pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         println!("{} envs on {workers} worker(s): {rate:.0} joint steps/s", s.run.envs);
     }
     Ok(())
+}
+
+/// A random action among those `mask` allows (all of the space's when it is empty).
+fn masked_random(space: &macrpo_env::Space, mask: &[bool], rng: &mut rand_chacha::ChaCha8Rng, out: &mut [f32]) {
+    use rand::Rng;
+    match space {
+        macrpo_env::Space::Discrete { n } => {
+            let allowed: Vec<usize> = (0..*n).filter(|&a| mask.get(a).copied().unwrap_or(true)).collect();
+            out[0] = allowed[rng.random_range(0..allowed.len())] as f32;
+        }
+        macrpo_env::Space::Box { .. } => out.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0)),
+    }
+}
+
+/// `macrpo bench SCENARIO --bridge` of a SUMO scenario: the adapter's decisions per second in a
+/// plain Python loop (`scripts/bench_sumo.py`, the same adapter code without the worker)
+/// against through the env worker, random allowed phases, alternating `rounds` each; then 1
+/// against 2 simulations (one worker process each) stepped together.
+fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
+    let mut config = s.env.config::<SumoKind>().context("not a SUMO scenario")?.clone();
+    config
+        .visit_paths(&mut |_, _, p| {
+            if p.is_relative() {
+                *p = s.base_dir.join(&*p);
+            }
+            Ok(())
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let per_decision = (config.signals.decision_interval / config.simulation.step_length).round();
+    println!(
+        "macrpo bench --bridge: sumo {} ({steps} decisions a round of {per_decision} SUMO steps, random allowed phases)",
+        config.display_name()
+    );
+    let (mut python, mut worker) = (Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let p = sumo_python_steps_per_s(&config, steps)?;
+        let w = sumo_worker_steps_per_s(s, steps)?;
+        println!(
+            "round {round}: python loop {p:.0} decisions/s, through the worker {w:.0} ({:+.1} %)",
+            100.0 * (w / p - 1.0)
+        );
+        python.push(p);
+        worker.push(w);
+    }
+    let (p, w) = (median(python), median(worker));
+    println!(
+        "median: python loop {p:.0}, through the worker {w:.0} decisions/s ({:.0} against {:.0} SUMO steps/s): the bridge costs {:.1} %",
+        p * per_decision,
+        w * per_decision,
+        100.0 * (1.0 - w / p)
+    );
+    for envs in [1, 2] {
+        let rate =
+            median((0..rounds).map(|_| sumo_vec_steps_per_s(s, envs, steps / envs)).collect::<Result<Vec<_>>>()?);
+        println!(
+            "{envs} simulation(s) on {envs} worker(s): {rate:.0} decisions/s together ({:.0} SUMO steps/s)",
+            rate * per_decision
+        );
+    }
+    Ok(())
+}
+
+/// Decisions per second of one SUMO env through its worker, random allowed actions.
+fn sumo_worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
+    let mut env = s.env_factory()?(0)?;
+    let spec = env.spec().clone();
+    let stride = spec.action_stride();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut actions = vec![0.0f32; spec.num_agents() * stride];
+    let mut out = Transition::default();
+    env.reset(Some(1), &mut out)?;
+    let t = Instant::now();
+    for _ in 0..steps {
+        for (k, a) in out.agents.iter().enumerate() {
+            masked_random(&spec.action_spaces[k], &a.action_mask, &mut rng, &mut actions[k * stride..(k + 1) * stride]);
+        }
+        env.step(&actions, &mut out)?;
+        if out.episode_over() {
+            env.reset(None, &mut out)?;
+        }
+    }
+    Ok(steps as f64 / t.elapsed().as_secs_f64())
+}
+
+/// Decisions per second of the same adapter in a plain Python loop.
+fn sumo_python_steps_per_s(config: &macrpo_sumo::SumoConfig, steps: usize) -> Result<f64> {
+    use std::io::Write;
+    let venv = macrpo_python::locate::find_venv()?;
+    let script = std::env::current_dir()?.join("scripts/bench_sumo.py");
+    let request = serde_json::json!({
+        "adapter": std::env::current_dir()?.join("adapters/sumo/python/macrpo_sumo.py"),
+        "config": config,
+        "steps": steps,
+        "seed": 1,
+    });
+    let mut child = std::process::Command::new(venv.join("bin/python"))
+        .arg(&script)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .with_context(|| format!("running {} (from the repository root)", script.display()))?;
+    child.stdin.take().context("stdin")?.write_all(request.to_string().as_bytes())?;
+    let out = child.wait_with_output()?;
+    anyhow::ensure!(out.status.success(), "{} failed", script.display());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    v["steps_per_s"].as_f64().context("no steps_per_s")
+}
+
+/// Decisions per second of `envs` SUMO simulations (one worker each) stepped together.
+fn sumo_vec_steps_per_s(s: &Scenario, envs: usize, steps: usize) -> Result<f64> {
+    let mut s = s.clone();
+    s.run.envs = envs;
+    let make = s.env_factory()?;
+    let list: Vec<Box<dyn MultiAgentEnv>> = (0..envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
+    let mut vec = VecEnv::new(list)?;
+    let spec = vec.spec().clone();
+    let stride = vec.action_stride();
+    let n = spec.num_agents();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut actions = vec![0.0f32; n * stride * envs];
+    vec.reset_all(&(0..envs as u64).collect::<Vec<_>>())?;
+    let t = Instant::now();
+    for _ in 0..steps {
+        for e in 0..envs {
+            for k in 0..n {
+                let at = (e * n + k) * stride;
+                let mask = vec.slots()[e].current().agents[k].action_mask.clone();
+                masked_random(&spec.action_spaces[k], &mask, &mut rng, &mut actions[at..at + stride]);
+            }
+        }
+        vec.step(&actions)?;
+    }
+    Ok((steps * envs) as f64 / t.elapsed().as_secs_f64())
 }
