@@ -1,11 +1,12 @@
 //! The algorithm's configuration: the `[algorithm]` section of a scenario file.
 
 use macrpo_env::FieldError;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// The paper's ablations (section 5.2). Each one is a choice of network and of how much
 /// information the advantage and the critic combine across agents.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Variant {
     /// Feed-forward actor and critic, single-agent GAE.
@@ -51,7 +52,7 @@ impl Variant {
 }
 
 /// Learning-rate schedule over iterations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum LrSchedule {
     /// The learning rate stays at its initial value.
@@ -62,7 +63,7 @@ pub enum LrSchedule {
 }
 
 /// What the critic reads at each meta-step, beside the acting agent's observation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum CriticInput {
     /// The acting agent's observation only.
@@ -73,7 +74,7 @@ pub enum CriticInput {
 }
 
 /// Target the critic regresses on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ReturnTarget {
     /// The discounted return of eq. 3 with the weighted rewards and bootstrap of eq. 4.
@@ -84,7 +85,7 @@ pub enum ReturnTarget {
 }
 
 /// The divisor N of eq. 4 and 6 (`core::advantage::Divisor`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum AdvantageDivisor {
     /// The agents active at each step, `N_t` (agents that joined and have not left).
@@ -96,7 +97,7 @@ pub enum AdvantageDivisor {
 
 /// Which code computes the networks' forward and backward passes. Both give the same numbers
 /// (to f32 rounding; `core/tests/fused_vs_stock.rs`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Kernels {
     /// The hand-fused CPU kernels of `macrpo_core::fused` (f32 nets; others fall back to stock).
@@ -107,7 +108,7 @@ pub enum Kernels {
 }
 
 /// Hyperparameters of MACRPO. Defaults are the paper's navigation column (appendix A).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AlgorithmConfig {
     /// Which ablation to train (`ff-nic`, `ff-ica`, `lstm-nic`, `lstm-ica`, `lstm-icf`).

@@ -28,11 +28,12 @@ use crate::inference::encode_action;
 use crate::policy::ActionHead;
 use crate::{CoreError, Result};
 use macrpo_env::{EnvSpec, FieldError};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// How agents are put into groups.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Grouping {
     /// The groups the env declares (PettingZoo: agent-name prefixes, `speaker_0` -> `speaker`;
@@ -48,7 +49,7 @@ pub enum Grouping {
 }
 
 /// Per-group actor settings; unset fields take the `[algorithm]` values.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GroupActorConfig {
     /// Hidden width of this group's actor (units); default `algorithm.actor_hidden`.
@@ -59,7 +60,7 @@ pub struct GroupActorConfig {
 }
 
 /// The `[algorithm.groups]` table.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GroupsConfig {
     /// How agents are grouped: `env` (as the env declares), `shared`, `per-agent` or `map`.

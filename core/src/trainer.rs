@@ -23,7 +23,7 @@ use std::time::Instant;
 
 /// The `[run]` section of a scenario: how much to collect, for how long, with which seed and
 /// threads. (Where the run directory goes is the CLI's `[output]` section.)
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     /// Parallel training envs E.

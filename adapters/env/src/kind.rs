@@ -6,9 +6,11 @@
 //! ([`EnvKind::validate`]), names the files it refers to ([`EnvKind::visit_paths`], so the
 //! trainer can check them, copy them into a run directory and resolve them relative to the
 //! scenario file), and makes the training and evaluation envs of a run
-//! ([`EnvKind::factory`]). The CLI holds one registration line per kind.
+//! ([`EnvKind::factory`]). The CLI holds one registration line per kind, from which it also
+//! builds the JSON Schema of the `[env]` section (`macrpo scenario schema`).
 
 use crate::{MultiAgentEnv, Result};
+use schemars::JsonSchema;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::path::PathBuf;
@@ -82,8 +84,20 @@ pub trait EnvKind: 'static {
     const KIND: &'static str;
     /// The table under `[env]` holding the settings, e.g. `left_turn` for `[env.left_turn]`.
     const TABLE: &'static str;
-    /// The settings (`deny_unknown_fields`, a `Default`, units in the doc comments).
-    type Config: Serialize + DeserializeOwned + Default + Clone + PartialEq + std::fmt::Debug + Send + Sync + 'static;
+    /// The settings (`deny_unknown_fields`, a `Default`, units in the doc comments). Its JSON
+    /// Schema (derived with `schemars`, the doc comments becoming descriptions) is the schema of
+    /// the kind's table in `macrpo scenario schema`, so the derive must follow the serde
+    /// attributes: keep the two in step.
+    type Config: Serialize
+        + DeserializeOwned
+        + JsonSchema
+        + Default
+        + Clone
+        + PartialEq
+        + std::fmt::Debug
+        + Send
+        + Sync
+        + 'static;
 
     /// Range checks of a parsed config; the field is relative to the kind's table.
     fn validate(config: &Self::Config) -> std::result::Result<(), FieldError>;

@@ -1,12 +1,13 @@
 //! `[env.pettingzoo]`: which PettingZoo Parallel env to run and how.
 
 use macrpo_env::{FieldError, PathUse};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// A PettingZoo Parallel env, made in each worker as `module.constructor(**kwargs)`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PettingZooConfig {
     /// Python module holding the env, e.g. `pettingzoo.sisl.multiwalker_v10` or `mpe2.simple_spread_v3`.

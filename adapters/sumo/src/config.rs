@@ -7,12 +7,13 @@
 //! reported with the same dotted field names.
 
 use macrpo_env::{FieldError, PathUse};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// A SUMO scenario for traffic-signal control.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SumoConfig {
     /// Name of the env in messages and recordings (empty: `sumo`).
@@ -60,7 +61,7 @@ impl Default for SumoConfig {
 
 /// Where the network comes from: exactly one of `net_file`, `sumocfg`, `netgenerate`, or
 /// `nodes` with `edges`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Network {
     /// A SUMO network (`.net.xml`), relative to the scenario file.
@@ -82,7 +83,7 @@ pub struct Network {
 }
 
 /// A number, or the name of a [`Parameter`] drawn per episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(untagged)]
 pub enum Number {
     /// This value.
@@ -98,7 +99,7 @@ impl Default for Number {
 }
 
 /// The traffic: route files, flows declared here, or random trips; any mix.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Demand {
     /// SUMO route files (`.rou.xml`, sorted by departure time), relative to the scenario file.
@@ -118,7 +119,7 @@ impl Default for Demand {
 }
 
 /// A flow of vehicles, SUMO's `<flow>` with `vehsPerHour`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Flow {
     /// Its id (vehicles are `<id>.<n>`); unique.
@@ -164,7 +165,7 @@ impl Default for Flow {
 }
 
 /// SUMO's `randomTrips.py`, run for every episode with a seed of that episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RandomTrips {
     /// Seconds between departures (`--period`; smaller is more traffic).
@@ -184,7 +185,7 @@ impl Default for RandomTrips {
 }
 
 /// What SUMO does with collisions (`--collision.action`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum CollisionAction {
     /// Teleport the vehicle behind (SUMO's default).
@@ -198,7 +199,7 @@ pub enum CollisionAction {
 }
 
 /// How the simulation runs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Simulation {
     /// SUMO's time step, seconds.
@@ -239,7 +240,7 @@ impl Default for Simulation {
 }
 
 /// Who drives the signals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Control {
     /// The agents (training and evaluating policies).
@@ -252,7 +253,7 @@ pub enum Control {
 }
 
 /// An observation term of a signal; per incoming lane unless said otherwise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ObservationTerm {
     /// One-hot of the current green phase (the next one during yellow); per signal.
@@ -273,7 +274,7 @@ pub enum ObservationTerm {
 
 /// A reward term of a signal over one decision interval (sumo-rl's names where the meaning is
 /// the same).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardTerm {
     /// Fall of the accumulated waiting time on the incoming lanes, / 100 s (sumo-rl's default).
@@ -291,7 +292,7 @@ pub enum RewardTerm {
 }
 
 /// How signals form agent groups (one actor each unless `[algorithm.groups]` says otherwise).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum SignalGrouping {
     /// Signals with the same number of green phases and incoming lanes form a group (`signals`
@@ -303,7 +304,7 @@ pub enum SignalGrouping {
 }
 
 /// The signals that learn.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Signals {
     /// Traffic-light ids (SUMO's `tlLogic` ids) that are agents; empty: every one.
@@ -324,6 +325,7 @@ pub struct Signals {
     /// Metres before the stop line within which vehicles count as approaching.
     pub approach_distance: f64,
     /// Reward terms and their weights; each term is logged on its own in evaluation.
+    #[schemars(schema_with = "reward_weights_schema")]
     pub reward: BTreeMap<RewardTerm, f64>,
     /// How signals form agent groups.
     pub grouping: SignalGrouping,
@@ -351,8 +353,33 @@ impl Default for Signals {
     }
 }
 
+/// The schema of `signals.reward`: keys are [`RewardTerm`]s (`propertyNames`), each also a
+/// property with the term's description (for editors' completion), values numbers.
+fn reward_weights_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    let terms = RewardTerm::json_schema(generator);
+    let properties: serde_json::Map<String, serde_json::Value> = terms
+        .get("oneOf")
+        .and_then(serde_json::Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|term| {
+            let mut weight = serde_json::json!({ "type": "number" });
+            if let Some(description) = term.get("description") {
+                weight["description"] = description.clone();
+            }
+            Some((term.get("const")?.as_str()?.to_string(), weight))
+        })
+        .collect();
+    schemars::json_schema!({
+        "type": "object",
+        "properties": properties,
+        "propertyNames": generator.subschema_for::<RewardTerm>(),
+        "additionalProperties": { "type": "number" },
+    })
+}
+
 /// A number drawn uniformly at every reset: from `range`, or one of `choice`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Parameter {
     /// `[low, high]`, drawn uniformly.
@@ -363,7 +390,7 @@ pub struct Parameter {
 
 /// Python hooks, each `FILE.py:FUNCTION` relative to the scenario file (empty: none). They
 /// receive read-only state in SI units (`scenarios/README.md`, "Hooks").
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Hooks {
     /// `reward(state) -> {signal_id: number}`, added to each signal's reward as term `hook`.

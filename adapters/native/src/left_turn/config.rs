@@ -2,10 +2,11 @@
 //! limits and start ranges, with their defaults and range checks.
 
 use super::LANE_WIDTH;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Weights of the reward terms (the scenario's curriculum stages change them).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LeftTurnRewards {
     /// Per metre of progress along the route.
@@ -46,7 +47,7 @@ impl Default for LeftTurnRewards {
 }
 
 /// How the cars are driven.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum LeftTurnActions {
     /// Steer, accel, brake, each in [-1, 1] (the paper's setting).
@@ -60,7 +61,7 @@ pub enum LeftTurnActions {
 }
 
 /// Configuration of the unprotected left turn.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LeftTurnConfig {
     /// Physics tick (s).
