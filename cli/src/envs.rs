@@ -1,10 +1,14 @@
 //! The env kinds scenario files can name, and the `[env]` section that picks one.
 //!
 //! Adding a simulator: implement [`macrpo_env::EnvKind`] in its adapter crate and add one line
-//! to [`KINDS`]. Nothing else in the CLI knows any kind.
+//! to [`KINDS`]. Nothing else in the CLI knows any kind; the scenario schema's `[env]` is built
+//! from the same list ([`EnvSection`]'s `JsonSchema`).
 
 use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
+use schemars::{JsonSchema, Schema, SchemaGenerator};
+use serde_json::{Map, Value, json};
 use std::any::Any;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 /// Every env kind, in the order error messages list them. One registration line per kind.
@@ -15,7 +19,7 @@ pub static KINDS: &[Kind] = &[
     Kind::of::<macrpo_sumo::SumoKind>(),
 ];
 
-/// A registered env kind: its names and how to parse its table.
+/// A registered env kind: its names, how to parse its table and its table's schema.
 #[derive(Debug)]
 pub struct Kind {
     /// `kind = "..."`.
@@ -24,12 +28,13 @@ pub struct Kind {
     pub table: &'static str,
     parse: fn(&str) -> Result<Box<dyn EnvConfig>, toml::de::Error>,
     default: fn() -> Box<dyn EnvConfig>,
+    schema: fn(&mut SchemaGenerator) -> Schema,
 }
 
 impl Kind {
     /// The registration of kind `K`.
     pub const fn of<K: EnvKind>() -> Kind {
-        Kind { kind: K::KIND, table: K::TABLE, parse: parse_as::<K>, default: default_of::<K> }
+        Kind { kind: K::KIND, table: K::TABLE, parse: parse_as::<K>, default: default_of::<K>, schema: schema_of::<K> }
     }
 
     /// The kind named `name`, if one is registered.
@@ -56,6 +61,29 @@ impl Kind {
     pub fn default_config(&self) -> Box<dyn EnvConfig> {
         (self.default)()
     }
+
+    /// The JSON Schema of an `[env]` section choosing this kind: an object with `kind` (this
+    /// kind's name, required) and this kind's table (the schema of its config, which goes to
+    /// `generator`'s definitions), nothing else.
+    pub fn schema(&self, generator: &mut SchemaGenerator) -> Schema {
+        (self.schema)(generator)
+    }
+}
+
+fn schema_of<K: EnvKind>(generator: &mut SchemaGenerator) -> Schema {
+    let mut properties = Map::new();
+    properties.insert(
+        "kind".into(),
+        json!({ "const": K::KIND, "description": format!("This kind's name; its settings go in [env.{}].", K::TABLE) }),
+    );
+    properties.insert(K::TABLE.into(), generator.subschema_for::<K::Config>().to_value());
+    let mut schema = Map::new();
+    schema.insert("title".into(), json!(format!("kind = \"{}\"", K::KIND)));
+    schema.insert("type".into(), json!("object"));
+    schema.insert("properties".into(), Value::Object(properties));
+    schema.insert("required".into(), json!(["kind"]));
+    schema.insert("additionalProperties".into(), json!(false));
+    Schema::from(schema)
 }
 
 fn parse_as<K: EnvKind>(text: &str) -> Result<Box<dyn EnvConfig>, toml::de::Error> {
@@ -259,6 +287,31 @@ impl Clone for EnvSection {
 impl PartialEq for EnvSection {
     fn eq(&self, other: &Self) -> bool {
         self.kind.kind == other.kind.kind && self.config.to_toml().ok() == other.config.to_toml().ok()
+    }
+}
+
+/// The `[env]` section as scenario files write it: one of the registered kinds ([`KINDS`]),
+/// each `{ kind = "<kind>", <table> = <the kind's config> }` and nothing else.
+impl JsonSchema for EnvSection {
+    fn schema_name() -> Cow<'static, str> {
+        "EnvSection".into()
+    }
+
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let one_of: Vec<Value> = KINDS.iter().map(|k| k.schema(generator).to_value()).collect();
+        let names: Vec<&str> = KINDS.iter().map(|k| k.kind).collect();
+        let mut schema = Map::new();
+        schema.insert(
+            "description".into(),
+            json!("The simulator: `kind` names one, and its settings go in that kind's one table (a table of another kind is an error)."),
+        );
+        schema.insert("type".into(), json!("object"));
+        // Beside the oneOf (which alone decides): `kind`'s choices in one place, for editors'
+        // completion.
+        schema.insert("properties".into(), json!({ "kind": { "description": "The simulator.", "enum": names } }));
+        schema.insert("required".into(), json!(["kind"]));
+        schema.insert("oneOf".into(), Value::Array(one_of));
+        Schema::from(schema)
     }
 }
 

@@ -9,3 +9,4 @@ pub mod plot;
 pub mod record;
 pub mod run;
 pub mod scenario;
+pub mod schema;

@@ -154,6 +154,13 @@ enum ScenarioAction {
         #[arg(long)]
         print: bool,
     },
+    /// Print the JSON Schema of scenario files (for editors: a `#:schema ./scenario.schema.json`
+    /// first line lets TOML language servers such as Taplo complete and check a file).
+    Schema {
+        /// Write it to this file instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -208,6 +215,17 @@ fn dispatch(cli: Cli) -> Result<i32> {
             println!("groups: {}", plan.describe(&spec.agents));
             if print {
                 print!("{}", s.to_toml());
+            }
+            Ok(0)
+        }
+        Command::Scenario { action: ScenarioAction::Schema { out } } => {
+            let schema = macrpo::schema::scenario_schema();
+            match out {
+                Some(path) => {
+                    std::fs::write(&path, schema).with_context(|| format!("writing {}", path.display()))?;
+                    eprintln!("wrote {}", path.display());
+                }
+                None => print!("{schema}"),
             }
             Ok(0)
         }
