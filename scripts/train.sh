@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds the release binary and trains a scenario: the paper's cooperative navigation by
 # default (no Python needed). A first argument ending in .toml picks another scenario; for a
-# Python env (kind = "pettingzoo", e.g. scenarios/multiwalker.toml) this also sets up .venv
-# and builds the env worker. Further arguments go to `macrpo train`, e.g. --set run.iterations=20.
+# simulator hosted by the env workers (kind = "pettingzoo" or "sumo", e.g.
+# scenarios/multiwalker.toml, scenarios/sumo-grid2x2.toml) this also sets up .venv and builds
+# the env worker. Further arguments go to `macrpo train`, e.g. --set run.iterations=20.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scenario=scenarios/navigation.toml
@@ -10,7 +11,7 @@ if [[ "${1:-}" == *.toml ]]; then
   scenario=$1
   shift
 fi
-if grep -qE '^kind *= *"pettingzoo"' "$scenario"; then
+if grep -qE '^kind *= *"(pettingzoo|sumo)"' "$scenario"; then
   scripts/setup-python.sh
   cargo build --release --locked -q -p macrpo-env-worker
 fi
