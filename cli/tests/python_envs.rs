@@ -182,6 +182,27 @@ fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
 }
 
 #[test]
+fn a_hung_worker_is_killed_after_its_reply_timeout_restarted_and_training_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let flag = dir.path().join("hung-once");
+    let sc = faulty_scenario(dir.path(), &format!("hang_at = 30\nhang_flag = \"{}\"", flag.display()), 4);
+    // reply_timeout_s belongs to [env.pettingzoo], before its kwargs table.
+    let text = std::fs::read_to_string(&sc).unwrap().replace("workers = 1\n", "workers = 1\nreply_timeout_s = 1.0\n");
+    std::fs::write(&sc, text).unwrap();
+    let out = dir.path().join("run");
+    let started = Instant::now();
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(flag.exists(), "the env never hung");
+    assert!(
+        err.contains("env worker 0 did not answer within 1 s (a hung simulator?) and was killed; restarting it"),
+        "{err}"
+    );
+    assert_eq!(metric_rows(&out), 4);
+    assert!(started.elapsed() < Duration::from_secs(600), "the hang was waited out");
+}
+
+#[test]
 fn a_missing_module_venv_or_worker_is_a_one_line_fix() {
     let dir = tempfile::tempdir().unwrap();
     let sc = dir.path().join("missing.toml");

@@ -4,7 +4,9 @@ scenarios and tests reach it through `env.pettingzoo.python_path`.
 `Faulty` (`parallel_env`), made to fail, for the fault tests (cli/tests/python_envs.rs): it
 counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sleeps `sleep_s` (so
 that a test can kill its worker mid-run); with `created_log`, every instance appends a line to
-that file when it is made (so a test can count the envs a command built).
+that file when it is made (so a test can count the envs a command built); with `hang_flag`, the
+first instance of any process to reach step `hang_at` creates that file and then hangs (sleeps
+an hour), standing in for a simulator stuck in a loop.
 
 `Joining` (`joining_env`) and `InfoMasks` (`info_masks_env`), for the conformance suite
 (tests/conformance.rs): agents that join mid-episode, slots reused by new lives, action masks in
@@ -21,11 +23,13 @@ from pettingzoo import ParallelEnv
 class Faulty(ParallelEnv):
     metadata = {"name": "faulty_v0"}
 
-    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0, created_log=""):
+    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0, created_log="", hang_at=0, hang_flag=""):
         if created_log:
             with open(created_log, "a") as f:
                 f.write("created\n")
         self.sleep_s = sleep_s
+        self.hang_at = hang_at
+        self.hang_flag = hang_flag
         self.possible_agents = ["agent_0", "agent_1"]
         self.raise_at = raise_at
         self.episode_length = episode_length
@@ -54,6 +58,16 @@ class Faulty(ParallelEnv):
             time.sleep(self.sleep_s)
         if self.steps >= self.raise_at:
             raise ValueError("the simulator lost track of agent_1's vehicle")
+        if self.hang_flag and self.steps == self.hang_at:
+            import os
+
+            try:
+                fd = os.open(self.hang_flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                fd = None
+            if fd is not None:
+                os.close(fd)
+                time.sleep(3600)
         rewards = {a: -abs(float(actions[a][0]) - 0.5) for a in self.agents}
         truncated = self.t >= self.episode_length
         obs = self._obs()

@@ -746,6 +746,9 @@ def check_errors():
     bad_route = os.path.join(d, "bad.rou.xml")
     open(bad_route, "w").write('<routes><route id="r1" edges="left0A0 A0B0 E9"/>'
                                '<vehicle id="v" route="r1" depart="0"/></routes>')
+    unsorted = os.path.join(d, "unsorted.rou.xml")
+    open(unsorted, "w").write('<routes><route id="r1" edges="left0A0 A0B0"/>'
+                              '<vehicle id="a" route="r1" depart="10"/><vehicle id="b" route="r1" depart="5"/></routes>')
     hooks = os.path.join(d, "h.py")
     open(hooks, "w").write("def reward(state):\n    return {}\n")
     missing = os.path.join(d, "missing.net.xml")
@@ -760,6 +763,7 @@ def check_errors():
          None),
         ("route over a missing edge", {"demand": {"route_files": [bad_route], "flows": []}}, "demand.route_files[0]",
          None),
+        ("unsorted route file", {"demand": {"route_files": [unsorted], "flows": []}}, "demand.route_files[0]", None),
         ("missing route file", {"demand": {"route_files": [os.path.join(d, "none.rou.xml")]}}, "demand.route_files[0]",
          None),
         ("unknown signal", {"signals": {"ids": ["A0", "Q9"]}}, "signals.ids", "Q9"),

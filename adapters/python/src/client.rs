@@ -46,8 +46,80 @@ struct Worker {
     lost: Vec<bool>,
     restarts: usize,
     max_restarts: usize,
+    /// The scenario table of the env's settings (`env.sumo`), for messages.
+    table: String,
     request: Vec<u8>,
     reply: Vec<u8>,
+    /// Kills the process when a request goes unanswered for too long.
+    watchdog: Option<Watchdog>,
+}
+
+/// A thread that kills a worker whose reply is overdue (a simulator stuck in a loop): the
+/// read then ends, and the worker is restarted like one that crashed.
+struct Watchdog {
+    state: Arc<(Mutex<WatchState>, std::sync::Condvar)>,
+    timeout: Duration,
+}
+
+#[derive(Default)]
+struct WatchState {
+    /// The request in flight: its deadline and the process to kill after it.
+    armed: Option<(Instant, u32)>,
+    /// The watchdog killed the process (cleared when a new one starts).
+    fired: bool,
+    /// The worker is gone: the thread ends.
+    stop: bool,
+}
+
+impl Watchdog {
+    fn start(timeout: Duration) -> Self {
+        let state: Arc<(Mutex<WatchState>, std::sync::Condvar)> = Arc::default();
+        let shared = Arc::clone(&state);
+        std::thread::spawn(move || {
+            let (lock, wake) = &*shared;
+            let mut st = lock.lock().unwrap_or_else(|e| e.into_inner());
+            while !st.stop {
+                match st.armed {
+                    None => st = wake.wait(st).unwrap_or_else(|e| e.into_inner()),
+                    Some((deadline, pid)) => {
+                        let now = Instant::now();
+                        if now >= deadline {
+                            st.armed = None;
+                            st.fired = true;
+                            // The pid is this worker's live child (disarmed before it is reaped).
+                            let _ = Command::new("kill").arg("-KILL").arg(pid.to_string()).status();
+                        } else {
+                            st = wake.wait_timeout(st, deadline - now).unwrap_or_else(|e| e.into_inner()).0;
+                        }
+                    }
+                }
+            }
+        });
+        Watchdog { state, timeout }
+    }
+
+    fn arm(&self, pid: u32) {
+        let (lock, wake) = &*self.state;
+        lock.lock().unwrap_or_else(|e| e.into_inner()).armed = Some((Instant::now() + self.timeout, pid));
+        wake.notify_one();
+    }
+
+    fn disarm(&self) {
+        self.state.0.lock().unwrap_or_else(|e| e.into_inner()).armed = None;
+    }
+
+    /// Whether it killed the process since the last call (and forgets it).
+    fn take_fired(&self) -> bool {
+        std::mem::take(&mut self.state.0.lock().unwrap_or_else(|e| e.into_inner()).fired)
+    }
+}
+
+impl Drop for Watchdog {
+    fn drop(&mut self) {
+        let (lock, wake) = &*self.state;
+        lock.lock().unwrap_or_else(|e| e.into_inner()).stop = true;
+        wake.notify_one();
+    }
 }
 
 #[derive(Deserialize)]
@@ -211,11 +283,17 @@ impl Worker {
         let Some(p) = self.process.as_mut() else {
             return Err(Failure::Died("it is not running".into()));
         };
+        if let Some(w) = &self.watchdog {
+            w.arm(p.child.id());
+        }
         let sent = protocol::write_frame(&mut p.stdin, tag, &self.request);
         let got = match sent {
             Ok(()) => protocol::read_frame(&mut p.stdout, &mut self.reply),
             Err(e) => Err(e),
         };
+        if let Some(w) = &self.watchdog {
+            w.disarm();
+        }
         match got {
             Ok(Some(ERROR)) => Err(Failure::Error(python_error(&self.reply))),
             Ok(Some(t)) => Ok(t),
@@ -230,6 +308,12 @@ impl Worker {
     /// Collects a dead (or dying) worker and says how it ended.
     fn reap(&mut self) -> String {
         let Some(mut p) = self.process.take() else { return "it was not running".into() };
+        if self.watchdog.as_ref().is_some_and(Watchdog::take_fired) {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+            let secs = self.watchdog.as_ref().map_or(0, |w| w.timeout.as_secs());
+            return format!("did not answer within {secs} s (a hung simulator?) and was killed");
+        }
         let deadline = Instant::now() + Duration::from_secs(5);
         loop {
             match p.child.try_wait() {
@@ -256,8 +340,8 @@ impl Worker {
         self.restarts += 1;
         if self.restarts > self.max_restarts {
             return Err(BridgeError::Died(format!(
-                "worker {} {how}; it died {} times, more than env.pettingzoo.max_restarts = {}",
-                self.index, self.restarts, self.max_restarts
+                "worker {} {how}; it died {} times, more than {}.max_restarts = {}",
+                self.index, self.restarts, self.table, self.max_restarts
             )));
         }
         eprintln!(
@@ -321,6 +405,9 @@ pub struct Hosted {
     pub max_restarts: usize,
     /// The env answers SCENE requests (recordings).
     pub has_scene: bool,
+    /// Seconds a worker may take to answer one request before it is taken for hung, killed
+    /// and restarted (0: wait for ever).
+    pub reply_timeout_s: f64,
 }
 
 impl Hosted {
@@ -333,6 +420,7 @@ impl Hosted {
             pin_cpus: config.pin_cpus,
             max_restarts: config.max_restarts,
             has_scene: !config.scene.is_empty(),
+            reply_timeout_s: config.reply_timeout_s,
         })
     }
 
@@ -347,13 +435,22 @@ impl Hosted {
         table: String,
         max_restarts: usize,
         pin_cpus: bool,
+        reply_timeout_s: f64,
     ) -> Result<Self> {
         let config = serde_json::to_value(config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
         let body = serde_json::json!({
             "adapter": {"module": adapter.module, "class": adapter.class, "source": adapter.source},
             "config": config,
         });
-        Ok(Hosted { create_json: body.to_string(), label, table, pin_cpus, max_restarts, has_scene: adapter.has_scene })
+        Ok(Hosted {
+            create_json: body.to_string(),
+            label,
+            table,
+            pin_cpus,
+            max_restarts,
+            has_scene: adapter.has_scene,
+            reply_timeout_s,
+        })
     }
 }
 
@@ -419,6 +516,9 @@ impl WorkerPool {
                     lost: Vec::new(),
                     restarts: 0,
                     max_restarts: hosted.max_restarts,
+                    table: hosted.table.clone(),
+                    watchdog: (hosted.reply_timeout_s > 0.0)
+                        .then(|| Watchdog::start(Duration::from_secs_f64(hosted.reply_timeout_s))),
                     request: Vec::new(),
                     reply: Vec::new(),
                 }))

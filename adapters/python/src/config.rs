@@ -43,6 +43,10 @@ pub struct PettingZooConfig {
     pub pin_cpus: bool,
     /// Worker restarts after crashes allowed per worker before the run stops with an error.
     pub max_restarts: usize,
+    /// Seconds a worker may take to answer one request (a step, a reset, making the env)
+    /// before it is taken for hung: it is killed and restarted like a crashed one, and its
+    /// episodes are discarded (0: wait for ever).
+    pub reply_timeout_s: f64,
 }
 
 impl Default for PettingZooConfig {
@@ -59,6 +63,7 @@ impl Default for PettingZooConfig {
             workers: 0,
             pin_cpus: true,
             max_restarts: 10,
+            reply_timeout_s: 300.0,
         }
     }
 }
@@ -66,6 +71,9 @@ impl Default for PettingZooConfig {
 impl PettingZooConfig {
     /// Range checks; the field is relative to `[env.pettingzoo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
+        if !(self.reply_timeout_s.is_finite() && self.reply_timeout_s >= 0.0) {
+            return Err(FieldError::new("reply_timeout_s", "must be >= 0 seconds (0: no limit)"));
+        }
         let dotted = |s: &str| {
             !s.is_empty() && s.split('.').all(|p| !p.is_empty() && p.chars().all(|c| c.is_alphanumeric() || c == '_'))
         };

@@ -105,7 +105,7 @@ DEFAULTS = {
 FLOW_DEFAULTS = {"id": "", "from": "", "to": "", "via": [], "route": [], "vehicles_per_hour": 0.0,
                  "vehicle_type": "", "begin": 0.0, "end": 0.0, "depart_lane": "best", "depart_speed": "max"}
 RANDOM_TRIPS_DEFAULTS = {"period": 2.0, "fringe_factor": 5.0, "min_distance": 100.0, "args": []}
-_IGNORED_KEYS = {"workers", "pin_cpus", "max_restarts"}
+_IGNORED_KEYS = {"workers", "pin_cpus", "max_restarts", "reply_timeout_s"}
 # SUMO options the adapter sets itself, and the field that says them instead.
 _OWNED_OPTIONS = {
     "-n": "network", "--net-file": "network", "-c": "network", "--configuration-file": "network",
@@ -745,6 +745,24 @@ class SumoAdapter:
         except ET.ParseError as e:
             raise SumoConfigError(f"{field}: {path} is not valid XML: {e}") from None
         vtypes, used = set(), []
+        # SUMO reads route files in one pass and drops a vehicle that departs before the one
+        # above it (with a warning at run time): an unsorted file is an error here.
+        last = None
+        for el in root:
+            if el.tag not in ("vehicle", "trip", "flow", "person", "container"):
+                continue
+            depart = el.get("depart") if el.tag != "flow" else el.get("begin")
+            try:
+                t = float(depart) if depart is not None else None
+            except ValueError:
+                t = None  # "triggered" and the like: not ordered by time
+            if t is not None:
+                if last is not None and t < last[0]:
+                    raise SumoConfigError(
+                        f"{field}: {path} is not sorted by departure time: {el.tag} `{el.get('id')}` "
+                        f"departs at {t:g} s after {last[1]} at {last[0]:g} s (SUMO would drop it); "
+                        "sort it, e.g. with SUMO's tools/route/sort_routes.py")
+                last = (t, f"{el.tag} `{el.get('id')}`")
         for el in root.iter():
             if el.tag == "vType" and el.get("id"):
                 vtypes.add(el.get("id"))

@@ -40,6 +40,10 @@ pub struct SumoConfig {
     pub pin_cpus: bool,
     /// Worker restarts after crashes allowed per worker before the run stops with an error.
     pub max_restarts: usize,
+    /// Seconds a simulation may take for one decision, reset or start before it is taken for
+    /// hung: its worker is killed and restarted like a crashed one, its episode discarded (0:
+    /// wait for ever).
+    pub reply_timeout_s: f64,
 }
 
 impl Default for SumoConfig {
@@ -55,6 +59,7 @@ impl Default for SumoConfig {
             workers: 0,
             pin_cpus: false,
             max_restarts: 10,
+            reply_timeout_s: 300.0,
         }
     }
 }
@@ -452,6 +457,7 @@ impl SumoConfig {
             }
         }
         self.validate_hooks().map_err(|e| e.within("hooks"))?;
+        non_negative("reply_timeout_s", self.reply_timeout_s, "seconds (0: no limit)")?;
         if self.workers != 0 {
             return Err(FieldError::new(
                 "workers",

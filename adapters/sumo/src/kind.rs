@@ -28,6 +28,7 @@ impl SumoKind {
             "env.sumo".into(),
             config.max_restarts,
             config.pin_cpus,
+            config.reply_timeout_s,
         )
     }
 }
