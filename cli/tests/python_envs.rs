@@ -290,3 +290,39 @@ fn the_same_seed_gives_the_same_multiwalker_run_through_two_workers() {
     assert_eq!(runs[0].len(), 1);
     assert_eq!(runs[0], runs[1]);
 }
+
+/// A SUMO simulation whose worker is killed mid-run: restarted, its episode discarded, and the
+/// run finishes.
+#[test]
+fn a_sumo_worker_killed_mid_run_is_restarted_and_training_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scenario = repo().join("scenarios/sumo-grid2x2.toml");
+    let iterations = 8;
+    let child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["train", scenario.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--set", "env.sumo.simulation.warmup=0", "--set", "env.sumo.simulation.horizon=200"])
+        .args(["--set", "run.envs=2", "--set", "run.steps_per_iteration=40", "--set", "run.eval_episodes=0"])
+        .args(["--set", &format!("run.iterations={iterations}")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while metric_rows(&out) < 2 {
+        assert!(Instant::now() < deadline, "training made no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let workers = children(pid);
+    // One worker per simulation: the two training envs', then the evaluation env's.
+    assert_eq!(workers.len(), 3, "one worker per simulation: {workers:?}");
+    let rows_at_kill = metric_rows(&out);
+    assert!(Command::new("kill").args(["-9", &workers[1].to_string()]).status().unwrap().success());
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(0), "{err}");
+    assert!(rows_at_kill < iterations, "the kill came after the run");
+    assert!(err.contains("env worker 1 killed by signal 9 (SIGKILL); restarting it"), "{err}");
+    assert_eq!(metric_rows(&out), iterations);
+}
