@@ -223,7 +223,8 @@ pub struct Simulation {
     /// Check collisions inside junctions too (`--collision.check-junctions`).
     pub collision_check_junctions: bool,
     /// A vehicle that cannot be inserted for this many seconds is dropped
-    /// (`--max-depart-delay`; -1: it waits). Dropped and waiting vehicles count in the delay.
+    /// (`--max-depart-delay`; -1: it waits). Waiting vehicles count in the delay; dropped ones
+    /// do not (SUMO lists them nowhere).
     pub max_depart_delay: f64,
     /// Further SUMO options, e.g. `["--lateral-resolution", "0.8"]`.
     pub sumo_args: Vec<String>,
