@@ -140,12 +140,12 @@ fn yellow_longer_than_a_decision() {
 }
 
 #[test]
-fn max_green_below_min_green() {
+fn max_green_below_min_green_plus_a_decision() {
     expect(
-        &err("[env.sumo.signals]\nmin_green = 10.0\nmax_green = 8.0\n"),
+        &err("[env.sumo.signals]\nmin_green = 10.0\nmax_green = 12.0\n"),
         3,
         "env.sumo.signals.max_green",
-        "more than min_green",
+        "at least min_green + decision_interval (15 s)",
     );
 }
 

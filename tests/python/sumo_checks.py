@@ -207,8 +207,8 @@ def _check_sequence(tls, seq, greens, ysteps, asteps, min_steps, max_steps, wher
             require(length >= min_steps, f"{where} {tls}: green {state} lasted {length} steps < min_green "
                                          f"{min_steps}")
         if k > first_green:
-            require(length < max_steps, f"{where} {tls}: green {state} lasted {length} steps, max_green + "
-                                        f"decision interval is {max_steps}")
+            require(length <= max_steps, f"{where} {tls}: green {state} lasted {length} steps, max_green is "
+                                         f"{max_steps}")
         if not ended:
             break
         # What follows a green: its yellow, the all-red if the program has one, the next green.
@@ -290,7 +290,7 @@ def check_constraints():
                     require(len(seq) == n_sub * (len(decisions) - 1), f"{name}: {len(seq)} SUMO steps recorded")
                     total_switches += _check_sequence(
                         t, seq, greens, ysteps, asteps, math.ceil(cfg["signals"]["min_green"] / dt - 1e-9),
-                        math.ceil((cfg["signals"]["max_green"] + D) / dt - 1e-9), f"{name} ep{episode}")
+                        math.floor(cfg["signals"]["max_green"] / dt + 1e-9), f"{name} ep{episode}")
                     # Masks and phase observation against SUMO, at every decision after the first.
                     P = len(greens)
                     for k in range(1, len(decisions)):
@@ -314,7 +314,7 @@ def check_constraints():
                         if tig < mg:
                             want = np.zeros(P, bool)
                             want[g] = True
-                        elif tig >= xg:
+                        elif tig + D > xg + 1e-9:
                             want = np.ones(P, bool)
                             want[g] = False
                         else:
@@ -398,7 +398,7 @@ def check_masks():
                 require(abs(tig - 2.0) < 1e-4, f"time in green after a switch {tig}")
             if tig < 10.0:
                 require(mask.sum() == 1 and mask[cur], f"below min_green ({tig:g} s) mask {mask}")
-            elif tig >= 25.0:
+            elif tig + 5.0 > 25.0:
                 require(not mask[cur] and mask.sum() == len(greens) - 1, f"at max_green mask {mask}")
             else:
                 require(mask.all(), f"between min and max green mask {mask}")
@@ -864,11 +864,29 @@ def check_rewards():
                 on_in[t] = now
         ad.sumo_step_listener = listen
 
+        # sumo-rl's accumulated waiting time per lane: each vehicle's accumulated waiting time
+        # split over the lanes it waited on (the part on a lane = what it has accumulated minus
+        # what was counted on its other lanes), updated once per decision.
+        split = {}
+        lane_wait = {}
+
+        def update_lane_wait():
+            lane_wait.clear()
+            for t in ad.agents:
+                for l in lanes_in[t]:
+                    total = 0.0
+                    for v in libsumo.lane.getLastStepVehicleIDs(l):
+                        acc = libsumo.vehicle.getAccumulatedWaitingTime(v)
+                        parts = split.setdefault(v, {})
+                        parts[l] = acc - sum(w for other, w in parts.items() if other != l)
+                        total += parts[l]
+                    lane_wait[l] = total
+
         def wait_of(t):
-            return sum(libsumo.vehicle.getAccumulatedWaitingTime(v) for l in lanes_in[t]
-                       for v in libsumo.lane.getLastStepVehicleIDs(l))
+            return sum(lane_wait[l] for l in lanes_in[t])
 
         agents, _ = ad.reset(3)
+        update_lane_wait()
         for t in ad.agents:
             on_in[t] = set(v for l in lanes_in[t] for v in libsumo.lane.getLastStepVehicleIDs(l))
         prev_wait = {t: wait_of(t) for t in ad.agents}
@@ -880,6 +898,7 @@ def check_rewards():
             agents, m = ad.step(random_allowed(rng, agents))
             n += 1
             terms = ad.scene()["reward_terms"]
+            update_lane_wait()
             for a, t in enumerate(ad.agents):
                 L = lanes_in[t]
                 cap = np.array([libsumo.lane.getLength(l) / 7.5 for l in L])
@@ -889,8 +908,7 @@ def check_rewards():
                                      if libsumo.vehicle.getSpeed(v) >= 0.1 and
                                      libsumo.lane.getLength(l) - libsumo.vehicle.getLanePosition(v) <= 60.0)
                                  for l in L], float)
-                wait = np.array([sum(libsumo.vehicle.getAccumulatedWaitingTime(v)
-                                     for v in libsumo.lane.getLastStepVehicleIDs(l)) for l in L])
+                wait = np.array([lane_wait[l] for l in L])
                 obs = agents[a][2]
                 p = P[t]
                 exp_obs = np.concatenate([obs[:p + 2],  # phase, min_green, time_in_phase: checked elsewhere

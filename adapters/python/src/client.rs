@@ -65,7 +65,8 @@ struct Watchdog {
 struct WatchState {
     /// The request in flight: its deadline and the process to kill after it.
     armed: Option<(Instant, u32)>,
-    /// The watchdog killed the process (cleared when a new one starts).
+    /// The watchdog killed the process (read and cleared when the dead process is reaped, and
+    /// cleared when a new one starts).
     fired: bool,
     /// The worker is gone: the thread ends.
     stop: bool,
@@ -86,8 +87,10 @@ impl Watchdog {
                         if now >= deadline {
                             st.armed = None;
                             st.fired = true;
-                            // The pid is this worker's live child (disarmed before it is reaped).
-                            let _ = Command::new("kill").arg("-KILL").arg(pid.to_string()).status();
+                            // The pid is this worker's live child (disarmed before it is reaped),
+                            // the leader of its own process group (`process_group(0)`): the
+                            // group goes, with any tool the simulator had started.
+                            let _ = Command::new("kill").arg("-KILL").arg("--").arg(format!("-{pid}")).status();
                         } else {
                             st = wake.wait_timeout(st, deadline - now).unwrap_or_else(|e| e.into_inner()).0;
                         }
@@ -106,6 +109,11 @@ impl Watchdog {
 
     fn disarm(&self) {
         self.state.0.lock().unwrap_or_else(|e| e.into_inner()).armed = None;
+    }
+
+    /// Forgets a kill (a new process starts).
+    fn reset(&self) {
+        self.state.0.lock().unwrap_or_else(|e| e.into_inner()).fired = false;
     }
 
     /// Whether it killed the process since the last call (and forgets it).
@@ -273,6 +281,9 @@ impl Worker {
                     self.program.display()
                 )));
             }
+        }
+        if let Some(w) = &self.watchdog {
+            w.reset();
         }
         self.process = Some(p);
         Ok(())
@@ -637,7 +648,7 @@ impl PythonEnv {
 
     /// A bridge error as this env's error, naming the env kind, worker and slot.
     fn fail(&self, w: &Worker, e: BridgeError) -> macrpo_env::EnvError {
-        e.into_env_error(&self.label(w), &self.venv)
+        e.within(&w.table).into_env_error(&self.label(w), &self.venv)
     }
 }
 

@@ -71,8 +71,8 @@ impl Default for PettingZooConfig {
 impl PettingZooConfig {
     /// Range checks; the field is relative to `[env.pettingzoo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        if !(self.reply_timeout_s.is_finite() && self.reply_timeout_s >= 0.0) {
-            return Err(FieldError::new("reply_timeout_s", "must be >= 0 seconds (0: no limit)"));
+        if !(0.0..=1e7).contains(&self.reply_timeout_s) {
+            return Err(FieldError::new("reply_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
         }
         let dotted = |s: &str| {
             !s.is_empty() && s.split('.').all(|p| !p.is_empty() && p.chars().all(|c| c.is_alphanumeric() || c == '_'))

@@ -53,6 +53,7 @@ Choices where the spec is silent (each also said where it is made):
 """
 
 import atexit
+import gzip
 import importlib.util
 import math
 import os
@@ -303,6 +304,14 @@ def _sumo_message(text, exc):
     return msg or str(exc)
 
 
+def _parse_xml(path):
+    """ElementTree of a SUMO XML file, gzipped (`.gz`, which SUMO reads too) or not."""
+    if str(path).endswith(".gz"):
+        with gzip.open(path, "rb") as f:
+            return ET.parse(f)
+    return ET.parse(path)
+
+
 def _load_hook(spec, field):
     """`/abs/file.py:function` -> the function; errors name `field`."""
     path, sep, name = spec.rpartition(":")
@@ -313,12 +322,33 @@ def _load_hook(spec, field):
     module_spec = importlib.util.spec_from_file_location(f"macrpo_sumo_hook_{abs(hash(path))}", path)
     if module_spec is None or module_spec.loader is None:
         raise SumoFileError(f"{field}: {path} cannot be loaded as a Python file")
-    module = importlib.util.module_from_spec(module_spec)
-    module_spec.loader.exec_module(module)
+    module = _HOOK_MODULES.get(path)
+    if module is None:
+        module = importlib.util.module_from_spec(module_spec)
+        try:
+            module_spec.loader.exec_module(module)
+        except Exception as e:  # noqa: BLE001 - a hook file that does not run is a config error
+            raise SumoConfigError(f"{field}: {path} failed to load: {type(e).__name__}: {e}") from e
+        _HOOK_MODULES[path] = module  # one module per file: hooks of one file share its state
     function = getattr(module, name, None)
     if not callable(function):
         raise SumoConfigError(f"{field}: {path} has no function `{name}`")
-    return function
+
+    def call(*args):
+        try:
+            return function(*args)
+        except Exception as e:
+            raise HookError(f"{field} ({path}:{name}) raised {type(e).__name__}: {e}") from e
+
+    return call
+
+
+class HookError(RuntimeError):
+    """A hook raised: the message names the hook's field and function; the hook's own traceback
+    is chained."""
+
+
+_HOOK_MODULES = {}
 
 
 def _freeze(value):
@@ -476,7 +506,9 @@ class SumoAdapter:
         # Trial load with episode-0 inputs (its own RNG), so bad route files, flows and
         # sumo_args fail here, not at the first reset.
         self._rng = np.random.default_rng(0)
-        self._load_episode(np.random.default_rng(0), 0)
+        # The trial load reads every route at once (--route-steps 0: SUMO otherwise reads them
+        # 200 s ahead, and a bad vehicle late in a file would fail in the middle of training).
+        self._load_episode(np.random.default_rng(0), 0, extra=["--route-steps", "0"])
         # The run's begin time (s): the sumocfg's, or sumo_args' --begin.
         self.begin = libsumo.simulation.getTime()
         self._episode_open = False
@@ -532,9 +564,10 @@ class SumoAdapter:
             _multiple(self._yellow_cfg, self.step_length, "signals.yellow_time")
         self.min_green = _number(g["min_green"], "signals.min_green", nonnegative=True)
         self.max_green = _number(g["max_green"], "signals.max_green", positive=True)
-        if self.max_green < self.min_green:
+        if self.max_green < self.min_green + self.decision_interval - 1e-9:
+            # Else a green could reach a decision where it may neither end (min) nor go on (max).
             raise SumoConfigError(f"signals.max_green: {self.max_green:g} s is below signals.min_green "
-                                  f"{self.min_green:g} s")
+                                  f"+ signals.decision_interval ({self.min_green + self.decision_interval:g} s)")
         self.approach_distance = _number(g["approach_distance"], "signals.approach_distance", positive=True)
         obs = list(g["observation"])
         for t in obs:
@@ -628,7 +661,7 @@ class SumoAdapter:
             if not os.path.isfile(path):
                 raise SumoFileError(f"network.sumocfg: no file {path}")
             try:
-                root = ET.parse(path).getroot()
+                root = _parse_xml(path).getroot()
             except ET.ParseError as e:
                 raise SumoConfigError(f"network.sumocfg: {path} is not valid XML: {e}") from None
             base = os.path.dirname(os.path.abspath(path))
@@ -692,7 +725,7 @@ class SumoAdapter:
         """A user's network file is well-formed XML with a <net> root (SUMO crashes on some
         broken networks instead of reporting them)."""
         try:
-            root = ET.parse(path).getroot()
+            root = _parse_xml(path).getroot()
         except ET.ParseError as e:
             raise SumoConfigError(f"{field}: {path} is not valid XML: {e}") from None
         if root.tag != "net":
@@ -741,7 +774,7 @@ class SumoAdapter:
     def _route_file_facts(self, path, field):
         """(vType ids, edges used) of a route/additional file; errors name `field`."""
         try:
-            root = ET.parse(path).getroot()
+            root = _parse_xml(path).getroot()
         except ET.ParseError as e:
             raise SumoConfigError(f"{field}: {path} is not valid XML: {e}") from None
         vtypes, used = set(), []
@@ -1026,15 +1059,20 @@ class SumoAdapter:
                "--min-distance", repr(_resolve(rt["min_distance"], params, "demand.random_trips.min_distance")),
                "--prefix", "rt"]
         extra = [str(a) for a in rt["args"]]
+        for a in extra:
+            if a.split("=", 1)[0] in ("--seed", "-s", "-o", "--output-trip-file", "-n", "--net-file", "-b", "--begin",
+                                     "-e", "--end", "-p", "--period", "--fringe-factor", "--min-distance", "--prefix"):
+                raise SumoConfigError(f"demand.random_trips.args: {a} is set by the adapter (the seed from the episode, "
+                                      "the rest from the random_trips fields); leave it out")
         if "--validate" not in extra:
             cmd.append("--validate")  # drops trips without a route (SUMO would stop on them)
         self._run_tool(cmd + extra, "demand.random_trips")
         return out
 
-    def _load_episode(self, rng, seed_for_sumo):
+    def _load_episode(self, rng, seed_for_sumo, extra=()):
         params = self._draw_parameters(rng)
         rt_seed = int(rng.integers(0, 2**31)) if self._random_trips else 0
-        args = self._episode_args(seed_for_sumo, params, rt_seed)
+        args = self._episode_args(seed_for_sumo, params, rt_seed) + list(extra)
         self._last_args = args
         with _Stderr() as err:
             try:
@@ -1091,6 +1129,7 @@ class SumoAdapter:
         self._vinfo = {}       # vid -> (decel m/s^2, max speed m/s, length m, width m, height m)
         self._trips = {}       # window vid -> [depart s, depart delay s] (+ [arrival s, time loss s, waiting s])
         self._braking = set()
+        self._wait_split = {}  # vid -> {lane: accumulated waiting time spent on it (s)}
         self._counts = {"teleports": 0, "collisions": 0, "emergency_braking": 0, "halting_sum": 0, "steps": 0}
         for v in libsumo.vehicle.getIDList():
             self._track_vehicle(v, in_window=False)
@@ -1251,6 +1290,7 @@ class SumoAdapter:
         need_wait = self._need_wait
         need_pos = self._need_pos
         get_wait = libsumo.vehicle.getAccumulatedWaitingTime
+        wait_split = self._wait_split
         get_pos = libsumo.vehicle.getLanePosition
         # average_speed as sumo-rl has it: speed / the vehicle's allowed speed on its lane
         # (the limit times its speed factor, at most its type's maximum).
@@ -1271,7 +1311,19 @@ class SumoAdapter:
                     allowed = get_allowed(v)
                     speed_ratio[i] += sp / allowed if allowed > 0 else 1.0
                 if need_wait:
-                    wait[i] += get_wait(v)
+                    # The part of the vehicle's accumulated waiting time spent on this lane (as
+                    # sumo-rl counts it): what it waited upstream stays with the upstream lane,
+                    # so a signal is not charged for the queue its neighbour released.
+                    acc = get_wait(v)
+                    split = wait_split.get(v)
+                    if split is None:
+                        wait_split[v] = split = {}
+                    here = r[_LANE]
+                    split[here] = acc - sum(w for lane, w in split.items() if lane != here)
+                    wait[i] += split[here]
+        if need_wait and len(wait_split) > 2 * len(self._res) + 64:
+            for v in [v for v in wait_split if v not in self._res]:
+                del wait_split[v]
         wps = [float(wait[s.in_idx].sum()) for s in self._signals]
         return {"count": count, "halting": halting, "approaching": approaching, "speed_ratio": speed_ratio,
                 "wait": wait, "wait_per_signal": wps}
@@ -1334,7 +1386,8 @@ class SumoAdapter:
 
     def _mask(self, s, a):
         """Allowed next greens: only the current one below min_green (or while a transition
-        runs), every other one at max_green, else all; fixed-time: all (actions are ignored)."""
+        runs); every other one when keeping the current green one more decision interval would
+        make it last longer than max_green; else all; fixed-time: all (actions are ignored)."""
         m = np.zeros(self._n_actions[a], dtype=bool)
         P = len(s.greens)
         control = self._sig["control"]
@@ -1342,7 +1395,7 @@ class SumoAdapter:
             m[:P] = True
         elif s.pending or s.time_in_green < self.min_green - 1e-9:
             m[s.current] = True
-        elif s.time_in_green >= self.max_green - 1e-9:
+        elif s.time_in_green + self.decision_interval > self.max_green + 1e-9:
             m[:P] = True
             m[s.current] = False
         else:

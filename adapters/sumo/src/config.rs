@@ -324,7 +324,8 @@ pub struct Signals {
     pub yellow_time: f64,
     /// Seconds a green lasts at least.
     pub min_green: f64,
-    /// Seconds a green lasts at most (then it must change).
+    /// Seconds a green lasts at most: a green that would pass it by going on for one more
+    /// decision interval must change; at least `min_green + decision_interval`.
     pub max_green: f64,
     /// What each signal observes, concatenated in this order.
     pub observation: Vec<ObservationTerm>,
@@ -458,7 +459,9 @@ impl SumoConfig {
             }
         }
         self.validate_hooks().map_err(|e| e.within("hooks"))?;
-        non_negative("reply_timeout_s", self.reply_timeout_s, "seconds (0: no limit)")?;
+        if !(0.0..=1e7).contains(&self.reply_timeout_s) {
+            return Err(FieldError::new("reply_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
+        }
         if self.workers != 0 {
             return Err(FieldError::new(
                 "workers",
@@ -522,7 +525,18 @@ impl SumoConfig {
     fn parameter(&self, field: &str, n: &Number) -> Result<(), FieldError> {
         match n {
             Number::Value(v) => positive(field, *v, ""),
-            Number::Parameter(name) if self.parameters.contains_key(name) => Ok(()),
+            Number::Parameter(name) if self.parameters.contains_key(name) => {
+                let p = &self.parameters[name];
+                let lowest = p.range.map_or_else(|| p.choice.iter().copied().fold(f64::INFINITY, f64::min), |r| r[0]);
+                if lowest > 0.0 {
+                    Ok(())
+                } else {
+                    Err(FieldError::new(
+                        field,
+                        format!("names the parameter `{name}`, which can be {lowest}; this field needs a number > 0"),
+                    ))
+                }
+            }
             Number::Parameter(name) => {
                 let known: Vec<&str> = self.parameters.keys().map(String::as_str).collect();
                 Err(FieldError::new(
@@ -634,10 +648,15 @@ impl SumoConfig {
             ));
         }
         non_negative(&at("min_green"), g.min_green, "seconds")?;
-        if !(g.max_green.is_finite() && g.max_green > g.min_green) {
+        if !(g.max_green.is_finite() && g.max_green >= g.min_green + g.decision_interval - 1e-9) {
+            // Else a green could reach a decision where it may neither end nor go on.
             return Err(FieldError::new(
                 at("max_green"),
-                format!("must be more than min_green ({} s), got {}", g.min_green, g.max_green),
+                format!(
+                    "must be at least min_green + decision_interval ({} s), got {}",
+                    g.min_green + g.decision_interval,
+                    g.max_green
+                ),
             ));
         }
         positive(&at("approach_distance"), g.approach_distance, "metres")?;
