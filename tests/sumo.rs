@@ -253,9 +253,16 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
         assert_eq!(out.iteration, 2, "{file}");
         assert_eq!(common::metrics(&d.path).len(), 2, "{file}");
         let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
-        for metric in ["mean_delay_s", "throughput_per_h", "mean_queue", "reward_diff_waiting_time"] {
-            assert!(eval.contains(&format!("2,{metric},")), "{file}: no {metric} in\n{eval}");
-        }
+        let value = |metric: &str| -> f64 {
+            let row = eval.lines().find(|l| l.starts_with(&format!("2,{metric},"))).unwrap_or_else(|| {
+                panic!("{file}: no {metric} in\n{eval}");
+            });
+            row.split(',').nth(2).unwrap().parse().unwrap()
+        };
+        // Traffic flowed and was measured: vehicles arrived, every vehicle lost some time.
+        assert!(value("arrived") > 0.0 && value("throughput_per_h") > 0.0, "{file}:\n{eval}");
+        assert!(value("mean_delay_s") > 0.0 && value("mean_travel_time_s") > 0.0, "{file}:\n{eval}");
+        assert!(value("mean_queue") >= 0.0 && value("reward_diff_waiting_time").is_finite(), "{file}:\n{eval}");
     }
 }
 

@@ -436,13 +436,15 @@ def check_masks():
             sp = ad.spec()
             require(sp["groups"] == ["signals", "signals"], f"shared groups {sp['groups']}")
             require([a["n"] for a in sp["action_spaces"]] == [3, 3], "shared action spaces")
-            require([o["shape"] for o in sp["observation_spaces"]] == [[10], [10]], "shared obs padded")
-            require(sp["observation_spaces"][1]["high"][7:] == [1.0, 1.0, 1.0], "padding bounds")
+            # Each block padded to the widest: phase one-hot to 3 greens, density to 8 lanes.
+            require([o["shape"] for o in sp["observation_spaces"]] == [[11], [11]], "shared obs padded per block")
+            require(sp["observation_spaces"][1]["high"][7:] == [1.0] * 4, "padding bounds")
             agents, _ = ad.reset(0)
             for _ in range(5):
                 require(not agents[0][3][2], f"C's third action (no such phase) allowed: {agents[0][3]}")
-                require(agents[0][2].shape == (10,) and agents[1][2].shape == (10,), "obs widths")
-                require(np.all(agents[1][2][7:] == 0), "padding is zeros")
+                require(agents[0][2].shape == (11,) and agents[1][2].shape == (11,), "obs widths")
+                require(agents[0][2][2] == 0 and agents[0][2][:2].sum() == 1, "C's phase one-hot padded to 3")
+                require(np.all(agents[1][2][7:] == 0), "T's density padded from 4 to 8 lanes with zeros")
                 agents, _ = ad.step(np.array([0, 2], dtype=np.float32))
             try:
                 ad.step(np.array([2, 0], dtype=np.float32))

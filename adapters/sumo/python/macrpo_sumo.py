@@ -966,8 +966,15 @@ class SumoAdapter:
     def _setup_spaces(self):
         P = [len(s.greens) for s in self._signals]
         L = [len(s.lanes_in) for s in self._signals]
+        shared = self._sig["grouping"] == "shared"
+        # Shared: every block padded to the widest signal's (the phase one-hot to the most
+        # greens, each lane term to the most lanes), so one index means one thing to the
+        # shared actor.
+        self._block_pad = (max(P), max(L)) if shared else None
         lows, highs = [], []
         for s, p, l in zip(self._signals, P, L):
+            if shared:
+                p, l = max(P), max(L)
             lo, hi = [], []
             for t in self._obs_terms:
                 n = {"phase": p, "min_green": 1, "time_in_phase": 1}.get(t, l)
@@ -978,10 +985,7 @@ class SumoAdapter:
             lows.append(lo)
             highs.append(hi)
         self._obs_width_own = [len(lo) for lo in lows]
-        if self._sig["grouping"] == "shared":
-            width = max(self._obs_width_own)
-            lows = [lo + [0.0] * (width - len(lo)) for lo in lows]
-            highs = [hi + [1.0] * (width - len(hi)) for hi in highs]
+        if shared:
             self._n_actions = [max(P)] * len(P)
             self._groups = ["signals"] * len(P)
         else:
@@ -1378,9 +1382,12 @@ class SumoAdapter:
                     raise AgentError(s.id, f"hooks.observation: {h.size} numbers for `{s.id}`, "
                                            f"hooks.observation_width is {self._hook_obs_width}")
                 parts.append(h)
+            if self._block_pad is not None:
+                widths = [{"phase": self._block_pad[0], "min_green": 1, "time_in_phase": 1}.get(t, self._block_pad[1])
+                          for t in self._obs_terms]
+                parts = [np.pad(np.asarray(p, dtype=np.float64), (0, w - len(p))) for p, w in zip(parts, widths)] + \
+                    parts[len(widths):]
             vec = np.concatenate([np.asarray(p, dtype=np.float64) for p in parts]) if parts else np.zeros(0)
-            if vec.size < self._obs_width[a]:
-                vec = np.concatenate([vec, np.zeros(self._obs_width[a] - vec.size)])
             out.append(vec.astype(np.float32))
         return out
 

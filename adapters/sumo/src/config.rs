@@ -293,7 +293,8 @@ pub enum RewardTerm {
     AverageSpeed,
     /// Vehicles that left the incoming lanes into the junction.
     Throughput,
-    /// Minus the vehicles on the incoming lanes that braked harder than their type's `decel`.
+    /// Minus the vehicles on the incoming lanes that braked harder than their type's `decel`
+    /// (its comfortable maximum; SUMO's own emergency-braking warning uses `emergencyDecel`).
     EmergencyStops,
 }
 
@@ -304,8 +305,9 @@ pub enum SignalGrouping {
     /// Signals with the same number of green phases and incoming lanes form a group (`signals`
     /// when all are alike, else `signals-<P>p<L>l`).
     Layout,
-    /// One group `signals`: observations zero-padded to the widest, phases beyond a signal's
-    /// own masked out.
+    /// One group `signals`: each observation block zero-padded to the widest signal's (the
+    /// phase one-hot to the most greens, each lane term to the most lanes), phases beyond a
+    /// signal's own masked out.
     Shared,
 }
 
