@@ -304,6 +304,24 @@ def _sumo_message(text, exc):
     return msg or str(exc)
 
 
+def _remove_stale_temp_dirs():
+    """Removes the temp dirs (generated networks and demand) of adapters whose process is gone
+    (a worker killed with SIGKILL, e.g. by the trainer's watchdog, never runs its cleanup)."""
+    root = tempfile.gettempdir()
+    for name in os.listdir(root):
+        if not name.startswith("macrpo-sumo-"):
+            continue
+        pid = name[len("macrpo-sumo-"):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+        except PermissionError:
+            pass  # another user's live process
+
+
 def _parse_xml(path):
     """ElementTree of a SUMO XML file, gzipped (`.gz`, which SUMO reads too) or not."""
     if str(path).endswith(".gz"):
@@ -465,6 +483,7 @@ class SumoAdapter:
     """
 
     def __init__(self, cfg):
+        _remove_stale_temp_dirs()
         self._tmp = tempfile.mkdtemp(prefix=f"macrpo-sumo-{os.getpid()}-")
         self._started = False
         self.active = []
