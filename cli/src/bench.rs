@@ -223,15 +223,21 @@ fn fill_random(spec: &macrpo_env::EnvSpec, rng: &mut rand_chacha::ChaCha8Rng, ac
 
 /// Joint steps per second of the same env in a plain Python loop (`scripts/bench_pettingzoo.py`).
 fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    use std::io::Write;
     let venv = macrpo_python::locate::find_venv()?;
     let script = std::env::current_dir()?.join("scripts/bench_pettingzoo.py");
     let pz = s.env.config::<PettingZooKind>().context("not a PettingZoo scenario")?;
     let request = serde_json::json!({
         "module": pz.module, "constructor": pz.constructor, "kwargs": pz.kwargs, "steps": steps, "seed": 1,
     });
+    python_rate(&venv, &script, &request)
+}
+
+/// Runs `script` with the venv's Python, `request` as JSON on its stdin, and returns the
+/// `steps_per_s` of the JSON it prints.
+fn python_rate(venv: &std::path::Path, script: &std::path::Path, request: &serde_json::Value) -> Result<f64> {
+    use std::io::Write;
     let mut child = std::process::Command::new(venv.join("bin/python"))
-        .arg(&script)
+        .arg(script)
         .stdin(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -393,7 +399,6 @@ fn sumo_worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
 
 /// Decisions per second of the same adapter in a plain Python loop.
 fn sumo_python_steps_per_s(config: &macrpo_sumo::SumoConfig, steps: usize) -> Result<f64> {
-    use std::io::Write;
     let venv = macrpo_python::locate::find_venv()?;
     let script = std::env::current_dir()?.join("scripts/bench_sumo.py");
     let request = serde_json::json!({
@@ -402,17 +407,7 @@ fn sumo_python_steps_per_s(config: &macrpo_sumo::SumoConfig, steps: usize) -> Re
         "steps": steps,
         "seed": 1,
     });
-    let mut child = std::process::Command::new(venv.join("bin/python"))
-        .arg(&script)
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .with_context(|| format!("running {} (from the repository root)", script.display()))?;
-    child.stdin.take().context("stdin")?.write_all(request.to_string().as_bytes())?;
-    let out = child.wait_with_output()?;
-    anyhow::ensure!(out.status.success(), "{} failed", script.display());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
-    v["steps_per_s"].as_f64().context("no steps_per_s")
+    python_rate(&venv, &script, &request)
 }
 
 /// Decisions per second of `envs` SUMO simulations (one worker each) stepped together.

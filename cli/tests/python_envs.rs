@@ -156,29 +156,36 @@ fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
     let iterations = 12;
     let sc = faulty_scenario(dir.path(), "sleep_s = 0.004", iterations);
     let out = dir.path().join("run");
+    let err = kill_a_worker_mid_run(&["train", &sc, "--out", out.to_str().unwrap()], &out, iterations, 1, 0);
+    assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
+}
+
+/// Runs `macrpo args` (a training into `out` of `iterations`), kills worker `victim` of its
+/// `workers` with SIGKILL after the second iteration, checks that the run still finishes every
+/// iteration with exit code 0, and returns its stderr.
+fn kill_a_worker_mid_run(args: &[&str], out: &Path, iterations: usize, workers: usize, victim: usize) -> String {
     let child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
-        .args(["train", &sc, "--out", out.to_str().unwrap()])
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let pid = child.id();
     let deadline = Instant::now() + Duration::from_secs(120);
-    while metric_rows(&out) < 2 {
+    while metric_rows(out) < 2 {
         assert!(Instant::now() < deadline, "training made no progress");
         std::thread::sleep(Duration::from_millis(20));
     }
-    let workers = children(pid);
-    assert_eq!(workers.len(), 1, "one worker: {workers:?}");
-    let rows_at_kill = metric_rows(&out);
-    let killed = Command::new("kill").args(["-9", &workers[0].to_string()]).status().unwrap();
-    assert!(killed.success());
+    let found = children(pid);
+    assert_eq!(found.len(), workers, "worker processes: {found:?}");
+    let rows_at_kill = metric_rows(out);
+    assert!(Command::new("kill").args(["-9", &found[victim].to_string()]).status().unwrap().success());
     let result = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&result.stderr);
+    let err = String::from_utf8_lossy(&result.stderr).into_owned();
     assert_eq!(result.status.code(), Some(0), "{err}");
     assert!(rows_at_kill < iterations, "the kill came after the run");
-    assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
-    assert_eq!(metric_rows(&out), iterations);
+    assert_eq!(metric_rows(out), iterations);
+    err
 }
 
 #[test]
@@ -299,30 +306,25 @@ fn a_sumo_worker_killed_mid_run_is_restarted_and_training_goes_on() {
     let out = dir.path().join("run");
     let scenario = repo().join("scenarios/sumo-grid2x2.toml");
     let iterations = 8;
-    let child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
-        .args(["train", scenario.to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .args(["--set", "env.sumo.simulation.warmup=0", "--set", "env.sumo.simulation.horizon=200"])
-        .args(["--set", "run.envs=2", "--set", "run.steps_per_iteration=40", "--set", "run.eval_episodes=0"])
-        .args(["--set", &format!("run.iterations={iterations}")])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while metric_rows(&out) < 2 {
-        assert!(Instant::now() < deadline, "training made no progress");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let workers = children(pid);
+    let args = [
+        "train",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "env.sumo.simulation.warmup=0",
+        "--set",
+        "env.sumo.simulation.horizon=200",
+        "--set",
+        "run.envs=2",
+        "--set",
+        "run.steps_per_iteration=40",
+        "--set",
+        "run.eval_episodes=0",
+        "--set",
+        "run.iterations=8",
+    ];
     // One worker per simulation: the two training envs', then the evaluation env's.
-    assert_eq!(workers.len(), 3, "one worker per simulation: {workers:?}");
-    let rows_at_kill = metric_rows(&out);
-    assert!(Command::new("kill").args(["-9", &workers[1].to_string()]).status().unwrap().success());
-    let result = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&result.stderr);
-    assert_eq!(result.status.code(), Some(0), "{err}");
-    assert!(rows_at_kill < iterations, "the kill came after the run");
+    let err = kill_a_worker_mid_run(&args, &out, iterations, 3, 1);
     assert!(err.contains("env worker 1 killed by signal 9 (SIGKILL); restarting it"), "{err}");
-    assert_eq!(metric_rows(&out), iterations);
 }

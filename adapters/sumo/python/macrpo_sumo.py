@@ -1160,14 +1160,9 @@ class SumoAdapter:
         # Signals.
         control = self._sig["control"]
         for s in self._signals:
-            p = libsumo.trafficlight.getPhase(s.id)
+            p = self._follow_program(s)
             s.pending = []
-            if s.phase_green[p] is not None:
-                s.current = s.phase_green[p]
-                s.time_in_green = float(libsumo.trafficlight.getSpentDuration(s.id))
-            else:
-                s.current = s.phase_green[s.phase_next[p]]
-                s.time_in_green = 0.0
+            if s.phase_green[p] is None:
                 if control != "fixed-time":
                     # Finish the program's transition as the program would have shown it.
                     rest = _steps_up(libsumo.trafficlight.getNextSwitch(s.id) - self._now, dt)
@@ -1410,6 +1405,19 @@ class SumoAdapter:
             out.append(vec.astype(np.float32))
         return out
 
+    @staticmethod
+    def _follow_program(s):
+        """Takes the green the signal's own program shows (or, in a transition, leads to) as its
+        current one, with its time in green; returns the program's phase index."""
+        p = libsumo.trafficlight.getPhase(s.id)
+        if s.phase_green[p] is not None:
+            s.current = s.phase_green[p]
+            s.time_in_green = float(libsumo.trafficlight.getSpentDuration(s.id))
+        else:
+            s.current = s.phase_green[s.phase_next[p]]
+            s.time_in_green = 0.0
+        return p
+
     def _mask(self, s, a):
         """Allowed next greens: only the current one below min_green (or while a transition
         runs); every other one when keeping the current green one more decision interval would
@@ -1508,13 +1516,7 @@ class SumoAdapter:
             self._sumo_step()
         for s, plan in zip(self._signals, plans):
             if plan is None:
-                p = libsumo.trafficlight.getPhase(s.id)
-                if s.phase_green[p] is not None:
-                    s.current = s.phase_green[p]
-                    s.time_in_green = float(libsumo.trafficlight.getSpentDuration(s.id))
-                else:
-                    s.current = s.phase_green[s.phase_next[p]]
-                    s.time_in_green = 0.0
+                self._follow_program(s)
             else:
                 s.time_in_green += plan[1] * dt
         self._decisions += 1
