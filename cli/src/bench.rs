@@ -364,6 +364,16 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         w * per_decision,
         100.0 * (1.0 - w / p)
     );
+    let mut quick = s.clone();
+    if let Some(c) = quick.env.config_mut::<SumoKind>() {
+        c.simulation.warmup = 0.0;
+    }
+    let (start, load) = sumo_start_and_reset_ms(&quick, 5)?;
+    let (_, reset) = sumo_start_and_reset_ms(s, 5)?;
+    println!(
+        "start (worker, SUMO, network checks, trial load) {start:.0} ms; reset without warm-up (simulation.load) {load:.1} ms; with the {:.0} s warm-up {reset:.1} ms",
+        config.simulation.warmup
+    );
     for envs in [1, 2] {
         let rate =
             median((0..rounds).map(|_| sumo_vec_steps_per_s(s, envs, steps / envs)).collect::<Result<Vec<_>>>()?);
@@ -373,6 +383,23 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Milliseconds to make one SUMO env (a new worker: Python, SUMO, the network's checks) and
+/// the median of `resets` resets after it.
+fn sumo_start_and_reset_ms(s: &Scenario, resets: usize) -> Result<(f64, f64)> {
+    let t = Instant::now();
+    let mut env = s.env_factory()?(0)?;
+    let start = t.elapsed().as_secs_f64() * 1e3;
+    let mut out = Transition::default();
+    let times = (0..resets)
+        .map(|k| {
+            let t = Instant::now();
+            env.reset(Some(k as u64), &mut out)?;
+            Ok(t.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    Ok((start, median(times)))
 }
 
 /// Decisions per second of one SUMO env through its worker, random allowed actions.
