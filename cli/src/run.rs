@@ -476,7 +476,8 @@ pub fn train(
 ) -> Result<TrainOutcome> {
     let (s, _) = dir.scenario()?;
     let resolved = s.to_toml();
-    let mut trainer = trainer_for(&s)?;
+    let scenario_file = dir.path.join("scenario.toml");
+    let mut trainer = trainer_for(&s).with_context(|| format!("making the envs of {}", scenario_file.display()))?;
     let fresh = match dir.latest_checkpoint()? {
         Some(p) => {
             let loaded = checkpoint::load(&p)?;
@@ -486,7 +487,6 @@ pub fn train(
         }
         None => true,
     };
-    let scenario_file = dir.path.join("scenario.toml");
     let curriculum = Curriculum { scenario: &s, file: &scenario_file };
     if fresh && !s.curriculum.is_empty() {
         trainer.curriculum.label = curriculum.label(&trainer.curriculum);
