@@ -343,9 +343,14 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let per_decision = (config.signals.decision_interval / config.simulation.step_length).round();
     println!(
-        "macrpo bench --bridge: sumo {} ({steps} decisions a round of {per_decision} SUMO steps, random allowed phases)",
-        config.display_name()
+        "macrpo bench --bridge: sumo {} ({steps} decisions a round of {per_decision} SUMO steps, random allowed phases, pin_cpus {})",
+        config.display_name(),
+        config.pin_cpus
     );
+    if config.pin_cpus {
+        // As in training: the thread stepping env 0 shares its worker's CPU.
+        macrpo_python::client::pin_current_thread(0);
+    }
     let (mut python, mut worker) = (Vec::new(), Vec::new());
     for round in 0..rounds {
         let p = sumo_python_steps_per_s(&config, steps)?;

@@ -548,6 +548,16 @@ impl WorkerPool {
         self.workers.is_empty()
     }
 
+    /// Puts worker `worker` (when it next starts) on the `slot`-th CPU of those this process
+    /// may use ([`allowed_cpus`]), instead of the default `worker % cpus`; nothing without
+    /// `pin_cpus`.
+    pub fn place(&self, worker: usize, slot: usize) {
+        let cpus = allowed_cpus();
+        if self.hosted.pin_cpus && !cpus.is_empty() {
+            lock(&self.workers[worker % self.workers.len()]).cpu = Some(cpus[slot % cpus.len()]);
+        }
+    }
+
     /// The venv the workers run.
     pub fn venv(&self) -> &Path {
         &self.venv

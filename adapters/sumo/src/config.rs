@@ -35,8 +35,10 @@ pub struct SumoConfig {
     /// is one per env; this field is fixed at 0 (one per env) and kept for the shape of
     /// `[env.pettingzoo]`.
     pub workers: usize,
-    /// Pin worker k to CPU k of those this process may use (off by default: a SUMO step costs
-    /// milliseconds, a pipe round trip microseconds).
+    /// Pin each simulation's worker to the CPU of the env thread that steps it (envs in
+    /// contiguous blocks, env thread k on CPU k): a request and its reply then stay on one
+    /// core, which on this VM made the bridge cost nothing instead of about 35 %
+    /// (BENCHMARKS.md). Turn it off to run several trainings on one machine.
     pub pin_cpus: bool,
     /// Worker restarts after crashes allowed per worker before the run stops with an error.
     pub max_restarts: usize,
@@ -57,7 +59,7 @@ impl Default for SumoConfig {
             parameters: BTreeMap::new(),
             hooks: Hooks::default(),
             workers: 0,
-            pin_cpus: false,
+            pin_cpus: true,
             max_restarts: 10,
             reply_timeout_s: 300.0,
         }

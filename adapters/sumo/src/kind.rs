@@ -1,7 +1,7 @@
 //! `kind = "sumo"`: a SUMO network whose traffic lights learn, one simulation per env worker.
 
 use crate::config::{Control, SumoConfig};
-use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse};
+use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse, ThreadStart};
 use macrpo_python::{Hosted, PythonAdapter, WorkerPool, locate};
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -55,6 +55,7 @@ impl EnvKind for SumoKind {
         let hosted = Self::hosted(config).map_err(|e| e.into_env_error("sumo", &PathBuf::new()))?;
         let label = hosted.label.clone();
         let workers = plan.train + plan.eval;
+        let cpus = macrpo_python::client::allowed_cpus().len().max(1);
         let pool: Mutex<Option<WorkerPool>> = Mutex::new(None);
         Ok(Box::new(move |index| {
             let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
@@ -65,7 +66,23 @@ impl EnvKind for SumoKind {
                     e.into_env_error(&label, &venv)
                 })?),
             };
+            // Env `index` is stepped, mostly, by the env thread of its contiguous block (as
+            // for PettingZoo): its worker shares that thread's CPU, so a request and its
+            // reply stay on one core (across cores of this VM the ping-pong cost 35 % of the
+            // simulation's speed: BENCHMARKS.md).
+            pool.place(index, macrpo_python::kind::worker_of(plan, cpus, index));
             Ok(Box::new(pool.make(index)?) as Box<dyn MultiAgentEnv>)
+        }))
+    }
+
+    /// With `pin_cpus`, env thread k runs on CPU k (the CPU of the workers of its block).
+    fn thread_start(config: &SumoConfig) -> Option<ThreadStart> {
+        if !config.pin_cpus {
+            return None;
+        }
+        macrpo_python::client::allowed_cpus();
+        Some(Box::new(|k| {
+            macrpo_python::client::pin_current_thread(k);
         }))
     }
 
