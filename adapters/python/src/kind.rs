@@ -1,7 +1,7 @@
 //! `kind = "pettingzoo"`: any PettingZoo Parallel env, hosted by env worker processes.
 
-use crate::{PettingZooConfig, WorkerPool, client, locate};
-use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse, ThreadStart};
+use crate::{Hosted, PettingZooConfig, PythonEnv, WorkerPool, client, locate};
+use macrpo_env::{EnvError, EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse, ThreadStart};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -35,37 +35,53 @@ impl EnvKind for PettingZooKind {
         config.visit_paths(visit)
     }
 
-    /// A pool of [`PettingZooConfig::worker_count`] workers, made with the first env (so that
-    /// a run that fails earlier starts no process); each worker starts with its first env.
+    /// A pool of [`PettingZooConfig::worker_count`] workers, envs placed by [`worker_of`].
     fn factory(config: &PettingZooConfig, plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
-        let config = config.clone();
         let workers = config.worker_count(plan.train);
-        let pool: Mutex<Option<WorkerPool>> = Mutex::new(None);
-        Ok(Box::new(move |index| {
-            let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
-            let pool = match guard.take() {
-                Some(p) => guard.insert(p),
-                None => guard.insert(WorkerPool::pettingzoo(&config, workers).map_err(|e| {
-                    let venv = locate::find_venv().unwrap_or_default();
-                    e.into_env_error(&config.kind_label(), &venv)
-                })?),
-            };
-            Ok(Box::new(pool.make(worker_of(plan, workers, index))?) as Box<dyn MultiAgentEnv>)
-        }))
+        let hosted = Hosted::pettingzoo(config).map_err(|e| e.into_env_error(&config.kind_label(), &PathBuf::new()))?;
+        Ok(pool_factory(hosted, workers, move |pool, index| pool.make(worker_of(plan, workers, index))))
     }
 
     /// With `pin_cpus`, env thread k runs on the CPU of worker k (see
     /// [`PettingZooConfig::pin_cpus`]).
     fn thread_start(config: &PettingZooConfig) -> Option<ThreadStart> {
-        if !config.pin_cpus {
-            return None;
-        }
-        // Read the allowed CPUs now, while no thread is pinned yet.
-        client::allowed_cpus();
-        Some(Box::new(|k| {
-            client::pin_current_thread(k);
-        }))
+        pinned_env_threads(config.pin_cpus)
     }
+}
+
+/// The factory of a kind hosted by env workers: a pool of `workers` processes for `hosted`,
+/// made with the first env (so that a run that fails earlier starts no process; each worker
+/// starts with its first env), and `make(pool, index)` for env `index`.
+pub fn pool_factory(
+    hosted: Hosted,
+    workers: usize,
+    make: impl Fn(&WorkerPool, usize) -> std::result::Result<PythonEnv, EnvError> + Send + Sync + 'static,
+) -> EnvFactory {
+    let pool: Mutex<Option<WorkerPool>> = Mutex::new(None);
+    Box::new(move |index| {
+        let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
+        let pool = match guard.take() {
+            Some(p) => guard.insert(p),
+            None => guard.insert(WorkerPool::new(hosted.clone(), workers).map_err(|e| {
+                let venv = locate::find_venv().unwrap_or_default();
+                e.into_env_error(&hosted.label, &venv)
+            })?),
+        };
+        Ok(Box::new(make(pool, index)?) as Box<dyn MultiAgentEnv>)
+    })
+}
+
+/// With `pin`, env thread k runs on CPU k of those this process may use: the CPU of the
+/// workers whose envs that thread mostly steps ([`worker_of`]).
+pub fn pinned_env_threads(pin: bool) -> Option<ThreadStart> {
+    if !pin {
+        return None;
+    }
+    // Read the allowed CPUs now, while no thread is pinned yet.
+    client::allowed_cpus();
+    Some(Box::new(|k| {
+        client::pin_current_thread(k);
+    }))
 }
 
 #[cfg(test)]

@@ -1,10 +1,10 @@
 //! `kind = "sumo"`: a SUMO network whose traffic lights learn, one simulation per env worker.
 
 use crate::config::{Control, SumoConfig};
-use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv, PathUse, ThreadStart};
-use macrpo_python::{Hosted, PythonAdapter, WorkerPool, locate};
+use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
+use macrpo_python::kind::{pinned_env_threads, pool_factory, worker_of};
+use macrpo_python::{Hosted, PythonAdapter};
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 /// The adapter's Python half, run by every worker that hosts a SUMO env.
 pub const ADAPTER: PythonAdapter = PythonAdapter {
@@ -49,41 +49,23 @@ impl EnvKind for SumoKind {
         config.visit_paths(visit)
     }
 
-    /// One worker process per env (training and evaluation), each started with its env (so a
-    /// run that fails earlier starts no process).
+    /// One worker process per env (training and evaluation), each started with its env.
     fn factory(config: &SumoConfig, plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
         let hosted = Self::hosted(config).map_err(|e| e.into_env_error("sumo", &PathBuf::new()))?;
-        let label = hosted.label.clone();
-        let workers = plan.train + plan.eval;
         let cpus = macrpo_python::client::allowed_cpus().len().max(1);
-        let pool: Mutex<Option<WorkerPool>> = Mutex::new(None);
-        Ok(Box::new(move |index| {
-            let mut guard = pool.lock().unwrap_or_else(|e| e.into_inner());
-            let pool = match guard.take() {
-                Some(p) => guard.insert(p),
-                None => guard.insert(WorkerPool::new(hosted.clone(), workers).map_err(|e| {
-                    let venv = locate::find_venv().unwrap_or_default();
-                    e.into_env_error(&label, &venv)
-                })?),
-            };
+        Ok(pool_factory(hosted, plan.train + plan.eval, move |pool, index| {
             // Env `index` is stepped, mostly, by the env thread of its contiguous block (as
             // for PettingZoo): its worker shares that thread's CPU, so a request and its
-            // reply stay on one core (across cores of this VM the ping-pong cost 35 % of the
-            // simulation's speed: BENCHMARKS.md).
-            pool.place(index, macrpo_python::kind::worker_of(plan, cpus, index));
-            Ok(Box::new(pool.make(index)?) as Box<dyn MultiAgentEnv>)
+            // reply stay on one core (across cores of this VM the ping-pong cost a third of
+            // the simulation's speed: BENCHMARKS.md).
+            pool.place(index, worker_of(plan, cpus, index));
+            pool.make(index)
         }))
     }
 
     /// With `pin_cpus`, env thread k runs on CPU k (the CPU of the workers of its block).
     fn thread_start(config: &SumoConfig) -> Option<ThreadStart> {
-        if !config.pin_cpus {
-            return None;
-        }
-        macrpo_python::client::allowed_cpus();
-        Some(Box::new(|k| {
-            macrpo_python::client::pin_current_thread(k);
-        }))
+        pinned_env_threads(config.pin_cpus)
     }
 
     fn baselines() -> &'static [&'static str] {
