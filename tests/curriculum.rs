@@ -87,11 +87,17 @@ fn bad_stages_are_errors_naming_the_stage() {
     let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{no_rule}")).unwrap_err().to_string();
     assert!(e.contains("curriculum[0].promote") && e.contains("after_iterations"), "{e}");
 
-    // An unknown env field is caught when the stage is entered, naming the stage.
+    // An unknown env field of a later stage is caught when the file is read (not when the
+    // run enters the stage), located at the stage's key.
     let unknown = STAGES.replace("env.navigation.max_steps", "env.navigation.max_stepz");
-    let s = staged(&unknown);
-    let tmp = tempfile::tempdir().unwrap();
-    let d = RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
-    let e = format!("{:#}", run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap_err());
-    assert!(e.contains("curriculum stage 1") && e.contains("max_stepz"), "{e}");
+    let text = format!("{base}{unknown}");
+    let e = scenario::parse(Path::new("staged.toml"), &text).unwrap_err();
+    assert_eq!(e.field, "curriculum[1].set.env.navigation.max_stepz", "{e}");
+    assert!(e.message.contains("max_stepz"), "{e}");
+    let line = text.lines().nth(e.line - 1).unwrap();
+    assert!(line.contains("max_stepz"), "located at line {}: {line}", e.line);
+    // A value of the wrong type, too.
+    let bad_value = STAGES.replace("\"env.navigation.max_steps\" = 10", "\"env.navigation.max_steps\" = \"ten\"");
+    let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{bad_value}")).unwrap_err().to_string();
+    assert!(e.contains("curriculum[1].set.env.navigation.max_steps") && e.contains("stage `"), "{e}");
 }

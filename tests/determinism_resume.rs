@@ -63,7 +63,14 @@ fn resume_after_a_stop_matches_the_uninterrupted_run() {
     // Weights and optimizer state are identical too.
     let a = checkpoint::load(&full.checkpoint_path(3)).unwrap();
     let b = checkpoint::load(&resumed.checkpoint_path(3)).unwrap();
-    assert_eq!(a.meta, b.meta);
+    // The records (the metrics files' copies) hold wall-clock columns; their other columns
+    // were compared above, and each equals its run's files.
+    assert_eq!(a.meta.records["metrics.csv"], std::fs::read_to_string(full.metrics_path()).unwrap());
+    assert_eq!(b.meta.records["metrics.csv"], std::fs::read_to_string(resumed.metrics_path()).unwrap());
+    let (mut ma, mut mb) = (a.meta.clone(), b.meta.clone());
+    ma.records.clear();
+    mb.records.clear();
+    assert_eq!(ma, mb);
     for name in ["actors.shared.lstm.weight_hh_l0", "critic.out.weight", "adam.actors.shared.fc.weight.v"] {
         let x = a.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let y = b.get(name).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();

@@ -26,7 +26,7 @@ enum Command {
         /// Continue the run in this directory from its newest checkpoint.
         #[arg(long, conflicts_with = "scenario")]
         resume: Option<PathBuf>,
-        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.* fields and output.keep_checkpoints).
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.iterations, run.eval_episodes, run.eval_every, run.threads, run.non_finite and output.keep_checkpoints).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
         /// Run directory to create (default: output.dir/output.name).
@@ -298,18 +298,26 @@ fn train(
         }
         (None, Some(path)) => {
             let dir = RunDir::open(path)?;
+            if dir.usable_checkpoint()?.is_none() {
+                let rows =
+                    std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
+                bail!(
+                    "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but nothing in {}); \
+                     start the run again with `macrpo train {} --out NEW_DIR`",
+                    dir.path.display(),
+                    dir.path.join("checkpoints").display(),
+                    dir.path.join("scenario.toml").display()
+                );
+            }
             if !overrides.is_empty() {
-                let allowed = |o: &&String| {
-                    let o = o.trim_start();
-                    o.starts_with("run.") || o.starts_with("output.keep_checkpoints")
-                };
-                if let Some(bad) = overrides.iter().find(|o| !allowed(o)) {
-                    bail!(
-                        "--set {bad}: only run.* fields (and output.keep_checkpoints) can change when resuming (the rest would change the run, or where it is)"
-                    );
-                }
                 let file = dir.path.join("scenario.toml");
-                let (_, text) = dir.scenario()?;
+                let (resolved, text) = dir.scenario()?;
+                for o in overrides {
+                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                    if let Some(why) = resume_refusal(key, &resolved) {
+                        bail!("--set {o}: {key} cannot change when a run resumes: {why}");
+                    }
+                }
                 let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
                 run::write_atomic(&file, s.to_toml().as_bytes())?;
             }
@@ -385,6 +393,40 @@ fn train(
         );
     }
     Ok(0)
+}
+
+/// Why `key` may not be overridden when `s`'s run resumes (`None`: it may). Only fields that
+/// cannot change the run's outcome may: how long it goes on, how it is evaluated and watched,
+/// how many threads step its envs, how many checkpoints are kept.
+fn resume_refusal(key: &str, s: &scenario::Scenario) -> Option<String> {
+    let metric_promotion = s.curriculum.iter().any(|st| st.promote.as_ref().is_some_and(|p| !p.metric.is_empty()));
+    match key {
+        "run.iterations" | "run.threads" | "run.non_finite" | "output.keep_checkpoints" => None,
+        "run.eval_episodes" | "run.eval_every" if metric_promotion => Some(
+            "the scenario's curriculum promotes on an evaluation metric, so evaluations decide the run's stages".into(),
+        ),
+        "run.eval_episodes" | "run.eval_every" => None,
+        "run.seed" => {
+            Some("the seed fixes the evaluation episodes and began the run's random stream; start a new run".into())
+        }
+        "run.envs" | "run.steps_per_iteration" => Some(
+            "it changes what every later iteration collects, so the run would differ from the uninterrupted one".into(),
+        ),
+        "run.tensor_threads" => Some(
+            "the learner splits its sums by thread, so later numbers would differ from the uninterrupted run".into(),
+        ),
+        "output.dir" | "output.name" => {
+            Some("the run directory is where the run is; move the directory instead".into())
+        }
+        k if k.starts_with("env.") || k.starts_with("algorithm.") || k.starts_with("curriculum") => {
+            Some("it changes what is learned; start a new run (or add a curriculum stage)".into())
+        }
+        _ => Some(
+            "only run.iterations, run.eval_episodes, run.eval_every, run.threads, run.non_finite and \
+             output.keep_checkpoints can change on resume"
+                .into(),
+        ),
+    }
 }
 
 /// The first Ctrl-C raises `STOP` (the work in progress ends cleanly, saying `what`); a second

@@ -21,7 +21,7 @@ use std::sync::atomic::AtomicBool;
 
 /// Columns of `metrics.csv`. The `*_s` columns are wall-clock times; every other column is a
 /// deterministic function of the scenario, the seed and the thread counts.
-pub const METRIC_COLUMNS: [&str; 22] = [
+pub const METRIC_COLUMNS: [&str; 24] = [
     "iteration",
     "env_steps",
     "eval_episodes",
@@ -44,7 +44,16 @@ pub const METRIC_COLUMNS: [&str; 22] = [
     "update_s",
     "eval_s",
     "stage",
+    "discarded_episodes",
+    "skipped_steps",
 ];
+
+/// The file name of the metrics table.
+pub const METRICS_FILE: &str = "metrics.csv";
+/// The file name of the env's evaluation metrics.
+pub const EVAL_METRICS_FILE: &str = "eval_metrics.csv";
+/// Columns of `eval_metrics.csv`.
+pub const EVAL_METRIC_COLUMNS: [&str; 4] = ["iteration", "name", "mean", "episodes"];
 
 /// A run directory.
 #[derive(Debug, Clone)]
@@ -128,11 +137,43 @@ impl RunDir {
         Ok(out)
     }
 
-    /// The newest checkpoint.
+    /// The newest checkpoint file (loadable or not).
     pub fn latest_checkpoint(&self) -> Result<Option<PathBuf>> {
         Ok(self.checkpoints()?.pop().map(|(_, p)| p))
     }
 
+    /// The newest checkpoint that loads, newest first. Every newer one that does not load is
+    /// renamed to `<name>.damaged` (kept, out of the way) with a warning saying why. `Ok(None)`:
+    /// the directory has no checkpoint file at all; a directory whose checkpoints are all
+    /// damaged is an error that lists them.
+    pub fn usable_checkpoint(&self) -> Result<Option<checkpoint::Loaded>> {
+        let all = self.checkpoints()?;
+        if all.is_empty() {
+            return Ok(None);
+        }
+        let mut damaged: Vec<(PathBuf, String)> = Vec::new();
+        for (_, p) in all.iter().rev() {
+            match checkpoint::load(p) {
+                Ok(loaded) => {
+                    for (bad, why) in &damaged {
+                        set_aside(bad, why)?;
+                    }
+                    return Ok(Some(loaded));
+                }
+                Err(e) => damaged.push((p.clone(), e.to_string())),
+            }
+        }
+        let list: Vec<String> = damaged.iter().map(|(_, why)| format!("  {why}")).collect();
+        bail!(
+            "no checkpoint in {} loads ({} found, all damaged):\n{}",
+            self.path.join("checkpoints").display(),
+            damaged.len(),
+            list.join("\n")
+        )
+    }
+
+    /// Removes all but the newest `keep` checkpoints. Called only after the newest one was
+    /// read back, so the newest loadable checkpoint is never removed.
     fn prune(&self, keep: usize) -> Result<()> {
         let all = self.checkpoints()?;
         if all.len() > keep {
@@ -145,33 +186,26 @@ impl RunDir {
 
     /// Path of the metrics file.
     pub fn metrics_path(&self) -> PathBuf {
-        self.path.join("metrics.csv")
-    }
-
-    /// Drops metric rows after `iteration` (they belong to work a resume redoes).
-    fn truncate_metrics(&self, iteration: usize) -> Result<()> {
-        truncate_rows(&self.metrics_path(), iteration)?;
-        truncate_rows(&self.eval_metrics_path(), iteration)
+        self.path.join(METRICS_FILE)
     }
 
     /// Path of the env's evaluation metrics, one row per (iteration, metric):
     /// `iteration,name,mean,episodes` (e.g. the left turn's success rate).
     pub fn eval_metrics_path(&self) -> PathBuf {
-        self.path.join("eval_metrics.csv")
+        self.path.join(EVAL_METRICS_FILE)
     }
+}
 
-    fn append_eval_metrics(&self, r: &IterationReport) -> Result<()> {
-        let Some(eval) = &r.eval else { return Ok(()) };
-        if eval.metrics.is_empty() {
-            return Ok(());
-        }
-        let mut w = append_csv(&self.eval_metrics_path(), &["iteration", "name", "mean", "episodes"])?;
-        for (name, mean, episodes) in &eval.metrics {
-            w.write_record([r.iteration.to_string(), name.clone(), format!("{mean}"), episodes.to_string()])?;
-        }
-        w.flush()?;
-        Ok(())
-    }
+/// Renames a checkpoint that does not load to `<name>.damaged`, saying so.
+fn set_aside(path: &Path, why: &str) -> Result<()> {
+    let mut aside = path.as_os_str().to_owned();
+    aside.push(".damaged");
+    std::fs::rename(path, &aside).with_context(|| format!("moving {} aside", path.display()))?;
+    eprintln!(
+        "warning: {why}; it is kept as {} and the run resumes from an older checkpoint",
+        Path::new(&aside).display()
+    );
+    Ok(())
 }
 
 /// `s` as it reads from a run directory `dir`: every file it names is copied into `dir` (a
@@ -230,36 +264,101 @@ fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     Ok(moved)
 }
 
-/// A CSV writer appending to `path`, which gets the `header` row when it is new.
-fn append_csv(path: &Path, header: &[&str]) -> Result<csv::Writer<std::fs::File>> {
-    let new = !path.exists();
-    let file = std::fs::OpenOptions::new()
+/// One CSV record as a line (quoted where needed, ending in a newline).
+fn csv_line<I: AsRef<[u8]>>(fields: impl IntoIterator<Item = I>) -> Result<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(fields)?;
+    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("writing a CSV row: {e}"))?;
+    Ok(String::from_utf8(bytes)?)
+}
+
+/// Appends `text` to `path` and syncs it to disk.
+fn append_synced(path: &Path, text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(path)
         .with_context(|| format!("opening {}", path.display()))?;
-    let mut w = csv::Writer::from_writer(file);
-    if new {
-        w.write_record(header)?;
-    }
-    Ok(w)
+    f.write_all(text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    f.sync_data().with_context(|| format!("syncing {}", path.display()))?;
+    Ok(())
 }
 
-/// Drops the rows of a CSV whose first column (an iteration) is after `iteration`.
-fn truncate_rows(path: &Path, iteration: usize) -> Result<()> {
-    if !path.exists() {
-        return Ok(());
-    }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+/// The header and the rows of CSV `text` whose first column (an iteration) is at most
+/// `iteration`, and whether rows after it were dropped.
+fn rows_up_to(text: &str, iteration: usize) -> (String, bool) {
     let mut kept = String::new();
-    for (n, line) in text.lines().enumerate() {
-        let it = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
-        if n == 0 || it.is_some_and(|i| i <= iteration) {
-            kept.push_str(line);
-            kept.push('\n');
+    let mut dropped = false;
+    for (n, line) in text.split_inclusive('\n').enumerate() {
+        let it = line.split(',').next().and_then(|v| v.trim_end().parse::<usize>().ok());
+        match it {
+            Some(i) if n > 0 && i > iteration => dropped = true,
+            _ => kept.push_str(line),
         }
     }
-    write_atomic(path, kept.as_bytes())
+    (kept, dropped)
+}
+
+/// What is wrong with `found` (a record file as read) against `want` (the checkpoint's copy):
+/// `None` when `found` is `want` cut at a row boundary after its header (the rows of the
+/// checkpoint's iteration were not appended yet when the run was killed).
+fn damage(found: &str, want: &str) -> Option<String> {
+    if want.starts_with(found) && found.ends_with('\n') && found.lines().next() == want.lines().next() {
+        return None;
+    }
+    let (mut f, mut w) = (found.split_inclusive('\n'), want.split_inclusive('\n'));
+    for row in 0.. {
+        match (f.next(), w.next()) {
+            (Some(a), Some(b)) if a == b => {}
+            (None, _) if row == 0 => return Some("it is empty".into()),
+            (Some(a), Some(_)) if row == 0 => {
+                let a = a.trim_end();
+                let shown: String = a.chars().take(40).collect();
+                let more = if shown.len() < a.len() { "..." } else { "" };
+                return Some(format!("its first line `{shown}{more}` is not the header"));
+            }
+            (Some(a), Some(b)) if !a.ends_with('\n') && b.starts_with(a) => {
+                return Some(format!("it is cut short inside line {}", row + 1));
+            }
+            (Some(_), Some(_)) => return Some(format!("line {} differs from the checkpoint's copy", row + 1)),
+            (Some(_), None) => return Some(format!("it has lines after line {row} that no iteration wrote")),
+            (None, _) => return Some(format!("it ends after line {row}")),
+        }
+    }
+    None
+}
+
+/// Checks a record file of a run resumed from a checkpoint that kept no copy of it (written
+/// by a version before records): the header, and for `metrics.csv` one row per iteration
+/// `1..=iteration` in order.
+fn check_legacy_record(name: &str, text: &str, header: &[&str], iteration: usize) -> std::result::Result<(), String> {
+    let mut lines = text.lines();
+    let first = lines.next().unwrap_or("");
+    if !first.starts_with("iteration,") {
+        return Err(if text.is_empty() { "it is empty".into() } else { format!("its header `{first}` is missing") });
+    }
+    if name == METRICS_FILE {
+        let columns: Vec<&str> = first.split(',').collect();
+        if let Some(unknown) = columns.iter().find(|c| !header.contains(c)) {
+            return Err(format!("its header names an unknown column `{unknown}`"));
+        }
+        let mut expected = 1;
+        for (n, line) in lines.enumerate() {
+            let it = line.split(',').next().and_then(|v| v.parse::<usize>().ok());
+            if it != Some(expected) || line.split(',').count() != columns.len() {
+                return Err(format!("line {} is not the complete row of iteration {expected}", n + 2));
+            }
+            expected += 1;
+        }
+        if expected != iteration + 1 {
+            return Err(format!(
+                "it ends with iteration {} but the checkpoint is after iteration {iteration}",
+                expected - 1
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl RunDir {
@@ -277,43 +376,130 @@ impl RunDir {
         write_atomic(&self.metrics_mcap_path(), &bytes)
     }
 
-    fn append_metrics(&self, r: &IterationReport, stage: usize) -> Result<()> {
-        let mut w = append_csv(&self.metrics_path(), &METRIC_COLUMNS)?;
-        let e = r.eval.clone().unwrap_or_default();
-        let (em, es, emin, emax) =
-            if r.eval.is_some() { (e.mean, e.std, e.min, e.max) } else { (f64::NAN, f64::NAN, f64::NAN, f64::NAN) };
-        let u = &r.update;
-        let row: Vec<String> = [
-            r.iteration as f64,
-            r.env_steps as f64,
-            e.episodes as f64,
-            em,
-            es,
-            emin,
-            emax,
-            r.train_score,
-            u.actor_loss,
-            u.critic_loss,
-            u.entropy,
-            u.approx_kl,
-            u.clip_fraction,
-            u.actor_grad_norm,
-            u.critic_grad_norm,
-            r.actor_lr,
-            r.critic_lr,
-            r.rollout_s,
-            r.advantage_s,
-            r.update_s,
-            r.eval_s,
-            stage as f64,
-        ]
-        .iter()
-        .map(|v| format!("{v}"))
-        .collect();
-        w.write_record(&row)?;
-        w.flush()?;
+    /// Makes `metrics.csv` and `eval_metrics.csv` agree with the checkpoint `trainer` was
+    /// restored from (`checkpoint`): rows after its iteration are dropped (their work is
+    /// redone), and a file that is missing rows, cut short, emptied or otherwise changed is
+    /// rewritten from the checkpoint's copy, the damaged one kept beside it as
+    /// `<name>.damaged`. A checkpoint from before copies were kept adopts the files after
+    /// checking them; a damaged one then stops the resume, saying what is wrong.
+    fn reconcile_records(&self, trainer: &mut Trainer, checkpoint: &Path) -> Result<()> {
+        let k = trainer.iteration;
+        for (name, header) in [(METRICS_FILE, &METRIC_COLUMNS[..]), (EVAL_METRICS_FILE, &EVAL_METRIC_COLUMNS[..])] {
+            let path = self.path.join(name);
+            let found = match std::fs::read_to_string(&path) {
+                Ok(t) => Some(t),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+                Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+            };
+            match trainer.records.get(name) {
+                Some(want) => {
+                    let missing = found.is_none();
+                    let found = found.unwrap_or_default();
+                    if found == *want {
+                        continue;
+                    }
+                    let (kept, _) = rows_up_to(&found, k);
+                    let what = if missing { Some("it is missing".to_string()) } else { damage(&kept, want) };
+                    if let Some(what) = what {
+                        let mut aside = path.as_os_str().to_owned();
+                        aside.push(".damaged");
+                        if !found.is_empty() {
+                            std::fs::write(&aside, &found).with_context(|| format!("writing {:?}", aside))?;
+                        }
+                        eprintln!(
+                            "warning: {} was damaged ({what}); rewritten from checkpoint {}{}",
+                            path.display(),
+                            checkpoint.display(),
+                            if found.is_empty() {
+                                String::new()
+                            } else {
+                                format!(", the damaged file kept as {}", Path::new(&aside).display())
+                            }
+                        );
+                    }
+                    write_atomic(&path, want.as_bytes())?;
+                }
+                None => {
+                    let text = match found {
+                        Some(t) => rows_up_to(&t, k).0,
+                        None if k == 0 || name == EVAL_METRICS_FILE => csv_line(header)?,
+                        None => String::new(),
+                    };
+                    let text = if text.is_empty() && name == EVAL_METRICS_FILE { csv_line(header)? } else { text };
+                    if let Err(what) = check_legacy_record(name, &text, header, k) {
+                        bail!(
+                            "cannot resume {}: {} is damaged ({what}), and checkpoint {} was written by a version that \
+                             kept no copy of it to repair it from; restore the file, or start a new run",
+                            self.path.display(),
+                            path.display(),
+                            checkpoint.display()
+                        );
+                    }
+                    write_atomic(&path, text.as_bytes())?;
+                    trainer.records.insert(name.to_string(), text);
+                }
+            }
+        }
         Ok(())
     }
+
+    /// The rows an iteration adds to `metrics.csv` and `eval_metrics.csv`, in the columns of
+    /// the run's header (a run begun by an older version keeps its own columns).
+    fn rows_of(&self, trainer: &Trainer, r: &IterationReport, stage: usize) -> Result<[String; 2]> {
+        let header = trainer.records.get(METRICS_FILE).and_then(|t| t.lines().next()).unwrap_or("");
+        let values = metric_values(r, stage);
+        let fields = header
+            .split(',')
+            .map(|c| values.iter().find(|(name, _)| *name == c).map_or_else(String::new, |(_, v)| format!("{v}")));
+        let metrics = csv_line(fields)?;
+        let mut eval = String::new();
+        if let Some(e) = &r.eval {
+            for (name, mean, episodes) in &e.metrics {
+                eval.push_str(&csv_line([
+                    r.iteration.to_string(),
+                    name.clone(),
+                    format!("{mean}"),
+                    episodes.to_string(),
+                ])?);
+            }
+        }
+        Ok([metrics, eval])
+    }
+}
+
+/// The numbers of an iteration's `metrics.csv` row, by column.
+fn metric_values(r: &IterationReport, stage: usize) -> Vec<(&'static str, f64)> {
+    let e = r.eval.clone().unwrap_or_default();
+    let (em, es, emin, emax) =
+        if r.eval.is_some() { (e.mean, e.std, e.min, e.max) } else { (f64::NAN, f64::NAN, f64::NAN, f64::NAN) };
+    let u = &r.update;
+    let values = [
+        r.iteration as f64,
+        r.env_steps as f64,
+        e.episodes as f64,
+        em,
+        es,
+        emin,
+        emax,
+        r.train_score,
+        u.actor_loss,
+        u.critic_loss,
+        u.entropy,
+        u.approx_kl,
+        u.clip_fraction,
+        u.actor_grad_norm,
+        u.critic_grad_norm,
+        r.actor_lr,
+        r.critic_lr,
+        r.rollout_s,
+        r.advantage_s,
+        r.update_s,
+        r.eval_s,
+        stage as f64,
+        r.discarded_episodes as f64,
+        r.update.skipped_steps() as f64,
+    ];
+    METRIC_COLUMNS.into_iter().zip(values).collect()
 }
 
 /// A scenario's curriculum rules applied to a run's position in it ([`CurriculumState`], kept
@@ -353,6 +539,34 @@ impl Curriculum<'_> {
         trainer
             .replace_envs(&*make)
             .with_context(|| format!("entering curriculum {}", self.label(&trainer.curriculum)))?;
+        Ok(())
+    }
+
+    /// Checks every stage before training: its settings parse (the scenario parser already
+    /// did, naming the stage) and its env has the agents, groups and spaces of the run's, so
+    /// that no stage fails hours into a run. Builds one env per stage that changes env
+    /// settings.
+    pub fn check_stages(&self, trainer: &Trainer) -> Result<()> {
+        for (k, stage) in self.scenario.curriculum.iter().enumerate() {
+            if stage.set.is_empty() {
+                continue;
+            }
+            let state = CurriculumState { stage: k, ..Default::default() };
+            let label = self.label(&state);
+            let staged = self.settings(&state)?;
+            let env = staged.env_factory()?(0).with_context(|| format!("checking curriculum {label}"))?;
+            let (spec, run) = (env.spec(), trainer.spec());
+            let plan = GroupPlan::resolve(spec, &trainer.algo)?;
+            if spec.agents != run.agents || plan != trainer.learner.plan {
+                bail!(
+                    "{}: curriculum {label} changes the agents or spaces of env `{}`: it has {}, the run {}",
+                    self.file.display(),
+                    run.name,
+                    plan.describe(&spec.agents),
+                    trainer.learner.plan.describe(&run.agents)
+                );
+            }
+        }
         Ok(())
     }
 
@@ -466,9 +680,15 @@ pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
     Ok(Trainer::new(s.algorithm.clone(), s.run.clone(), &*make)?)
 }
 
-/// Trains the run in `dir` until `run.iterations` are done or `stop` is raised, writing a
-/// checkpoint and a metrics row after every iteration. With an existing checkpoint it
-/// resumes from the newest one. `on_iteration` sees every report (progress display).
+/// Trains the run in `dir` until `run.iterations` are done or `stop` is raised. With a
+/// checkpoint it resumes from the newest one that loads (see [`RunDir::usable_checkpoint`]);
+/// without one it starts afresh, unless the directory holds metrics of earlier iterations.
+///
+/// Every iteration, in this order: its rows go into the trainer's records, the checkpoint is
+/// written (atomically) and read back, the rows are appended to the CSV files and synced, then
+/// older checkpoints are pruned. A kill anywhere leaves a checkpoint whose records hold every
+/// row up to it; the resume puts the files back in step with it. `on_iteration` sees every
+/// report (progress display).
 pub fn train(
     dir: &RunDir,
     stop: &AtomicBool,
@@ -477,23 +697,45 @@ pub fn train(
     let (s, _) = dir.scenario()?;
     let resolved = s.to_toml();
     let scenario_file = dir.path.join("scenario.toml");
+    let curriculum = Curriculum { scenario: &s, file: &scenario_file };
     let mut trainer = trainer_for(&s).with_context(|| format!("making the envs of {}", scenario_file.display()))?;
-    let fresh = match dir.latest_checkpoint()? {
-        Some(p) => {
-            let loaded = checkpoint::load(&p)?;
-            trainer.restore(&loaded).with_context(|| format!("restoring {}", p.display()))?;
-            dir.truncate_metrics(trainer.iteration)?;
+    let fresh = match dir.usable_checkpoint()? {
+        Some(loaded) => {
+            trainer.restore(&loaded).with_context(|| format!("restoring {}", loaded.path().display()))?;
+            dir.reconcile_records(&mut trainer, loaded.path())?;
+            dir.write_metrics_mcap()?;
             false
         }
-        None => true,
+        None => {
+            let rows = std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
+            if rows > 0 {
+                bail!(
+                    "{} holds {rows} rows of metrics but no checkpoint (the checkpoints directory is empty): \
+                     it cannot continue; start a new run",
+                    dir.path.display()
+                );
+            }
+            true
+        }
     };
-    let curriculum = Curriculum { scenario: &s, file: &scenario_file };
-    if fresh && !s.curriculum.is_empty() {
-        trainer.curriculum.label = curriculum.label(&trainer.curriculum);
+    curriculum.check_stages(&trainer)?;
+    if fresh {
+        if !s.curriculum.is_empty() {
+            trainer.curriculum.label = curriculum.label(&trainer.curriculum);
+        }
+        trainer.records =
+            [(METRICS_FILE, csv_line(METRIC_COLUMNS)?), (EVAL_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?)]
+                .into_iter()
+                .map(|(n, t)| (n.to_string(), t))
+                .collect();
     }
     curriculum.enter(&mut trainer)?;
     if fresh {
-        trainer.save(&dir.checkpoint_path(0), &resolved)?;
+        save_checked(dir, &trainer, &resolved)?;
+        for (name, text) in &trainer.records {
+            write_atomic(&dir.path.join(name), text.as_bytes())?;
+        }
+        dir.write_metrics_mcap()?;
     }
     let mut reports = Vec::new();
     let mut interrupted = false;
@@ -509,9 +751,24 @@ pub fn train(
                 } else {
                     trainer.curriculum = state;
                 }
-                trainer.save(&dir.checkpoint_path(trainer.iteration), &resolved)?;
-                dir.append_metrics(&report, trained_in)?;
-                dir.append_eval_metrics(&report)?;
+                let skipped = report.update.skipped_steps();
+                if skipped > 0 {
+                    eprintln!(
+                        "warning: iteration {}: {skipped} of the update's optimizer steps skipped: their loss or \
+                         gradients were not finite (actor {}, critic {})",
+                        report.iteration, report.update.skipped_actor_steps, report.update.skipped_critic_steps
+                    );
+                }
+                let rows = dir.rows_of(&trainer, &report, trained_in)?;
+                for (name, row) in [METRICS_FILE, EVAL_METRICS_FILE].into_iter().zip(&rows) {
+                    trainer.records.entry(name.to_string()).or_default().push_str(row);
+                }
+                save_checked(dir, &trainer, &resolved)?;
+                for (name, row) in [METRICS_FILE, EVAL_METRICS_FILE].into_iter().zip(&rows) {
+                    if !row.is_empty() {
+                        append_synced(&dir.path.join(name), row)?;
+                    }
+                }
                 dir.write_metrics_mcap()?;
                 dir.prune(s.output.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
@@ -533,6 +790,22 @@ pub fn train(
         reports,
         checkpoint: dir.checkpoint_path(trainer.iteration),
     })
+}
+
+/// Writes the trainer's checkpoint and reads it back: only a checkpoint that loads lets older
+/// ones be pruned. A network that went non-finite is an error and writes nothing.
+fn save_checked(dir: &RunDir, trainer: &Trainer, resolved: &str) -> Result<()> {
+    let path = dir.checkpoint_path(trainer.iteration);
+    trainer.save(&path, resolved).with_context(|| {
+        let newest = dir.latest_checkpoint().ok().flatten();
+        format!(
+            "saving iteration {}; the run stops here, its newest checkpoint is {}",
+            trainer.iteration,
+            newest.map_or_else(|| "none".into(), |p| p.display().to_string())
+        )
+    })?;
+    checkpoint::load(&path).with_context(|| format!("reading back the checkpoint just written, {}", path.display()))?;
+    Ok(())
 }
 
 /// `scenario`'s evaluation with its env driven by the env kind's baseline controller `name`

@@ -278,12 +278,46 @@ fn located(file: &Path, text: &str, offset: Option<usize>, field: String, messag
 /// Parses and validates scenario `text` read from `file`; relative paths in it are relative to
 /// the file's directory.
 pub fn parse(file: &Path, text: &str) -> Result<Scenario, ScenarioError> {
-    parse_in(file, &base_dir(file), text)
+    let s = parse_in(file, &base_dir(file), text)?;
+    check_stages(file, text, &s)?;
+    Ok(s)
 }
 
 /// Like [`parse`], with relative paths relative to `base` (the file is only named in messages).
 pub fn parse_relative_to(file: &Path, base: &Path, text: &str) -> Result<Scenario, ScenarioError> {
-    parse_in(file, base, text)
+    let s = parse_in(file, base, text)?;
+    check_stages(file, text, &s)?;
+    Ok(s)
+}
+
+/// Every curriculum stage's settings, checked when the file is read rather than when a run
+/// enters the stage: an error is located at the stage's `set` key in `text`.
+fn check_stages(file: &Path, text: &str, s: &Scenario) -> Result<(), ScenarioError> {
+    for (k, stage) in s.curriculum.iter().enumerate() {
+        let Err(e) = stage_scenario(file, s, k) else { continue };
+        let key = stage
+            .set
+            .keys()
+            .find(|key| e.field.starts_with(key.as_str()) || (!e.field.is_empty() && key.starts_with(&e.field)))
+            .or_else(|| stage.set.keys().next())
+            .cloned()
+            .unwrap_or_default();
+        // The key inside the k-th `[[curriculum]]` table of the file, when it can be found.
+        let offset = text
+            .match_indices("[[curriculum]]")
+            .nth(k)
+            .and_then(|(start, _)| text[start..].find(key.as_str()).map(|o| start + o));
+        let (line, column) = offset.map_or((0, 0), |o| line_col(text, o));
+        let inner = if e.field.is_empty() { String::new() } else { format!("`{}`: ", e.field) };
+        return Err(ScenarioError {
+            file: file.to_path_buf(),
+            line,
+            column,
+            field: format!("curriculum[{k}].set.{key}"),
+            message: format!("stage `{}`: {inner}{}", stage.name, e.message),
+        });
+    }
+    Ok(())
 }
 
 fn base_dir(file: &Path) -> PathBuf {

@@ -65,9 +65,36 @@ fn train_then_eval_then_resume() {
     let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "run.iterations=2"]);
     assert_eq!(code, 0, "{err}");
     assert!(run.join("checkpoints/iter-000002.safetensors").exists());
-    let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "algorithm.beta=0"]);
+    // Fields that would change the run's outcome are refused on resume, each with its reason,
+    // and the resolved scenario is left as it was.
+    let before = std::fs::read_to_string(run.join("scenario.toml")).unwrap();
+    for (set, why) in [
+        ("algorithm.beta=0", "changes what is learned"),
+        ("env.navigation.max_steps=10", "changes what is learned"),
+        ("run.seed=7", "the seed fixes the evaluation episodes"),
+        ("run.envs=3", "changes what every later iteration collects"),
+        ("run.steps_per_iteration=10", "changes what every later iteration collects"),
+        ("run.tensor_threads=1", "splits its sums by thread"),
+        ("output.name=x", "move the directory instead"),
+        ("run.bogus=1", "only run.iterations, run.eval_episodes"),
+    ] {
+        let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", set, "--set", "run.iterations=3"]);
+        assert_eq!(code, 1, "{set}: {err}");
+        let key = set.split('=').next().unwrap();
+        assert!(err.contains(&format!("{key} cannot change when a run resumes")) && err.contains(why), "{set}: {err}");
+    }
+    assert_eq!(std::fs::read_to_string(run.join("scenario.toml")).unwrap(), before);
+    assert!(!run.join("checkpoints/iter-000003.safetensors").exists());
+    // A run directory whose checkpoints are gone does not start again from iteration 0.
+    for entry in std::fs::read_dir(run.join("checkpoints")).unwrap() {
+        std::fs::remove_file(entry.unwrap().path()).unwrap();
+    }
+    let (code, _, err) = macrpo(&["train", "--resume", run_s]);
     assert_eq!(code, 1);
-    assert!(err.contains("only run.* fields"), "{err}");
+    assert!(
+        err.contains("cannot resume") && err.contains("no checkpoint") && err.contains("2 rows of metrics"),
+        "{err}"
+    );
     let (code, _, err) = macrpo(&["eval", dir.path().join("nothing").to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.contains("nothing"), "{err}");

@@ -209,6 +209,48 @@ fn a_hung_worker_is_killed_after_its_reply_timeout_restarted_and_training_goes_o
     assert!(started.elapsed() < Duration::from_secs(600), "the hang was waited out");
 }
 
+/// The sum of a metrics.csv column over its rows.
+fn column_sum(run: &Path, column: &str) -> f64 {
+    let mut r = csv::Reader::from_path(run.join("metrics.csv")).unwrap();
+    let k = r.headers().unwrap().iter().position(|h| h == column).unwrap();
+    r.records().map(|rec| rec.unwrap()[k].parse::<f64>().unwrap()).sum()
+}
+
+#[test]
+fn a_nan_reward_from_a_python_env_discards_its_episode_or_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = faulty_scenario(dir.path(), "nan_at = 15", 3);
+    let out = dir.path().join("discard");
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("agent agent_0: reward is NaN at step 15 of its episode; the episode is discarded"), "{err}");
+    assert_eq!(metric_rows(&out), 3);
+    assert_eq!(column_sum(&out, "discarded_episodes"), 2.0, "one episode of each training env");
+    let out = dir.path().join("stop");
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap(), "--set", "run.non_finite=stop"], &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("agent agent_0: reward is NaN at step 15 of its episode"), "{err}");
+    assert_eq!(metric_rows(&out), 0);
+    assert_eq!(checkpoints(&out), ["iter-000000.safetensors"], "the run's start is kept");
+}
+
+#[test]
+fn a_corrupt_frame_restarts_the_worker_and_training_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let flag = dir.path().join("corrupted-once");
+    let sc = faulty_scenario(dir.path(), &format!("corrupt_at = 12\ncorrupt_flag = \"{}\"", flag.display()), 3);
+    let out = dir.path().join("run");
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(flag.exists(), "no frame was corrupted");
+    assert!(
+        err.contains("env worker 0 sent a corrupt frame (bad frame length") && err.contains("restarting it"),
+        "{err}"
+    );
+    assert_eq!(metric_rows(&out), 3);
+    assert!(column_sum(&out, "discarded_episodes") >= 1.0);
+}
+
 #[test]
 fn a_missing_module_venv_or_worker_is_a_one_line_fix() {
     let dir = tempfile::tempdir().unwrap();

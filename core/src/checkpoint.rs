@@ -46,6 +46,11 @@ pub struct CheckpointMeta {
     /// Where the run is in its scenario's curriculum.
     #[serde(default)]
     pub curriculum: CurriculumState,
+    /// Text files the driver of the run keeps in step with its checkpoints, by file name, as
+    /// they were after this iteration (the CLI: `metrics.csv` and `eval_metrics.csv`, so that
+    /// a resume can tell a damaged one and rewrite it). Empty before it was stored.
+    #[serde(default)]
+    pub records: std::collections::BTreeMap<String, String>,
 }
 
 /// A group of agents sharing one actor, and what its networks read and write.
@@ -115,7 +120,10 @@ pub fn plan_of(groups: &[GroupMeta], algo: &AlgorithmConfig) -> Result<GroupPlan
         let slots =
             if g.slots.is_empty() && groups.len() == 1 { (0..g.agents.len()).collect() } else { g.slots.clone() };
         if slots.len() != g.agents.len() || slots.iter().any(|k| *k >= n || of_agent[*k] != usize::MAX) {
-            return Err(CoreError::Checkpoint(format!("group `{}`: its agent slots {slots:?} do not fit", g.name)));
+            return Err(CoreError::Checkpoint(format!(
+                "metadata `macrpo`, field `groups`: group `{}`: its agent slots {slots:?} do not fit",
+                g.name
+            )));
         }
         slots.iter().for_each(|k| of_agent[*k] = i);
         let actor = algo.groups.actor.get(&g.name).cloned().unwrap_or_default();
@@ -129,7 +137,7 @@ pub fn plan_of(groups: &[GroupMeta], algo: &AlgorithmConfig) -> Result<GroupPlan
         });
     }
     if specs.is_empty() {
-        return Err(CoreError::Checkpoint("no agent groups".into()));
+        return Err(CoreError::Checkpoint("metadata `macrpo`, field `groups`: no agent groups".into()));
     }
     Ok(GroupPlan { groups: specs, of_agent, roles: algo.groups.by != crate::groups::Grouping::PerAgent })
 }
@@ -205,7 +213,7 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
     let legacy = loaded.meta.format < 3;
     if legacy && learner.actors.len() != 1 {
         return Err(CoreError::Checkpoint(format!(
-            "{}: format {} holds one shared actor, the scenario trains {} groups",
+            "{}: metadata `macrpo`, field `format`: format {} holds one shared actor, the scenario trains {} groups",
             loaded.path.display(),
             loaded.meta.format,
             learner.actors.len()
@@ -222,7 +230,8 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
             learner.plan.groups.iter().map(|g| (g.name.as_str(), g.agents.as_slice(), g.obs_dim, g.head)).collect();
         if stored != now {
             return Err(CoreError::Checkpoint(format!(
-                "{}: its agent groups {:?} are not the scenario's {:?} (name, agent slots, observation width, head)",
+                "{}: metadata `macrpo`, field `groups`: its agent groups {:?} are not the scenario's {:?} \
+                 (name, agent slots, observation width, head)",
                 loaded.path.display(),
                 stored,
                 now
@@ -236,16 +245,26 @@ pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
             (format!("actors.{}", a.name), format!("adam.actors.{}", a.name))
         };
         set(&weights, a.opt.params())?;
-        a.opt.load_state(&adam, &get)?;
+        a.opt.load_state(&adam, &get).map_err(|e| naming_file(loaded, e))?;
         a.opt.step = match loaded.meta.groups.iter().find(|m| m.name == a.name) {
             Some(m) if !legacy => m.adam_step,
             _ => loaded.meta.actor_adam_step,
         };
     }
     set("critic", learner.critic_opt.params())?;
-    learner.critic_opt.load_state("adam.critic", &get)?;
+    learner.critic_opt.load_state("adam.critic", &get).map_err(|e| naming_file(loaded, e))?;
     learner.critic_opt.step = loaded.meta.critic_adam_step;
     Ok(())
+}
+
+/// `e` with the checkpoint's path in front, when it does not name it yet.
+fn naming_file(loaded: &Loaded, e: CoreError) -> CoreError {
+    match e {
+        CoreError::Checkpoint(m) if !m.starts_with(&loaded.path.display().to_string()) => {
+            CoreError::Checkpoint(format!("{}: {m}", loaded.path.display()))
+        }
+        e => e,
+    }
 }
 
 /// The groups a checkpoint stores as a plan under `algo` (the checkpoint's scenario's
@@ -257,8 +276,7 @@ pub fn stored_plan(loaded: &Loaded, algo: &AlgorithmConfig) -> Result<Option<Gro
     }
     match plan_of(&loaded.meta.groups, algo) {
         Ok(plan) => Ok(Some(plan)),
-        Err(CoreError::Checkpoint(m)) => Err(CoreError::Checkpoint(format!("{}: {m}", loaded.path.display()))),
-        Err(e) => Err(e),
+        Err(e) => Err(naming_file(loaded, e)),
     }
 }
 
@@ -282,6 +300,11 @@ pub struct Loaded {
 }
 
 impl Loaded {
+    /// The file it was read from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// The tensor `name`, or an error naming the file and the tensor.
     pub fn get(&self, name: &str) -> Result<Tensor> {
         self.tensors
@@ -291,12 +314,17 @@ impl Loaded {
     }
 }
 
-/// Writes `tensors` and `meta` to `path` atomically.
+/// Writes `tensors` and `meta` to `path` atomically; a tensor holding NaN or infinite numbers
+/// is [`CoreError::NonFiniteWeights`] and nothing is written.
 pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) -> Result<()> {
     let io = |e: std::io::Error| CoreError::Checkpoint(format!("{}: {e}", path.display()));
     let mut bytes: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::with_capacity(tensors.len());
     for (name, t) in tensors {
         let v: Vec<f32> = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+        if v.iter().any(|x| !x.is_finite()) {
+            // A network that went non-finite is never saved (it would be refused on load).
+            return Err(CoreError::NonFiniteWeights { tensor: name.clone(), iteration: meta.iteration });
+        }
         let raw: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
         bytes.push((name.clone(), raw, t.dims().to_vec()));
     }
@@ -331,23 +359,36 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
 pub fn load(path: &Path) -> Result<Loaded> {
     let err = |m: String| CoreError::Checkpoint(format!("{}: {m}", path.display()));
     let data = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    // Where a safetensors file's parts lie: an 8-byte header length, the JSON header, the data.
+    let declared = data.get(..8).map(|b| u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]));
+    let header_at = match declared {
+        Some(n) if n <= data.len() as u64 => format!("header (bytes 8..{})", 8 + n),
+        Some(n) => format!("header length (bytes 0..8: {n}, the file has {} bytes)", data.len()),
+        None => format!("header length (bytes 0..8: the file has {} bytes)", data.len()),
+    };
     let (_, header) = safetensors::SafeTensors::read_metadata(&data)
-        .map_err(|e| err(format!("not a safetensors checkpoint ({e})")))?;
+        .map_err(|e| err(format!("{header_at}: not a safetensors checkpoint ({e})")))?;
     let json = header
         .metadata()
         .as_ref()
         .and_then(|m| m.get("macrpo"))
-        .ok_or_else(|| err("no `macrpo` metadata: not a macrpo checkpoint".into()))?;
-    let mut meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| err(format!("bad metadata: {e}")))?;
+        .ok_or_else(|| err(format!("{header_at}: no `macrpo` metadata: not a macrpo checkpoint")))?;
+    let mut meta: CheckpointMeta =
+        serde_json::from_str(json).map_err(|e| err(format!("metadata `macrpo` (JSON): {e}")))?;
     match meta.format {
         FORMAT_VERSION | 2 => {}
         1 => meta.curriculum = legacy_curriculum(json),
-        other => return Err(err(format!("format {other} is not one this version reads (1 to {FORMAT_VERSION})"))),
+        other => {
+            return Err(err(format!(
+                "metadata `macrpo`, field `format`: {other} is not one this version reads (1 to {FORMAT_VERSION})"
+            )));
+        }
     }
-    let st = safetensors::SafeTensors::deserialize(&data).map_err(|e| err(e.to_string()))?;
+    let st =
+        safetensors::SafeTensors::deserialize(&data).map_err(|e| err(format!("{header_at}, tensor table: {e}")))?;
     let mut tensors = HashMap::new();
     for name in st.names() {
-        let view = st.tensor(name).map_err(|e| err(e.to_string()))?;
+        let view = st.tensor(name).map_err(|e| err(format!("tensor `{name}`: {e}")))?;
         if view.dtype() != safetensors::Dtype::F32 {
             return Err(err(format!("tensor `{name}` is not f32")));
         }
@@ -393,6 +434,7 @@ mod tests {
                 recent: vec![0.5],
                 label: "stage 3/3 x".into(),
             },
+            records: [("metrics.csv".to_string(), "iteration\n1\n".to_string())].into(),
         };
         save(&p, &[("actor.w".into(), t)], &meta).unwrap();
         let l = load(&p).unwrap();

@@ -17,6 +17,17 @@ pub enum CoreError {
     /// A checkpoint could not be written or read.
     #[error("checkpoint {0}")]
     Checkpoint(String),
+    /// A network or optimizer tensor holds NaN or infinite numbers, so it is not checkpointed.
+    #[error(
+        "after iteration {iteration}, tensor `{tensor}` holds NaN or infinite numbers; it was not checkpointed \
+         (lower the learning rates or `algorithm.max_grad_norm`, then resume from the newest checkpoint)"
+    )]
+    NonFiniteWeights {
+        /// The tensor's checkpoint name.
+        tensor: String,
+        /// Completed iterations when it was found.
+        iteration: usize,
+    },
     /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
     #[error("fused kernel: {0}")]
     Kernel(String),

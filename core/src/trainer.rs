@@ -13,7 +13,7 @@ use crate::ppo::{Learner, UpdateStats};
 use crate::rollout::{self, ActorRef};
 use crate::{CoreError, Result};
 use candle_core::DType;
-use macrpo_env::{FieldError, MultiAgentEnv, VecEnv};
+use macrpo_env::{FieldError, MultiAgentEnv, NonFinitePolicy, VecEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -44,6 +44,10 @@ pub struct RunConfig {
     /// ops read the same number). 0 = one per core, the default (BENCHMARKS.md has the update's
     /// time on 1 and 2 threads). Same thread count, same results.
     pub tensor_threads: usize,
+    /// What a NaN or infinite reward or observation from the simulator does: `discard` warns
+    /// (naming the env, agent and step) and discards the episode like one whose worker died,
+    /// counted in `metrics.csv`'s `discarded_episodes`; `stop` stops the run with that message.
+    pub non_finite: NonFinitePolicy,
 }
 
 impl Default for RunConfig {
@@ -57,6 +61,7 @@ impl Default for RunConfig {
             eval_every: 1,
             threads: 0,
             tensor_threads: 0,
+            non_finite: NonFinitePolicy::Discard,
         }
     }
 }
@@ -210,6 +215,9 @@ pub struct Trainer {
     /// Where the run is in its scenario's curriculum (kept by whoever drives the run, saved in
     /// and restored from checkpoints).
     pub curriculum: CurriculumState,
+    /// Text files kept in step with the checkpoints, by name (kept by whoever drives the run:
+    /// [`CheckpointMeta::records`]).
+    pub records: std::collections::BTreeMap<String, String>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -232,13 +240,21 @@ fn envs_in(indices: std::ops::Range<usize>, make_env: EnvFactory<'_>) -> Result<
     Ok(VecEnv::new(envs)?)
 }
 
+/// The training envs (`0..run.envs`) and evaluation envs of `run`, with its non-finite policy.
+fn run_envs(run: &RunConfig, make_env: EnvFactory<'_>) -> Result<(VecEnv, VecEnv)> {
+    let mut envs = envs_in(0..run.envs, make_env)?;
+    let mut eval = eval_envs(run, make_env)?;
+    envs.set_non_finite(run.non_finite);
+    eval.set_non_finite(run.non_finite);
+    Ok((envs, eval))
+}
+
 impl Trainer {
     /// A new run: fresh networks seeded from `run.seed`.
     pub fn new(algo: AlgorithmConfig, run: RunConfig, make_env: EnvFactory<'_>) -> Result<Self> {
         algo.validate().map_err(|e| e.within("algorithm"))?;
         run.validate().map_err(|e| e.within("run"))?;
-        let envs = envs_in(0..run.envs, make_env)?;
-        let eval_envs = eval_envs(&run, make_env)?;
+        let (envs, eval_envs) = run_envs(&run, make_env)?;
         let plan = GroupPlan::resolve(envs.spec(), &algo)?;
         let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
         let net_seed: u64 = rng.random();
@@ -254,6 +270,7 @@ impl Trainer {
             iteration: 0,
             env_steps: 0,
             curriculum: CurriculumState::default(),
+            records: Default::default(),
         })
     }
 
@@ -261,8 +278,7 @@ impl Trainer {
     /// their settings); the networks, optimizers and RNG stay. The new envs must have the same
     /// agents, groups and spaces.
     pub fn replace_envs(&mut self, make_env: EnvFactory<'_>) -> Result<()> {
-        let envs = envs_in(0..self.run.envs, make_env)?;
-        let eval_envs = eval_envs(&self.run, make_env)?;
+        let (envs, eval_envs) = run_envs(&self.run, make_env)?;
         let (old, new) = (self.envs.spec(), envs.spec());
         if old.agents != new.agents || GroupPlan::resolve(new, &self.algo)? != self.learner.plan {
             return Err(CoreError::Config(FieldError::new(
@@ -354,6 +370,7 @@ impl Trainer {
             scenario: scenario.to_string(),
             groups: GroupMeta::of_learner(&self.learner, &self.envs.spec().agents),
             curriculum: self.curriculum.clone(),
+            records: self.records.clone(),
         };
         checkpoint::save(path, &checkpoint::learner_tensors(&self.learner)?, &meta)
     }
@@ -366,6 +383,7 @@ impl Trainer {
         self.env_steps = loaded.meta.env_steps;
         self.rng = loaded.meta.rng.clone();
         self.curriculum = loaded.meta.curriculum.clone();
+        self.records = loaded.meta.records.clone();
         Ok(())
     }
 }

@@ -6,7 +6,10 @@ counts steps; at `raise_at` it raises ValueError naming `agent_1`; each step sle
 that a test can kill its worker mid-run); with `created_log`, every instance appends a line to
 that file when it is made (so a test can count the envs a command built); with `hang_flag`, the
 first instance of any process to reach step `hang_at` creates that file and then hangs (sleeps
-an hour), standing in for a simulator stuck in a loop.
+an hour), standing in for a simulator stuck in a loop. With `nan_at`, the step with that
+count gives agent_0 a NaN reward; with `corrupt_flag`, the first instance of any process to
+reach step `corrupt_at` creates that file and answers that step with a corrupt frame (bytes
+that are no frame of the worker protocol, as a simulator writing to the wrong descriptor would).
 
 `Joining` (`joining_env`) and `InfoMasks` (`info_masks_env`), for the conformance suite
 (tests/conformance.rs): agents that join mid-episode, slots reused by new lives, action masks in
@@ -23,7 +26,21 @@ from pettingzoo import ParallelEnv
 class Faulty(ParallelEnv):
     metadata = {"name": "faulty_v0"}
 
-    def __init__(self, raise_at=1_000_000, episode_length=20, sleep_s=0.0, created_log="", hang_at=0, hang_flag=""):
+    def __init__(
+        self,
+        raise_at=1_000_000,
+        episode_length=20,
+        sleep_s=0.0,
+        created_log="",
+        hang_at=0,
+        hang_flag="",
+        nan_at=0,
+        corrupt_at=0,
+        corrupt_flag="",
+    ):
+        self.nan_at = nan_at
+        self.corrupt_at = corrupt_at
+        self.corrupt_flag = corrupt_flag
         if created_log:
             with open(created_log, "a") as f:
                 f.write("created\n")
@@ -68,7 +85,11 @@ class Faulty(ParallelEnv):
             if fd is not None:
                 os.close(fd)
                 time.sleep(3600)
+        if self.corrupt_flag and self.steps == self.corrupt_at and _first(self.corrupt_flag):
+            _corrupt_next_frame()
         rewards = {a: -abs(float(actions[a][0]) - 0.5) for a in self.agents}
+        if self.steps == self.nan_at:
+            rewards["agent_0"] = float("nan")
         truncated = self.t >= self.episode_length
         obs = self._obs()
         terminations = {a: False for a in self.agents}
@@ -76,6 +97,32 @@ class Faulty(ParallelEnv):
         if truncated:
             self.agents = []
         return obs, rewards, terminations, truncations, {a: {} for a in obs}
+
+
+def _first(flag):
+    """True for the first caller, in any process, to create the file `flag`."""
+    import os
+
+    try:
+        os.close(os.open(flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        return True
+    except FileExistsError:
+        return False
+
+
+def _corrupt_next_frame():
+    """Makes the worker's next frame garbage (a length no frame can have), once."""
+    import os
+    import sys
+
+    worker = sys.modules["macrpo_env_worker"]
+    real = worker._write_frame
+
+    def garbage(fd, tag, body):
+        worker._write_frame = real
+        os.write(fd, b"\xff\xff\xff\xff" + bytes([tag]) + b"not a frame")
+
+    worker._write_frame = garbage
 
 
 def parallel_env(**kwargs):

@@ -68,6 +68,22 @@ pub enum EnvError {
         /// The simulator's message.
         message: String,
     },
+    /// The simulator returned a NaN or infinite reward or observation.
+    #[error("env {env} (env {index} of the run): agent {agent}: {what} is {value} at step {step} of its episode")]
+    NonFinite {
+        /// Environment name.
+        env: String,
+        /// The env's index among the run's envs.
+        index: usize,
+        /// The agent whose number it is.
+        agent: String,
+        /// `reward` or `observation[k]`.
+        what: String,
+        /// The value (NaN, inf or -inf).
+        value: f32,
+        /// Steps into the episode (0: its reset).
+        step: usize,
+    },
     /// Bad configuration for an env.
     #[error("env {env}: invalid configuration: {detail}")]
     Config {
@@ -279,6 +295,45 @@ impl Transition {
     }
 }
 
+/// What a [`VecEnv`] does when an env returns a NaN or infinite reward or observation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum NonFinitePolicy {
+    /// Warn, naming the env, agent and step, and discard the episode like one whose worker
+    /// died ([`Transition::aborted`]): it is neither learned from nor scored, and the env is
+    /// reset. A reset that gives a non-finite observation is retried twice, then an error.
+    #[default]
+    Discard,
+    /// Stop with [`EnvError::NonFinite`].
+    Stop,
+}
+
+/// The first non-finite reward or observation of an active agent in `out`, as the error that
+/// names it (`index`: the env's index in its run; `step`: steps into the episode).
+pub fn non_finite(spec: &EnvSpec, index: usize, step: usize, out: &Transition) -> Option<EnvError> {
+    for (k, a) in out.agents.iter().enumerate() {
+        if !a.active {
+            continue;
+        }
+        let bad = if a.reward.is_finite() {
+            a.obs.iter().position(|v| !v.is_finite()).map(|i| (format!("observation[{i}]"), a.obs[i]))
+        } else {
+            Some(("reward".to_string(), a.reward))
+        };
+        if let Some((what, value)) = bad {
+            return Some(EnvError::NonFinite {
+                env: spec.name.clone(),
+                index,
+                agent: spec.agents.get(k).cloned().unwrap_or_else(|| format!("#{k}")),
+                what,
+                value,
+                step,
+            });
+        }
+    }
+    None
+}
+
 /// A multi-agent environment with PettingZoo Parallel semantics (see the crate docs).
 ///
 /// Every env owns its random number generator: `reset(Some(seed))` reseeds it, `reset(None)`
@@ -437,6 +492,7 @@ pub struct VecEnv {
     spec: EnvSpec,
     action_stride: usize,
     auto_reset: bool,
+    non_finite: NonFinitePolicy,
 }
 
 impl std::fmt::Debug for VecEnv {
@@ -461,7 +517,7 @@ impl VecEnv {
         spec.validate()?;
         let action_stride = spec.action_stride();
         let slots = vec![EnvSlot::default(); envs.len()];
-        Ok(VecEnv { envs, slots, spec, action_stride, auto_reset: true })
+        Ok(VecEnv { envs, slots, spec, action_stride, auto_reset: true, non_finite: NonFinitePolicy::Discard })
     }
 
     /// With `false`, an env whose episode ended is left as it ended (its scene shows the end)
@@ -469,6 +525,11 @@ impl VecEnv {
     /// next step. On by default.
     pub fn set_auto_reset(&mut self, on: bool) {
         self.auto_reset = on;
+    }
+
+    /// What a non-finite reward or observation does ([`NonFinitePolicy::Discard`] by default).
+    pub fn set_non_finite(&mut self, policy: NonFinitePolicy) {
+        self.non_finite = policy;
     }
 
     /// The shared spec.
@@ -504,13 +565,14 @@ impl VecEnv {
 
     /// Resets env `e` with `seeds[e]`.
     pub fn reset_all(&mut self, seeds: &[u64]) -> Result<()> {
-        let spec = &self.spec;
+        let (spec, policy) = (&self.spec, self.non_finite);
         self.envs
             .par_iter_mut()
             .zip(self.slots.par_iter_mut())
             .zip(seeds.par_iter())
+            .enumerate()
             .with_min_len(4)
-            .try_for_each(|((env, slot), seed)| reset_slot(spec, env.as_mut(), slot, Some(*seed)))
+            .try_for_each(|(e, ((env, slot), seed))| reset_slot(spec, e, policy, env.as_mut(), slot, Some(*seed)))
     }
 
     /// Steps every env; `actions` holds `num_agents * action_stride` numbers per env. An env whose
@@ -529,16 +591,27 @@ impl VecEnv {
                 detail: format!("env {e} has no active agent to step (its episode ended and it was not reset)"),
             });
         }
-        let (spec, auto_reset) = (&self.spec, self.auto_reset);
+        let (spec, auto_reset, policy) = (&self.spec, self.auto_reset, self.non_finite);
         self.envs
             .par_iter_mut()
             .zip(self.slots.par_iter_mut())
             .zip(actions.par_chunks(per_env))
+            .enumerate()
             .with_min_len(4)
-            .try_for_each(|((env, slot), act)| {
+            .try_for_each(|(e, ((env, slot), act))| {
                 // Envs that never lose episodes do not touch the flag.
                 slot.last.aborted = false;
                 env.step(act, &mut slot.last)?;
+                if !slot.last.aborted
+                    && let Some(fault) = non_finite(spec, e, slot.episode_steps + 1, &slot.last)
+                {
+                    if policy == NonFinitePolicy::Stop {
+                        return Err(fault);
+                    }
+                    eprintln!("warning: {fault}; the episode is discarded");
+                    slot.last.agents.iter_mut().for_each(|a| *a = AgentStep::default());
+                    slot.last.aborted = true;
+                }
                 slot.aborted = slot.last.aborted;
                 if !slot.aborted {
                     check_transition(spec, &slot.active, &slot.last)?;
@@ -563,17 +636,45 @@ impl VecEnv {
                         return Ok(());
                     }
                     let mut start = slot.reset.take().unwrap_or_default();
-                    env.reset(None, &mut start)?;
-                    start.aborted = false;
+                    checked_reset(spec, e, policy, env.as_mut(), None, &mut start)?;
                     finish_reset(spec, slot, start)
                 }
             })
     }
 }
 
-fn reset_slot(spec: &EnvSpec, env: &mut dyn MultiAgentEnv, slot: &mut EnvSlot, seed: Option<u64>) -> Result<()> {
-    env.reset(seed, &mut slot.last)?;
-    slot.last.aborted = false;
+/// Resets `env` into `out`; under [`NonFinitePolicy::Discard`] a start with a non-finite
+/// observation is retried (continuing the env's RNG) twice before it is an error.
+fn checked_reset(
+    spec: &EnvSpec,
+    index: usize,
+    policy: NonFinitePolicy,
+    env: &mut dyn MultiAgentEnv,
+    mut seed: Option<u64>,
+    out: &mut Transition,
+) -> Result<()> {
+    const TRIES: usize = 3;
+    for attempt in 1..=TRIES {
+        env.reset(seed.take(), out)?;
+        out.aborted = false;
+        match non_finite(spec, index, 0, out) {
+            None => return Ok(()),
+            Some(fault) if policy == NonFinitePolicy::Stop || attempt == TRIES => return Err(fault),
+            Some(fault) => eprintln!("warning: {fault}; resetting again"),
+        }
+    }
+    Ok(())
+}
+
+fn reset_slot(
+    spec: &EnvSpec,
+    index: usize,
+    policy: NonFinitePolicy,
+    env: &mut dyn MultiAgentEnv,
+    slot: &mut EnvSlot,
+    seed: Option<u64>,
+) -> Result<()> {
+    checked_reset(spec, index, policy, env, seed, &mut slot.last)?;
     slot.aborted = false;
     let start = std::mem::take(&mut slot.last);
     finish_reset(spec, slot, start)?;

@@ -312,7 +312,36 @@ impl Worker {
             Err(e) if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof) => {
                 Err(Failure::Died(self.reap()))
             }
+            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => Err(Failure::Died(self.corrupt(&e.to_string()))),
             Err(e) => Err(Failure::Error(BridgeError::Io(e))),
+        }
+    }
+
+    /// Kills a worker whose reply could not be read (a corrupt frame: a simulator that wrote
+    /// to the protocol's pipe, a torn write) and says so; it is then restarted like a crashed one.
+    fn corrupt(&mut self, what: &str) -> String {
+        if let Some(mut p) = self.process.take() {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+        format!("sent a corrupt frame ({what}) and was killed")
+    }
+
+    /// `reply` of [`Worker::call`] read as a TRANSITION into `out`: any other tag or an
+    /// undecodable body is a corrupt frame.
+    fn transition(
+        &mut self,
+        reply: std::result::Result<u8, Failure>,
+        request: &str,
+        out: &mut Transition,
+        metrics: &mut Vec<(String, f64)>,
+    ) -> std::result::Result<(), Failure> {
+        match reply? {
+            TRANSITION => match protocol::decode_transition(&self.reply, out, metrics) {
+                Ok(()) => Ok(()),
+                Err(e) => Err(Failure::Died(self.corrupt(&format!("{request} reply: {e}")))),
+            },
+            t => Err(Failure::Died(self.corrupt(&format!("{request} answered with tag {t:#x}")))),
         }
     }
 
@@ -682,13 +711,12 @@ impl MultiAgentEnv for PythonEnv {
         let mut restarted = false;
         loop {
             protocol::reset_body(self.slot as u32, seed, &mut w.request);
-            match w.call(RESET) {
-                Ok(TRANSITION) => {
-                    protocol::decode_transition(&w.reply, out, &mut self.metrics).map_err(|e| self.fail(&w, e))?;
+            let reply = w.call(RESET);
+            match w.transition(reply, "RESET", out, &mut self.metrics) {
+                Ok(()) => {
                     out.aborted = false;
                     return Ok(());
                 }
-                Ok(t) => return Err(self.fail(&w, BridgeError::Protocol(format!("RESET answered with {t:#x}")))),
                 Err(Failure::Error(e)) => return Err(self.fail(&w, e)),
                 Err(Failure::Died(how)) if !restarted => {
                     // A reset has no episode to lose: restart the worker and try once more.
@@ -733,13 +761,12 @@ impl MultiAgentEnv for PythonEnv {
             return Ok(());
         }
         protocol::step_body(self.slot as u32, actions, &mut w.request);
-        match w.call(STEP) {
-            Ok(TRANSITION) => {
-                protocol::decode_transition(&w.reply, out, &mut self.metrics).map_err(|e| self.fail(&w, e))?;
+        let reply = w.call(STEP);
+        match w.transition(reply, "STEP", out, &mut self.metrics) {
+            Ok(()) => {
                 out.aborted = false;
                 Ok(())
             }
-            Ok(t) => Err(self.fail(&w, BridgeError::Protocol(format!("STEP answered with {t:#x}")))),
             Err(Failure::Error(e)) => Err(self.fail(&w, e)),
             Err(Failure::Died(how)) => {
                 let label = self.label(&w);

@@ -94,6 +94,37 @@ pub struct UpdateStats {
     pub critic_grad_norm: f64,
     /// Minibatch updates done.
     pub minibatches: usize,
+    /// Actor optimizer steps skipped because the actor loss or its gradients were not finite
+    /// (one per group and minibatch); the actor means above leave their minibatches out.
+    pub skipped_actor_steps: usize,
+    /// Critic optimizer steps skipped because the critic loss or its gradients were not
+    /// finite; the critic means above leave their minibatches out.
+    pub skipped_critic_steps: usize,
+    /// Minibatches in which an actor step was skipped (the actor means leave them out).
+    #[serde(skip)]
+    skipped_actor_batches: usize,
+}
+
+impl UpdateStats {
+    /// Turns the sums of [`Learner::update`]'s minibatches into means over the minibatches
+    /// whose steps were taken (NaN when every one was skipped).
+    fn finish(&mut self) {
+        let actor_batches = self.minibatches.saturating_sub(self.skipped_actor_batches);
+        let critic_batches = self.minibatches.saturating_sub(self.skipped_critic_steps);
+        let all = self.minibatches;
+        let mean = |sum: &mut f64, n: usize| *sum = if n == 0 && all > 0 { f64::NAN } else { *sum / n.max(1) as f64 };
+        for v in [&mut self.actor_loss, &mut self.entropy, &mut self.approx_kl, &mut self.clip_fraction] {
+            mean(v, actor_batches);
+        }
+        mean(&mut self.actor_grad_norm, actor_batches);
+        mean(&mut self.critic_loss, critic_batches);
+        mean(&mut self.critic_grad_norm, critic_batches);
+    }
+
+    /// Optimizer steps skipped for non-finite losses or gradients, actors' and critic's.
+    pub fn skipped_steps(&self) -> usize {
+        self.skipped_actor_steps + self.skipped_critic_steps
+    }
 }
 
 /// One group's actor: its network, Gaussian log-std, head, optimizer and initial rate.
@@ -621,10 +652,15 @@ impl Learner {
         hosts: &mut Option<Hosts>,
     ) -> Result<()> {
         let max = cfg.max_grad_norm;
-        let step = |opt: &mut Adam, g: &[Grad<'_>], host: &mut [Vec<f32>]| -> Result<f64> {
+        // A step whose loss or gradient norm is not finite is skipped (PyTorch's GradScaler
+        // does the same with inf gradients): Adam's moments and the weights stay as they were.
+        let step = |opt: &mut Adam, g: &[Grad<'_>], host: &mut [Vec<f32>], loss: f64| -> Result<(f64, bool)> {
             let norm = global_norm_of(g)?;
+            if !(norm.is_finite() && loss.is_finite()) {
+                return Ok((norm, false));
+            }
             opt.apply_host(g, clip_coefficient(norm, max), host)?;
-            Ok(norm)
+            Ok((norm, true))
         };
         let (norms, st, vloss) = if self.all_fused() {
             // The fused kernels' gradients go to the optimizers straight from the host, and
@@ -636,20 +672,21 @@ impl Learner {
             let fused = self.fused_step(r, a_ids, c_ids, cfg, &a_nets, &c_net)?;
             let ga = (0..self.actors.len()).map(|g| fused.actor_grads(g)).collect::<Result<Vec<_>>>()?;
             let gc = fused.critic_grads()?;
+            let (a_loss, c_loss) = (fused.actor_stats[0], fused.critic_loss);
             let (actors, critic_opt) = (&mut self.actors, &mut self.critic_opt);
             let norms = rayon::join(
-                || -> Result<Vec<f64>> {
+                || -> Result<Vec<(f64, bool)>> {
                     let mut norms = Vec::new();
                     for ((a, net), g) in actors.iter_mut().zip(a_nets.iter_mut()).zip(&ga) {
                         if let Some(g) = g {
-                            norms.push(step(&mut a.opt, g, net.params_mut())?);
+                            norms.push(step(&mut a.opt, g, net.params_mut(), a_loss)?);
                             net.derive();
                         }
                     }
                     Ok(norms)
                 },
                 || {
-                    let norm = step(critic_opt, &gc, c_net.params_mut());
+                    let norm = step(critic_opt, &gc, c_net.params_mut(), c_loss);
                     c_net.derive();
                     norm
                 },
@@ -669,30 +706,38 @@ impl Learner {
             let gc: Vec<Grad<'_>> = gc.iter().map(Grad::Tensor).collect();
             let (actors, critic_opt) = (&mut self.actors, &mut self.critic_opt);
             let norms = rayon::join(
-                || -> Result<Vec<f64>> {
+                || -> Result<Vec<(f64, bool)>> {
                     let mut norms = Vec::new();
                     for (a, g) in actors.iter_mut().zip(&ga) {
                         if let Some(g) = g {
-                            norms.push(step(&mut a.opt, g, &mut [])?);
+                            norms.push(step(&mut a.opt, g, &mut [], actor_stats[0])?);
                         }
                     }
                     Ok(norms)
                 },
-                || step(critic_opt, &gc, &mut []),
+                || step(critic_opt, &gc, &mut [], critic_loss),
             );
             (norms, actor_stats, critic_loss)
         };
         let actor_norms = norms.0?;
-        s.actor_grad_norm += match actor_norms.as_slice() {
-            [one] => *one,
-            many => many.iter().sum::<f64>() / many.len().max(1) as f64,
-        };
-        s.critic_grad_norm += norms.1?;
-        s.actor_loss += st[0];
-        s.entropy += st[1];
-        s.approx_kl += st[2];
-        s.clip_fraction += st[3];
-        s.critic_loss += vloss;
+        let (critic_norm, critic_applied) = norms.1?;
+        let skipped = actor_norms.iter().filter(|(_, applied)| !applied).count();
+        s.skipped_actor_steps += skipped;
+        if skipped > 0 {
+            s.skipped_actor_batches += 1;
+        } else {
+            s.actor_grad_norm += actor_norms.iter().map(|(n, _)| n).sum::<f64>() / actor_norms.len().max(1) as f64;
+            s.actor_loss += st[0];
+            s.entropy += st[1];
+            s.approx_kl += st[2];
+            s.clip_fraction += st[3];
+        }
+        if critic_applied {
+            s.critic_grad_norm += critic_norm;
+            s.critic_loss += vloss;
+        } else {
+            s.skipped_critic_steps += 1;
+        }
         s.minibatches += 1;
         Ok(())
     }
@@ -732,18 +777,7 @@ impl Learner {
                 session.minibatch(r, &a_ids, c_ids, cfg, &mut s)?;
             }
         }
-        let m = s.minibatches.max(1) as f64;
-        for v in [
-            &mut s.actor_loss,
-            &mut s.critic_loss,
-            &mut s.entropy,
-            &mut s.approx_kl,
-            &mut s.clip_fraction,
-            &mut s.actor_grad_norm,
-            &mut s.critic_grad_norm,
-        ] {
-            *v /= m;
-        }
+        s.finish();
         Ok(Some(s))
     }
 }

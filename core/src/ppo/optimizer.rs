@@ -267,7 +267,9 @@ impl Adam {
             let m = get(&format!("{prefix}.{name}.m"))?;
             let v = get(&format!("{prefix}.{name}.v"))?;
             if m.dims() != like.dims() || v.dims() != like.dims() {
-                return Err(CoreError::Checkpoint(format!("optimizer state `{prefix}.{name}` has the wrong shape")));
+                return Err(CoreError::Checkpoint(format!(
+                    "tensor `{prefix}.{name}.m` or `.v`: optimizer state of the wrong shape"
+                )));
             }
             self.m[j] = Moment::from_tensor(&m, like)?;
             self.v[j] = Moment::from_tensor(&v, like)?;

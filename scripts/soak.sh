@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# Soak test of the trainer's fault handling (a script, not a test: about 45 minutes here).
+#
+# Phase 1, kills: PettingZoo multiwalker through env workers for SOAK_ITERATIONS iterations
+# (about 30 minutes here), with an env worker killed (SIGKILL) every SOAK_WORKER_KILL_S
+# seconds and the trainer itself killed with SIGKILL three times, each time resumed with
+# `train --resume`. Checks that the run completes with one metrics row per iteration
+# (iterations lost: 0) and counts the episodes the worker kills discarded.
+#
+# Phase 2, determinism: the same scenario for SOAK_CHECK_ITERATIONS iterations, once
+# uninterrupted and once killed with SIGKILL three times and resumed (no worker kills, so the
+# simulator is deterministic): every column of metrics.csv but the wall-clock ones must be equal.
+#
+# Settings: multiwalker as shipped but 4 envs x 500 steps an iteration (shorter iterations,
+# so more of them are cut), 4 evaluation episodes every 5th iteration, 2 workers.
+# Needs `scripts/setup-python.sh` and a release build (`cargo build --release`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin="${MACRPO:-target/release/macrpo}"
+out="${SOAK_OUT:-runs/soak-$(date +%Y%m%d-%H%M%S)}"
+iterations="${SOAK_ITERATIONS:-150}"
+check_iterations="${SOAK_CHECK_ITERATIONS:-12}"
+worker_kill_s="${SOAK_WORKER_KILL_S:-60}"
+[[ -x "$bin" ]] || { echo "soak: $bin not found; run cargo build --release first" >&2; exit 1; }
+mkdir -p "$out"
+size=(--set run.envs=4 --set run.steps_per_iteration=500 --set run.eval_episodes=4 --set run.eval_every=5
+      --set env.pettingzoo.workers=2)
+log="$out/soak.log"
+say() { echo "soak: $*" | tee -a "$log" >&2; }
+
+rows() { [[ -f "$1/metrics.csv" ]] && echo $(( $(wc -l < "$1/metrics.csv") - 1 )) || echo 0; }
+
+# Starts (or resumes) a training run in the background; sets $pid.
+start() {
+  local dir="$1" n="$2"
+  if [[ -f "$dir/scenario.toml" ]]; then
+    "$bin" train --resume "$dir" >>"$dir.stdout" 2>>"$dir.stderr" &
+  else
+    "$bin" train scenarios/multiwalker.toml --out "$dir" --set run.iterations="$n" "${size[@]}" \
+      >>"$dir.stdout" 2>>"$dir.stderr" &
+  fi
+  pid=$!
+}
+
+# Kills the trainer $pid with SIGKILL once it has written a row past $1, and waits for it.
+kill_trainer_after_row() {
+  local dir="$1" after="$2"
+  while kill -0 "$pid" 2>/dev/null && (( $(rows "$dir") <= after )); do sleep 1; done
+  # Somewhere inside the next iteration (or its checkpoint write).
+  sleep $(( RANDOM % 6 ))
+  if kill -9 "$pid" 2>/dev/null; then
+    wait "$pid" 2>/dev/null || true
+    return 0
+  fi
+  wait "$pid" 2>/dev/null || true
+  return 1
+}
+
+# ---- phase 1: worker kills every minute, three trainer kills ---------------------------------
+dir="$out/kills"
+say "phase 1: $iterations iterations in $dir, a worker killed every ${worker_kill_s}s, the trainer killed 3 times"
+t0=$(date +%s)
+worker_kills=0 trainer_kills=0
+start "$dir" "$iterations"
+last_worker_kill=$t0
+next_trainer_kill=$(( iterations / 4 ))
+while true; do
+  if ! kill -0 "$pid" 2>/dev/null; then
+    if wait "$pid"; then break; fi
+    say "the trainer exited with an error; see $dir.stderr"; exit 1
+  fi
+  now=$(date +%s)
+  if (( now - last_worker_kill >= worker_kill_s )); then
+    victim=$(pgrep -P "$pid" -f macrpo-env-worker | shuf -n 1 || true)
+    if [[ -n "$victim" ]] && kill -9 "$victim" 2>/dev/null; then
+      worker_kills=$(( worker_kills + 1 ))
+    fi
+    last_worker_kill=$now
+  fi
+  if (( trainer_kills < 3 && $(rows "$dir") >= next_trainer_kill )); then
+    if kill_trainer_after_row "$dir" "$next_trainer_kill"; then
+      trainer_kills=$(( trainer_kills + 1 ))
+      say "trainer killed (SIGKILL) during iteration $(( $(rows "$dir") + 1 )); resuming"
+      next_trainer_kill=$(( next_trainer_kill + iterations / 4 ))
+      start "$dir" "$iterations"
+    fi
+  fi
+  sleep 1
+done
+t1=$(date +%s)
+python3 - "$dir" "$iterations" "$worker_kills" "$trainer_kills" "$(( t1 - t0 ))" <<'PY' | tee -a "$log"
+import csv, pathlib, sys
+d, n, wk, tk, secs = pathlib.Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+rows = list(csv.DictReader(open(d / "metrics.csv")))
+its = [int(float(r["iteration"])) for r in rows]
+discarded = sum(int(float(r["discarded_episodes"])) for r in rows)
+restarts = (d.parent / (d.name + ".stderr")).read_text().count("restarting it")
+damaged = len(list(d.rglob("*.damaged")))
+ok = its == list(range(1, n + 1))
+print(f"phase 1: {n} iterations in {secs / 60:.1f} min; worker kills {wk} (restarts logged {restarts}); "
+      f"trainer SIGKILLs survived {tk}; episodes discarded {discarded}; "
+      f"iterations lost {n - len(set(its))}; rows duplicated {len(its) - len(set(its))}; damaged files {damaged}")
+sys.exit(0 if ok and tk == 3 else 1)
+PY
+
+# ---- phase 2: an uninterrupted run and a killed one agree --------------------------------------
+say "phase 2: $check_iterations iterations, uninterrupted and killed 3 times"
+ref="$out/uninterrupted" cut="$out/killed"
+start "$ref" "$check_iterations"; wait "$pid"
+start "$cut" "$check_iterations"
+kills=0
+for after in $(( check_iterations / 4 )) $(( check_iterations / 2 )) $(( 3 * check_iterations / 4 )); do
+  if kill_trainer_after_row "$cut" "$after"; then kills=$(( kills + 1 )); say "killed after row $(rows "$cut")"; fi
+  start "$cut" "$check_iterations"
+done
+wait "$pid"
+python3 - "$ref" "$cut" "$kills" <<'PY' | tee -a "$log"
+import csv, sys
+def table(d):
+    rows = list(csv.DictReader(open(f"{d}/metrics.csv")))
+    return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in rows]
+a, b, kills = table(sys.argv[1]), table(sys.argv[2]), int(sys.argv[3])
+same = a == b
+print(f"phase 2: {len(b)} iterations after {kills} SIGKILLs and resumes; metrics equal to the uninterrupted run: {same}")
+sys.exit(0 if same and kills == 3 else 1)
+PY
+say "done; logs in $out"
