@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Soak test of the trainer's fault handling (a script, not a test: about 45 minutes here).
+# Soak test of the trainer's fault handling (a script, not a test: about 35 minutes here).
 #
 # Phase 1, kills: PettingZoo multiwalker through env workers for SOAK_ITERATIONS iterations
 # (about 30 minutes here), with an env worker killed (SIGKILL) every SOAK_WORKER_KILL_S
@@ -12,19 +12,20 @@
 # simulator is deterministic): every column of metrics.csv but the wall-clock ones must be equal.
 #
 # Settings: multiwalker as shipped but 4 envs x 500 steps an iteration (shorter iterations,
-# so more of them are cut), 4 evaluation episodes every 5th iteration, 2 workers.
+# so more of them are cut), 4 evaluation episodes every 5th iteration, 2 workers, and up to 100
+# restarts per worker (the default 10 is too few for a kill a minute).
 # Needs `scripts/setup-python.sh` and a release build (`cargo build --release`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${MACRPO:-target/release/macrpo}"
 out="${SOAK_OUT:-runs/soak-$(date +%Y%m%d-%H%M%S)}"
-iterations="${SOAK_ITERATIONS:-150}"
-check_iterations="${SOAK_CHECK_ITERATIONS:-12}"
+iterations="${SOAK_ITERATIONS:-700}"
+check_iterations="${SOAK_CHECK_ITERATIONS:-40}"
 worker_kill_s="${SOAK_WORKER_KILL_S:-60}"
 [[ -x "$bin" ]] || { echo "soak: $bin not found; run cargo build --release first" >&2; exit 1; }
 mkdir -p "$out"
 size=(--set run.envs=4 --set run.steps_per_iteration=500 --set run.eval_episodes=4 --set run.eval_every=5
-      --set env.pettingzoo.workers=2)
+      --set env.pettingzoo.workers=2 --set env.pettingzoo.max_restarts=100)
 log="$out/soak.log"
 say() { echo "soak: $*" | tee -a "$log" >&2; }
 
