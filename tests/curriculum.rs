@@ -101,3 +101,15 @@ fn bad_stages_are_errors_naming_the_stage() {
     let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{bad_value}")).unwrap_err().to_string();
     assert!(e.contains("curriculum[1].set.env.navigation.max_steps") && e.contains("stage `"), "{e}");
 }
+
+#[test]
+fn a_stage_that_changes_the_agents_stops_the_run_before_its_first_iteration() {
+    let extra = "[[curriculum]]\nname = \"three\"\npromote = { after_iterations = 1 }\n\
+                 [[curriculum]]\nname = \"four agents\"\nset = { \"env.navigation.agents\" = 4 }\n";
+    let s = staged(extra);
+    let tmp = tempfile::tempdir().unwrap();
+    let d = RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+    let e = format!("{:#}", run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap_err());
+    assert!(e.contains("curriculum stage 2/2 four agents changes the agents or spaces"), "{e}");
+    assert!(d.checkpoints().unwrap().is_empty() && !d.metrics_path().exists(), "the run started");
+}

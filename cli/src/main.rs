@@ -215,6 +215,10 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 s.run.steps_per_iteration
             );
             println!("groups: {}", plan.describe(&spec.agents));
+            if !s.curriculum.is_empty() {
+                run::Curriculum { scenario: &s, file: &file }.check_stages(spec, &plan)?;
+                println!("curriculum: {} stages, each with the same agents and spaces", s.curriculum.len());
+            }
             if print {
                 print!("{}", s.to_toml());
             }

@@ -546,7 +546,7 @@ impl Curriculum<'_> {
     /// did, naming the stage) and its env has the agents, groups and spaces of the run's, so
     /// that no stage fails hours into a run. Builds one env per stage that changes env
     /// settings.
-    pub fn check_stages(&self, trainer: &Trainer) -> Result<()> {
+    pub fn check_stages(&self, run: &macrpo_env::EnvSpec, plan: &GroupPlan) -> Result<()> {
         for (k, stage) in self.scenario.curriculum.iter().enumerate() {
             if stage.set.is_empty() {
                 continue;
@@ -555,15 +555,15 @@ impl Curriculum<'_> {
             let label = self.label(&state);
             let staged = self.settings(&state)?;
             let env = staged.env_factory()?(0).with_context(|| format!("checking curriculum {label}"))?;
-            let (spec, run) = (env.spec(), trainer.spec());
-            let plan = GroupPlan::resolve(spec, &trainer.algo)?;
-            if spec.agents != run.agents || plan != trainer.learner.plan {
+            let spec = env.spec();
+            let staged_plan = GroupPlan::resolve(spec, &self.scenario.algorithm)?;
+            if spec.agents != run.agents || staged_plan != *plan {
                 bail!(
                     "{}: curriculum {label} changes the agents or spaces of env `{}`: it has {}, the run {}",
                     self.file.display(),
                     run.name,
-                    plan.describe(&spec.agents),
-                    trainer.learner.plan.describe(&run.agents)
+                    staged_plan.describe(&spec.agents),
+                    plan.describe(&run.agents)
                 );
             }
         }
@@ -718,7 +718,7 @@ pub fn train(
             true
         }
     };
-    curriculum.check_stages(&trainer)?;
+    curriculum.check_stages(trainer.spec(), &trainer.learner.plan)?;
     if fresh {
         if !s.curriculum.is_empty() {
             trainer.curriculum.label = curriculum.label(&trainer.curriculum);
