@@ -43,17 +43,21 @@ start() {
   pid=$!
 }
 
-# Kills the trainer $pid with SIGKILL once it has written a row past $1, and waits for it.
+# Kills the trainer $pid with SIGKILL once it has written a row past $2 (run directory $1), at a
+# random moment of the next 3 seconds (an iteration here: its rollout, update, checkpoint or
+# rows), and reaps it. Returns 1 when the trainer ended by itself first; its exit status is
+# then in $ended.
+ended=0
 kill_trainer_after_row() {
   local dir="$1" after="$2"
-  while kill -0 "$pid" 2>/dev/null && (( $(rows "$dir") <= after )); do sleep 1; done
-  # Somewhere inside the next iteration (or its checkpoint write).
-  sleep $(( RANDOM % 6 ))
+  while kill -0 "$pid" 2>/dev/null && (( $(rows "$dir") <= after )); do sleep 0.2; done
+  sleep "$(( RANDOM % 3 )).$(( RANDOM % 10 ))$(( RANDOM % 10 ))"
   if kill -9 "$pid" 2>/dev/null; then
     wait "$pid" 2>/dev/null || true
     return 0
   fi
-  wait "$pid" 2>/dev/null || true
+  ended=0
+  wait "$pid" || ended=$?
   return 1
 }
 
@@ -84,6 +88,10 @@ while true; do
       say "trainer killed (SIGKILL) during iteration $(( $(rows "$dir") + 1 )); resuming"
       next_trainer_kill=$(( next_trainer_kill + iterations / 4 ))
       start "$dir" "$iterations"
+    elif (( ended == 0 )); then
+      break
+    else
+      say "the trainer exited with $ended; see $dir.stderr"; exit 1
     fi
   fi
   sleep 1
@@ -97,7 +105,7 @@ its = [int(float(r["iteration"])) for r in rows]
 discarded = sum(int(float(r["discarded_episodes"])) for r in rows)
 restarts = (d.parent / (d.name + ".stderr")).read_text().count("restarting it")
 damaged = len(list(d.rglob("*.damaged")))
-ok = its == list(range(1, n + 1))
+ok = its == list(range(1, n + 1)) and wk > 0 and restarts > 0
 print(f"phase 1: {n} iterations in {secs / 60:.1f} min; worker kills {wk} (restarts logged {restarts}); "
       f"trainer SIGKILLs survived {tk}; episodes discarded {discarded}; "
       f"iterations lost {n - len(set(its))}; rows duplicated {len(its) - len(set(its))}; damaged files {damaged}")
@@ -107,22 +115,24 @@ PY
 # ---- phase 2: an uninterrupted run and a killed one agree --------------------------------------
 say "phase 2: $check_iterations iterations, uninterrupted and killed 3 times"
 ref="$out/uninterrupted" cut="$out/killed"
-start "$ref" "$check_iterations"; wait "$pid"
+start "$ref" "$check_iterations"
+wait "$pid" || { say "the uninterrupted run failed; see $ref.stderr"; exit 1; }
 start "$cut" "$check_iterations"
 kills=0
 for after in $(( check_iterations / 4 )) $(( check_iterations / 2 )) $(( 3 * check_iterations / 4 )); do
   if kill_trainer_after_row "$cut" "$after"; then kills=$(( kills + 1 )); say "killed after row $(rows "$cut")"; fi
   start "$cut" "$check_iterations"
 done
-wait "$pid"
+wait "$pid" || { say "the resumed run failed; see $cut.stderr"; exit 1; }
 python3 - "$ref" "$cut" "$kills" <<'PY' | tee -a "$log"
 import csv, sys
 def table(d):
     rows = list(csv.DictReader(open(f"{d}/metrics.csv")))
-    return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in rows]
+    evals = list(csv.DictReader(open(f"{d}/eval_metrics.csv")))
+    return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in rows] + evals
 a, b, kills = table(sys.argv[1]), table(sys.argv[2]), int(sys.argv[3])
 same = a == b
-print(f"phase 2: {len(b)} iterations after {kills} SIGKILLs and resumes; metrics equal to the uninterrupted run: {same}")
+print(f"phase 2: {len(b)} metrics and evaluation rows after {kills} SIGKILLs and resumes; metrics equal to the uninterrupted run: {same}")
 sys.exit(0 if same and kills == 3 else 1)
 PY
 say "done; logs in $out"

@@ -106,16 +106,18 @@ struct NonFiniteAt {
     at: usize,
     bad: f32,
     in_obs: bool,
+    every_episode: bool,
     t: usize,
     episodes: usize,
 }
 
 impl NonFiniteAt {
     fn new(at: usize, bad: f32, in_obs: bool) -> Self {
-        NonFiniteAt { inner: Navigation::new(Default::default()).unwrap(), at, bad, in_obs, t: 0, episodes: 0 }
+        let inner = Navigation::new(Default::default()).unwrap();
+        NonFiniteAt { inner, at, bad, in_obs, every_episode: false, t: 0, episodes: 0 }
     }
     fn spoil(&self, out: &mut Transition) {
-        if self.episodes == 1 && self.t == self.at {
+        if (self.episodes == 1 || self.every_episode) && self.t == self.at {
             if self.in_obs {
                 out.agents[1].obs[0] = self.bad;
             } else {
@@ -204,6 +206,19 @@ fn a_reset_with_a_nan_observation_is_retried_or_stops() {
 }
 
 #[test]
+fn an_evaluation_env_that_loses_every_episode_stops_evaluation_instead_of_looping() {
+    let mut env = NonFiniteAt::new(3, f32::NAN, false);
+    env.every_episode = true;
+    let mut vec = non_finite_envs(env, NonFinitePolicy::Discard);
+    let (_, learner) = small_learner(&vec);
+    let e = macrpo_core::trainer::evaluate(&mut vec, &learner, 4, EvalPolicy::Deterministic, 1).unwrap_err();
+    assert!(
+        matches!(e, CoreError::EpisodesLost { env: 0, count } if count == macrpo_core::trainer::MAX_LOST_IN_A_ROW),
+        "{e}"
+    );
+}
+
+#[test]
 fn an_update_with_nan_gradients_is_skipped_and_the_weights_stay() {
     let mut vec = envs(usize::MAX);
     vec.reset_all(&[1, 2]).unwrap();
@@ -278,7 +293,13 @@ fn damaged_metrics_and_checkpoints_are_repaired_on_resume_to_the_uninterrupted_r
     assert_eq!(want.len(), 3);
     let metrics = |d: &RunDir| std::fs::read_to_string(d.metrics_path()).unwrap();
     type Damage = fn(&RunDir, &str);
-    let cases: [(&str, Damage, bool); 7] = [
+    let cases: [(&str, Damage, bool); 8] = [
+        // More rows missing than a kill can cut: damaged, and kept.
+        (
+            "two rows missing",
+            |d, t| std::fs::write(d.metrics_path(), t.lines().next().unwrap().to_string() + "\n").unwrap(),
+            true,
+        ),
         // Killed between the checkpoint and the row: the row is missing, nothing damaged.
         (
             "row missing",
@@ -336,16 +357,24 @@ fn a_checkpoint_without_records_adopts_intact_metrics_and_refuses_damaged_ones()
     let tmp = tempfile::tempdir().unwrap();
     let s = common::tiny(&["run.iterations=3"]);
     let full = trained(&s, &tmp.path().join("full"), 0);
-    for damaged in [false, true] {
-        let d = trained(&s, &tmp.path().join(format!("legacy-{damaged}")), 2);
-        // Rewrite the newest checkpoint as a version before records wrote it.
-        let ckpt = d.checkpoint_path(2);
-        let loaded = macrpo_core::checkpoint::load(&ckpt).unwrap();
-        let mut t: Trainer = run::trainer_for(&s).unwrap();
-        t.restore(&loaded).unwrap();
-        t.records.clear();
-        t.save(&ckpt, &loaded.meta.scenario).unwrap();
-        if damaged {
+    for case in ["intact", "damaged", "last row missing"] {
+        let d = trained(&s, &tmp.path().join(case.replace(' ', "-")), 2);
+        // Rewrite the checkpoints as a version before records wrote them.
+        for (_, ckpt) in d.checkpoints().unwrap() {
+            let loaded = macrpo_core::checkpoint::load(&ckpt).unwrap();
+            let mut t: Trainer = run::trainer_for(&s).unwrap();
+            t.restore(&loaded).unwrap();
+            t.records.clear();
+            t.save(&ckpt, &loaded.meta.scenario).unwrap();
+        }
+        if case == "last row missing" {
+            // That version appended the row after the checkpoint: a kill between the two left
+            // checkpoint 2 with one row; the resume goes back to checkpoint 1.
+            let text = std::fs::read_to_string(d.metrics_path()).unwrap();
+            std::fs::write(d.metrics_path(), &text[..text.trim_end().rfind('\n').unwrap() + 1]).unwrap();
+            resume(&d).unwrap();
+            assert_eq!(common::metrics(&d.path), common::metrics(&full.path));
+        } else if case == "damaged" {
             let text = std::fs::read_to_string(d.metrics_path()).unwrap();
             std::fs::write(d.metrics_path(), &text[..text.len() - 5]).unwrap();
             let e = format!("{:#}", resume(&d).unwrap_err());

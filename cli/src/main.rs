@@ -302,12 +302,24 @@ fn train(
         }
         (None, Some(path)) => {
             let dir = RunDir::open(path)?;
+            // Refused overrides first: a refused resume changes nothing in the directory.
+            let (resolved, text) = dir.scenario()?;
+            for o in overrides {
+                let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                if let Some(why) = resume_refusal(key, &resolved) {
+                    bail!("--set {o}: {key} cannot change when a run resumes: {why}");
+                }
+            }
             if dir.usable_checkpoint()?.is_none() {
                 let rows =
                     std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
+                let aside = match run::damaged_files(&dir.path.join("checkpoints")) {
+                    0 => String::new(),
+                    n => format!(", {n} set aside as .damaged"),
+                };
                 bail!(
-                    "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but nothing in {}); \
-                     start the run again with `macrpo train {} --out NEW_DIR`",
+                    "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but no \
+                     iter-*.safetensors in {}{aside}); start the run again with `macrpo train {} --out NEW_DIR`",
                     dir.path.display(),
                     dir.path.join("checkpoints").display(),
                     dir.path.join("scenario.toml").display()
@@ -315,13 +327,6 @@ fn train(
             }
             if !overrides.is_empty() {
                 let file = dir.path.join("scenario.toml");
-                let (resolved, text) = dir.scenario()?;
-                for o in overrides {
-                    let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
-                    if let Some(why) = resume_refusal(key, &resolved) {
-                        bail!("--set {o}: {key} cannot change when a run resumes: {why}");
-                    }
-                }
                 let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
                 run::write_atomic(&file, s.to_toml().as_bytes())?;
             }

@@ -153,6 +153,9 @@ impl RunDir {
         }
         let mut damaged: Vec<(PathBuf, String)> = Vec::new();
         for (_, p) in all.iter().rev() {
+            // A file that cannot be read at all (permissions, a failing disk) is not set aside
+            // as damaged: that is an error to fix, not a checkpoint to skip.
+            std::fs::File::open(p).with_context(|| format!("reading {}", p.display()))?;
             match checkpoint::load(p) {
                 Ok(loaded) => {
                     for (bad, why) in &damaged {
@@ -196,16 +199,34 @@ impl RunDir {
     }
 }
 
-/// Renames a checkpoint that does not load to `<name>.damaged`, saying so.
+/// Renames a checkpoint that does not load to `<name>.damaged` (`.damaged.2`, ... when that
+/// exists), saying so.
 fn set_aside(path: &Path, why: &str) -> Result<()> {
-    let mut aside = path.as_os_str().to_owned();
-    aside.push(".damaged");
+    let aside = aside_name(path);
     std::fs::rename(path, &aside).with_context(|| format!("moving {} aside", path.display()))?;
-    eprintln!(
-        "warning: {why}; it is kept as {} and the run resumes from an older checkpoint",
-        Path::new(&aside).display()
-    );
+    eprintln!("warning: {why}; it is kept as {} and the run resumes from an older checkpoint", aside.display());
     Ok(())
+}
+
+/// `<path>.damaged`, or the first of `<path>.damaged.2`, `.3`, ... that does not exist yet.
+fn aside_name(path: &Path) -> PathBuf {
+    let mut k = 1;
+    loop {
+        let mut name = path.as_os_str().to_owned();
+        name.push(if k == 1 { ".damaged".to_string() } else { format!(".damaged.{k}") });
+        let candidate = PathBuf::from(name);
+        if !candidate.exists() {
+            return candidate;
+        }
+        k += 1;
+    }
+}
+
+/// Files set aside as damaged in `dir` (checkpoints or metrics).
+pub fn damaged_files(dir: &Path) -> usize {
+    std::fs::read_dir(dir).map_or(0, |entries| {
+        entries.filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".damaged")).count()
+    })
 }
 
 /// `s` as it reads from a run directory `dir`: every file it names is copied into `dir` (a
@@ -300,11 +321,13 @@ fn rows_up_to(text: &str, iteration: usize) -> (String, bool) {
     (kept, dropped)
 }
 
-/// What is wrong with `found` (a record file as read) against `want` (the checkpoint's copy):
-/// `None` when `found` is `want` cut at a row boundary after its header (the rows of the
-/// checkpoint's iteration were not appended yet when the run was killed).
-fn damage(found: &str, want: &str) -> Option<String> {
-    if want.starts_with(found) && found.ends_with('\n') && found.lines().next() == want.lines().next() {
+/// What is wrong with `found` (a record file as read, rows after the checkpoint's iteration
+/// `k` dropped) against `want` (the checkpoint's copy): `None` when they are equal, or when
+/// `found` lacks exactly the rows of iteration `k` (or is empty after iteration 0), as a kill
+/// between writing the checkpoint and appending its rows leaves it.
+fn damage(found: &str, want: &str, k: usize) -> Option<String> {
+    let benign = found == want || if k == 0 { found.is_empty() } else { found == rows_up_to(want, k - 1).0 };
+    if benign {
         return None;
     }
     let (mut f, mut w) = (found.split_inclusive('\n'), want.split_inclusive('\n'));
@@ -381,9 +404,18 @@ impl RunDir {
     /// redone), and a file that is missing rows, cut short, emptied or otherwise changed is
     /// rewritten from the checkpoint's copy, the damaged one kept beside it as
     /// `<name>.damaged`. A checkpoint from before copies were kept adopts the files after
-    /// checking them; a damaged one then stops the resume, saying what is wrong.
-    fn reconcile_records(&self, trainer: &mut Trainer, checkpoint: &Path) -> Result<()> {
+    /// checking them; a damaged one then stops the resume, saying what is wrong. Returns false
+    /// (and changes nothing) when such a checkpoint's `metrics.csv` ends one iteration before
+    /// it (that version appended the row after the checkpoint, and was killed in between):
+    /// the run must resume from the checkpoint before.
+    fn reconcile_records(&self, trainer: &mut Trainer, checkpoint: &Path) -> Result<bool> {
         let k = trainer.iteration;
+        if k > 0 && !trainer.records.contains_key(METRICS_FILE) {
+            let text = std::fs::read_to_string(self.metrics_path()).map(|t| rows_up_to(&t, k).0).unwrap_or_default();
+            if check_legacy_record(METRICS_FILE, &text, &METRIC_COLUMNS, k - 1).is_ok() {
+                return Ok(false);
+            }
+        }
         for (name, header) in [(METRICS_FILE, &METRIC_COLUMNS[..]), (EVAL_METRICS_FILE, &EVAL_METRIC_COLUMNS[..])] {
             let path = self.path.join(name);
             let found = match std::fs::read_to_string(&path) {
@@ -399,22 +431,24 @@ impl RunDir {
                         continue;
                     }
                     let (kept, _) = rows_up_to(&found, k);
-                    let what = if missing { Some("it is missing".to_string()) } else { damage(&kept, want) };
+                    let what = match damage(&kept, want, k) {
+                        Some(_) if missing => Some("it is missing".to_string()),
+                        what => what,
+                    };
                     if let Some(what) = what {
-                        let mut aside = path.as_os_str().to_owned();
-                        aside.push(".damaged");
+                        let aside = aside_name(&path);
                         if !found.is_empty() {
-                            std::fs::write(&aside, &found).with_context(|| format!("writing {:?}", aside))?;
+                            std::fs::write(&aside, &found).with_context(|| format!("writing {}", aside.display()))?;
                         }
+                        let kept_as = if found.is_empty() {
+                            String::new()
+                        } else {
+                            format!(", the damaged file kept as {}", aside.display())
+                        };
                         eprintln!(
-                            "warning: {} was damaged ({what}); rewritten from checkpoint {}{}",
+                            "warning: {} was damaged ({what}); rewritten from checkpoint {}{kept_as}",
                             path.display(),
-                            checkpoint.display(),
-                            if found.is_empty() {
-                                String::new()
-                            } else {
-                                format!(", the damaged file kept as {}", Path::new(&aside).display())
-                            }
+                            checkpoint.display()
                         );
                     }
                     write_atomic(&path, want.as_bytes())?;
@@ -440,7 +474,7 @@ impl RunDir {
                 }
             }
         }
-        Ok(())
+        Ok(true)
     }
 
     /// The rows an iteration adds to `metrics.csv` and `eval_metrics.csv`, in the columns of
@@ -702,7 +736,24 @@ pub fn train(
     let fresh = match dir.usable_checkpoint()? {
         Some(loaded) => {
             trainer.restore(&loaded).with_context(|| format!("restoring {}", loaded.path().display()))?;
-            dir.reconcile_records(&mut trainer, loaded.path())?;
+            if !dir.reconcile_records(&mut trainer, loaded.path())? {
+                let before = dir.checkpoint_path(loaded.meta.iteration.saturating_sub(1));
+                let older = checkpoint::load(&before).with_context(|| {
+                    format!(
+                        "{}'s metrics.csv ends one iteration before its newest checkpoint {} (an older version was \
+                         killed between the two), and the checkpoint before it does not load",
+                        dir.path.display(),
+                        loaded.path().display()
+                    )
+                })?;
+                eprintln!(
+                    "warning: metrics.csv lacks the row of iteration {}; resuming from {} and doing that iteration again",
+                    loaded.meta.iteration,
+                    before.display()
+                );
+                trainer.restore(&older).with_context(|| format!("restoring {}", before.display()))?;
+                dir.reconcile_records(&mut trainer, &before)?;
+            }
             dir.write_metrics_mcap()?;
             false
         }
@@ -710,9 +761,14 @@ pub fn train(
             let rows = std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
             if rows > 0 {
                 bail!(
-                    "{} holds {rows} rows of metrics but no checkpoint (the checkpoints directory is empty): \
+                    "{} holds {rows} rows of metrics but no checkpoint ({} has no loadable iter-*.safetensors{}): \
                      it cannot continue; start a new run",
-                    dir.path.display()
+                    dir.path.display(),
+                    dir.path.join("checkpoints").display(),
+                    match damaged_files(&dir.path.join("checkpoints")) {
+                        0 => String::new(),
+                        n => format!(", {n} set aside as .damaged"),
+                    }
                 );
             }
             true

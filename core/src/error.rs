@@ -19,14 +19,26 @@ pub enum CoreError {
     Checkpoint(String),
     /// A network or optimizer tensor holds NaN or infinite numbers, so it is not checkpointed.
     #[error(
-        "after iteration {iteration}, tensor `{tensor}` holds NaN or infinite numbers; it was not checkpointed \
-         (lower the learning rates or `algorithm.max_grad_norm`, then resume from the newest checkpoint)"
+        "after iteration {iteration}, tensor `{tensor}` holds NaN or infinite numbers; it was not checkpointed and \
+         the run stops with its newest checkpoint (resuming would repeat the same iterations: lower \
+         `algorithm.actor_lr`, `algorithm.critic_lr` or `algorithm.max_grad_norm` and start a new run)"
     )]
     NonFiniteWeights {
         /// The tensor's checkpoint name.
         tensor: String,
         /// Completed iterations when it was found.
         iteration: usize,
+    },
+    /// An evaluation env lost every one of its last `count` episodes.
+    #[error(
+        "evaluation env {env} lost {count} episodes in a row (its simulator died, hung or returned NaN or \
+         infinite numbers each time; see the warnings above); evaluation stops rather than play it for ever"
+    )]
+    EpisodesLost {
+        /// The evaluation env's index.
+        env: usize,
+        /// Episodes lost in a row.
+        count: usize,
     },
     /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
     #[error("fused kernel: {0}")]

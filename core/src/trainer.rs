@@ -396,17 +396,28 @@ struct Scorer {
     running: Vec<f64>,
     scores: Vec<f64>,
     metrics: Vec<Vec<(String, f64)>>,
+    /// Per env: episodes lost in a row (a worker death, non-finite numbers).
+    lost: Vec<usize>,
 }
+
+/// Evaluation episodes one env may lose in a row before evaluation gives up (a policy that
+/// drives the simulator into NaN every time would otherwise be evaluated for ever).
+pub const MAX_LOST_IN_A_ROW: usize = 10;
 
 impl Hooks for Scorer {
     fn stepped(&mut self, _: &Driver<'_>, envs: &VecEnv) -> Result<bool> {
         for (e, slot) in envs.slots().iter().enumerate() {
             if slot.aborted {
                 self.running[e] = 0.0;
+                self.lost[e] += 1;
+                if self.lost[e] >= MAX_LOST_IN_A_ROW {
+                    return Err(CoreError::EpisodesLost { env: e, count: self.lost[e] });
+                }
                 continue;
             }
             self.running[e] += slot.last.agents.iter().filter(|a| a.active).map(|a| a.reward as f64).sum::<f64>();
             if slot.reset.is_some() {
+                self.lost[e] = 0;
                 if self.done[e] < self.quota[e] {
                     self.scores.push(self.running[e]);
                     self.metrics.push(slot.ended_metrics.clone().unwrap_or_default());
@@ -450,6 +461,7 @@ pub fn evaluate(
         running: vec![0.0; e_count],
         scores: Vec::with_capacity(episodes),
         metrics: Vec::with_capacity(episodes),
+        lost: vec![0; e_count],
     };
     let choice = match policy {
         EvalPolicy::Deterministic => Choice::Mode,

@@ -95,7 +95,9 @@ pub struct UpdateStats {
     /// Minibatch updates done.
     pub minibatches: usize,
     /// Actor optimizer steps skipped because the actor loss or its gradients were not finite
-    /// (one per group and minibatch); the actor means above leave their minibatches out.
+    /// (one per group and minibatch: a group's step is skipped when its gradient norm is not
+    /// finite, or when the groups' combined loss is not); the actor means above leave their
+    /// minibatches out.
     pub skipped_actor_steps: usize,
     /// Critic optimizer steps skipped because the critic loss or its gradients were not
     /// finite; the critic means above leave their minibatches out.
