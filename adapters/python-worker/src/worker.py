@@ -70,11 +70,18 @@ def _read_exact(fd, n):
     return b"".join(chunks)
 
 
+class TrainerGone(Exception):
+    """The trainer closed its end of the reply pipe (it was killed): the worker just exits."""
+
+
 def _write_frame(fd, tag, body):
     data = struct.pack("<IB", len(body) + 1, tag) + body
     view = memoryview(data)
-    while view:
-        view = view[os.write(fd, view):]
+    try:
+        while view:
+            view = view[os.write(fd, view):]
+    except BrokenPipeError:
+        raise TrainerGone from None
 
 
 def _bound(x):
@@ -515,5 +522,10 @@ def main(cpu=None):
                 return 0
             else:
                 raise ValueError(f"unknown message tag {tag:#x}")
+        except TrainerGone:
+            return 0  # the trainer was killed: nobody is left to answer
         except BaseException as exc:  # noqa: BLE001 - every failure goes back to the trainer
-            _write_frame(out_fd, ERROR, _error(phase, exc, adapter))
+            try:
+                _write_frame(out_fd, ERROR, _error(phase, exc, adapter))
+            except TrainerGone:
+                return 0
