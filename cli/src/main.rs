@@ -167,6 +167,9 @@ static STOP: AtomicBool = AtomicBool::new(false);
 static SIGNALS: AtomicUsize = AtomicUsize::new(0);
 
 fn main() {
+    // Before any thread starts (threads made later start with this thread's float flags, and
+    // every pool's start handler sets them again): see `macrpo_core::float_mode`.
+    macrpo_core::float_mode::flush_subnormals();
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => std::process::exit(code),
@@ -279,10 +282,14 @@ fn configure_threads(s: &scenario::Scenario) -> Result<()> {
     unsafe {
         std::env::set_var("RAYON_NUM_THREADS", tensor_threads.to_string());
     }
-    let mut pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
-    if let Some(start) = s.env.thread_start() {
-        pool = pool.start_handler(start);
-    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
+    let start = s.env.thread_start();
+    let pool = pool.start_handler(move |k| {
+        macrpo_core::float_mode::flush_subnormals();
+        if let Some(start) = &start {
+            start(k);
+        }
+    });
     pool.build_global().context("starting the thread pool")?;
     Ok(())
 }

@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod episode;
 pub mod error;
+pub mod float_mode;
 pub mod fused;
 pub mod groups;
 pub mod inference;

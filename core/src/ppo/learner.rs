@@ -351,6 +351,9 @@ impl Learner {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("macrpo-learner-{i}"))
+            .start_handler(|_| {
+                crate::float_mode::flush_subnormals();
+            })
             .build()
             .map_err(|e| CoreError::Kernel(format!("starting {threads} learner threads: {e}")))?;
         self.pool = Some(std::sync::Arc::new(pool));

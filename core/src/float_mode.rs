@@ -1,0 +1,87 @@
+//! Subnormal floats flushed to zero on every thread that computes (PyTorch's
+//! `torch.set_flush_denormal(True)`): FTZ (results) and DAZ (inputs) in x86's MXCSR.
+//!
+//! As networks train, saturated gates, tiny gradients and Adam moments and peaked softmaxes
+//! produce subnormal numbers (below 1.2e-38 in magnitude), and every operation on one takes a
+//! slow microcode path: on this project's navigation run the update slowed from 12 s to 31 s
+//! by iteration 84. Flushing them changes results only below f32's normal range.
+//!
+//! The flags are per thread. [`flush_subnormals`] sets them on the calling thread; the CLI
+//! calls it first thing in `main` and in the start handler of every thread pool it builds,
+//! and the learner's pool does so too. `MACRPO_KEEP_SUBNORMALS=1` leaves them off (to
+//! measure what they cost).
+
+/// Whether `MACRPO_KEEP_SUBNORMALS` asks to keep subnormal numbers.
+pub fn keep_subnormals() -> bool {
+    std::env::var_os("MACRPO_KEEP_SUBNORMALS").is_some_and(|v| !v.is_empty() && v != "0")
+}
+
+/// Sets flush-to-zero and denormals-are-zero on the calling thread (unless
+/// [`keep_subnormals`]); true when they are now set. Other architectures: false.
+pub fn flush_subnormals() -> bool {
+    if keep_subnormals() {
+        return false;
+    }
+    set_ftz_daz()
+}
+
+/// Whether the calling thread flushes subnormals now.
+pub fn flushing_subnormals() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        mxcsr() & FTZ_DAZ == FTZ_DAZ
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+const FTZ_DAZ: u32 = (1 << 15) | (1 << 6);
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, deprecated)]
+fn mxcsr() -> u32 {
+    // SAFETY: reading MXCSR has no effect; SSE is part of x86_64.
+    unsafe { std::arch::x86_64::_mm_getcsr() }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, deprecated)]
+fn set_ftz_daz() -> bool {
+    // SAFETY: only the FTZ and DAZ bits change; rounding, exception masks and flags stay. The
+    // Rust docs call changing MXCSR undefined behaviour because the compiler assumes the
+    // default float environment: with FTZ/DAZ the only difference is that subnormal inputs and
+    // results read as zero, which is the intent (as with PyTorch's set_flush_denormal).
+    unsafe { std::arch::x86_64::_mm_setcsr(mxcsr() | FTZ_DAZ) };
+    true
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn set_ftz_daz() -> bool {
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_flushing_thread_reads_subnormals_as_zero() {
+        // On a new thread: the test harness's threads keep their own flags.
+        std::thread::spawn(|| {
+            let tiny = std::hint::black_box(1e-40f32);
+            assert!(tiny > 0.0 && !tiny.is_normal(), "1e-40 is subnormal");
+            if keep_subnormals() {
+                return;
+            }
+            assert!(flush_subnormals() && flushing_subnormals());
+            // DAZ: a subnormal input reads as zero; FTZ: a subnormal result is zero.
+            assert_eq!(std::hint::black_box(tiny) * 1.0, 0.0);
+            assert_eq!(std::hint::black_box(1e-30f32) * std::hint::black_box(1e-10f32), 0.0);
+        })
+        .join()
+        .unwrap();
+    }
+}
