@@ -7,6 +7,13 @@
 #
 #   scripts/bench-vs-torch.sh            # torch from $TORCH_PYTHON, else ../torch-venv, else python3
 #   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
+#   FROM=runs/navigation-... scripts/bench-vs-torch.sh   # on trained weights (below)
+#
+# FROM (a run directory of scenarios/navigation.toml, or one of its checkpoints) compares on
+# trained weights: ours with `bench --torch-cases --from`, PyTorch with
+# scripts/torch_from_checkpoint.py, which loads the same weights and Adam state into the
+# reference's navigation case (its maths unchanged) and times it with subnormals kept and
+# flushed (torch.set_flush_denormal); only that case has a navigation checkpoint's shapes.
 #
 # torch is not a project dependency. Install it in a separate venv, for example:
 #   python3 -m venv ../torch-venv && ../torch-venv/bin/pip install torch
@@ -32,11 +39,15 @@ ours=""
 theirs=""
 for ((r = 1; r <= rounds; r++)); do
   echo "round $r of $rounds"
-  out="$(target/release/macrpo bench --torch-cases --threads "$threads")"
+  out="$(target/release/macrpo bench --torch-cases --threads "$threads" ${FROM:+--from "$FROM"})"
   echo "$out"
   ours+="$out"$'\n'
   if [[ $have_torch == 1 ]]; then
-    out="$("$python" "$reference" --threads "$threads")"
+    if [[ -n "${FROM:-}" ]]; then
+      out="$("$python" scripts/torch_from_checkpoint.py "$FROM" --reference "$reference" --threads "$threads")"
+    else
+      out="$("$python" "$reference" --threads "$threads")"
+    fi
     echo "$out"
     theirs+="$out"$'\n'
   fi
@@ -54,7 +65,7 @@ def best(text):
                 out[name] = (th, ms)
     return out
 ours, theirs = best(sys.argv[1]), best(sys.argv[2])
-print(f"best of the rounds, each side's best thread count:")
+print(f"best of the rounds, each side's best thread count" + (" (and torch's best flush_denormal)" if "flush_denormal" in sys.argv[2] else "") + ":")
 print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9}")
 for name, (th, ms) in ours.items():
     if name in theirs:

@@ -49,14 +49,27 @@ fn env_steps_per_s(
     Ok((steps as f64 / t.elapsed().as_secs_f64(), spec.num_agents()))
 }
 
-/// Runs every benchmark at the scenario's sizes and prints one line each.
-pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
+/// Runs every benchmark at the scenario's sizes with `trainer`'s networks and prints one line
+/// each: fresh networks, or a checkpoint's (`from`: its file and iteration) for trained
+/// weights. With `subnormals`, a census of the learner's subnormal numbers after the
+/// minibatches.
+pub fn run_all(
+    s: &Scenario,
+    mut trainer: macrpo_core::Trainer,
+    from: Option<(&std::path::Path, usize)>,
+    full_iteration: bool,
+    subnormals: bool,
+) -> Result<()> {
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_default();
-    println!("macrpo bench: scenario {} (tensor threads {threads})", s.name);
+    let weights = match from {
+        Some((file, iteration)) => format!("trained weights of {} (iteration {iteration})", file.display()),
+        None => "fresh weights".to_string(),
+    };
+    let flushing = if macrpo_core::float_mode::flushing_subnormals() { "flushed" } else { "kept" };
+    println!("macrpo bench: scenario {} (tensor threads {threads}), {weights}, subnormals {flushing}", s.name);
     let rate = median((0..3).map(|_| env_agent_steps_per_s(s, 200_000)).collect::<Result<Vec<_>>>()?);
     println!("env: {:.0} agent-steps/s on one core", rate);
 
-    let mut trainer = crate::run::trainer_for(s)?;
     let make = s.env_factory()?;
     let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
@@ -122,6 +135,10 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
         s.algorithm.critic_hidden,
         median(times)
     );
+    drop(session);
+    if subnormals {
+        print_census(&trainer.learner)?;
+    }
     if full_iteration {
         let stop = AtomicBool::new(false);
         let t = Instant::now();
@@ -143,9 +160,39 @@ pub fn run_all(s: &Scenario, full_iteration: bool) -> Result<()> {
     Ok(())
 }
 
+/// Prints where the learner's numbers are subnormal, most first, and the total.
+fn print_census(l: &macrpo_core::ppo::Learner) -> Result<()> {
+    let mut rows = l.subnormal_census()?;
+    let (sub, all) = rows.iter().fold((0, 0), |(s, a), r| (s + r.subnormal, a + r.total));
+    println!(
+        "subnormal census (threads {}): {sub} of {all} numbers",
+        if macrpo_core::float_mode::flushing_subnormals() {
+            "flush them: run with MACRPO_KEEP_SUBNORMALS=1 to count"
+        } else {
+            "keep them"
+        }
+    );
+    rows.retain(|r| r.subnormal > 0);
+    rows.sort_by_key(|r| std::cmp::Reverse(r.subnormal));
+    for r in rows {
+        println!(
+            "  {:>9} of {:>9} ({:6.3} %)  {}: {}",
+            r.subnormal,
+            r.total,
+            100.0 * r.subnormal as f64 / r.total.max(1) as f64,
+            r.net,
+            r.buffer
+        );
+    }
+    Ok(())
+}
+
 /// Times the reference script's three cases at each thread count and prints one line each, in
 /// the script's format (`scripts/bench-vs-torch.sh` puts the two side by side).
-pub fn torch_cases(threads: &[usize], kernels: &str, only: &str) -> Result<()> {
+///
+/// With `from` (a run directory or checkpoint) each case whose nets have the checkpoint's
+/// shapes runs on its weights and Adam state instead of fresh ones, and the others are skipped.
+pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&std::path::Path>) -> Result<()> {
     let kernels: Kernels = match kernels {
         "fused" => Kernels::Fused,
         "stock" => Kernels::Stock,
@@ -153,12 +200,40 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str) -> Result<()> {
     };
     let ceiling = macrpo_core::bench::gemm_ceiling_gflops()?;
     println!("macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20)");
+    let loaded = match from {
+        Some(target) => {
+            let ckpt = crate::run::checkpoint_of(target)?;
+            Some(macrpo_core::checkpoint::load(&ckpt)?)
+        }
+        None => None,
+    };
+    let mut cases: Vec<&macrpo_core::bench::TorchCase> = TORCH_CASES.iter().filter(|c| c.name.contains(only)).collect();
+    if let Some(loaded) = &loaded {
+        cases.retain(|c| match c.setup(kernels, 1, 0).and_then(|(_, mut l, _)| c.load_weights(&mut l, loaded)) {
+            Ok(()) => true,
+            Err(e) => {
+                println!("macrpo {}: skipped, {e}", c.name);
+                false
+            }
+        });
+        anyhow::ensure!(
+            !cases.is_empty(),
+            "{}: no reference case has this checkpoint's network shapes",
+            loaded.path().display()
+        );
+    }
+    let from = loaded
+        .as_ref()
+        .map_or(String::new(), |l| format!(" from={} iteration={}", l.path().display(), l.meta.iteration));
     for &th in threads {
-        for case in TORCH_CASES.iter().filter(|c| c.name.contains(only)) {
-            let ms = case.time_ms(kernels, th, 10, 50)?;
+        for case in &cases {
+            let ms = match &loaded {
+                Some(l) => case.time_ms_from(kernels, th, 10, 50, l)?,
+                None => case.time_ms(kernels, th, 10, 50)?,
+            };
             let gflops = case.flops() / ms / 1e6;
             println!(
-                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}%",
+                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}%{from}",
                 kernels_name(kernels),
                 case.name,
                 100.0 * gflops / (ceiling * th as f64)

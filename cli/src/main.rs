@@ -98,12 +98,23 @@ enum Command {
     },
     /// Time the env, rollout inference, the PPO update and a full iteration.
     Bench {
-        /// Scenario whose sizes to use.
-        #[arg(default_value = "scenarios/navigation.toml")]
-        scenario: PathBuf,
+        /// Scenario whose sizes to use (default scenarios/navigation.toml).
+        scenario: Option<PathBuf>,
+        /// Time on trained weights: a run directory (its newest checkpoint) or a checkpoint
+        /// file, instead of a scenario's fresh networks. The scenario is the checkpoint's (--set
+        /// still applies); rollout, minibatch and --full-iteration start from its weights, Adam
+        /// state, RNG and curriculum stage, as a resumed run would. With --torch-cases: the
+        /// cases whose nets have the checkpoint's shapes, on its weights and Adam state.
+        #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
+        from: Option<PathBuf>,
         /// Also time one full paper-sized iteration (takes a while).
         #[arg(long)]
         full_iteration: bool,
+        /// After the minibatches, count where the learner's numbers are subnormal (weights,
+        /// Adam moments, the kernels' activations and gradients). Run with
+        /// MACRPO_KEEP_SUBNORMALS=1: flushing threads make none.
+        #[arg(long)]
+        subnormals: bool,
         /// Instead, time the three cases of shared/bench/torch_reference.py (one PPO minibatch
         /// update each) at each thread count of --threads.
         #[arg(long)]
@@ -238,28 +249,49 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
-        Command::Bench { torch_cases: true, threads, kernels, case, groups, .. } => {
+        Command::Bench { torch_cases: true, threads, kernels, case, groups, from, .. } => {
             if groups > 1 {
                 macrpo::bench::groups_against_one(&threads, &kernels, &case, groups)?;
             } else {
-                macrpo::bench::torch_cases(&threads, &kernels, &case)?;
+                macrpo::bench::torch_cases(&threads, &kernels, &case, from.as_deref())?;
             }
             Ok(0)
         }
         Command::Bench { scenario, bridge: true, steps, rounds, overrides, .. } => {
-            let (s, _) = load_with(&scenario, &overrides)?;
+            let (s, _) = load_with(&scenario.unwrap_or_else(default_bench_scenario), &overrides)?;
             configure_threads(&s)?;
             macrpo::bench::bridge(&s, steps, rounds)?;
             Ok(0)
         }
         Command::Doctor => macrpo::doctor::run(),
-        Command::Bench { scenario, full_iteration, overrides, .. } => {
-            let (s, _) = load_with(&scenario, &overrides)?;
+        Command::Bench { scenario: Some(file), from: Some(from), .. } => bail!(
+            "bench takes a scenario ({}) or --from {}, not both: a checkpoint's scenario is the one it was trained with",
+            file.display(),
+            from.display()
+        ),
+        Command::Bench { scenario, from, full_iteration, subnormals, overrides, .. } => {
+            let (s, trained) = match from {
+                Some(from) => {
+                    let ckpt = run::checkpoint_of(&from)?;
+                    let loaded = macrpo_core::checkpoint::load(&ckpt)?;
+                    (run::checkpoint_scenario(&ckpt, &loaded, &overrides)?, Some(loaded))
+                }
+                None => (load_with(&scenario.unwrap_or_else(default_bench_scenario), &overrides)?.0, None),
+            };
             configure_threads(&s)?;
-            macrpo::bench::run_all(&s, full_iteration)?;
+            let trainer = match &trained {
+                Some(loaded) => run::restored_trainer(&s, loaded)?,
+                None => run::trainer_for(&s)?,
+            };
+            let origin = trained.as_ref().map(|l| (l.path(), l.meta.iteration));
+            macrpo::bench::run_all(&s, trainer, origin, full_iteration, subnormals)?;
             Ok(0)
         }
     }
+}
+
+fn default_bench_scenario() -> PathBuf {
+    PathBuf::from("scenarios/navigation.toml")
 }
 
 fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::Scenario, String)> {

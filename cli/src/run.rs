@@ -935,17 +935,21 @@ impl LoadedRun {
     }
 }
 
-/// Loads the policy of a checkpoint file or of a run directory's newest checkpoint. The
-/// embedded scenario's paths are relative to the run directory the checkpoint is in
-/// (`DIR/checkpoints/iter-N.safetensors` belongs to `DIR`), else to the checkpoint's directory.
-pub fn load_run(target: &Path) -> Result<LoadedRun> {
-    let ckpt = if target.is_dir() {
-        RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))?
+/// The checkpoint file `target` names: itself, or a run directory's newest checkpoint.
+pub fn checkpoint_of(target: &Path) -> Result<PathBuf> {
+    if target.is_dir() {
+        RunDir::open(target)?.latest_checkpoint()?.with_context(|| format!("{} has no checkpoint", target.display()))
     } else {
-        target.to_path_buf()
-    };
-    let loaded = checkpoint::load(&ckpt)?;
-    let absolute = std::path::absolute(&ckpt).unwrap_or_else(|_| ckpt.clone());
+        Ok(target.to_path_buf())
+    }
+}
+
+/// The name a checkpoint's embedded scenario goes by in messages (`iter-N.safetensors
+/// (embedded scenario)`), and the directory its relative paths are relative to: the run
+/// directory the checkpoint is in (`DIR/checkpoints/iter-N.safetensors` belongs to `DIR`), else
+/// the checkpoint's directory.
+fn embedded_origin(ckpt: &Path) -> (PathBuf, PathBuf) {
+    let absolute = std::path::absolute(ckpt).unwrap_or_else(|_| ckpt.to_path_buf());
     let parent = absolute.parent().unwrap_or_else(|| Path::new("."));
     let run_dir = match parent.parent() {
         Some(dir) if parent.file_name().is_some_and(|n| n == "checkpoints") && dir.join("scenario.toml").is_file() => {
@@ -957,7 +961,35 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
         "{} (embedded scenario)",
         ckpt.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint")
     ));
-    let s = scenario::parse_relative_to(&origin, run_dir, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
+    (origin, run_dir.to_path_buf())
+}
+
+/// The scenario a checkpoint was trained with, `overrides` (`--set`) applied, in the settings
+/// of the curriculum stage it is in.
+pub fn checkpoint_scenario(ckpt: &Path, loaded: &checkpoint::Loaded, overrides: &[String]) -> Result<Scenario> {
+    let (origin, run_dir) = embedded_origin(ckpt);
+    let text = scenario::upgrade_resolved(&loaded.meta.scenario);
+    let (s, _) = scenario::apply_overrides_relative_to(&origin, &run_dir, &text, overrides)?;
+    Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)
+}
+
+/// A trainer of `s` (from [`checkpoint_scenario`]) in the checkpoint's state: weights, Adam
+/// moments and steps, iteration, RNG and curriculum position; what a resumed run would go on
+/// from (`macrpo bench --from`).
+pub fn restored_trainer(s: &Scenario, loaded: &checkpoint::Loaded) -> Result<Trainer> {
+    let mut trainer = trainer_for(s)?;
+    trainer.restore(loaded).with_context(|| format!("restoring {}", loaded.path().display()))?;
+    Ok(trainer)
+}
+
+/// Loads the policy of a checkpoint file or of a run directory's newest checkpoint. The
+/// embedded scenario's paths are relative to the run directory the checkpoint is in
+/// (`DIR/checkpoints/iter-N.safetensors` belongs to `DIR`), else to the checkpoint's directory.
+pub fn load_run(target: &Path) -> Result<LoadedRun> {
+    let ckpt = checkpoint_of(target)?;
+    let loaded = checkpoint::load(&ckpt)?;
+    let (origin, run_dir) = embedded_origin(&ckpt);
+    let s = scenario::parse_relative_to(&origin, &run_dir, &scenario::upgrade_resolved(&loaded.meta.scenario))?;
     // Evaluate and record in the env settings of the curriculum stage the checkpoint is in.
     let staged = Curriculum { scenario: &s, file: &origin }.settings(&loaded.meta.curriculum)?;
     let (plan, agents) = match checkpoint::stored_plan(&loaded, &s.algorithm)? {

@@ -534,6 +534,17 @@ pub fn apply_overrides(file: &Path, text: &str, overrides: &[String]) -> Result<
     overrides_in(file, &base_dir(file), text, overrides)
 }
 
+/// Like [`apply_overrides`], with relative paths relative to `base` (a checkpoint's embedded
+/// scenario: its run directory).
+pub fn apply_overrides_relative_to(
+    file: &Path,
+    base: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<(Scenario, String), ScenarioError> {
+    overrides_in(file, base, text, overrides)
+}
+
 /// Like [`apply_overrides`], with relative paths relative to `base`.
 fn overrides_in(
     file: &Path,

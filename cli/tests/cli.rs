@@ -155,6 +155,24 @@ fn eval_and_record_work_from_a_checkpoint_file_alone() {
     assert!(!readable_messages(&mcap).is_empty());
 }
 
+#[test]
+fn bench_from_a_run_times_its_trained_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run(dir.path());
+    let (code, out, err) = macrpo(&["bench", "--from", &run, "--subnormals"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("trained weights of") && out.contains("iter-000001.safetensors (iteration 1)"), "{out}");
+    // The checkpoint's own sizes (hidden 8, batch 16), not the shipped scenario's.
+    assert!(out.contains("PPO minibatch update (16 windows x") && out.contains("actor 8 / critic 8 hidden"), "{out}");
+    assert!(out.contains("subnormal census"), "{out}");
+    let (code, _, err) = macrpo(&["bench", &scenario("navigation.toml"), "--from", &run]);
+    assert_eq!(code, 1);
+    assert!(err.contains("not both"), "{err}");
+    let (code, _, err) = macrpo(&["bench", "--torch-cases", "--from", &run, "--threads", "1"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no reference case has this checkpoint's network shapes"), "{err}");
+}
+
 /// Messages readable from the start of an MCAP file, up to the first error (a file cut short
 /// ends with one).
 fn readable_messages(path: &std::path::Path) -> Vec<(String, u64)> {

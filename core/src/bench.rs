@@ -4,6 +4,7 @@
 //! criterion benches; nothing here asserts a time.
 
 use crate::Result;
+use crate::checkpoint::Loaded;
 use crate::config::{AlgorithmConfig, CriticInput, Kernels};
 use crate::groups::GroupPlan;
 use crate::policy::ActionHead;
@@ -226,7 +227,80 @@ impl TorchCase {
         runs: usize,
         groups: usize,
     ) -> Result<f64> {
-        let (cfg, mut learner, r) = self.setup_groups(kernels, threads, 0, groups)?;
+        let (cfg, learner, r) = self.setup_groups(kernels, threads, 0, groups)?;
+        self.time_learner(&cfg, learner, &r, kernels, warmup, runs)
+    }
+
+    /// [`TorchCase::time_ms`] on the weights and Adam state of a checkpoint (trained weights)
+    /// instead of fresh ones: see [`TorchCase::load_weights`]. The inputs stay the synthetic
+    /// ones, as in the reference script.
+    pub fn time_ms_from(
+        &self,
+        kernels: Kernels,
+        threads: usize,
+        warmup: usize,
+        runs: usize,
+        loaded: &Loaded,
+    ) -> Result<f64> {
+        let (cfg, mut learner, r) = self.setup(kernels, threads, 0)?;
+        self.load_weights(&mut learner, loaded)?;
+        self.time_learner(&cfg, learner, &r, kernels, warmup, runs)
+    }
+
+    /// Sets the case's actor and critic (made by [`TorchCase::setup`]) from a checkpoint of one
+    /// agent group whose nets have the case's shapes: the weights, both Adam moments and step
+    /// counts. An error naming the tensor when a shape differs (only
+    /// `navigation_1500x3_h128` matches a checkpoint of `scenarios/navigation.toml`).
+    pub fn load_weights(&self, learner: &mut Learner, loaded: &Loaded) -> Result<()> {
+        let file = loaded.path().display().to_string();
+        let fail = |m: String| crate::CoreError::Checkpoint(format!("{file}: {m}"));
+        let (group, actor_step) = match loaded.meta.groups.as_slice() {
+            [] => ("actor".to_string(), loaded.meta.actor_adam_step),
+            [g] => (format!("actors.{}", g.name), g.adam_step),
+            more => {
+                return Err(fail(format!(
+                    "it holds {} actors (groups {}); a reference case has one",
+                    more.len(),
+                    more.iter().map(|g| g.name.as_str()).collect::<Vec<_>>().join(", ")
+                )));
+            }
+        };
+        let critic_step = loaded.meta.critic_adam_step;
+        let nets: Vec<(&mut crate::ppo::Adam, String, u64)> = {
+            let (actors, critic) = (&mut learner.actors, &mut learner.critic_opt);
+            let actor = actors.first_mut().ok_or_else(|| fail("the case's learner has no actor".into()))?;
+            vec![(&mut actor.opt, group, actor_step), (critic, "critic".to_string(), critic_step)]
+        };
+        for (opt, prefix, step) in nets {
+            for p in opt.params() {
+                let name = format!("{prefix}.{}", p.name);
+                let t = loaded.get(&name)?;
+                if t.dims() != p.var.as_tensor().dims() {
+                    return Err(fail(format!(
+                        "tensor `{name}` has shape {:?}; case {} needs {:?}",
+                        t.dims(),
+                        self.name,
+                        p.var.as_tensor().dims()
+                    )));
+                }
+                p.var.set(&t.to_dtype(p.var.dtype())?)?;
+            }
+            let prefix = format!("adam.{prefix}");
+            opt.load_state(&prefix, &|n: &str| loaded.get(n))?;
+            opt.step = step;
+        }
+        Ok(())
+    }
+
+    fn time_learner(
+        &self,
+        cfg: &AlgorithmConfig,
+        mut learner: Learner,
+        r: &Rollout,
+        kernels: Kernels,
+        warmup: usize,
+        runs: usize,
+    ) -> Result<f64> {
         if kernels == Kernels::Fused && !learner.runs_fused() {
             return Err(crate::CoreError::Kernel(format!("{}: a net fell back to the stock ops", self.name)));
         }
@@ -239,7 +313,7 @@ impl TorchCase {
         let mut session = learner.session();
         for j in 0..warmup + runs {
             let t = Instant::now();
-            session.minibatch(&r, &a_ids, &c_ids, &cfg, &mut stats)?;
+            session.minibatch(r, &a_ids, &c_ids, cfg, &mut stats)?;
             if j >= warmup {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
             }
@@ -265,4 +339,83 @@ pub fn gemm_ceiling_gflops() -> Result<f64> {
         best = best.min(t.elapsed().as_secs_f64());
     }
     Ok(2.0 * (n * n * n) as f64 / best / 1e9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::checkpoint::{self, CheckpointMeta, CurriculumState, GroupMeta};
+
+    /// The navigation case trained for a few minibatches, saved as a checkpoint, then loaded
+    /// into a fresh case: every weight, moment and step count comes back, and the minibatch
+    /// runs on them; a case of other shapes is refused naming the tensor.
+    #[test]
+    fn a_case_runs_on_a_checkpoints_weights_and_adam_state() {
+        let case = TORCH_CASES[2];
+        let small = TorchCase { batch: 16, ..case };
+        let (cfg, mut trained, r) = small.setup(Kernels::Fused, 1, 7).unwrap();
+        let all: Vec<usize> = (0..small.batch).collect();
+        let mut stats = UpdateStats::default();
+        for _ in 0..3 {
+            trained.minibatch(&r, &[&all], &all, &cfg, &mut stats).unwrap();
+        }
+        let meta = CheckpointMeta {
+            format: checkpoint::FORMAT_VERSION,
+            iteration: 4,
+            env_steps: 0,
+            rng: ChaCha8Rng::seed_from_u64(1),
+            actor_adam_step: trained.actors[0].opt.step,
+            critic_adam_step: trained.critic_opt.step,
+            scenario: String::new(),
+            groups: GroupMeta::of_learner(&trained, &["agent_0".to_string()]),
+            curriculum: CurriculumState::default(),
+            records: Default::default(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("iter-000004.safetensors");
+        checkpoint::save(&path, &checkpoint::learner_tensors(&trained).unwrap(), &meta).unwrap();
+        let loaded = checkpoint::load(&path).unwrap();
+
+        let (_, mut fresh, _) = small.setup(Kernels::Fused, 1, 0).unwrap();
+        small.load_weights(&mut fresh, &loaded).unwrap();
+        let want = checkpoint::learner_tensors(&trained).unwrap();
+        let got = checkpoint::learner_tensors(&fresh).unwrap();
+        assert_eq!(want.len(), got.len());
+        for ((n, a), (m, b)) in want.iter().zip(&got) {
+            assert_eq!(n, m);
+            let (a, b) = (
+                a.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                b.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            );
+            assert_eq!(a, b, "{n}");
+        }
+        assert_eq!((fresh.actors[0].opt.step, fresh.critic_opt.step), (3, 3));
+        assert!(small.time_ms_from(Kernels::Fused, 1, 0, 1, &loaded).unwrap() > 0.0);
+
+        let (_, mut other, _) = TORCH_CASES[0].setup(Kernels::Fused, 1, 0).unwrap();
+        let e = TORCH_CASES[0].load_weights(&mut other, &loaded).unwrap_err().to_string();
+        assert!(e.contains("actors.shared.fc.weight") && e.contains("[128, 18]"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod census_tests {
+    use super::*;
+    use candle_core::Tensor;
+
+    #[test]
+    fn the_census_finds_subnormal_weights_and_moments_by_name() {
+        let (_, l, _) = TORCH_CASES[2].setup(Kernels::Fused, 1, 0).unwrap();
+        let p = l.critic_opt.params().iter().find(|p| p.name == "fc.bias").unwrap();
+        let mut b = vec![0.5f32; 128];
+        b[3] = 1e-40;
+        b[9] = -3e-39;
+        p.var.set(&Tensor::new(b.as_slice(), &candle_core::Device::Cpu).unwrap()).unwrap();
+        let census = l.subnormal_census().unwrap();
+        let row = |net: &str, buffer: &str| census.iter().find(|c| c.net == net && c.buffer == buffer).unwrap();
+        assert_eq!((row("critic", "weights fc.bias").subnormal, row("critic", "weights fc.bias").total), (2, 128));
+        assert_eq!(row("critic", "Adam v fc.bias").subnormal, 0);
+        assert_eq!(census.iter().map(|c| c.subnormal).sum::<usize>(), 2, "fresh weights, zero moments, no buffers");
+        assert!(census.iter().any(|c| c.net == "actor shared"));
+    }
 }

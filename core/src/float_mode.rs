@@ -37,6 +37,26 @@ pub fn flushing_subnormals() -> bool {
     }
 }
 
+/// Subnormal numbers in `x`: nonzero and smaller in magnitude than f32's smallest normal
+/// number (1.18e-38). A thread that flushes them ([`flush_subnormals`]) never makes one, so
+/// count them with `MACRPO_KEEP_SUBNORMALS=1` to see where they would arise.
+pub fn count_subnormals(x: &[f32]) -> usize {
+    x.iter().filter(|v| v.is_subnormal()).count()
+}
+
+/// One buffer of a subnormal census ([`crate::ppo::Learner::subnormal_census`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Census {
+    /// The network: `critic` or `actor <group>`.
+    pub net: String,
+    /// What the buffer holds, e.g. `Adam v lstm.weight_hh_l0` or `cell states`.
+    pub buffer: String,
+    /// Its subnormal numbers.
+    pub subnormal: usize,
+    /// Its numbers.
+    pub total: usize,
+}
+
 #[cfg(target_arch = "x86_64")]
 const FTZ_DAZ: u32 = (1 << 15) | (1 << 6);
 
@@ -66,6 +86,13 @@ fn set_ftz_daz() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn subnormals_are_counted_by_magnitude() {
+        // f32::MIN_POSITIVE (1.18e-38) is the smallest normal number; 1e-40 and -1e-39 lie below.
+        let x = [1e-40f32, 0.0, 1.0, -1e-39, f32::MIN_POSITIVE, -f32::MIN_POSITIVE / 2.0, f32::NAN];
+        assert_eq!(count_subnormals(&x), 3);
+    }
 
     #[test]
     fn a_flushing_thread_reads_subnormals_as_zero() {

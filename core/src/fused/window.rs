@@ -93,6 +93,43 @@ impl WindowCache {
         self.chunks.first().map(|c| &c.grads).ok_or_else(|| CoreError::Kernel("no backward has run".into()))
     }
 
+    /// Per buffer, summed over the chunks, its subnormal numbers and size, as the last forward
+    /// and backward left them (after a backward, `gates` holds the gate pre-activations'
+    /// gradients).
+    pub fn subnormal_census(&self) -> Vec<(&'static str, usize, usize)> {
+        let mut rows: Vec<(&'static str, usize, usize)> = Vec::new();
+        for c in &self.chunks {
+            let buffers: [(&'static str, &[f32]); 14] = [
+                ("inputs", &c.x),
+                ("input layer tanh", &c.z),
+                ("gates (their gradients after a backward)", &c.gates),
+                ("hidden states", &c.hs),
+                ("cell states", &c.cs),
+                ("tanh of cell states", &c.tanh_c),
+                ("middle layer outputs", &c.y),
+                ("outputs", &c.out),
+                ("gradient of outputs", &c.d_out),
+                ("gradient of middle layer", &c.d_y),
+                ("gradient of input layer", &c.d_z),
+                ("gradient through h", &c.dh_next),
+                ("gradient of cell states", &c.dc),
+                ("gradient of one h row", &c.dh),
+            ];
+            let grads = c.grads.iter().map(|g| ("parameter gradients (one chunk's)", g.as_slice()));
+            for (name, x) in buffers.into_iter().chain(grads) {
+                let n = crate::float_mode::count_subnormals(x);
+                match rows.iter_mut().find(|r| r.0 == name) {
+                    Some(r) => {
+                        r.1 += n;
+                        r.2 += x.len();
+                    }
+                    None => rows.push((name, n, x.len())),
+                }
+            }
+        }
+        rows
+    }
+
     /// Outputs `[B * L, out]`, row `b * L + t`.
     pub fn outputs(&self) -> Vec<f32> {
         let no = self.n_out;

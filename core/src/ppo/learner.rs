@@ -368,6 +368,31 @@ impl Learner {
         }
     }
 
+    /// Where this learner's numbers are subnormal: every net's weights and Adam moments, and the
+    /// fused kernels' buffers as the last minibatch left them (activations, states, gradients).
+    /// Meaningful with subnormals kept (`MACRPO_KEEP_SUBNORMALS=1`): flushing threads make none.
+    pub fn subnormal_census(&self) -> Result<Vec<crate::float_mode::Census>> {
+        let mut out = Vec::new();
+        let nets = self
+            .actors
+            .iter()
+            .map(|a| (format!("actor {}", a.name), &a.opt, &a.cache))
+            .chain(std::iter::once(("critic".to_string(), &self.critic_opt, &self.critic_cache)));
+        for (net, opt, cache) in nets {
+            let mut rows = opt.subnormal_census()?;
+            if let Ok(c) = cache.lock() {
+                rows.extend(c.subnormal_census().into_iter().map(|(b, n, t)| (b.to_string(), n, t)));
+            }
+            out.extend(rows.into_iter().map(|(buffer, subnormal, total)| crate::float_mode::Census {
+                net: net.clone(),
+                buffer,
+                subnormal,
+                total,
+            }));
+        }
+        Ok(out)
+    }
+
     /// Whether every net (the critic and every group's actor) runs on the fused kernels.
     pub fn runs_fused(&self) -> bool {
         self.all_fused()

@@ -182,7 +182,31 @@ fn adam_host(p: &Param, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], 
     Ok(())
 }
 
+impl Moment {
+    fn subnormals(&self) -> (usize, usize) {
+        match self {
+            Moment::F32(x) => (crate::float_mode::count_subnormals(x), x.len()),
+            Moment::F64(x) => (x.iter().filter(|v| v.is_subnormal()).count(), x.len()),
+        }
+    }
+}
+
 impl Adam {
+    /// Per parameter, its subnormal numbers and size: the weights (`weights <name>`, counted
+    /// at f32) and both moments (`Adam m <name>`, `Adam v <name>`).
+    pub fn subnormal_census(&self) -> Result<Vec<(String, usize, usize)>> {
+        let mut out = Vec::new();
+        for ((p, m), v) in self.params.iter().zip(&self.m).zip(&self.v) {
+            let w = p.var.as_tensor().flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?;
+            out.push((format!("weights {}", p.name), crate::float_mode::count_subnormals(&w), w.len()));
+            let (sm, nm) = m.subnormals();
+            out.push((format!("Adam m {}", p.name), sm, nm));
+            let (sv, nv) = v.subnormals();
+            out.push((format!("Adam v {}", p.name), sv, nv));
+        }
+        Ok(out)
+    }
+
     /// Zero moments for `params`.
     pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
         let m: Vec<Moment> = params.iter().map(|p| Moment::zeros(p.var.as_tensor())).collect();

@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""The PyTorch reference on trained weights: shared/bench/torch_reference.py's navigation case,
+its maths and timing unchanged, with its actor, critic and both Adams set from a checkpoint of
+ours (a run of scenarios/navigation.toml: one actor group, hidden 128, observation 18, 5 actions).
+
+    python3 scripts/torch_from_checkpoint.py RUN_OR_CHECKPOINT [--threads 1,2] [--reference PATH]
+
+The reference script is imported, not copied: its `Net` and `torch.optim.Adam` are wrapped only
+to find the networks and optimizers the case builds, whose weights (same PyTorch names as ours:
+fc, lstm.*_l0, out), Adam moments (exp_avg, exp_avg_sq) and step counts are then loaded. The
+inputs stay the reference's random ones. Each thread count is timed with subnormals kept (torch's
+default) and flushed (`torch.set_flush_denormal(True)`); lines are the reference's format, with
+flush_denormal=0/1 after the time (scripts/bench-vs-torch.sh takes each case's best).
+"""
+import argparse, importlib.util, json, os, struct, sys
+
+import torch
+
+CASE = "navigation_1500x3_h128"
+
+
+def checkpoint_file(target):
+    if os.path.isdir(target):
+        d = os.path.join(target, "checkpoints")
+        names = sorted(n for n in os.listdir(d) if n.startswith("iter-") and n.endswith(".safetensors"))
+        if not names:
+            sys.exit(f"{target}: no checkpoints/iter-*.safetensors")
+        return os.path.join(d, names[-1])
+    return target
+
+
+def read_safetensors(path):
+    """The F32 tensors and the `macrpo` metadata of a safetensors file (the format is a
+    little-endian u64 header length, a JSON header, then the raw data)."""
+    with open(path, "rb") as f:
+        n = struct.unpack("<Q", f.read(8))[0]
+        header = json.loads(f.read(n))
+        data = f.read()
+    meta = json.loads(header.pop("__metadata__")["macrpo"])
+    tensors = {}
+    for name, t in header.items():
+        if t["dtype"] != "F32":
+            sys.exit(f"{path}: tensor {name} is {t['dtype']}, not F32")
+        a, b = t["data_offsets"]
+        tensors[name] = torch.frombuffer(bytearray(data[a:b]), dtype=torch.float32).reshape(t["shape"])
+    return tensors, meta
+
+
+def load(net, opt, tensors, prefix, step):
+    state = {k: tensors[f"{prefix}.{k}"] for k, _ in net.named_parameters()}
+    net.load_state_dict(state, strict=True)
+    for k, p in net.named_parameters():
+        opt.state[p] = {
+            "step": torch.tensor(float(step)),
+            "exp_avg": tensors[f"adam.{prefix}.{k}.m"].clone(),
+            "exp_avg_sq": tensors[f"adam.{prefix}.{k}.v"].clone(),
+        }
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    p = argparse.ArgumentParser()
+    p.add_argument("checkpoint")
+    p.add_argument("--threads", default="1,2")
+    p.add_argument("--reference", default=os.path.join(here, "..", "..", "shared", "bench", "torch_reference.py"))
+    args = p.parse_args()
+    path = checkpoint_file(args.checkpoint)
+    tensors, meta = read_safetensors(path)
+    groups = meta.get("groups") or []
+    if len(groups) != 1:
+        sys.exit(f"{path}: {len(groups)} actor groups; the reference's navigation case has one actor")
+    actor_prefix, actor_step = f"actors.{groups[0]['name']}", groups[0]["adam_step"]
+
+    spec = importlib.util.spec_from_file_location("torch_reference", args.reference)
+    ref = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ref)
+    nets, opts = [], []
+
+    class Net(ref.Net):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            nets.append(self)
+
+    class Adam(torch.optim.Adam):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            opts.append(self)
+
+    ref.Net = Net
+    torch.optim.Adam = Adam
+    for th in [int(s) for s in args.threads.split(",")]:
+        torch.set_num_threads(th)
+        for flush in (False, True):
+            torch.set_flush_denormal(flush)
+            torch.manual_seed(0)
+            nets.clear()
+            opts.clear()
+            step = ref.case_navigation()
+            (actor, critic), (oa, oc) = nets, opts
+            load(actor, oa, tensors, actor_prefix, actor_step)
+            load(critic, oc, tensors, "critic", meta["critic_adam_step"])
+            ms = ref.median_ms(step)
+            print(
+                f"torch {torch.__version__} {CASE} threads={th} median_ms={ms:.2f} flush_denormal={int(flush)} "
+                f"from={path} iteration={meta['iteration']}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
