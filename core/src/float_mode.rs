@@ -6,6 +6,12 @@
 //! slow microcode path: on this project's navigation run the update slowed from 12 s to 31 s
 //! by iteration 84. Flushing them changes results only below f32's normal range.
 //!
+//! Where they arise ([`count_subnormals`], [`crate::ppo::Learner::subnormal_census`], `macrpo
+//! bench --from RUN --subnormals`): on a trained navigation checkpoint nearly all are the
+//! critic's, whose LSTM saturates: its gate gradients, its cell-state gradients, and Adam's
+//! first moments of weights whose gradient has stayed exactly zero (m shrinks by 0.9 a step
+//! and spends about 150 steps in the subnormal range before it reaches zero).
+//!
 //! The flags are per thread. [`flush_subnormals`] sets them on the calling thread; the CLI
 //! calls it first thing in `main` and in the start handler of every thread pool it builds,
 //! and the learner's pool does so too. `MACRPO_KEEP_SUBNORMALS=1` leaves them off (to
