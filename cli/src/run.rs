@@ -50,6 +50,8 @@ pub const METRIC_COLUMNS: [&str; 24] = [
 
 /// The file name of the metrics table.
 pub const METRICS_FILE: &str = "metrics.csv";
+/// File name, in `checkpoints/`, of the checkpoint of the best evaluation so far.
+pub const BEST_CHECKPOINT: &str = "best.safetensors";
 /// The file name of the env's evaluation metrics.
 pub const EVAL_METRICS_FILE: &str = "eval_metrics.csv";
 /// Columns of `eval_metrics.csv`.
@@ -184,6 +186,57 @@ impl RunDir {
                 std::fs::remove_file(p).with_context(|| format!("removing {}", p.display()))?;
             }
         }
+        Ok(())
+    }
+
+    /// The checkpoint of the best evaluation so far, kept beside the newest ones and never
+    /// pruned: `checkpoints/best.safetensors`.
+    pub fn best_checkpoint_path(&self) -> PathBuf {
+        self.path.join("checkpoints").join(BEST_CHECKPOINT)
+    }
+
+    /// Keeps [`RunDir::best_checkpoint_path`] a copy of the checkpoint of the iteration whose
+    /// evaluation mean is the highest among those of the newest row's curriculum stage (scores
+    /// of different stages are not comparable; the first of equal scores wins), from the
+    /// metrics rows of `records` (the trainer's `metrics.csv` text). `known`: the iteration the
+    /// file holds, if this process has seen it (None: read it from the file). Does nothing
+    /// when the newest row has no evaluation.
+    fn keep_best(&self, records: &str, known: &mut Option<usize>) -> Result<()> {
+        let rows = parse_metrics(records.as_bytes(), &self.metrics_path())?;
+        let Some(last) = rows.last() else { return Ok(()) };
+        let col = |r: &std::collections::BTreeMap<String, f64>, k: &str| r.get(k).copied().unwrap_or(f64::NAN);
+        let evaluated = |r: &std::collections::BTreeMap<String, f64>| col(r, "eval_episodes") > 0.0;
+        if !evaluated(last) {
+            return Ok(());
+        }
+        let stage = col(last, "stage");
+        let mut best: Option<(f64, usize)> = None;
+        for r in rows.iter().filter(|r| evaluated(r) && col(r, "stage") == stage) {
+            let (score, iteration) = (col(r, "eval_mean"), col(r, "iteration") as usize);
+            if score.is_finite() && best.is_none_or(|(b, _)| score > b) {
+                best = Some((score, iteration));
+            }
+        }
+        let Some((score, iteration)) = best else { return Ok(()) };
+        let path = self.best_checkpoint_path();
+        if known.is_none() && path.is_file() {
+            *known = checkpoint::load(&path).ok().map(|l| l.meta.iteration);
+        }
+        if *known == Some(iteration) {
+            return Ok(());
+        }
+        let source = self.checkpoint_path(iteration);
+        if !source.is_file() {
+            eprintln!(
+                "warning: the best evaluation ({score:.3} at iteration {iteration}) has no checkpoint left; {} stays {}",
+                path.display(),
+                known.map_or("absent".to_string(), |k| format!("at iteration {k}"))
+            );
+            return Ok(());
+        }
+        let bytes = std::fs::read(&source).with_context(|| format!("reading {}", source.display()))?;
+        write_atomic(&path, &bytes).with_context(|| format!("keeping the best checkpoint as {}", path.display()))?;
+        *known = Some(iteration);
         Ok(())
     }
 
@@ -663,18 +716,25 @@ pub fn read_eval_metrics(path: &Path) -> Result<Vec<(usize, String, f64, usize)>
 
 /// The rows of a `metrics.csv`, column name to value (NaN where empty).
 pub fn read_metrics(path: &Path) -> Result<Vec<std::collections::BTreeMap<String, f64>>> {
-    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let header: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    parse_metrics(file, path)
+}
+
+/// Rows of metrics CSV text read from `input`; `origin` names it in errors.
+fn parse_metrics(input: impl std::io::Read, origin: &Path) -> Result<Vec<std::collections::BTreeMap<String, f64>>> {
+    let mut r = csv::Reader::from_reader(input);
+    let header: Vec<String> =
+        r.headers().with_context(|| format!("reading {}", origin.display()))?.iter().map(str::to_string).collect();
     let mut rows = Vec::new();
     for (n, rec) in r.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), n + 2))?;
+        let rec = rec.with_context(|| format!("{}: row {}", origin.display(), n + 2))?;
         let mut row = std::collections::BTreeMap::new();
         for (name, v) in header.iter().zip(rec.iter()) {
             let value = if v.is_empty() {
                 f64::NAN
             } else {
                 v.parse::<f64>().with_context(|| {
-                    format!("{}: row {}, column `{name}`: `{v}` is not a number", path.display(), n + 2)
+                    format!("{}: row {}, column `{name}`: `{v}` is not a number", origin.display(), n + 2)
                 })?
             };
             row.insert(name.clone(), value);
@@ -795,6 +855,9 @@ pub fn train(
     }
     let mut reports = Vec::new();
     let mut interrupted = false;
+    // A kill between a checkpoint and its copy as the best one is repaired here.
+    let mut best_at = None;
+    dir.keep_best(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &mut best_at)?;
     while trainer.iteration < s.run.iterations {
         match trainer.iterate(stop)? {
             Some(report) => {
@@ -826,6 +889,7 @@ pub fn train(
                     }
                 }
                 dir.write_metrics_mcap()?;
+                dir.keep_best(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &mut best_at)?;
                 dir.prune(s.output.keep_checkpoints)?;
                 on_iteration(&report, &trainer);
                 reports.push(report);

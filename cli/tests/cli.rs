@@ -155,6 +155,63 @@ fn eval_and_record_work_from_a_checkpoint_file_alone() {
     assert!(!readable_messages(&mcap).is_empty());
 }
 
+/// The iteration of the highest evaluation mean in a run's metrics.csv (the first of equal ones).
+fn best_iteration(run: &std::path::Path) -> usize {
+    let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (it, mean) = (at("iteration"), at("eval_mean"));
+    let mut best = (f64::NEG_INFINITY, 0);
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let m: f64 = f[mean].parse().unwrap();
+        if m > best.0 {
+            best = (m, f[it].parse().unwrap());
+        }
+    }
+    best.1
+}
+
+#[test]
+fn the_best_evaluation_keeps_its_checkpoint_beside_the_newest() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let sc = scenario("navigation-quick.toml");
+    let mut args =
+        vec!["train", &sc, "--out", run_s, "--set", "run.iterations=5", "--set", "output.keep_checkpoints=1"];
+    for set in [
+        "run.envs=2",
+        "run.steps_per_iteration=30",
+        "run.eval_episodes=4",
+        "algorithm.actor_hidden=8",
+        "algorithm.critic_hidden=8",
+        "algorithm.batch_windows=16",
+        "algorithm.epochs=1",
+    ] {
+        args.extend(["--set", set]);
+    }
+    let (code, _, err) = macrpo(&args);
+    assert_eq!(code, 0, "{err}");
+    let best = run.join("checkpoints/best.safetensors");
+    let stored = |p: &std::path::Path| macrpo_core::checkpoint::load(p).unwrap().meta.iteration;
+    assert_eq!(stored(&best), best_iteration(&run));
+    let mut names: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["best.safetensors", "iter-000005.safetensors"], "pruning keeps the best one");
+    let (code, out, err) = macrpo(&["eval", best.to_str().unwrap(), "--episodes", "4"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("episodes 4 mean"), "{out}");
+    // Resumed, it goes on comparing with the evaluations before the resume.
+    let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "run.iterations=9"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(stored(&best), best_iteration(&run));
+}
+
 #[test]
 fn bench_from_a_run_times_its_trained_weights() {
     let dir = tempfile::tempdir().unwrap();

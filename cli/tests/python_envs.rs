@@ -34,10 +34,12 @@ fn faulty_scenario(dir: &Path, kwargs: &str, iterations: usize) -> String {
     path.to_str().unwrap().to_string()
 }
 
+/// The numbered checkpoints (not `best.safetensors`).
 fn checkpoints(run: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("iter-"))
         .collect();
     names.sort();
     names
