@@ -13,13 +13,18 @@
 # Further arguments go to `macrpo train` (e.g. --set algorithm.epochs=10). Run it on a quiet
 # machine: the ratio is only as good as the machine's steadiness over the run.
 set -euo pipefail
-cd "$(dirname "$0")/.."
-scenario=scenarios/navigation-quick.toml
+scenario=""
 if [[ "${1:-}" == *.toml ]]; then
-  scenario=$1
+  scenario="$(realpath "$1")"
   shift
 fi
+cd "$(dirname "$0")/.."
+scenario="${scenario:-scenarios/navigation-quick.toml}"
 iterations="${ITERATIONS:-150}"
+if (( iterations < 2 )); then
+  echo "ITERATIONS must be at least 2 (a start and an end to compare)" >&2
+  exit 2
+fi
 cargo build --release --locked -q -p macrpo
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT

@@ -19,6 +19,9 @@
 #   python3 -m venv ../torch-venv && ../torch-venv/bin/pip install torch
 # Without torch the script says so and prints our numbers alone.
 set -euo pipefail
+# FROM and TORCH_REFERENCE may be relative to where the script was started.
+[[ -n "${FROM:-}" ]] && FROM="$(realpath "$FROM")"
+[[ -n "${TORCH_REFERENCE:-}" ]] && TORCH_REFERENCE="$(realpath "$TORCH_REFERENCE")"
 cd "$(dirname "$0")/.."
 threads="${THREADS:-1,2}"
 reference="${TORCH_REFERENCE:-../shared/bench/torch_reference.py}"

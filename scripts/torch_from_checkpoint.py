@@ -22,6 +22,8 @@ CASE = "navigation_1500x3_h128"
 def checkpoint_file(target):
     if os.path.isdir(target):
         d = os.path.join(target, "checkpoints")
+        if not os.path.isdir(d):
+            sys.exit(f"{target}: not a run directory (no checkpoints/)")
         names = sorted(n for n in os.listdir(d) if n.startswith("iter-") and n.endswith(".safetensors"))
         if not names:
             sys.exit(f"{target}: no checkpoints/iter-*.safetensors")
@@ -47,6 +49,9 @@ def read_safetensors(path):
 
 
 def load(net, opt, tensors, prefix, step):
+    missing = [f"{prefix}.{k}" for k, _ in net.named_parameters() if f"{prefix}.{k}" not in tensors]
+    if missing:
+        sys.exit(f"checkpoint lacks {', '.join(missing)}: not a navigation checkpoint of ours")
     state = {k: tensors[f"{prefix}.{k}"] for k, _ in net.named_parameters()}
     net.load_state_dict(state, strict=True)
     for k, p in net.named_parameters():
@@ -65,11 +70,17 @@ def main():
     p.add_argument("--reference", default=os.path.join(here, "..", "..", "shared", "bench", "torch_reference.py"))
     args = p.parse_args()
     path = checkpoint_file(args.checkpoint)
+    if not os.path.isfile(path):
+        sys.exit(f"{path}: no such checkpoint file or run directory")
     tensors, meta = read_safetensors(path)
     groups = meta.get("groups") or []
-    if len(groups) != 1:
+    if meta.get("format", 1) < 3:
+        # Formats 1 and 2 hold one actor, `actor.*`, its Adam step beside the critic's.
+        actor_prefix, actor_step = "actor", meta["actor_adam_step"]
+    elif len(groups) == 1:
+        actor_prefix, actor_step = f"actors.{groups[0]['name']}", groups[0]["adam_step"]
+    else:
         sys.exit(f"{path}: {len(groups)} actor groups; the reference's navigation case has one actor")
-    actor_prefix, actor_step = f"actors.{groups[0]['name']}", groups[0]["adam_step"]
 
     spec = importlib.util.spec_from_file_location("torch_reference", args.reference)
     ref = importlib.util.module_from_spec(spec)

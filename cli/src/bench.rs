@@ -49,13 +49,14 @@ fn env_steps_per_s(
     Ok((steps as f64 / t.elapsed().as_secs_f64(), spec.num_agents()))
 }
 
-/// Runs every benchmark at the scenario's sizes with `trainer`'s networks and prints one line
-/// each: fresh networks, or a checkpoint's (`from`: its file and iteration) for trained
-/// weights. With `subnormals`, a census of the learner's subnormal numbers after the
-/// minibatches.
+/// Runs every benchmark at the scenario's sizes with the networks of the trainers `make`
+/// builds, and prints one line each: fresh networks, or a checkpoint's (`from`: its file and
+/// iteration) for trained weights. The full iteration runs on a trainer of its own, so it
+/// starts where `make` leaves it, not after the timed minibatches. With `subnormals`, a
+/// census of the learner's subnormal numbers after the minibatches.
 pub fn run_all(
     s: &Scenario,
-    mut trainer: macrpo_core::Trainer,
+    make_trainer: &dyn Fn() -> Result<macrpo_core::Trainer>,
     from: Option<(&std::path::Path, usize)>,
     full_iteration: bool,
     subnormals: bool,
@@ -70,6 +71,7 @@ pub fn run_all(
     let rate = median((0..3).map(|_| env_agent_steps_per_s(s, 200_000)).collect::<Result<Vec<_>>>()?);
     println!("env: {:.0} agent-steps/s on one core", rate);
 
+    let mut trainer = make_trainer()?;
     let make = s.env_factory()?;
     let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
     let mut vec = VecEnv::new(envs)?;
@@ -140,6 +142,8 @@ pub fn run_all(
         print_census(&trainer.learner)?;
     }
     if full_iteration {
+        drop((trainer, vec, r));
+        let mut trainer = make_trainer()?;
         let stop = AtomicBool::new(false);
         let t = Instant::now();
         if let Some(rep) = trainer.iterate(&stop)? {

@@ -102,9 +102,10 @@ enum Command {
         scenario: Option<PathBuf>,
         /// Time on trained weights: a run directory (its newest checkpoint) or a checkpoint
         /// file, instead of a scenario's fresh networks. The scenario is the checkpoint's (--set
-        /// still applies); rollout, minibatch and --full-iteration start from its weights, Adam
-        /// state, RNG and curriculum stage, as a resumed run would. With --torch-cases: the
-        /// cases whose nets have the checkpoint's shapes, on its weights and Adam state.
+        /// still applies); rollout and minibatch start from its weights and Adam state, and
+        /// --full-iteration from all of its state (RNG and curriculum stage too), as a resumed
+        /// run would. With --torch-cases: the cases whose nets have the checkpoint's shapes, on
+        /// its weights and Adam state.
         #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
         from: Option<PathBuf>,
         /// Also time one full paper-sized iteration (takes a while).
@@ -249,6 +250,24 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             Ok(0)
         }
+        Command::Bench { torch_cases, bridge, from, subnormals, groups, scenario, .. }
+            if (torch_cases || bridge)
+                && (subnormals || scenario.is_some() && torch_cases || from.is_some() && (bridge || groups > 1)) =>
+        {
+            bail!(
+                "bench: {} does not go with {}",
+                if torch_cases { "--torch-cases" } else { "--bridge" },
+                if subnormals {
+                    "--subnormals (it counts a scenario's learner: `macrpo bench [SCENARIO | --from RUN] --subnormals`)"
+                } else if scenario.is_some() {
+                    "a scenario (the reference cases have their own sizes)"
+                } else if bridge {
+                    "--from (it times a Python env, not the networks)"
+                } else {
+                    "--from with --groups"
+                }
+            )
+        }
         Command::Bench { torch_cases: true, threads, kernels, case, groups, from, .. } => {
             if groups > 1 {
                 macrpo::bench::groups_against_one(&threads, &kernels, &case, groups)?;
@@ -279,12 +298,12 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 None => (load_with(&scenario.unwrap_or_else(default_bench_scenario), &overrides)?.0, None),
             };
             configure_threads(&s)?;
-            let trainer = match &trained {
-                Some(loaded) => run::restored_trainer(&s, loaded)?,
-                None => run::trainer_for(&s)?,
+            let make = || match &trained {
+                Some(loaded) => run::restored_trainer(&s, loaded),
+                None => run::trainer_for(&s),
             };
             let origin = trained.as_ref().map(|l| (l.path(), l.meta.iteration));
-            macrpo::bench::run_all(&s, trainer, origin, full_iteration, subnormals)?;
+            macrpo::bench::run_all(&s, &make, origin, full_iteration, subnormals)?;
             Ok(0)
         }
     }

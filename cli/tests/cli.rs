@@ -225,6 +225,14 @@ fn bench_from_a_run_times_its_trained_weights() {
     let (code, _, err) = macrpo(&["bench", &scenario("navigation.toml"), "--from", &run]);
     assert_eq!(code, 1);
     assert!(err.contains("not both"), "{err}");
+    for (args, why) in [
+        (vec!["bench", "--torch-cases", "--subnormals"], "--torch-cases does not go with --subnormals"),
+        (vec!["bench", "--bridge", "--from", &run], "--bridge does not go with --from"),
+    ] {
+        let (code, _, err) = macrpo(&args);
+        assert_eq!(code, 1, "{args:?}");
+        assert!(err.contains(why), "{err}");
+    }
     let (code, _, err) = macrpo(&["bench", "--torch-cases", "--from", &run, "--threads", "1"]);
     assert_eq!(code, 1);
     assert!(err.contains("no reference case has this checkpoint's network shapes"), "{err}");

@@ -254,7 +254,10 @@ impl TorchCase {
     pub fn load_weights(&self, learner: &mut Learner, loaded: &Loaded) -> Result<()> {
         let file = loaded.path().display().to_string();
         let fail = |m: String| crate::CoreError::Checkpoint(format!("{file}: {m}"));
+        // Format 3 names the actor by its group; formats 1 and 2 hold one actor, `actor.*`, and
+        // its Adam step beside the critic's (as `checkpoint::restore_learner` reads them).
         let (group, actor_step) = match loaded.meta.groups.as_slice() {
+            _ if loaded.meta.format < 3 => ("actor".to_string(), loaded.meta.actor_adam_step),
             [] => ("actor".to_string(), loaded.meta.actor_adam_step),
             [g] => (format!("actors.{}", g.name), g.adam_step),
             more => {

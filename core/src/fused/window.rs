@@ -115,7 +115,9 @@ impl WindowCache {
                 ("gradient of cell states", &c.dc),
                 ("gradient of one h row", &c.dh),
             ];
-            let grads = c.grads.iter().map(|g| ("parameter gradients (one chunk's)", g.as_slice()));
+            // After a backward, chunk 0 holds the net's gradients summed over the chunks (the
+            // others keep their partial sums, not counted).
+            let grads = c.grads.iter().filter(|_| c.first == 0).map(|g| ("parameter gradients", g.as_slice()));
             for (name, x) in buffers.into_iter().chain(grads) {
                 let n = crate::float_mode::count_subnormals(x);
                 match rows.iter_mut().find(|r| r.0 == name) {
