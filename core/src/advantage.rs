@@ -26,6 +26,16 @@ pub fn eq6_delta(td_own: f64, td_others_sum: f64, beta: f64, n: f64) -> f64 {
     (td_own + beta * td_others_sum) / n
 }
 
+/// Eq. 6 in a consistently normalised form ([`DeltaForm::Normalised`]): the beta-weighted mean
+/// `(td_i + beta * sum_{j != i} td_j) / (1 + beta * (N_t - 1))` of the TD errors
+/// `td_j = r_bar_t^j + gamma V(o_{t+1}^j) - V(o_t^j)` of the eq. 4 rewards the critic is
+/// trained on (eq. 3). A fitted critic then leaves every delta near zero for any beta; the
+/// paper's form leaves `(N - 1) r_i / N^2` at beta = 0. At beta = 1 the two are equal.
+/// `others` is the number of other agents weighted in (`N_t - 1`).
+pub fn eq6_delta_normalised(td_bar_own: f64, td_bar_others_sum: f64, beta: f64, others: f64) -> f64 {
+    (td_bar_own + beta * td_bar_others_sum) / (1.0 + beta * others)
+}
+
 /// Eq. 5: `A_t = delta_t + (gamma lambda) delta_{t+1} + ...`, computed backwards over one
 /// agent's steps. `continues[t]` says whether step `t + 1` belongs to the same episode segment.
 pub fn eq5_advantage(deltas: &[f64], continues: &[bool], gamma_lambda: f64) -> Vec<f64> {
@@ -81,6 +91,18 @@ pub enum Divisor {
     ActiveAgents,
 }
 
+/// Which delta eq. 5 sums (`algorithm.delta_form`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DeltaForm {
+    /// Eq. 6 as the paper writes it ([`eq6_delta`]).
+    #[default]
+    Paper,
+    /// [`eq6_delta_normalised`]: the TD errors of the eq. 4 rewards, weighted by beta and
+    /// divided by the weights' sum.
+    Normalised,
+}
+
 /// How agents' information is combined.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Combination {
@@ -88,22 +110,29 @@ pub struct Combination {
     pub beta: f64,
     /// The divisor N of eq. 4, 6. Single-agent GAE is `beta = 0, divisor = Fixed(1)`.
     pub divisor: Divisor,
+    /// The form of eq. 6.
+    pub delta: DeltaForm,
 }
 
 impl Combination {
     /// The paper's combination, dividing by the agents active at each step.
     pub fn macrpo(beta: f64) -> Self {
-        Combination { beta, divisor: Divisor::ActiveAgents }
+        Combination { beta, divisor: Divisor::ActiveAgents, delta: DeltaForm::Paper }
     }
 
     /// The paper's combination with the fixed divisor N (the possible agents).
     pub fn macrpo_fixed(beta: f64, agents: usize) -> Self {
-        Combination { beta, divisor: Divisor::Fixed(agents as f64) }
+        Combination { beta, divisor: Divisor::Fixed(agents as f64), delta: DeltaForm::Paper }
     }
 
     /// Single-agent PPO GAE (the NIC ablations).
     pub fn independent() -> Self {
-        Combination { beta: 0.0, divisor: Divisor::Fixed(1.0) }
+        Combination { beta: 0.0, divisor: Divisor::Fixed(1.0), delta: DeltaForm::Paper }
+    }
+
+    /// This combination with eq. 6 in `form`.
+    pub fn with_delta(self, form: DeltaForm) -> Self {
+        Combination { delta: form, ..self }
     }
 }
 
@@ -122,7 +151,7 @@ pub fn joint_advantage_and_returns(
     let n = steps.agents;
     let len = steps.rewards.len();
     let t_len = len / n;
-    let Combination { beta, divisor } = combination;
+    let Combination { beta, divisor, delta } = combination;
     let at = |t: usize, k: usize| t * n + k;
     let mut advantages = vec![0.0f32; len];
     let mut returns = vec![0.0f32; len];
@@ -147,6 +176,23 @@ pub fn joint_advantage_and_returns(
         Divisor::Fixed(n) => n,
         Divisor::ActiveAgents => active_count[t],
     };
+    // The normalised form's TD errors of the eq. 4 rewards, and their sums over each step's
+    // active agents.
+    let mut td_bar = vec![0.0f64; len];
+    let mut td_bar_sum = vec![0.0f64; t_len];
+    if delta == DeltaForm::Normalised {
+        for t in 0..t_len {
+            for k in 0..n {
+                let i = at(t, k);
+                if steps.active[i] {
+                    let own_r = steps.rewards[i] as f64;
+                    let r_bar = eq4_weighted_mean(own_r, reward_sum[t] - own_r, beta, n_at(t));
+                    td_bar[i] = r_bar + gamma * steps.next_values[i] as f64 - steps.values[i] as f64;
+                    td_bar_sum[t] += td_bar[i];
+                }
+            }
+        }
+    }
     for k in 0..n {
         let idx: Vec<usize> = (0..t_len).map(|t| at(t, k)).filter(|&i| steps.active[i]).collect();
         if idx.is_empty() {
@@ -159,7 +205,12 @@ pub fn joint_advantage_and_returns(
         for &i in &idx {
             let t = i / n;
             let (own_td, divisor) = (td(i), n_at(t));
-            deltas.push(eq6_delta(own_td, td_sum[t] - own_td, beta, divisor));
+            deltas.push(match delta {
+                DeltaForm::Paper => eq6_delta(own_td, td_sum[t] - own_td, beta, divisor),
+                DeltaForm::Normalised => {
+                    eq6_delta_normalised(td_bar[i], td_bar_sum[t] - td_bar[i], beta, active_count[t] - 1.0)
+                }
+            });
             let own_r = steps.rewards[i] as f64;
             mean_rewards.push(eq4_weighted_mean(own_r, reward_sum[t] - own_r, beta, divisor));
             let own_v = steps.next_values[i] as f64;
@@ -255,6 +306,57 @@ mod tests {
             let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
             close(&a, &adv);
             close(&rt, &ret);
+        }
+    }
+
+    #[test]
+    fn eq6_normalised_by_hand() {
+        // (own + beta * others) / (1 + beta * (N - 1)): N = 3, beta 0.5 -> weights sum 2.
+        assert_eq!(eq6_delta_normalised(1.0, 3.0, 0.5, 2.0), 1.25);
+        assert_eq!(eq6_delta_normalised(-0.5, 7.0, 0.0, 2.0), -0.5);
+    }
+
+    #[test]
+    fn normalised_delta_by_hand_and_equal_to_the_papers_at_beta_1() {
+        let columns = two_agents_truncated();
+        let steps = steps(2, &columns);
+        // td_bar_j = r_bar_j + 0.5 V' - V, gamma 0.5, lambda 1 (so A_t = d_t + 0.5 d_{t+1}).
+        // beta 0: r_bar = r / 2: t0 [0.5, 1.5], t1 [1, 0] -> td_bar t0 [0.5 + 0.5 - 0.5, 1.5 + 1 - 1] =
+        // [0.5, 1.5], t1 [1 + 2 - 1, 0 + 3 - 2] = [2, 1]; delta = own. A t0 = [0.5 + 1, 1.5 + 0.5].
+        // beta 0.5: r_bar t0 [1.25, 1.75], t1 [1, 0.5] -> td_bar t0 [1.25, 1.75], t1 [2, 1.5];
+        // delta = (own + 0.5 other) / 1.5: t0 [2.125, 2.375] / 1.5, t1 [2.75, 2.5] / 1.5.
+        // beta 1: the paper's [3, 3, 2, 2].
+        for (beta, adv) in [
+            (0.0, [1.5, 2.0, 2.0, 1.0]),
+            (0.5, [(2.125 + 0.5 * 2.75) / 1.5, (2.375 + 0.5 * 2.5) / 1.5, 2.75 / 1.5, 2.5 / 1.5]),
+            (1.0, [3.0, 3.0, 2.0, 2.0]),
+        ] {
+            let c = Combination::macrpo_fixed(beta, 2).with_delta(DeltaForm::Normalised);
+            let (a, rt) = joint_advantage_and_returns(steps, c, 0.5, 1.0);
+            close(&a, &adv);
+            // The returns (the critic's targets) are the paper's in either form.
+            let (_, paper) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
+            assert_eq!(rt, paper);
+        }
+    }
+
+    /// One-step episodes and a critic that has fitted eq. 3's returns exactly, V = r_bar: the
+    /// normalised deltas vanish for every beta; the paper's keep `r_i - r_bar_i` (divided and
+    /// mixed), zero only at beta = 1.
+    #[test]
+    fn a_fitted_critic_leaves_no_normalised_delta() {
+        let (r, n) = ([1.0f32, 3.0, -2.0], 3.0);
+        for beta in [0.0, 0.25, 0.5, 1.0] {
+            let total: f32 = r.iter().sum();
+            let v: Vec<f32> = r.iter().map(|x| (x + beta as f32 * (total - x)) / n as f32).collect();
+            let columns = (r.to_vec(), v, vec![0.0; 3], vec![true; 3], vec![true; 3], vec![false; 3]);
+            let steps = steps(3, &columns);
+            let c = Combination::macrpo_fixed(beta, 3);
+            let (normalised, _) = joint_advantage_and_returns(steps, c.with_delta(DeltaForm::Normalised), 0.99, 0.95);
+            close(&normalised, &[0.0; 3]);
+            let (paper, _) = joint_advantage_and_returns(steps, c, 0.99, 0.95);
+            let biased = paper.iter().any(|a| a.abs() > 1e-3);
+            assert_eq!(biased, beta < 1.0, "beta {beta}: {paper:?}");
         }
     }
 

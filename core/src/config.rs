@@ -119,6 +119,11 @@ pub struct AlgorithmConfig {
     /// or `possible-agents` (the env's agent slots). Equal for envs whose agents all stay
     /// for the whole episode.
     pub advantage_divisor: AdvantageDivisor,
+    /// The form of eq. 6's delta: `paper` (as written; with beta < 1 a fitted critic still
+    /// leaves a delta of about `(N - 1) r_i / N^2` per step, README "Results") or `normalised`
+    /// (TD errors of the eq. 4 rewards the critic learns, weighted by beta and divided by the
+    /// weights' sum `1 + beta (N_t - 1)`; equal to the paper's at beta = 1).
+    pub delta_form: crate::advantage::DeltaForm,
     /// Actor hidden width (units of the Linear and LSTM layers).
     pub actor_hidden: usize,
     /// Critic hidden width.
@@ -175,6 +180,7 @@ impl Default for AlgorithmConfig {
             variant: Variant::LstmIcf,
             beta: 1.0,
             advantage_divisor: AdvantageDivisor::ActiveAgents,
+            delta_form: crate::advantage::DeltaForm::Paper,
             actor_hidden: 128,
             critic_hidden: 128,
             batch_windows: 1500,

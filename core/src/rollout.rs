@@ -496,7 +496,8 @@ pub fn evaluate_critic_and_advantages(
         (false, _) => Combination::independent(),
         (true, AdvantageDivisor::ActiveAgents) => Combination::macrpo(cfg.beta),
         (true, AdvantageDivisor::PossibleAgents) => Combination::macrpo_fixed(cfg.beta, n),
-    };
+    }
+    .with_delta(cfg.delta_form);
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
     let per_env = r.steps * n;
