@@ -2,6 +2,7 @@
 //! benchmarks. The binary in `main.rs` is a thin layer over these; the integration tests in
 //! `tests/` drive them directly.
 
+pub mod ablate;
 pub mod bench;
 pub mod doctor;
 pub mod envs;

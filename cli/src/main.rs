@@ -91,6 +91,31 @@ enum Command {
         #[arg(long, default_value_t = 540)]
         height: u32,
     },
+    /// Run the ablation grid of a scenario (variants x betas x seeds), as many runs at once as
+    /// the cores allow, and write results.csv, results.md and curves.png. Resumable: run the
+    /// same command again to continue a stopped grid (finished runs are skipped).
+    Ablate {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// `algorithm.variant` values, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "ff-nic,ff-ica,lstm-nic,lstm-ica,lstm-icf")]
+        variants: Vec<String>,
+        /// `algorithm.beta` values, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1")]
+        betas: Vec<f64>,
+        /// Seeds per (variant, beta): run.seed, run.seed + 1, ...
+        #[arg(long, default_value_t = 3)]
+        seeds: usize,
+        /// Runs at once (0: one per core); each run gets cores / jobs threads.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// The grid's directory (default: output.dir/ablate-<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a field of every run, e.g. --set run.iterations=50 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Scenario file tools.
     Scenario {
         #[command(subcommand)]
@@ -199,6 +224,18 @@ fn dispatch(cli: Cli) -> Result<i32> {
             eval(target, episodes, stochastic, random_baseline, &baselines, &overrides)
         }
         Command::Record { target, episodes, out, stochastic, seed } => record(target, episodes, out, stochastic, seed),
+        Command::Ablate { scenario, variants, betas, seeds, jobs, out, overrides } => {
+            let (s, _) = load_with(&scenario, &overrides)?;
+            let out = out.unwrap_or_else(|| macrpo::ablate::default_out(&s));
+            let grid = macrpo::ablate::Grid { scenario, variants, betas, seeds, jobs, out, overrides };
+            on_interrupt("stopping the grid's runs after their current iteration")?;
+            if macrpo::ablate::ablate(&grid, &STOP)? {
+                Ok(0)
+            } else {
+                eprintln!("ablate: stopped before the grid finished; run the same command again to continue");
+                Ok(130)
+            }
+        }
         Command::Plot { runs, out, x, width, height } => {
             let axis = match x.as_str() {
                 "iterations" => macrpo::plot::XAxis::Iterations,

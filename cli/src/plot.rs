@@ -78,7 +78,12 @@ fn load_font() -> Result<()> {
     )
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, curves: &[Curve], x: XAxis) -> Result<()>
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    curves: &[Curve],
+    x: XAxis,
+    caption: &str,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -102,7 +107,7 @@ where
     };
     let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("drawing: {e}");
     let mut chart = ChartBuilder::on(&root)
-        .caption("evaluation score (mean ± std over episodes)", ("sans-serif", 22))
+        .caption(caption, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -144,10 +149,15 @@ pub fn plot(runs: &[PathBuf], out: &Path, x: XAxis, size: (u32, u32)) -> Result<
         bail!("give at least one run directory");
     }
     let curves = runs.iter().map(|r| curve(r, x)).collect::<Result<Vec<_>>>()?;
+    draw_curves(&curves, out, x, size, "evaluation score (mean ± std over episodes)")
+}
+
+/// Draws `curves` (each a mean with a band of one std) into `out` (`.png` or `.svg`).
+pub fn draw_curves(curves: &[Curve], out: &Path, x: XAxis, size: (u32, u32), caption: &str) -> Result<()> {
     load_font()?;
     match out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("png") => draw(BitMapBackend::new(out, size).into_drawing_area(), &curves, x),
-        Some("svg") => draw(SVGBackend::new(out, size).into_drawing_area(), &curves, x),
+        Some("png") => draw(BitMapBackend::new(out, size).into_drawing_area(), curves, x, caption),
+        Some("svg") => draw(SVGBackend::new(out, size).into_drawing_area(), curves, x, caption),
         _ => bail!("{}: the output must end in .png or .svg", out.display()),
     }
     .with_context(|| format!("writing {}", out.display()))

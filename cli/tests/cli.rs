@@ -311,3 +311,72 @@ fn record_writes_an_mcap_and_a_recording_cut_by_sigkill_stays_readable() {
     assert_eq!(code, 1);
     assert!(err.contains("not a run directory"), "{err}");
 }
+
+#[test]
+fn ablate_runs_the_grid_resumes_it_and_writes_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("grid");
+    let grid_s = grid.to_str().unwrap();
+    let sc = scenario("navigation-quick.toml");
+    let args = |iterations: &str| -> Vec<String> {
+        let mut a: Vec<String> = ["ablate", &sc, "--variants", "ff-nic,lstm-icf", "--betas", "0,1", "--seeds", "2"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend(["--out".into(), grid_s.into(), "--set".into(), format!("run.iterations={iterations}")]);
+        for set in [
+            "run.envs=2",
+            "run.steps_per_iteration=30",
+            "run.eval_episodes=4",
+            "algorithm.actor_hidden=8",
+            "algorithm.critic_hidden=8",
+            "algorithm.batch_windows=16",
+            "algorithm.epochs=1",
+        ] {
+            a.extend(["--set".into(), set.into()]);
+        }
+        a
+    };
+    let run = |a: Vec<String>| macrpo(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let (code, _, err) = run(args("2"));
+    assert_eq!(code, 0, "{err}");
+    // ff-nic ignores beta: 2 seeds; lstm-icf: 2 betas x 2 seeds.
+    let runs = [
+        "ff-nic-beta0-seed1",
+        "ff-nic-beta0-seed2",
+        "lstm-icf-beta0-seed1",
+        "lstm-icf-beta0-seed2",
+        "lstm-icf-beta1-seed1",
+        "lstm-icf-beta1-seed2",
+    ];
+    let rows = |name: &str| std::fs::read_to_string(grid.join(name).join("metrics.csv")).unwrap();
+    for r in runs {
+        assert_eq!(rows(r).lines().count(), 3, "{r}: header and 2 iterations");
+    }
+    assert!(!grid.join("ff-nic-beta1-seed1").exists());
+    let csv = std::fs::read_to_string(grid.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lstm-icf,0,2,2,")), "{csv}");
+    let md = std::fs::read_to_string(grid.join("results.md")).unwrap();
+    assert!(md.contains("| lstm-icf | 1 | 2 | 2 |") && md.contains("--seeds 2"), "{md}");
+    assert!(grid.join("curves.png").metadata().unwrap().len() > 0);
+    // A longer budget resumes every run where it stopped; a run that is gone starts again.
+    let before = rows("ff-nic-beta0-seed1");
+    let gone = rows("lstm-icf-beta1-seed2");
+    std::fs::remove_dir_all(grid.join("lstm-icf-beta1-seed2")).unwrap();
+    let (code, _, err) = run(args("3"));
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("ff-nic-beta0-seed1 resumes at iteration 2") && err.contains("lstm-icf-beta1-seed2 starts"),
+        "{err}"
+    );
+    assert!(rows("ff-nic-beta0-seed1").starts_with(&before), "resumed, not restarted");
+    assert_eq!(rows("ff-nic-beta0-seed1").lines().count(), 4);
+    let again = rows("lstm-icf-beta1-seed2");
+    assert_eq!(again.lines().count(), 4);
+    assert!(again.starts_with(gone.lines().next().unwrap()));
+    // Nothing left to run: the results are written again, nothing restarts.
+    let (code, _, err) = run(args("3"));
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("6 already finished") && !err.contains("starts"), "{err}");
+}
