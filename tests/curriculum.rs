@@ -76,6 +76,27 @@ fn stages_promote_apply_their_settings_and_survive_resume() {
     assert_eq!(common::metrics(&full.path), common::metrics(&d.path));
 }
 
+/// `at_most` bounds a metric from above, alone or with `at_least`: a score that can never be
+/// at most -1e9 keeps the run in its stage; one at most 1e9 promotes after the window.
+#[test]
+fn at_most_promotes_only_below_its_bound() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (rule, stages) in [
+        ("at_most = -1e9", vec![0.0, 0.0, 0.0, 0.0]),
+        ("at_most = 1e9", vec![0.0, 0.0, 1.0, 1.0]),
+        ("at_least = -1e9, at_most = 1e9", vec![0.0, 0.0, 1.0, 1.0]),
+        ("at_least = 1e9, at_most = 2e9", vec![0.0, 0.0, 0.0, 0.0]),
+    ] {
+        let extra = format!(
+            "[[curriculum]]\nname = \"a\"\npromote = {{ metric = \"score\", {rule}, window = 2 }}\n\
+             [[curriculum]]\nname = \"b\"\nset = {{ \"env.navigation.max_steps\" = 10 }}\n"
+        );
+        let d = RunDir::create(&staged(&extra), Some(&tmp.path().join(rule.replace([' ', ',', '='], "_")))).unwrap();
+        run::train(&d, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+        assert_eq!(stages_of(&d.path), stages, "{rule}");
+    }
+}
+
 #[test]
 fn bad_stages_are_errors_naming_the_stage() {
     let bad_key = STAGES.replace("\"env.navigation.max_steps\" = 10", "\"run.iterations\" = 10");
@@ -86,6 +107,14 @@ fn bad_stages_are_errors_naming_the_stage() {
     let no_rule = "[[curriculum]]\nname = \"a\"\npromote = { window = 2 }\n[[curriculum]]\nname = \"b\"\n";
     let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{no_rule}")).unwrap_err().to_string();
     assert!(e.contains("curriculum[0].promote") && e.contains("after_iterations"), "{e}");
+    for (rule, why) in [
+        ("metric = \"score\", window = 2", "a finite `at_least`, `at_most` or both"),
+        ("metric = \"score\", at_least = 2, at_most = 1", "`at_least` 2 is above `at_most` 1"),
+    ] {
+        let bounds = format!("[[curriculum]]\nname = \"a\"\npromote = {{ {rule} }}\n[[curriculum]]\nname = \"b\"\n");
+        let e = scenario::parse(Path::new("staged.toml"), &format!("{base}{bounds}")).unwrap_err().to_string();
+        assert!(e.contains("curriculum[0].promote") && e.contains(why), "{rule}: {e}");
+    }
 
     // An unknown env field of a later stage is caught when the file is read (not when the
     // run enters the stage), located at the stage's key.

@@ -4,7 +4,7 @@
 //! resumes from its checkpoint, so running the same command again continues a killed grid.
 //! At the end (and whenever the command is run on a finished grid) it writes `results.csv`,
 //! `results.md` and `curves.png`: per cell (variant, beta) the best and final evaluation mean,
-//! the mean of the last 10 evaluations, each as mean ± std over the seeds, env steps and wall
+//! the mean of the last 10 evaluations, each as mean ± std over the seeds, env steps and compute
 //! time, and the cells' curves with a band of one std over the seeds.
 
 use crate::plot::{Curve, XAxis};
@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -64,17 +64,31 @@ fn this_binary() -> Result<PathBuf> {
     std::env::current_exe().context("finding the macrpo binary to start the grid's runs with")
 }
 
-/// Runs the grid (or what is left of it) and writes the results. `stop` (Ctrl-C) stops
-/// starting runs; the running ones get the signal themselves and stop at their next iteration.
-pub fn ablate(g: &Grid, stop: &AtomicBool) -> Result<bool> {
+/// Keys ablate sets itself for every run (a `--set` of one of them would be overridden).
+const OWN_KEYS: [&str; 5] = ["algorithm.variant", "algorithm.beta", "run.seed", "run.threads", "run.tensor_threads"];
+
+/// Runs the grid (or what is left of it) and writes the results. `signals` counts the
+/// interrupts (Ctrl-C) so far: the first stops starting runs and passes one SIGINT to each
+/// running one (it stops after its iteration), a second passes another (they stop at once).
+/// Returns whether every run has finished. The children never outlive this call.
+pub fn ablate(g: &Grid, signals: &AtomicUsize) -> Result<bool> {
     if g.variants.is_empty() || g.betas.is_empty() || g.seeds == 0 {
         bail!("ablate needs at least one variant, one beta and one seed");
+    }
+    for o in &g.overrides {
+        let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+        if OWN_KEYS.contains(&key) {
+            bail!(
+                "--set {o}: ablate sets {key} itself for each run (--variants, --betas, --seeds from the scenario's \
+                 run.seed, --jobs for the threads)"
+            );
+        }
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = if g.jobs == 0 { cores } else { g.jobs };
     let threads = (cores / jobs).max(1);
     let (_, text) = scenario::load(&g.scenario)?;
-    let mut cells = Vec::new();
+    let mut cells: Vec<Cell> = Vec::new();
     for variant in &g.variants {
         for (b, &beta) in g.betas.iter().enumerate() {
             for k in 0..g.seeds {
@@ -101,13 +115,19 @@ pub fn ablate(g: &Grid, stop: &AtomicBool) -> Result<bool> {
                     dir: PathBuf::new(),
                 };
                 cell.dir = g.out.join(cell.name());
-                cells.push(cell);
+                // A value given twice (`--betas 0.5,0.50`) is one cell.
+                if !cells.iter().any(|c| c.name() == cell.name()) {
+                    cells.push(cell);
+                }
             }
         }
     }
     std::fs::create_dir_all(&g.out).with_context(|| format!("creating {}", g.out.display()))?;
     let exe = this_binary()?;
     let mut waiting: Vec<&Cell> = cells.iter().filter(|c| c.rows() < c.iterations).collect();
+    for c in &waiting {
+        check_resumable(g, c)?;
+    }
     let done = cells.len() - waiting.len();
     eprintln!(
         "ablate: {} runs ({} variants x {} betas x {} seeds) in {}; {done} already finished; {jobs} at once, {threads} thread(s) each",
@@ -120,31 +140,64 @@ pub fn ablate(g: &Grid, stop: &AtomicBool) -> Result<bool> {
     waiting.reverse();
     let mut running: Vec<(&Cell, Child)> = Vec::new();
     let mut failed = Vec::new();
-    let mut forwarded = false;
-    loop {
-        if stop.load(Ordering::SeqCst) && !forwarded {
-            // The children run in process groups of their own (a terminal's Ctrl-C reaches
-            // only this process): each gets one SIGINT and stops after its iteration.
-            for (cell, child) in &running {
-                let sent = Command::new("kill").arg("-INT").arg(child.id().to_string()).status();
-                if !sent.is_ok_and(|s| s.success()) {
-                    eprintln!("ablate: could not pass the interrupt to {} (pid {})", cell.name(), child.id());
-                }
-            }
-            forwarded = true;
+    let result = drive(g, &exe, jobs, &mut waiting, &mut running, &mut failed, signals);
+    if let Err(e) = result {
+        // Nothing keeps training unwatched: the running children are stopped and waited for.
+        for (cell, child) in running.iter_mut() {
+            interrupt(cell, child);
+            let _ = child.wait();
         }
-        while running.len() < jobs && !stop.load(Ordering::SeqCst) {
+        return Err(e);
+    }
+    let complete = cells.iter().all(|c| c.rows() >= c.iterations);
+    write_results(g, &cells)?;
+    if !failed.is_empty() && signals.load(Ordering::SeqCst) == 0 {
+        bail!("{} of the grid's runs failed: {} (their logs are beside them)", failed.len(), failed.join(", "));
+    }
+    Ok(complete)
+}
+
+/// One SIGINT to a child (they run in process groups of their own, which a terminal's Ctrl-C
+/// does not reach).
+fn interrupt(cell: &Cell, child: &Child) {
+    let sent = Command::new("kill").arg("-INT").arg(child.id().to_string()).status();
+    if !sent.is_ok_and(|s| s.success()) {
+        eprintln!("ablate: could not pass the interrupt to {} (pid {})", cell.name(), child.id());
+    }
+}
+
+/// Starts the waiting runs, `jobs` at once, until none is left or running.
+fn drive<'c>(
+    g: &Grid,
+    exe: &Path,
+    jobs: usize,
+    waiting: &mut Vec<&'c Cell>,
+    running: &mut Vec<(&'c Cell, Child)>,
+    failed: &mut Vec<String>,
+    signals: &AtomicUsize,
+) -> Result<()> {
+    let mut forwarded = 0;
+    loop {
+        let now = signals.load(Ordering::SeqCst);
+        while forwarded < now {
+            for (cell, child) in running.iter() {
+                interrupt(cell, child);
+            }
+            forwarded += 1;
+        }
+        while running.len() < jobs && now == 0 {
             let Some(cell) = waiting.pop() else { break };
-            let child = start(&exe, g, cell)?;
+            let child = start(exe, g, cell)?;
             running.push((cell, child));
         }
         if running.is_empty() {
-            break;
+            return Ok(());
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
-        let mut still = Vec::new();
-        for (cell, mut child) in running {
-            match child.try_wait()? {
+        let mut k = 0;
+        while k < running.len() {
+            let (cell, child) = &mut running[k];
+            match child.try_wait().with_context(|| format!("waiting for {}", cell.name()))? {
                 Some(status) if status.success() => {
                     eprintln!("ablate: {} finished ({} iterations)", cell.name(), cell.rows());
                 }
@@ -157,17 +210,60 @@ pub fn ablate(g: &Grid, stop: &AtomicBool) -> Result<bool> {
                     );
                     failed.push(cell.name());
                 }
-                None => still.push((cell, child)),
+                None => {
+                    k += 1;
+                    continue;
+                }
             }
+            running.remove(k);
         }
-        running = still;
     }
-    let complete = cells.iter().all(|c| c.rows() >= c.iterations);
-    write_results(g, &cells)?;
-    if !failed.is_empty() && !stop.load(Ordering::SeqCst) {
-        bail!("{} of the grid's runs failed: {} (their logs are beside them)", failed.len(), failed.join(", "));
+}
+
+/// The `--set` list a run was started with, kept beside it so that a later command with other
+/// settings does not resume it silently under them.
+fn sets_path(g: &Grid, cell: &Cell) -> PathBuf {
+    g.out.join(format!("{}.sets", cell.name()))
+}
+
+/// The settings a resume would keep: every `--set` but `run.iterations`.
+fn fixed_sets(sets: &[String]) -> Vec<String> {
+    sets.iter().filter(|s| !s.trim_start().starts_with("run.iterations")).cloned().collect()
+}
+
+/// A started run may be resumed only with the settings it was started with; a directory may be
+/// replaced only when it holds nothing of a run (a kill before its first checkpoint).
+fn check_resumable(g: &Grid, cell: &Cell) -> Result<()> {
+    if !cell.dir.exists() {
+        return Ok(());
     }
-    Ok(complete)
+    let dir = RunDir::open(&cell.dir);
+    let has_checkpoint = dir.as_ref().ok().and_then(|d| d.latest_checkpoint().ok().flatten()).is_some();
+    if has_checkpoint {
+        let stored = std::fs::read_to_string(sets_path(g, cell)).unwrap_or_default();
+        let stored: Vec<String> = stored.lines().map(str::to_string).collect();
+        if fixed_sets(&stored) != fixed_sets(&cell.sets) {
+            bail!(
+                "{} was started with other settings ({}: {}); this command would resume it with {}. Use another --out, or the same --set options",
+                cell.dir.display(),
+                sets_path(g, cell).display(),
+                fixed_sets(&stored).join(" "),
+                fixed_sets(&cell.sets).join(" ")
+            );
+        }
+        return Ok(());
+    }
+    let empty_run = dir.is_ok()
+        && cell.rows() == 0
+        && std::fs::read_dir(cell.dir.join("checkpoints")).map_or(true, |mut d| d.next().is_none());
+    if !empty_run {
+        bail!(
+            "{} is in the way: it is not a run of this grid that can resume (no loadable checkpoint, but metrics, \
+             damaged checkpoints or other files); move it away or use another --out",
+            cell.dir.display()
+        );
+    }
+    Ok(())
 }
 
 fn log_path(g: &Grid, cell: &Cell) -> PathBuf {
@@ -182,6 +278,7 @@ fn start(exe: &Path, g: &Grid, cell: &Cell) -> Result<Child> {
         .open(log_path(g, cell))
         .with_context(|| format!("opening {}", log_path(g, cell).display()))?;
     let mut cmd = Command::new(exe);
+    // `check_resumable` has vouched for the directory: a run with a checkpoint, or nothing.
     let resumable = RunDir::open(&cell.dir).and_then(|d| d.latest_checkpoint()).ok().flatten().is_some();
     if resumable {
         cmd.arg("train").arg("--resume").arg(&cell.dir).arg("--set").arg(format!("run.iterations={}", cell.iterations));
@@ -195,9 +292,10 @@ fn start(exe: &Path, g: &Grid, cell: &Cell) -> Result<Child> {
         for s in &cell.sets {
             cmd.arg("--set").arg(s);
         }
+        crate::run::write_atomic(&sets_path(g, cell), cell.sets.join("\n").as_bytes())?;
         eprintln!("ablate: {} starts", cell.name());
     }
-    cmd.stdout(log.try_clone()?).stderr(log);
+    cmd.stdin(std::process::Stdio::null()).stdout(log.try_clone()?).stderr(log);
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
     cmd.spawn().with_context(|| format!("starting {} for {}", exe.display(), cell.name()))
 }
@@ -226,6 +324,8 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 
 /// results.csv, results.md and curves.png from the runs' metrics (finished or not).
 fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
+    // Cells in the command line's order.
+    let mut order: Vec<(String, String)> = Vec::new();
     let mut by_cell: BTreeMap<(String, String), Summary> = BTreeMap::new();
     for c in cells {
         let path = c.dir.join(METRICS_FILE);
@@ -242,7 +342,11 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         if evals.is_empty() {
             continue;
         }
-        let s = by_cell.entry((c.variant.clone(), format!("{}", c.beta))).or_default();
+        let key = (c.variant.clone(), format!("{}", c.beta));
+        if !order.contains(&key) {
+            order.push(key.clone());
+        }
+        let s = by_cell.entry(key).or_default();
         let scores: Vec<f64> = evals.iter().map(|e| e.1).collect();
         s.best.push(scores.iter().copied().fold(f64::NEG_INFINITY, f64::max));
         s.last.push(*scores.last().unwrap_or(&f64::NAN));
@@ -259,11 +363,11 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         s.evals.push(evals);
     }
     let mut csv = String::from(
-        "variant,beta,seeds,iterations_mean,best_mean,best_std,final_mean,final_std,last10_mean,last10_std,env_steps_mean,wall_s_mean\n",
+        "variant,beta,seeds,iterations_mean,best_mean,best_std,final_mean,final_std,last10_mean,last10_std,env_steps_mean,compute_s_mean\n",
     );
     let sets: String = g.overrides.iter().map(|o| format!(" --set {o}")).collect();
     let mut md = format!(
-        "# Ablation grid: {}\n\nEvaluation means (mean ± std over seeds). Best: the highest evaluation of a run; final: its last; last 10: the mean of its last 10 evaluations; wall time: the run's rollout, advantage, update and evaluation time. Variants that do not combine the agents' advantages (the NIC ones) ignore beta and run at the first one only. Regenerate (finished runs are skipped):\n\n```sh\nmacrpo ablate {} --variants {} --betas {} --seeds {} --out {}{sets}\n```\n\n| variant | beta | seeds | iterations | best | final | last 10 | env steps | wall time (min) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# Ablation grid: {}\n\nEvaluation means (mean ± std over seeds). Best: the highest evaluation of a run; final: its last; last 10: the mean of its last 10 evaluations; compute time: the sum of a run's rollout, advantage, update and evaluation times (checkpoints, metrics files and start-up not counted). Variants that do not combine the agents' advantages (the NIC ones) ignore beta and run at the first one only. Regenerate (finished runs are skipped):\n\n```sh\nmacrpo ablate {} --variants {} --betas {} --seeds {} --out {}{sets}\n```\n\n| variant | beta | seeds | iterations | best | final | last 10 | env steps | compute time (min) |\n|---|---|---|---|---|---|---|---|---|\n",
         g.scenario.display(),
         g.scenario.display(),
         g.variants.join(","),
@@ -272,7 +376,9 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         g.out.display()
     );
     let mut curves = Vec::new();
-    for ((variant, beta), s) in &by_cell {
+    for key in &order {
+        let (variant, beta) = key;
+        let s = &by_cell[key];
         let evals = &s.evals;
         let (bm, bs) = mean_std(&s.best);
         let (fm, fs) = mean_std(&s.last);
@@ -286,12 +392,19 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
             "| {variant} | {beta} | {n} | {it:.0} | {bm:.1} ± {bs:.1} | {fm:.1} ± {fs:.1} | {lm:.1} ± {ls:.1} | {steps:.0} | {:.1} |\n",
             wall / 60.0
         ));
-        // The seeds' mean and std at each iteration all of them reached.
-        let common = evals.iter().map(Vec::len).min().unwrap_or(0);
-        let points: Vec<(f64, f64, f64)> = (0..common)
-            .map(|i| {
-                let (m, sd) = mean_std(&evals.iter().map(|e| e[i].1).collect::<Vec<_>>());
-                (evals[0][i].0, m, sd)
+        // The seeds' mean and std at each iteration every seed evaluated.
+        let mut at: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+        for e in evals {
+            for &(it, m) in e {
+                at.entry(it as u64).or_default().push(m);
+            }
+        }
+        let points: Vec<(f64, f64, f64)> = at
+            .iter()
+            .filter(|(_, v)| v.len() == evals.len())
+            .map(|(it, v)| {
+                let (m, sd) = mean_std(v);
+                (*it as f64, m, sd)
             })
             .collect();
         if !points.is_empty() {

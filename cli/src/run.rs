@@ -209,9 +209,13 @@ impl RunDir {
         if !evaluated(last) {
             return Ok(());
         }
-        let stage = col(last, "stage");
+        // Runs from before the `stage` column have one stage.
+        let stage_of = |r: &std::collections::BTreeMap<String, f64>| {
+            r.get("stage").copied().filter(|v| v.is_finite()).unwrap_or(0.0)
+        };
+        let stage = stage_of(last);
         let mut best: Option<(f64, usize)> = None;
-        for r in rows.iter().filter(|r| evaluated(r) && col(r, "stage") == stage) {
+        for r in rows.iter().filter(|r| evaluated(r) && stage_of(r) == stage) {
             let (score, iteration) = (col(r, "eval_mean"), col(r, "iteration") as usize);
             if score.is_finite() && best.is_none_or(|(b, _)| score > b) {
                 best = Some((score, iteration));
@@ -680,7 +684,10 @@ impl Curriculum<'_> {
         let by_time = rule.after_iterations > 0 && iteration - state.since_iteration >= rule.after_iterations;
         let by_metric = !rule.metric.is_empty()
             && state.recent.len() >= rule.window
-            && state.recent.iter().all(|v| *v >= rule.at_least);
+            && state
+                .recent
+                .iter()
+                .all(|v| rule.at_least.is_none_or(|lo| *v >= lo) && rule.at_most.is_none_or(|hi| *v <= hi));
         if by_time || by_metric {
             state.stage += 1;
             state.since_iteration = iteration;

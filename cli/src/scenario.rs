@@ -132,8 +132,8 @@ pub struct Stage {
 }
 
 /// When a stage hands over to the next one: after `after_iterations` iterations in the stage,
-/// or once the evaluation `metric` was at least `at_least` in each of the last `window`
-/// evaluations, whichever comes first.
+/// or once the evaluation `metric` was at least `at_least` and at most `at_most` (either or
+/// both) in each of the last `window` evaluations, whichever comes first.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Promotion {
@@ -144,9 +144,13 @@ pub struct Promotion {
     /// `success`; empty: no metric rule.
     #[serde(default)]
     pub metric: String,
-    /// Threshold of the metric (its units).
-    #[serde(default)]
-    pub at_least: f64,
+    /// Lower bound of the metric (its units), e.g. `success` at least 0.8; none: no lower bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at_least: Option<f64>,
+    /// Upper bound of the metric (its units), e.g. a lane-violation or collision rate at most
+    /// 0.05; none: no upper bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at_most: Option<f64>,
     /// Consecutive evaluations that must reach the threshold (at least 1).
     #[serde(default = "one")]
     pub window: usize,
@@ -183,8 +187,25 @@ impl Scenario {
                 if p.after_iterations == 0 && p.metric.is_empty() {
                     return Err(FieldError::new(at("promote"), "needs `after_iterations` or a `metric`"));
                 }
-                if !p.metric.is_empty() && (p.window == 0 || !p.at_least.is_finite()) {
-                    return Err(FieldError::new(at("promote"), "needs `window` >= 1 and a finite `at_least`"));
+                let finite = |b: Option<f64>| b.is_none_or(f64::is_finite);
+                if !p.metric.is_empty()
+                    && (p.window == 0
+                        || (p.at_least.is_none() && p.at_most.is_none())
+                        || !finite(p.at_least)
+                        || !finite(p.at_most))
+                {
+                    return Err(FieldError::new(
+                        at("promote"),
+                        "a `metric` needs `window` >= 1 and a finite `at_least`, `at_most` or both",
+                    ));
+                }
+                if let (Some(lo), Some(hi)) = (p.at_least, p.at_most)
+                    && lo > hi
+                {
+                    return Err(FieldError::new(
+                        at("promote"),
+                        format!("`at_least` {lo} is above `at_most` {hi}: no value can reach both"),
+                    ));
                 }
             }
         }

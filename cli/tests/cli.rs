@@ -379,4 +379,16 @@ fn ablate_runs_the_grid_resumes_it_and_writes_results() {
     let (code, _, err) = run(args("3"));
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("6 already finished") && !err.contains("starts"), "{err}");
+    // A started run is not resumed under other settings, and ablate's own keys are its own.
+    let mut other = args("4");
+    other.extend(["--set".into(), "algorithm.entropy_coef=0.5".into()]);
+    let (code, _, err) = run(other);
+    assert_eq!(code, 1);
+    assert!(err.contains("was started with other settings") && err.contains("algorithm.entropy_coef=0.5"), "{err}");
+    let mut own = args("4");
+    own.extend(["--set".into(), "algorithm.beta=0.5".into()]);
+    let (code, _, err) = run(own);
+    assert_eq!(code, 1);
+    assert!(err.contains("ablate sets algorithm.beta itself"), "{err}");
+    assert_eq!(rows("ff-nic-beta0-seed1").lines().count(), 4, "nothing ran");
 }

@@ -30,7 +30,9 @@ pub fn eq6_delta(td_own: f64, td_others_sum: f64, beta: f64, n: f64) -> f64 {
 /// `(td_i + beta * sum_{j != i} td_j) / (1 + beta * (N_t - 1))` of the TD errors
 /// `td_j = r_bar_t^j + gamma V(o_{t+1}^j) - V(o_t^j)` of the eq. 4 rewards the critic is
 /// trained on (eq. 3). A fitted critic then leaves every delta near zero for any beta; the
-/// paper's form leaves `(N - 1) r_i / N^2` at beta = 0. At beta = 1 the two are equal.
+/// paper's form leaves `(N - 1) r_i / N^2` at beta = 0. At beta = 1 the two are equal whenever
+/// the divisor is the agents present (the default) or all N agents are present; with the fixed
+/// divisor and fewer agents present they differ.
 /// `others` is the number of other agents weighted in (`N_t - 1`).
 pub fn eq6_delta_normalised(td_bar_own: f64, td_bar_others_sum: f64, beta: f64, others: f64) -> f64 {
     (td_bar_own + beta * td_bar_others_sum) / (1.0 + beta * others)
@@ -338,6 +340,33 @@ mod tests {
             let (_, paper) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
             assert_eq!(rt, paper);
         }
+    }
+
+    /// At beta = 1 the two forms agree with the divisor of the agents present, also when one
+    /// is absent, and differ with the fixed divisor then (`sum r / N + (gamma sum V' - sum V) /
+    /// N_t` against `(sum r + gamma sum V' - sum V) / N`).
+    #[test]
+    fn at_beta_1_the_forms_agree_unless_a_fixed_divisor_meets_an_absent_agent() {
+        // Three slots, one step, agent 2 absent; r = [1, 2], V = [0.5, 1], terminated.
+        let columns: Columns = (
+            vec![1.0, 2.0, 0.0],
+            vec![0.5, 1.0, 0.0],
+            vec![0.0; 3],
+            vec![true, true, false],
+            vec![true, true, false],
+            vec![false; 3],
+        );
+        let steps = steps(3, &columns);
+        let active = Combination::macrpo(1.0);
+        let (a, _) = joint_advantage_and_returns(steps, active, 0.9, 1.0);
+        let (b, _) = joint_advantage_and_returns(steps, active.with_delta(DeltaForm::Normalised), 0.9, 1.0);
+        close(&a, &[0.75, 0.75, 0.0]); // (3 - 1.5) / 2
+        close(&b, &[0.75, 0.75, 0.0]);
+        let fixed = Combination::macrpo_fixed(1.0, 3);
+        let (a, _) = joint_advantage_and_returns(steps, fixed, 0.9, 1.0);
+        let (b, _) = joint_advantage_and_returns(steps, fixed.with_delta(DeltaForm::Normalised), 0.9, 1.0);
+        close(&a, &[0.5, 0.5, 0.0]); // (3 - 1.5) / 3
+        close(&b, &[0.25, 0.25, 0.0]); // 3 / 3 - 1.5 / 2
     }
 
     /// One-step episodes and a critic that has fitted eq. 3's returns exactly, V = r_bar: the

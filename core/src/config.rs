@@ -122,7 +122,8 @@ pub struct AlgorithmConfig {
     /// The form of eq. 6's delta: `paper` (as written; with beta < 1 a fitted critic still
     /// leaves a delta of about `(N - 1) r_i / N^2` per step, README "Results") or `normalised`
     /// (TD errors of the eq. 4 rewards the critic learns, weighted by beta and divided by the
-    /// weights' sum `1 + beta (N_t - 1)`; equal to the paper's at beta = 1).
+    /// weights' sum `1 + beta (N_t - 1)`; equal to the paper's at beta = 1 with the
+    /// `active-agents` divisor or when every agent is present).
     pub delta_form: crate::advantage::DeltaForm,
     /// Actor hidden width (units of the Linear and LSTM layers).
     pub actor_hidden: usize,
