@@ -155,6 +155,17 @@ fn eval_and_record_work_from_a_checkpoint_file_alone() {
     assert!(!readable_messages(&mcap).is_empty());
 }
 
+/// Overrides that make a navigation-quick run take a fraction of a second.
+const TINY: [&str; 7] = [
+    "run.envs=2",
+    "run.steps_per_iteration=30",
+    "run.eval_episodes=4",
+    "algorithm.actor_hidden=8",
+    "algorithm.critic_hidden=8",
+    "algorithm.batch_windows=16",
+    "algorithm.epochs=1",
+];
+
 /// The iteration of the highest evaluation mean in a run's metrics.csv (the first of equal ones).
 fn best_iteration(run: &std::path::Path) -> usize {
     let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
@@ -181,15 +192,7 @@ fn the_best_evaluation_keeps_its_checkpoint_beside_the_newest() {
     let sc = scenario("navigation-quick.toml");
     let mut args =
         vec!["train", &sc, "--out", run_s, "--set", "run.iterations=5", "--set", "output.keep_checkpoints=1"];
-    for set in [
-        "run.envs=2",
-        "run.steps_per_iteration=30",
-        "run.eval_episodes=4",
-        "algorithm.actor_hidden=8",
-        "algorithm.critic_hidden=8",
-        "algorithm.batch_windows=16",
-        "algorithm.epochs=1",
-    ] {
+    for set in TINY {
         args.extend(["--set", set]);
     }
     let (code, _, err) = macrpo(&args);
@@ -324,15 +327,7 @@ fn ablate_runs_the_grid_resumes_it_and_writes_results() {
             .map(|s| s.to_string())
             .collect();
         a.extend(["--out".into(), grid_s.into(), "--set".into(), format!("run.iterations={iterations}")]);
-        for set in [
-            "run.envs=2",
-            "run.steps_per_iteration=30",
-            "run.eval_episodes=4",
-            "algorithm.actor_hidden=8",
-            "algorithm.critic_hidden=8",
-            "algorithm.batch_windows=16",
-            "algorithm.epochs=1",
-        ] {
+        for set in TINY {
             a.extend(["--set".into(), set.into()]);
         }
         a
