@@ -309,6 +309,8 @@ struct Summary {
     env_steps: Vec<f64>,
     wall_s: Vec<f64>,
     iterations: Vec<f64>,
+    /// Seeds whose run has done all its iterations.
+    finished: usize,
     /// Per seed, its (iteration, evaluation mean) points.
     evals: Vec<Vec<(f64, f64)>>,
 }
@@ -355,6 +357,7 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         let last = rows.last();
         s.env_steps.push(last.and_then(|r| r.get("env_steps").copied()).unwrap_or(f64::NAN));
         s.iterations.push(rows.len() as f64);
+        s.finished += usize::from(rows.len() >= c.iterations);
         let wall: f64 = rows
             .iter()
             .map(|r| ["rollout_s", "advantage_s", "update_s", "eval_s"].iter().filter_map(|k| r.get(*k)).sum::<f64>())
@@ -363,11 +366,12 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         s.evals.push(evals);
     }
     let mut csv = String::from(
-        "variant,beta,seeds,iterations_mean,best_mean,best_std,final_mean,final_std,last10_mean,last10_std,env_steps_mean,compute_s_mean\n",
+        "variant,beta,seeds,finished_seeds,iterations_mean,best_mean,best_std,final_mean,final_std,last10_mean,last10_std,env_steps_mean,compute_s_mean\n",
     );
-    let sets: String = g.overrides.iter().map(|o| format!(" --set {o}")).collect();
+    // Single-quoted for a POSIX shell, so TOML strings keep their quotes when pasted.
+    let sets: String = g.overrides.iter().map(|o| format!(" --set '{}'", o.replace('\'', "'\\''"))).collect();
     let mut md = format!(
-        "# Ablation grid: {}\n\nEvaluation means (mean ± std over seeds). Best: the highest evaluation of a run; final: its last; last 10: the mean of its last 10 evaluations; compute time: the sum of a run's rollout, advantage, update and evaluation times (checkpoints, metrics files and start-up not counted). Variants that do not combine the agents' advantages (the NIC ones) ignore beta and run at the first one only. Regenerate (finished runs are skipped):\n\n```sh\nmacrpo ablate {} --variants {} --betas {} --seeds {} --out {}{sets}\n```\n\n| variant | beta | seeds | iterations | best | final | last 10 | env steps | compute time (min) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# Ablation grid: {}\n\nEvaluation means (mean ± std over seeds). Best: the highest evaluation of a run; final: its last; last 10: the mean of its last 10 evaluations; compute time: the sum of a run's rollout, advantage, update and evaluation times (checkpoints, metrics files and start-up not counted). Variants that do not combine the agents' advantages (the NIC ones) ignore beta and run at the first one only. Regenerate (finished runs are skipped):\n\n```sh\nmacrpo ablate {} --variants {} --betas {} --seeds {} --out {}{sets}\n```\n\nSeeds: the runs with metrics, and of them how many have finished (a grid still running, or stopped, is summarised as far as it got).\n\n| variant | beta | seeds (finished) | iterations | best | final | last 10 | env steps | compute time (min) |\n|---|---|---|---|---|---|---|---|---|\n",
         g.scenario.display(),
         g.scenario.display(),
         g.variants.join(","),
@@ -387,9 +391,10 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
         let (steps, _) = mean_std(&s.env_steps);
         let (wall, _) = mean_std(&s.wall_s);
         let n = s.best.len();
-        csv.push_str(&format!("{variant},{beta},{n},{it},{bm},{bs},{fm},{fs},{lm},{ls},{steps},{wall}\n"));
+        let fin = s.finished;
+        csv.push_str(&format!("{variant},{beta},{n},{fin},{it},{bm},{bs},{fm},{fs},{lm},{ls},{steps},{wall}\n"));
         md.push_str(&format!(
-            "| {variant} | {beta} | {n} | {it:.0} | {bm:.1} ± {bs:.1} | {fm:.1} ± {fs:.1} | {lm:.1} ± {ls:.1} | {steps:.0} | {:.1} |\n",
+            "| {variant} | {beta} | {n} ({fin}) | {it:.0} | {bm:.1} ± {bs:.1} | {fm:.1} ± {fs:.1} | {lm:.1} ± {ls:.1} | {steps:.0} | {:.1} |\n",
             wall / 60.0
         ));
         // The seeds' mean and std at each iteration every seed evaluated.

@@ -351,9 +351,10 @@ fn ablate_runs_the_grid_resumes_it_and_writes_results() {
     assert!(!grid.join("ff-nic-beta1-seed1").exists());
     let csv = std::fs::read_to_string(grid.join("results.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
-    assert!(csv.lines().any(|l| l.starts_with("lstm-icf,0,2,2,")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lstm-icf,0,2,2,2,")), "{csv}");
     let md = std::fs::read_to_string(grid.join("results.md")).unwrap();
-    assert!(md.contains("| lstm-icf | 1 | 2 | 2 |") && md.contains("--seeds 2"), "{md}");
+    assert!(md.contains("| lstm-icf | 1 | 2 (2) | 2 |") && md.contains("--seeds 2"), "{md}");
+    assert!(md.contains("--set 'run.iterations=2'"), "{md}");
     assert!(grid.join("curves.png").metadata().unwrap().len() > 0);
     // A longer budget resumes every run where it stopped; a run that is gone starts again.
     let before = rows("ff-nic-beta0-seed1");
