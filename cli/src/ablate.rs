@@ -55,7 +55,7 @@ impl Cell {
 
     /// Rows of metrics it has written (0 without a metrics file).
     fn rows(&self) -> usize {
-        std::fs::read_to_string(self.dir.join(METRICS_FILE)).map_or(0, |t| t.lines().count().saturating_sub(1))
+        crate::run::metric_rows(&self.dir)
     }
 }
 

@@ -415,8 +415,7 @@ fn train(
                 }
             }
             if dir.usable_checkpoint()?.is_none() {
-                let rows =
-                    std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
+                let rows = run::metric_rows(&dir.path);
                 let aside = match run::damaged_files(&dir.path.join("checkpoints")) {
                     0 => String::new(),
                     n => format!(", {n} set aside as .damaged"),

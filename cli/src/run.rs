@@ -727,6 +727,11 @@ pub fn read_metrics(path: &Path) -> Result<Vec<std::collections::BTreeMap<String
     parse_metrics(file, path)
 }
 
+/// Rows of a run directory's `metrics.csv` (0 without one): the iterations it has recorded.
+pub fn metric_rows(run_dir: &Path) -> usize {
+    std::fs::read_to_string(run_dir.join(METRICS_FILE)).map_or(0, |t| t.lines().count().saturating_sub(1))
+}
+
 /// Rows of metrics CSV text read from `input`; `origin` names it in errors.
 fn parse_metrics(input: impl std::io::Read, origin: &Path) -> Result<Vec<std::collections::BTreeMap<String, f64>>> {
     let mut r = csv::Reader::from_reader(input);
@@ -825,7 +830,7 @@ pub fn train(
             false
         }
         None => {
-            let rows = std::fs::read_to_string(dir.metrics_path()).map_or(0, |t| t.lines().count().saturating_sub(1));
+            let rows = metric_rows(&dir.path);
             if rows > 0 {
                 bail!(
                     "{} holds {rows} rows of metrics but no checkpoint ({} has no loadable iter-*.safetensors{}): \

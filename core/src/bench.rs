@@ -275,19 +275,7 @@ impl TorchCase {
             vec![(&mut actor.opt, group, actor_step), (critic, "critic".to_string(), critic_step)]
         };
         for (opt, prefix, step) in nets {
-            for p in opt.params() {
-                let name = format!("{prefix}.{}", p.name);
-                let t = loaded.get(&name)?;
-                if t.dims() != p.var.as_tensor().dims() {
-                    return Err(fail(format!(
-                        "tensor `{name}` has shape {:?}; case {} needs {:?}",
-                        t.dims(),
-                        self.name,
-                        p.var.as_tensor().dims()
-                    )));
-                }
-                p.var.set(&t.to_dtype(p.var.dtype())?)?;
-            }
+            crate::checkpoint::load_params(loaded, &prefix, opt.params())?;
             let prefix = format!("adam.{prefix}");
             opt.load_state(&prefix, &|n: &str| loaded.get(n))?;
             opt.step = step;

@@ -191,24 +191,28 @@ pub fn learner_tensors(l: &Learner) -> Result<Vec<(String, Tensor)>> {
     Ok(tensors)
 }
 
+/// Sets `params` from the checkpoint's tensors `<prefix>.<name>`, each of the parameter's
+/// shape (an error naming the tensor and both shapes otherwise).
+pub fn load_params(loaded: &Loaded, prefix: &str, params: &[crate::nn::Param]) -> Result<()> {
+    for p in params {
+        let t = loaded.get(&format!("{prefix}.{}", p.name))?;
+        if t.dims() != p.var.as_tensor().dims() {
+            return Err(CoreError::Checkpoint(format!(
+                "{}: tensor `{prefix}.{}` has shape {:?}, the network needs {:?}",
+                loaded.path.display(),
+                p.name,
+                t.dims(),
+                p.var.as_tensor().dims()
+            )));
+        }
+        p.var.set(&t.to_dtype(p.var.dtype())?)?;
+    }
+    Ok(())
+}
+
 /// Sets a learner's weights and optimizer state from a checkpoint of the same networks.
 pub fn restore_learner(learner: &mut Learner, loaded: &Loaded) -> Result<()> {
-    let set = |prefix: &str, params: &[crate::nn::Param]| -> Result<()> {
-        for p in params {
-            let t = loaded.get(&format!("{prefix}.{}", p.name))?;
-            if t.dims() != p.var.as_tensor().dims() {
-                return Err(CoreError::Checkpoint(format!(
-                    "{}: tensor `{prefix}.{}` has shape {:?}, the scenario's network needs {:?}",
-                    loaded.path.display(),
-                    p.name,
-                    t.dims(),
-                    p.var.as_tensor().dims()
-                )));
-            }
-            p.var.set(&t.to_dtype(p.var.dtype())?)?;
-        }
-        Ok(())
-    };
+    let set = |prefix: &str, params: &[crate::nn::Param]| load_params(loaded, prefix, params);
     let get = |n: &str| loaded.get(n);
     let legacy = loaded.meta.format < 3;
     if legacy && learner.actors.len() != 1 {
