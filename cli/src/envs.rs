@@ -17,6 +17,7 @@ pub static KINDS: &[Kind] = &[
     Kind::of::<macrpo_native::LeftTurnKind>(),
     Kind::of::<macrpo_python::PettingZooKind>(),
     Kind::of::<macrpo_sumo::SumoKind>(),
+    Kind::of::<macrpo_highway::HighwayKind>(),
 ];
 
 /// A registered env kind: its names, how to parse its table and its table's schema.

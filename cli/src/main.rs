@@ -47,6 +47,10 @@ enum Command {
         /// Also evaluate a uniformly random policy on the same episodes.
         #[arg(long)]
         random_baseline: bool,
+        /// Also evaluate the untrained policy (the networks a new run of the scenario starts
+        /// from, before any update; as deterministic as --stochastic says) on the same episodes.
+        #[arg(long)]
+        untrained: bool,
         /// Also evaluate the env's own controller NAME on the same episodes, the agents'
         /// actions ignored (SUMO: `fixed-time`, the network's signal programs, or
         /// `max-pressure`); repeatable. Prints every evaluation side by side.
@@ -220,8 +224,9 @@ fn main() {
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
-        Command::Eval { target, episodes, stochastic, random_baseline, baselines, overrides } => {
-            eval(target, episodes, stochastic, random_baseline, &baselines, &overrides)
+        Command::Eval { target, episodes, stochastic, random_baseline, untrained, baselines, overrides } => {
+            let compare = Compare { random: random_baseline, untrained, baselines };
+            eval(target, episodes, stochastic, &compare, &overrides)
         }
         Command::Record { target, episodes, out, stochastic, seed } => record(target, episodes, out, stochastic, seed),
         Command::Ablate { scenario, variants, betas, seeds, jobs, out, overrides } => {
@@ -586,14 +591,15 @@ fn metrics_text(e: &macrpo_core::EvalReport) -> String {
     format!(" | {}", parts.join(" "))
 }
 
-fn eval(
-    target: PathBuf,
-    episodes: usize,
-    stochastic: bool,
-    random_baseline: bool,
-    baselines: &[String],
-    overrides: &[String],
-) -> Result<i32> {
+/// What `macrpo eval` plays beside the policy: `--random-baseline`, `--untrained`, `--baseline`.
+struct Compare {
+    random: bool,
+    untrained: bool,
+    baselines: Vec<String>,
+}
+
+fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, overrides: &[String]) -> Result<i32> {
+    let (random_baseline, baselines) = (compare.random, &compare.baselines);
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
@@ -602,10 +608,11 @@ fn eval(
         bail!("--set applies only to a scenario file as the target (a checkpoint keeps its settings)");
     }
     let mut columns: Vec<(String, macrpo_core::EvalReport)> = Vec::new();
+    let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
     let scenario = if scenario_only {
-        if baselines.is_empty() && !random_baseline {
+        if baselines.is_empty() && !random_baseline && !compare.untrained {
             bail!(
-                "{}: a scenario file has no policy to evaluate; give --baseline NAME or --random-baseline, or a run directory",
+                "{}: a scenario file has no policy to evaluate; give --baseline NAME, --random-baseline or --untrained, or a run directory",
                 target.display()
             );
         }
@@ -617,11 +624,15 @@ fn eval(
             let r = macrpo_core::trainer::evaluate_random(&mut envs, &s.algorithm, episodes, s.run.seed)?;
             columns.push(("random".into(), r));
         }
+        if compare.untrained {
+            let make = s.env_factory()?;
+            let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
+            columns.push(("untrained".into(), run::evaluate_untrained(&s, &mut envs, episodes, policy)?));
+        }
         s
     } else {
         let run = run::load_run(&target)?;
         configure_threads(&run.scenario)?;
-        let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
         let mut envs = run.eval_envs()?;
         let r = run.evaluate(&mut envs, episodes, policy)?;
         println!(
@@ -643,6 +654,9 @@ fn eval(
                 b.episodes, b.mean, b.std, b.min, b.max
             );
             columns.push(("random".into(), b));
+        }
+        if compare.untrained {
+            columns.push(("untrained".into(), run::evaluate_untrained(&run.scenario, &mut envs, episodes, policy)?));
         }
         drop(envs);
         run.scenario

@@ -951,6 +951,20 @@ pub fn evaluate_baseline(scenario: &Scenario, name: &str, episodes: usize) -> Re
     Ok(macrpo_core::trainer::evaluate_random(&mut envs, &s.algorithm, episodes, s.run.seed)?)
 }
 
+/// `scenario`'s untrained policy (the networks a new run of it starts from) played on `envs`
+/// (its evaluation envs) from the seeds training evaluates on: what `macrpo eval --untrained`
+/// compares a trained policy with.
+pub fn evaluate_untrained(
+    scenario: &Scenario,
+    envs: &mut macrpo_env::VecEnv,
+    episodes: usize,
+    policy: EvalPolicy,
+) -> Result<EvalReport> {
+    let plan = GroupPlan::resolve(envs.spec(), &scenario.algorithm)?;
+    let (learner, _) = macrpo_core::trainer::untrained_learner(&scenario.algorithm, &scenario.run, &plan)?;
+    Ok(macrpo_core::trainer::evaluate(envs, &learner, episodes, policy, scenario.run.seed)?)
+}
+
 /// A trained policy loaded from a checkpoint alone: the learner, rebuilt from the shapes the
 /// checkpoint stores, and the settings of the curriculum stage it was saved in. No env is built
 /// until one is asked for.

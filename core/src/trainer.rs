@@ -249,6 +249,16 @@ fn run_envs(run: &RunConfig, make_env: EnvFactory<'_>) -> Result<(VecEnv, VecEnv
     Ok((envs, eval))
 }
 
+/// The networks a new run of `run` starts from (seeded from `run.seed`), and the run's RNG
+/// after drawing their seed: the untrained policy of that run (`macrpo eval --untrained`).
+pub fn untrained_learner(algo: &AlgorithmConfig, run: &RunConfig, plan: &GroupPlan) -> Result<(Learner, ChaCha8Rng)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
+    let net_seed: u64 = rng.random();
+    let mut learner = Learner::new(algo, plan, net_seed, DType::F32)?;
+    learner.set_threads(run.tensor_threads)?;
+    Ok((learner, rng))
+}
+
 impl Trainer {
     /// A new run: fresh networks seeded from `run.seed`.
     pub fn new(algo: AlgorithmConfig, run: RunConfig, make_env: EnvFactory<'_>) -> Result<Self> {
@@ -256,10 +266,7 @@ impl Trainer {
         run.validate().map_err(|e| e.within("run"))?;
         let (envs, eval_envs) = run_envs(&run, make_env)?;
         let plan = GroupPlan::resolve(envs.spec(), &algo)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
-        let net_seed: u64 = rng.random();
-        let mut learner = Learner::new(&algo, &plan, net_seed, DType::F32)?;
-        learner.set_threads(run.tensor_threads)?;
+        let (learner, rng) = untrained_learner(&algo, &run, &plan)?;
         Ok(Trainer {
             algo,
             run,
