@@ -529,3 +529,28 @@ fn sumo_signals_conform() {
         }
     }
 }
+
+/// highway-env's intersection (`scenarios/highway-intersection.toml`): three vehicles that
+/// leave one by one, terminated when they crash or arrive, the rest truncated together at the
+/// 20 s limit; nobody joins.
+#[test]
+fn highway_intersection_conforms() {
+    let s = common::scenario_with("highway-intersection.toml", &[]);
+    let config = s.env.config::<macrpo_highway::HighwayKind>().unwrap().clone();
+    let hosted = macrpo_highway::HighwayKind::hosted(&config).unwrap();
+    let make = || Box::new(WorkerPool::new(hosted.clone(), 1).unwrap().make(0).unwrap()) as Box<dyn MultiAgentEnv>;
+    let ep = conformance(&make, 100);
+    assert!(ep.steps.len() <= 20, "{} decisions in a 20 s episode", ep.steps.len());
+    let mut left = [0usize; 3];
+    for (t, step) in ep.steps.iter().enumerate() {
+        for (k, a) in step.agents.iter().enumerate() {
+            assert!(!a.joined, "step {t}: vehicle_{k} joined");
+            if a.done() {
+                left[k] += 1;
+                assert!(a.truncated != a.terminated, "step {t}: vehicle_{k} both terminated and truncated");
+                assert!(a.terminated || t + 1 == ep.steps.len(), "step {t}: vehicle_{k} truncated before the end");
+            }
+        }
+    }
+    assert_eq!(left, [1, 1, 1], "every vehicle leaves exactly once");
+}

@@ -49,6 +49,7 @@ const TOKENS: &[&str] = &[
     "[run]\n",
     "envs = 0\n",
     "kind = \"sumo\"\n",
+    "kind = \"highway\"\n",
     "kind = \"nope\"\n",
     "[env.pettingzoo]\n",
     "\u{0}",

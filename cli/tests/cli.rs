@@ -62,6 +62,27 @@ fn train_then_eval_then_resume() {
     let (code, out, err) = macrpo(&["eval", run_s, "--episodes", "5", "--random-baseline"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("episodes 5 mean") && out.contains("random policy: episodes 5"), "{out}");
+    // The untrained policy is the networks the run started from: the same numbers from the
+    // run's checkpoint as from its scenario file, other numbers than the trained ones and than
+    // another seed's untrained networks.
+    let score_row = |out: &str| out.lines().find(|l| l.starts_with("score")).unwrap_or_else(|| panic!("{out}")).to_string();
+    let (code, from_run, err) = macrpo(&["eval", run_s, "--episodes", "5", "--untrained"]);
+    assert_eq!(code, 0, "{err}");
+    let row: Vec<String> = score_row(&from_run).split("  ").filter(|c| !c.trim().is_empty()).map(|c| c.trim().to_string()).collect();
+    assert!(from_run.contains("untrained") && row.len() == 3, "{from_run}");
+    assert_ne!(row[1], row[2], "trained and untrained play alike:\n{from_run}");
+    let mut args = vec!["eval", &sc, "--episodes", "5", "--untrained"];
+    let sets: Vec<String> = small.chunks(2).map(|p| p[1].to_string()).collect();
+    for set in &sets {
+        args.extend_from_slice(&["--set", set]);
+    }
+    let (code, from_file, err) = macrpo(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(score_row(&from_file).ends_with(&row[2]), "{from_file}\nagainst\n{from_run}");
+    args.extend_from_slice(&["--set", "run.seed=2"]);
+    let (code, other_seed, err) = macrpo(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(!score_row(&other_seed).ends_with(&row[2]), "{other_seed}");
     let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "run.iterations=2"]);
     assert_eq!(code, 0, "{err}");
     assert!(run.join("checkpoints/iter-000002.safetensors").exists());

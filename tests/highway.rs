@@ -1,0 +1,122 @@
+//! highway-env scenarios (`kind = "highway"`): bad settings are errors naming the file, line
+//! and field before any worker starts, and what only highway-env can tell names the field when
+//! the env is made. The adapter's own checks (equality with highway-env run directly, a
+//! scripted crash, determinism, clipping, errors) are `tests/python/highway_checks.py`, run
+//! here; the conformance suite runs it in `tests/conformance.rs`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
+
+mod common;
+use macrpo::scenario;
+use std::path::Path;
+
+const HEAD: &str = "name = \"t\"\n[env]\nkind = \"highway\"\n[env.highway]\n";
+
+fn err(body: &str) -> scenario::ScenarioError {
+    scenario::parse(Path::new("bad.toml"), &format!("{HEAD}{body}")).unwrap_err()
+}
+
+#[test]
+fn bad_settings_name_the_file_line_and_field() {
+    let cases = [
+        ("vehicle = 3\n", 5, "env.highway.vehicle", "unknown field `vehicle`"),
+        ("vehicles = 9\n", 5, "env.highway.vehicles", "must be 1 to 8"),
+        ("action = \"steer\"\n", 5, "env.highway.action", "unknown variant `steer`"),
+        ("[env.highway.config]\ncontrolled_vehicles = 4\n", 6, "env.highway.config.controlled_vehicles", "set by `vehicles`"),
+        ("[env.highway.config.observation]\ntype = \"Kinematics\"\n", 6, "env.highway.config.observation.type", "MultiAgentObservation"),
+    ];
+    for (body, line, field, words) in cases {
+        let e = err(body);
+        let shown = e.to_string();
+        assert!(shown.contains("bad.toml"), "{shown}");
+        assert_eq!((e.line, e.field.as_str()), (line, field), "{body}: {shown}");
+        assert!(e.message.contains(words), "{body}: {shown}");
+    }
+}
+
+/// What only highway-env can tell, reported when the env is made (as `macrpo scenario check`
+/// does), as a config error naming the field under `[env.highway]`, with no traceback.
+#[test]
+fn highway_env_errors_name_the_field() {
+    for (body, field, words) in [
+        ("env_id = \"intersection-v9\"\n", "`env.highway.env_id`", "not a highway-env env"),
+        ("[env.highway.config]\nduraton = 13\n", "`env.highway.config.duraton`", "has no setting `duraton`"),
+    ] {
+        let s = scenario::parse(&common::repo().join("scenarios/t.toml"), &format!("{HEAD}{body}")).unwrap();
+        let e = match s.env_factory().and_then(|make| make(0)) {
+            Ok(_) => panic!("no error for {field}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains(field) && e.contains(words), "{e}");
+        assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
+    }
+}
+
+/// The adapter's checks against highway-env itself (tests/python/highway_checks.py).
+#[test]
+fn adapter_checks_pass() {
+    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python/highway_checks.py"))
+        .output()
+        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "highway_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("all 6 checks passed"), "{stdout}");
+}
+
+/// The shipped scenario trains an iteration through the workers, evaluates with its driving
+/// metrics, and records: learning vehicles labelled, their reward terms on their topics.
+#[test]
+fn the_shipped_scenario_trains_evaluates_and_records() {
+    let s = common::scenario_with(
+        "highway-intersection.toml",
+        &["run.envs=2", "run.steps_per_iteration=13", "run.eval_episodes=2", "run.iterations=1"],
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+    let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(out.iteration, 1);
+    let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
+    let value = |metric: &str| -> f64 {
+        let row = eval.lines().find(|l| l.starts_with(&format!("1,{metric},"))).unwrap_or_else(|| panic!("no {metric} in\n{eval}"));
+        row.split(',').nth(2).unwrap().parse().unwrap()
+    };
+    let (arrived, crashed) = (value("arrival_rate"), value("crash_rate"));
+    assert!((0.0..=1.0).contains(&arrived) && (0.0..=1.0).contains(&crashed) && arrived + crashed <= 1.0 + 1e-9, "{eval}");
+
+    let loaded = macrpo::run::load_run(&d.path).unwrap();
+    let file = tmp.path().join("hw.mcap");
+    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
+    let report = macrpo::record::record(
+        &loaded.learner,
+        &loaded.scenario.algorithm,
+        loaded.env().unwrap(),
+        opts,
+        &file,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap();
+    assert!(report.steps >= 1 && report.steps <= 20, "{} steps in a 20 s episode", report.steps);
+    let bytes = std::fs::read(&file).unwrap();
+    let (mut labels, mut terms) = (std::collections::BTreeSet::new(), 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic == "/scene" {
+            for e in v["entities"].as_array().unwrap() {
+                for t in e["texts"].as_array().into_iter().flatten() {
+                    labels.insert(t["text"].as_str().unwrap().to_string());
+                }
+            }
+        } else if m.channel.topic.starts_with("/agents/vehicle_") {
+            terms += v["reward_terms"].as_object().map_or(0, |t| t.contains_key("collision_reward") as usize);
+        }
+    }
+    assert_eq!(labels.into_iter().collect::<Vec<_>>(), ["vehicle_0", "vehicle_1", "vehicle_2"]);
+    assert!(terms > 0, "no reward terms on the agents' topics");
+    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python/check_recording.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}
