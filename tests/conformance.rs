@@ -553,4 +553,45 @@ fn highway_intersection_conforms() {
         }
     }
     assert_eq!(left, [1, 1, 1], "every vehicle leaves exactly once");
+    highway_matches_python(&config, &ep);
+}
+
+/// Plays the episode's seed and actions in highway-env directly (tests/python/highway_episode.py)
+/// and checks that the kind reported the same observations, rewards (`info["agents_rewards"]`)
+/// and leaves (`info["agents_terminated"]`, the time limit) up to and including the step of the
+/// first leave; after it, `remove_on_leave` takes the vehicle off the road, which highway-env
+/// alone does not.
+fn highway_matches_python(config: &macrpo_highway::HighwayConfig, ep: &Episode) {
+    let request = serde_json::json!({"adapter_config": config, "seed": 11, "actions": ep.actions});
+    let mut child = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python/highway_episode.py"))
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
+    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "the Python reference failed");
+    let reference: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let floats = |v: &serde_json::Value| serde_json::from_value::<Vec<f32>>(v.clone()).unwrap();
+    for (k, a) in ep.reset.agents.iter().enumerate() {
+        assert_eq!(a.obs, floats(&reference["reset"][k]), "reset: vehicle_{k}");
+    }
+    let mut compared = 0;
+    for (t, (ours, theirs)) in ep.steps.iter().zip(reference["steps"].as_array().unwrap()).enumerate() {
+        for (k, a) in ours.agents.iter().enumerate().filter(|(_, a)| a.active) {
+            let r = &theirs[k];
+            let at = format!("step {}, vehicle_{k}", t + 1);
+            assert_eq!(a.obs, floats(&r["obs"]), "{at}: obs");
+            assert_eq!(a.reward, r["reward"].as_f64().unwrap() as f32, "{at}: reward");
+            let terminated = r["terminated"].as_bool().unwrap();
+            assert_eq!(a.terminated, terminated, "{at}: terminated");
+            assert_eq!(a.truncated, !terminated && r["truncated"].as_bool().unwrap(), "{at}: truncated");
+            compared += 1;
+        }
+        if ours.agents.iter().any(|a| a.done()) {
+            break;
+        }
+    }
+    assert!(compared >= 3, "only {compared} agent-steps compared");
 }

@@ -1,8 +1,9 @@
 //! highway-env scenarios (`kind = "highway"`): bad settings are errors naming the file, line
 //! and field before any worker starts, and what only highway-env can tell names the field when
 //! the env is made. The adapter's own checks (equality with highway-env run directly, a
-//! scripted crash, determinism, clipping, errors) are `tests/python/highway_checks.py`, run
-//! here; the conformance suite runs it in `tests/conformance.rs`.
+//! scripted crash, an off-road vehicle, determinism, clipping, errors) are
+//! `tests/python/highway_checks.py`, run here; the conformance suite runs it in
+//! `tests/conformance.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
 mod common;
@@ -21,8 +22,18 @@ fn bad_settings_name_the_file_line_and_field() {
         ("vehicle = 3\n", 5, "env.highway.vehicle", "unknown field `vehicle`"),
         ("vehicles = 9\n", 5, "env.highway.vehicles", "must be 1 to 8"),
         ("action = \"steer\"\n", 5, "env.highway.action", "unknown variant `steer`"),
-        ("[env.highway.config]\ncontrolled_vehicles = 4\n", 6, "env.highway.config.controlled_vehicles", "set by `vehicles`"),
-        ("[env.highway.config.observation]\ntype = \"Kinematics\"\n", 6, "env.highway.config.observation.type", "MultiAgentObservation"),
+        (
+            "[env.highway.config]\ncontrolled_vehicles = 4\n",
+            6,
+            "env.highway.config.controlled_vehicles",
+            "set by `vehicles`",
+        ),
+        (
+            "[env.highway.config.observation]\ntype = \"Kinematics\"\n",
+            6,
+            "env.highway.config.observation.type",
+            "MultiAgentObservation",
+        ),
     ];
     for (body, line, field, words) in cases {
         let e = err(body);
@@ -60,7 +71,7 @@ fn adapter_checks_pass() {
         .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "highway_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("all 6 checks passed"), "{stdout}");
+    assert!(stdout.contains("all 7 checks passed"), "{stdout}");
 }
 
 /// The shipped scenario trains an iteration through the workers, evaluates with its driving
@@ -77,11 +88,17 @@ fn the_shipped_scenario_trains_evaluates_and_records() {
     assert_eq!(out.iteration, 1);
     let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
     let value = |metric: &str| -> f64 {
-        let row = eval.lines().find(|l| l.starts_with(&format!("1,{metric},"))).unwrap_or_else(|| panic!("no {metric} in\n{eval}"));
+        let row = eval
+            .lines()
+            .find(|l| l.starts_with(&format!("1,{metric},")))
+            .unwrap_or_else(|| panic!("no {metric} in\n{eval}"));
         row.split(',').nth(2).unwrap().parse().unwrap()
     };
     let (arrived, crashed) = (value("arrival_rate"), value("crash_rate"));
-    assert!((0.0..=1.0).contains(&arrived) && (0.0..=1.0).contains(&crashed) && arrived + crashed <= 1.0 + 1e-9, "{eval}");
+    assert!(
+        (0.0..=1.0).contains(&arrived) && (0.0..=1.0).contains(&crashed) && arrived + crashed <= 1.0 + 1e-9,
+        "{eval}"
+    );
 
     let loaded = macrpo::run::load_run(&d.path).unwrap();
     let file = tmp.path().join("hw.mcap");

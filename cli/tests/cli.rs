@@ -65,10 +65,12 @@ fn train_then_eval_then_resume() {
     // The untrained policy is the networks the run started from: the same numbers from the
     // run's checkpoint as from its scenario file, other numbers than the trained ones and than
     // another seed's untrained networks.
-    let score_row = |out: &str| out.lines().find(|l| l.starts_with("score")).unwrap_or_else(|| panic!("{out}")).to_string();
+    let score_row =
+        |out: &str| out.lines().find(|l| l.starts_with("score")).unwrap_or_else(|| panic!("{out}")).to_string();
     let (code, from_run, err) = macrpo(&["eval", run_s, "--episodes", "5", "--untrained"]);
     assert_eq!(code, 0, "{err}");
-    let row: Vec<String> = score_row(&from_run).split("  ").filter(|c| !c.trim().is_empty()).map(|c| c.trim().to_string()).collect();
+    let row: Vec<String> =
+        score_row(&from_run).split("  ").filter(|c| !c.trim().is_empty()).map(|c| c.trim().to_string()).collect();
     assert!(from_run.contains("untrained") && row.len() == 3, "{from_run}");
     assert_ne!(row[1], row[2], "trained and untrained play alike:\n{from_run}");
     let mut args = vec!["eval", &sc, "--episodes", "5", "--untrained"];

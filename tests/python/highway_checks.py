@@ -46,49 +46,47 @@ def check_equals_highway_env():
     users make it, stepped past its own end with the same actions: IDLE for a vehicle that
     left): observations, per-agent rewards (info["agents_rewards"]) and leaves
     (info["agents_terminated"], truncation at `duration`). With the default `remove_on_leave`
-    it is equal up to and including the step of the first leave."""
-    n = 3
+    it is equal up to and including the step of the first leave. Two, three and four vehicles."""
     compared = leaves = truncations = 0
-    for remove in (False, True):
-        for seed in range(6):
-            ad = adapter(n, remove_on_leave=remove)
-            ref = gym.make(ENV_ID, config={"controlled_vehicles": n})
-            require(ad.u.config == ref.unwrapped.config, "the adapter's highway-env config is not highway-env's default")
-            rng = np.random.default_rng(seed)
-            agents, _ = ad.reset(seed)
-            obs, info = ref.reset(seed=seed)
+    for remove, n, seed in [(r, n, seed) for r in (False, True) for n in (2, 3, 4) for seed in range(2)]:
+        ad = adapter(n, remove_on_leave=remove)
+        ref = gym.make(ENV_ID, config={"controlled_vehicles": n})
+        require(ad.u.config == ref.unwrapped.config, "the adapter's highway-env config is not highway-env's default")
+        rng = np.random.default_rng(seed)
+        agents, _ = ad.reset(seed)
+        obs, info = ref.reset(seed=seed)
+        for k in range(n):
+            require(np.array_equal(agents[k][2], np.asarray(obs[k], np.float32).ravel()), f"seed {seed}: reset obs {k}")
+        driving = [True] * n
+        first_leave = None
+        for t in range(1, 40):
+            acts = [int(rng.integers(3)) if driving[k] else IDLE for k in range(n)]
+            agents, metrics = ad.step(flat(acts))
+            obs, _, _, truncated, info = ref.step(tuple(acts))
             for k in range(n):
-                require(np.array_equal(agents[k][2], np.asarray(obs[k], np.float32).ravel()), f"seed {seed}: reset obs {k}")
-            driving = [True] * n
-            first_leave = None
-            for t in range(1, 40):
-                acts = [int(rng.integers(3)) if driving[k] else IDLE for k in range(n)]
-                agents, metrics = ad.step(flat(acts))
-                obs, _, _, truncated, info = ref.step(tuple(acts))
-                for k in range(n):
-                    if not driving[k]:
-                        require(agents[k][0] == 0, f"seed {seed} step {t}: vehicle_{k} acts after leaving")
-                        continue
-                    flags, reward, o, _ = agents[k]
-                    if first_leave is None or not remove:
-                        require(reward == float(info["agents_rewards"][k]),
-                                f"seed {seed} step {t}: vehicle_{k} reward {reward} != {info['agents_rewards'][k]}")
-                        require(np.array_equal(o, np.asarray(obs[k], np.float32).ravel()),
-                                f"seed {seed} step {t}: vehicle_{k} observation differs")
-                        done = bool(info["agents_terminated"][k])
-                        want = ACTIVE | (TERMINATED if done else TRUNCATED if truncated else 0)
-                        require(flags == want, f"seed {seed} step {t}: vehicle_{k} flags {flags} != {want}")
-                        compared += 1
-                    if flags & (TERMINATED | TRUNCATED):
-                        driving[k] = False
-                        leaves += bool(flags & TERMINATED)
-                        truncations += bool(flags & TRUNCATED)
-                        first_leave = t if first_leave is None else first_leave
-                if metrics:
-                    require(not any(driving), "metrics before the episode ended")
-                    break
-            require(not any(driving), f"seed {seed}: the episode did not end")
-            ad.close()
+                if not driving[k]:
+                    require(agents[k][0] == 0, f"seed {seed} step {t}: vehicle_{k} acts after leaving")
+                    continue
+                flags, reward, o, _ = agents[k]
+                if first_leave is None or not remove:
+                    require(reward == float(info["agents_rewards"][k]),
+                            f"seed {seed} step {t}: vehicle_{k} reward {reward} != {info['agents_rewards'][k]}")
+                    require(np.array_equal(o, np.asarray(obs[k], np.float32).ravel()),
+                            f"seed {seed} step {t}: vehicle_{k} observation differs")
+                    done = bool(info["agents_terminated"][k])
+                    want = ACTIVE | (TERMINATED if done else TRUNCATED if truncated else 0)
+                    require(flags == want, f"seed {seed} step {t}: vehicle_{k} flags {flags} != {want}")
+                    compared += 1
+                if flags & (TERMINATED | TRUNCATED):
+                    driving[k] = False
+                    leaves += bool(flags & TERMINATED)
+                    truncations += bool(flags & TRUNCATED)
+                    first_leave = t if first_leave is None else first_leave
+            if metrics:
+                require(not any(driving), "metrics before the episode ended")
+                break
+        require(not any(driving), f"seed {seed}: the episode did not end")
+        ad.close()
     require(leaves > 0 and truncations > 0, f"the episodes had {leaves} terminations and {truncations} truncations")
     print(f"  {compared} agent-steps equal to highway-env; {leaves} terminations, {truncations} truncations")
 
@@ -211,6 +209,28 @@ def check_continuous_actions():
         require(repr(x) == repr(y), "clipped and in-range actions differ")
     a.close()
     b.close()
+
+
+def check_offroad_ends_only_that_vehicle():
+    """With highway-env's `offroad_terminal`, a vehicle that leaves the road (here: steering
+    hard left from the start) is terminated alone; the others drive on and the episode's
+    `offroad_rate` counts it."""
+    for seed in range(20):
+        ad = adapter(2, action="continuous", config={"offroad_terminal": True})
+        ad.reset(seed)
+        for t in range(1, 30):
+            agents, metrics = ad.step(flat([[1.0, 1.0], [0.0, 0.0]]))
+            v0 = ad.u.controlled_vehicles[0]
+            if agents[0][0] & TERMINATED:
+                break
+        if agents[0][0] & TERMINATED and not v0.crashed and not v0.on_road and agents[1][0] == ACTIVE:
+            while not metrics:
+                agents, metrics = ad.step(flat([[0.0, 0.0], [0.0, 0.0]]))
+            require(metrics["offroad_rate"] == 0.5, f"seed {seed}: {metrics}")
+            ad.close()
+            return
+        ad.close()
+    raise AssertionError("no seed of 0..19 sent vehicle_0 off the road alone")
 
 
 def check_errors():
