@@ -20,7 +20,7 @@ fn err(body: &str) -> scenario::ScenarioError {
 fn bad_settings_name_the_file_line_and_field() {
     let cases = [
         ("vehicle = 3\n", 5, "env.highway.vehicle", "unknown field `vehicle`"),
-        ("vehicles = 9\n", 5, "env.highway.vehicles", "must be 1 to 8"),
+        ("vehicles = 5\n", 5, "env.highway.vehicles", "must be 1 to 4"),
         ("action = \"steer\"\n", 5, "env.highway.action", "unknown variant `steer`"),
         (
             "[env.highway.config]\ncontrolled_vehicles = 4\n",
@@ -71,7 +71,7 @@ fn adapter_checks_pass() {
         .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "highway_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("all 7 checks passed"), "{stdout}");
+    assert!(stdout.contains("all 8 checks passed"), "{stdout}");
 }
 
 /// The shipped scenario trains an iteration through the workers, evaluates with its driving

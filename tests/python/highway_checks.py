@@ -81,7 +81,8 @@ def check_equals_highway_env():
                     driving[k] = False
                     leaves += bool(flags & TERMINATED)
                     truncations += bool(flags & TRUNCATED)
-                    first_leave = t if first_leave is None else first_leave
+            if first_leave is None and not all(driving):
+                first_leave = t
             if metrics:
                 require(not any(driving), "metrics before the episode ended")
                 break
@@ -102,6 +103,7 @@ def _crash_first(n, remove_on_leave):
             vehicles = list(ad.u.controlled_vehicles)
             agents, metrics = ad.step(flat([FASTER] * n))
             road = list(ad.u.road.vehicles)
+            require(not any(v.crashed for v in road), f"seed {seed}: a crashed vehicle is still on the road")
             steps.append((agents, metrics, [v.crashed for v in vehicles], [any(v is w for w in road) for v in vehicles],
                           float(ad.u.time)))
             if metrics:
@@ -133,6 +135,10 @@ def check_crash_leaves_the_others_driving():
         require(s[0][k] == (0, 0.0, None, None), f"seed {seed}: the crashed vehicle acts after leaving")
     for j in others:
         require(steps[t + 1][0][j][0] & ACTIVE, f"seed {seed}: vehicle_{j} stopped with the crash")
+    for u, s in enumerate(steps):
+        for j in range(n):
+            if s[0][j][0] & TERMINATED and not s[2][j]:
+                require(not s[3][j], f"seed {seed}: vehicle_{j} arrived at step {u + 1} and is still on the road")
     # highway-env alone ends everyone's episode at the crash.
     ref = gym.make(ENV_ID, config={"controlled_vehicles": n})
     ref.reset(seed=seed)
@@ -172,7 +178,48 @@ def check_scene_marks_the_learning_vehicles():
     require(all(dict(t).keys() >= {"collision_reward", "high_speed_reward", "arrived_reward"}
                 for t in s["reward_terms"]), f"reward terms {s['reward_terms']}")
     require(math.isclose(s["time_s"], 1.0), f"time {s['time_s']}")
+    for k, v in enumerate(ad.u.controlled_vehicles):
+        box = next(o for o in boxes if o["label"] == f"vehicle_{k}")
+        require(np.allclose(box["position"][:2], [v.position[0], -v.position[1]]) and
+                math.isclose(box["yaw"], -v.heading), f"vehicle_{k}: {box} against {v.position}, {v.heading}")
+    before = {o["id"]: o["position"] for o in boxes}
+    ad.step(flat([IDLE] * 3))
+    after = {o["id"]: o["position"] for o in ad.scene()["objects"] if "Box" in o["shape"]}
+    kept = [i for i in before if i in after]
+    require(len(kept) >= len(before) - 2 and all(before[i] != after[i] for i in kept if i.startswith("agent/")),
+            f"ids across a step: {sorted(before)} then {sorted(after)}")
     ad.close()
+
+
+def check_settings_reach_highway_env():
+    """The shipped scenario's `[env.highway]` reaches highway-env as written: every setting of
+    its `config` table has its value in the env's config, and every other setting is
+    highway-env's default; another observation type starts from that type's own defaults."""
+    import tomllib
+
+    with open(os.path.join(ROOT, "scenarios", "highway-intersection.toml"), "rb") as f:
+        table = tomllib.load(f)["env"]["highway"]
+    ad = adapter(table["vehicles"], action=table["action"], remove_on_leave=table["remove_on_leave"],
+                 config=table["config"], env_id=table["env_id"])
+    ref = gym.make(table["env_id"], config={"controlled_vehicles": table["vehicles"]}).unwrapped.config
+
+    def walk(given, got, default, path):
+        for k, v in given.items():
+            if isinstance(v, dict):
+                walk(v, got[k], default.get(k, {}), f"{path}.{k}")
+            else:
+                require(got[k] == v, f"{path}.{k}: {got[k]!r}, the scenario says {v!r}")
+        for k in set(got) - set(given):
+            if k in default:
+                require(got[k] == default[k], f"{path}.{k}: {got[k]!r}, highway-env's default {default[k]!r}")
+    walk(table["config"], ad.u.config, ref, "config")
+    require(ad.u.config["duration"] == 20 and ad.u.config["controlled_vehicles"] == 3, "duration or vehicles")
+    ad.close()
+    grid = adapter(2, config={"observation": {"observation_config": {"type": "OccupancyGrid"}}})
+    require(grid.u.config["observation"]["observation_config"] == {"type": "OccupancyGrid"}, "OccupancyGrid settings")
+    agents, _ = grid.reset(1)
+    require(agents[0][2].size == grid.spec()["observation_spaces"][0]["shape"][0], "OccupancyGrid observation width")
+    grid.close()
 
 
 def check_determinism():
@@ -203,6 +250,8 @@ def check_continuous_actions():
             f"spaces {a.spec()['action_spaces']}")
     a.reset(3)
     b.reset(3)
+    clipped = a._actions(flat([[5.0, -3.0], [0.5, 0.1]]))
+    require(np.array_equal(np.stack(clipped), np.float32([[1.0, -1.0], [0.5, 0.1]])), f"clipped {clipped}")
     for _ in range(3):
         x = a.step(flat([[5.0, -3.0], [0.5, 0.1]]))
         y = b.step(flat([[1.0, -1.0], [0.5, 0.1]]))
@@ -240,7 +289,15 @@ def check_errors():
         (dict(env_id="CartPole-v1"), "env_id", "not one of highway-env's envs"),
         (dict(env_id="highway-v0"), "env_id", "does not report per-agent rewards"),
         (dict(config={"duraton": 13}), "config.duraton", "has no setting `duraton`"),
-        (dict(config={"observation": {"observation_config": {"type": "Nope"}}}), "config", "refuses the settings"),
+        (dict(config={"observation": {"observation_config": {"type": "Nope"}}}),
+         "config.observation.observation_config.type", "no observation type `Nope`"),
+        (dict(config={"observation": {"observation_config": {"vehicle_count": 5}}}),
+         "config.observation.observation_config.vehicle_count", "KinematicObservation has no setting `vehicle_count`"),
+        (dict(config={"action": {"action_config": {"target_speed": [0, 5]}}}),
+         "config.action.action_config.target_speed", "DiscreteMetaAction has no setting"),
+        (dict(config={"policy_frequency": 0}), "config.policy_frequency", "must be a positive number"),
+        (dict(config={"policy_frequency": 30}), "config.policy_frequency", "more than simulation_frequency"),
+        (dict(config={"duration": -1}), "config.duration", "must be a positive number"),
     ]
     for kwargs, field, words in cases:
         try:

@@ -91,9 +91,63 @@ def _env_class(env_id):
     return getattr(importlib.import_module(module), name)
 
 
+def _class_parameters(cls):
+    """The keyword parameters of `cls` and its bases' constructors (highway-env's observation
+    and action types take their settings as keyword arguments, and ignore unknown ones)."""
+    import inspect
+
+    names = set()
+    for c in cls.__mro__:
+        init = c.__dict__.get("__init__")
+        if init is None:
+            continue
+        for p in inspect.signature(init).parameters.values():
+            if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name not in ("self", "env"):
+                names.add(p.name)
+    return names
+
+
+def _type_class(kind, name):
+    """highway-env's observation (`kind` "observation") or action class for a config `type`."""
+    import highway_env.envs.common.action as action
+    import highway_env.envs.common.observation as observation
+
+    module = observation if kind == "observation" else action
+    for candidate in (name, f"{name}Observation", f"{name.removesuffix('s')}Observation"):
+        cls = getattr(module, candidate, None)
+        if isinstance(cls, type):
+            return cls
+    return None
+
+
+def _check_type_settings(settings, given, kind, field):
+    """Keys of `given` (the scenario's part of the observation or action config `settings`)
+    that its type does not take are errors (highway-env would ignore them)."""
+    cls = _type_class(kind, settings.get("type", ""))
+    if cls is None:
+        raise HighwayConfigError(f"{field}.type", f"highway-env has no {kind} type `{settings.get('type')}`")
+    known = _class_parameters(cls) | {"type"}
+    for k in given:
+        if k not in known:
+            raise HighwayConfigError(f"{field}.{k}", f"highway-env's {cls.__name__} has no setting `{k}`; its "
+                                                     "settings are " + ", ".join(sorted(known)))
+
+
+def _check_timing(config):
+    for key in ("duration", "policy_frequency", "simulation_frequency"):
+        v = config.get(key)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0 or not math.isfinite(v):
+            raise HighwayConfigError(f"config.{key}", f"must be a positive number, not {v!r}")
+    if config["simulation_frequency"] < config["policy_frequency"]:
+        raise HighwayConfigError("config.policy_frequency", f"{config['policy_frequency']} decisions per second is more "
+                                 f"than simulation_frequency ({config['simulation_frequency']} Hz): no simulation "
+                                 "step would apply an action")
+
+
 def build_config(cfg):
     """(env class, the highway-env config dict) for the adapter's settings `cfg` (already
-    checked by `HighwayConfig::validate`: `config` sets none of the adapter's own keys)."""
+    checked by `HighwayConfig::validate`: `config` sets none of the adapter's own keys, and its
+    `observation` and `action` tables hold only `observation_config` and `action_config`)."""
     import highway_env  # noqa: F401 - registers the envs
 
     cls = _env_class(cfg["env_id"])
@@ -105,6 +159,10 @@ def build_config(cfg):
                                                     + ", ".join(sorted(defaults)))
     d_obs = defaults.get("observation", {})
     single = d_obs.get("observation_config") if d_obs.get("type") == "MultiAgentObservation" else d_obs
+    given_obs = given.get("observation", {}).get("observation_config", {})
+    if given_obs.get("type", single.get("type")) != single.get("type"):
+        # Another observation type: its own defaults, none of the env's Kinematics settings.
+        single = {}
     d_act = defaults.get("action", {})
     d_single = d_act.get("action_config") if d_act.get("type") == "MultiAgentAction" else d_act
     act = ACTIONS[cfg["action"]]
@@ -114,7 +172,13 @@ def build_config(cfg):
     base["controlled_vehicles"] = int(cfg["vehicles"])
     base["action"] = {"type": "MultiAgentAction", "action_config": act}
     base["observation"] = {"type": "MultiAgentObservation", "observation_config": copy.deepcopy(single)}
-    return cls, merge(base, given)
+    config = merge(base, given)
+    _check_type_settings(config["observation"]["observation_config"], given_obs, "observation",
+                         "config.observation.observation_config")
+    _check_type_settings(config["action"]["action_config"], given.get("action", {}).get("action_config", {}),
+                         "action", "config.action.action_config")
+    _check_timing(config)
+    return cls, config
 
 
 class HighwayAdapter:
@@ -127,7 +191,7 @@ class HighwayAdapter:
         self.np = np
         self.cfg = cfg
         self.env_id = cfg["env_id"]
-        self.name = cfg.get("name") or f"highway {self.env_id}"
+        self.name = f"highway {cfg.get('name') or self.env_id}"
         self.n = int(cfg["vehicles"])
         self.remove_on_leave = bool(cfg.get("remove_on_leave", True))
         _, config = build_config(cfg)
@@ -135,7 +199,8 @@ class HighwayAdapter:
         try:
             self.env = gym.make(self.env_id, config=config)
             obs, info = self.env.reset(seed=0)
-        except (TypeError, ValueError, KeyError, AssertionError) as exc:
+        except (TypeError, ValueError, KeyError, AssertionError, AttributeError, NotImplementedError,
+                ZeroDivisionError) as exc:
             raise HighwayConfigError("config", f"highway-env refuses the settings: {type(exc).__name__}: {exc}") from exc
         self.u = self.env.unwrapped
         if "agents_rewards" not in info or "agents_terminated" not in info:
@@ -218,6 +283,9 @@ class HighwayAdapter:
         if not self._episode_open:
             raise RuntimeError("step before reset, or after every vehicle left")
         actions = self._actions(flat)
+        for k, driving in enumerate(self._driving):
+            if not driving:
+                self._terms[k] = []  # its last step's terms were shown with that step
         obs, _, _, truncated, info = self.env.step(actions)
         rewards, done = info["agents_rewards"], info["agents_terminated"]
         offroad_ends = bool(self.config.get("offroad_terminal", False))
@@ -265,7 +333,7 @@ class HighwayAdapter:
 
     def scene(self):
         """Road and vehicles (highway-env metres, y flipped so that north is up as in its
-        renderings; yaw in radians about z from +x), or None before the first reset."""
+        renderings; yaw in radians about z from +x)."""
         road = getattr(self.u, "road", None)
         if road is None:
             return None

@@ -18,11 +18,12 @@ pub struct HighwayConfig {
     /// Name of the env in messages and recordings (empty: `highway <env_id>`).
     pub name: String,
     /// highway-env's env id. Its envs that report per-agent rewards and terminations are the
-    /// multi-agent intersections: `intersection-multi-agent-v2` (the newest; v0 and v1 differ
-    /// only in how its drivers find the vehicle ahead).
+    /// multi-agent intersections: `intersection-multi-agent-v2` (the newest), or v0 and v1
+    /// (the same env for this adapter, whose drivers look for the vehicle ahead on their own
+    /// lane only, not on the lanes it connects to).
     pub env_id: String,
     /// Learning (controlled) vehicles, highway-env's `controlled_vehicles`: vehicle k enters
-    /// from arm k mod 4 of the intersection. Agents are `vehicle_0` ... `vehicle_<N-1>`.
+    /// from arm k of the intersection. Agents are `vehicle_0` ... `vehicle_<N-1>`.
     pub vehicles: usize,
     /// How every learning vehicle acts: `discrete` (highway-env's DiscreteMetaAction,
     /// longitudinal: 0 slower, 1 keep, 2 faster, towards target speeds of 0, 4.5 and 9 m/s,
@@ -81,8 +82,9 @@ impl Default for HighwayConfig {
     }
 }
 
-/// Most learning vehicles: four arms, two vehicles per arm.
-pub const MAX_VEHICLES: usize = 8;
+/// Most learning vehicles: one per arm. highway-env puts vehicle k + 4 on vehicle k's lane
+/// about 5 m (normal, sd 5 m) from it, so that the two overlap at the start about half the time.
+pub const MAX_VEHICLES: usize = 4;
 
 impl HighwayConfig {
     /// Range checks; the field is relative to `[env.highway]`.
@@ -97,7 +99,10 @@ impl HighwayConfig {
         if !(1..=MAX_VEHICLES).contains(&self.vehicles) {
             return Err(FieldError::new(
                 "vehicles",
-                format!("must be 1 to {MAX_VEHICLES} (four arms, two vehicles each), not {}", self.vehicles),
+                format!(
+                    "must be 1 to {MAX_VEHICLES}, one per arm (highway-env starts a fifth on the first one's lane, often inside it), not {}",
+                    self.vehicles
+                ),
             ));
         }
         if !(0.0..=1e7).contains(&self.reply_timeout_s) {
@@ -125,8 +130,21 @@ impl HighwayConfig {
             }
         }
         for key in ["action", "observation"] {
-            if let Some(v) = self.config.get(key).filter(|v| !v.is_object()) {
+            let Some(v) = self.config.get(key) else { continue };
+            let Some(table) = v.as_object() else {
                 return Err(FieldError::new(format!("config.{key}"), format!("must be a table, not {v}")));
+            };
+            let inner = format!("{key}_config");
+            for (k, v) in table {
+                if *k != inner {
+                    return Err(FieldError::new(
+                        format!("config.{key}.{k}"),
+                        format!("each vehicle's {key} settings go in `[env.highway.config.{key}.{inner}]`"),
+                    ));
+                }
+                if !v.is_object() {
+                    return Err(FieldError::new(format!("config.{key}.{k}"), format!("must be a table, not {v}")));
+                }
             }
         }
         Ok(())
@@ -170,6 +188,8 @@ mod tests {
             ("[config.action.action_config]\ntype = \"ContinuousAction\"\n", "config.action.action_config.type"),
             ("[config.observation]\ntype = \"Kinematics\"\n", "config.observation.type"),
             ("[config]\nobservation = 3\n", "config.observation"),
+            ("[config.observation]\nvehicles_count = 5\n", "config.observation.vehicles_count"),
+            ("[config.action]\naction_config = 3\n", "config.action.action_config"),
         ] {
             let e = parse(text).validate().unwrap_err();
             assert_eq!(e.field, field, "{text}: {e:?}");
@@ -181,7 +201,7 @@ mod tests {
     #[test]
     fn ranges() {
         assert_eq!(parse("vehicles = 0\n").validate().unwrap_err().field, "vehicles");
-        assert_eq!(parse("vehicles = 9\n").validate().unwrap_err().field, "vehicles");
+        assert_eq!(parse("vehicles = 5\n").validate().unwrap_err().field, "vehicles");
         parse("vehicles = 4\naction = \"continuous\"\n").validate().unwrap();
         assert_eq!(parse("env_id = \"a b\"\n").validate().unwrap_err().field, "env_id");
         assert_eq!(parse("reply_timeout_s = -1.0\n").validate().unwrap_err().field, "reply_timeout_s");
