@@ -45,3 +45,31 @@ pub fn metrics(dir: &Path) -> Vec<Vec<String>> {
         })
         .collect()
 }
+
+/// Runs `.venv/bin/python tests/python/<script> args...` and returns its stdout; panics with
+/// its output when it fails.
+pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
+    let python = repo().join(".venv/bin/python");
+    assert!(python.exists(), "{} is missing: run scripts/setup-python.sh (scripts/test.sh does)", python.display());
+    let out =
+        std::process::Command::new(&python).arg(repo().join("tests/python").join(script)).args(args).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{script} failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    stdout
+}
+
+/// Records one episode (seed 3, deterministic) of the newest checkpoint of run directory
+/// `run` to `file`.
+pub fn record_one(run: &Path, file: &Path) -> macrpo::record::RecordReport {
+    let loaded = macrpo::run::load_run(run).unwrap();
+    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
+    macrpo::record::record(
+        &loaded.learner,
+        &loaded.scenario.algorithm,
+        loaded.env().unwrap(),
+        opts,
+        file,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap()
+}

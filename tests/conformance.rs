@@ -199,6 +199,23 @@ fn python_config(module: &str, kwargs: serde_json::Value) -> PettingZooConfig {
     PettingZooConfig { module: module.into(), kwargs: serde_json::from_value(kwargs).unwrap(), ..Default::default() }
 }
 
+/// The JSON that `tests/python/<script>` writes for `request` on its stdin: a simulator played
+/// directly in Python, without the worker.
+fn python_reference(script: &str, request: &serde_json::Value) -> serde_json::Value {
+    let mut child = std::process::Command::new(common::repo().join(".venv/bin/python"))
+        .arg(common::repo().join("tests/python").join(script))
+        .env("SDL_VIDEODRIVER", "dummy")
+        .env("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
+    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "the Python reference {script} failed");
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// Plays the episode's seed and actions directly in Python and checks the adapter reported the
 /// same agents, observations, masks, rewards and flags at every step; an agent the simulator
 /// reports in a step without having acted is a join (reward 0 by the trait), or, when it comes
@@ -209,19 +226,7 @@ fn matches_python(config: &PettingZooConfig, ep: &Episode, spec: &EnvSpec) {
         "module": config.module, "constructor": config.constructor, "kwargs": config.kwargs,
         "python_path": config.python_path, "seed": 11, "actions": actions,
     });
-    let python = common::repo().join(".venv/bin/python");
-    let mut child = std::process::Command::new(&python)
-        .arg(common::repo().join("tests/python/pettingzoo_episode.py"))
-        .env("SDL_VIDEODRIVER", "dummy")
-        .env("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
-    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "the Python reference failed");
-    let reference: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let reference = python_reference("pettingzoo_episode.py", &request);
     let agents: Vec<String> = serde_json::from_value(reference["agents"].clone()).unwrap();
     assert_eq!(agents, spec.agents);
     let floats = |v: &serde_json::Value| -> Vec<f32> { serde_json::from_value::<Vec<f32>>(v.clone()).unwrap() };
@@ -563,16 +568,7 @@ fn highway_intersection_conforms() {
 /// alone does not.
 fn highway_matches_python(config: &macrpo_highway::HighwayConfig, ep: &Episode) {
     let request = serde_json::json!({"adapter_config": config, "seed": 11, "actions": ep.actions});
-    let mut child = std::process::Command::new(common::repo().join(".venv/bin/python"))
-        .arg(common::repo().join("tests/python/highway_episode.py"))
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
-    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "the Python reference failed");
-    let reference: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let reference = python_reference("highway_episode.py", &request);
     let floats = |v: &serde_json::Value| serde_json::from_value::<Vec<f32>>(v.clone()).unwrap();
     for (k, a) in ep.reset.agents.iter().enumerate() {
         assert_eq!(a.obs, floats(&reference["reset"][k]), "reset: vehicle_{k}");

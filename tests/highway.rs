@@ -65,12 +65,7 @@ fn highway_env_errors_name_the_field() {
 /// The adapter's checks against highway-env itself (tests/python/highway_checks.py).
 #[test]
 fn adapter_checks_pass() {
-    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
-        .arg(common::repo().join("tests/python/highway_checks.py"))
-        .output()
-        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "highway_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = common::python_script("highway_checks.py", &[]);
     assert!(stdout.contains("all 8 checks passed"), "{stdout}");
 }
 
@@ -100,18 +95,8 @@ fn the_shipped_scenario_trains_evaluates_and_records() {
         "{eval}"
     );
 
-    let loaded = macrpo::run::load_run(&d.path).unwrap();
     let file = tmp.path().join("hw.mcap");
-    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
-    let report = macrpo::record::record(
-        &loaded.learner,
-        &loaded.scenario.algorithm,
-        loaded.env().unwrap(),
-        opts,
-        &file,
-        &std::sync::atomic::AtomicBool::new(false),
-    )
-    .unwrap();
+    let report = common::record_one(&d.path, &file);
     assert!(report.steps >= 1 && report.steps <= 20, "{} steps in a 20 s episode", report.steps);
     let bytes = std::fs::read(&file).unwrap();
     let (mut labels, mut terms) = (std::collections::BTreeSet::new(), 0);
@@ -130,10 +115,5 @@ fn the_shipped_scenario_trains_evaluates_and_records() {
     }
     assert_eq!(labels.into_iter().collect::<Vec<_>>(), ["vehicle_0", "vehicle_1", "vehicle_2"]);
     assert!(terms > 0, "no reward terms on the agents' topics");
-    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
-        .arg(common::repo().join("tests/python/check_recording.py"))
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    common::python_script("check_recording.py", &[file.as_os_str()]);
 }

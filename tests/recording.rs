@@ -144,15 +144,8 @@ fn a_recording_reads_back_and_its_poses_are_the_envs() {
     }
 
     // The Python `mcap` reader and foxglove-sdk's SceneUpdate classes accept the file.
-    let python = common::repo().join(".venv/bin/python");
-    assert!(python.exists(), "{} is missing: run scripts/setup-python.sh (scripts/test.sh does)", python.display());
-    let out = std::process::Command::new(&python)
-        .arg(common::repo().join("tests/python/check_recording.py"))
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let stdout = common::python_script("check_recording.py", &[file.as_os_str()]);
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(summary["scenes"].as_u64().unwrap() as usize, counts["/scene"]);
     assert_eq!(summary["agent_messages"].as_u64().unwrap() as usize, n * episodes * max_steps);
     assert_eq!(summary["counts"]["/scene"].as_u64().unwrap() as usize, counts["/scene"]);

@@ -194,12 +194,7 @@ fn a_resolved_sumo_scenario_reads_back_the_same() {
 /// determinism.
 #[test]
 fn adapter_checks_pass() {
-    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
-        .arg(common::repo().join("tests/python/sumo_checks.py"))
-        .output()
-        .expect("run .venv/bin/python (scripts/setup-python.sh makes it)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "sumo_checks.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = common::python_script("sumo_checks.py", &[]);
     assert!(stdout.contains("all 10 checks passed"), "{stdout}");
 }
 
@@ -305,18 +300,8 @@ fn a_sumo_recording_shows_vehicles_coming_and_going() {
     let tmp = tempfile::tempdir().unwrap();
     let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
     macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
-    let loaded = macrpo::run::load_run(&d.path).unwrap();
     let file = tmp.path().join("grid.mcap");
-    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
-    let report = macrpo::record::record(
-        &loaded.learner,
-        &loaded.scenario.algorithm,
-        loaded.env().unwrap(),
-        opts,
-        &file,
-        &std::sync::atomic::AtomicBool::new(false),
-    )
-    .unwrap();
+    let report = common::record_one(&d.path, &file);
     assert_eq!(report.steps, 30, "150 s of 5 s decisions");
     let bytes = std::fs::read(&file).unwrap();
     let (mut cubes, mut lines, mut deleted) = (0, 0, 0);
@@ -334,10 +319,5 @@ fn a_sumo_recording_shows_vehicles_coming_and_going() {
     }
     assert!(cubes > 100 && lines > 50, "vehicles {cubes}, lane lines {lines}");
     assert!(deleted > 0, "no vehicle left the scene in 150 s");
-    let out = std::process::Command::new(common::repo().join(".venv/bin/python"))
-        .arg(common::repo().join("tests/python/check_recording.py"))
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "python check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    common::python_script("check_recording.py", &[file.as_os_str()]);
 }
