@@ -73,3 +73,16 @@ pub fn record_one(run: &Path, file: &Path) -> macrpo::record::RecordReport {
     )
     .unwrap()
 }
+
+/// Makes env 0 of the scenario `text` (read as `scenarios/t.toml`, so that relative paths are
+/// the shipped scenarios') and checks that it fails with an error naming `field` and saying
+/// `words`, with no Python traceback (what only the simulator can tell, as a config error).
+pub fn expect_load_error(text: &str, field: &str, words: &str) {
+    let s = scenario::parse(&repo().join("scenarios/t.toml"), text).unwrap();
+    let e = match s.env_factory().and_then(|make| make(0)) {
+        Ok(_) => panic!("no error for {field}"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains(field) && e.contains(words), "{e}");
+    assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
+}

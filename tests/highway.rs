@@ -52,13 +52,7 @@ fn highway_env_errors_name_the_field() {
         ("env_id = \"intersection-v9\"\n", "`env.highway.env_id`", "not a highway-env env"),
         ("[env.highway.config]\nduraton = 13\n", "`env.highway.config.duraton`", "has no setting `duraton`"),
     ] {
-        let s = scenario::parse(&common::repo().join("scenarios/t.toml"), &format!("{HEAD}{body}")).unwrap();
-        let e = match s.env_factory().and_then(|make| make(0)) {
-            Ok(_) => panic!("no error for {field}"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains(field) && e.contains(words), "{e}");
-        assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
+        common::expect_load_error(&format!("{HEAD}{body}"), field, words);
     }
 }
 

@@ -215,13 +215,7 @@ fn sumo_load_errors_name_the_field() {
         ),
     ];
     for (text, field, words) in cases {
-        let s = scenario::parse(&common::repo().join("scenarios/t.toml"), &text).unwrap();
-        let e = match s.env_factory().and_then(|make| make(0)) {
-            Ok(_) => panic!("no error for {field}"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains(field) && e.contains(words), "{e}");
-        assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
+        common::expect_load_error(&text, field, words);
     }
 }
 
