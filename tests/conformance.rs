@@ -153,9 +153,15 @@ fn play(env: &mut dyn MultiAgentEnv, seed: u64, action_seed: u64, max_steps: usi
             active[k] = a.active && !a.done();
             masks[k] = if active[k] { a.action_mask.clone() } else { Vec::new() };
         }
+        let over = spec.episode_over(&out);
+        assert!(
+            over || spec.idle_steps || active.iter().any(|a| *a),
+            "{}: step {t}: nobody active but the episode goes on",
+            spec.name
+        );
         ep.actions.push(chosen);
         ep.steps.push(out);
-        if !active.iter().any(|a| *a) {
+        if over {
             break;
         }
     }

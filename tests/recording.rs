@@ -302,6 +302,7 @@ impl Lanes {
                 observation_spaces: vec![macrpo_env::Space::uniform_box(2, -1.0, 20.0); 2],
                 action_spaces: vec![macrpo_env::Space::Discrete { n: 3 }; 2],
                 groups: Vec::new(),
+                idle_steps: false,
             },
             t: 0,
             alive: [false; 2],

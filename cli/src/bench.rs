@@ -42,7 +42,7 @@ fn env_steps_per_s(
     for _ in 0..steps {
         fill(&spec, &mut actions);
         env.step(&actions, &mut out)?;
-        if out.episode_over() {
+        if spec.episode_over(&out) {
             env.reset(None, &mut out)?;
         }
     }
@@ -501,7 +501,7 @@ fn sumo_worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
             masked_random(&spec.action_spaces[k], &a.action_mask, &mut rng, &mut actions[k * stride..(k + 1) * stride]);
         }
         env.step(&actions, &mut out)?;
-        if out.episode_over() {
+        if spec.episode_over(&out) {
             env.reset(None, &mut out)?;
         }
     }

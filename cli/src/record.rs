@@ -380,7 +380,7 @@ impl<W: Write + Seek> Scribe<'_, W> {
             self.rec.agent(&slot.lives[k], self.now, &message)?;
         }
         self.t += 1;
-        if slot.last.episode_over() {
+        if envs.spec().episode_over(&slot.last) {
             self.last_scene = Some(after);
             return Ok(false);
         }

@@ -134,6 +134,7 @@ impl TorchCase {
             let spec = macrpo_env::EnvSpec {
                 name: self.name.into(),
                 agents: (0..groups).map(|k| format!("agent_{k}")).collect(),
+                idle_steps: false,
                 observation_spaces: vec![macrpo_env::Space::uniform_box(self.obs, -1.0, 1.0); groups],
                 action_spaces: vec![
                     match self.head {

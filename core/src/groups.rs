@@ -363,6 +363,7 @@ mod tests {
             observation_spaces: vec![Space::uniform_box(3, 0.0, 1.0), Space::uniform_box(11, -1.0, 1.0)],
             action_spaces: vec![Space::Discrete { n: 3 }, Space::Discrete { n: 5 }],
             groups: vec!["speaker".into(), "listener".into()],
+            idle_steps: false,
         }
     }
 
@@ -417,6 +418,7 @@ mod tests {
             observation_spaces: vec![Space::uniform_box(4, -1.0, 1.0); 2],
             action_spaces: vec![Space::Discrete { n: 5 }; 2],
             groups: Vec::new(),
+            idle_steps: false,
         };
         let cfg = AlgorithmConfig {
             groups: GroupsConfig { by: Grouping::PerAgent, ..Default::default() },

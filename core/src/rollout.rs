@@ -383,10 +383,13 @@ fn critic_sequences(r: &Rollout, meta: bool) -> Vec<Vec<Item>> {
     };
     for (e, agents) in groups {
         let mut items = Vec::with_capacity(r.steps * agents.len() + 8);
+        // Over the meta-trajectory the state is the env's: it restarts with the episode, at
+        // the episode's first item (which comes later than its first step when the episode
+        // starts with no agent active: `EnvSpec::idle_steps`). Per agent it is the life's: it
+        // restarts with each life.
+        let mut reset = false;
         for t in 0..r.steps {
-            // Over the meta-trajectory the state is the env's: it restarts with the episode.
-            // Per agent it is the life's: it restarts with each life.
-            let mut reset = r.episode_start[e * r.steps + t];
+            reset |= r.episode_start[e * r.steps + t];
             for &k in &agents {
                 let i = r.index(e, t, k);
                 if r.active[i] {
@@ -663,6 +666,23 @@ mod tests {
         }
         r.peeks = vec![Peek { at: 3, input: vec![100.0] }, Peek { at: 5, input: vec![102.0] }];
         r
+    }
+
+    #[test]
+    fn an_episode_that_starts_with_no_agent_resets_the_meta_trajectory_at_its_first_item() {
+        // The second episode (t = 2) has no agent active at its first step (an env with idle
+        // steps: no vehicle on the road yet); the reset goes to its first item, at t = 3.
+        let mut r = tiny_rollout();
+        for k in 0..3 {
+            r.active[6 + k] = false;
+            r.continues[6 + k] = false;
+        }
+        r.life_start[9] = true;
+        r.life_start[11] = true;
+        r.active[10] = false;
+        let seqs = critic_sequences(&r, true);
+        let second: Vec<&Item> = seqs[0].iter().skip_while(|it| !matches!(it, Item::Real { i: 11, .. })).collect();
+        assert_eq!(second, vec![&Item::Real { i: 11, reset: true }, &Item::Real { i: 9, reset: false }]);
     }
 
     #[test]

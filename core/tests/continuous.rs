@@ -38,6 +38,7 @@ impl Line {
                 observation_spaces: vec![Space::uniform_box(2, -5.0, 5.0); 2],
                 action_spaces: vec![Space::uniform_box(1, -1.0, 1.0); 2],
                 groups: Vec::new(),
+                idle_steps: false,
             },
             rng: ChaCha8Rng::seed_from_u64(0),
             x: [0.0; 2],

@@ -16,7 +16,10 @@
 //!   is its own *life*: its own recurrent state, its own return chain and its own name
 //!   ([`AgentStep::life`], e.g. the vehicle id). A slot whose agent leaves at a step is empty in
 //!   that step's result; the next life may join it from the following step on;
-//! - the episode is over when no agent is active after a step.
+//! - the episode is over when no agent is active after a step, unless the env declares
+//!   [`EnvSpec::idle_steps`]: then steps with no active agent are part of the episode (no
+//!   learning vehicle on the road yet, or between two), a reset may start none, and the env
+//!   ends the episode itself by setting [`Transition::ended`] (its time limit).
 //!
 //! Agents belong to **groups** ([`EnvSpec::groups`]): a group's agents share an actor, so they
 //! share one observation width and one action space; different groups may differ in both.
@@ -158,6 +161,12 @@ pub struct EnvSpec {
     /// A scenario may regroup agents (`[algorithm.groups]`).
     #[serde(default)]
     pub groups: Vec<String>,
+    /// The episode may have steps with no active agent (vehicles that have not departed yet,
+    /// or none on the road between two): a reset may start no agent, such a step takes no
+    /// action, and the episode ends only when a step sets [`Transition::ended`]. False
+    /// (PettingZoo's rule): the episode ends when no agent is active after a step.
+    #[serde(default)]
+    pub idle_steps: bool,
 }
 
 impl EnvSpec {
@@ -169,6 +178,12 @@ impl EnvSpec {
     /// The group the env declares agent `k` in (`shared` when it declares none).
     pub fn group_of(&self, k: usize) -> &str {
         self.groups.get(k).map_or("shared", String::as_str)
+    }
+
+    /// Whether the episode is over after the step that gave `t`: the env lost it, ended it, or
+    /// (unless the env has [`EnvSpec::idle_steps`]) no agent is active any more.
+    pub fn episode_over(&self, t: &Transition) -> bool {
+        t.aborted || t.ended || (!self.idle_steps && t.agents.iter().all(|a| !a.active || a.done()))
     }
 
     /// Numbers per agent slot in an action buffer: the widest action of any agent.
@@ -281,17 +296,16 @@ pub struct Transition {
     /// slots carry nothing, the episode is over, and what was collected of it must be neither
     /// learned from nor scored. Only a step sets it.
     pub aborted: bool,
+    /// The env ended the episode at this step (its time limit): every agent that was active
+    /// before it is done in it (truncated, unless it terminated). Only a step sets it; an env
+    /// with [`EnvSpec::idle_steps`] must, any other may.
+    pub ended: bool,
 }
 
 impl Transition {
     /// A transition with `n` inactive slots.
     pub fn with_agents(n: usize) -> Self {
-        Transition { agents: vec![AgentStep::default(); n], aborted: false }
-    }
-
-    /// True when no agent is active any more after this step (or the episode was lost).
-    pub fn episode_over(&self) -> bool {
-        self.aborted || self.agents.iter().all(|a| !a.active || a.done())
+        Transition { agents: vec![AgentStep::default(); n], aborted: false, ended: false }
     }
 }
 
@@ -367,8 +381,8 @@ pub trait MultiAgentEnv: Send {
 }
 
 /// Checks a reset's result against the rules of the trait: no agent joins (every agent of a
-/// reset starts a life), at least one is active, and the per-agent checks of
-/// [`check_transition`].
+/// reset starts a life), at least one is active (unless the env has [`EnvSpec::idle_steps`]),
+/// the episode does not end, and the per-agent checks of [`check_transition`].
 pub fn check_reset(spec: &EnvSpec, out: &Transition) -> Result<()> {
     let protocol = |detail: String| EnvError::Protocol { env: spec.name.clone(), detail };
     if let Some(k) = out.agents.iter().position(|a| a.joined) {
@@ -376,8 +390,11 @@ pub fn check_reset(spec: &EnvSpec, out: &Transition) -> Result<()> {
     }
     let active: Vec<bool> = out.agents.iter().map(|a| a.active).collect();
     check_transition(spec, &active, out)?;
-    if !active.iter().any(|a| *a) {
+    if !spec.idle_steps && !active.iter().any(|a| *a) {
         return Err(protocol("reset started an episode with no active agent".into()));
+    }
+    if out.ended {
+        return Err(protocol("a reset ended the episode it started".into()));
     }
     Ok(())
 }
@@ -418,6 +435,11 @@ pub fn check_transition(spec: &EnvSpec, was_active: &[bool], out: &Transition) -
         }
         if !a.active {
             continue;
+        }
+        if out.ended && !a.done() {
+            return Err(protocol(format!(
+                "the episode ended with agent {name} still active (truncate or terminate it in the last step)"
+            )));
         }
         let (obs_space, act_space) = (&spec.observation_spaces[k], &spec.action_spaces[k]);
         if a.obs.len() != obs_space.width() {
@@ -476,6 +498,9 @@ pub struct EnvSlot {
     pub lives: Vec<String>,
     /// Lives started in each slot in this episode.
     pub life_counts: Vec<usize>,
+    /// The last step ended the episode and the env was not reset (auto-reset off): it may not
+    /// be stepped until it is.
+    pub over: bool,
 }
 
 impl EnvSlot {
@@ -585,10 +610,10 @@ impl VecEnv {
                 detail: format!("{} action numbers given, {} expected", actions.len(), per_env * self.envs.len()),
             });
         }
-        if let Some(e) = self.slots.iter().position(|s| !s.active.iter().any(|a| *a)) {
+        if let Some(e) = self.slots.iter().position(|s| s.over || (!self.spec.idle_steps && !s.active.iter().any(|a| *a))) {
             return Err(EnvError::Protocol {
                 env: self.spec.name.clone(),
-                detail: format!("env {e} has no active agent to step (its episode ended and it was not reset)"),
+                detail: format!("env {e} cannot be stepped: its episode ended and it was not reset"),
             });
         }
         let (spec, auto_reset, policy) = (&self.spec, self.auto_reset, self.non_finite);
@@ -601,6 +626,7 @@ impl VecEnv {
             .try_for_each(|(e, ((env, slot), act))| {
                 // Envs that never lose episodes do not touch the flag.
                 slot.last.aborted = false;
+                slot.last.ended = false;
                 env.step(act, &mut slot.last)?;
                 if !slot.last.aborted
                     && let Some(fault) = non_finite(spec, e, slot.episode_steps + 1, &slot.last)
@@ -625,7 +651,7 @@ impl VecEnv {
                         set_life(spec, &mut slot.lives[k], k, a, slot.life_counts[k]);
                     }
                 }
-                if slot.active.iter().any(|a| *a) {
+                if !spec.episode_over(&slot.last) {
                     slot.reset = None;
                     slot.ended_metrics = None;
                     Ok(())
@@ -633,6 +659,7 @@ impl VecEnv {
                     slot.ended_metrics = if slot.aborted { None } else { Some(env.episode_metrics()) };
                     if !auto_reset {
                         slot.reset = None;
+                        slot.over = true;
                         return Ok(());
                     }
                     let mut start = slot.reset.take().unwrap_or_default();
@@ -655,6 +682,7 @@ fn checked_reset(
 ) -> Result<()> {
     const TRIES: usize = 3;
     for attempt in 1..=TRIES {
+        out.ended = false;
         env.reset(seed.take(), out)?;
         out.aborted = false;
         match non_finite(spec, index, 0, out) {
@@ -706,6 +734,7 @@ fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result
         set_life(spec, &mut slot.lives[k], k, a, 1);
     }
     slot.episode_steps = 0;
+    slot.over = false;
     slot.reset = Some(start);
     Ok(())
 }
@@ -713,6 +742,105 @@ fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An env with idle steps: nobody at the reset, slot 0 joins at step 1 and terminates at
+    /// step 2, nobody at step 3, slot 1 joins at step 4, the env ends the episode at step 5
+    /// (truncating slot 1), or at step 3 with `end_early` (no agent active then).
+    struct Idle {
+        spec: EnvSpec,
+        t: usize,
+        leave_active: bool,
+    }
+
+    impl Idle {
+        fn new() -> Self {
+            Idle {
+                spec: EnvSpec {
+                    name: "idle".into(),
+                    agents: vec!["v0".into(), "v1".into()],
+                    observation_spaces: vec![Space::uniform_box(1, -10.0, 10.0); 2],
+                    action_spaces: vec![Space::Discrete { n: 2 }; 2],
+                    groups: Vec::new(),
+                    idle_steps: true,
+                },
+                t: 0,
+                leave_active: false,
+            }
+        }
+    }
+
+    impl MultiAgentEnv for Idle {
+        fn spec(&self) -> &EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, _seed: Option<u64>, out: &mut Transition) -> Result<()> {
+            self.t = 0;
+            *out = Transition::with_agents(2);
+            Ok(())
+        }
+        fn step(&mut self, _actions: &[f32], out: &mut Transition) -> Result<()> {
+            self.t += 1;
+            *out = Transition::with_agents(2);
+            let live = |joined, terminated, truncated| AgentStep {
+                active: true,
+                obs: vec![1.0],
+                joined,
+                terminated,
+                truncated,
+                ..Default::default()
+            };
+            match self.t {
+                1 => out.agents[0] = live(true, false, false),
+                2 => out.agents[0] = live(false, true, false),
+                4 => out.agents[1] = live(true, false, false),
+                5 => {
+                    out.agents[1] = live(false, false, !self.leave_active);
+                    out.ended = true;
+                }
+                _ => {}
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn idle_steps_belong_to_the_episode_until_the_env_ends_it() {
+        let mut v = VecEnv::new(vec![Box::new(Idle::new()) as Box<dyn MultiAgentEnv>]).unwrap();
+        v.reset_all(&[1]).unwrap();
+        assert_eq!(v.slots()[0].active, vec![false, false], "a reset may start nobody");
+        for t in 1..=4 {
+            v.step(&[0.0, 0.0]).unwrap();
+            let s = &v.slots()[0];
+            assert!(s.reset.is_none() && s.ended_metrics.is_none(), "step {t} ended the episode");
+            assert_eq!(s.active, vec![t == 1, t == 4], "step {t}");
+        }
+        v.step(&[0.0, 0.0]).unwrap();
+        assert!(v.slots()[0].reset.is_some(), "`ended` ends the episode");
+        // Without auto-reset an ended env may not be stepped again.
+        let mut v = VecEnv::new(vec![Box::new(Idle::new()) as Box<dyn MultiAgentEnv>]).unwrap();
+        v.set_auto_reset(false);
+        v.reset_all(&[1]).unwrap();
+        for _ in 0..5 {
+            v.step(&[0.0, 0.0]).unwrap();
+        }
+        let err = v.step(&[0.0, 0.0]).unwrap_err().to_string();
+        assert!(err.contains("its episode ended and it was not reset"), "{err}");
+        // Ending with an agent still active breaks the rules.
+        let mut env = Idle::new();
+        env.leave_active = true;
+        let mut v = VecEnv::new(vec![Box::new(env) as Box<dyn MultiAgentEnv>]).unwrap();
+        v.reset_all(&[1]).unwrap();
+        let err = (0..5).map(|_| v.step(&[0.0, 0.0])).find_map(|r| r.err()).unwrap().to_string();
+        assert!(err.contains("ended with agent v1 still active"), "{err}");
+        // Without idle steps a reset must start somebody.
+        let mut env = Idle::new();
+        env.spec.idle_steps = false;
+        let err = VecEnv::new(vec![Box::new(env) as Box<dyn MultiAgentEnv>])
+            .and_then(|mut v| v.reset_all(&[1]))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no active agent"), "{err}");
+    }
 
     /// Two agents; agent 1 terminates at step 2, agent 0 is truncated at step 4.
     struct Toy {
@@ -731,6 +859,7 @@ mod tests {
                     observation_spaces: vec![Space::uniform_box(1, -10.0, 10.0); 2],
                     action_spaces: vec![Space::Discrete { n: 2 }; 2],
                     groups: Vec::new(),
+                    idle_steps: false,
                 },
                 t: 0,
                 comeback,
@@ -846,7 +975,7 @@ mod tests {
     fn joins_break_no_rule_silently() {
         let spec = Toy::new(false).spec;
         let obs = |v: f32| AgentStep { active: true, obs: vec![v], ..Default::default() };
-        let mut out = Transition { agents: vec![obs(0.0), obs(0.0)], aborted: false };
+        let mut out = Transition { agents: vec![obs(0.0), obs(0.0)], aborted: false, ended: false };
         out.agents[1].joined = true;
         let err = check_transition(&spec, &[true, true], &out).unwrap_err().to_string();
         assert!(err.contains("agent b joined a slot whose agent had not left"), "{err}");
@@ -856,7 +985,7 @@ mod tests {
         let err = check_reset(&spec, &out).unwrap_err().to_string();
         assert!(err.contains("marked joined by a reset"), "{err}");
         // A reset may leave slots empty for agents that join later.
-        let start = Transition { agents: vec![obs(0.0), AgentStep::default()], aborted: false };
+        let start = Transition { agents: vec![obs(0.0), AgentStep::default()], aborted: false, ended: false };
         check_reset(&spec, &start).unwrap();
     }
 
@@ -866,6 +995,7 @@ mod tests {
         let mut out = Transition {
             agents: vec![AgentStep { active: true, obs: vec![0.0], ..Default::default() }; 2],
             aborted: false,
+            ended: false,
         };
         out.agents[0].action_mask = vec![false, true];
         check_transition(&spec, &[true, true], &out).unwrap();

@@ -136,6 +136,7 @@ impl Navigation {
             observation_spaces: vec![Space::uniform_box(obs_dim, f32::NEG_INFINITY, f32::INFINITY); n],
             action_spaces: vec![Space::Discrete { n: NAVIGATION_ACTIONS }; n],
             groups: Vec::new(),
+            idle_steps: false,
         };
         Ok(Navigation {
             state: NavigationState {

@@ -24,9 +24,12 @@ Adapters of other crates (e.g. SUMO's, adapters/sumo/python/macrpo_sumo.py): a C
 the form `{"adapter": {"module", "class", "source"}, "config": {...}}` makes the env as
 `module.class(config)`, the module being `source` run once per process under the name `module`
 (its tracebacks show its lines). Such a class has `spec()` (the SPEC dict, optionally with
-`groups`), `reset(seed)` and `step(actions)` returning `(agents, metrics)`: per possible agent
-`(flags, reward, obs, mask)` (flags ACTIVE/TERMINATED/TRUNCATED/JOINED, obs a float32 array or
-None, mask a bool array or None) and the episode metrics dict (empty until the episode ends),
+`groups` and `idle_steps`), `reset(seed)` and `step(actions)` returning `(agents, metrics)` or
+`(agents, metrics, ended)`: per possible agent `(flags, reward, obs, mask)` or
+`(flags, reward, obs, mask, life)` (flags ACTIVE/TERMINATED/TRUNCATED/JOINED, obs a float32
+array or None, mask a bool array or None, life the name of a life that starts here or None),
+the episode metrics dict (empty until the episode ends) and whether the adapter ended the
+episode at this step (the protocol's `ended`, needed by an adapter with `idle_steps`),
 `scene()` (a dict or None), `close()`, and the list `active` (agents named in errors).
 """
 
@@ -40,7 +43,7 @@ import sys
 import traceback
 import types
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 MAGIC = b"MACRPO-ENV-WORKER\x00"
 
 # Trainer -> worker.
@@ -48,7 +51,7 @@ CREATE, RESET, STEP, CLOSE, SCENE_REQUEST = 0x01, 0x02, 0x03, 0x04, 0x05
 # Worker -> trainer.
 HELLO, SPEC, TRANSITION, SCENE, ERROR = 0x81, 0x82, 0x83, 0x84, 0x8F
 
-ACTIVE, TERMINATED, TRUNCATED, JOINED, MASK = 1, 2, 4, 8, 16
+ACTIVE, TERMINATED, TRUNCATED, JOINED, MASK, LIFE = 1, 2, 4, 8, 16, 32
 
 
 class AgentError(Exception):
@@ -227,7 +230,7 @@ class PettingZooAdapter:
                 parts.append(mask)
             else:
                 parts.append(struct.pack("<BfI", 0, 0.0, 0))
-        parts.append(struct.pack("<I", 0))
+        parts.append(struct.pack("<IB", 0, 0))  # no metrics, not ended
         return b"".join(parts)
 
     def _known(self, obs):
@@ -337,6 +340,7 @@ class PettingZooAdapter:
         if not remaining and self.hook is not None:
             metrics = self.hook(self.env) or {}
         parts.append(_encode_metrics(metrics))
+        parts.append(b"\x00")  # not `ended`: a PettingZoo episode ends when its agents are gone
         return b"".join(parts)
 
     def scene(self):
@@ -357,22 +361,29 @@ def _encode_metrics(metrics):
     return b"".join(parts)
 
 
-def encode_transition(agents, metrics):
-    """A TRANSITION body from an adapter's `(agents, metrics)` (see the module docstring)."""
+def encode_transition(agents, metrics, ended=False):
+    """A TRANSITION body from an adapter's `(agents, metrics)` or `(agents, metrics, ended)`
+    (see the module docstring)."""
     import numpy as np
 
     parts = [struct.pack("<I", len(agents))]
-    for flags, reward, obs, mask in agents:
+    for entry in agents:
+        flags, reward, obs, mask = entry[:4]
+        life = entry[4] if len(entry) > 4 else None
         if flags & ~(ACTIVE | TERMINATED | TRUNCATED | JOINED):
             raise ValueError(f"bad agent flags {flags:#x}")
         obs = b"" if obs is None else np.ascontiguousarray(obs, dtype="<f4").ravel().tobytes()
-        flags |= MASK if mask is not None else 0
+        flags |= (MASK if mask is not None else 0) | (LIFE if life is not None else 0)
         parts.append(struct.pack("<BfI", flags, float(reward), len(obs) // 4))
         parts.append(obs)
         if mask is not None:
             m = np.asarray(mask, dtype=np.bool_).ravel()
             parts.append(struct.pack("<I", m.size) + m.astype(np.uint8).tobytes())
+        if life is not None:
+            name = str(life).encode()
+            parts.append(struct.pack("<I", len(name)) + name)
     parts.append(_encode_metrics(metrics))
+    parts.append(struct.pack("<B", 1 if ended else 0))
     return b"".join(parts)
 
 

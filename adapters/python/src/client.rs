@@ -153,6 +153,9 @@ struct WireSpec {
     /// Each agent's group, when the adapter declares them (else the names' prefixes).
     #[serde(default)]
     groups: Option<Vec<String>>,
+    /// Steps with no active agent belong to the episode ([`EnvSpec::idle_steps`]).
+    #[serde(default)]
+    idle_steps: bool,
 }
 
 #[derive(Deserialize)]
@@ -198,6 +201,7 @@ fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
         observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
         action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
         groups: Vec::new(),
+        idle_steps: w.idle_steps,
     };
     spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
     spec.groups = match w.groups {

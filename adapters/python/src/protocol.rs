@@ -22,28 +22,32 @@
 //! | tag  | name       | body |
 //! |------|------------|------|
 //! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
-//! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?}` (`groups`: each agent's group, optional), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
-//! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n]` (flags below; an inactive agent has width 0; the mask only with flag 16), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode) |
+//! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?, idle_steps?}` (`groups`: each agent's group, optional; `idle_steps`: [`macrpo_env::EnvSpec::idle_steps`], default false), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
+//! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n] [len:u32 life:utf8]` (flags below; an inactive agent has width 0; the mask only with flag 16, the life name only with flag 32), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode), then ended:u8 (1: the env ended the episode at this step, [`macrpo_env::Transition::ended`]) |
 //! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the env's scene hook, or `null` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module, field}` (`field`: the setting a config error concerns, relative to the env's table) |
 //!
 //! A TRANSITION's flags: 1 active, 2 terminated, 4 truncated, 8 joined (a new life starts in
 //! the slot: [`macrpo_env::AgentStep::joined`]), 16 an action mask follows the observation
-//! (`n` bytes, each 0 or 1: [`macrpo_env::AgentStep::action_mask`]); other bits are an error.
+//! (`n` bytes, each 0 or 1: [`macrpo_env::AgentStep::action_mask`]), 32 a life name follows
+//! (of the life that starts here: [`macrpo_env::AgentStep::life`], e.g. a vehicle id); other bits
+//! are an error.
 //! A STEP's `stride` is the widest action of any agent ([`macrpo_env::EnvSpec::action_stride`]):
 //! agent k's action is its first `width_k` numbers at `k * stride`, the rest is padding.
 //!
 //! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
 //! be answered by ERROR. A closed pipe is a dead worker.
 //!
-//! Versions: 1 had no joined flag and no masks (every agent started at a reset); 2 adds them.
+//! Versions: 1 had no joined flag and no masks (every agent started at a reset); 2 adds them;
+//! 3 adds the `ended` byte, `idle_steps` (episodes with steps where no agent acts) and life
+//! names.
 
 use crate::{BridgeError, Result};
 use macrpo_env::Transition;
 use std::io::{Read, Write};
 
 /// Version of this protocol; the worker's HELLO must carry the same.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// The bytes a HELLO body starts with.
 pub const MAGIC: &[u8; 18] = b"MACRPO-ENV-WORKER\0";
 
@@ -73,8 +77,9 @@ const TERMINATED: u8 = 2;
 const TRUNCATED: u8 = 4;
 const JOINED: u8 = 8;
 const MASK: u8 = 16;
+const LIFE: u8 = 32;
 /// Every flag bit of this version.
-const ALL_FLAGS: u8 = ACTIVE | TERMINATED | TRUNCATED | JOINED | MASK;
+const ALL_FLAGS: u8 = ACTIVE | TERMINATED | TRUNCATED | JOINED | MASK | LIFE;
 
 /// Largest frame accepted (a sanity bound against a corrupted stream).
 const MAX_FRAME: usize = 256 << 20;
@@ -206,6 +211,10 @@ pub fn decode_transition(body: &[u8], out: &mut Transition, metrics: &mut Vec<(S
                 }
             }
         }
+        if flags & LIFE != 0 {
+            let len = c.u32()? as usize;
+            a.life = Some(String::from_utf8_lossy(c.take(len)?).into_owned());
+        }
     }
     metrics.clear();
     let m = c.u32()? as usize;
@@ -214,14 +223,18 @@ pub fn decode_transition(body: &[u8], out: &mut Transition, metrics: &mut Vec<(S
         let name = String::from_utf8_lossy(c.take(len)?).into_owned();
         metrics.push((name, c.f64()?));
     }
+    out.ended = match c.u8()? {
+        0 => false,
+        1 => true,
+        b => return Err(BridgeError::Protocol(format!("TRANSITION: ended byte {b} (0 or 1 expected)"))),
+    };
     if c.at != body.len() {
         return Err(BridgeError::Protocol(format!("{} stray bytes after a TRANSITION", body.len() - c.at)));
     }
     Ok(())
 }
 
-/// Encodes a transition as the worker does (used by tests of the decoder); life names do not
-/// travel (a Python life is named by its slot's agent).
+/// Encodes a transition as the worker does (used by tests of the decoder).
 pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&(t.agents.len() as u32).to_le_bytes());
@@ -230,7 +243,8 @@ pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
             | (if a.terminated { TERMINATED } else { 0 })
             | (if a.truncated { TRUNCATED } else { 0 })
             | (if a.joined { JOINED } else { 0 })
-            | (if a.action_mask.is_empty() { 0 } else { MASK });
+            | (if a.action_mask.is_empty() { 0 } else { MASK })
+            | (if a.life.is_some() { LIFE } else { 0 });
         out.push(flags);
         out.extend_from_slice(&a.reward.to_le_bytes());
         out.extend_from_slice(&(a.obs.len() as u32).to_le_bytes());
@@ -241,6 +255,10 @@ pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
             out.extend_from_slice(&(a.action_mask.len() as u32).to_le_bytes());
             out.extend(a.action_mask.iter().map(|m| u8::from(*m)));
         }
+        if let Some(life) = &a.life {
+            out.extend_from_slice(&(life.len() as u32).to_le_bytes());
+            out.extend_from_slice(life.as_bytes());
+        }
     }
     out.extend_from_slice(&(metrics.len() as u32).to_le_bytes());
     for (name, v) in metrics {
@@ -248,6 +266,7 @@ pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
         out.extend_from_slice(name.as_bytes());
         out.extend_from_slice(&v.to_le_bytes());
     }
+    out.push(u8::from(t.ended));
     out
 }
 
@@ -318,6 +337,7 @@ mod tests {
                 },
             ],
             aborted: false,
+            ended: true,
         };
         let metrics = vec![("package_distance".to_string(), 12.25)];
         let body = encode_transition(&t, &metrics);
@@ -349,15 +369,16 @@ mod tests {
                 ..Default::default()
             }],
             aborted: false,
+            ended: false,
         };
         let without = Transition {
             agents: vec![AgentStep { active: true, obs: vec![1.0], ..Default::default() }],
             aborted: false,
+            ended: false,
         };
         let (mut back, mut m) = (Transition::default(), Vec::new());
         decode_transition(&encode_transition(&with, &[]), &mut back, &mut m).unwrap();
-        back.agents[0].life = Some("old".into());
-        assert_eq!(back, with);
+        assert_eq!(back, with, "the life name travels");
         decode_transition(&encode_transition(&without, &[]), &mut back, &mut m).unwrap();
         assert_eq!(back, without, "no mask, no join and no life name carried over");
     }
@@ -367,13 +388,14 @@ mod tests {
         let t = Transition {
             agents: vec![AgentStep { active: true, obs: vec![], action_mask: vec![true], ..Default::default() }],
             aborted: false,
+            ended: false,
         };
         let body = encode_transition(&t, &[]);
         let (mut back, mut m) = (Transition::default(), Vec::new());
         let mut bad = body.clone();
-        bad[4] |= 32;
+        bad[4] |= 64;
         let err = decode_transition(&bad, &mut back, &mut m).unwrap_err().to_string();
-        assert!(err.contains("agent slot 0 has unknown flags 0x31"), "{err}");
+        assert!(err.contains("agent slot 0 has unknown flags 0x51"), "{err}");
         let mut bad = body;
         let at = 4 + 1 + 4 + 4 + 4;
         assert_eq!(bad[at], 1);

@@ -36,6 +36,7 @@ impl Default for Relay {
                     Space::uniform_box(2, -1.0, 1.0),
                 ],
                 groups: vec!["pilot".into(), "cargo".into(), "cargo".into()],
+                idle_steps: false,
             },
             rng: ChaCha8Rng::seed_from_u64(0),
             t: 0,

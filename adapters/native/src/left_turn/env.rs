@@ -117,6 +117,7 @@ impl LeftTurn {
             observation_spaces: vec![Space::uniform_box(OBSERVATION_WIDTH, f32::NEG_INFINITY, f32::INFINITY); 2],
             action_spaces: vec![action_space; 2],
             groups: Vec::new(),
+            idle_steps: false,
         };
         let [r0, r1] = routes(12.0, 40.0);
         Ok(LeftTurn {
@@ -674,7 +675,7 @@ mod tests {
                     }
                 }
                 out.push(tr.agents[0].obs.clone());
-                if tr.episode_over() {
+                if e.spec().episode_over(&tr) {
                     break;
                 }
             }
