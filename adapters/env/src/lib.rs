@@ -610,7 +610,9 @@ impl VecEnv {
                 detail: format!("{} action numbers given, {} expected", actions.len(), per_env * self.envs.len()),
             });
         }
-        if let Some(e) = self.slots.iter().position(|s| s.over || (!self.spec.idle_steps && !s.active.iter().any(|a| *a))) {
+        if let Some(e) =
+            self.slots.iter().position(|s| s.over || (!self.spec.idle_steps && !s.active.iter().any(|a| *a)))
+        {
             return Err(EnvError::Protocol {
                 env: self.spec.name.clone(),
                 detail: format!("env {e} cannot be stepped: its episode ended and it was not reset"),

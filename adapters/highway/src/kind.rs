@@ -11,6 +11,7 @@ pub const ADAPTER: PythonAdapter = PythonAdapter {
     module: "macrpo_highway",
     class: "HighwayAdapter",
     source: include_str!("../python/macrpo_highway.py"),
+    modules: &[],
     has_scene: true,
 };
 

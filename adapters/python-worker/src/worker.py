@@ -21,9 +21,10 @@ How PettingZoo's Parallel API maps onto the trainer's env trait (adapters/env/sr
   `width_k` of them at `k * stride`.
 
 Adapters of other crates (e.g. SUMO's, adapters/sumo/python/macrpo_sumo.py): a CREATE body of
-the form `{"adapter": {"module", "class", "source"}, "config": {...}}` makes the env as
-`module.class(config)`, the module being `source` run once per process under the name `module`
-(its tracebacks show its lines). Such a class has `spec()` (the SPEC dict, optionally with
+the form `{"adapter": {"module", "class", "source", "modules"}, "config": {...}}` makes the env
+as `module.class(config)`, the module being `source` run once per process under the name
+`module` (its tracebacks show its lines), after the modules it imports (`modules`: a list of
+`{name, source}`, run the same way). Such a class has `spec()` (the SPEC dict, optionally with
 `groups` and `idle_steps`), `reset(seed)` and `step(actions)` returning `(agents, metrics)` or
 `(agents, metrics, ended)`: per possible agent `(flags, reward, obs, mask)` or
 `(flags, reward, obs, mask, life)` (flags ACTIVE/TERMINATED/TRUNCATED/JOINED, obs a float32
@@ -407,6 +408,8 @@ class HostedAdapter:
 
     def __init__(self, cfg):
         adapter = cfg["adapter"]
+        for dep in adapter.get("modules", []):
+            _adapter_module(dep["name"], dep["source"])
         module = _adapter_module(adapter["module"], adapter["source"])
         cls = getattr(module, adapter["class"], None)
         if cls is None:

@@ -483,7 +483,12 @@ impl Hosted {
     ) -> Result<Self> {
         let config = serde_json::to_value(config).map_err(|e| BridgeError::Protocol(e.to_string()))?;
         let body = serde_json::json!({
-            "adapter": {"module": adapter.module, "class": adapter.class, "source": adapter.source},
+            "adapter": {
+                "module": adapter.module,
+                "class": adapter.class,
+                "source": adapter.source,
+                "modules": adapter.modules.iter().map(|(name, source)| serde_json::json!({"name": name, "source": source})).collect::<Vec<_>>(),
+            },
             "config": config,
         });
         Ok(Hosted {
@@ -507,6 +512,9 @@ pub struct PythonAdapter {
     pub class: &'static str,
     /// The module's source.
     pub source: &'static str,
+    /// Modules it imports, as (module name, source), run first (once per process) in this
+    /// order so that `import <name>` finds them.
+    pub modules: &'static [(&'static str, &'static str)],
     /// Its envs answer SCENE requests.
     pub has_scene: bool,
 }

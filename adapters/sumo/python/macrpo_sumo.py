@@ -68,6 +68,8 @@ from xml.sax.saxutils import quoteattr
 import libsumo
 import numpy as np
 
+import macrpo_sumo_vehicles as vehicles_mod
+
 ACTIVE, TERMINATED, TRUNCATED, JOINED = 1, 2, 4, 8
 
 OBS_TERMS = ("phase", "min_green", "time_in_phase", "density", "queue", "approaching", "waiting_time")
@@ -99,7 +101,9 @@ DEFAULTS = {
                    "sumo_args": []},
     "signals": {"ids": [], "control": "agents", "decision_interval": 5.0, "yellow_time": 0.0, "min_green": 5.0,
                 "max_green": 50.0, "observation": ["phase", "min_green", "density", "queue"],
-                "approach_distance": 100.0, "reward": {"diff_waiting_time": 1.0}, "grouping": "layout"},
+                "approach_distance": 100.0, "reward": {"diff_waiting_time": 1.0}, "grouping": "layout",
+                "learn": True},
+    "vehicles": vehicles_mod.DEFAULTS,
     "parameters": {},
     "hooks": {"reward": "", "observation": "", "observation_width": 0, "reset": ""},
 }
@@ -460,6 +464,8 @@ class _Signal:
         self.emergency = set()   # vehicles braking hard on incoming lanes this interval
         self.terms = []          # [(term, value)] of the last reward (unweighted)
         self.sums = {}           # term -> episode sum
+        self.plan = None         # (states of the decision interval, steps of its green) or None
+        self.plan_at = 0         # SUMO steps of the plan shown so far
 
 
 def _is_green(state):
@@ -511,6 +517,8 @@ class SumoAdapter:
         self._hooks_cfg = _merge(DEFAULTS["hooks"], cfg["hooks"], "hooks")
         self._check_parameters(cfg["parameters"] or {})
         self._check_simulation()
+        veh = vehicles_mod.Vehicles(cfg["vehicles"], self.step_length)
+        self._veh = veh if veh.max_agents > 0 else None
         self._check_signals_cfg()
         self._check_demand_cfg()
         self._load_hooks()
@@ -521,6 +529,7 @@ class SumoAdapter:
         self._start_probe()
         self._check_demand_against_network()
         self._setup_signals()
+        self._setup_timing()
         self._setup_spaces()
         # Trial load with episode-0 inputs (its own RNG), so bad route files, flows and
         # sumo_args fail here, not at the first reset.
@@ -602,9 +611,16 @@ class SumoAdapter:
             if t not in REWARD_TERMS:
                 raise SumoConfigError(f"signals.reward: unknown term `{t}` (terms: {', '.join(REWARD_TERMS)})")
             self._weights[t] = _number(w, f"signals.reward.{t}")
-        horizon_steps = _multiple(self.horizon, self.decision_interval, "simulation.horizon",
-                                  "signals.decision_interval")
-        self._episode_decisions = horizon_steps
+        if not isinstance(g["learn"], bool):
+            raise SumoConfigError(f"signals.learn: expected true or false, got {g['learn']!r}")
+        if self._veh is None:
+            # An env step is one signal decision.
+            self._episode_decisions = _multiple(self.horizon, self.decision_interval, "simulation.horizon",
+                                                "signals.decision_interval")
+        else:
+            # An env step is one vehicle action interval.
+            self._episode_decisions = _multiple(self.horizon, self._veh.action_interval, "simulation.horizon",
+                                                "vehicles.action_interval")
 
     def _check_demand_cfg(self):
         d = self._dem
@@ -866,8 +882,17 @@ class SumoAdapter:
 
     def _setup_signals(self):
         all_tls = sorted(libsumo.trafficlight.getIDList())
-        ids = list(self._sig["ids"] or all_tls)
-        if not all_tls:
+        # Signals learn unless `signals.learn = false`; with learning vehicles, a network
+        # without traffic lights simply has no signal agents.
+        learn = self._sig["learn"] and (bool(all_tls) or self._veh is None)
+        if not learn and self._veh is None:
+            raise SumoConfigError("signals.learn: is false and no vehicles learn ([env.sumo.vehicles] "
+                                  "max_agents = 0): the env would have no agents")
+        if self._sig["ids"] and not learn:
+            raise SumoConfigError("signals.ids: names signals, but signals do not learn (signals.learn = false, "
+                                  "or the network has no traffic lights)")
+        ids = list(self._sig["ids"] or all_tls) if learn else []
+        if not all_tls and learn:
             raise SumoConfigError(f"{self._net_field}: the network has no traffic lights")
         for t in ids:
             if t not in all_tls:
@@ -875,10 +900,10 @@ class SumoAdapter:
                                       f"{', '.join(all_tls)})", agent=t)
         if len(set(ids)) != len(ids):
             raise SumoConfigError("signals.ids: a signal is listed twice")
-        self.agents = sorted(ids)
+        self._signal_ids = sorted(ids)
         self._signals = []
         lane_ids = []
-        for t in self.agents:
+        for t in self._signal_ids:
             s = _Signal(t)
             program = libsumo.trafficlight.getProgram(t)
             logic = next((l for l in libsumo.trafficlight.getAllProgramLogics(t) if l.programID == program), None)
@@ -982,6 +1007,21 @@ class SumoAdapter:
         self._need_wait = ("waiting_time" in self._obs_terms or "diff_waiting_time" in self._weights
                            or self._hook_reward is not None or self._hook_obs is not None)
 
+    def _setup_timing(self):
+        """SUMO steps per env step: one signal decision, or with learning vehicles one vehicle
+        action interval; signals then decide every `_per_decision`-th env step (between, their
+        mask allows only the green they show or go to)."""
+        if self._veh is None:
+            self._env_sub = self._n_sub
+            self._per_decision = 1
+            return
+        self._env_sub = self._veh.n_sub
+        self._per_decision = 1
+        if self._signals:
+            m = _multiple(self.decision_interval, self._veh.action_interval, "signals.decision_interval",
+                          "vehicles.action_interval")
+            self._per_decision = max(1, m)
+
     def _setup_spaces(self):
         P = [len(s.greens) for s in self._signals]
         L = [len(s.lanes_in) for s in self._signals]
@@ -989,7 +1029,7 @@ class SumoAdapter:
         # Shared: every block padded to the widest signal's (the phase one-hot to the most
         # greens, each lane term to the most lanes), so one index means one thing to the
         # shared actor.
-        self._block_pad = (max(P), max(L)) if shared else None
+        self._block_pad = (max(P), max(L)) if shared and P else None
         lows, highs = [], []
         for s, p, l in zip(self._signals, P, L):
             if shared:
@@ -1015,13 +1055,24 @@ class SumoAdapter:
         self._obs_spaces = [{"kind": "box", "shape": [len(lo)], "low": [_bound(v) for v in lo],
                              "high": [_bound(v) for v in hi]} for lo, hi in zip(lows, highs)]
         self._act_spaces = [{"kind": "discrete", "n": int(n)} for n in self._n_actions]
+        self._n_signals = len(self._signals)
+        self.agents = list(self._signal_ids)
+        if self._veh is not None:
+            # Vehicle slots follow the signals: one group `vehicles`.
+            obs, act = self._veh.spaces(_bound)
+            self.agents += self._veh.slots
+            self._obs_spaces += obs
+            self._act_spaces += act
+            self._groups += ["vehicles"] * len(self._veh.slots)
 
     # -- episodes ----------------------------------------------------------------------------
 
     def spec(self):
         """The agents, their spaces and groups (JSON form; infinite bounds as "inf"/"-inf")."""
         return {"name": self.name, "agents": list(self.agents), "observation_spaces": self._obs_spaces,
-                "action_spaces": self._act_spaces, "groups": list(self._groups)}
+                "action_spaces": self._act_spaces, "groups": list(self._groups),
+                # Vehicles come and go: steps with no vehicle on the road belong to the episode.
+                "idle_steps": self._veh is not None}
 
     def _draw_parameters(self, rng):
         out = {}
@@ -1057,6 +1108,11 @@ class SumoAdapter:
                 ("--keep-after-arrival", repr(self.step_length)),
                 # Accumulated waiting time over the whole episode (SUMO's default forgets after 100 s).
                 ("--waiting-time-memory", repr(max(100.0, self.warmup + self.horizon + self.step_length)))]
+        if self._veh is not None:
+            # Learning vehicles collide and brake hard by design (the metrics count both): SUMO's
+            # warning for each would flood the training log. `--no-warnings false` in sumo_args
+            # brings them back.
+            opts.append(("--no-warnings", "true"))
         scale = self._dem["scale"]
         scale = _resolve(scale, params, "demand.scale")
         if scale != 1.0:
@@ -1180,6 +1236,8 @@ class SumoAdapter:
             s.emergency = set()
             s.terms = []
             s.sums = {}
+            s.plan = None
+            s.plan_at = 0
         if self._hook_reset is not None:
             self._hook_reset(libsumo, {"seed": sumo_seed, "parameters": dict(params), "time_s": self._now,
                                        "warmup_s": self.warmup})
@@ -1192,12 +1250,16 @@ class SumoAdapter:
         for s, w in zip(self._signals, lanes["wait_per_signal"]):
             s.prev_wait = w
         obs = self._observations(lanes)
-        self.active = list(self.agents)
+        self.active = list(self._signal_ids)
         self._episode_open = True
         out = []
         for a, s in enumerate(self._signals):
             s.mask = self._mask(s, a)
             out.append((ACTIVE, 0.0, obs[a], s.mask.copy()))
+        if self._veh is not None:
+            # No vehicle is an agent at the start: they join as they depart.
+            self._veh.reset(sumo_seed, self._t0, self._t_end)
+            out += [(0, 0.0, None, None)] * len(self._veh.slots)
         return out, {}
 
     @staticmethod
@@ -1225,11 +1287,16 @@ class SumoAdapter:
     def _sumo_step(self):
         """One SUMO step of agent time with the per-step bookkeeping (departures, arrivals,
         teleports, collisions, halting, emergency braking, junction throughput)."""
+        veh = self._veh
+        if veh is not None:
+            veh.before_sumo_step(self._res)
         libsumo.simulationStep()
         sim = libsumo.simulation
         self._now = now = sim.getTime()
         for v in sim.getDepartedIDList():
             self._track_vehicle(v)
+            if veh is not None:
+                veh.departed(v, now)
         arrived = sim.getArrivedIDList()
         if arrived:
             for v in arrived:
@@ -1242,7 +1309,7 @@ class SumoAdapter:
                     except libsumo.TraCIException:
                         rec += [now - self.step_length, 0.0, 0.0]
         c = self._counts
-        jumped = sim.getStartingTeleportIDList()
+        jumped = starting_teleports = sim.getStartingTeleportIDList()
         c["teleports"] += len(jumped)
         ended = sim.getEndingTeleportIDList()
         if ended:
@@ -1288,6 +1355,8 @@ class SumoAdapter:
         self._braking = braking
         c["halting_sum"] += halting
         c["steps"] += 1
+        if veh is not None:
+            veh.after_sumo_step(prev, res, arrived, starting_teleports, col)
         if self.sumo_step_listener is not None:
             self.sumo_step_listener(self)
 
@@ -1418,16 +1487,17 @@ class SumoAdapter:
             s.time_in_green = 0.0
         return p
 
-    def _mask(self, s, a):
+    def _mask(self, s, a, decides=True):
         """Allowed next greens: only the current one below min_green (or while a transition
-        runs); every other one when keeping the current green one more decision interval would
-        make it last longer than max_green; else all; fixed-time: all (actions are ignored)."""
+        runs, or when the next env step is not a decision: `decides` false); every other one when
+        keeping the current green one more decision interval would make it last longer than
+        max_green; else all; fixed-time: all (actions are ignored)."""
         m = np.zeros(self._n_actions[a], dtype=bool)
         P = len(s.greens)
         control = self._sig["control"]
         if control == "fixed-time":
             m[:P] = True
-        elif s.pending or s.time_in_green < self.min_green - 1e-9:
+        elif not decides or s.pending or s.time_in_green < self.min_green - 1e-9:
             m[s.current] = True
         elif s.time_in_green + self.decision_interval > self.max_green + 1e-9:
             m[:P] = True
@@ -1460,6 +1530,7 @@ class SumoAdapter:
         return plan + [s.greens[s.current]] * rest, rest
 
     def _check_actions(self, actions):
+        """The signals' actions (the first numbers; stride 1), checked against their masks."""
         a = np.asarray(actions, dtype=np.float64).ravel()
         if a.size != len(self.agents):
             raise ValueError(f"{a.size} action numbers for {len(self.agents)} agents of stride 1")
@@ -1485,41 +1556,55 @@ class SumoAdapter:
         return int(next(k for k in allowed if pressure[k] >= best - 1e-9))
 
     def step(self, actions):
-        """One decision interval. actions: float array, one discrete index per agent (stride 1).
+        """One env step: one signal decision interval, or with learning vehicles one vehicle
+        action interval (signals then decide every `_per_decision`-th step). actions: float
+        array, one number per agent (stride 1): a signal's green index, a vehicle's action.
 
-        Returns (agents, metrics): per agent (flags, reward, observation, mask); metrics (the
-        episode's, see `_episode_metrics`) only in the step that truncates the episode.
+        Returns (agents, metrics, ended): per agent (flags, reward, observation, mask[, life]);
+        metrics (the episode's, see `_episode_metrics`) and ended true only in the step that
+        ends the episode (the horizon).
         """
         if not self._episode_open:
             raise RuntimeError("step without a running episode: call reset first")
         chosen = self._check_actions(actions)
+        veh = self._veh
+        if veh is not None:
+            veh.start_step()
+            veh.apply(actions, self._n_signals, 1, AgentError)
         control = self._sig["control"]
-        if control == "max-pressure":
-            counts = self._lane_stats()["count"]
-            chosen = [self._max_pressure_choice(s, a, counts) for a, s in enumerate(self._signals)]
-        plans = []
-        for a, s in enumerate(self._signals):
+        decides = self._decisions % self._per_decision == 0
+        if decides:
+            if control == "max-pressure":
+                counts = self._lane_stats()["count"]
+                chosen = [self._max_pressure_choice(s, a, counts) for a, s in enumerate(self._signals)]
+            for a, s in enumerate(self._signals):
+                # The decision interval's states, shown env step by env step.
+                s.plan = None if control == "fixed-time" else self._transition(s, chosen[a])
+                s.plan_at = 0
+        for s in self._signals:
             s.throughput = 0
             s.emergency = set()
-            if control == "fixed-time":
-                plans.append(None)
-                continue
-            plans.append(self._transition(s, chosen[a]))
         dt = self.step_length
-        for k in range(self._n_sub):
-            for s, plan in zip(self._signals, plans):
-                if plan is not None:
-                    st = plan[0][k]
+        n_env = self._env_sub
+        for k in range(n_env):
+            for s in self._signals:
+                if s.plan is not None:
+                    st = s.plan[0][s.plan_at + k]
                     if st != s.shown:
                         libsumo.trafficlight.setRedYellowGreenState(s.id, st)
                         s.shown = st
             self._sumo_step()
-        for s, plan in zip(self._signals, plans):
-            if plan is None:
+        for s in self._signals:
+            if s.plan is None:
                 self._follow_program(s)
             else:
-                s.time_in_green += plan[1] * dt
+                # Steps of this env step that showed the green the plan leads to.
+                green_from = self._n_sub - s.plan[1]
+                shown_green = sum(1 for i in range(s.plan_at, s.plan_at + n_env) if i >= green_from)
+                s.time_in_green += shown_green * dt
+                s.plan_at += n_env
         self._decisions += 1
+        next_decides = self._decisions % self._per_decision == 0
         lanes = self._lane_stats()
         state = None
         if self._hook_reward is not None or self._hook_obs is not None:
@@ -1530,14 +1615,18 @@ class SumoAdapter:
         flags = ACTIVE | (TRUNCATED if done else 0)
         out = []
         for a, s in enumerate(self._signals):
-            s.mask = self._mask(s, a)
+            s.mask = self._mask(s, a, next_decides)
             out.append((flags, rewards[a], obs[a], s.mask.copy()))
+        if veh is not None:
+            out += veh.finish(self._now, self._res, done)
+        self.active = list(self._signal_ids) + [veh.slots[k] for k, life in enumerate(veh.lives)
+                                                 if life is not None] if veh is not None else list(self._signal_ids)
         metrics = {}
         if done:
             metrics = self._episode_metrics()
             self.active = []
             self._episode_open = False
-        return out, metrics
+        return out, metrics, done
 
     def _rewards(self, lanes, state):
         hook = self._hook_reward(state) if self._hook_reward is not None else None
@@ -1582,6 +1671,7 @@ class SumoAdapter:
         [0, horizon) (s): delays and waits in s, throughput in veh/h, counts in vehicles."""
         now = self._now
         delays, waits, travel = [], [], []
+        time_loss = {}  # window vid -> time loss (s), at arrival or now
         arrived = departed = 0
         for v, rec in self._trips.items():
             departed += 1
@@ -1590,6 +1680,7 @@ class SumoAdapter:
                 delays.append(rec[3] + rec[1])
                 waits.append(rec[4])
                 travel.append(rec[2] - rec[0])
+                time_loss[v] = rec[3]
             else:
                 try:
                     tl = libsumo.vehicle.getTimeLoss(v)
@@ -1598,6 +1689,7 @@ class SumoAdapter:
                     tl, wt = 0.0, 0.0
                 delays.append(tl + rec[1])
                 waits.append(wt)
+                time_loss[v] = tl
         not_inserted = 0
         for v in libsumo.simulation.getPendingVehicles():
             d = libsumo.vehicle.getDepartDelay(v)
@@ -1619,9 +1711,13 @@ class SumoAdapter:
             "departed": float(departed),
             "not_inserted": float(not_inserted),
         }
-        terms = list(self._weights) + (["hook"] if self._hook_reward is not None else [])
-        for t in terms:
-            m[f"reward_{t}"] = float(np.mean([s.sums.get(t, 0.0) for s in self._signals]))
+        m["collisions_per_1000_vehicles"] = 1000.0 * c["collisions"] / departed if departed else 0.0
+        if self._signals:
+            terms = list(self._weights) + (["hook"] if self._hook_reward is not None else [])
+            for t in terms:
+                m[f"reward_{t}"] = float(np.mean([s.sums.get(t, 0.0) for s in self._signals]))
+        if self._veh is not None:
+            m.update(self._veh.metrics(time_loss, departed))
         return m
 
     # -- recordings --------------------------------------------------------------------------
@@ -1649,6 +1745,7 @@ class SumoAdapter:
                 objects.append({"id": f"tls/{s.id}/{i}", "shape": {"Sphere": {"radius": 0.7}}, "position": p,
                                 "yaw": 0.0, "color": colors.get(state[i], [1, 1, 1, 1]),
                                 "label": s.id if i == 0 else None})
+        learning = self._veh.by_vid if self._veh is not None else {}
         for v, r in self._res.items():
             try:
                 x, y = libsumo.vehicle.getPosition(v)
@@ -1660,11 +1757,18 @@ class SumoAdapter:
             yaw = math.radians(90.0 - angle)
             cx, cy = x - math.cos(yaw) * length / 2, y - math.sin(yaw) * length / 2
             halting = r[_SPEED] < HALTING_SPEED
+            life = learning.get(v)
+            if life is not None:  # a learning vehicle: green (darker when halting), its slot as label
+                color = [0.0, 0.5, 0.1, 1.0] if halting else [0.1, 0.85, 0.2, 1.0]
+            else:  # human-driven: blue, red when halting
+                color = [0.9, 0.1, 0.1, 1.0] if halting else [0.2, 0.45, 0.95, 1.0]
             objects.append({"id": f"veh/{v}", "shape": {"Box": {"length": length, "width": width, "height": height}},
-                            "position": [cx, cy, height / 2], "yaw": yaw,
-                            "color": [0.9, 0.1, 0.1, 1.0] if halting else [0.2, 0.45, 0.95, 1.0], "label": None})
-        return {"time_s": float(self._now - self._t0), "objects": objects,
-                "reward_terms": [[[t, float(v)] for t, v in s.terms] for s in self._signals]}
+                            "position": [cx, cy, height / 2], "yaw": yaw, "color": color,
+                            "label": None if life is None else self._veh.slots[life.slot]})
+        terms = [[[t, float(v)] for t, v in s.terms] for s in self._signals]
+        if self._veh is not None:
+            terms += [[[t, float(v)] for t, v in slot_terms] for slot_terms in self._veh.reward_terms()]
+        return {"time_s": float(self._now - self._t0), "objects": objects, "reward_terms": terms}
 
     def close(self):
         """Ends the simulation (SUMO writes its outputs) and removes the temp files."""

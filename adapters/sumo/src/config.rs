@@ -1,18 +1,19 @@
-//! `[env.sumo]`: a SUMO network, its demand, how the simulation runs, which signals learn and
-//! what they see and are rewarded for. Every field has a default; `scenarios/README.md` is the
+//! `[env.sumo]`: a SUMO network, its demand, how the simulation runs, which signals and which
+//! vehicles (`vehicles.rs`) learn and what they see and are rewarded for. Every field has a default; `scenarios/README.md` is the
 //! guide to this format for traffic engineers.
 //!
 //! The range checks here need no simulator; what only SUMO can tell (an edge a flow names, a
 //! signal id, whether a route file loads) is checked when the env is made, by SUMO itself, and
 //! reported with the same dotted field names.
 
+use crate::vehicles::Vehicles;
 use macrpo_env::{FieldError, PathUse};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-/// A SUMO scenario for traffic-signal control.
+/// A SUMO scenario: traffic signals, vehicles, or both as agents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SumoConfig {
@@ -26,6 +27,8 @@ pub struct SumoConfig {
     pub simulation: Simulation,
     /// Which signals learn, their decisions, observations and rewards.
     pub signals: Signals,
+    /// Which vehicles learn, their actions, observations and rewards (none by default).
+    pub vehicles: Vehicles,
     /// Numbers drawn anew for every episode, referenced by name from `demand.scale` and a
     /// flow's `vehicles_per_hour`, e.g. `[env.sumo.parameters.demand] range = [0.8, 1.2]`.
     pub parameters: BTreeMap<String, Parameter>,
@@ -56,6 +59,7 @@ impl Default for SumoConfig {
             demand: Demand::default(),
             simulation: Simulation::default(),
             signals: Signals::default(),
+            vehicles: Vehicles::default(),
             parameters: BTreeMap::new(),
             hooks: Hooks::default(),
             workers: 0,
@@ -317,6 +321,9 @@ pub enum SignalGrouping {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Signals {
+    /// Whether traffic lights are agents; false: their own programs run and only vehicles
+    /// learn (a network without traffic lights has no signal agents when vehicles learn).
+    pub learn: bool,
     /// Traffic-light ids (SUMO's `tlLogic` ids) that are agents; empty: every one.
     pub ids: Vec<String>,
     /// Who drives them: `agents`, or a baseline (`macrpo eval --baseline` sets it).
@@ -345,6 +352,7 @@ pub struct Signals {
 impl Default for Signals {
     fn default() -> Self {
         Signals {
+            learn: true,
             ids: Vec::new(),
             control: Control::Agents,
             decision_interval: 5.0,
@@ -449,6 +457,30 @@ impl SumoConfig {
         self.validate_demand().map_err(|e| e.within("demand"))?;
         self.validate_simulation().map_err(|e| e.within("simulation"))?;
         self.validate_signals()?;
+        self.vehicles.validate().map_err(|e| e.within("vehicles"))?;
+        if self.vehicles.enabled() {
+            let (step, interval) = (self.simulation.step_length, self.vehicles.action_interval);
+            if !multiple_of(interval, step) {
+                return Err(FieldError::new(
+                    "vehicles.action_interval",
+                    format!("{interval} s is not a multiple of simulation.step_length ({step} s)"),
+                ));
+            }
+            if !multiple_of(self.simulation.horizon, interval) {
+                return Err(FieldError::new(
+                    "simulation.horizon",
+                    format!(
+                        "{} s is not a multiple of vehicles.action_interval ({interval} s)",
+                        self.simulation.horizon
+                    ),
+                ));
+            }
+        } else if !self.signals.learn {
+            return Err(FieldError::new(
+                "signals.learn",
+                "is false and no vehicle learns (vehicles.max_agents = 0): the env would have no agents",
+            ));
+        }
         for (name, p) in &self.parameters {
             let field = format!("parameters.{name}");
             match (&p.range, p.choice.is_empty()) {
@@ -635,7 +667,7 @@ impl SumoConfig {
                 format!("{} s is not a multiple of simulation.step_length ({step} s)", g.decision_interval),
             ));
         }
-        if !multiple_of(self.simulation.horizon, g.decision_interval) {
+        if !self.vehicles.enabled() && !multiple_of(self.simulation.horizon, g.decision_interval) {
             return Err(FieldError::new(
                 "simulation.horizon",
                 format!(

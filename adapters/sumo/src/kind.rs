@@ -1,6 +1,7 @@
 //! `kind = "sumo"`: a SUMO network whose traffic lights learn, one simulation per env worker.
 
 use crate::config::{Control, SumoConfig};
+use crate::vehicles::VehicleControl;
 use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
 use macrpo_python::kind::{pinned_env_threads, pool_factory, worker_of};
 use macrpo_python::{Hosted, PythonAdapter};
@@ -11,6 +12,7 @@ pub const ADAPTER: PythonAdapter = PythonAdapter {
     module: "macrpo_sumo",
     class: "SumoAdapter",
     source: include_str!("../python/macrpo_sumo.py"),
+    modules: &[("macrpo_sumo_vehicles", include_str!("../python/macrpo_sumo_vehicles.py"))],
     has_scene: true,
 };
 
@@ -69,17 +71,19 @@ impl EnvKind for SumoKind {
     }
 
     fn baselines() -> &'static [&'static str] {
-        &["fixed-time", "max-pressure"]
+        &["fixed-time", "max-pressure", "sumo-driver"]
     }
 
+    /// `fixed-time` and `max-pressure` drive the signals, `sumo-driver` the learning vehicles
+    /// (SUMO's own driver model); the other group, if any, keeps its agents.
     fn with_baseline(config: &SumoConfig, name: &str) -> Option<SumoConfig> {
-        let control = match name {
-            "fixed-time" => Control::FixedTime,
-            "max-pressure" => Control::MaxPressure,
-            _ => return None,
-        };
         let mut c = config.clone();
-        c.signals.control = control;
+        match name {
+            "fixed-time" => c.signals.control = Control::FixedTime,
+            "max-pressure" => c.signals.control = Control::MaxPressure,
+            "sumo-driver" if config.vehicles.enabled() => c.vehicles.control = VehicleControl::Sumo,
+            _ => return None,
+        }
         Some(c)
     }
 }

@@ -1,16 +1,24 @@
-//! SUMO traffic-signal control for the macrpo trainer: `kind = "sumo"`, settings in
+//! SUMO traffic signals and vehicles for the macrpo trainer: `kind = "sumo"`, settings in
 //! `[env.sumo]` ([`SumoConfig`]).
 //!
 //! The simulation runs on libsumo inside the env workers of `macrpo-python`, exactly one per
 //! worker process (libsumo allows no more), so E envs are E processes stepping in parallel.
 //! This crate holds the scenario format and its checks, and the adapter's Python half
-//! (`python/macrpo_sumo.py`), which it sends to each worker with the env's settings: the
-//! worker knows nothing of SUMO. Signals are agents choosing their next green phase every
-//! decision interval; the adapter inserts yellow (and all-red where the program has it),
-//! enforces minimum and maximum green and masks the phases a signal may not choose.
+//! (`python/macrpo_sumo.py`, with `python/macrpo_sumo_vehicles.py`), which it sends to each
+//! worker with the env's settings: the worker knows nothing of SUMO.
+//!
+//! Signals are agents choosing their next green phase every decision interval; the adapter
+//! inserts yellow (and all-red where the program has it), enforces minimum and maximum green
+//! and masks the phases a signal may not choose. Vehicles (`[env.sumo.vehicles]`) are agents
+//! from their departure to their arrival, in agent slots reused by the next vehicle, acting
+//! every action interval through SUMO's speed control; the episode has steps with no vehicle
+//! on the road ([`macrpo_env::EnvSpec::idle_steps`]). Both can learn together, as two groups
+//! of one team.
 
 pub mod config;
 pub mod kind;
+pub mod vehicles;
 
 pub use config::SumoConfig;
 pub use kind::SumoKind;
+pub use vehicles::Vehicles;

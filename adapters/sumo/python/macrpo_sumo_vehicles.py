@@ -1,0 +1,617 @@
+"""SUMO vehicles as macrpo agents: the vehicle half of the SUMO adapter (libsumo).
+
+`macrpo_sumo.SumoAdapter` owns one `Vehicles` when `[env.sumo.vehicles] max_agents > 0`; this
+module knows which vehicles learn, gives them agent slots, applies their actions through SUMO's
+speed control and computes their observations, reward terms and episode metrics. The adapter
+calls it around every SUMO step and at the end of every env step.
+
+Units: seconds (s), metres (m), m/s, m/s^2 (acceleration), m/s^3 (jerk).
+
+Lives: the scenario picks the vehicles that learn (by vehicle type, flow or route, then a
+share of those: the penetration rate). A picked vehicle that departs in agent time takes the
+lowest free slot `vehicle_<k>` and is an agent from then (joined, with its first observation,
+at the end of the env step in which it departed; it acts from the next one) until it arrives
+(terminated), collides (terminated), is teleported (truncated: SUMO moved it, its trip goes
+on outside the agent's control) or the episode ends (truncated). A slot freed in an env step is
+free from the next one (the env trait's rule); a picked vehicle that finds no free slot is
+driven by SUMO for its whole trip and counted in the `unslotted` metric. Vehicles on the road
+when the warm-up ends never learn. Whether a vehicle is picked depends only on the episode
+seed and its id (a hash), so a baseline run on the same seeds picks the same vehicles.
+
+Actions, each for one action interval (a multiple of the step length):
+- continuous: one number in [-1, 1] (clipped), the acceleration as a share of `max_accel`
+  (> 0) or of `max_decel` (< 0);
+- discrete: 0 keep the speed, 1 accelerate (`discrete_accel`), 2 brake (`discrete_decel`),
+  with `lane_change` also 3 change left, 4 change right (masked out where there is no lane);
+- applied by `vehicle.setSpeed` at every SUMO step of the interval (speed + acceleration x
+  step, at least 0). `safety = "sumo"` keeps SUMO's speed checks (speed mode 31: safe
+  speed, acceleration bounds, right of way, red lights): SUMO lowers a speed that is not safe,
+  so a policy cannot cause a collision by its speed. `safety = "off"` (speed mode 32) turns
+  every check off, right of way inside the junction included: the policy's speed is the
+  vehicle's, and collisions are the policy's.
+- `control = "sumo"` (the `sumo-driver` baseline): the picked vehicles are agents as usual
+  (observed, rewarded, measured) but SUMO's own driver model drives them; actions are ignored.
+
+Choices where the issue is silent:
+- A collision is the learner's when it is the collider or the victim (SUMO's getCollisions);
+  both vehicles' lives end, whatever `simulation.collision_action` then does to the vehicles.
+- Reward terms are per action interval and signed so that more is better (minus time loss,
+  minus jerk, ...); their weights multiply them. Arrival and collision are +1 / -1 once.
+- Time loss (SUMO's getTimeLoss: time lost below the vehicle's ideal speed) excludes the
+  departure delay, which a vehicle's own driving cannot change.
+- Jerk is the change of the per-step acceleration (speed change / step) over one step, for
+  learning and human-driven vehicles alike; the metric is the mean of its absolute value.
+"""
+
+import math
+import zlib
+
+import libsumo
+import numpy as np
+
+ACTIVE, TERMINATED, TRUNCATED, JOINED = 1, 2, 4, 8
+
+OBS_TERMS = ("speed", "acceleration", "lane", "route", "junction", "conflicts", "signal", "neighbours")
+REWARD_TERMS = ("progress", "time_loss", "arrival", "collision", "emergency_braking", "jerk", "acceleration",
+                "waiting", "lane_keeping")
+ACTIONS = ("continuous", "discrete")
+SAFETY = {"sumo": 31, "junction": 7, "off": 32}
+VEHICLE_CONTROLS = ("agents", "sumo")
+HALTING_SPEED = 0.1
+EMERGENCY_MARGIN = 1e-3
+
+DEFAULTS = {
+    "max_agents": 0,
+    "select": {"types": [], "flows": [], "routes": []},
+    "share": 1.0,
+    "control": "agents",
+    "action": "continuous",
+    "action_interval": 1.0,
+    "max_accel": 2.6,
+    "max_decel": 4.5,
+    "discrete_accel": 2.0,
+    "discrete_decel": 3.0,
+    "lane_change": False,
+    "safety": "sumo",
+    "observation": list(OBS_TERMS),
+    "observe_distance": 100.0,
+    "neighbours": 4,
+    "neighbour_radius": 50.0,
+    "conflicts": 2,
+    "reward": {"time_loss": 1.0, "arrival": 1.0, "collision": 10.0, "emergency_braking": 1.0},
+}
+
+#: Numbers each observation term adds (neighbours and conflicts per entry).
+_TERM_WIDTH = {"speed": 1, "acceleration": 1, "lane": 3, "route": 2, "junction": 2, "signal": 5}
+_CONFLICT_WIDTH = 5
+_NEIGHBOUR_WIDTH = 7
+
+
+def _errors():
+    # The adapter's error types and number checks live in macrpo_sumo, which imports this module
+    # (so they are looked up when a Vehicles is made, by then both modules are loaded).
+    import macrpo_sumo
+
+    return macrpo_sumo
+
+
+class _Life:
+    """One learning vehicle's time as an agent."""
+
+    __slots__ = ("vid", "slot", "start", "acted", "end", "reason", "terms", "sums", "tl_mark", "dist_mark",
+                 "last_obs", "last_mask", "shown", "accel", "jerk_sum", "jerk_n", "route_length", "max_speed", "decel")
+
+    def __init__(self, vid, slot, now):
+        self.vid = vid
+        self.slot = slot
+        self.start = now
+        self.acted = False          # it has been given an action (from the step after it joined)
+        self.end = 0                # TERMINATED / TRUNCATED once its life ended
+        self.reason = ""            # arrived, collision, teleported, horizon
+        self.terms = {}             # term -> value in the current interval
+        self.sums = {}              # term -> sum over the life
+        self.tl_mark = 0.0          # time loss (s) at the last decision
+        self.dist_mark = 0.0        # odometer (m) at the last decision
+        self.last_obs = None
+        self.last_mask = None
+        self.shown = []             # [(term, value)] of the last interval (recordings)
+        self.accel = 0.0            # chosen acceleration (m/s^2) for this interval
+        self.jerk_sum = 0.0
+        self.jerk_n = 0
+        self.route_length = 1.0
+        self.max_speed = 13.9
+        self.decel = 4.5
+
+
+class Vehicles:
+    """The learning vehicles of one SUMO simulation (see the module doc)."""
+
+    def __init__(self, cfg, step_length):
+        e = _errors()
+        self._e = e
+        v = e._merge(DEFAULTS, cfg, "vehicles")
+        sel = e._merge(DEFAULTS["select"], v["select"], "vehicles.select")
+        self.max_agents = v["max_agents"]
+        if isinstance(self.max_agents, bool) or not isinstance(self.max_agents, int) or self.max_agents < 0:
+            raise e.SumoConfigError(f"vehicles.max_agents: expected a whole number >= 0, got {self.max_agents!r}")
+        for key in ("types", "flows", "routes"):
+            if not isinstance(sel[key], list) or not all(isinstance(x, str) and x for x in sel[key]):
+                raise e.SumoConfigError(f"vehicles.select.{key}: expected a list of ids")
+        self._types, self._flows, self._routes = set(sel["types"]), set(sel["flows"]), set(sel["routes"])
+        self.share = e._number(v["share"], "vehicles.share")
+        if not 0.0 < self.share <= 1.0:
+            raise e.SumoConfigError(f"vehicles.share: must be in (0, 1], got {self.share:g}")
+        if v["control"] not in VEHICLE_CONTROLS:
+            raise e.SumoConfigError(f"vehicles.control: `{v['control']}` is not one of {', '.join(VEHICLE_CONTROLS)}")
+        self.control = v["control"]
+        if v["action"] not in ACTIONS:
+            raise e.SumoConfigError(f"vehicles.action: `{v['action']}` is not one of {', '.join(ACTIONS)}")
+        self.discrete = v["action"] == "discrete"
+        self.step_length = step_length
+        self.action_interval = e._number(v["action_interval"], "vehicles.action_interval", positive=True)
+        self.n_sub = e._multiple(self.action_interval, step_length, "vehicles.action_interval")
+        self.max_accel = e._number(v["max_accel"], "vehicles.max_accel", positive=True)
+        self.max_decel = e._number(v["max_decel"], "vehicles.max_decel", positive=True)
+        self.discrete_accel = e._number(v["discrete_accel"], "vehicles.discrete_accel", positive=True)
+        self.discrete_decel = e._number(v["discrete_decel"], "vehicles.discrete_decel", positive=True)
+        if not isinstance(v["lane_change"], bool):
+            raise e.SumoConfigError(f"vehicles.lane_change: expected true or false, got {v['lane_change']!r}")
+        self.lane_change = v["lane_change"]
+        if self.lane_change and not self.discrete:
+            raise e.SumoConfigError("vehicles.lane_change: needs vehicles.action = \"discrete\"")
+        if v["safety"] not in SAFETY:
+            raise e.SumoConfigError(f"vehicles.safety: `{v['safety']}` is not one of {', '.join(SAFETY)}")
+        self.speed_mode = SAFETY[v["safety"]]
+        obs = list(v["observation"])
+        for t in obs:
+            if t not in OBS_TERMS:
+                raise e.SumoConfigError(f"vehicles.observation: unknown term `{t}` (terms: {', '.join(OBS_TERMS)})")
+        if len(set(obs)) != len(obs):
+            raise e.SumoConfigError("vehicles.observation: a term is listed twice")
+        if not obs:
+            raise e.SumoConfigError("vehicles.observation: is empty: a vehicle must observe something")
+        self.obs_terms = obs
+        self.distance = e._number(v["observe_distance"], "vehicles.observe_distance", positive=True)
+        self.radius = e._number(v["neighbour_radius"], "vehicles.neighbour_radius", positive=True)
+        for key in ("neighbours", "conflicts"):
+            n = v[key]
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise e.SumoConfigError(f"vehicles.{key}: expected a whole number >= 1, got {n!r}")
+        self.n_neighbours, self.n_conflicts = v["neighbours"], v["conflicts"]
+        if not isinstance(v["reward"], dict) or not v["reward"]:
+            raise e.SumoConfigError("vehicles.reward: expected a table {term: weight} with at least one term")
+        self.weights = {}
+        for t, w in v["reward"].items():
+            if t not in REWARD_TERMS:
+                raise e.SumoConfigError(f"vehicles.reward: unknown term `{t}` (terms: {', '.join(REWARD_TERMS)})")
+            self.weights[t] = e._number(w, f"vehicles.reward.{t}")
+        width = 0
+        for t in obs:
+            width += {"conflicts": _CONFLICT_WIDTH * self.n_conflicts,
+                      "neighbours": _NEIGHBOUR_WIDTH * self.n_neighbours}.get(t, _TERM_WIDTH.get(t, 0))
+        self.obs_width = width
+        self.slots = [f"vehicle_{k}" for k in range(self.max_agents)]
+        self.n_actions = (5 if self.lane_change else 3) if self.discrete else 0
+        self._episode = None
+
+    # -- spaces --------------------------------------------------------------------------------
+
+    def spaces(self, bound):
+        """(observation spaces, action spaces) of the slots, JSON form; `bound` writes infinities."""
+        low = []
+        high = []
+        for t in self.obs_terms:
+            n = {"conflicts": _CONFLICT_WIDTH * self.n_conflicts,
+                 "neighbours": _NEIGHBOUR_WIDTH * self.n_neighbours}.get(t, _TERM_WIDTH.get(t, 0))
+            lo = {"acceleration": -3.0, "lane": -1.0, "conflicts": -1.0, "neighbours": -2.0}.get(t, 0.0)
+            hi = {"acceleration": 3.0, "speed": 2.0, "neighbours": 2.0}.get(t, 1.0)
+            low += [lo] * n
+            high += [hi] * n
+        obs = {"kind": "box", "shape": [len(low)], "low": [bound(x) for x in low], "high": [bound(x) for x in high]}
+        if self.discrete:
+            act = {"kind": "discrete", "n": self.n_actions}
+        else:
+            act = {"kind": "box", "shape": [1], "low": [-1.0], "high": [1.0]}
+        return [obs] * self.max_agents, [act] * self.max_agents
+
+    # -- episodes ------------------------------------------------------------------------------
+
+    def reset(self, seed, t0, t_end):
+        """A new episode: every slot empty; `seed` picks the learning vehicles (with their ids)."""
+        self._seed = int(seed) & 0xFFFFFFFF
+        self._t0, self._t_end = t0, t_end
+        self.lives = [None] * self.max_agents        # the slot's current life
+        self.history = []                            # every life of the episode
+        self.by_vid = {}                             # vid -> its life while it is an agent
+        self.learners = set()                        # every vid that was an agent this episode
+        self._joined = []                            # slots that joined in the current env step
+        self._freed = set()                          # slots freed in the current env step
+        self.unslotted = 0
+        self.picked = 0
+        self._accel_prev = {}                        # vid -> last per-step acceleration (m/s^2)
+        self._jerk = {"learning": [0.0, 0], "human": [0.0, 0]}
+        self._collisions_with_learner = 0
+        self._shown = [[] for _ in range(self.max_agents)]
+        self._episode = True
+
+    def picks(self, vid):
+        """Whether vehicle `vid` is one the scenario lets learn (type, flow or route, then share)."""
+        if self._types or self._flows or self._routes:
+            ok = False
+            if self._types and libsumo.vehicle.getTypeID(vid) in self._types:
+                ok = True
+            if not ok and self._flows and vid.rpartition(".")[0] in self._flows:
+                ok = True
+            if not ok and self._routes and libsumo.vehicle.getRouteID(vid) in self._routes:
+                ok = True
+            if not ok:
+                return False
+        if self.share >= 1.0:
+            return True
+        h = zlib.crc32(f"{self._seed}:{vid}".encode()) / 2.0**32
+        return h < self.share
+
+    def departed(self, vid, now):
+        """A vehicle departed in agent time: it becomes an agent if it is picked and a slot is free."""
+        if not self.picks(vid):
+            return
+        self.picked += 1
+        slot = next((k for k in range(self.max_agents) if self.lives[k] is None and k not in self._freed), None)
+        if slot is None:
+            self.unslotted += 1
+            return
+        life = _Life(vid, slot, now)
+        vt = libsumo.vehicle.getTypeID(vid)
+        life.decel = libsumo.vehicletype.getDecel(vt)
+        life.max_speed = libsumo.vehicletype.getMaxSpeed(vt)
+        edges = libsumo.vehicle.getRoute(vid)
+        life.route_length = max(1.0, sum(libsumo.lane.getLength(f"{e}_0") for e in edges))
+        life.tl_mark = libsumo.vehicle.getTimeLoss(vid)
+        life.dist_mark = libsumo.vehicle.getDistance(vid)
+        if self.control == "agents":
+            libsumo.vehicle.setSpeedMode(vid, self.speed_mode)
+        self.lives[slot] = life
+        self.by_vid[vid] = life
+        self.learners.add(vid)
+        self.history.append(life)
+        self._joined.append(slot)
+
+    def _end(self, life, flag, reason):
+        if life.end:
+            return
+        life.end = flag
+        life.reason = reason
+        self.by_vid.pop(life.vid, None)
+
+    def _term(self, life, name, value):
+        if name in self.weights:
+            life.terms[name] = life.terms.get(name, 0.0) + value
+
+    def before_sumo_step(self, res):
+        """Sets the speeds of the learners that act (control = agents): this step's speed plus the
+        chosen acceleration times the step length, at least 0."""
+        if self.control != "agents":
+            return
+        dt = self.step_length
+        for life in self.by_vid.values():
+            if not life.acted or life.end:
+                continue
+            r = res.get(life.vid)
+            if r is None:
+                continue
+            libsumo.vehicle.setSpeed(life.vid, max(0.0, r[0] + life.accel * dt))
+
+    def after_sumo_step(self, prev, res, arrived, teleported, collisions):
+        """Ends the lives SUMO ended in this step and accumulates the per-step terms and jerk."""
+        dt = self.step_length
+        by_vid = self.by_vid
+        for c in collisions:
+            hit = [by_vid.get(c.collider), by_vid.get(c.victim)]
+            if any(hit):
+                self._collisions_with_learner += 1
+            for life in hit:
+                if life is not None and not life.end:
+                    self._term(life, "collision", -1.0)
+                    self._end(life, TERMINATED, "collision")
+        for vid in arrived:
+            life = by_vid.get(vid)
+            if life is not None and not life.end:
+                self._term(life, "arrival", 1.0)
+                self._end(life, TERMINATED, "arrived")
+        for vid in teleported:
+            life = by_vid.get(vid)
+            if life is not None and not life.end:
+                self._end(life, TRUNCATED, "teleported")
+        # Per-step kinematics of every vehicle (jerk metrics), and the learners' step terms.
+        accel_prev = self._accel_prev
+        accel_now = {}
+        jl, jh = self._jerk["learning"], self._jerk["human"]
+        learners = self.learners
+        for vid, r in res.items():
+            p = prev.get(vid)
+            if p is None or not r[1]:
+                continue
+            a = (r[0] - p[0]) / dt
+            accel_now[vid] = a
+            a0 = accel_prev.get(vid)
+            if a0 is not None:
+                j = abs(a - a0) / dt
+                if vid in learners:
+                    jl[0] += j
+                    jl[1] += 1
+                else:
+                    jh[0] += j
+                    jh[1] += 1
+            life = by_vid.get(vid)
+            if life is None or life.end:
+                continue
+            if a0 is not None:
+                life.jerk_sum += abs(a - a0) / dt
+                life.jerk_n += 1
+                self._term(life, "jerk", -abs(a - a0) / dt * dt / self.action_interval)
+            self._term(life, "acceleration", -(a * a) * dt / self.action_interval)
+            if r[0] < HALTING_SPEED:
+                self._term(life, "waiting", -dt)
+            if (p[0] - r[0]) > (life.decel + EMERGENCY_MARGIN) * dt and "emergency_braking" in self.weights:
+                life.terms["emergency_braking"] = -1.0  # at most once per interval
+        self._accel_prev = accel_now
+
+    # -- actions -------------------------------------------------------------------------------
+
+    def mask(self, life):
+        if not self.discrete:
+            return None
+        m = np.ones(self.n_actions, dtype=bool)
+        if self.lane_change:
+            try:
+                lane = libsumo.vehicle.getLaneIndex(life.vid)
+                n = libsumo.edge.getLaneNumber(libsumo.vehicle.getRoadID(life.vid))
+            except libsumo.TraCIException:
+                lane, n = 0, 1
+            if lane < 0 or libsumo.vehicle.getRoadID(life.vid).startswith(":"):
+                m[3:] = False
+            else:
+                m[3] = lane + 1 < n
+                m[4] = lane > 0
+        return m
+
+    def apply(self, actions, first, stride, agent_error):
+        """Reads the slots' actions (`stride` numbers per agent from index `first`), checks them and
+        stores each acting learner's acceleration; lane changes are requested at once."""
+        a = np.asarray(actions, dtype=np.float64).ravel()
+        for k, life in enumerate(self.lives):
+            if life is None:
+                continue
+            name = self.slots[k]
+            v = a[first + k * stride]
+            if not math.isfinite(v):
+                raise agent_error(name, f"action {v} is not a number")
+            if self.discrete:
+                if v != int(v) or not 0 <= v < self.n_actions:
+                    raise agent_error(name, f"action {v} is not in Discrete({self.n_actions})")
+                v = int(v)
+                if life.last_mask is not None and not life.last_mask[v]:
+                    raise agent_error(name, f"action {v} is masked out (allowed: "
+                                            f"{np.flatnonzero(life.last_mask).tolist()})")
+                accel = {0: 0.0, 1: self.discrete_accel, 2: -self.discrete_decel}.get(v, 0.0)
+                if v >= 3 and self.control == "agents":
+                    libsumo.vehicle.changeLaneRelative(life.vid, 1 if v == 3 else -1, self.action_interval)
+            else:
+                v = min(1.0, max(-1.0, v))
+                accel = v * (self.max_accel if v > 0 else self.max_decel)
+            life.accel = accel
+            life.acted = True
+
+    # -- results of an env step ----------------------------------------------------------------
+
+    def finish(self, now, res, episode_over):
+        """Per slot `(flags, reward, obs, mask, life)` of the env step that just ended, then frees
+        the slots whose life ended. `episode_over`: the horizon is reached (lives still going
+        are truncated)."""
+        positions = self._positions(res) if "neighbours" in self.obs_terms else None
+        out = []
+        self._shown = [[] for _ in self.lives]
+        joined = set(self._joined)
+        for k, life in enumerate(self.lives):
+            if life is None:
+                out.append((0, 0.0, None, None, None))
+                continue
+            if k in joined:
+                obs = self._observe(life, res, positions)
+                life.last_obs = obs
+                life.last_mask = self.mask(life)
+                if not life.end:  # its terms start with its first action; an end it met is kept
+                    life.terms = {}
+                    life.tl_mark = libsumo.vehicle.getTimeLoss(life.vid)
+                    life.dist_mark = libsumo.vehicle.getDistance(life.vid)
+                out.append((ACTIVE | JOINED, 0.0, obs, life.last_mask, life.vid))
+                continue
+            alive = life.vid in res
+            if not life.end and not alive:
+                self._end(life, TRUNCATED, "removed")  # taken off the road by other means (a hook)
+            if not life.end and episode_over:
+                self._end(life, TRUNCATED, "horizon")
+            if alive:
+                tl = libsumo.vehicle.getTimeLoss(life.vid)
+                dist = libsumo.vehicle.getDistance(life.vid)
+            else:  # arrived (kept one step: --keep-after-arrival) or removed
+                try:
+                    tl = libsumo.vehicle.getTimeLoss(life.vid)
+                    dist = libsumo.vehicle.getDistance(life.vid)
+                except libsumo.TraCIException:
+                    tl, dist = life.tl_mark, life.dist_mark
+            self._term(life, "time_loss", -(tl - life.tl_mark))
+            if "progress" in self.weights:
+                limit = life.max_speed
+                if alive:
+                    try:
+                        limit = max(1.0, libsumo.vehicle.getAllowedSpeed(life.vid))
+                    except libsumo.TraCIException:
+                        pass
+                self._term(life, "progress", (dist - life.dist_mark) / (limit * self.action_interval))
+            if "lane_keeping" in self.weights and alive and not life.end:
+                self._term(life, "lane_keeping", -float(abs(self._best_offset(life.vid))))
+            life.tl_mark, life.dist_mark = tl, dist
+            reward = sum(self.weights[t] * val for t, val in life.terms.items())
+            for t, val in life.terms.items():
+                life.sums[t] = life.sums.get(t, 0.0) + val
+            life.shown = list(life.terms.items())
+            life.terms = {}
+            self._shown[k] = life.shown
+            if life.end:
+                obs = life.last_obs if life.end == TERMINATED or not alive else self._observe(life, res, positions)
+                out.append((ACTIVE | life.end, float(reward), obs, life.last_mask, None))
+                self.lives[k] = None
+                self._freed.add(k)
+                if alive and self.control == "agents":
+                    try:  # hand the vehicle back to SUMO's driver
+                        libsumo.vehicle.setSpeed(life.vid, -1.0)
+                        libsumo.vehicle.setSpeedMode(life.vid, 31)
+                    except libsumo.TraCIException:
+                        pass
+            else:
+                obs = self._observe(life, res, positions)
+                life.last_obs = obs
+                life.last_mask = self.mask(life)
+                out.append((ACTIVE, float(reward), obs, life.last_mask, None))
+        return out
+
+    def start_step(self):
+        """Called before an env step's SUMO steps: slots freed in the last one are free again."""
+        self._joined = []
+        self._freed = set()
+
+    def reward_terms(self):
+        """Per slot: [(term, value)] of the last interval (a life that ended in it keeps its
+        slot's terms until the next interval; empty for a slot never used)."""
+        return list(self._shown)
+
+    # -- observations --------------------------------------------------------------------------
+
+    @staticmethod
+    def _best_offset(vid):
+        try:
+            for lane in libsumo.vehicle.getBestLanes(vid):
+                if lane[0] == libsumo.vehicle.getLaneID(vid):
+                    return int(lane[3])
+        except libsumo.TraCIException:
+            pass
+        return 0
+
+    @staticmethod
+    def _positions(res):
+        """Every vehicle's (x, y, heading rad, speed) now, as arrays with the ids."""
+        ids = [v for v, r in res.items() if r[1]]
+        get_pos, get_angle = libsumo.vehicle.getPosition, libsumo.vehicle.getAngle
+        xy = np.zeros((len(ids), 2))
+        heading = np.zeros(len(ids))
+        speed = np.zeros(len(ids))
+        for i, v in enumerate(ids):
+            xy[i] = get_pos(v)
+            heading[i] = math.radians(90.0 - get_angle(v))
+            speed[i] = res[v][0]
+        return ids, xy, heading, speed
+
+    def _observe(self, life, res, positions):
+        vid = life.vid
+        D = self.distance
+        parts = []
+        try:
+            speed = res[vid][0] if vid in res else libsumo.vehicle.getSpeed(vid)
+            lane_id = libsumo.vehicle.getLaneID(vid)
+        except libsumo.TraCIException:
+            return life.last_obs if life.last_obs is not None else np.zeros(self.obs_width, dtype=np.float32)
+        internal = lane_id.startswith(":")
+        allowed = max(1.0, libsumo.vehicle.getAllowedSpeed(vid))
+        for t in self.obs_terms:
+            if t == "speed":
+                parts.append([min(2.0, speed / allowed)])
+            elif t == "acceleration":
+                parts.append([min(3.0, max(-3.0, libsumo.vehicle.getAcceleration(vid) / self.max_accel))])
+            elif t == "lane":
+                idx = libsumo.vehicle.getLaneIndex(vid)
+                n = libsumo.edge.getLaneNumber(libsumo.vehicle.getRoadID(vid)) if not internal else 1
+                parts.append([idx / max(1, n - 1) if n > 1 else 0.0, 1.0 if internal else 0.0,
+                              min(1.0, max(-1.0, self._best_offset(vid) / 2.0))])
+            elif t == "route":
+                done = libsumo.vehicle.getDistance(vid)
+                parts.append([min(1.0, max(0.0, done / life.route_length)),
+                              min(1.0, max(0.0, (life.route_length - done) / 1000.0))])
+            elif t == "junction":
+                if internal:
+                    d = 0.0
+                else:
+                    d = libsumo.lane.getLength(lane_id) - libsumo.vehicle.getLanePosition(vid)
+                parts.append([min(1.0, max(0.0, d / D)), 1.0 if internal else 0.0])
+            elif t == "conflicts":
+                foes = sorted(libsumo.vehicle.getJunctionFoes(vid, D), key=lambda f: f[1])
+                block = np.zeros((self.n_conflicts, _CONFLICT_WIDTH))
+                for i, f in enumerate(foes[:self.n_conflicts]):
+                    foe_speed = res[f[0]][0] if f[0] in res else 0.0
+                    block[i] = [1.0, min(1.0, max(-1.0, f[1] / D)), min(1.0, max(-1.0, f[2] / D)),
+                                1.0 if f[7] else 0.0, min(1.0, foe_speed / allowed)]
+                parts.append(block.ravel())
+            elif t == "signal":
+                nxt = libsumo.vehicle.getNextTLS(vid)
+                if nxt and nxt[0][2] <= D:
+                    state = nxt[0][3]
+                    parts.append([1.0, nxt[0][2] / D, 1.0 if state in "rRs" else 0.0, 1.0 if state in "yYu" else 0.0,
+                                  1.0 if state in "gG" else 0.0])
+                else:
+                    parts.append([0.0] * 5)
+            elif t == "neighbours":
+                parts.append(self._neighbours(vid, speed, positions))
+        vec = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
+        return vec.astype(np.float32)
+
+    def _neighbours(self, vid, speed, positions):
+        ids, xy, heading, speeds = positions
+        K, R = self.n_neighbours, self.radius
+        block = np.zeros((K, _NEIGHBOUR_WIDTH))
+        try:
+            i = ids.index(vid)
+        except ValueError:
+            return block.ravel()
+        d = xy - xy[i]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        dist[i] = np.inf
+        near = [j for j in np.argsort(dist)[:K] if dist[j] <= R]
+        c, s = math.cos(heading[i]), math.sin(heading[i])
+        vx0, vy0 = speed * c, speed * s
+        for row, j in enumerate(near):
+            dx, dy = d[j]
+            vx = speeds[j] * math.cos(heading[j]) - vx0
+            vy = speeds[j] * math.sin(heading[j]) - vy0
+            dh = heading[j] - heading[i]
+            block[row] = [1.0, (c * dx + s * dy) / R, (-s * dx + c * dy) / R,
+                          max(-2.0, min(2.0, (c * vx + s * vy) / 15.0)), max(-2.0, min(2.0, (-s * vx + c * vy) / 15.0)),
+                          math.cos(dh), math.sin(dh)]
+        return block.ravel()
+
+    # -- metrics -------------------------------------------------------------------------------
+
+    def metrics(self, window_time_loss, departed_window):
+        """Episode metrics of the vehicles. `window_time_loss`: {vid: time loss s} of every vehicle
+        whose intended departure lies in the episode's window; `departed_window`: their number."""
+        lives = self.history
+        ended = [l for l in lives if l.reason in ("arrived", "collision", "teleported")]
+        arrived = sum(1 for l in lives if l.reason == "arrived")
+        learn_tl = [window_time_loss[l.vid] for l in lives if l.vid in window_time_loss]
+        human_tl = [tl for v, tl in window_time_loss.items() if v not in self.learners]
+        jl, jh = self._jerk["learning"], self._jerk["human"]
+        nan = float("nan")
+        m = {
+            "vehicle_lives": float(len(lives)),
+            "vehicle_arrival_rate": arrived / len(ended) if ended else nan,
+            "vehicle_collisions": float(sum(1 for l in lives if l.reason == "collision")),
+            "vehicle_teleports": float(sum(1 for l in lives if l.reason == "teleported")),
+            "collisions_with_learners": float(self._collisions_with_learner),
+            "learning_time_loss_s": float(np.mean(learn_tl)) if learn_tl else nan,
+            "human_time_loss_s": float(np.mean(human_tl)) if human_tl else nan,
+            "learning_jerk": jl[0] / jl[1] if jl[1] else nan,
+            "human_jerk": jh[0] / jh[1] if jh[1] else nan,
+            "unslotted": float(self.unslotted),
+        }
+        for t in self.weights:
+            m[f"reward_vehicle_{t}"] = float(np.mean([l.sums.get(t, 0.0) for l in lives])) if lives else nan
+        return m
