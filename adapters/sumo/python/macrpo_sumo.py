@@ -517,7 +517,7 @@ class SumoAdapter:
         self._hooks_cfg = _merge(DEFAULTS["hooks"], cfg["hooks"], "hooks")
         self._check_parameters(cfg["parameters"] or {})
         self._check_simulation()
-        veh = vehicles_mod.Vehicles(cfg["vehicles"], self.step_length)
+        veh = vehicles_mod.Vehicles(cfg["vehicles"], self.step_length, self._sim["collision_action"])
         self._veh = veh if veh.max_agents > 0 else None
         self._check_signals_cfg()
         self._check_demand_cfg()
@@ -1258,7 +1258,7 @@ class SumoAdapter:
             out.append((ACTIVE, 0.0, obs[a], s.mask.copy()))
         if self._veh is not None:
             # No vehicle is an agent at the start: they join as they depart.
-            self._veh.reset(sumo_seed, self._t0, self._t_end)
+            self._veh.reset(sumo_seed, self._t0, self._t_end, self._vinfo)
             out += [(0, 0.0, None, None)] * len(self._veh.slots)
         return out, {}
 
@@ -1711,7 +1711,11 @@ class SumoAdapter:
             "departed": float(departed),
             "not_inserted": float(not_inserted),
         }
-        m["collisions_per_1000_vehicles"] = 1000.0 * c["collisions"] / departed if departed else 0.0
+        if self._veh is not None:
+            # SUMO's collisions and those only the learners' box check found (see
+            # macrpo_sumo_vehicles).
+            m["collisions"] += float(self._veh.overlaps)
+        m["collisions_per_1000_vehicles"] = 1000.0 * m["collisions"] / departed if departed else 0.0
         if self._signals:
             terms = list(self._weights) + (["hook"] if self._hook_reward is not None else [])
             for t in terms:

@@ -24,7 +24,7 @@ Actions, each for one action interval (a multiple of the step length):
 - discrete: 0 keep the speed, 1 accelerate (`discrete_accel`), 2 brake (`discrete_decel`),
   with `lane_change` also 3 change left, 4 change right (masked out where there is no lane);
 - applied by `vehicle.setSpeed` at every SUMO step of the interval (speed + acceleration x
-  step, at least 0). `safety = "sumo"` keeps SUMO's speed checks (speed mode 31: safe
+  step, within 0 and the vehicle's allowed speed: the lane's limit times its speed factor). `safety = "sumo"` keeps SUMO's speed checks (speed mode 31: safe
   speed, acceleration bounds, right of way, red lights): SUMO lowers a speed that is not safe,
   so a policy cannot cause a collision by its speed. `safety = "off"` (speed mode 32) turns
   every check off, right of way inside the junction included: the policy's speed is the
@@ -35,6 +35,15 @@ Actions, each for one action interval (a multiple of the step length):
 Choices where the issue is silent:
 - A collision is the learner's when it is the collider or the victim (SUMO's getCollisions);
   both vehicles' lives end, whatever `simulation.collision_action` then does to the vehicles.
+- SUMO's junction check (`--collision.check-junctions`) misses some crossings: two vehicles
+  driving straight across each other's paths on a priority junction overlap without a report
+  (SUMO 1.28, measured in tests/python/sumo_vehicle_checks.py), and at a step of 1 s two
+  vehicles can pass through each other between two steps without overlapping at either. So the
+  adapter also checks whether a learning vehicle's box (its length and width, at SUMO's
+  position and angle) overlaps another vehicle's at any of four instants between the last
+  step and this one (positions and headings interpolated linearly): that is a collision too,
+  counted once per pair, and with `collision_action` `teleport` or `remove` both vehicles are
+  removed (they would otherwise drive through each other).
 - Reward terms are per action interval and signed so that more is better (minus time loss,
   minus jerk, ...); their weights multiply them. Arrival and collision are +1 / -1 once.
 - Time loss (SUMO's getTimeLoss: time lost below the vehicle's ideal speed) excludes the
@@ -43,8 +52,8 @@ Choices where the issue is silent:
   learning and human-driven vehicles alike; the metric is the mean of its absolute value.
 """
 
+import hashlib
 import math
-import zlib
 
 import libsumo
 import numpy as np
@@ -87,12 +96,31 @@ _CONFLICT_WIDTH = 5
 _NEIGHBOUR_WIDTH = 7
 
 
+def pick_hash(seed, vid):
+    """A number in [0, 1) from the episode seed and a vehicle id (BLAKE2b), uniform and
+    independent across seeds and ids: a vehicle learns when it is below `share`."""
+    digest = hashlib.blake2b(f"{seed}:{vid}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") / 2.0**64
+
+
 def _errors():
     # The adapter's error types and number checks live in macrpo_sumo, which imports this module
     # (so they are looked up when a Vehicles is made, by then both modules are loaded).
     import macrpo_sumo
 
     return macrpo_sumo
+
+
+def _boxes_overlap(p, c1, s1, dim1, q, c2, s2, dim2):
+    """Whether two oriented boxes overlap (separating axes): centres p, q, heading cosines and
+    sines, (length, width) each."""
+    d = q - p
+    for ux, uy in ((c1, s1), (-s1, c1), (c2, s2), (-s2, c2)):
+        r1 = dim1[0] / 2 * abs(c1 * ux + s1 * uy) + dim1[1] / 2 * abs(-s1 * ux + c1 * uy)
+        r2 = dim2[0] / 2 * abs(c2 * ux + s2 * uy) + dim2[1] / 2 * abs(-s2 * ux + c2 * uy)
+        if abs(d[0] * ux + d[1] * uy) > r1 + r2:
+            return False
+    return True
 
 
 class _Life:
@@ -126,8 +154,9 @@ class _Life:
 class Vehicles:
     """The learning vehicles of one SUMO simulation (see the module doc)."""
 
-    def __init__(self, cfg, step_length):
+    def __init__(self, cfg, step_length, collision_action="teleport"):
         e = _errors()
+        self.remove_on_overlap = collision_action in ("teleport", "remove")
         self._e = e
         v = e._merge(DEFAULTS, cfg, "vehicles")
         sel = e._merge(DEFAULTS["select"], v["select"], "vehicles.select")
@@ -216,8 +245,14 @@ class Vehicles:
 
     # -- episodes ------------------------------------------------------------------------------
 
-    def reset(self, seed, t0, t_end):
-        """A new episode: every slot empty; `seed` picks the learning vehicles (with their ids)."""
+    def reset(self, seed, t0, t_end, vinfo):
+        """A new episode: every slot empty; `seed` picks the learning vehicles (with their ids).
+        `vinfo`: the adapter's {vid: (decel, max speed, length, width, height)} of vehicles on the
+        road (kept up to date by it)."""
+        self._vinfo = vinfo
+        self._pairs = set()                          # vehicle pairs whose boxes overlapped
+        self._prev_boxes = {}                        # vid -> (centre, cos, sin) at the last step
+        self.overlaps = 0                            # collisions found by the box check alone
         self._seed = int(seed) & 0xFFFFFFFF
         self._t0, self._t_end = t0, t_end
         self.lives = [None] * self.max_agents        # the slot's current life
@@ -248,8 +283,7 @@ class Vehicles:
                 return False
         if self.share >= 1.0:
             return True
-        h = zlib.crc32(f"{self._seed}:{vid}".encode()) / 2.0**32
-        return h < self.share
+        return pick_hash(self._seed, vid) < self.share
 
     def departed(self, vid, now):
         """A vehicle departed in agent time: it becomes an agent if it is picked and a slot is free."""
@@ -289,17 +323,19 @@ class Vehicles:
 
     def before_sumo_step(self, res):
         """Sets the speeds of the learners that act (control = agents): this step's speed plus the
-        chosen acceleration times the step length, at least 0."""
+        chosen acceleration times the step length, within [0, the vehicle's allowed speed] (the
+        lane's limit times its speed factor; an action never asks for more)."""
         if self.control != "agents":
             return
         dt = self.step_length
+        set_speed, allowed = libsumo.vehicle.setSpeed, libsumo.vehicle.getAllowedSpeed
         for life in self.by_vid.values():
             if not life.acted or life.end:
                 continue
             r = res.get(life.vid)
-            if r is None:
+            if r is None or not r[1]:
                 continue
-            libsumo.vehicle.setSpeed(life.vid, max(0.0, r[0] + life.accel * dt))
+            set_speed(life.vid, min(max(0.0, r[0] + life.accel * dt), allowed(life.vid)))
 
     def after_sumo_step(self, prev, res, arrived, teleported, collisions):
         """Ends the lives SUMO ended in this step and accumulates the per-step terms and jerk."""
@@ -322,6 +358,8 @@ class Vehicles:
             life = by_vid.get(vid)
             if life is not None and not life.end:
                 self._end(life, TRUNCATED, "teleported")
+        if by_vid:
+            self._box_collisions(res)
         # Per-step kinematics of every vehicle (jerk metrics), and the learners' step terms.
         accel_prev = self._accel_prev
         accel_now = {}
@@ -355,6 +393,73 @@ class Vehicles:
             if (p[0] - r[0]) > (life.decel + EMERGENCY_MARGIN) * dt and "emergency_braking" in self.weights:
                 life.terms["emergency_braking"] = -1.0  # at most once per interval
         self._accel_prev = accel_now
+
+    def _box_collisions(self, res):
+        """Learning vehicles whose box overlaps another vehicle's between the last step and this
+        one (see the module doc)."""
+        ids, xy, heading, _ = self._positions(res)
+        prev = self._prev_boxes
+        if not ids:
+            self._prev_boxes = {}
+            return
+        dims = np.array([(self._vinfo.get(v) or (0, 0, 5.0, 1.8, 1.5))[2:4] for v in ids])
+        c, s = np.cos(heading), np.sin(heading)
+        centre = xy - np.stack([c, s], axis=1) * (dims[:, :1] / 2.0)
+        self._prev_boxes = {v: (centre[i].copy(), c[i], s[i]) for i, v in enumerate(ids)}
+        reach = np.hypot(dims[:, 0], dims[:, 1]) / 2.0
+        index = {v: i for i, v in enumerate(ids)}
+
+        def box_at(k, f):
+            """Vehicle k's box (centre, cos, sin) a share f of the step after the last one."""
+            last = prev.get(ids[k])
+            if last is None or f >= 1.0:
+                return centre[k], c[k], s[k]
+            p = last[0] + f * (centre[k] - last[0])
+            hc, hs = last[1] + f * (c[k] - last[1]), last[2] + f * (s[k] - last[2])
+            n = math.hypot(hc, hs) or 1.0
+            return p, hc / n, hs / n
+
+        for vid, life in list(self.by_vid.items()):
+            i = index.get(vid)
+            if i is None or life.end:
+                continue
+            moved = np.zeros(len(ids))
+            for k, v in enumerate(ids):
+                last = prev.get(v)
+                if last is not None:
+                    moved[k] = math.hypot(*(centre[k] - last[0]))
+            d = centre - centre[i]
+            near = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) < reach + reach[i] + moved + moved[i])
+            for j in near:
+                if j == i:
+                    continue
+                other = ids[j]
+                pair = (min(vid, other), max(vid, other))
+                if pair in self._pairs:
+                    continue
+                hit_now = False
+                for f in (0.25, 0.5, 0.75, 1.0):
+                    pi, ci, si = box_at(i, f)
+                    pj, cj, sj = box_at(j, f)
+                    if _boxes_overlap(pi, ci, si, dims[i], pj, cj, sj, dims[j]):
+                        hit_now = True
+                        break
+                if not hit_now:
+                    continue
+                self._pairs.add(pair)
+                self.overlaps += 1
+                self._collisions_with_learner += 1
+                for hit in (life, self.by_vid.get(other)):
+                    if hit is not None and not hit.end:
+                        self._term(hit, "collision", -1.0)
+                        self._end(hit, TERMINATED, "collision")
+                if self.remove_on_overlap:
+                    for v in pair:
+                        try:
+                            libsumo.vehicle.remove(v)
+                        except libsumo.TraCIException:
+                            pass
+                break
 
     # -- actions -------------------------------------------------------------------------------
 
@@ -431,15 +536,12 @@ class Vehicles:
                 self._end(life, TRUNCATED, "removed")  # taken off the road by other means (a hook)
             if not life.end and episode_over:
                 self._end(life, TRUNCATED, "horizon")
-            if alive:
+            try:  # an arrived vehicle is kept one step (--keep-after-arrival); a removed one is gone
                 tl = libsumo.vehicle.getTimeLoss(life.vid)
                 dist = libsumo.vehicle.getDistance(life.vid)
-            else:  # arrived (kept one step: --keep-after-arrival) or removed
-                try:
-                    tl = libsumo.vehicle.getTimeLoss(life.vid)
-                    dist = libsumo.vehicle.getDistance(life.vid)
-                except libsumo.TraCIException:
-                    tl, dist = life.tl_mark, life.dist_mark
+            except libsumo.TraCIException:
+                tl, dist = life.tl_mark, life.dist_mark
+                alive = False
             self._term(life, "time_loss", -(tl - life.tl_mark))
             if "progress" in self.weights:
                 limit = life.max_speed
@@ -520,6 +622,8 @@ class Vehicles:
             speed = res[vid][0] if vid in res else libsumo.vehicle.getSpeed(vid)
             lane_id = libsumo.vehicle.getLaneID(vid)
         except libsumo.TraCIException:
+            lane_id = ""
+        if not lane_id:  # gone, or off the road for a moment (teleporting): as last seen
             return life.last_obs if life.last_obs is not None else np.zeros(self.obs_width, dtype=np.float32)
         internal = lane_id.startswith(":")
         allowed = max(1.0, libsumo.vehicle.getAllowedSpeed(vid))
@@ -606,6 +710,7 @@ class Vehicles:
             "vehicle_collisions": float(sum(1 for l in lives if l.reason == "collision")),
             "vehicle_teleports": float(sum(1 for l in lives if l.reason == "teleported")),
             "collisions_with_learners": float(self._collisions_with_learner),
+            "box_collisions": float(self.overlaps),
             "learning_time_loss_s": float(np.mean(learn_tl)) if learn_tl else nan,
             "human_time_loss_s": float(np.mean(human_tl)) if human_tl else nan,
             "learning_jerk": jl[0] / jl[1] if jl[1] else nan,
