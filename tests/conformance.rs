@@ -541,6 +541,46 @@ fn sumo_signals_conform() {
     }
 }
 
+/// SUMO vehicles (`scenarios/sumo-unsignalised.toml`, shortened): slots that fill as picked
+/// vehicles depart (joined, named by the vehicle id), empty again when they arrive or collide,
+/// reused; steps with nobody on the road belong to the episode, which the env ends itself at
+/// the horizon (`ended`), truncating whoever is still driving.
+#[test]
+fn sumo_vehicles_conform() {
+    let s = common::scenario_with(
+        "sumo-unsignalised.toml",
+        &["env.sumo.simulation.warmup=0", "env.sumo.simulation.horizon=150", "env.sumo.vehicles.max_agents=3"],
+    );
+    let config = s.env.config::<macrpo_sumo::SumoKind>().unwrap().clone();
+    let hosted = macrpo_sumo::SumoKind::hosted(&config).unwrap();
+    let make = || Box::new(WorkerPool::new(hosted.clone(), 1).unwrap().make(0).unwrap()) as Box<dyn MultiAgentEnv>;
+    let ep = conformance(&make, 1000);
+    assert!(make().spec().idle_steps, "vehicles come and go: idle steps");
+    assert_eq!(ep.steps.len(), 150, "150 s of 1 s actions");
+    assert!(ep.reset.agents.iter().all(|a| !a.active), "no vehicle learns before it departs");
+    let (mut joins, mut leaves, mut idle) = (0, 0, 0);
+    let mut names = std::collections::BTreeSet::new();
+    for (t, step) in ep.steps.iter().enumerate() {
+        assert_eq!(step.ended, t == 149, "step {t}: ended");
+        if step.agents.iter().all(|a| !a.active) {
+            idle += 1;
+        }
+        for a in &step.agents {
+            if a.joined {
+                joins += 1;
+                let life = a.life.clone().expect("a joining vehicle is named");
+                assert!(names.insert(life.clone()), "step {t}: {life} joined twice");
+            }
+            leaves += usize::from(a.done());
+        }
+    }
+    assert!(joins > 3 && leaves > 3, "{joins} joins and {leaves} leaves: slots were reused");
+    assert!(idle > 0, "the episode starts with nobody on the road");
+    for a in ep.steps.last().unwrap().agents.iter().filter(|a| a.active) {
+        assert!(a.truncated || a.terminated, "still driving after the episode ended");
+    }
+}
+
 /// highway-env's intersection (`scenarios/highway-intersection.toml`): three vehicles that
 /// leave one by one, terminated when they crash or arrive, the rest truncated together at the
 /// 20 s limit; nobody joins.

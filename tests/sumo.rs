@@ -255,6 +255,58 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
     }
 }
 
+/// The vehicle adapter's own checks (tests/python/sumo_vehicle_checks.py): a scripted
+/// three-vehicle case (slots, joins, leaves and reuse as SUMO alone reports its departures and
+/// arrivals), picks by share and unslotted vehicles, actions applied (speed after one step),
+/// lane-change masks, collisions (terminated, with the term) and teleports (truncated),
+/// rewards as their weighted terms, config errors naming their field.
+#[test]
+fn vehicle_checks_pass() {
+    let stdout = common::python_script("sumo_vehicle_checks.py", &[]);
+    assert!(stdout.contains("all 7 checks passed"), "{stdout}");
+}
+
+/// Each shipped scenario with learning vehicles trains two short iterations, evaluates and
+/// writes the vehicle metrics; the sumo-driver baseline plays the same seeds with SUMO driving
+/// the same vehicles.
+#[test]
+fn each_shipped_vehicle_scenario_trains_two_iterations() {
+    for file in ["sumo-unsignalised.toml"] {
+        let s = common::scenario_with(
+            file,
+            &[
+                "env.sumo.simulation.warmup=30",
+                "env.sumo.simulation.horizon=120",
+                "run.envs=2",
+                "run.steps_per_iteration=60",
+                "run.eval_episodes=2",
+                "run.eval_every=1",
+                "run.iterations=2",
+            ],
+        );
+        let tmp = tempfile::tempdir().unwrap();
+        let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
+        let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+        assert_eq!(out.iteration, 2, "{file}");
+        let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
+        let value = |metric: &str| -> f64 {
+            let row = eval.lines().find(|l| l.starts_with(&format!("2,{metric},"))).unwrap_or_else(|| {
+                panic!("{file}: no {metric} in\n{eval}");
+            });
+            row.split(',').nth(2).unwrap().parse().unwrap()
+        };
+        assert!(value("vehicle_lives") > 0.0 && value("arrived") > 0.0, "{file}:\n{eval}");
+        assert!(value("learning_time_loss_s") >= 0.0 && value("human_time_loss_s") > 0.0, "{file}:\n{eval}");
+        assert!(value("collisions_per_1000_vehicles") >= 0.0, "{file}:\n{eval}");
+        let metric = |r: &macrpo_core::EvalReport, m: &str| r.metrics.iter().find(|x| x.0 == m).unwrap().1;
+        let sumo = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
+        let again = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
+        assert_eq!(sumo.metrics, again.metrics, "{file}: the baseline is deterministic");
+        assert_eq!(metric(&sumo, "collisions"), 0.0, "{file}: SUMO's driver does not collide here");
+        assert!(metric(&sumo, "vehicle_lives") > 0.0, "{file}");
+    }
+}
+
 /// `eval --baseline`: the network's programs and max-pressure on the evaluation seeds; the
 /// same baseline twice gives the same numbers, and the two baselines differ.
 #[test]
@@ -270,7 +322,10 @@ fn baselines_are_deterministic_and_differ() {
     assert_eq!(fixed.metrics, again.metrics);
     assert_ne!(delay(&fixed), delay(&pressure));
     let e = macrpo::run::evaluate_baseline(&s, "webster", 2).unwrap_err().to_string();
-    assert!(e.contains("`webster` is not a baseline of env kind `sumo` (it has: fixed-time, max-pressure)"), "{e}");
+    assert!(
+        e.contains("`webster` is not a baseline of env kind `sumo` (it has: fixed-time, max-pressure, sumo-driver)"),
+        "{e}"
+    );
     let nav = common::tiny(&[]);
     let e = macrpo::run::evaluate_baseline(&nav, "fixed-time", 2).unwrap_err().to_string();
     assert!(e.contains("env kind `navigation` has no baseline controllers"), "{e}");

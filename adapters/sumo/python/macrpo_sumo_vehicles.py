@@ -41,7 +41,8 @@ Choices where the issue is silent:
   vehicles can pass through each other between two steps without overlapping at either. So the
   adapter also checks whether a learning vehicle's box (its length and width, at SUMO's
   position and angle) overlaps another vehicle's at any of four instants between the last
-  step and this one (positions and headings interpolated linearly): that is a collision too,
+  step and this one (positions and headings interpolated linearly; at this step only for a
+  vehicle that just departed): that is a collision too,
   counted once per pair, and with `collision_action` `teleport` or `remove` both vehicles are
   removed (they would otherwise drive through each other).
 - Reward terms are per action interval and signed so that more is better (minus time loss,
@@ -438,7 +439,10 @@ class Vehicles:
                 if pair in self._pairs:
                     continue
                 hit_now = False
-                for f in (0.25, 0.5, 0.75, 1.0):
+                # A vehicle that just departed has no last position (it was not on the road): a
+                # pair with one is checked at this step only.
+                both_moved = vid in prev and other in prev
+                for f in (0.25, 0.5, 0.75, 1.0) if both_moved else (1.0,):
                     pi, ci, si = box_at(i, f)
                     pj, cj, sj = box_at(j, f)
                     if _boxes_overlap(pi, ci, si, dims[i], pj, cj, sj, dims[j]):
