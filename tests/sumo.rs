@@ -156,6 +156,26 @@ fn unknown_collision_action() {
 }
 
 #[test]
+fn bad_vehicle_settings_are_located() {
+    let e = err("[env.sumo.vehicles]\nmax_agents = 4\nsafety = \"reckless\"\n");
+    expect(&e, 3, "env.sumo.vehicles.safety", "unknown variant `reckless`");
+    expect(&err("[env.sumo.vehicles]\nmax_agents = 4\nshare = 1.5\n"), 3, "env.sumo.vehicles.share", "(0, 1]");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 4\n[env.sumo.vehicles.reward]\nspeeding = 1.0\n");
+    expect(&e, 4, "env.sumo.vehicles.reward.speeding", "unknown variant `speeding`");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 4\nlane_change = true\n");
+    expect(&e, 3, "env.sumo.vehicles.lane_change", "needs action = \"discrete\"");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 4\naction_interval = 1.5\n");
+    expect(&e, 3, "env.sumo.vehicles.action_interval", "not a multiple of simulation.step_length");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 4\nobservation = [\"speed\", \"speed\"]\n");
+    expect(&e, 3, "env.sumo.vehicles.observation", "`speed` is listed twice");
+}
+
+#[test]
+fn no_learning_signals_and_no_vehicles_is_an_error() {
+    expect(&err("[env.sumo.signals]\nlearn = false\n"), 2, "env.sumo.signals.learn", "the env would have no agents");
+}
+
+#[test]
 fn hook_without_a_function() {
     expect(&err("[env.sumo.hooks]\nreward = \"hooks/r.py\"\n"), 2, "env.sumo.hooks.reward", "FILE.py:FUNCTION");
 }
@@ -271,7 +291,7 @@ fn vehicle_checks_pass() {
 /// the same vehicles.
 #[test]
 fn each_shipped_vehicle_scenario_trains_two_iterations() {
-    for file in ["sumo-unsignalised.toml"] {
+    for file in ["sumo-unsignalised.toml", "sumo-joint.toml"] {
         let s = common::scenario_with(
             file,
             &[

@@ -243,8 +243,12 @@ impl EnvSection {
     }
 
     /// The same env driven by baseline `name` instead of the agents (`macrpo eval
-    /// --baseline`); the error lists the kind's baselines.
+    /// --baseline`); `a+b` applies both (SUMO's `fixed-time+sumo-driver`: signals and vehicles
+    /// each by their baseline). The error lists the kind's baselines.
     pub fn with_baseline(&self, name: &str) -> Result<EnvSection, String> {
+        if let Some((first, rest)) = name.split_once('+') {
+            return self.with_baseline(first)?.with_baseline(rest);
+        }
         match self.config.with_baseline(name) {
             Some(config) => Ok(EnvSection { kind: self.kind, config }),
             None => {

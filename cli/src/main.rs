@@ -51,9 +51,12 @@ enum Command {
         /// from, before any update; as deterministic as --stochastic says) on the same episodes.
         #[arg(long)]
         untrained: bool,
-        /// Also evaluate the env's own controller NAME on the same episodes, the agents'
-        /// actions ignored (SUMO: `fixed-time`, the network's signal programs, or
-        /// `max-pressure`); repeatable. Prints every evaluation side by side.
+        /// Also evaluate the env's own controller NAME on the same episodes, the actions of the
+        /// agents it drives ignored (SUMO: `fixed-time`, the network's signal programs, or
+        /// `max-pressure` for the signals; `sumo-driver`, SUMO's driver model, for the learning
+        /// vehicles; `A+B` both). With a run, the trained policy plays every agent the
+        /// controller does not drive (`--baseline sumo-driver` of a joint run: the learned
+        /// signals with SUMO-driven vehicles). Repeatable; prints every evaluation side by side.
         #[arg(long = "baseline", value_name = "NAME")]
         baselines: Vec<String>,
         /// Override a field of the scenario (only with a scenario file as the target).
@@ -659,14 +662,24 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, o
             columns.push(("untrained".into(), run::evaluate_untrained(&run.scenario, &mut envs, episodes, policy)?));
         }
         drop(envs);
-        run.scenario
+        // A baseline drives what it controls; the trained policy plays the rest.
+        for name in baselines {
+            let r = run.evaluate_baseline(name, episodes, policy).with_context(|| format!("--baseline {name}"))?;
+            columns.push((name.clone(), r));
+        }
+        return finish_eval(&columns, scenario_only);
     };
     for name in baselines {
         let r = run::evaluate_baseline(&scenario, name, episodes).with_context(|| format!("--baseline {name}"))?;
         columns.push((name.clone(), r));
     }
+    finish_eval(&columns, scenario_only)
+}
+
+/// Prints the columns side by side when there is more than one (or only baselines).
+fn finish_eval(columns: &[(String, macrpo_core::EvalReport)], scenario_only: bool) -> Result<i32> {
     if columns.len() > 1 || scenario_only {
-        print!("{}", side_by_side(&columns));
+        print!("{}", side_by_side(columns));
     }
     Ok(0)
 }

@@ -994,6 +994,19 @@ impl LoadedRun {
         Ok(envs)
     }
 
+    /// Plays `episodes` with the env driven by baseline `name` (`macrpo eval RUN --baseline`)
+    /// where it takes over, the trained policy everywhere else: a baseline of one group (SUMO's
+    /// `sumo-driver` drives the vehicles) leaves the other groups (the signals) to the policy.
+    /// Same seeds as [`LoadedRun::evaluate`].
+    pub fn evaluate_baseline(&self, name: &str, episodes: usize, policy: EvalPolicy) -> Result<EvalReport> {
+        let mut s = self.scenario.clone();
+        s.env = s.env.with_baseline(name).map_err(anyhow::Error::msg)?;
+        let make = s.env_factory()?;
+        let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
+        self.check(envs.spec())?;
+        Ok(macrpo_core::trainer::evaluate(&mut envs, &self.learner, episodes, policy, s.run.seed)?)
+    }
+
     /// Plays `episodes` on `envs` (from [`LoadedRun::eval_envs`]), from the seeds training
     /// evaluates on.
     pub fn evaluate(&self, envs: &mut macrpo_env::VecEnv, episodes: usize, policy: EvalPolicy) -> Result<EvalReport> {

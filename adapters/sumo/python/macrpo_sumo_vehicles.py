@@ -26,7 +26,10 @@ Actions, each for one action interval (a multiple of the step length):
 - applied by `vehicle.setSpeed` at every SUMO step of the interval (speed + acceleration x
   step, within 0 and the vehicle's allowed speed: the lane's limit times its speed factor). `safety = "sumo"` keeps SUMO's speed checks (speed mode 31: safe
   speed, acceleration bounds, right of way, red lights): SUMO lowers a speed that is not safe,
-  so a policy cannot cause a collision by its speed. `safety = "off"` (speed mode 32) turns
+  so a policy cannot cause a collision by its speed. `safety = "junction"` (speed mode 23)
+  keeps the safe speed to the vehicle ahead, the acceleration bounds and red lights, but not
+  the right of way: when to enter the junction (and whom to yield to) is the policy's call.
+  `safety = "off"` (speed mode 32) turns
   every check off, right of way inside the junction included: the policy's speed is the
   vehicle's, and collisions are the policy's.
 - `control = "sumo"` (the `sumo-driver` baseline): the picked vehicles are agents as usual
@@ -65,7 +68,7 @@ OBS_TERMS = ("speed", "acceleration", "lane", "route", "junction", "conflicts", 
 REWARD_TERMS = ("progress", "time_loss", "arrival", "collision", "emergency_braking", "jerk", "acceleration",
                 "waiting", "lane_keeping")
 ACTIONS = ("continuous", "discrete")
-SAFETY = {"sumo": 31, "junction": 7, "off": 32}
+SAFETY = {"sumo": 31, "junction": 23, "off": 32}
 VEHICLE_CONTROLS = ("agents", "sumo")
 HALTING_SPEED = 0.1
 EMERGENCY_MARGIN = 1e-3

@@ -136,9 +136,9 @@ pub enum Safety {
     /// Every check (speed mode 31): safe speed to the leader, acceleration bounds, right of way,
     /// red lights. SUMO lowers an unsafe speed, so a policy cannot cause collisions.
     Sumo,
-    /// Safe speed to the leader and acceleration bounds, and vehicles already inside the
-    /// junction (speed mode 7), but not right of way nor red lights: the policy decides when to
-    /// enter the junction, and may collide there.
+    /// Safe speed to the vehicle ahead, acceleration bounds and red lights (speed mode 23), but
+    /// not the right of way: the policy decides when to enter the junction and whom to yield
+    /// to, and may collide there.
     Junction,
     /// No check at all (speed mode 32): the policy's speed is the vehicle's.
     Off,
@@ -263,7 +263,11 @@ impl Vehicles {
         let mut seen = std::collections::BTreeSet::new();
         for (k, t) in self.observation.iter().enumerate() {
             if !seen.insert(*t) {
-                return Err(FieldError::new(format!("observation[{k}]"), format!("{t:?} is listed twice")));
+                let name = serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string));
+                return Err(FieldError::new(
+                    "observation",
+                    format!("`{}` is listed twice (entries {k} and before)", name.unwrap_or_default()),
+                ));
             }
         }
         if self.reward.is_empty() {
@@ -286,5 +290,58 @@ impl Vehicles {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn on() -> Vehicles {
+        Vehicles { max_agents: 4, ..Default::default() }
+    }
+
+    #[test]
+    fn off_by_default_and_the_defaults_are_valid_when_on() {
+        assert!(!Vehicles::default().enabled());
+        assert_eq!(Vehicles { share: 7.0, ..Default::default() }.validate(), Ok(()), "unchecked while off");
+        assert_eq!(on().validate(), Ok(()));
+    }
+
+    #[test]
+    fn each_range_error_names_its_field() {
+        let field = |v: Vehicles| v.validate().err().map(|e| e.field).unwrap_or_default();
+        assert_eq!(field(Vehicles { share: 0.0, ..on() }), "share");
+        assert_eq!(field(Vehicles { max_decel: -1.0, ..on() }), "max_decel");
+        assert_eq!(field(Vehicles { neighbours: 0, ..on() }), "neighbours");
+        assert_eq!(field(Vehicles { lane_change: true, ..on() }), "lane_change");
+        assert_eq!(field(Vehicles { observation: vec![], ..on() }), "observation");
+        assert_eq!(field(Vehicles { reward: BTreeMap::new(), ..on() }), "reward");
+        let nan = Vehicles { reward: BTreeMap::from([(VehicleRewardTerm::Jerk, f64::NAN)]), ..on() };
+        assert_eq!(field(nan), "reward.jerk");
+        let select = VehicleSelect { flows: vec![String::new()], ..Default::default() };
+        assert_eq!(field(Vehicles { select, ..on() }), "select.flows[0]");
+    }
+
+    #[test]
+    fn the_defaults_match_the_python_half() {
+        // The Python adapter merges its own DEFAULTS under what the trainer sends, so the two
+        // must agree on every default: the Rust struct serialised equals the Python table.
+        let source = include_str!("../python/macrpo_sumo_vehicles.py");
+        let rust = serde_json::to_value(Vehicles::default()).unwrap();
+        for (key, value) in rust.as_object().unwrap() {
+            let line = source
+                .lines()
+                .skip_while(|l| !l.starts_with("DEFAULTS = {"))
+                .find(|l| l.trim_start().starts_with(&format!("\"{key}\":")))
+                .unwrap_or_else(|| panic!("no default for {key} in macrpo_sumo_vehicles.py"));
+            let text = line.trim().trim_start_matches(&format!("\"{key}\":")).trim().trim_end_matches(',');
+            match value {
+                serde_json::Value::Number(n) => assert_eq!(text.parse::<f64>().ok(), n.as_f64(), "{key}: {text}"),
+                serde_json::Value::String(v) => assert_eq!(text, format!("\"{v}\""), "{key}"),
+                serde_json::Value::Bool(b) => assert_eq!(text, if *b { "True" } else { "False" }, "{key}"),
+                _ => {}
+            }
+        }
     }
 }
