@@ -318,6 +318,9 @@ fn each_shipped_vehicle_scenario_trains_two_iterations() {
         assert!(value("vehicle_lives") > 0.0 && value("arrived") > 0.0, "{file}:\n{eval}");
         assert!(value("learning_time_loss_s") >= 0.0 && value("human_time_loss_s") > 0.0, "{file}:\n{eval}");
         assert!(value("collisions_per_1000_vehicles") >= 0.0, "{file}:\n{eval}");
+        if file == "sumo-unsignalised.toml" {
+            recording_shows_learning_vehicles(&d.path, tmp.path());
+        }
         let metric = |r: &macrpo_core::EvalReport, m: &str| r.metrics.iter().find(|x| x.0 == m).unwrap().1;
         let sumo = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
         let again = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
@@ -325,6 +328,41 @@ fn each_shipped_vehicle_scenario_trains_two_iterations() {
         assert_eq!(metric(&sumo, "collisions"), 0.0, "{file}: SUMO's driver does not collide here");
         assert!(metric(&sumo, "vehicle_lives") > 0.0, "{file}");
     }
+}
+
+/// A recording of a run with learning vehicles: they are green and labelled with their slot,
+/// the others blue or red; each learning vehicle's topic is named after its vehicle id and
+/// carries its reward terms.
+fn recording_shows_learning_vehicles(run: &Path, dir: &Path) {
+    let file = dir.join("vehicles.mcap");
+    let report = common::record_one(run, &file);
+    assert_eq!(report.steps, 120, "120 s of 1 s actions");
+    let bytes = std::fs::read(&file).unwrap();
+    let (mut labels, mut green, mut other, mut topics, mut with_terms) =
+        (std::collections::BTreeSet::new(), 0, 0, std::collections::BTreeSet::new(), 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic == "/scene" {
+            for e in v["entities"].as_array().unwrap() {
+                for t in e["texts"].as_array().into_iter().flatten() {
+                    labels.insert(t["text"].as_str().unwrap().to_string());
+                }
+                for c in e["cubes"].as_array().into_iter().flatten() {
+                    let (r, g) = (c["color"]["r"].as_f64().unwrap(), c["color"]["g"].as_f64().unwrap());
+                    if g > 0.4 && r < 0.2 { green += 1 } else { other += 1 }
+                }
+            }
+        } else if let Some(name) = m.channel.topic.strip_prefix("/agents/") {
+            topics.insert(name.to_string());
+            with_terms += usize::from(v["reward_terms"].as_object().is_some_and(|t| t.contains_key("time_loss")));
+        }
+    }
+    assert!(labels.iter().any(|l| l.starts_with("vehicle_")), "labels {labels:?}");
+    assert!(green > 0 && other > green, "{green} green (learning) and {other} other vehicle boxes");
+    assert!(topics.iter().all(|t| t.contains('.')), "topics named by vehicle ids (`flow.n`): {topics:?}");
+    assert!(with_terms > 0, "no agent step carried its reward terms");
+    common::python_script("check_recording.py", &[file.as_os_str()]);
 }
 
 /// `eval --baseline`: the network's programs and max-pressure on the evaluation seeds; the
