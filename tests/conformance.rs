@@ -197,7 +197,12 @@ fn conformance(make: &dyn Fn() -> Box<dyn MultiAgentEnv>, max_steps: usize) -> E
     let fresh = play(other.as_mut(), 11, 5, max_steps);
     assert_eq!(first, fresh, "{}: the same seed and actions gave another episode on a new env", spec.name);
     let different = play(other.as_mut(), 12, 5, max_steps);
-    assert_ne!(first.reset, different.reset, "{}: seeds 11 and 12 start alike", spec.name);
+    if spec.idle_steps {
+        // Its episodes may all start empty (nobody on the road yet): the seed shows later.
+        assert_ne!(first.steps, different.steps, "{}: seeds 11 and 12 give the same episode", spec.name);
+    } else {
+        assert_ne!(first.reset, different.reset, "{}: seeds 11 and 12 start alike", spec.name);
+    }
     first
 }
 
@@ -549,11 +554,17 @@ fn sumo_signals_conform() {
 fn sumo_vehicles_conform() {
     let s = common::scenario_with(
         "sumo-unsignalised.toml",
-        &["env.sumo.simulation.warmup=0", "env.sumo.simulation.horizon=150", "env.sumo.vehicles.max_agents=3"],
+        &[
+            "env.sumo.simulation.warmup=0",
+            "env.sumo.simulation.horizon=150",
+            "env.sumo.vehicles.max_agents=3",
+            "run.envs=1",
+            "run.eval_episodes=0",
+        ],
     );
-    let config = s.env.config::<macrpo_sumo::SumoKind>().unwrap().clone();
-    let hosted = macrpo_sumo::SumoKind::hosted(&config).unwrap();
-    let make = || Box::new(WorkerPool::new(hosted.clone(), 1).unwrap().make(0).unwrap()) as Box<dyn MultiAgentEnv>;
+    // The scenario's factory resolves its network files against the scenario's directory; a
+    // factory of its own for each env, as each needs its own worker (one simulation each).
+    let make = || s.env_factory().unwrap()(0).unwrap();
     let ep = conformance(&make, 1000);
     assert!(make().spec().idle_steps, "vehicles come and go: idle steps");
     assert_eq!(ep.steps.len(), 150, "150 s of 1 s actions");
