@@ -29,7 +29,7 @@ def main():
         for k, (_, _, _, mask) in enumerate(agents):
             allowed = np.flatnonzero(mask) if mask is not None else np.arange(2)
             actions[k] = float(rng.choice(allowed))
-        agents, _ = adapter.step(actions)
+        agents, _, _ = adapter.step(actions)
         if all(flags & 6 for flags, _, _, _ in agents):
             agents, _ = adapter.reset(None)
     elapsed = time.perf_counter() - start

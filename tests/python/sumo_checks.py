@@ -278,7 +278,7 @@ def check_constraints():
                 agents, _ = ad.reset(100 + episode)
                 decisions = [agents]
                 while True:
-                    agents, metrics = ad.step(random_allowed(rng, agents))
+                    agents, metrics, _ = ad.step(random_allowed(rng, agents))
                     decisions.append(agents)
                     if metrics:
                         break
@@ -388,7 +388,7 @@ def check_masks():
                     raise CheckFailed(f"action {try_bad[0]} forbidden by mask {mask} was accepted")
                 except ms.AgentError as e:
                     require(e.agent == "C", f"forbidden action error names {e.agent!r}")
-            agents, metrics = ad.step(np.array([action], dtype=np.float32))
+            agents, metrics, _ = ad.step(np.array([action], dtype=np.float32))
             _f, _r, obs, mask = agents[0]
             tig = obs[len(greens) + 1] * 25.0
             if action != cur:
@@ -445,7 +445,7 @@ def check_masks():
                 require(agents[0][2].shape == (11,) and agents[1][2].shape == (11,), "obs widths")
                 require(agents[0][2][2] == 0 and agents[0][2][:2].sum() == 1, "C's phase one-hot padded to 3")
                 require(np.all(agents[1][2][7:] == 0), "T's density padded from 4 to 8 lanes with zeros")
-                agents, _ = ad.step(np.array([0, 2], dtype=np.float32))
+                agents, _, _ = ad.step(np.array([0, 2], dtype=np.float32))
             try:
                 ad.step(np.array([2, 0], dtype=np.float32))
                 raise CheckFailed("phase 2 of C (beyond its count) accepted")
@@ -521,7 +521,7 @@ def check_metrics():
             rng = np.random.default_rng(3)
             agents, _ = ad.reset(11)
             while True:
-                agents, m = ad.step(random_allowed(rng, agents))
+                agents, m, _ = ad.step(random_allowed(rng, agents))
                 if m:
                     break
             t0, t_end = ad._t0, ad._t_end
@@ -623,7 +623,7 @@ def check_flows():
                 seen.add(v.split(".")[0])
         ad.sumo_step_listener = listen
         while True:
-            agents, m = ad.step(random_allowed(np.random.default_rng(0), agents))
+            agents, m, _ = ad.step(random_allowed(np.random.default_rng(0), agents))
             if m:
                 break
         require(seen == {"late", "param", "routed", "via"}, f"flows that drove: {sorted(seen)}")
@@ -705,7 +705,7 @@ def check_hooks():
             obs0 = agents[0][2]
             steps = []
             while True:
-                agents, m = ad.step(random_allowed(np.random.default_rng(1), agents))
+                agents, m, _ = ad.step(random_allowed(np.random.default_rng(1), agents))
                 steps.append(agents)
                 if m:
                     break
@@ -897,7 +897,7 @@ def check_rewards():
         while True:
             for t in ad.agents:
                 through[t] = 0
-            agents, m = ad.step(random_allowed(rng, agents))
+            agents, m, _ = ad.step(random_allowed(rng, agents))
             n += 1
             terms = ad.scene()["reward_terms"]
             update_lane_wait()
@@ -958,7 +958,7 @@ def check_fixed_time():
         agents, _ = ad.reset(2)
         while True:
             require(all(a[3].all() for a in agents), "fixed-time masks allow every phase")
-            agents, m = ad.step(rng.integers(0, 2, size=4).astype(np.float32))
+            agents, m, _ = ad.step(rng.integers(0, 2, size=4).astype(np.float32))
             if m:
                 break
         for t in ad.agents:
@@ -981,7 +981,7 @@ def check_fixed_time():
     try:
         agents, _ = ad.reset(2)
         while True:
-            agents, m2 = ad.step(random_allowed(rng, agents))
+            agents, m2, _ = ad.step(random_allowed(rng, agents))
             if m2:
                 break
     finally:
@@ -1022,7 +1022,7 @@ def check_max_pressure():
                 best = max(pressures[k] for k in allowed)
                 choice = cur if (mask[cur] and pressures[cur] == best) else min(k for k in allowed if pressures[k] == best)
                 expected.append((choice, cur))
-            agents, m = ad.step(np.zeros(4, dtype=np.float32))  # actions are ignored
+            agents, m, _ = ad.step(np.zeros(4, dtype=np.float32))  # actions are ignored
             for a, t in enumerate(ad.agents):
                 got = int(np.argmax(agents[a][2][:len(prog[t])]))
                 require(got == expected[a][0], f"{t}: max-pressure picked {got}, expected {expected[a][0]}")
@@ -1045,7 +1045,7 @@ def _episode(ad, seed, actions_rng):
     agents, _ = ad.reset(seed)
     trace = [[(f, r, o.tolist(), m.tolist()) for f, r, o, m in agents]]
     while True:
-        agents, met = ad.step(random_allowed(actions_rng, agents))
+        agents, met, _ = ad.step(random_allowed(actions_rng, agents))
         trace.append([(f, r, o.tolist(), m.tolist()) for f, r, o, m in agents])
         if met:
             return trace, met
@@ -1103,7 +1103,7 @@ def bench():
             t = time.perf_counter()
             n = 0
             while True:
-                agents, m = ad.step(random_allowed(rng, agents))
+                agents, m, _ = ad.step(random_allowed(rng, agents))
                 n += 1
                 if m:
                     break

@@ -1,8 +1,16 @@
-"""SUMO traffic signals as macrpo agents: the Python half of the SUMO adapter (libsumo).
+"""SUMO traffic signals (and, with macrpo_sumo_vehicles, vehicles) as macrpo agents: the Python
+half of the SUMO adapter (libsumo).
 
-The env worker execs this module's source as module `macrpo_sumo`, builds one `SumoAdapter(cfg)`
-per process (libsumo runs one simulation per process) and calls `spec`, `reset`, `step`,
-`scene` and `close`; it packs the results into the wire protocol itself.
+The env worker execs this module's source as module `macrpo_sumo` (after
+`macrpo_sumo_vehicles`, which it imports), builds one `SumoAdapter(cfg)` per process (libsumo
+runs one simulation per process) and calls `spec`, `reset`, `step`, `scene` and `close`; it
+packs the results into the wire protocol itself. `step` returns `(agents, metrics, ended)`.
+
+Agents: the learning signals first (sorted by id), then the vehicle slots `vehicle_<k>` of
+`[env.sumo.vehicles]` (see macrpo_sumo_vehicles). An env step is one signal decision interval,
+or with learning vehicles one vehicle action interval, the signals then deciding every
+`decision_interval / action_interval`-th step (their mask allows only the green they show or
+go to in between).
 
 Units everywhere: seconds (s), metres (m), metres per second (m/s), vehicles (veh).
 

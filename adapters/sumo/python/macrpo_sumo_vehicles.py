@@ -167,6 +167,8 @@ class Vehicles:
         self.max_agents = v["max_agents"]
         if isinstance(self.max_agents, bool) or not isinstance(self.max_agents, int) or self.max_agents < 0:
             raise e.SumoConfigError(f"vehicles.max_agents: expected a whole number >= 0, got {self.max_agents!r}")
+        if self.max_agents == 0:
+            return  # no vehicle learns: the other settings are not used, so not checked
         for key in ("types", "flows", "routes"):
             if not isinstance(sel[key], list) or not all(isinstance(x, str) and x for x in sel[key]):
                 raise e.SumoConfigError(f"vehicles.select.{key}: expected a list of ids")
