@@ -364,6 +364,8 @@ class Vehicles:
             life = by_vid.get(vid)
             if life is not None and not life.end:
                 self._end(life, TRUNCATED, "teleported")
+        self.overlaps_removed = False
+        self._cached_positions = None
         if by_vid:
             self._box_collisions(res)
         # Per-step kinematics of every vehicle (jerk metrics), and the learners' step terms.
@@ -403,7 +405,9 @@ class Vehicles:
     def _box_collisions(self, res):
         """Learning vehicles whose box overlaps another vehicle's between the last step and this
         one (see the module doc)."""
-        ids, xy, heading, _ = self._positions(res)
+        positions = self._positions(res)
+        self._cached_positions = (res, positions)
+        ids, xy, heading, _ = positions
         prev = self._prev_boxes
         if not ids:
             self._prev_boxes = {}
@@ -425,17 +429,20 @@ class Vehicles:
             n = math.hypot(hc, hs) or 1.0
             return p, hc / n, hs / n
 
+        # Where each vehicle was at the last step (where it is now if it just departed).
+        last_centre = np.array([prev[v][0] if v in prev else centre[k] for k, v in enumerate(ids)])
         for vid, life in list(self.by_vid.items()):
             i = index.get(vid)
             if i is None or life.end:
                 continue
-            moved = np.zeros(len(ids))
-            for k, v in enumerate(ids):
-                last = prev.get(v)
-                if last is not None:
-                    moved[k] = math.hypot(*(centre[k] - last[0]))
-            d = centre - centre[i]
-            near = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) < reach + reach[i] + moved + moved[i])
+            # Closest approach of the centres over the step (relative motion taken as linear):
+            # farther apart than the two bounding circles, two boxes cannot have touched.
+            r1 = centre - centre[i]
+            r0 = last_centre - last_centre[i]
+            dr = r1 - r0
+            f = np.clip(-(r0 * dr).sum(axis=1) / np.maximum((dr * dr).sum(axis=1), 1e-12), 0.0, 1.0)
+            closest = np.hypot(*(r0 + f[:, None] * dr).T)
+            near = np.flatnonzero(closest < reach + reach[i])
             for j in near:
                 if j == i:
                     continue
@@ -463,6 +470,7 @@ class Vehicles:
                         self._term(hit, "collision", -1.0)
                         self._end(hit, TERMINATED, "collision")
                 if self.remove_on_overlap:
+                    self.overlaps_removed = True
                     for v in pair:
                         try:
                             libsumo.vehicle.remove(v)
@@ -522,7 +530,12 @@ class Vehicles:
         """Per slot `(flags, reward, obs, mask, life)` of the env step that just ended, then frees
         the slots whose life ended. `episode_over`: the horizon is reached (lives still going
         are truncated)."""
-        positions = self._positions(res) if "neighbours" in self.obs_terms else None
+        positions = None
+        if "neighbours" in self.obs_terms:
+            cached = getattr(self, "_cached_positions", None)
+            # The box check read them after the last SUMO step, unless a vehicle was removed since.
+            positions = cached[1] if cached is not None and cached[0] is res and not self.overlaps_removed else \
+                self._positions(res)
         out = []
         self._shown = [[] for _ in self.lives]
         joined = set(self._joined)
@@ -617,10 +630,17 @@ class Vehicles:
         xy = np.zeros((len(ids), 2))
         heading = np.zeros(len(ids))
         speed = np.zeros(len(ids))
+        keep = np.ones(len(ids), dtype=bool)
         for i, v in enumerate(ids):
-            xy[i] = get_pos(v)
-            heading[i] = math.radians(90.0 - get_angle(v))
+            try:
+                xy[i] = get_pos(v)
+                heading[i] = math.radians(90.0 - get_angle(v))
+            except libsumo.TraCIException:  # removed in this step (a collision)
+                keep[i] = False
             speed[i] = res[v][0]
+        if not keep.all():
+            ids = [v for v, k in zip(ids, keep) if k]
+            xy, heading, speed = xy[keep], heading[keep], speed[keep]
         return ids, xy, heading, speed
 
     def _observe(self, life, res, positions):
