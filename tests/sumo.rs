@@ -278,12 +278,13 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
 /// The vehicle adapter's own checks (tests/python/sumo_vehicle_checks.py): a scripted
 /// three-vehicle case (slots, joins, leaves and reuse as SUMO alone reports its departures and
 /// arrivals), picks by share and unslotted vehicles, actions applied (speed after one step),
-/// lane-change masks, collisions (terminated, with the term) and teleports (truncated),
-/// rewards as their weighted terms, config errors naming their field.
+/// lane-change masks, collisions (terminated, with the term; SUMO's and the box test's, counted
+/// once, SUMO's removed vehicles not counted as arrived) and teleports (truncated), no join in
+/// the last step, rewards as their weighted terms, config errors naming their field.
 #[test]
 fn vehicle_checks_pass() {
     let stdout = common::python_script("sumo_vehicle_checks.py", &[]);
-    assert!(stdout.contains("all 7 checks passed"), "{stdout}");
+    assert!(stdout.contains("all 8 checks passed"), "{stdout}");
 }
 
 /// Each shipped scenario with learning vehicles trains two short iterations, evaluates and
@@ -326,6 +327,10 @@ fn each_shipped_vehicle_scenario_trains_two_iterations() {
         let again = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
         assert_eq!(sumo.metrics, again.metrics, "{file}: the baseline is deterministic");
         assert_eq!(metric(&sumo, "collisions"), 0.0, "{file}: SUMO's driver does not collide here");
+        if file == "sumo-unsignalised.toml" {
+            let e = macrpo::run::evaluate_baseline(&s, "fixed-time", 1).unwrap_err().to_string();
+            assert!(e.contains("`fixed-time` does not apply to this scenario"), "{e}");
+        }
         assert!(metric(&sumo, "vehicle_lives") > 0.0, "{file}");
     }
 }

@@ -255,6 +255,11 @@ impl EnvSection {
                 let known = self.config.baselines();
                 Err(if known.is_empty() {
                     format!("env kind `{}` has no baseline controllers", self.kind.kind)
+                } else if known.contains(&name) {
+                    format!(
+                        "`{name}` does not apply to this scenario: it drives agents the scenario does not have (e.g. \
+                         signals that do not learn)"
+                    )
                 } else {
                     format!(
                         "`{name}` is not a baseline of env kind `{}` (it has: {})",

@@ -229,7 +229,22 @@ def check_collision_and_teleport():
     require(len(ends) == 2 and all(f == ACTIVE | TERMINATED for _, _, f, _ in ends), f"ends {ends}")
     require(ends[0][0] == ends[1][0], f"not in one step: {ends}")
     require(all(r <= -10.0 for *_, r in ends), f"rewards {ends}: the collision term is missing")
-    require(metrics["vehicle_collisions"] == 2 and metrics["collisions"] >= 1, f"metrics {metrics}")
+    require(metrics["vehicle_collisions"] == 2 and metrics["collisions"] == 1 and metrics["box_collisions"] == 1,
+            f"metrics {metrics}")
+    # A crossing SUMO reports itself (a left turn into the oncoming car): SUMO's collision action
+    # removes both and lists them as arrived; they count as collided, not arrived, once.
+    text = """    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
+    <vehicle id="a" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="N2C C2S"/></vehicle>
+    <vehicle id="b" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="S2C C2W"/></vehicle>"""
+    cfg = unsignalised(routes(text), {"max_agents": 2, "safety": "off", "reward": {"collision": 10.0, "time_loss": 1.0}},
+                       collision_action="remove")
+    ad = ms.SumoAdapter(cfg)
+    log, metrics = play(ad, 1, lambda t, k, o: 0.0)
+    ad.close()
+    ends = [(t, o[0], o[1]) for t, out in log for o in out if o[0] & (TERMINATED | TRUNCATED)]
+    require(len(ends) == 2 and all(f == ACTIVE | TERMINATED and r <= -10.0 for _, f, r in ends), f"ends {ends}")
+    require(metrics["collisions"] == 1 and metrics["box_collisions"] == 0 and metrics["arrived"] == 0
+            and metrics["vehicle_arrival_rate"] == 0.0, f"metrics {metrics}")
     # A teleport: a learner that stops on the road for good is teleported by SUMO after 5 s.
     text = """    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
     <vehicle id="a" type="cav" depart="1" departSpeed="max"><route edges="S2C C2N"/></vehicle>
@@ -243,6 +258,25 @@ def check_collision_and_teleport():
     require(ends and ends[0][1] == ACTIVE | TRUNCATED, f"ends {ends}")
     require(metrics["vehicle_teleports"] == 1 and metrics["teleports"] >= 1, f"metrics {metrics}")
     return f"collision: both terminated at step {ends and log and ends[0][0]}; teleport: truncated"
+
+
+def check_no_join_in_the_last_step():
+    """A picked vehicle that departs in the episode's last step does not join (it could not act
+    before the end): at the end nobody is left active."""
+    text = """    <vType id="cav" sigma="0"/>
+    <vehicle id="a" type="cav" depart="1" departSpeed="max"><route edges="S2C C2N"/></vehicle>
+    <vehicle id="z" type="cav" depart="59" departSpeed="max"><route edges="W2C C2E"/></vehicle>"""
+    cfg = unsignalised(routes(text), {"max_agents": 2}, horizon=60.0)
+    ad = ms.SumoAdapter(cfg)
+    log, _ = play(ad, 1, lambda t, k, o: 0.0)
+    departed = "z" in ad._trips
+    ad.close()
+    require(departed, "z never departed: the check checks nothing")
+    last = log[-1][1]
+    require(all(not o[0] & JOINED for o in last), f"a vehicle joined in the last step: {last}")
+    require(all(not o[0] & ACTIVE or o[0] & (TERMINATED | TRUNCATED) for o in last), "an agent outlived the episode")
+    require(len(log) == 61, f"{len(log)} results for a 60 s episode")
+    return "z departs in the last step and stays SUMO's"
 
 
 def check_rewards_sum_terms():

@@ -1306,7 +1306,11 @@ class SumoAdapter:
             if veh is not None:
                 veh.departed(v, now)
         arrived = sim.getArrivedIDList()
+        col = sim.getCollisions()
         if arrived:
+            # SUMO lists the vehicles its collision action `remove` took off the road as arrived:
+            # their trip ends there, but they did not arrive.
+            crashed = {v for x in col for v in (x.collider, x.victim)} if col else ()
             for v in arrived:
                 self._vinfo.pop(v, None)
                 rec = self._trips.get(v)
@@ -1316,13 +1320,14 @@ class SumoAdapter:
                                 libsumo.vehicle.getAccumulatedWaitingTime(v)]
                     except libsumo.TraCIException:
                         rec += [now - self.step_length, 0.0, 0.0]
+                    if v in crashed:
+                        rec.append("removed")
         c = self._counts
         jumped = starting_teleports = sim.getStartingTeleportIDList()
         c["teleports"] += len(jumped)
         ended = sim.getEndingTeleportIDList()
         if ended:
             jumped = set(jumped) | set(ended)
-        col = sim.getCollisions()
         if col:
             c["collisions"] += len(col)
         prev = self._res
@@ -1579,6 +1584,8 @@ class SumoAdapter:
         if veh is not None:
             veh.start_step()
             veh.apply(actions, self._n_signals, 1, AgentError)
+            # No vehicle joins in the episode's last step: a life must act before it ends.
+            veh.last_step = self._decisions + 1 >= self._episode_decisions
         control = self._sig["control"]
         decides = self._decisions % self._per_decision == 0
         if decides:
@@ -1681,20 +1688,22 @@ class SumoAdapter:
         delays, waits, travel = [], [], []
         time_loss = {}  # window vid -> time loss (s), at arrival or now
         arrived = departed = 0
+        removed = self._veh.removed if self._veh is not None else {}
         for v, rec in self._trips.items():
             departed += 1
-            if len(rec) == 5:
-                arrived += 1
+            if len(rec) >= 5:
+                if len(rec) == 5:  # arrived; else a collision removed it (its time loss then)
+                    arrived += 1
+                    travel.append(rec[2] - rec[0])
                 delays.append(rec[3] + rec[1])
                 waits.append(rec[4])
-                travel.append(rec[2] - rec[0])
                 time_loss[v] = rec[3]
             else:
                 try:
                     tl = libsumo.vehicle.getTimeLoss(v)
                     wt = libsumo.vehicle.getAccumulatedWaitingTime(v)
-                except libsumo.TraCIException:  # removed without arriving
-                    tl, wt = 0.0, 0.0
+                except libsumo.TraCIException:  # removed without arriving: its loss until then
+                    tl, wt = removed.get(v, 0.0), 0.0
                 delays.append(tl + rec[1])
                 waits.append(wt)
                 time_loss[v] = tl
@@ -1722,14 +1731,14 @@ class SumoAdapter:
         if self._veh is not None:
             # SUMO's collisions and those only the learners' box check found (see
             # macrpo_sumo_vehicles).
-            m["collisions"] += float(self._veh.overlaps)
+            m["collisions"] += float(self._veh.box_only_collisions())
         m["collisions_per_1000_vehicles"] = 1000.0 * m["collisions"] / departed if departed else 0.0
         if self._signals:
             terms = list(self._weights) + (["hook"] if self._hook_reward is not None else [])
             for t in terms:
                 m[f"reward_{t}"] = float(np.mean([s.sums.get(t, 0.0) for s in self._signals]))
         if self._veh is not None:
-            m.update(self._veh.metrics(time_loss, departed))
+            m.update(self._veh.metrics(time_loss))
         return m
 
     # -- recordings --------------------------------------------------------------------------

@@ -131,7 +131,7 @@ class _Life:
     """One learning vehicle's time as an agent."""
 
     __slots__ = ("vid", "slot", "start", "acted", "end", "reason", "terms", "sums", "tl_mark", "dist_mark",
-                 "last_obs", "last_mask", "shown", "accel", "jerk_sum", "jerk_n", "route_length", "max_speed", "decel")
+                 "last_obs", "last_mask", "shown", "accel", "tl_end", "dist_end", "jerk_sum", "jerk_n", "route_length", "max_speed", "decel")
 
     def __init__(self, vid, slot, now):
         self.vid = vid
@@ -147,6 +147,8 @@ class _Life:
         self.last_obs = None
         self.last_mask = None
         self.shown = []             # [(term, value)] of the last interval (recordings)
+        self.tl_end = None          # time loss (s) and odometer (m) when the life ended
+        self.dist_end = None
         self.accel = 0.0            # chosen acceleration (m/s^2) for this interval
         self.jerk_sum = 0.0
         self.jerk_n = 0
@@ -272,6 +274,9 @@ class Vehicles:
         self._accel_prev = {}                        # vid -> last per-step acceleration (m/s^2)
         self._jerk = {"learning": [0.0, 0], "human": [0.0, 0]}
         self._collisions_with_learner = 0
+        self._sumo_pairs = set()                     # vehicle pairs SUMO reported colliding
+        self.removed = {}                            # vid -> time loss (s) when the box check removed it
+        self.last_step = False                       # the adapter sets it for the episode's last env step
         self._shown = [[] for _ in range(self.max_agents)]
         self._episode = True
 
@@ -292,8 +297,9 @@ class Vehicles:
         return pick_hash(self._seed, vid) < self.share
 
     def departed(self, vid, now):
-        """A vehicle departed in agent time: it becomes an agent if it is picked and a slot is free."""
-        if not self.picks(vid):
+        """A vehicle departed in agent time: it becomes an agent if it is picked and a slot is
+        free, unless this is the episode's last env step (a life that joins must act once)."""
+        if self.last_step or not self.picks(vid):
             return
         self.picked += 1
         slot = next((k for k in range(self.max_agents) if self.lives[k] is None and k not in self._freed), None)
@@ -322,6 +328,13 @@ class Vehicles:
         life.end = flag
         life.reason = reason
         self.by_vid.pop(life.vid, None)
+        # Its time loss and odometer now: the last interval's terms stop here (an arrived or
+        # removed vehicle is still queryable in this step).
+        try:
+            life.tl_end = libsumo.vehicle.getTimeLoss(life.vid)
+            life.dist_end = libsumo.vehicle.getDistance(life.vid)
+        except libsumo.TraCIException:
+            life.tl_end, life.dist_end = life.tl_mark, life.dist_mark
 
     def _term(self, life, name, value):
         if name in self.weights:
@@ -348,6 +361,7 @@ class Vehicles:
         dt = self.step_length
         by_vid = self.by_vid
         for c in collisions:
+            self._sumo_pairs.add((min(c.collider, c.victim), max(c.collider, c.victim)))
             hit = [by_vid.get(c.collider), by_vid.get(c.victim)]
             if any(hit):
                 self._collisions_with_learner += 1
@@ -372,7 +386,7 @@ class Vehicles:
         accel_prev = self._accel_prev
         accel_now = {}
         jl, jh = self._jerk["learning"], self._jerk["human"]
-        learners = self.learners
+        learners = by_vid  # a vehicle's jerk is a learner's while it is an agent
         for vid, r in res.items():
             p = prev.get(vid)
             if p is None or not r[1]:
@@ -448,7 +462,7 @@ class Vehicles:
                     continue
                 other = ids[j]
                 pair = (min(vid, other), max(vid, other))
-                if pair in self._pairs:
+                if pair in self._pairs or pair in self._sumo_pairs:
                     continue
                 hit_now = False
                 # A vehicle that just departed has no last position (it was not on the road): a
@@ -473,9 +487,11 @@ class Vehicles:
                     self.overlaps_removed = True
                     for v in pair:
                         try:
+                            self.removed[v] = libsumo.vehicle.getTimeLoss(v)
                             libsumo.vehicle.remove(v)
                         except libsumo.TraCIException:
                             pass
+                        res.pop(v, None)  # gone: the adapter's lane statistics skip it
                 break
 
     # -- actions -------------------------------------------------------------------------------
@@ -486,11 +502,12 @@ class Vehicles:
         m = np.ones(self.n_actions, dtype=bool)
         if self.lane_change:
             try:
+                road = libsumo.vehicle.getRoadID(life.vid)
                 lane = libsumo.vehicle.getLaneIndex(life.vid)
-                n = libsumo.edge.getLaneNumber(libsumo.vehicle.getRoadID(life.vid))
-            except libsumo.TraCIException:
-                lane, n = 0, 1
-            if lane < 0 or libsumo.vehicle.getRoadID(life.vid).startswith(":"):
+                n = libsumo.edge.getLaneNumber(road) if road and not road.startswith(":") else 0
+            except libsumo.TraCIException:  # gone (removed in this step)
+                lane, n = -1, 0
+            if lane < 0 or n == 0:  # inside a junction, off the road
                 m[3:] = False
             else:
                 m[3] = lane + 1 < n
@@ -516,7 +533,7 @@ class Vehicles:
                     raise agent_error(name, f"action {v} is masked out (allowed: "
                                             f"{np.flatnonzero(life.last_mask).tolist()})")
                 accel = {0: 0.0, 1: self.discrete_accel, 2: -self.discrete_decel}.get(v, 0.0)
-                if v >= 3 and self.control == "agents":
+                if v >= 3 and self.control == "agents" and not life.end:
                     libsumo.vehicle.changeLaneRelative(life.vid, 1 if v == 3 else -1, self.action_interval)
             else:
                 v = min(1.0, max(-1.0, v))
@@ -558,12 +575,16 @@ class Vehicles:
                 self._end(life, TRUNCATED, "removed")  # taken off the road by other means (a hook)
             if not life.end and episode_over:
                 self._end(life, TRUNCATED, "horizon")
-            try:  # an arrived vehicle is kept one step (--keep-after-arrival); a removed one is gone
-                tl = libsumo.vehicle.getTimeLoss(life.vid)
-                dist = libsumo.vehicle.getDistance(life.vid)
-            except libsumo.TraCIException:
-                tl, dist = life.tl_mark, life.dist_mark
-                alive = False
+            if life.end and life.tl_end is not None:
+                tl, dist = life.tl_end, life.dist_end
+                alive = alive and life.vid not in self.removed
+            else:
+                try:
+                    tl = libsumo.vehicle.getTimeLoss(life.vid)
+                    dist = libsumo.vehicle.getDistance(life.vid)
+                except libsumo.TraCIException:
+                    tl, dist = life.tl_mark, life.dist_mark
+                    alive = False
             self._term(life, "time_loss", -(tl - life.tl_mark))
             if "progress" in self.weights:
                 limit = life.max_speed
@@ -587,8 +608,8 @@ class Vehicles:
                 out.append((ACTIVE | life.end, float(reward), obs, life.last_mask, None))
                 self.lives[k] = None
                 self._freed.add(k)
-                if alive and self.control == "agents":
-                    try:  # hand the vehicle back to SUMO's driver
+                if self.control == "agents":
+                    try:  # hand the vehicle back to SUMO's driver (a teleporting one too)
                         libsumo.vehicle.setSpeed(life.vid, -1.0)
                         libsumo.vehicle.setSpeedMode(life.vid, 31)
                     except libsumo.TraCIException:
@@ -723,9 +744,13 @@ class Vehicles:
 
     # -- metrics -------------------------------------------------------------------------------
 
-    def metrics(self, window_time_loss, departed_window):
+    def box_only_collisions(self):
+        """Collisions the box check found that SUMO never reported (both counted once)."""
+        return len(self._pairs - self._sumo_pairs)
+
+    def metrics(self, window_time_loss):
         """Episode metrics of the vehicles. `window_time_loss`: {vid: time loss s} of every vehicle
-        whose intended departure lies in the episode's window; `departed_window`: their number."""
+        whose intended departure lies in the episode's window."""
         lives = self.history
         ended = [l for l in lives if l.reason in ("arrived", "collision", "teleported")]
         arrived = sum(1 for l in lives if l.reason == "arrived")
@@ -739,7 +764,7 @@ class Vehicles:
             "vehicle_collisions": float(sum(1 for l in lives if l.reason == "collision")),
             "vehicle_teleports": float(sum(1 for l in lives if l.reason == "teleported")),
             "collisions_with_learners": float(self._collisions_with_learner),
-            "box_collisions": float(self.overlaps),
+            "box_collisions": float(self.box_only_collisions()),
             "learning_time_loss_s": float(np.mean(learn_tl)) if learn_tl else nan,
             "human_time_loss_s": float(np.mean(human_tl)) if human_tl else nan,
             "learning_jerk": jl[0] / jl[1] if jl[1] else nan,

@@ -466,6 +466,16 @@ impl SumoConfig {
                     format!("{interval} s is not a multiple of simulation.step_length ({step} s)"),
                 ));
             }
+            if self.signals.learn && !multiple_of(self.signals.decision_interval, interval) {
+                return Err(FieldError::new(
+                    "signals.decision_interval",
+                    format!(
+                        "{} s is not a multiple of vehicles.action_interval ({interval} s): the signals decide every \
+                         k-th vehicle step",
+                        self.signals.decision_interval
+                    ),
+                ));
+            }
             if !multiple_of(self.simulation.horizon, interval) {
                 return Err(FieldError::new(
                     "simulation.horizon",

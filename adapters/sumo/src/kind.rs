@@ -79,8 +79,8 @@ impl EnvKind for SumoKind {
     fn with_baseline(config: &SumoConfig, name: &str) -> Option<SumoConfig> {
         let mut c = config.clone();
         match name {
-            "fixed-time" => c.signals.control = Control::FixedTime,
-            "max-pressure" => c.signals.control = Control::MaxPressure,
+            "fixed-time" if config.signals.learn => c.signals.control = Control::FixedTime,
+            "max-pressure" if config.signals.learn => c.signals.control = Control::MaxPressure,
             "sumo-driver" if config.vehicles.enabled() => c.vehicles.control = VehicleControl::Sumo,
             _ => return None,
         }
