@@ -86,3 +86,30 @@ pub fn expect_load_error(text: &str, field: &str, words: &str) {
     assert!(e.contains(field) && e.contains(words), "{e}");
     assert!(!e.contains("Traceback"), "a config error needs no traceback: {e}");
 }
+
+/// Trains `s` for its `run.iterations` into `dir` and returns the run directory.
+#[allow(dead_code)]
+pub fn train_into(s: &Scenario, dir: &Path) -> std::path::PathBuf {
+    let d = macrpo::run::RunDir::create(s, Some(dir)).unwrap();
+    let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(out.iteration, s.run.iterations, "{}", s.name);
+    d.path
+}
+
+/// The value of evaluation metric `metric` at `iteration` in a run's `eval_metrics.csv`.
+#[allow(dead_code)]
+pub fn eval_metric(run: &Path, iteration: usize, metric: &str) -> f64 {
+    let eval = std::fs::read_to_string(run.join("eval_metrics.csv")).unwrap();
+    let row = eval
+        .lines()
+        .find(|l| l.starts_with(&format!("{iteration},{metric},")))
+        .unwrap_or_else(|| panic!("no {metric} at iteration {iteration} in\n{eval}"));
+    row.split(',').nth(2).unwrap().parse().unwrap()
+}
+
+/// Runs a Python check script of `tests/python/` and asserts that all `n` of its checks passed.
+#[allow(dead_code)]
+pub fn python_checks_pass(script: &str, n: usize) {
+    let stdout = python_script(script, &[]);
+    assert!(stdout.contains(&format!("all {n} checks passed")), "{stdout}");
+}

@@ -59,8 +59,7 @@ fn highway_env_errors_name_the_field() {
 /// The adapter's checks against highway-env itself (tests/python/highway_checks.py).
 #[test]
 fn adapter_checks_pass() {
-    let stdout = common::python_script("highway_checks.py", &[]);
-    assert!(stdout.contains("all 8 checks passed"), "{stdout}");
+    common::python_checks_pass("highway_checks.py", 8);
 }
 
 /// The shipped scenario trains an iteration through the workers, evaluates with its driving
@@ -72,25 +71,16 @@ fn the_shipped_scenario_trains_evaluates_and_records() {
         &["run.envs=2", "run.steps_per_iteration=13", "run.eval_episodes=2", "run.iterations=1"],
     );
     let tmp = tempfile::tempdir().unwrap();
-    let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
-    let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
-    assert_eq!(out.iteration, 1);
-    let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
-    let value = |metric: &str| -> f64 {
-        let row = eval
-            .lines()
-            .find(|l| l.starts_with(&format!("1,{metric},")))
-            .unwrap_or_else(|| panic!("no {metric} in\n{eval}"));
-        row.split(',').nth(2).unwrap().parse().unwrap()
-    };
+    let run = common::train_into(&s, &tmp.path().join("run"));
+    let value = |metric: &str| common::eval_metric(&run, 1, metric);
     let (arrived, crashed) = (value("arrival_rate"), value("crash_rate"));
     assert!(
         (0.0..=1.0).contains(&arrived) && (0.0..=1.0).contains(&crashed) && arrived + crashed <= 1.0 + 1e-9,
-        "{eval}"
+        "arrival {arrived}, crash {crashed}"
     );
 
     let file = tmp.path().join("hw.mcap");
-    let report = common::record_one(&d.path, &file);
+    let report = common::record_one(&run, &file);
     assert!(report.steps >= 1 && report.steps <= 20, "{} steps in a 20 s episode", report.steps);
     let bytes = std::fs::read(&file).unwrap();
     let (mut labels, mut terms) = (std::collections::BTreeSet::new(), 0);

@@ -214,8 +214,7 @@ fn a_resolved_sumo_scenario_reads_back_the_same() {
 /// determinism.
 #[test]
 fn adapter_checks_pass() {
-    let stdout = common::python_script("sumo_checks.py", &[]);
-    assert!(stdout.contains("all 10 checks passed"), "{stdout}");
+    common::python_checks_pass("sumo_checks.py", 10);
 }
 
 /// What only SUMO can tell, reported when the env is made (as `macrpo scenario check` does),
@@ -257,21 +256,13 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
             ],
         );
         let tmp = tempfile::tempdir().unwrap();
-        let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
-        let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
-        assert_eq!(out.iteration, 2, "{file}");
-        assert_eq!(common::metrics(&d.path).len(), 2, "{file}");
-        let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
-        let value = |metric: &str| -> f64 {
-            let row = eval.lines().find(|l| l.starts_with(&format!("2,{metric},"))).unwrap_or_else(|| {
-                panic!("{file}: no {metric} in\n{eval}");
-            });
-            row.split(',').nth(2).unwrap().parse().unwrap()
-        };
+        let run = common::train_into(&s, &tmp.path().join("run"));
+        assert_eq!(common::metrics(&run).len(), 2, "{file}");
+        let value = |metric: &str| common::eval_metric(&run, 2, metric);
         // Traffic flowed and was measured: vehicles arrived, every vehicle lost some time.
-        assert!(value("arrived") > 0.0 && value("throughput_per_h") > 0.0, "{file}:\n{eval}");
-        assert!(value("mean_delay_s") > 0.0 && value("mean_travel_time_s") > 0.0, "{file}:\n{eval}");
-        assert!(value("mean_queue") >= 0.0 && value("reward_diff_waiting_time").is_finite(), "{file}:\n{eval}");
+        assert!(value("arrived") > 0.0 && value("throughput_per_h") > 0.0, "{file}");
+        assert!(value("mean_delay_s") > 0.0 && value("mean_travel_time_s") > 0.0, "{file}");
+        assert!(value("mean_queue") >= 0.0 && value("reward_diff_waiting_time").is_finite(), "{file}");
     }
 }
 
@@ -283,8 +274,7 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
 /// the last step, rewards as their weighted terms, config errors naming their field.
 #[test]
 fn vehicle_checks_pass() {
-    let stdout = common::python_script("sumo_vehicle_checks.py", &[]);
-    assert!(stdout.contains("all 8 checks passed"), "{stdout}");
+    common::python_checks_pass("sumo_vehicle_checks.py", 8);
 }
 
 /// Each shipped scenario with learning vehicles trains two short iterations, evaluates and
@@ -306,21 +296,13 @@ fn each_shipped_vehicle_scenario_trains_two_iterations() {
             ],
         );
         let tmp = tempfile::tempdir().unwrap();
-        let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
-        let out = macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
-        assert_eq!(out.iteration, 2, "{file}");
-        let eval = std::fs::read_to_string(d.path.join("eval_metrics.csv")).unwrap();
-        let value = |metric: &str| -> f64 {
-            let row = eval.lines().find(|l| l.starts_with(&format!("2,{metric},"))).unwrap_or_else(|| {
-                panic!("{file}: no {metric} in\n{eval}");
-            });
-            row.split(',').nth(2).unwrap().parse().unwrap()
-        };
-        assert!(value("vehicle_lives") > 0.0 && value("arrived") > 0.0, "{file}:\n{eval}");
-        assert!(value("learning_time_loss_s") >= 0.0 && value("human_time_loss_s") > 0.0, "{file}:\n{eval}");
-        assert!(value("collisions_per_1000_vehicles") >= 0.0, "{file}:\n{eval}");
+        let run = common::train_into(&s, &tmp.path().join("run"));
+        let value = |metric: &str| common::eval_metric(&run, 2, metric);
+        assert!(value("vehicle_lives") > 0.0 && value("arrived") > 0.0, "{file}");
+        assert!(value("learning_time_loss_s") >= 0.0 && value("human_time_loss_s") > 0.0, "{file}");
+        assert!(value("collisions_per_1000_vehicles") >= 0.0, "{file}");
         if file == "sumo-unsignalised.toml" {
-            recording_shows_learning_vehicles(&d.path, tmp.path());
+            recording_shows_learning_vehicles(&run, tmp.path());
         }
         let metric = |r: &macrpo_core::EvalReport, m: &str| r.metrics.iter().find(|x| x.0 == m).unwrap().1;
         let sumo = macrpo::run::evaluate_baseline(&s, "sumo-driver", 2).unwrap();
@@ -410,10 +392,9 @@ fn a_sumo_recording_shows_vehicles_coming_and_going() {
         ],
     );
     let tmp = tempfile::tempdir().unwrap();
-    let d = macrpo::run::RunDir::create(&s, Some(&tmp.path().join("run"))).unwrap();
-    macrpo::run::train(&d, &std::sync::atomic::AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    let run = common::train_into(&s, &tmp.path().join("run"));
     let file = tmp.path().join("grid.mcap");
-    let report = common::record_one(&d.path, &file);
+    let report = common::record_one(&run, &file);
     assert_eq!(report.steps, 30, "150 s of 5 s decisions");
     let bytes = std::fs::read(&file).unwrap();
     let (mut cubes, mut lines, mut deleted) = (0, 0, 0);

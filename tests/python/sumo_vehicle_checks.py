@@ -213,15 +213,21 @@ def check_lane_change_masks():
     return f"lanes and junction seen: {sorted(seen)}"
 
 
+def two_on_a_collision_course(route_a, route_b):
+    """Two learners without SUMO's checks, 50 m before the junction at 5 m/s each (they meet in
+    it when both keep their speed), collisions removing both."""
+    text = f"""    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
+    <vehicle id="a" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="{route_a}"/></vehicle>
+    <vehicle id="b" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="{route_b}"/></vehicle>"""
+    return unsignalised(routes(text), {"max_agents": 2, "safety": "off",
+                                       "reward": {"collision": 10.0, "time_loss": 1.0}}, collision_action="remove")
+
+
 def check_collision_and_teleport():
     """With every check off, two learners driven into each other at the junction both leave
     terminated with the collision term; with time_to_teleport 5 s, a learner that stops in front
     of another vehicle... is teleported: truncated."""
-    text = """    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
-    <vehicle id="a" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="S2C C2N"/></vehicle>
-    <vehicle id="b" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="W2C C2E"/></vehicle>"""
-    cfg = unsignalised(routes(text), {"max_agents": 2, "safety": "off", "reward": {"collision": 10.0, "time_loss": 1.0}},
-                       collision_action="remove")
+    cfg = two_on_a_collision_course("S2C C2N", "W2C C2E")
     ad = ms.SumoAdapter(cfg)
     log, metrics = play(ad, 1, lambda t, k, o: 0.0)  # both keep 5 m/s into the junction
     ad.close()
@@ -233,11 +239,7 @@ def check_collision_and_teleport():
             f"metrics {metrics}")
     # A crossing SUMO reports itself (a left turn into the oncoming car): SUMO's collision action
     # removes both and lists them as arrived; they count as collided, not arrived, once.
-    text = """    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
-    <vehicle id="a" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="N2C C2S"/></vehicle>
-    <vehicle id="b" type="cav" depart="1" departPos="150" departSpeed="5"><route edges="S2C C2W"/></vehicle>"""
-    cfg = unsignalised(routes(text), {"max_agents": 2, "safety": "off", "reward": {"collision": 10.0, "time_loss": 1.0}},
-                       collision_action="remove")
+    cfg = two_on_a_collision_course("N2C C2S", "S2C C2W")
     ad = ms.SumoAdapter(cfg)
     log, metrics = play(ad, 1, lambda t, k, o: 0.0)
     ad.close()

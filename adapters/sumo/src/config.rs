@@ -372,10 +372,16 @@ impl Default for Signals {
     }
 }
 
-/// The schema of `signals.reward`: keys are [`RewardTerm`]s (`propertyNames`), each also a
-/// property with the term's description (for editors' completion), values numbers.
+/// The schema of `signals.reward`: keys are [`RewardTerm`]s.
 fn reward_weights_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
-    let terms = RewardTerm::json_schema(generator);
+    weights_schema::<RewardTerm>(generator)
+}
+
+/// The schema of a table of weights keyed by the terms of `T` (a unit-variant enum):
+/// `propertyNames` are `T`'s names, each also a property with the term's description (for
+/// editors' completion), values numbers.
+pub(crate) fn weights_schema<T: JsonSchema>(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    let terms = T::json_schema(generator);
     let properties: serde_json::Map<String, serde_json::Value> = terms
         .get("oneOf")
         .and_then(serde_json::Value::as_array)
@@ -392,7 +398,7 @@ fn reward_weights_schema(generator: &mut schemars::SchemaGenerator) -> schemars:
     schemars::json_schema!({
         "type": "object",
         "properties": properties,
-        "propertyNames": generator.subschema_for::<RewardTerm>(),
+        "propertyNames": generator.subschema_for::<T>(),
         "additionalProperties": { "type": "number" },
     })
 }

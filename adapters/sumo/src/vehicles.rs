@@ -197,26 +197,7 @@ pub enum VehicleRewardTerm {
 
 /// The schema of `vehicles.reward`, as for the signals' weights.
 fn vehicle_reward_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
-    let terms = VehicleRewardTerm::json_schema(generator);
-    let properties: serde_json::Map<String, serde_json::Value> = terms
-        .get("oneOf")
-        .and_then(serde_json::Value::as_array)
-        .into_iter()
-        .flatten()
-        .filter_map(|term| {
-            let mut weight = serde_json::json!({ "type": "number" });
-            if let Some(description) = term.get("description") {
-                weight["description"] = description.clone();
-            }
-            Some((term.get("const")?.as_str()?.to_string(), weight))
-        })
-        .collect();
-    schemars::json_schema!({
-        "type": "object",
-        "properties": properties,
-        "propertyNames": generator.subschema_for::<VehicleRewardTerm>(),
-        "additionalProperties": { "type": "number" },
-    })
+    crate::config::weights_schema::<VehicleRewardTerm>(generator)
 }
 
 impl Vehicles {
