@@ -113,3 +113,30 @@ pub fn python_checks_pass(script: &str, n: usize) {
     let stdout = python_script(script, &[]);
     assert!(stdout.contains(&format!("all {n} checks passed")), "{stdout}");
 }
+
+/// Every message of an MCAP recording as (topic, JSON).
+#[allow(dead_code)]
+pub fn mcap_json(file: &Path) -> Vec<(String, serde_json::Value)> {
+    let bytes = std::fs::read(file).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), serde_json::from_slice(&m.data).unwrap())
+        })
+        .collect()
+}
+
+/// The text labels drawn in a recording's `/scene` entities.
+#[allow(dead_code)]
+pub fn scene_labels(messages: &[(String, serde_json::Value)]) -> std::collections::BTreeSet<String> {
+    let mut labels = std::collections::BTreeSet::new();
+    for (_, v) in messages.iter().filter(|(topic, _)| topic == "/scene") {
+        for e in v["entities"].as_array().unwrap() {
+            for t in e["texts"].as_array().into_iter().flatten() {
+                labels.insert(t["text"].as_str().unwrap().to_string());
+            }
+        }
+    }
+    labels
+}

@@ -82,21 +82,13 @@ fn the_shipped_scenario_trains_evaluates_and_records() {
     let file = tmp.path().join("hw.mcap");
     let report = common::record_one(&run, &file);
     assert!(report.steps >= 1 && report.steps <= 20, "{} steps in a 20 s episode", report.steps);
-    let bytes = std::fs::read(&file).unwrap();
-    let (mut labels, mut terms) = (std::collections::BTreeSet::new(), 0);
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        if m.channel.topic == "/scene" {
-            for e in v["entities"].as_array().unwrap() {
-                for t in e["texts"].as_array().into_iter().flatten() {
-                    labels.insert(t["text"].as_str().unwrap().to_string());
-                }
-            }
-        } else if m.channel.topic.starts_with("/agents/vehicle_") {
-            terms += v["reward_terms"].as_object().map_or(0, |t| t.contains_key("collision_reward") as usize);
-        }
-    }
+    let messages = common::mcap_json(&file);
+    let labels = common::scene_labels(&messages);
+    let terms = messages
+        .iter()
+        .filter(|(topic, _)| topic.starts_with("/agents/vehicle_"))
+        .filter(|(_, v)| v["reward_terms"].as_object().is_some_and(|t| t.contains_key("collision_reward")))
+        .count();
     assert_eq!(labels.into_iter().collect::<Vec<_>>(), ["vehicle_0", "vehicle_1", "vehicle_2"]);
     assert!(terms > 0, "no reward terms on the agents' topics");
     common::python_script("check_recording.py", &[file.as_os_str()]);

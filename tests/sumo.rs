@@ -324,23 +324,18 @@ fn recording_shows_learning_vehicles(run: &Path, dir: &Path) {
     let file = dir.join("vehicles.mcap");
     let report = common::record_one(run, &file);
     assert_eq!(report.steps, 120, "120 s of 1 s actions");
-    let bytes = std::fs::read(&file).unwrap();
-    let (mut labels, mut green, mut other, mut topics, mut with_terms) =
-        (std::collections::BTreeSet::new(), 0, 0, std::collections::BTreeSet::new(), 0);
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        if m.channel.topic == "/scene" {
+    let messages = common::mcap_json(&file);
+    let labels = common::scene_labels(&messages);
+    let (mut green, mut other, mut topics, mut with_terms) = (0, 0, std::collections::BTreeSet::new(), 0);
+    for (topic, v) in &messages {
+        if topic == "/scene" {
             for e in v["entities"].as_array().unwrap() {
-                for t in e["texts"].as_array().into_iter().flatten() {
-                    labels.insert(t["text"].as_str().unwrap().to_string());
-                }
                 for c in e["cubes"].as_array().into_iter().flatten() {
                     let (r, g) = (c["color"]["r"].as_f64().unwrap(), c["color"]["g"].as_f64().unwrap());
                     if g > 0.4 && r < 0.2 { green += 1 } else { other += 1 }
                 }
             }
-        } else if let Some(name) = m.channel.topic.strip_prefix("/agents/") {
+        } else if let Some(name) = topic.strip_prefix("/agents/") {
             topics.insert(name.to_string());
             with_terms += usize::from(v["reward_terms"].as_object().is_some_and(|t| t.contains_key("time_loss")));
         }
