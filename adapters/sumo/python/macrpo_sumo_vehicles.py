@@ -96,7 +96,9 @@ DEFAULTS = {
 
 #: Numbers each observation term adds (neighbours and conflicts per entry).
 _TERM_WIDTH = {"speed": 1, "acceleration": 1, "lane": 3, "route": 2, "junction": 2, "signal": 5}
-_CONFLICT_WIDTH = 5
+_CONFLICT_WIDTH = 7
+#: Seconds that scale the times to a conflict point (a time of 10 s or more reads 1).
+TIME_SCALE = 10.0
 _NEIGHBOUR_WIDTH = 7
 
 
@@ -698,13 +700,7 @@ class Vehicles:
                     d = libsumo.lane.getLength(lane_id) - libsumo.vehicle.getLanePosition(vid)
                 parts.append([min(1.0, max(0.0, d / D)), 1.0 if internal else 0.0])
             elif t == "conflicts":
-                foes = sorted(libsumo.vehicle.getJunctionFoes(vid, D), key=lambda f: f[1])
-                block = np.zeros((self.n_conflicts, _CONFLICT_WIDTH))
-                for i, f in enumerate(foes[:self.n_conflicts]):
-                    foe_speed = res[f[0]][0] if f[0] in res else 0.0
-                    block[i] = [1.0, min(1.0, max(-1.0, f[1] / D)), min(1.0, max(-1.0, f[2] / D)),
-                                1.0 if f[7] else 0.0, min(1.0, foe_speed / allowed)]
-                parts.append(block.ravel())
+                parts.append(self._conflicts(vid, speed, allowed, res))
             elif t == "signal":
                 nxt = libsumo.vehicle.getNextTLS(vid)
                 if nxt and nxt[0][2] <= D:
@@ -717,6 +713,27 @@ class Vehicles:
                 parts.append(self._neighbours(vid, speed, positions))
         vec = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
         return vec.astype(np.float32)
+
+    def _conflicts(self, vid, speed, allowed, res):
+        """The conflict points with foe vehicles that matter most: those this vehicle must yield
+        to first, then by the foe's time to reach the conflict point (a stopped foe last), from
+        SUMO's junction foes (getJunctionFoes: ego and foe distances to the conflict point, who
+        must respond to whom)."""
+        D = self.distance
+        rows = []
+        for f in libsumo.vehicle.getJunctionFoes(vid, D):
+            foe_speed = res[f[0]][0] if f[0] in res else 0.0
+            foe_time = f[2] / foe_speed if foe_speed > HALTING_SPEED and f[2] > 0 else math.inf
+            ego_time = f[1] / speed if speed > HALTING_SPEED and f[1] > 0 else math.inf
+            must_yield = bool(f[7])
+            rows.append((not must_yield, foe_time, f, foe_speed, ego_time, foe_time))
+        rows.sort(key=lambda r: (r[0], r[1]))
+        block = np.zeros((self.n_conflicts, _CONFLICT_WIDTH))
+        for i, (_, _, f, foe_speed, ego_time, foe_time) in enumerate(rows[:self.n_conflicts]):
+            block[i] = [1.0, min(1.0, max(-1.0, f[1] / D)), min(1.0, max(-1.0, f[2] / D)), 1.0 if f[7] else 0.0,
+                        min(1.0, foe_speed / allowed), min(1.0, ego_time / TIME_SCALE),
+                        min(1.0, foe_time / TIME_SCALE)]
+        return block.ravel()
 
     def _neighbours(self, vid, speed, positions):
         ids, xy, heading, speeds = positions

@@ -50,7 +50,8 @@ pub struct Vehicles {
     pub neighbours: usize,
     /// Metres within which a vehicle counts as a neighbour.
     pub neighbour_radius: f64,
-    /// Nearest conflict points with foe vehicles observed (SUMO's junction foes).
+    /// Conflict points with foe vehicles observed (SUMO's junction foes; see the `conflicts`
+    /// term for their order).
     pub conflicts: usize,
     /// Reward terms and their weights; each term is logged on its own in evaluation.
     #[schemars(schema_with = "vehicle_reward_schema")]
@@ -159,9 +160,10 @@ pub enum VehicleObservationTerm {
     Route,
     /// Distance to the next junction / `observe_distance`, inside a junction (0/1) (2).
     Junction,
-    /// Per conflict point (nearest first, `conflicts` of them): present, own distance, the foe's
+    /// Per conflict point with a foe vehicle (`conflicts` of them: those this vehicle must yield
+    /// to first, then by the foe's time to reach the point): present, own distance, the foe's
     /// distance (both / `observe_distance`), whether this vehicle must yield, the foe's speed /
-    /// the allowed speed (5 each).
+    /// the allowed speed, own and the foe's time to the point / 10 s (1 when stopped) (7 each).
     Conflicts,
     /// The next signal within `observe_distance`: present, distance, red, yellow, green (5).
     Signal,
