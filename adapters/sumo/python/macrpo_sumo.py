@@ -525,7 +525,7 @@ class SumoAdapter:
         self._hooks_cfg = _merge(DEFAULTS["hooks"], cfg["hooks"], "hooks")
         self._check_parameters(cfg["parameters"] or {})
         self._check_simulation()
-        veh = vehicles_mod.Vehicles(cfg["vehicles"], self.step_length, self._sim["collision_action"])
+        veh = vehicles_mod.Vehicles(cfg["vehicles"], self.step_length)
         self._veh = veh if veh.max_agents > 0 else None
         self._check_signals_cfg()
         self._check_demand_cfg()
@@ -1688,7 +1688,6 @@ class SumoAdapter:
         delays, waits, travel = [], [], []
         time_loss = {}  # window vid -> time loss (s), at arrival or now
         arrived = departed = 0
-        removed = self._veh.removed if self._veh is not None else {}
         for v, rec in self._trips.items():
             departed += 1
             if len(rec) >= 5:
@@ -1702,8 +1701,8 @@ class SumoAdapter:
                 try:
                     tl = libsumo.vehicle.getTimeLoss(v)
                     wt = libsumo.vehicle.getAccumulatedWaitingTime(v)
-                except libsumo.TraCIException:  # removed without arriving: its loss until then
-                    tl, wt = removed.get(v, 0.0), 0.0
+                except libsumo.TraCIException:  # removed without arriving (a hook)
+                    tl, wt = 0.0, 0.0
                 delays.append(tl + rec[1])
                 waits.append(wt)
                 time_loss[v] = tl

@@ -46,8 +46,10 @@ Choices where the issue is silent:
   position and angle) overlaps another vehicle's at any of four instants between the last
   step and this one (positions and headings interpolated linearly; at this step only for a
   vehicle that just departed): that is a collision too,
-  counted once per pair, and with `collision_action` `teleport` or `remove` both vehicles are
-  removed (they would otherwise drive through each other).
+  counted once per pair. The vehicles stay on the road whatever `collision_action` says (the
+  learner handed back to SUMO's driver): removing a vehicle inside a junction through libsumo
+  (`vehicle.remove`) made SUMO 1.28 crash in its next step, a segmentation fault reproduced in
+  the 123rd episode of a random-action loop, twice; SUMO's own collision removal does not.
 - Reward terms are per action interval and signed so that more is better (minus time loss,
   minus jerk, ...); their weights multiply them. Arrival and collision are +1 / -1 once.
 - Time loss (SUMO's getTimeLoss: time lost below the vehicle's ideal speed) excludes the
@@ -162,9 +164,8 @@ class _Life:
 class Vehicles:
     """The learning vehicles of one SUMO simulation (see the module doc)."""
 
-    def __init__(self, cfg, step_length, collision_action="teleport"):
+    def __init__(self, cfg, step_length):
         e = _errors()
-        self.remove_on_overlap = collision_action in ("teleport", "remove")
         self._e = e
         v = e._merge(DEFAULTS, cfg, "vehicles")
         sel = e._merge(DEFAULTS["select"], v["select"], "vehicles.select")
@@ -277,7 +278,6 @@ class Vehicles:
         self._jerk = {"learning": [0.0, 0], "human": [0.0, 0]}
         self._collisions_with_learner = 0
         self._sumo_pairs = set()                     # vehicle pairs SUMO reported colliding
-        self.removed = {}                            # vid -> time loss (s) when the box check removed it
         self.last_step = False                       # the adapter sets it for the episode's last env step
         self._shown = [[] for _ in range(self.max_agents)]
         self._episode = True
@@ -380,7 +380,6 @@ class Vehicles:
             life = by_vid.get(vid)
             if life is not None and not life.end:
                 self._end(life, TRUNCATED, "teleported")
-        self.overlaps_removed = False
         self._cached_positions = None
         if by_vid:
             self._box_collisions(res)
@@ -485,15 +484,9 @@ class Vehicles:
                     if hit is not None and not hit.end:
                         self._term(hit, "collision", -1.0)
                         self._end(hit, TERMINATED, "collision")
-                if self.remove_on_overlap:
-                    self.overlaps_removed = True
-                    for v in pair:
-                        try:
-                            self.removed[v] = libsumo.vehicle.getTimeLoss(v)
-                            libsumo.vehicle.remove(v)
-                        except libsumo.TraCIException:
-                            pass
-                        res.pop(v, None)  # gone: the adapter's lane statistics skip it
+                # The two stay on the road (SUMO's driver takes the learner back): removing a
+                # vehicle inside a junction through libsumo made SUMO 1.28 crash in its next
+                # step (a segmentation fault, reproduced; SUMO's own collision removal does not).
                 break
 
     # -- actions -------------------------------------------------------------------------------
@@ -553,7 +546,7 @@ class Vehicles:
         if "neighbours" in self.obs_terms:
             cached = getattr(self, "_cached_positions", None)
             # The box check read them after the last SUMO step, unless a vehicle was removed since.
-            positions = cached[1] if cached is not None and cached[0] is res and not self.overlaps_removed else \
+            positions = cached[1] if cached is not None and cached[0] is res else \
                 self._positions(res)
         out = []
         self._shown = [[] for _ in self.lives]
@@ -579,7 +572,6 @@ class Vehicles:
                 self._end(life, TRUNCATED, "horizon")
             if life.end and life.tl_end is not None:
                 tl, dist = life.tl_end, life.dist_end
-                alive = alive and life.vid not in self.removed
             else:
                 try:
                     tl = libsumo.vehicle.getTimeLoss(life.vid)
