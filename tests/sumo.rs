@@ -274,7 +274,7 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
 /// the last step, rewards as their weighted terms, config errors naming their field.
 #[test]
 fn vehicle_checks_pass() {
-    common::python_checks_pass("sumo_vehicle_checks.py", 8);
+    common::python_checks_pass("sumo_vehicle_checks.py", 9);
 }
 
 /// Each shipped scenario with learning vehicles trains two short iterations, evaluates and

@@ -262,6 +262,56 @@ def check_collision_and_teleport():
     return f"collision: both terminated at step {ends and log and ends[0][0]}; teleport: truncated"
 
 
+def check_shield():
+    """The shield (`safety = "shield"`): a learner turning left from the minor road that always
+    accelerates meets the oncoming minor car it must yield to. Without the shield (`junction`)
+    the two collide; with it the learner is stopped at the line, the steps are counted and
+    penalised, the foe crosses first, and the learner then turns and arrives. SUMO's own
+    getJunctionFoes of the learner does not list this foe (only the foe's list has the learner),
+    so the check fails unless the shield reads both sides. A learner alone is never shielded
+    and drives exactly as without the shield."""
+    def run(safety, with_foe=True):
+        foe = ('    <vehicle id="h" type="human" depart="1" departPos="120" departSpeed="8">'
+               '<route edges="E2C C2W"/></vehicle>') if with_foe else ""
+        text = f"""    <vType id="cav" sigma="0" speedFactor="1" speedDev="0"/>
+    <vType id="human" sigma="0" speedFactor="1" speedDev="0"/>
+    <vehicle id="a" type="cav" depart="1" departPos="120" departSpeed="8"><route edges="W2C C2N"/></vehicle>
+{foe}"""
+        reward = {"collision": 10.0, "time_loss": 1.0}
+        if safety == "shield":
+            reward["shield"] = 1.0
+        cfg = unsignalised(routes(text), {"max_agents": 1, "select": {"types": ["cav"]}, "action": "discrete",
+                                          "safety": safety, "reward": reward}, collision_action="warn")
+        ad = ms.SumoAdapter(cfg)
+        lanes = []
+        ad.sumo_step_listener = lambda a: lanes.append(
+            {v: libsumo.vehicle.getRoadID(v) for v in ("a", "h") if v in libsumo.vehicle.getIDList()})
+        log, metrics = play(ad, 1, lambda t, k, o: 1.0)  # accelerate, always
+        ad.close()
+        return log, metrics, lanes
+
+    _, m, _ = run("junction")
+    require(m["vehicle_collisions"] == 1, f"without the shield they should collide: {m}")
+    log, m, lanes = run("shield")
+    require(m["vehicle_collisions"] == 0 and m["box_collisions"] == 0 and m["collisions"] == 0, f"collided: {m}")
+    require(m["vehicle_arrival_rate"] == 1.0, f"the learner did not arrive: {m}")
+    require(m["shield_steps"] >= 1, f"the shield never acted: {m}")
+    require(m["reward_vehicle_shield"] <= -1.0, f"the shield term is missing: {m}")
+    # The foe leaves the junction before the learner enters it.
+    a_in = next(k for k, d in enumerate(lanes) if d.get("a", "W2C") not in ("W2C",))
+    h_in = next(k for k, d in enumerate(lanes) if "h" in d)
+    h_out = next(k for k, d in enumerate(lanes) if k > h_in and d.get("h") in ("C2W", None))
+    require(h_out <= a_in, f"the learner entered at step {a_in}, before the foe left at {h_out}")
+    stopped = min(r[1] for _, out in log for r in out if r[0] & ACTIVE)
+    _, alone_junction, _ = run("junction", with_foe=False)
+    _, alone_shield, _ = run("shield", with_foe=False)
+    require(alone_shield["shield_steps"] == 0, f"shielded with nobody to yield to: {alone_shield}")
+    require(alone_shield["learning_time_loss_s"] == alone_junction["learning_time_loss_s"],
+            f"alone, the shield changed the drive: {alone_shield} against {alone_junction}")
+    return (f"junction: 1 collision; shield: 0, {m['shield_steps']:.0f} steps shielded, entered at step "
+            f"{a_in} after the foe left at {h_out} (lowest step reward {stopped:.2f}); alone: unshielded")
+
+
 def check_no_join_in_the_last_step():
     """A picked vehicle that departs in the episode's last step does not join (it could not act
     before the end): at the end nobody is left active."""
@@ -331,6 +381,8 @@ def check_errors():
         ({"max_agents": 1, "action_interval": 1.5}, "vehicles.action_interval"),
         ({"max_agents": 1, "select": {"type": ["cav"]}}, "vehicles.select.type"),
         ({"max_agents": 1, "colour": 1}, "vehicles.colour"),
+        ({"max_agents": 1, "safety": "shield", "shield_gap": -1.0}, "vehicles.shield_gap"),
+        ({"max_agents": 1, "reward": {"shield": 1.0}}, "vehicles.reward.shield"),
     ]
     for vehicles, field in cases:
         cfg = dict(base, vehicles=vehicles)

@@ -32,6 +32,19 @@ Actions, each for one action interval (a multiple of the step length):
   `safety = "off"` (speed mode 32) turns
   every check off, right of way inside the junction included: the policy's speed is the
   vehicle's, and collisions are the policy's.
+  `safety = "shield"` is `junction` with a safety layer of the adapter's own on the entry (a
+  shield, as in safe RL): the policy drives, and the shield changes its speed only where the
+  entry would be unsafe. Before each step it asks whether, at the speed the action asks for,
+  the vehicle could still stop before the junction after the step (braking at its type's
+  `decel`). If it could not (the vehicle would commit to entering), every foe it must yield to
+  (SUMO's junction foes, seen from both sides) must reach their conflict point at least
+  `shield_gap` seconds after the vehicle has left it, counting the foe accelerating at 2.6 m/s^2
+  to its allowed speed and the vehicle at the accelerate action (`discrete_accel`, or
+  `max_accel` when continuous) from the asked speed, over its exit distance plus its length. If
+  one would not, the speed becomes the fastest from which it can still stop at the line. Once
+  it has entered, the shield keeps it accelerating at least at that rate until it is through
+  (never above SUMO's safe speed to the vehicle ahead). A step whose speed the shield changed
+  is counted (metric `shield_steps`) and may be penalised (reward term `shield`).
 - `control = "sumo"` (the `sumo-driver` baseline): the picked vehicles are agents as usual
   (observed, rewarded, measured) but SUMO's own driver model drives them; actions are ignored.
 
@@ -68,9 +81,9 @@ ACTIVE, TERMINATED, TRUNCATED, JOINED = 1, 2, 4, 8
 
 OBS_TERMS = ("speed", "acceleration", "lane", "route", "junction", "conflicts", "signal", "neighbours")
 REWARD_TERMS = ("progress", "time_loss", "arrival", "collision", "emergency_braking", "jerk", "acceleration",
-                "waiting", "lane_keeping")
+                "waiting", "lane_keeping", "shield")
 ACTIONS = ("continuous", "discrete")
-SAFETY = {"sumo": 31, "junction": 23, "off": 32}
+SAFETY = {"sumo": 31, "shield": 23, "junction": 23, "off": 32}
 VEHICLE_CONTROLS = ("agents", "sumo")
 HALTING_SPEED = 0.1
 EMERGENCY_MARGIN = 1e-3
@@ -88,6 +101,7 @@ DEFAULTS = {
     "discrete_decel": 3.0,
     "lane_change": False,
     "safety": "sumo",
+    "shield_gap": 1.0,
     "observation": list(OBS_TERMS),
     "observe_distance": 100.0,
     "neighbours": 4,
@@ -109,6 +123,22 @@ def pick_hash(seed, vid):
     independent across seeds and ids: a vehicle learns when it is below `share`."""
     digest = hashlib.blake2b(f"{seed}:{vid}".encode(), digest_size=8).digest()
     return int.from_bytes(digest, "little") / 2.0**64
+
+
+#: The acceleration (m/s^2) the shield assumes of a foe that approaches (SUMO's default 2.6).
+_FOE_ACCEL = 2.6
+
+
+def _time_to_cover(dist, v, accel, v_max):
+    """Seconds to drive `dist` m from speed `v`, accelerating at `accel` up to `v_max`."""
+    if dist <= 0.0:
+        return 0.0
+    v = min(v, v_max)
+    t_max = (v_max - v) / accel          # until the top speed
+    d_max = v * t_max + 0.5 * accel * t_max * t_max
+    if dist <= d_max:
+        return (-v + math.sqrt(v * v + 2.0 * accel * dist)) / accel
+    return t_max + (dist - d_max) / v_max
 
 
 def _errors():
@@ -135,7 +165,7 @@ class _Life:
     """One learning vehicle's time as an agent."""
 
     __slots__ = ("vid", "slot", "start", "acted", "end", "reason", "terms", "sums", "tl_mark", "dist_mark",
-                 "last_obs", "last_mask", "shown", "accel", "tl_end", "dist_end", "jerk_sum", "jerk_n", "route_length", "max_speed", "decel")
+                 "last_obs", "last_mask", "shown", "accel", "tl_end", "dist_end", "jerk_sum", "jerk_n", "route_length", "max_speed", "decel", "shielded", "committed")
 
     def __init__(self, vid, slot, now):
         self.vid = vid
@@ -159,6 +189,8 @@ class _Life:
         self.route_length = 1.0
         self.max_speed = 13.9
         self.decel = 4.5
+        self.shielded = False       # the shield changed its speed in this interval
+        self.committed = ""         # the lane from which the shield let it enter the junction
 
 
 class Vehicles:
@@ -202,6 +234,12 @@ class Vehicles:
         if v["safety"] not in SAFETY:
             raise e.SumoConfigError(f"vehicles.safety: `{v['safety']}` is not one of {', '.join(SAFETY)}")
         self.speed_mode = SAFETY[v["safety"]]
+        self.shield = v["safety"] == "shield"
+        self.shield_gap = e._number(v["shield_gap"], "vehicles.shield_gap")
+        # The acceleration the shield counts on for clearing a junction, and then enforces.
+        self.shield_accel = self.discrete_accel if self.discrete else self.max_accel
+        if self.shield_gap < 0.0:
+            raise e.SumoConfigError(f"vehicles.shield_gap: must be >= 0 s, got {self.shield_gap:g}")
         obs = list(v["observation"])
         for t in obs:
             if t not in OBS_TERMS:
@@ -225,6 +263,8 @@ class Vehicles:
             if t not in REWARD_TERMS:
                 raise e.SumoConfigError(f"vehicles.reward: unknown term `{t}` (terms: {', '.join(REWARD_TERMS)})")
             self.weights[t] = e._number(w, f"vehicles.reward.{t}")
+        if "shield" in self.weights and not self.shield:
+            raise e.SumoConfigError("vehicles.reward.shield: needs vehicles.safety = \"shield\"")
         width = 0
         for t in obs:
             width += {"conflicts": _CONFLICT_WIDTH * self.n_conflicts,
@@ -274,6 +314,7 @@ class Vehicles:
         self._freed = set()                          # slots freed in the current env step
         self.unslotted = 0
         self.picked = 0
+        self.shield_steps = 0                        # learner steps whose speed the shield changed
         self._accel_prev = {}                        # vid -> last per-step acceleration (m/s^2)
         self._jerk = {"learning": [0.0, 0], "human": [0.0, 0]}
         self._collisions_with_learner = 0
@@ -356,7 +397,84 @@ class Vehicles:
             r = res.get(life.vid)
             if r is None or not r[1]:
                 continue
-            set_speed(life.vid, min(max(0.0, r[0] + life.accel * dt), allowed(life.vid)))
+            speed = min(max(0.0, r[0] + life.accel * dt), allowed(life.vid))
+            if self.shield:
+                life.shielded = False
+                speed = self._shielded(life, r[0], speed, res)
+                if life.shielded:
+                    self.shield_steps += 1
+                    if "shield" in self.weights:
+                        life.terms["shield"] = -1.0  # at most once per interval
+            set_speed(life.vid, speed)
+
+    def _shielded(self, life, v, v_next, res):
+        """The shield (`safety = "shield"`, see the module doc): the speed for this step."""
+        vid = life.vid
+        lane = libsumo.vehicle.getLaneID(vid)
+        dt = self.step_length
+        # Having entered on the shield's word, it clears the junction at least as fast as the
+        # shield counted on (never faster than SUMO's safe speed to the vehicle ahead).
+        floor = min(v + self.shield_accel * dt, libsumo.vehicle.getAllowedSpeed(vid))
+        if not lane or lane.startswith(":"):
+            if life.committed and v_next < floor:
+                life.shielded = True
+                return floor
+            return v_next
+        d = libsumo.lane.getLength(lane) - libsumo.vehicle.getLanePosition(vid)
+        b = life.decel
+        # The fastest speed for this step after which it can still stop before the line:
+        # v dt + v^2 / 2b <= d.
+        v_stop = b * (-dt + math.sqrt(dt * dt + 2.0 * max(0.0, d) / b))
+        if v_next <= v_stop:
+            life.committed = ""
+            return v_next  # it can still stop after this step: nothing decided yet
+        foes = [(f[0], f[2], f[3]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
+        length = libsumo.vehicle.getLength(vid)
+        ego_max = max(v_next, libsumo.vehicle.getAllowedSpeed(vid))
+        for foe, foe_dist, exit_dist in foes:
+            if foe_dist <= 0.0:
+                break  # the foe is in the conflict area now
+            foe_v = res[foe][0] if foe in res else 0.0
+            t_foe = _time_to_cover(foe_dist, foe_v, _FOE_ACCEL, max(foe_v, libsumo.vehicle.getAllowedSpeed(foe)))
+            t_ego = _time_to_cover(max(0.0, exit_dist) + length, v_next, self.shield_accel, ego_max)
+            if t_foe < t_ego + self.shield_gap:
+                break
+        else:
+            life.committed = lane if foes else ""
+            return v_next  # nobody to yield to comes within the gap: it may enter
+        life.shielded = True
+        if v * v / (2.0 * b) > d + 0.5:
+            life.committed = lane  # too late to stop: through as fast as it may
+            return max(v_next, floor)
+        life.committed = ""
+        return min(v_next, v_stop)
+
+    def _junction_foes(self, vid, res):
+        """SUMO's junction foes of vehicle `vid` (getJunctionFoes rows: foe id, own and the foe's
+        distance to the conflict point, own and the foe's distance to leave the conflict area,
+        own and the foe's lane, whether it must yield, whether the foe must), seen from both
+        sides: a vehicle's own list can miss a foe whose list has it (a left turn from the minor
+        road did not list the oncoming minor car it yields to; SUMO 1.28, measured), so the
+        rows of every vehicle on the road are gathered once per step and mirrored."""
+        table = getattr(self, "_foe_table", None)
+        if table is None or table[0] is not res:
+            rows = {}
+            get = libsumo.vehicle.getJunctionFoes
+            D = self.distance
+            for v, r in res.items():
+                if not r[1]:
+                    continue
+                try:
+                    found = get(v, D)
+                except libsumo.TraCIException:
+                    continue
+                for f in found:
+                    rows.setdefault(v, {})[(f[0], f[5], f[6])] = tuple(f)
+                    rows.setdefault(f[0], {}).setdefault((v, f[6], f[5]),
+                                                         (v, f[2], f[1], f[4], f[3], f[6], f[5], f[8], f[7]))
+            table = (res, {v: list(m.values()) for v, m in rows.items()})
+            self._foe_table = table
+        return table[1].get(vid, [])
 
     def after_sumo_step(self, prev, res, arrived, teleported, collisions):
         """Ends the lives SUMO ended in this step and accumulates the per-step terms and jerk."""
@@ -713,7 +831,7 @@ class Vehicles:
         must respond to whom)."""
         D = self.distance
         rows = []
-        for f in libsumo.vehicle.getJunctionFoes(vid, D):
+        for f in self._junction_foes(vid, res):
             foe_speed = res[f[0]][0] if f[0] in res else 0.0
             foe_time = f[2] / foe_speed if foe_speed > HALTING_SPEED and f[2] > 0 else math.inf
             ego_time = f[1] / speed if speed > HALTING_SPEED and f[1] > 0 else math.inf
@@ -780,6 +898,8 @@ class Vehicles:
             "human_jerk": jh[0] / jh[1] if jh[1] else nan,
             "unslotted": float(self.unslotted),
         }
+        if self.shield:
+            m["shield_steps"] = float(self.shield_steps)
         for t in self.weights:
             m[f"reward_vehicle_{t}"] = float(np.mean([l.sums.get(t, 0.0) for l in lives])) if lives else nan
         return m

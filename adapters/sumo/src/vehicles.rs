@@ -42,6 +42,10 @@ pub struct Vehicles {
     pub lane_change: bool,
     /// SUMO's checks on the speed an action asks for.
     pub safety: Safety,
+    /// With `safety = "shield"`: seconds by which a vehicle must have left a conflict point
+    /// before a foe it must yield to can reach it (the foe counted as accelerating), or it is
+    /// stopped before the junction.
+    pub shield_gap: f64,
     /// What each vehicle observes, concatenated in this order.
     pub observation: Vec<VehicleObservationTerm>,
     /// Metres ahead within which the junction, its conflict points and a signal are seen.
@@ -74,6 +78,7 @@ impl Default for Vehicles {
             discrete_decel: 3.0,
             lane_change: false,
             safety: Safety::Sumo,
+            shield_gap: 1.0,
             observation: vec![
                 O::Speed,
                 O::Acceleration,
@@ -143,6 +148,11 @@ pub enum Safety {
     Junction,
     /// No check at all (speed mode 32): the policy's speed is the vehicle's.
     Off,
+    /// `junction` with the adapter's shield on the entry: the policy decides when to enter,
+    /// but a speed that would commit the vehicle to entering while a foe it must yield to comes
+    /// within `shield_gap` of it at their conflict point is lowered to one that stops at the
+    /// line; once in, it clears the junction at no less than the accelerate action.
+    Shield,
 }
 
 /// An observation term of a vehicle (normalised numbers).
@@ -195,6 +205,8 @@ pub enum VehicleRewardTerm {
     Waiting,
     /// Minus the lane changes it needs to follow its route.
     LaneKeeping,
+    /// -1 when the shield (`safety = "shield"`) changed its speed in the interval.
+    Shield,
 }
 
 /// The schema of `vehicles.reward`, as for the signals' weights.
@@ -231,6 +243,12 @@ impl Vehicles {
             if !(v.is_finite() && v > 0.0) {
                 return Err(FieldError::new(field, format!("must be > 0, got {v}")));
             }
+        }
+        if !(self.shield_gap.is_finite() && self.shield_gap >= 0.0) {
+            return Err(FieldError::new("shield_gap", format!("must be >= 0 s, got {}", self.shield_gap)));
+        }
+        if self.reward.contains_key(&VehicleRewardTerm::Shield) && self.safety != Safety::Shield {
+            return Err(FieldError::new("reward.shield", "needs safety = \"shield\""));
         }
         for (field, n) in [("neighbours", self.neighbours), ("conflicts", self.conflicts)] {
             if n == 0 || n > 64 {
@@ -298,6 +316,10 @@ mod tests {
         assert_eq!(field(Vehicles { max_decel: -1.0, ..on() }), "max_decel");
         assert_eq!(field(Vehicles { neighbours: 0, ..on() }), "neighbours");
         assert_eq!(field(Vehicles { lane_change: true, ..on() }), "lane_change");
+        assert_eq!(field(Vehicles { shield_gap: -0.5, ..on() }), "shield_gap");
+        let shield_term = BTreeMap::from([(VehicleRewardTerm::Shield, 1.0)]);
+        assert_eq!(field(Vehicles { reward: shield_term.clone(), ..on() }), "reward.shield");
+        assert_eq!(Vehicles { reward: shield_term, safety: Safety::Shield, ..on() }.validate(), Ok(()));
         assert_eq!(field(Vehicles { observation: vec![], ..on() }), "observation");
         assert_eq!(field(Vehicles { reward: BTreeMap::new(), ..on() }), "reward");
         let nan = Vehicles { reward: BTreeMap::from([(VehicleRewardTerm::Jerk, f64::NAN)]), ..on() };
