@@ -40,7 +40,8 @@ Actions, each for one action interval (a multiple of the step length):
   (SUMO's junction foes, seen from both sides) must reach their conflict point at least
   `shield_gap` seconds after the vehicle has left it, counting the foe accelerating at 2.6 m/s^2
   to its allowed speed and the vehicle at the accelerate action (`discrete_accel`, or
-  `max_accel` when continuous) from the asked speed, over its exit distance plus its length. If
+  `max_accel` when continuous) from the asked speed, over its exit distance plus its length,
+  never faster than the junction's internal lanes allow (turns are slower than the road). If
   one would not, the speed becomes the fastest from which it can still stop at the line. Once
   it has entered, the shield keeps it accelerating at least at that rate until it is through
   (never above SUMO's safe speed to the vehicle ahead). A step whose speed the shield changed
@@ -428,15 +429,21 @@ class Vehicles:
         if v_next <= v_stop:
             life.committed = ""
             return v_next  # it can still stop after this step: nothing decided yet
-        foes = [(f[0], f[2], f[3]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
+        foes = [(f[0], f[2], f[3], f[5]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
         length = libsumo.vehicle.getLength(vid)
-        ego_max = max(v_next, libsumo.vehicle.getAllowedSpeed(vid))
-        for foe, foe_dist, exit_dist in foes:
+        # Through the junction no faster than its internal lanes allow (a turn is slower than
+        # the road: 8 m/s for the left turns of the shipped junction, against 13.9).
+        factor = libsumo.vehicle.getSpeedFactor(vid)
+        links = libsumo.vehicle.getNextLinks(vid)
+        via = libsumo.lane.getMaxSpeed(links[0][4]) * factor if links and links[0][4] else math.inf
+        ego_top = max(v_next, libsumo.vehicle.getAllowedSpeed(vid))
+        for foe, foe_dist, exit_dist, ego_lane in foes:
             if foe_dist <= 0.0:
                 break  # the foe is in the conflict area now
             foe_v = res[foe][0] if foe in res else 0.0
             t_foe = _time_to_cover(foe_dist, foe_v, _FOE_ACCEL, max(foe_v, libsumo.vehicle.getAllowedSpeed(foe)))
-            t_ego = _time_to_cover(max(0.0, exit_dist) + length, v_next, self.shield_accel, ego_max)
+            top = min(ego_top, via, libsumo.lane.getMaxSpeed(ego_lane) * factor if ego_lane else math.inf)
+            t_ego = _time_to_cover(max(0.0, exit_dist) + length, min(v_next, top), self.shield_accel, top)
             if t_foe < t_ego + self.shield_gap:
                 break
         else:
