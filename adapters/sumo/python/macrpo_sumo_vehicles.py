@@ -42,9 +42,11 @@ Actions, each for one action interval (a multiple of the step length):
   to its allowed speed and the vehicle at the accelerate action (`discrete_accel`, or
   `max_accel` when continuous) from the asked speed, over its exit distance plus its length,
   never faster than the junction's internal lanes allow (turns are slower than the road). If
-  one would not, the speed becomes the fastest from which it can still stop at the line. Once
-  it has entered, the shield keeps it accelerating at least at that rate until it is through
-  (never above SUMO's safe speed to the vehicle ahead). A step whose speed the shield changed
+  one would not, the speed becomes the fastest from which it can still stop at the line. Inside
+  the junction the same holds at the point where a turn waits for oncoming traffic (SUMO's
+  internal junction), for the conflicts past it. Once it has entered on the shield's word, the
+  shield keeps it accelerating at least at that rate until it is through (never above SUMO's
+  safe speed to the vehicle ahead). A step whose speed the shield changed
   is counted (metric `shield_steps`) and may be penalised (reward term `shield`).
 - `control = "sumo"` (the `sumo-driver` baseline): the picked vehicles are agents as usual
   (observed, rewarded, measured) but SUMO's own driver model drives them; actions are ignored.
@@ -412,24 +414,33 @@ class Vehicles:
         """The shield (`safety = "shield"`, see the module doc): the speed for this step."""
         vid = life.vid
         lane = libsumo.vehicle.getLaneID(vid)
+        if not lane:
+            return v_next
         dt = self.step_length
+        inside = lane.startswith(":")
         # Having entered on the shield's word, it clears the junction at least as fast as the
         # shield counted on (never faster than SUMO's safe speed to the vehicle ahead).
         floor = min(v + self.shield_accel * dt, libsumo.vehicle.getAllowedSpeed(vid))
-        if not lane or lane.startswith(":"):
-            if life.committed and v_next < floor:
-                life.shielded = True
-                return floor
-            return v_next
+        # The end of this lane: the stop line, or inside the junction the point where a turn
+        # waits for oncoming traffic (SUMO's internal junction), if it has one.
         d = libsumo.lane.getLength(lane) - libsumo.vehicle.getLanePosition(vid)
+        foes = [(f[0], f[1], f[2], f[3], f[5]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
+        if inside:
+            # Only the conflicts past this lane's end can still be avoided by stopping there.
+            foes = [f for f in foes if f[1] > d]
+            if not foes:
+                if life.committed and v_next < floor:
+                    life.shielded = True
+                    return floor
+                return v_next
         b = life.decel
-        # The fastest speed for this step after which it can still stop before the line:
+        # The fastest speed for this step after which it can still stop at the lane's end:
         # v dt + v^2 / 2b <= d.
         v_stop = b * (-dt + math.sqrt(dt * dt + 2.0 * max(0.0, d) / b))
         if v_next <= v_stop:
-            life.committed = ""
+            if not inside:
+                life.committed = ""
             return v_next  # it can still stop after this step: nothing decided yet
-        foes = [(f[0], f[2], f[3], f[5]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
         length = libsumo.vehicle.getLength(vid)
         # Through the junction no faster than its internal lanes allow (a turn is slower than
         # the road: 8 m/s for the left turns of the shipped junction, against 13.9).
@@ -437,7 +448,7 @@ class Vehicles:
         links = libsumo.vehicle.getNextLinks(vid)
         via = libsumo.lane.getMaxSpeed(links[0][4]) * factor if links and links[0][4] else math.inf
         ego_top = max(v_next, libsumo.vehicle.getAllowedSpeed(vid))
-        for foe, foe_dist, exit_dist, ego_lane in foes:
+        for foe, _, foe_dist, exit_dist, ego_lane in foes:
             if foe_dist <= 0.0:
                 break  # the foe is in the conflict area now
             foe_v = res[foe][0] if foe in res else 0.0
@@ -447,8 +458,11 @@ class Vehicles:
             if t_foe < t_ego + self.shield_gap:
                 break
         else:
-            life.committed = lane if foes else ""
-            return v_next  # nobody to yield to comes within the gap: it may enter
+            if foes:
+                life.committed = lane
+            elif not inside:
+                life.committed = ""
+            return v_next  # nobody to yield to comes within the gap: it may go on
         life.shielded = True
         if v * v / (2.0 * b) > d + 0.5:
             life.committed = lane  # too late to stop: through as fast as it may
