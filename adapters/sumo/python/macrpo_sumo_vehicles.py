@@ -37,7 +37,8 @@ Actions, each for one action interval (a multiple of the step length):
   entry would be unsafe. Before each step it asks whether, at the speed the action asks for,
   the vehicle could still stop before the junction after the step (braking at its type's
   `decel`). If it could not (the vehicle would commit to entering), every foe it must yield to
-  (SUMO's junction foes, seen from both sides) must reach their conflict point at least
+  (SUMO's junction foes, seen from both sides, less those before a red light they can still
+  stop at) must reach their conflict point at least
   `shield_gap` seconds after the vehicle has left it, counting the foe accelerating at 2.6 m/s^2
   to its allowed speed and the vehicle at the accelerate action (`discrete_accel`, or
   `max_accel` when continuous) from the asked speed, over its exit distance plus its length,
@@ -424,7 +425,8 @@ class Vehicles:
         # The end of this lane: the stop line, or inside the junction the point where a turn
         # waits for oncoming traffic (SUMO's internal junction), if it has one.
         d = libsumo.lane.getLength(lane) - libsumo.vehicle.getLanePosition(vid)
-        foes = [(f[0], f[1], f[2], f[3], f[5]) for f in self._junction_foes(vid, res) if f[7] and f[4] > 0.0]
+        foes = [(f[0], f[1], f[2], f[3], f[5]) for f in self._junction_foes(vid, res)
+                if f[7] and f[4] > 0.0 and not self._stops_at_red(f[0], res)]
         if inside:
             # Only the conflicts past this lane's end can still be avoided by stopping there.
             foes = [f for f in foes if f[1] > d]
@@ -469,6 +471,20 @@ class Vehicles:
             return max(v_next, floor)
         life.committed = ""
         return min(v_next, v_stop)
+
+    def _stops_at_red(self, vid, res):
+        """Whether vehicle `vid` is before a red light it can still stop at (braking at 9 m/s^2,
+        SUMO's default emergency deceleration): getJunctionFoes' "must yield" is the junction's
+        static rule and takes no account of the signals, so without this a vehicle on green would
+        yield to foes waiting at red."""
+        lane = res[vid][1] if vid in res else ""
+        if not lane or lane.startswith(":"):
+            return False
+        links = libsumo.vehicle.getNextLinks(vid)
+        if not links or links[0][5] != "r":
+            return False
+        v = res[vid][0]
+        return v * v / (2.0 * 9.0) < libsumo.lane.getLength(lane) - libsumo.vehicle.getLanePosition(vid)
 
     def _junction_foes(self, vid, res):
         """SUMO's junction foes of vehicle `vid` (getJunctionFoes rows: foe id, own and the foe's
