@@ -558,6 +558,12 @@ fn sumo_vehicles_conform() {
             "env.sumo.simulation.warmup=0",
             "env.sumo.simulation.horizon=150",
             "env.sumo.vehicles.max_agents=3",
+            // Under the shipped shield, random actions keep the three slots busy for all 150 s
+            // (the shield holds them at the line), so no step would have nobody on the road;
+            // the trait's idle steps are what this test checks, and the shield has its own
+            // check (tests/python/sumo_vehicle_checks.py, `shield`).
+            "env.sumo.vehicles.reward={time_loss = 1.0, arrival = 1.0, collision = 100.0}",
+            "env.sumo.vehicles.safety=\"junction\"",
             "run.envs=1",
             "run.eval_episodes=0",
         ],
