@@ -15,6 +15,12 @@ pub struct LeftTurnRewards {
     pub goal: f64,
     /// Once, on a collision (subtracted).
     pub collision: f64,
+    /// Once, when a car's episode ends without reaching its goal for any reason but the time
+    /// limit: a collision (on top of `collision`), spinning, a skipped waypoint, falling
+    /// back, or a lane violation while `end_on_lane_violation` is on (subtracted). 0 in
+    /// DeepDrive-Zero and the paper, where those ends cost nothing but the reward not earned,
+    /// so a policy that finds driving costly can end its episode for free.
+    pub fail: f64,
     /// Per g of acceleration above `gforce_threshold` (subtracted, per step).
     pub gforce: f64,
     /// g-forces at or below this are free (g).
@@ -40,6 +46,7 @@ impl Default for LeftTurnRewards {
             progress: 0.5,
             goal: 1.0,
             collision: 4.0,
+            fail: 0.0,
             gforce: 6e-6,
             gforce_threshold: 0.05,
             jerk: 3.3e-6,
@@ -155,6 +162,7 @@ impl LeftTurnConfig {
             ("reward.progress", w.progress),
             ("reward.goal", w.goal),
             ("reward.collision", w.collision),
+            ("reward.fail", w.fail),
             ("reward.gforce", w.gforce),
             ("reward.gforce_threshold", w.gforce_threshold),
             ("reward.jerk", w.jerk),

@@ -81,6 +81,13 @@ pub enum Outcome {
     Timeout,
 }
 
+impl Outcome {
+    /// An end that is neither the goal nor the time limit (it pays `reward.fail`).
+    pub fn is_failure(self) -> bool {
+        !matches!(self, Outcome::Goal | Outcome::Timeout)
+    }
+}
+
 /// The left-turn env.
 #[derive(Debug, Clone)]
 pub struct LeftTurn {
@@ -360,16 +367,6 @@ impl MultiAgentEnv for LeftTurn {
             }
             let progress_term = w.progress * if i == 0 && yield_now { -progress.abs() } else { progress };
             let at_goal = dist(car.pos, *car.route.points.last().unwrap_or(&car.pos)) <= cfg.goal_radius_m;
-            let terms = vec![
-                ("progress".to_string(), progress_term),
-                ("gforce".to_string(), if g > w.gforce_threshold { -w.gforce * g } else { 0.0 }),
-                ("jerk".to_string(), -w.jerk * jerk),
-                ("steer_change".to_string(), -w.steer_change * change_terms[i][0]),
-                ("accel_change".to_string(), -w.accel_change * change_terms[i][1]),
-                ("lane".to_string(), -w.lane * outside),
-                ("goal".to_string(), if at_goal && !collided { w.goal } else { 0.0 }),
-                ("collision".to_string(), if collided { -w.collision } else { 0.0 }),
-            ];
             let outcome = if collided {
                 Some(Outcome::Collision)
             } else if at_goal {
@@ -387,6 +384,17 @@ impl MultiAgentEnv for LeftTurn {
             } else {
                 None
             };
+            let terms = vec![
+                ("progress".to_string(), progress_term),
+                ("gforce".to_string(), if g > w.gforce_threshold { -w.gforce * g } else { 0.0 }),
+                ("jerk".to_string(), -w.jerk * jerk),
+                ("steer_change".to_string(), -w.steer_change * change_terms[i][0]),
+                ("accel_change".to_string(), -w.accel_change * change_terms[i][1]),
+                ("lane".to_string(), -w.lane * outside),
+                ("goal".to_string(), if at_goal && !collided { w.goal } else { 0.0 }),
+                ("collision".to_string(), if collided { -w.collision } else { 0.0 }),
+                ("fail".to_string(), if outcome.is_some_and(Outcome::is_failure) { -w.fail } else { 0.0 }),
+            ];
             if let Some(o) = outcome {
                 car.outcome = Some(o);
                 car.active = false;
@@ -426,7 +434,7 @@ impl MultiAgentEnv for LeftTurn {
     /// reverse at some step, faster than [`REVERSE_SPEED`]), `contested` (the cars arrived at the intersection within
     /// [`TOGETHER_S`] of each other) and, for contested episodes only, `yielded` (the straight
     /// car entered the box first); and `reward_<term>` for each reward term (`progress`,
-    /// `gforce`, `jerk`, `steer_change`, `accel_change`, `lane`, `goal`, `collision`): its sum
+    /// `gforce`, `jerk`, `steer_change`, `accel_change`, `lane`, `goal`, `collision`, `fail`): its sum
     /// over the episode and both cars, so that they add up to the episode's score and show
     /// which weight a policy pays for.
     fn episode_metrics(&self) -> Vec<(String, f64)> {
@@ -646,6 +654,34 @@ mod tests {
     }
 
     #[test]
+    fn a_failed_end_pays_the_fail_weight_once_and_a_goal_or_timeout_does_not() {
+        let mut config = LeftTurnConfig::default();
+        config.reward.fail = 10.0;
+        // Car 1 drives forward for 1 s, then in full reverse falls 2 m behind its best progress
+        // (a failure); car 0 idles.
+        let mut e = LeftTurn::new(config).unwrap();
+        let mut tr = Transition::default();
+        e.reset(Some(1), &mut tr).unwrap();
+        let mut fails = Vec::new();
+        for t in 0..100 {
+            let accel = if t < 10 { 1.0 } else { -1.0 };
+            e.step(&[0.0, 0.0, -1.0, 0.0, accel, -1.0], &mut tr).unwrap();
+            let terms = e.scene().unwrap().reward_terms;
+            fails.push(terms[1].iter().find(|(n, _)| n == "fail").unwrap().1);
+            if !tr.agents[1].active || tr.agents[1].terminated {
+                break;
+            }
+        }
+        assert_eq!(e.cars[1].outcome, Some(Outcome::Backwards));
+        assert_eq!(fails.iter().filter(|f| **f != 0.0).count(), 1, "{fails:?}");
+        assert_eq!(*fails.last().unwrap(), -10.0);
+        let fail_total = e.episode_metrics().into_iter().find(|(n, _)| n == "reward_fail").unwrap().1;
+        assert_eq!(fail_total, -10.0);
+        assert!(Outcome::Collision.is_failure() && Outcome::LaneViolation.is_failure());
+        assert!(!Outcome::Goal.is_failure() && !Outcome::Timeout.is_failure());
+    }
+
+    #[test]
     fn driving_in_reverse_is_possible_and_reported() {
         // DeepDrive-Zero's negative accel drives a car at rest backwards; the 2 m backwards rule
         // ends it later. Car 1 full reverse accel, no brake, for 4 actions (the first ramps up
@@ -794,7 +830,7 @@ mod tests {
         }
         let metrics = e.episode_metrics();
         let terms: Vec<_> = metrics.iter().filter(|(n, _)| n.starts_with("reward_")).collect();
-        assert_eq!(terms.len(), 8, "{metrics:?}");
+        assert_eq!(terms.len(), 9, "{metrics:?}");
         for name in ["reward_steer_change", "reward_accel_change", "reward_progress", "reward_lane"] {
             assert!(terms.iter().any(|(n, v)| n == name && *v != 0.0), "{name}: {terms:?}");
         }
