@@ -367,8 +367,13 @@ impl MultiAgentEnv for LeftTurn {
             }
             let progress_term = w.progress * if i == 0 && yield_now { -progress.abs() } else { progress };
             let at_goal = dist(car.pos, *car.route.points.last().unwrap_or(&car.pos)) <= cfg.goal_radius_m;
+            // A lane violation outranks the goal, as in DeepDrive-Zero's `get_done` (it checks
+            // the lane before the win): a car that leaves its lane on the step it arrives has
+            // not succeeded.
             let outcome = if collided {
                 Some(Outcome::Collision)
+            } else if cfg.end_on_lane_violation && left_lane {
+                Some(Outcome::LaneViolation)
             } else if at_goal {
                 Some(Outcome::Goal)
             } else if car.turned.abs() > cfg.max_heading_change_deg.to_radians() {
@@ -377,8 +382,6 @@ impl MultiAgentEnv for LeftTurn {
                 Some(Outcome::SkippedWaypoint)
             } else if car.best_progress - s > cfg.max_backwards_m {
                 Some(Outcome::Backwards)
-            } else if cfg.end_on_lane_violation && left_lane {
-                Some(Outcome::LaneViolation)
             } else if timeout {
                 Some(Outcome::Timeout)
             } else {
@@ -391,7 +394,7 @@ impl MultiAgentEnv for LeftTurn {
                 ("steer_change".to_string(), -w.steer_change * change_terms[i][0]),
                 ("accel_change".to_string(), -w.accel_change * change_terms[i][1]),
                 ("lane".to_string(), -w.lane * outside),
-                ("goal".to_string(), if at_goal && !collided { w.goal } else { 0.0 }),
+                ("goal".to_string(), if outcome == Some(Outcome::Goal) { w.goal } else { 0.0 }),
                 ("collision".to_string(), if collided { -w.collision } else { 0.0 }),
                 ("fail".to_string(), if outcome.is_some_and(Outcome::is_failure) { -w.fail } else { 0.0 }),
             ];
@@ -779,6 +782,25 @@ mod tests {
         let mut e = env();
         e.arrived_s = [Some(1.0), Some(9.0)];
         assert_eq!(metric(&e, "contested"), 0.0);
+    }
+
+    #[test]
+    fn a_lane_violation_on_the_arrival_step_outranks_the_goal_when_episodes_end_on_it() {
+        // Car 1 at its goal (24.039, 4.139) but 0.5 m west of its lane centre, turned 20
+        // degrees: a corner is well beyond the 0.25 m tolerance. Car 0 at its start.
+        for (end_on_lane, want) in [(false, Outcome::Goal), (true, Outcome::LaneViolation)] {
+            let mut e = env();
+            e.config.end_on_lane_violation = end_on_lane;
+            e.config.reward.fail = 10.0;
+            e.cars[1].place([23.539, 4.4], -PI / 2.0 - 0.35);
+            assert!(e.cars[1].lane_distances().iter().any(|d| *d < -0.25), "{:?}", e.cars[1].lane_distances());
+            step_all(&mut e, IDLE);
+            assert_eq!(e.cars[1].outcome, Some(want));
+            let terms = &e.last_terms[1];
+            let term = |n: &str| terms.iter().find(|(k, _)| k == n).unwrap().1;
+            let (goal, fail) = if end_on_lane { (0.0, -10.0) } else { (1.0, 0.0) };
+            assert_eq!((term("goal"), term("fail")), (goal, fail));
+        }
     }
 
     #[test]
