@@ -60,6 +60,11 @@ fn resume_after_a_stop_matches_the_uninterrupted_run() {
     let out = run::train(&resumed, &stop, &mut |_, _| {}).unwrap();
     assert_eq!(out.iteration, 3);
     assert_eq!(common::metrics(&full.path), common::metrics(&resumed.path));
+    // The long-format records hold no wall-clock numbers: equal byte for byte.
+    for file in [run::EVAL_METRICS_FILE, run::TRAIN_METRICS_FILE] {
+        let read = |d: &RunDir| std::fs::read_to_string(d.path.join(file)).unwrap();
+        assert_eq!(read(&full), read(&resumed), "{file}");
+    }
     // Weights and optimizer state are identical too.
     let a = checkpoint::load(&full.checkpoint_path(3)).unwrap();
     let b = checkpoint::load(&resumed.checkpoint_path(3)).unwrap();

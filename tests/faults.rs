@@ -325,6 +325,7 @@ fn damaged_metrics_and_checkpoints_are_repaired_on_resume_to_the_uninterrupted_r
         let from_csv = macrpo::record::metrics_mcap(
             &run::read_metrics(&d.metrics_path()).unwrap(),
             &run::read_eval_metrics(&d.eval_metrics_path()).unwrap(),
+            &run::read_eval_metrics(&d.train_metrics_path()).unwrap(),
         )
         .unwrap();
         assert!(std::fs::read(d.metrics_mcap_path()).unwrap() == from_csv, "{name}: metrics.mcap is not the CSV's");

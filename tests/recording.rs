@@ -232,6 +232,15 @@ fn env_evaluation_metrics_are_kept_in_csv_and_mcap() {
     assert_eq!(topics[1].json["value"].as_f64().unwrap(), success[1].2);
     assert_eq!(topics[1].log_time, 2_000_000_000);
     assert!(msgs.iter().any(|m| m.topic == "/eval/collision"));
+    // The same metrics over the training episodes (a 2 s timeout: every env ends at least two
+    // of its 40-step rollout's episodes), in train_metrics.csv and on /train/episode/<name>.
+    let trains = run::read_eval_metrics(&d.train_metrics_path()).unwrap();
+    let success: Vec<_> = trains.iter().filter(|e| e.1 == "success").collect();
+    assert_eq!(success.iter().map(|e| e.0).collect::<Vec<_>>(), vec![1, 2]);
+    assert!(success.iter().all(|e| (0.0..=1.0).contains(&e.2) && e.3 >= 4), "{success:?}");
+    let topics: Vec<&Message> = msgs.iter().filter(|m| m.topic == "/train/episode/success").collect();
+    assert_eq!(topics.len(), 2);
+    assert_eq!(topics[1].json["value"].as_f64().unwrap(), success[1].2);
 }
 
 fn fake_run(dir: &Path, offset: f64) -> PathBuf {

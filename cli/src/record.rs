@@ -416,9 +416,14 @@ const EVAL_SCHEMA: &str = r#"{"title":"macrpo.Evaluation","type":"object","prope
 /// The training metrics (rows of `metrics.csv`) as an MCAP file: one topic per metric
 /// ([`METRIC_TOPICS`]), `/eval/score` with the evaluation's mean, std, min and max, and
 /// `/eval/<name>` for each env evaluation metric (rows of `eval_metrics.csv`: iteration, name,
-/// mean, episodes). A message's time is its iteration in seconds, so Foxglove's plot x-axis
+/// mean, episodes), and `/train/episode/<name>` for the same metrics over the training
+/// episodes (rows of `train_metrics.csv`). A message's time is its iteration in seconds, so Foxglove's plot x-axis
 /// counts iterations.
-pub fn metrics_mcap(rows: &[BTreeMap<String, f64>], evals: &[(usize, String, f64, usize)]) -> Result<Vec<u8>> {
+pub fn metrics_mcap(
+    rows: &[BTreeMap<String, f64>],
+    evals: &[(usize, String, f64, usize)],
+    trains: &[(usize, String, f64, usize)],
+) -> Result<Vec<u8>> {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let options = mcap::WriteOptions::new()
@@ -461,12 +466,14 @@ pub fn metrics_mcap(rows: &[BTreeMap<String, f64>], evals: &[(usize, String, f64
             }
         }
         let mut env_channels: BTreeMap<String, u16> = BTreeMap::new();
-        for (it, name, mean, episodes) in evals {
-            let ch = match env_channels.get(name) {
+        let long_rows = evals.iter().map(|r| ("/eval", r)).chain(trains.iter().map(|r| ("/train/episode", r)));
+        for (prefix, (it, name, mean, episodes)) in long_rows {
+            let topic = format!("{prefix}/{name}");
+            let ch = match env_channels.get(&topic) {
                 Some(ch) => *ch,
                 None => {
-                    let ch = w.add_channel(metric, &format!("/eval/{name}"), "json", &BTreeMap::new())?;
-                    env_channels.insert(name.clone(), ch);
+                    let ch = w.add_channel(metric, &topic, "json", &BTreeMap::new())?;
+                    env_channels.insert(topic, ch);
                     ch
                 }
             };

@@ -54,8 +54,14 @@ pub const METRICS_FILE: &str = "metrics.csv";
 pub const BEST_CHECKPOINT: &str = "best.safetensors";
 /// The file name of the env's evaluation metrics.
 pub const EVAL_METRICS_FILE: &str = "eval_metrics.csv";
-/// Columns of `eval_metrics.csv`.
+/// Columns of `eval_metrics.csv` (and of `train_metrics.csv`).
 pub const EVAL_METRIC_COLUMNS: [&str; 4] = ["iteration", "name", "mean", "episodes"];
+/// The file name of the env's metrics over each iteration's training episodes (sampled
+/// actions; the episodes that ended inside the rollout), beside `eval_metrics.csv`'s
+/// deterministic evaluation: where the two part, the evaluated policy is not the trained one.
+pub const TRAIN_METRICS_FILE: &str = "train_metrics.csv";
+/// The per-iteration record files, in the order [`RunDir::rows_of`] returns their rows.
+const RECORD_FILES: [&str; 3] = [METRICS_FILE, EVAL_METRICS_FILE, TRAIN_METRICS_FILE];
 
 /// A run directory.
 #[derive(Debug, Clone)]
@@ -253,6 +259,11 @@ impl RunDir {
     /// `iteration,name,mean,episodes` (e.g. the left turn's success rate).
     pub fn eval_metrics_path(&self) -> PathBuf {
         self.path.join(EVAL_METRICS_FILE)
+    }
+
+    /// `train_metrics.csv`: the env's metrics over each iteration's training episodes.
+    pub fn train_metrics_path(&self) -> PathBuf {
+        self.path.join(TRAIN_METRICS_FILE)
     }
 }
 
@@ -452,7 +463,8 @@ impl RunDir {
     pub fn write_metrics_mcap(&self) -> Result<()> {
         let rows = read_metrics(&self.metrics_path())?;
         let evals = read_eval_metrics(&self.eval_metrics_path())?;
-        let bytes = crate::record::metrics_mcap(&rows, &evals)?;
+        let trains = read_eval_metrics(&self.train_metrics_path())?;
+        let bytes = crate::record::metrics_mcap(&rows, &evals, &trains)?;
         write_atomic(&self.metrics_mcap_path(), &bytes)
     }
 
@@ -473,7 +485,12 @@ impl RunDir {
                 return Ok(false);
             }
         }
-        for (name, header) in [(METRICS_FILE, &METRIC_COLUMNS[..]), (EVAL_METRICS_FILE, &EVAL_METRIC_COLUMNS[..])] {
+        for (name, header) in [
+            (METRICS_FILE, &METRIC_COLUMNS[..]),
+            (EVAL_METRICS_FILE, &EVAL_METRIC_COLUMNS[..]),
+            (TRAIN_METRICS_FILE, &EVAL_METRIC_COLUMNS[..]),
+        ] {
+            let long = name != METRICS_FILE;
             let path = self.path.join(name);
             let found = match std::fs::read_to_string(&path) {
                 Ok(t) => Some(t),
@@ -513,10 +530,10 @@ impl RunDir {
                 None => {
                     let text = match found {
                         Some(t) => rows_up_to(&t, k).0,
-                        None if k == 0 || name == EVAL_METRICS_FILE => csv_line(header)?,
+                        None if k == 0 || long => csv_line(header)?,
                         None => String::new(),
                     };
-                    let text = if text.is_empty() && name == EVAL_METRICS_FILE { csv_line(header)? } else { text };
+                    let text = if text.is_empty() && long { csv_line(header)? } else { text };
                     if let Err(what) = check_legacy_record(name, &text, header, k) {
                         bail!(
                             "cannot resume {}: {} is damaged ({what}), and checkpoint {} was written by a version that \
@@ -534,27 +551,31 @@ impl RunDir {
         Ok(true)
     }
 
-    /// The rows an iteration adds to `metrics.csv` and `eval_metrics.csv`, in the columns of
-    /// the run's header (a run begun by an older version keeps its own columns).
-    fn rows_of(&self, trainer: &Trainer, r: &IterationReport, stage: usize) -> Result<[String; 2]> {
+    /// The rows an iteration adds to `metrics.csv`, `eval_metrics.csv` and `train_metrics.csv`
+    /// ([`RECORD_FILES`]), in the columns of the run's header (a run begun by an older version
+    /// keeps its own columns).
+    fn rows_of(&self, trainer: &Trainer, r: &IterationReport, stage: usize) -> Result<[String; 3]> {
         let header = trainer.records.get(METRICS_FILE).and_then(|t| t.lines().next()).unwrap_or("");
         let values = metric_values(r, stage);
         let fields = header
             .split(',')
             .map(|c| values.iter().find(|(name, _)| *name == c).map_or_else(String::new, |(_, v)| format!("{v}")));
         let metrics = csv_line(fields)?;
-        let mut eval = String::new();
-        if let Some(e) = &r.eval {
-            for (name, mean, episodes) in &e.metrics {
-                eval.push_str(&csv_line([
+        let long_rows = |means: &[(String, f64, usize)]| -> Result<String> {
+            let mut text = String::new();
+            for (name, mean, episodes) in means {
+                text.push_str(&csv_line([
                     r.iteration.to_string(),
                     name.clone(),
                     format!("{mean}"),
                     episodes.to_string(),
                 ])?);
             }
-        }
-        Ok([metrics, eval])
+            Ok(text)
+        };
+        let eval = long_rows(r.eval.as_ref().map_or(&[][..], |e| &e.metrics))?;
+        let train = long_rows(&r.train_metrics)?;
+        Ok([metrics, eval, train])
     }
 }
 
@@ -862,11 +883,14 @@ pub fn train(
         if !s.curriculum.is_empty() {
             trainer.curriculum.label = curriculum.label(&trainer.curriculum);
         }
-        trainer.records =
-            [(METRICS_FILE, csv_line(METRIC_COLUMNS)?), (EVAL_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?)]
-                .into_iter()
-                .map(|(n, t)| (n.to_string(), t))
-                .collect();
+        trainer.records = [
+            (METRICS_FILE, csv_line(METRIC_COLUMNS)?),
+            (EVAL_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?),
+            (TRAIN_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?),
+        ]
+        .into_iter()
+        .map(|(n, t)| (n.to_string(), t))
+        .collect();
     }
     curriculum.enter(&mut trainer)?;
     if fresh {
@@ -906,11 +930,11 @@ pub fn train(
                     );
                 }
                 let rows = dir.rows_of(&trainer, &report, trained_in)?;
-                for (name, row) in [METRICS_FILE, EVAL_METRICS_FILE].into_iter().zip(&rows) {
+                for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
                     trainer.records.entry(name.to_string()).or_default().push_str(row);
                 }
                 save_checked(dir, &trainer, &resolved)?;
-                for (name, row) in [METRICS_FILE, EVAL_METRICS_FILE].into_iter().zip(&rows) {
+                for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
                     if !row.is_empty() {
                         append_synced(&dir.path.join(name), row)?;
                     }

@@ -104,6 +104,8 @@ pub struct Rollout {
     pub returns: Vec<f32>,
     /// Sums of all agents' rewards of the training episodes that ended in this rollout.
     pub episode_scores: Vec<f32>,
+    /// The env's metrics of the same episodes (`MultiAgentEnv::episode_metrics`), in the same order.
+    pub episode_metrics: Vec<Vec<(String, f64)>>,
     /// Per env, the agent order of the meta-trajectory.
     pub agent_order: Vec<Vec<usize>>,
     /// Episodes the simulator lost (a worker died) whose steps in this rollout were dropped.
@@ -327,6 +329,7 @@ impl Hooks for Collector {
             }
             if slot.reset.is_some() {
                 r.episode_scores.push(*score);
+                r.episode_metrics.push(slot.ended_metrics.clone().unwrap_or_default());
                 *score = 0.0;
                 self.episode_begin[e] = t + 1;
             }

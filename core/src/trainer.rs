@@ -128,26 +128,7 @@ impl EvalReport {
 
     /// With the means of per-episode metrics (NaN values left out).
     pub fn with_metrics(mut self, episodes: &[Vec<(String, f64)>]) -> Self {
-        let mut names: Vec<String> = Vec::new();
-        for ep in episodes {
-            for (name, _) in ep {
-                if !names.contains(name) {
-                    names.push(name.clone());
-                }
-            }
-        }
-        self.metrics = names
-            .into_iter()
-            .map(|name| {
-                let vals: Vec<f64> = episodes
-                    .iter()
-                    .flat_map(|ep| ep.iter().filter(|(n, _)| *n == name).map(|(_, v)| *v))
-                    .filter(|v| v.is_finite())
-                    .collect();
-                let mean = if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 };
-                (name, mean, vals.len())
-            })
-            .collect();
+        self.metrics = episode_metric_means(episodes);
         self
     }
 
@@ -155,6 +136,29 @@ impl EvalReport {
     pub fn metric(&self, name: &str) -> Option<f64> {
         self.metrics.iter().find(|(n, _, _)| n == name).map(|(_, v, _)| *v)
     }
+}
+
+/// Per metric name (in the order the episodes first report them), its mean over the episodes
+/// that report a finite value, and how many did.
+pub fn episode_metric_means(episodes: &[Vec<(String, f64)>]) -> Vec<(String, f64, usize)> {
+    let mut names: Vec<&str> = Vec::new();
+    for (name, _) in episodes.iter().flatten() {
+        if !names.contains(&name.as_str()) {
+            names.push(name);
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let vals: Vec<f64> = episodes
+                .iter()
+                .flat_map(|ep| ep.iter().filter(|(n, _)| n == name).map(|(_, v)| *v))
+                .filter(|v| v.is_finite())
+                .collect();
+            let mean = if vals.is_empty() { f64::NAN } else { vals.iter().sum::<f64>() / vals.len() as f64 };
+            (name.to_string(), mean, vals.len())
+        })
+        .collect()
 }
 
 /// How evaluation picks actions.
@@ -189,6 +193,9 @@ pub struct IterationReport {
     pub critic_lr: f64,
     /// Mean score of the training episodes that ended in the rollout.
     pub train_score: f64,
+    /// The env's episode metrics over the same training episodes (sampled actions), as
+    /// [`EvalReport::metrics`]: name, mean over the episodes reporting a finite value, count.
+    pub train_metrics: Vec<(String, f64, usize)>,
     /// Training episodes the simulator lost (a worker died) and whose steps were discarded.
     pub discarded_episodes: usize,
     /// Update statistics.
@@ -345,6 +352,7 @@ impl Trainer {
         } else {
             r.episode_scores.iter().map(|s| *s as f64).sum::<f64>() / r.episode_scores.len() as f64
         };
+        report.train_metrics = episode_metric_means(&r.episode_metrics);
         self.iteration += 1;
         self.env_steps += (self.run.steps_per_iteration * self.envs.len()) as u64;
         report.iteration = self.iteration;
