@@ -105,6 +105,23 @@ pub enum DeltaForm {
     Normalised,
 }
 
+/// What eq. 3's discounted return bootstraps from where an agent's segment is cut (a
+/// truncation or the rollout end; a termination bootstraps from 0 either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Bootstrap {
+    /// Eq. 4's weighted mean of the agents' final values, `(V_i + beta sum_{j != i} V_j) / N`,
+    /// as the paper writes eq. 3. Each `V_j` already estimates a beta-weighted return (it is
+    /// trained on these targets), so weighting them again is consistent only at beta = 1:
+    /// at beta = 0 it shrinks the bootstrap N times, in between it mixes the others' values
+    /// in a second time.
+    #[default]
+    Weighted,
+    /// The agent's own final value `V(o_T^i)`: the estimate of the very return being
+    /// continued. Equal to [`Bootstrap::Weighted`] at beta = 1 when the agents' final values
+    /// are equal.
+    Own,
+}
+
 /// How agents' information is combined.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Combination {
@@ -114,27 +131,39 @@ pub struct Combination {
     pub divisor: Divisor,
     /// The form of eq. 6.
     pub delta: DeltaForm,
+    /// The bootstrap of eq. 3.
+    pub bootstrap: Bootstrap,
 }
 
 impl Combination {
     /// The paper's combination, dividing by the agents active at each step.
     pub fn macrpo(beta: f64) -> Self {
-        Combination { beta, divisor: Divisor::ActiveAgents, delta: DeltaForm::Paper }
+        Combination { beta, divisor: Divisor::ActiveAgents, delta: DeltaForm::Paper, bootstrap: Bootstrap::Weighted }
     }
 
     /// The paper's combination with the fixed divisor N (the possible agents).
     pub fn macrpo_fixed(beta: f64, agents: usize) -> Self {
-        Combination { beta, divisor: Divisor::Fixed(agents as f64), delta: DeltaForm::Paper }
+        Combination {
+            beta,
+            divisor: Divisor::Fixed(agents as f64),
+            delta: DeltaForm::Paper,
+            bootstrap: Bootstrap::Weighted,
+        }
     }
 
     /// Single-agent PPO GAE (the NIC ablations).
     pub fn independent() -> Self {
-        Combination { beta: 0.0, divisor: Divisor::Fixed(1.0), delta: DeltaForm::Paper }
+        Combination { beta: 0.0, divisor: Divisor::Fixed(1.0), delta: DeltaForm::Paper, bootstrap: Bootstrap::Weighted }
     }
 
     /// This combination with eq. 6 in `form`.
     pub fn with_delta(self, form: DeltaForm) -> Self {
         Combination { delta: form, ..self }
+    }
+
+    /// This combination with eq. 3 bootstrapping from `bootstrap`.
+    pub fn with_bootstrap(self, bootstrap: Bootstrap) -> Self {
+        Combination { bootstrap, ..self }
     }
 }
 
@@ -153,7 +182,7 @@ pub fn joint_advantage_and_returns(
     let n = steps.agents;
     let len = steps.rewards.len();
     let t_len = len / n;
-    let Combination { beta, divisor, delta } = combination;
+    let Combination { beta, divisor, delta, bootstrap } = combination;
     let at = |t: usize, k: usize| t * n + k;
     let mut advantages = vec![0.0f32; len];
     let mut returns = vec![0.0f32; len];
@@ -216,10 +245,10 @@ pub fn joint_advantage_and_returns(
             let own_r = steps.rewards[i] as f64;
             mean_rewards.push(eq4_weighted_mean(own_r, reward_sum[t] - own_r, beta, divisor));
             let own_v = steps.next_values[i] as f64;
-            tails.push(if steps.terminated[i] {
-                0.0
-            } else {
-                eq4_weighted_mean(own_v, next_value_sum[t] - own_v, beta, divisor)
+            tails.push(match (steps.terminated[i], bootstrap) {
+                (true, _) => 0.0,
+                (false, Bootstrap::Weighted) => eq4_weighted_mean(own_v, next_value_sum[t] - own_v, beta, divisor),
+                (false, Bootstrap::Own) => own_v,
             });
             continues.push(steps.continues[i]);
         }
@@ -308,6 +337,30 @@ mod tests {
             let (a, rt) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
             close(&a, &adv);
             close(&rt, &ret);
+        }
+    }
+
+    #[test]
+    fn the_own_bootstrap_continues_each_return_from_its_own_final_value() {
+        let columns = two_agents_truncated();
+        let steps = steps(2, &columns);
+        // Final values (next_values at t1): a0 4, a1 6; the rewards' weighting is eq. 4's.
+        for (beta, ret) in [
+            // beta 0: rbar = r/2; tails 4 and 6 (the weighted bootstrap halves them: 2, 3).
+            // a0 t1 = 1 + 0.5*4 = 3, t0 = 0.5 + 0.5*3 = 2; a1 t1 = 0 + 0.5*6 = 3, t0 = 1.5 + 1.5 = 3.
+            (0.0, [2.0, 3.0, 3.0, 3.0]),
+            // beta 0.5: rbar t0 [1.25, 1.75], t1 [1, 0.5]. a0 t1 = 1 + 2 = 3, t0 = 1.25 + 1.5 = 2.75;
+            // a1 t1 = 0.5 + 3 = 3.5, t0 = 1.75 + 1.75 = 3.5.
+            (0.5, [2.75, 3.5, 3.0, 3.5]),
+            // beta 1: rbar t0 2, t1 1. a0 t1 = 1 + 2 = 3, t0 = 2 + 1.5 = 3.5; a1 t1 = 1 + 3 = 4, t0 = 4.
+            (1.0, [3.5, 4.0, 3.0, 4.0]),
+        ] {
+            let c = Combination::macrpo_fixed(beta, 2).with_bootstrap(Bootstrap::Own);
+            let (a, rt) = joint_advantage_and_returns(steps, c, 0.5, 1.0);
+            close(&rt, &ret);
+            // The advantages do not depend on the bootstrap of the returns.
+            let (paper, _) = joint_advantage_and_returns(steps, Combination::macrpo_fixed(beta, 2), 0.5, 1.0);
+            assert_eq!(a, paper);
         }
     }
 

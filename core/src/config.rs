@@ -77,9 +77,14 @@ pub enum CriticInput {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ReturnTarget {
-    /// The discounted return of eq. 3 with the weighted rewards and bootstrap of eq. 4.
+    /// The discounted return of eq. 3 with the weighted rewards and bootstrap of eq. 4 (the
+    /// paper's; the bootstrap is consistent only at beta = 1: `core::advantage::Bootstrap`).
     #[default]
     Discounted,
+    /// Eq. 3's discounted return of eq. 4's weighted rewards, bootstrapped from the agent's own
+    /// final value `V(o_T^i)` (the estimate of the return it continues) instead of eq. 4's
+    /// weighted mean of all agents' values.
+    DiscountedOwn,
     /// The lambda-return: advantage (eq. 5) plus the value estimate.
     Lambda,
 }

@@ -503,7 +503,11 @@ pub fn evaluate_critic_and_advantages(
         (true, AdvantageDivisor::ActiveAgents) => Combination::macrpo(cfg.beta),
         (true, AdvantageDivisor::PossibleAgents) => Combination::macrpo_fixed(cfg.beta, n),
     }
-    .with_delta(cfg.delta_form);
+    .with_delta(cfg.delta_form)
+    .with_bootstrap(match cfg.return_target {
+        crate::config::ReturnTarget::DiscountedOwn => crate::advantage::Bootstrap::Own,
+        _ => crate::advantage::Bootstrap::Weighted,
+    });
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
     let per_env = r.steps * n;
@@ -521,7 +525,9 @@ pub fn evaluate_critic_and_advantages(
         let (adv, ret) = joint_advantage_and_returns(steps, combination, cfg.gamma, cfg.gae_lambda);
         r.advantages[span.clone()].copy_from_slice(&adv);
         match cfg.return_target {
-            crate::config::ReturnTarget::Discounted => r.returns[span].copy_from_slice(&ret),
+            crate::config::ReturnTarget::Discounted | crate::config::ReturnTarget::DiscountedOwn => {
+                r.returns[span].copy_from_slice(&ret)
+            }
             crate::config::ReturnTarget::Lambda => {
                 for (j, i) in span.enumerate() {
                     r.returns[i] = adv[j] + r.values[i];
