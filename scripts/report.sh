@@ -56,6 +56,12 @@ fi
 cp "$run/scenario.toml" "$out/scenario.toml"
 cp "$run/metrics.csv" "$out/metrics.csv"
 [[ -f $run/eval_metrics.csv ]] && cp "$run/eval_metrics.csv" "$out/eval_metrics.csv"
+# The same env metrics over the training episodes (runs from session 24 on).
+train_file=""
+if [[ -f $run/train_metrics.csv ]]; then
+  cp "$run/train_metrics.csv" "$out/train_metrics.csv"
+  train_file=", \`train_metrics.csv\`"
+fi
 "$macrpo" plot "$run" --out "$out/curve.png"
 "$macrpo" eval "$run" --episodes "$episodes" --random-baseline >"$out/eval-final.txt" 2>&1
 best=$run/checkpoints/best.safetensors
@@ -82,7 +88,7 @@ summary=$(awk -F, '
   echo
   echo "Regenerate from nothing: \`MINUTES=$minutes scripts/report.sh $bench\` (trains \`$scenario\` as shipped;"
   echo "\`RUN=DIR scripts/report.sh $bench\` reports an existing run instead). Files: \`scenario.toml\` (the"
-  echo "run's resolved scenario, every default written out), \`metrics.csv\`, \`eval_metrics.csv\`, \`curve.png\`,"
+  echo "run's resolved scenario, every default written out), \`metrics.csv\`, \`eval_metrics.csv\`$train_file, \`curve.png\`,"
   echo "\`eval-final.txt\` and \`eval-best.txt\` (the evaluations below, in full)."
   echo
   [[ -f $out/budget.txt ]] && { echo "Budget: $(cat "$out/budget.txt")."; echo; }
