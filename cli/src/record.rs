@@ -417,8 +417,8 @@ const EVAL_SCHEMA: &str = r#"{"title":"macrpo.Evaluation","type":"object","prope
 /// ([`METRIC_TOPICS`]), `/eval/score` with the evaluation's mean, std, min and max, and
 /// `/eval/<name>` for each env evaluation metric (rows of `eval_metrics.csv`: iteration, name,
 /// mean, episodes), and `/train/episode/<name>` for the same metrics over the training
-/// episodes (rows of `train_metrics.csv`). A message's time is its iteration in seconds, so Foxglove's plot x-axis
-/// counts iterations.
+/// episodes (rows of `train_metrics.csv`). A message's time is its iteration in seconds, so
+/// Foxglove's plot x-axis counts iterations.
 pub fn metrics_mcap(
     rows: &[BTreeMap<String, f64>],
     evals: &[(usize, String, f64, usize)],

@@ -63,6 +63,12 @@ pub const TRAIN_METRICS_FILE: &str = "train_metrics.csv";
 /// The per-iteration record files, in the order [`RunDir::rows_of`] returns their rows.
 const RECORD_FILES: [&str; 3] = [METRICS_FILE, EVAL_METRICS_FILE, TRAIN_METRICS_FILE];
 
+/// The columns of record file `name`: `metrics.csv`'s wide ones, or the long
+/// `iteration,name,mean,episodes` of the env-metric files.
+fn record_columns(name: &str) -> &'static [&'static str] {
+    if name == METRICS_FILE { &METRIC_COLUMNS } else { &EVAL_METRIC_COLUMNS }
+}
+
 /// A run directory.
 #[derive(Debug, Clone)]
 pub struct RunDir {
@@ -485,12 +491,8 @@ impl RunDir {
                 return Ok(false);
             }
         }
-        for (name, header) in [
-            (METRICS_FILE, &METRIC_COLUMNS[..]),
-            (EVAL_METRICS_FILE, &EVAL_METRIC_COLUMNS[..]),
-            (TRAIN_METRICS_FILE, &EVAL_METRIC_COLUMNS[..]),
-        ] {
-            let long = name != METRICS_FILE;
+        for name in RECORD_FILES {
+            let (header, long) = (record_columns(name), name != METRICS_FILE);
             let path = self.path.join(name);
             let found = match std::fs::read_to_string(&path) {
                 Ok(t) => Some(t),
@@ -883,14 +885,10 @@ pub fn train(
         if !s.curriculum.is_empty() {
             trainer.curriculum.label = curriculum.label(&trainer.curriculum);
         }
-        trainer.records = [
-            (METRICS_FILE, csv_line(METRIC_COLUMNS)?),
-            (EVAL_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?),
-            (TRAIN_METRICS_FILE, csv_line(EVAL_METRIC_COLUMNS)?),
-        ]
-        .into_iter()
-        .map(|(n, t)| (n.to_string(), t))
-        .collect();
+        trainer.records = RECORD_FILES
+            .into_iter()
+            .map(|n| Ok((n.to_string(), csv_line(record_columns(n))?)))
+            .collect::<Result<_>>()?;
     }
     curriculum.enter(&mut trainer)?;
     if fresh {
