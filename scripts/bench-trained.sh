@@ -7,7 +7,7 @@
 # asserts a time.
 #
 #   scripts/bench-trained.sh                                 # the quick scenario, 150 iterations (~1 min)
-#   ITERATIONS=60 scripts/bench-trained.sh scenarios/navigation.toml   # the paper's sizes (~20 min)
+#   ITERATIONS=60 scripts/bench-trained.sh scenarios/navigation-paper.toml   # the paper's sizes (~20 min)
 #   KEEP_SUBNORMALS=1 scripts/bench-trained.sh               # also a second run with subnormals kept
 #
 # Further arguments go to `macrpo train` (e.g. --set algorithm.epochs=10). Run it on a quiet

@@ -9,7 +9,7 @@
 #   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
 #   FROM=runs/navigation-... scripts/bench-vs-torch.sh   # on trained weights (below)
 #
-# FROM (a run directory of scenarios/navigation.toml, or one of its checkpoints) compares on
+# FROM (a run directory of scenarios/navigation.toml or navigation-paper.toml, or a checkpoint) compares on
 # trained weights: ours with `bench --torch-cases --from`, PyTorch with
 # scripts/torch_from_checkpoint.py, which loads the same weights and Adam state into the
 # reference's navigation case (its maths unchanged) and times it with subnormals kept and

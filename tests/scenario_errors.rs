@@ -161,22 +161,38 @@ fn bad_overrides_name_the_override() {
 
 #[test]
 fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
-    for f in ["navigation.toml", "navigation-quick.toml"] {
+    use macrpo_core::{advantage::DeltaForm, config::ReturnTarget};
+    for f in ["navigation.toml", "navigation-paper.toml", "navigation-quick.toml"] {
         scenario::load(&common::repo().join("scenarios").join(f)).unwrap();
     }
+    for f in ["navigation.toml", "navigation-paper.toml"] {
+        let s = common::scenario_with(f, &[]);
+        let a = &s.algorithm;
+        assert_eq!(
+            (a.actor_hidden, a.critic_hidden, a.batch_windows, a.epochs, a.sequence_length),
+            (128, 128, 1500, 10, 3),
+            "{f}"
+        );
+        assert_eq!(
+            (a.gamma, a.gae_lambda, a.clip, a.max_grad_norm, a.entropy_coef, a.actor_lr),
+            (0.99, 0.95, 0.2, 1.0, 0.01, 5e-3),
+            "{f}"
+        );
+        let nav = s.env.config::<macrpo_native::NavigationKind>().unwrap();
+        // Identity by landmark order, not by an index (README, "Results"): the observation
+        // keeps the paper's 18 numbers.
+        assert!(!nav.observe_agent_id && nav.own_landmark_first && nav.count_self_collision, "{f}");
+    }
+    // The shipped default: eq. 3-6 in their consistent forms at beta 0 and iterations of a
+    // tenth of the original code's size, what comes closest to the paper's score in 60 minutes
+    // (README, "Results").
     let s = common::scenario_with("navigation.toml", &[]);
-    let a = &s.algorithm;
-    assert_eq!(
-        (a.actor_hidden, a.critic_hidden, a.batch_windows, a.epochs, a.sequence_length),
-        (128, 128, 1500, 10, 3)
-    );
-    assert_eq!(
-        (a.gamma, a.gae_lambda, a.clip, a.max_grad_norm, a.entropy_coef, a.actor_lr),
-        (0.99, 0.95, 0.2, 1.0, 0.01, 5e-3)
-    );
+    assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (0.0, DeltaForm::Normalised));
+    assert_eq!(s.algorithm.return_target, ReturnTarget::DiscountedOwn);
+    assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 250));
+    // The paper's estimators and beta, the original code's iteration size.
+    let s = common::scenario_with("navigation-paper.toml", &[]);
+    assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (1.0, DeltaForm::Paper));
+    assert_eq!(s.algorithm.return_target, ReturnTarget::Discounted);
     assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 2500));
-    let nav = s.env.config::<macrpo_native::NavigationKind>().unwrap();
-    // Identity by landmark order, not by an index (README, "Results"): the observation keeps
-    // the paper's 18 numbers.
-    assert!(!nav.observe_agent_id && nav.own_landmark_first && nav.count_self_collision);
 }

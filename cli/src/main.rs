@@ -130,7 +130,8 @@ enum Command {
     },
     /// Time the env, rollout inference, the PPO update and a full iteration.
     Bench {
-        /// Scenario whose sizes to use (default scenarios/navigation.toml).
+        /// Scenario whose sizes to use (default scenarios/navigation-paper.toml: the paper-sized
+        /// iteration of 20 envs x 2500 steps).
         scenario: Option<PathBuf>,
         /// Time on trained weights: a run directory (its newest checkpoint) or a checkpoint
         /// file, instead of a scenario's fresh networks. The scenario is the checkpoint's (--set
@@ -364,7 +365,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
 }
 
 fn default_bench_scenario() -> PathBuf {
-    PathBuf::from("scenarios/navigation.toml")
+    PathBuf::from("scenarios/navigation-paper.toml")
 }
 
 fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::Scenario, String)> {

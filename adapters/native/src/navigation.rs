@@ -545,4 +545,86 @@ mod tests {
         assert!(greedy > -110.0, "greedy {greedy}");
         assert!(random < -140.0 && random > -175.0, "random {random}");
     }
+
+    /// One agent's best first action over `depth` steps of the env's own dynamics (force,
+    /// damping, dt), minimising the summed distance to its landmark; other agents ignored.
+    fn plan(p: [f32; 2], v: [f32; 2], l: [f32; 2], depth: usize, c: &NavigationConfig) -> (f32, usize) {
+        let mut best = (f32::INFINITY, 0);
+        if depth == 0 {
+            return (0.0, 0);
+        }
+        for a in 0..5 {
+            let f = match a {
+                1 => [-c.sensitivity, 0.0],
+                2 => [c.sensitivity, 0.0],
+                3 => [0.0, -c.sensitivity],
+                4 => [0.0, c.sensitivity],
+                _ => [0.0, 0.0],
+            };
+            let (mut p2, mut v2) = (p, v);
+            for axis in 0..2 {
+                v2[axis] = v2[axis] * (1.0 - c.damping) + f[axis] * c.dt;
+                p2[axis] += v2[axis] * c.dt;
+            }
+            let cost = dist(p2, l) + plan(p2, v2, l, depth - 1, c).0;
+            if cost < best.0 {
+                best = (cost, a);
+            }
+        }
+        best
+    }
+
+    /// A planner that knows the dynamics (3-step lookahead per agent, blind to the others)
+    /// scores about -95.6: the paper's -95.8 for MACRPO is the level of such a controller, and
+    /// the greedy one is about 2 below it. Measured (2026-12-17): these 100 episodes -94.8
+    /// (greedy -97.0); episodes 0-299 -95.6 at depths 3, 5 and 6 alike; the 100 evaluation
+    /// episodes of a seed-1 run -96.0 (depth 5). Which 100 episodes moves the mean by about 1.
+    /// Collisions with the others cost the planner about 1.8 an episode.
+    #[test]
+    fn a_dynamics_aware_planner_reaches_the_papers_score() {
+        let c = NavigationConfig::default();
+        let mut e = Navigation::new(c.clone()).unwrap();
+        let mut out = Transition::default();
+        let episodes = 100;
+        let (mut planned, mut greedy) = (0.0, 0.0);
+        for ep in 0..episodes as u64 {
+            for (use_plan, total) in [(true, &mut planned), (false, &mut greedy)] {
+                e.reset(Some(ep), &mut out).unwrap();
+                for t in 0..25 {
+                    let s = e.state().clone();
+                    let actions: Vec<f32> = (0..3)
+                        .map(|i| {
+                            if use_plan {
+                                return plan(s.pos[i], s.vel[i], s.landmarks[i], 3.min(25 - t), &c).1 as f32;
+                            }
+                            let dx = s.landmarks[i][0] - s.pos[i][0] - 0.3 * s.vel[i][0];
+                            let dy = s.landmarks[i][1] - s.pos[i][1] - 0.3 * s.vel[i][1];
+                            match (dx.abs().max(dy.abs()) < 0.03, dx.abs() > dy.abs()) {
+                                (true, _) => 0.0,
+                                (false, true) => {
+                                    if dx < 0.0 {
+                                        1.0
+                                    } else {
+                                        2.0
+                                    }
+                                }
+                                (false, false) => {
+                                    if dy < 0.0 {
+                                        3.0
+                                    } else {
+                                        4.0
+                                    }
+                                }
+                            }
+                        })
+                        .collect();
+                    e.step(&actions, &mut out).unwrap();
+                    *total += out.agents.iter().map(|a| a.reward as f64).sum::<f64>() / episodes as f64;
+                }
+            }
+        }
+        eprintln!("planner {planned:.2} greedy {greedy:.2}");
+        assert!(planned > -97.0 && planned < -93.5, "planner {planned}");
+        assert!(planned > greedy + 1.0, "planner {planned}, greedy {greedy}");
+    }
 }
