@@ -504,8 +504,23 @@ mod tests {
         assert!(err.contains("agent_0"), "{err}");
     }
 
-    /// Each agent pushes along the axis with the larger gap to its own landmark, and idles
-    /// when close: the paper's scale says such play scores near -95 (random: about -150).
+    /// Agent `i` pushes along the axis with the larger gap to where its own landmark is,
+    /// allowing for its current velocity, and idles when close.
+    fn greedy_action(s: &NavigationState, i: usize) -> f32 {
+        let dx = s.landmarks[i][0] - s.pos[i][0] - 0.3 * s.vel[i][0];
+        let dy = s.landmarks[i][1] - s.pos[i][1] - 0.3 * s.vel[i][1];
+        if dx.abs().max(dy.abs()) < 0.03 {
+            0.0
+        } else if dx.abs() > dy.abs() {
+            if dx < 0.0 { 1.0 } else { 2.0 }
+        } else if dy < 0.0 {
+            3.0
+        } else {
+            4.0
+        }
+    }
+
+    /// Greedy play ([`greedy_action`]) reaches the paper's scale (random: about -150).
     #[test]
     fn greedy_play_reaches_the_papers_scale_and_random_does_not() {
         let mut e = Navigation::new(NavigationConfig::default()).unwrap();
@@ -522,18 +537,7 @@ mod tests {
                             if policy == 1 {
                                 return rng.random_range(0..5) as f32;
                             }
-                            // Aim at where the landmark is, allowing for the current velocity.
-                            let dx = s.landmarks[i][0] - s.pos[i][0] - 0.3 * s.vel[i][0];
-                            let dy = s.landmarks[i][1] - s.pos[i][1] - 0.3 * s.vel[i][1];
-                            if dx.abs().max(dy.abs()) < 0.03 {
-                                0.0
-                            } else if dx.abs() > dy.abs() {
-                                if dx < 0.0 { 1.0 } else { 2.0 }
-                            } else if dy < 0.0 {
-                                3.0
-                            } else {
-                                4.0
-                            }
+                            greedy_action(&s, i)
                         })
                         .collect();
                     e.step(&actions, &mut out).unwrap();
@@ -595,26 +599,9 @@ mod tests {
                     let actions: Vec<f32> = (0..3)
                         .map(|i| {
                             if use_plan {
-                                return plan(s.pos[i], s.vel[i], s.landmarks[i], 3.min(25 - t), &c).1 as f32;
-                            }
-                            let dx = s.landmarks[i][0] - s.pos[i][0] - 0.3 * s.vel[i][0];
-                            let dy = s.landmarks[i][1] - s.pos[i][1] - 0.3 * s.vel[i][1];
-                            match (dx.abs().max(dy.abs()) < 0.03, dx.abs() > dy.abs()) {
-                                (true, _) => 0.0,
-                                (false, true) => {
-                                    if dx < 0.0 {
-                                        1.0
-                                    } else {
-                                        2.0
-                                    }
-                                }
-                                (false, false) => {
-                                    if dy < 0.0 {
-                                        3.0
-                                    } else {
-                                        4.0
-                                    }
-                                }
+                                plan(s.pos[i], s.vel[i], s.landmarks[i], 3.min(25 - t), &c).1 as f32
+                            } else {
+                                greedy_action(&s, i)
                             }
                         })
                         .collect();
