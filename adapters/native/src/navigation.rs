@@ -214,13 +214,7 @@ impl Navigation {
         let n = self.state.pos.len();
         let mut force = vec![[0.0f32; 2]; n];
         for (f, a) in force.iter_mut().zip(actions) {
-            *f = match a {
-                1 => [-c.sensitivity, 0.0],
-                2 => [c.sensitivity, 0.0],
-                3 => [0.0, -c.sensitivity],
-                4 => [0.0, c.sensitivity],
-                _ => [0.0, 0.0],
-            };
+            *f = action_force(*a, c);
         }
         // Soft contact between every pair of agents (landmarks do not collide).
         let s = &mut self.state;
@@ -242,12 +236,28 @@ impl Navigation {
             }
         }
         for ((vel, pos), f) in s.vel.iter_mut().zip(s.pos.iter_mut()).zip(&force) {
-            for axis in 0..2 {
-                vel[axis] = vel[axis] * (1.0 - c.damping) + f[axis] * c.dt;
-                pos[axis] += vel[axis] * c.dt;
-            }
+            integrate(vel, pos, *f, c);
         }
         s.t += 1;
+    }
+}
+
+/// The force of discrete action `a` (no-op, -x, +x, -y, +y).
+fn action_force(a: usize, c: &NavigationConfig) -> [f32; 2] {
+    match a {
+        1 => [-c.sensitivity, 0.0],
+        2 => [c.sensitivity, 0.0],
+        3 => [0.0, -c.sensitivity],
+        4 => [0.0, c.sensitivity],
+        _ => [0.0, 0.0],
+    }
+}
+
+/// One step of damped unit-mass motion under force `f`.
+fn integrate(vel: &mut [f32; 2], pos: &mut [f32; 2], f: [f32; 2], c: &NavigationConfig) {
+    for axis in 0..2 {
+        vel[axis] = vel[axis] * (1.0 - c.damping) + f[axis] * c.dt;
+        pos[axis] += vel[axis] * c.dt;
     }
 }
 
@@ -550,26 +560,16 @@ mod tests {
         assert!(random < -140.0 && random > -175.0, "random {random}");
     }
 
-    /// One agent's best first action over `depth` steps of the env's own dynamics (force,
-    /// damping, dt), minimising the summed distance to its landmark; other agents ignored.
+    /// One agent's best first action over `depth` steps of the env's own dynamics
+    /// ([`action_force`], [`integrate`]), minimising the summed distance to its landmark; other agents ignored.
     fn plan(p: [f32; 2], v: [f32; 2], l: [f32; 2], depth: usize, c: &NavigationConfig) -> (f32, usize) {
         let mut best = (f32::INFINITY, 0);
         if depth == 0 {
             return (0.0, 0);
         }
         for a in 0..5 {
-            let f = match a {
-                1 => [-c.sensitivity, 0.0],
-                2 => [c.sensitivity, 0.0],
-                3 => [0.0, -c.sensitivity],
-                4 => [0.0, c.sensitivity],
-                _ => [0.0, 0.0],
-            };
             let (mut p2, mut v2) = (p, v);
-            for axis in 0..2 {
-                v2[axis] = v2[axis] * (1.0 - c.damping) + f[axis] * c.dt;
-                p2[axis] += v2[axis] * c.dt;
-            }
+            integrate(&mut v2, &mut p2, action_force(a, c), c);
             let cost = dist(p2, l) + plan(p2, v2, l, depth - 1, c).0;
             if cost < best.0 {
                 best = (cost, a);
