@@ -196,3 +196,17 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
     assert_eq!(s.algorithm.return_target, ReturnTarget::Discounted);
     assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 2500));
 }
+
+#[test]
+fn shipped_multiwalker_has_the_papers_settings_and_the_original_codes_data_an_iteration() {
+    let s = common::scenario_with("multiwalker.toml", &[]);
+    let a = &s.algorithm;
+    // The paper's appendix A, "Multi-Walker" column.
+    assert_eq!((a.actor_hidden, a.critic_hidden, a.batch_windows, a.epochs, a.sequence_length), (32, 32, 32, 4, 40));
+    assert_eq!((a.beta, a.gamma, a.gae_lambda, a.clip, a.entropy_coef), (1.0, 0.99, 0.95, 0.3, 0.01));
+    assert_eq!((a.actor_lr, a.critic_lr, a.max_grad_norm), (1e-3, 1e-3, 1.0));
+    // The original code's 2500 steps an env were turns of PettingZoo's turn-based
+    // multiwalker_v0, one walker each: 833 joint steps of three walkers. One evaluation of 100
+    // episodes every third iteration (the original evaluated after each).
+    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 833, 3, 100));
+}
