@@ -54,7 +54,17 @@ fn multiwalker_trains_two_iterations_through_workers_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("mw");
     let sc = repo().join("scenarios/multiwalker.toml");
-    let small = ["--set", "run.envs=4", "--set", "run.steps_per_iteration=100", "--set", "run.eval_episodes=4"];
+    // Every iteration evaluated (the scenario evaluates every third).
+    let small = [
+        "--set",
+        "run.envs=4",
+        "--set",
+        "run.steps_per_iteration=100",
+        "--set",
+        "run.eval_episodes=4",
+        "--set",
+        "run.eval_every=1",
+    ];
     let mut args = vec!["train", sc.to_str().unwrap(), "--out", out.to_str().unwrap(), "--set", "run.iterations=2"];
     args.extend_from_slice(&small);
     let (code, _, err) = run(&args, &[]);
