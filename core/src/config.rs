@@ -170,8 +170,14 @@ pub struct AlgorithmConfig {
     pub normalize_advantages: bool,
     /// Clip the value update like PPO2 does, with this epsilon (0 = off, the paper's choice).
     pub value_clip: f64,
-    /// Initial log standard deviation of a Gaussian policy.
+    /// Initial log standard deviation of a Gaussian policy (natural log of action units).
     pub initial_log_std: f64,
+    /// Upper bound on a Gaussian policy's log standard deviation (natural log of action
+    /// units), kept by projecting the trainable log-std onto it after every actor optimizer
+    /// step; none (the default, and the paper) leaves it unbounded. The entropy bonus widens a
+    /// policy whose env clips its actions without limit, and the mean action evaluated then
+    /// drifts away from the sampled policy that PPO trained (reports/multiwalker).
+    pub max_log_std: Option<f64>,
     /// Implementation of the networks (`fused` CPU kernels or candle's `stock` ops); not a
     /// hyperparameter: both compute the same function.
     pub kernels: Kernels,
@@ -208,6 +214,7 @@ impl Default for AlgorithmConfig {
             normalize_advantages: false,
             value_clip: 0.0,
             initial_log_std: 0.0,
+            max_log_std: None,
             kernels: Kernels::Fused,
             groups: crate::groups::GroupsConfig::default(),
         }
@@ -257,6 +264,17 @@ impl AlgorithmConfig {
         if !self.initial_log_std.is_finite() || self.initial_log_std.abs() > 10.0 {
             return Err(FieldError::new("initial_log_std", "must be within [-10, 10]".to_string()));
         }
+        if let Some(max) = self.max_log_std {
+            if !max.is_finite() || max.abs() > 10.0 {
+                return Err(FieldError::new("max_log_std", format!("must be within [-10, 10], got {max}")));
+            }
+            if self.initial_log_std > max {
+                return Err(FieldError::new(
+                    "initial_log_std",
+                    format!("{} is above max_log_std = {max}", self.initial_log_std),
+                ));
+            }
+        }
         self.groups.validate().map_err(|e| e.within("groups"))?;
         Ok(())
     }
@@ -299,5 +317,12 @@ mod tests {
     fn validation_names_the_field() {
         let c = AlgorithmConfig { beta: 1.5, ..Default::default() };
         assert_eq!(c.validate().unwrap_err().field, "beta");
+        let c = AlgorithmConfig { max_log_std: Some(f64::NAN), ..Default::default() };
+        assert_eq!(c.validate().unwrap_err().field, "max_log_std");
+        let c = AlgorithmConfig { initial_log_std: 0.5, max_log_std: Some(0.0), ..Default::default() };
+        let e = c.validate().unwrap_err();
+        assert_eq!(e.field, "initial_log_std");
+        assert!(e.message.contains("above max_log_std"), "{}", e.message);
+        assert!(AlgorithmConfig { max_log_std: Some(0.0), ..Default::default() }.validate().is_ok());
     }
 }

@@ -161,3 +161,43 @@ fn gaussian_policy_learns_to_reach_its_target() {
     }
     panic!("random {random:.2}, scores {scores:.2?}");
 }
+
+/// The largest log-std of the trained actor after `iterations` with an entropy bonus strong
+/// enough to widen the policy, and the bound `max_log_std`.
+fn widest_log_std_after_training(max_log_std: Option<f64>, iterations: usize) -> f32 {
+    let algo = AlgorithmConfig {
+        actor_hidden: 8,
+        critic_hidden: 8,
+        batch_windows: 50,
+        epochs: 2,
+        actor_lr: 3e-2,
+        critic_lr: 3e-3,
+        lr_schedule: LrSchedule::Constant,
+        sequence_length: 5,
+        entropy_coef: 1.0,
+        initial_log_std: -0.5,
+        max_log_std,
+        ..Default::default()
+    };
+    let run = RunConfig { envs: 4, steps_per_iteration: 50, iterations, eval_every: 100, ..Default::default() };
+    let mut t = Trainer::new(algo, run, &make).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut widest = f32::NEG_INFINITY;
+    for _ in 0..iterations {
+        t.iterate(&stop).unwrap().unwrap();
+        let log_std = t.learner.actors[0].log_std_host().unwrap();
+        widest = widest.max(log_std.into_iter().fold(f32::NEG_INFINITY, f32::max));
+    }
+    widest
+}
+
+#[test]
+fn max_log_std_bounds_the_policy_the_entropy_bonus_widens() {
+    // Unbounded, the entropy bonus (coefficient 1, against rewards of at most 1 a step) moves
+    // the log-std up from -0.5 by about the learning rate a minibatch step: 16 steps of 0.03.
+    let free = widest_log_std_after_training(None, 4);
+    assert!(free > -0.2, "unbounded log-std only reached {free}");
+    // Bounded at -0.3: the projection holds it there, and it reaches the bound.
+    let bounded = widest_log_std_after_training(Some(-0.3), 4);
+    assert!((-0.3 - 1e-6..=-0.3 + 1e-6).contains(&(bounded as f64)), "bounded log-std {bounded}");
+}

@@ -158,6 +158,16 @@ impl Actor {
         }
     }
 
+    /// Projects the Gaussian log-std onto `max` (`algorithm.max_log_std`), after an optimizer
+    /// step; nothing without a bound or for a categorical head. Adam's moments are left as they
+    /// are, so the bound holds while the gradient keeps pushing past it.
+    fn project_log_std(&self, max: Option<f64>) -> Result<()> {
+        if let (Some(v), Some(max)) = (&self.log_std, max) {
+            v.set(&v.as_tensor().minimum(max)?)?;
+        }
+        Ok(())
+    }
+
     /// The actor loss (eq. 7) of the actor's outputs `out` on `inputs`, and its diagnostics
     /// `[loss, entropy, approx KL, clip fraction]`.
     fn objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
@@ -710,6 +720,7 @@ impl Learner {
                     for ((a, net), g) in actors.iter_mut().zip(a_nets.iter_mut()).zip(&ga) {
                         if let Some(g) = g {
                             norms.push(step(&mut a.opt, g, net.params_mut(), a_loss)?);
+                            a.project_log_std(cfg.max_log_std)?;
                             net.derive();
                         }
                     }
@@ -741,6 +752,7 @@ impl Learner {
                     for (a, g) in actors.iter_mut().zip(&ga) {
                         if let Some(g) = g {
                             norms.push(step(&mut a.opt, g, &mut [], actor_stats[0])?);
+                            a.project_log_std(cfg.max_log_std)?;
                         }
                     }
                     Ok(norms)
