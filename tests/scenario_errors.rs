@@ -209,7 +209,6 @@ fn shipped_multiwalker_has_the_papers_settings_and_the_original_codes_data_an_it
     // multiwalker_v0, one walker each: 833 joint steps of three walkers. One evaluation of 100
     // episodes every third iteration (the original evaluated after each).
     assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 833, 3, 100));
-    // Beyond the paper: the Gaussian's deviation bounded at its initial 1, so the mean action
-    // evaluation plays stays near the sampled policy PPO trains (reports/multiwalker).
-    assert_eq!((a.initial_log_std, a.max_log_std), (0.0, Some(0.0)));
+    // The original's initial deviation of 1, left unbounded as in the paper.
+    assert_eq!((a.initial_log_std, a.max_log_std), (0.0, None));
 }

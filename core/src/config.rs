@@ -174,9 +174,9 @@ pub struct AlgorithmConfig {
     pub initial_log_std: f64,
     /// Upper bound on a Gaussian policy's log standard deviation (natural log of action
     /// units), kept by projecting the trainable log-std onto it after every actor optimizer
-    /// step; none (the default, and the paper) leaves it unbounded. The entropy bonus widens a
-    /// policy whose env clips its actions without limit, and the mean action evaluated then
-    /// drifts away from the sampled policy that PPO trained (reports/multiwalker).
+    /// step; none (the default, and the paper) leaves it unbounded. Where the env clips the
+    /// actions, the entropy bonus can widen the policy without limit (multiwalker: from 1 to
+    /// 2.3 in 90 minutes; reports/multiwalker/bounded-std tried a bound of 0 there).
     pub max_log_std: Option<f64>,
     /// Implementation of the networks (`fused` CPU kernels or candle's `stock` ops); not a
     /// hyperparameter: both compute the same function.
