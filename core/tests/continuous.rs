@@ -193,7 +193,7 @@ fn widest_log_std_after_training(max_log_std: Option<f64>, iterations: usize) ->
 
 #[test]
 fn max_log_std_bounds_the_policy_the_entropy_bonus_widens() {
-    // Unbounded, the entropy bonus (coefficient 1, against rewards of at most 1 a step) moves
+    // Unbounded, the entropy bonus (coefficient 1; a step rewards minus a distance below 2) moves
     // the log-std up from -0.5 by about the learning rate a minibatch step: 16 steps of 0.03.
     let free = widest_log_std_after_training(None, 4);
     assert!(free > -0.2, "unbounded log-std only reached {free}");
