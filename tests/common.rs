@@ -62,7 +62,7 @@ pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
 /// `run` to `file`.
 pub fn record_one(run: &Path, file: &Path) -> macrpo::record::RecordReport {
     let loaded = macrpo::run::load_run(run).unwrap();
-    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 3 };
+    let opts = macrpo::record::RecordOptions { episodes: 1, policy: macrpo_core::EvalPolicy::Deterministic, seed: 3 };
     macrpo::record::record(
         &loaded.learner,
         &loaded.scenario.algorithm,

@@ -53,7 +53,7 @@ fn stages_promote_apply_their_settings_and_survive_resume() {
     assert_eq!(nav.max_steps, 10);
     assert!(!nav.count_self_collision);
     let env = loaded.env().unwrap();
-    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 1 };
+    let opts = macrpo::record::RecordOptions { episodes: 1, policy: macrpo_core::EvalPolicy::Deterministic, seed: 1 };
     let file = tmp.path().join("rec.mcap");
     let rec = macrpo::record::record(&loaded.learner, &settings.algorithm, env, opts, &file, &AtomicBool::new(false))
         .unwrap();

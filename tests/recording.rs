@@ -24,7 +24,7 @@ fn tiny_run(dir: &Path, extra: &[&str]) -> RunDir {
 fn record_run(d: &RunDir, episodes: usize, out: &Path) -> macrpo::record::RecordReport {
     let loaded = run::load_run(&d.path).unwrap();
     let env = loaded.env().unwrap();
-    let opts = macrpo::record::RecordOptions { episodes, stochastic: false, seed: 11 };
+    let opts = macrpo::record::RecordOptions { episodes, policy: macrpo_core::EvalPolicy::Deterministic, seed: 11 };
     macrpo::record::record(&loaded.learner, &loaded.scenario.algorithm, env, opts, out, &AtomicBool::new(false))
         .unwrap()
 }
@@ -163,7 +163,7 @@ fn an_agent_that_finishes_early_is_recorded_up_to_its_last_step_only() {
     let env = s.env_factory().unwrap()(0).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("left.mcap");
-    let opts = macrpo::record::RecordOptions { episodes: 1, stochastic: false, seed: 4 };
+    let opts = macrpo::record::RecordOptions { episodes: 1, policy: macrpo_core::EvalPolicy::Deterministic, seed: 4 };
     let rep =
         macrpo::record::record(&trainer.learner, &s.algorithm, env, opts, &file, &AtomicBool::new(false)).unwrap();
     let msgs = read(&file);
@@ -386,7 +386,7 @@ fn each_life_that_joins_is_recorded_under_its_own_name() {
     let plan = macrpo_core::groups::GroupPlan::resolve(env.spec(), &algo).unwrap();
     let learner = macrpo_core::ppo::Learner::new(&algo, &plan, 1, candle_core::DType::F32).unwrap();
     let file = tmp.path().join("lanes.mcap");
-    let opts = macrpo::record::RecordOptions { episodes: 2, stochastic: true, seed: 3 };
+    let opts = macrpo::record::RecordOptions { episodes: 2, policy: macrpo_core::EvalPolicy::Stochastic, seed: 3 };
     let report = macrpo::record::record(&learner, &algo, Box::new(env), opts, &file, &AtomicBool::new(false)).unwrap();
     assert_eq!(report.episodes, 2);
     let msgs = read(&file);

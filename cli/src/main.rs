@@ -26,7 +26,7 @@ enum Command {
         /// Continue the run in this directory from its newest checkpoint.
         #[arg(long, conflicts_with = "scenario")]
         resume: Option<PathBuf>,
-        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.iterations, run.eval_episodes, run.eval_every, run.threads, run.non_finite and output.keep_checkpoints).
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite and output.keep_checkpoints).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
         /// Run directory to create (default: output.dir/output.name).
@@ -41,9 +41,14 @@ enum Command {
         /// Episodes to play.
         #[arg(long, default_value_t = 100)]
         episodes: usize,
-        /// Sample actions instead of taking the argmax / mean.
-        #[arg(long)]
+        /// Sample actions instead of taking the argmax / mean (`--action sample`).
+        #[arg(long, conflicts_with = "action")]
         stochastic: bool,
+        /// The action played: `mode` (the argmax or the Gaussian's mean, the paper's),
+        /// `expected` (a Gaussian's mean action after the env's clip, in expectation) or
+        /// `sample`. Default: the scenario's `run.eval_action`, what training evaluated.
+        #[arg(long, value_enum)]
+        action: Option<ActionArg>,
         /// Also evaluate a uniformly random policy on the same episodes.
         #[arg(long)]
         random_baseline: bool,
@@ -73,9 +78,13 @@ enum Command {
         /// Output file (.mcap).
         #[arg(long)]
         out: PathBuf,
-        /// Sample actions instead of taking the argmax / mean.
-        #[arg(long)]
+        /// Sample actions instead of taking the argmax / mean (`--action sample`).
+        #[arg(long, conflicts_with = "action")]
         stochastic: bool,
+        /// The action played, as `macrpo eval --action` (default: the scenario's
+        /// `run.eval_action`).
+        #[arg(long, value_enum)]
+        action: Option<ActionArg>,
         /// Seed of the recorded episodes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -228,11 +237,15 @@ fn main() {
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
-        Command::Eval { target, episodes, stochastic, random_baseline, untrained, baselines, overrides } => {
+        Command::Eval { target, episodes, stochastic, action, random_baseline, untrained, baselines, overrides } => {
             let compare = Compare { random: random_baseline, untrained, baselines };
-            eval(target, episodes, stochastic, &compare, &overrides)
+            let action = if stochastic { Some(ActionArg::Sample) } else { action };
+            eval(target, episodes, action, &compare, &overrides)
         }
-        Command::Record { target, episodes, out, stochastic, seed } => record(target, episodes, out, stochastic, seed),
+        Command::Record { target, episodes, out, stochastic, action, seed } => {
+            let action = if stochastic { Some(ActionArg::Sample) } else { action };
+            record(target, episodes, out, action, seed)
+        }
         Command::Ablate { scenario, variants, betas, seeds, jobs, out, overrides } => {
             let (s, _) = load_with(&scenario, &overrides)?;
             let out = out.unwrap_or_else(|| macrpo::ablate::default_out(&s));
@@ -523,10 +536,10 @@ fn resume_refusal(key: &str, s: &scenario::Scenario) -> Option<String> {
     let metric_promotion = s.curriculum.iter().any(|st| st.promote.as_ref().is_some_and(|p| !p.metric.is_empty()));
     match key {
         "run.iterations" | "run.threads" | "run.non_finite" | "output.keep_checkpoints" => None,
-        "run.eval_episodes" | "run.eval_every" if metric_promotion => Some(
+        "run.eval_episodes" | "run.eval_every" | "run.eval_action" if metric_promotion => Some(
             "the scenario's curriculum promotes on an evaluation metric, so evaluations decide the run's stages".into(),
         ),
-        "run.eval_episodes" | "run.eval_every" => None,
+        "run.eval_episodes" | "run.eval_every" | "run.eval_action" => None,
         "run.seed" => {
             Some("the seed fixes the evaluation episodes and began the run's random stream; start a new run".into())
         }
@@ -543,8 +556,8 @@ fn resume_refusal(key: &str, s: &scenario::Scenario) -> Option<String> {
             Some("it changes what is learned; start a new run (or add a curriculum stage)".into())
         }
         _ => Some(
-            "only run.iterations, run.eval_episodes, run.eval_every, run.threads, run.non_finite and \
-             output.keep_checkpoints can change on resume"
+            "only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite \
+             and output.keep_checkpoints can change on resume"
                 .into(),
         ),
     }
@@ -564,14 +577,15 @@ fn on_interrupt(what: &'static str) -> Result<()> {
     .context("installing the Ctrl-C handler")
 }
 
-fn record(target: PathBuf, episodes: usize, out: PathBuf, stochastic: bool, seed: u64) -> Result<i32> {
+fn record(target: PathBuf, episodes: usize, out: PathBuf, action: Option<ActionArg>, seed: u64) -> Result<i32> {
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
     let run = run::load_run(&target)?;
     on_interrupt("finishing the recording")?;
     let env = run.env()?;
-    let opts = macrpo::record::RecordOptions { episodes, stochastic, seed };
+    let policy = ActionArg::policy(action, &run.scenario);
+    let opts = macrpo::record::RecordOptions { episodes, policy, seed };
     let report = macrpo::record::record(&run.learner, &run.scenario.algorithm, env, opts, &out, &STOP)?;
     let mean = report.scores.iter().sum::<f64>() / report.scores.len().max(1) as f64;
     println!(
@@ -602,7 +616,36 @@ struct Compare {
     baselines: Vec<String>,
 }
 
-fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, overrides: &[String]) -> Result<i32> {
+/// `--action` of `eval` and `record`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ActionArg {
+    /// The argmax or the Gaussian's mean (the paper's evaluation).
+    Mode,
+    /// The argmax, or a Gaussian's mean action after the env's clip, in expectation.
+    Expected,
+    /// Sampled from the policy.
+    Sample,
+}
+
+impl ActionArg {
+    /// The policy `arg` names, or the one `scenario` evaluates with (`run.eval_action`).
+    fn policy(arg: Option<ActionArg>, scenario: &scenario::Scenario) -> EvalPolicy {
+        match arg {
+            Some(ActionArg::Mode) => EvalPolicy::Deterministic,
+            Some(ActionArg::Expected) => EvalPolicy::Expected,
+            Some(ActionArg::Sample) => EvalPolicy::Stochastic,
+            None => scenario.run.eval_action.policy(),
+        }
+    }
+}
+
+fn eval(
+    target: PathBuf,
+    episodes: usize,
+    action: Option<ActionArg>,
+    compare: &Compare,
+    overrides: &[String],
+) -> Result<i32> {
     let (random_baseline, baselines) = (compare.random, &compare.baselines);
     if episodes == 0 {
         bail!("--episodes must be at least 1");
@@ -612,7 +655,6 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, o
         bail!("--set applies only to a scenario file as the target (a checkpoint keeps its settings)");
     }
     let mut columns: Vec<(String, macrpo_core::EvalReport)> = Vec::new();
-    let policy = if stochastic { EvalPolicy::Stochastic } else { EvalPolicy::Deterministic };
     let scenario = if scenario_only {
         if baselines.is_empty() && !random_baseline && !compare.untrained {
             bail!(
@@ -622,6 +664,7 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, o
         }
         let (s, _) = load_with(&target, overrides)?;
         configure_threads(&s)?;
+        let policy = ActionArg::policy(action, &s);
         if random_baseline {
             let make = s.env_factory()?;
             let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
@@ -637,6 +680,10 @@ fn eval(target: PathBuf, episodes: usize, stochastic: bool, compare: &Compare, o
     } else {
         let run = run::load_run(&target)?;
         configure_threads(&run.scenario)?;
+        let policy = ActionArg::policy(action, &run.scenario);
+        if policy == EvalPolicy::Expected {
+            eprintln!("playing the expected action after the env's clip (run.eval_action or --action expected)");
+        }
         let mut envs = run.eval_envs()?;
         let r = run.evaluate(&mut envs, episodes, policy)?;
         println!(

@@ -8,6 +8,7 @@
 //! Timestamps are simulated time: episode k starts one second after episode k - 1 ended.
 
 use anyhow::{Context, Result, bail};
+use macrpo_core::EvalPolicy;
 use macrpo_core::config::AlgorithmConfig;
 use macrpo_core::episode::{Choice, CriticStepper, Driver, Hooks, play};
 use macrpo_core::inference::ActorRef;
@@ -225,8 +226,8 @@ pub struct RecordReport {
 pub struct RecordOptions {
     /// Episodes to play.
     pub episodes: usize,
-    /// Sample actions instead of taking the argmax / mean.
-    pub stochastic: bool,
+    /// How the actions are chosen (sampled, the argmax / mean, or the expected clipped action).
+    pub policy: EvalPolicy,
     /// Episode e is reset with seed `seed + e`.
     pub seed: u64,
 }
@@ -242,7 +243,7 @@ pub fn record(
     out: &Path,
     stop: &AtomicBool,
 ) -> Result<RecordReport> {
-    let RecordOptions { episodes, stochastic, seed } = opts;
+    let RecordOptions { episodes, policy, seed } = opts;
     let spec = env.spec().clone();
     let n = spec.num_agents();
     // Some envs (Python ones) have a scene only once an episode has started.
@@ -274,7 +275,12 @@ pub fn record(
         failed: None,
         last_scene: None,
     };
-    let choice = if stochastic { Choice::Sample } else { Choice::Mode };
+    let choice = match policy {
+        EvalPolicy::Stochastic => Choice::Sample,
+        EvalPolicy::Deterministic => Choice::Mode,
+        EvalPolicy::Expected => Choice::Expected,
+        EvalPolicy::Random => Choice::Random,
+    };
     let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
     for episode in 0..episodes {
         if stop.load(Ordering::SeqCst) {

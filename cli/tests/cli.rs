@@ -411,3 +411,66 @@ fn ablate_runs_the_grid_resumes_it_and_writes_results() {
     assert!(err.contains("ablate sets algorithm.beta itself"), "{err}");
     assert_eq!(rows("ff-nic-beta0-seed1").lines().count(), 4, "nothing ran");
 }
+
+/// The mean score on the line `macrpo eval` prints for the policy: `... mean X std ...`.
+fn eval_mean(out: &str) -> f64 {
+    let line = out.lines().find(|l| l.contains("(iteration")).unwrap_or_else(|| panic!("{out}"));
+    line.split_once(" mean ").and_then(|(_, r)| r.split_whitespace().next()).unwrap().parse().unwrap()
+}
+
+#[test]
+fn eval_action_expected_is_what_training_evaluated_and_eval_plays_it_by_default() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let sc = scenario("unprotected-left.toml");
+    let args = [
+        "train",
+        &sc,
+        "--out",
+        run_s,
+        "--set",
+        "run.iterations=1",
+        "--set",
+        "run.envs=2",
+        "--set",
+        "run.steps_per_iteration=40",
+        "--set",
+        "run.eval_episodes=2",
+        "--set",
+        "run.eval_action=\"expected\"",
+        "--set",
+        "algorithm.actor_hidden=8",
+        "--set",
+        "algorithm.critic_hidden=8",
+        "--set",
+        "algorithm.batch_windows=8",
+        "--set",
+        "algorithm.epochs=1",
+        "--set",
+        "algorithm.initial_log_std=1.0",
+    ];
+    let (code, out, err) = macrpo(&args);
+    assert_eq!(code, 0, "{err}");
+    let logged: f64 = out
+        .split_once("final eval over 2 episodes: mean ")
+        .and_then(|(_, r)| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("{out}"))
+        .parse()
+        .unwrap();
+    let play = |extra: &[&str]| {
+        let mut a = vec!["eval", run_s, "--episodes", "2"];
+        a.extend_from_slice(extra);
+        let (code, out, err) = macrpo(&a);
+        assert_eq!(code, 0, "{err}");
+        eval_mean(&out)
+    };
+    let by_default = play(&[]);
+    assert!((by_default - logged).abs() < 0.006, "eval {by_default} against the run's own {logged}");
+    assert_eq!(play(&["--action", "expected"]), by_default);
+    // The raw mean steers and accelerates harder: a different score on the same episodes.
+    assert_ne!(play(&["--action", "mode"]), by_default);
+    let (code, _, err) = macrpo(&["eval", run_s, "--stochastic", "--action", "mode"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cannot be used with"), "{err}");
+}

@@ -24,8 +24,12 @@ use rand_chacha::ChaCha8Rng;
 pub enum Choice {
     /// Sample from the policy (training, stochastic evaluation).
     Sample,
-    /// The argmax or the mean (evaluation).
+    /// The argmax or the mean (evaluation, the paper's).
     Mode,
+    /// The argmax, or a Gaussian's mean action after the env's clip in expectation,
+    /// `E[clip(a, low, high)]` per dimension with the bounds of the agent's action space
+    /// ([`crate::policy::expected_clipped`]; evaluation with `run.eval_action = "expected"`).
+    Expected,
     /// Uniformly random actions; the actor does not run (the random baseline).
     Random,
 }
@@ -65,6 +69,9 @@ pub struct Driver<'a> {
     actions: Vec<f32>,
     log_probs: Vec<f32>,
     begin: bool,
+    /// Per agent slot, its action space's bounds (a Gaussian's; empty for a discrete space),
+    /// read from the env's spec by [`play`]: what [`Choice::Expected`] clips to.
+    bounds: Vec<(Vec<f32>, Vec<f32>)>,
 }
 
 impl<'a> Driver<'a> {
@@ -107,7 +114,18 @@ impl<'a> Driver<'a> {
             actions: vec![0.0; rows * action_stride],
             log_probs: vec![0.0; rows],
             begin: true,
+            bounds: vec![(Vec::new(), Vec::new()); n],
         })
+    }
+
+    /// Reads every agent's action bounds from `spec` (what [`Choice::Expected`] clips to).
+    pub fn read_bounds(&mut self, spec: &macrpo_env::EnvSpec) {
+        self.bounds = (0..self.agents)
+            .map(|k| match spec.action_spaces.get(k) {
+                Some(macrpo_env::Space::Box { low, high }) => (low.clone(), high.clone()),
+                _ => (Vec::new(), Vec::new()),
+            })
+            .collect();
     }
 
     /// The next step starts an episode in every env (after [`VecEnv::reset_all`]).
@@ -178,6 +196,11 @@ impl<'a> Driver<'a> {
                 Choice::Random => {
                     group.head.random(mask, rng, act);
                     0.0
+                }
+                Choice::Expected => {
+                    let (low, high) = &self.bounds[row % self.agents];
+                    let out = &group.out[p * width..(p + 1) * width];
+                    group.head.expected(out, &group.log_std, mask, (low, high), rng, act)
                 }
                 Choice::Sample | Choice::Mode => group.head.sample(
                     &group.out[p * width..(p + 1) * width],
@@ -303,6 +326,7 @@ pub fn play(
             ),
         )));
     }
+    driver.read_bounds(spec);
     loop {
         driver.observe(envs);
         hooks.observed(driver)?;

@@ -21,4 +21,4 @@ pub mod trainer;
 
 pub use config::{AlgorithmConfig, Variant};
 pub use error::{CoreError, Result};
-pub use trainer::{EvalPolicy, EvalReport, IterationReport, RunConfig, Trainer};
+pub use trainer::{EvalAction, EvalPolicy, EvalReport, IterationReport, RunConfig, Trainer};

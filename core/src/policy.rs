@@ -162,6 +162,41 @@ impl ActionHead {
         }
     }
 
+    /// A Gaussian head's expected applied action into `action`: per dimension the mean of
+    /// `clip(mu + sigma z, low, high)`, what the env applies on average when it clips the
+    /// policy's samples to its action space ([`expected_clipped`]); `low` and `high` are that
+    /// space's bounds (infinite ones leave the mean as it is). Returns the log-density of the
+    /// action under the policy. A categorical head has no such average: it takes the argmax,
+    /// as [`ActionHead::sample`] does when deterministic.
+    pub fn expected<R: Rng>(
+        self,
+        outputs: &[f32],
+        log_std: &[f32],
+        mask: Option<&[bool]>,
+        bounds: (&[f32], &[f32]),
+        rng: &mut R,
+        action: &mut [f32],
+    ) -> f32 {
+        match self {
+            ActionHead::Categorical { .. } => self.sample(outputs, log_std, mask, true, rng, action),
+            ActionHead::Gaussian { .. } => {
+                let (low, high) = bounds;
+                let mut logp = 0.0f64;
+                for (k, ((a, mu), ls)) in action.iter_mut().zip(outputs).zip(log_std).enumerate() {
+                    let (mu, ls) = (*mu as f64, *ls as f64);
+                    let sigma = ls.exp();
+                    let lo = low.get(k).map_or(f64::NEG_INFINITY, |l| *l as f64);
+                    let hi = high.get(k).map_or(f64::INFINITY, |h| *h as f64);
+                    let e = expected_clipped(mu, sigma, lo, hi);
+                    *a = e as f32;
+                    let z = (e - mu) / sigma;
+                    logp += -0.5 * z * z - ls - 0.5 * LOG_2PI;
+                }
+                logp as f32
+            }
+        }
+    }
+
     /// A uniformly random action (the random-policy baseline): uniform over the discrete
     /// choices (the allowed ones under a mask), or uniform in `[-1, 1]` per dimension.
     pub fn random<R: Rng>(self, mask: Option<&[bool]>, rng: &mut R, action: &mut [f32]) {
@@ -177,6 +212,34 @@ impl ActionHead {
             ActionHead::Gaussian { .. } => action.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0)),
         }
     }
+}
+
+/// E[clip(X, low, high)] for X ~ N(`mu`, `sigma`^2): the mean of a Gaussian action after the
+/// env clips it to `[low, high]`. With alpha = (low - mu) / sigma, beta = (high - mu) / sigma,
+/// Phi and phi the standard normal's distribution and density:
+/// low Phi(alpha) + mu (Phi(beta) - Phi(alpha)) + sigma (phi(alpha) - phi(beta)) + high (1 - Phi(beta)),
+/// each tail's term left out where its bound is infinite. It lies strictly inside the bounds
+/// and is below `clip(mu)` in magnitude: at mu 0.8 and sigma 1 in [-1, 1] it is 0.507. A
+/// `sigma` of 0 (or not finite and positive) gives `clip(mu)`.
+pub fn expected_clipped(mu: f64, sigma: f64, low: f64, high: f64) -> f64 {
+    if !(sigma > 0.0 && sigma.is_finite()) {
+        return mu.clamp(low, high);
+    }
+    let cdf = |x: f64| 0.5 * libm::erfc(-x / std::f64::consts::SQRT_2);
+    let pdf = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let mut e = 0.0;
+    let (mut lo_cdf, mut hi_cdf) = (0.0, 1.0);
+    if low.is_finite() {
+        let a = (low - mu) / sigma;
+        lo_cdf = cdf(a);
+        e += low * lo_cdf + sigma * pdf(a);
+    }
+    if high.is_finite() {
+        let b = (high - mu) / sigma;
+        hi_cdf = cdf(b);
+        e += high * 0.5 * libm::erfc(b / std::f64::consts::SQRT_2) - sigma * pdf(b);
+    }
+    e + mu * (hi_cdf - lo_cdf)
 }
 
 /// The first index of the largest value (among the allowed ones under a mask).
@@ -227,6 +290,55 @@ mod tests {
         assert!((lp.to_vec1::<f64>().unwrap()[0] - want).abs() < 1e-12);
         let want_ent = 2.0 * (0.5 + 0.5 * LOG_2PI) + 2.0f64.ln();
         assert!((ent.to_vec1::<f64>().unwrap()[0] - want_ent).abs() < 1e-12);
+    }
+
+    /// E[clip(X, -1, 1)], X ~ N(0.8, 1), by hand from the normal tables: alpha = -1.8, beta =
+    /// 0.2; Phi(-1.8) = 0.035930, Phi(0.2) = 0.579260, phi(-1.8) = 0.078950, phi(0.2) = 0.391043:
+    /// -0.035930 + 0.8 * 0.543330 + (0.078950 - 0.391043) + 0.420740 = 0.507381.
+    #[test]
+    fn expected_clipped_by_hand() {
+        assert!((expected_clipped(0.8, 1.0, -1.0, 1.0) - 0.507381).abs() < 1e-5);
+        // Symmetric: the negated mean gives the negated action; a centred mean gives 0.
+        assert!((expected_clipped(-0.8, 1.0, -1.0, 1.0) + 0.507381).abs() < 1e-5);
+        assert!(expected_clipped(0.0, 3.0, -1.0, 1.0).abs() < 1e-12);
+        // No bounds: the mean. A one-sided bound: E[max(X, 0)] = sigma phi(0) at mu 0.
+        assert_eq!(expected_clipped(0.3, 2.0, f64::NEG_INFINITY, f64::INFINITY), 0.3);
+        assert!((expected_clipped(0.0, 2.0, 0.0, f64::INFINITY) - 2.0 * 0.398942).abs() < 1e-5);
+        // A vanishing deviation gives the clipped mean; a huge one the bounds' midpoint.
+        assert!((expected_clipped(0.8, 1e-9, -1.0, 1.0) - 0.8).abs() < 1e-9);
+        assert_eq!(expected_clipped(1.7, 0.0, -1.0, 1.0), 1.0);
+        assert!((expected_clipped(5.0, 1e6, -1.0, 3.0) - 1.0).abs() < 1e-3);
+        // Against a Monte Carlo estimate of the same clip.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = 200_000;
+        let mc: f64 = (0..n)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                (1.3 + 0.7 * z).clamp(-1.0, 1.0)
+            })
+            .sum::<f64>()
+            / n as f64;
+        assert!((expected_clipped(1.3, 0.7, -1.0, 1.0) - mc).abs() < 3e-3, "{mc}");
+    }
+
+    #[test]
+    fn gaussian_expected_action_is_the_clipped_mean_in_expectation() {
+        let head = ActionHead::Gaussian { dim: 2 };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut a = [0.0f32; 2];
+        let lp = head.expected(&[0.8, -0.2], &[0.0, 0.5f32.ln()], None, (&[-1.0, -1.0], &[1.0, 1.0]), &mut rng, &mut a);
+        assert!((a[0] as f64 - 0.507381).abs() < 1e-5, "{a:?}");
+        let want1 = expected_clipped(-0.2, 0.5, -1.0, 1.0);
+        assert!((a[1] as f64 - want1).abs() < 1e-6 && (want1 + 0.2).abs() < 0.02, "{a:?}");
+        // Its log-density: z = (a - mu) / sigma per dimension.
+        let z0 = (0.507381 - 0.8) / 1.0;
+        let z1 = (want1 + 0.2) / 0.5;
+        let want = -0.5 * z0 * z0 - 0.5 * z1 * z1 - 0.5f64.ln() - LOG_2PI;
+        assert!((lp as f64 - want).abs() < 1e-4, "{lp} vs {want}");
+        // A categorical head takes its argmax.
+        let mut c = [0.0f32];
+        ActionHead::Categorical { n: 3 }.expected(&[0.1, 2.0, 0.3], &[], None, (&[], &[]), &mut rng, &mut c);
+        assert_eq!(c[0], 1.0);
     }
 
     #[test]

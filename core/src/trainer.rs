@@ -48,6 +48,36 @@ pub struct RunConfig {
     /// (naming the env, agent and step) and discards the episode like one whose worker died,
     /// counted in `metrics.csv`'s `discarded_episodes`; `stop` stops the run with that message.
     pub non_finite: NonFinitePolicy,
+    /// The action the evaluations after training iterations play (and `macrpo eval` and
+    /// `record` by default): `mode`, the argmax or the Gaussian's mean (the paper's); or
+    /// `expected`, for a Gaussian head the mean of its samples after the env clips them to the
+    /// action space, `E[clip(a, low, high)]` per dimension, the torque or steering a sampling
+    /// policy applies on average (a categorical head still takes its argmax). A wide Gaussian
+    /// trained against a clipping env plays a different controller with `mode`: at mean 0.8
+    /// and deviation 1 in [-1, 1] the mean applies 0.8 where the samples apply 0.51 on average
+    /// (reports/multiwalker). It picks the best checkpoint too, being what is evaluated.
+    pub eval_action: EvalAction,
+}
+
+/// Which deterministic action evaluation plays (`run.eval_action`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum EvalAction {
+    /// The argmax or the Gaussian's mean (the paper's evaluation).
+    #[default]
+    Mode,
+    /// The argmax, or the Gaussian's expected action after the env's clip.
+    Expected,
+}
+
+impl EvalAction {
+    /// The evaluation policy it names.
+    pub fn policy(self) -> EvalPolicy {
+        match self {
+            EvalAction::Mode => EvalPolicy::Deterministic,
+            EvalAction::Expected => EvalPolicy::Expected,
+        }
+    }
 }
 
 impl Default for RunConfig {
@@ -62,6 +92,7 @@ impl Default for RunConfig {
             threads: 0,
             tensor_threads: 0,
             non_finite: NonFinitePolicy::Discard,
+            eval_action: EvalAction::Mode,
         }
     }
 }
@@ -166,6 +197,9 @@ pub fn episode_metric_means(episodes: &[Vec<(String, f64)>]) -> Vec<(String, f64
 pub enum EvalPolicy {
     /// The actor's argmax or mean.
     Deterministic,
+    /// The actor's argmax, or for a Gaussian head its expected applied action: the mean of
+    /// its samples after the env's clip to the action space (`run.eval_action = "expected"`).
+    Expected,
     /// The actor, sampling.
     Stochastic,
     /// Uniformly random actions (the baseline).
@@ -360,7 +394,7 @@ impl Trainer {
         let due = self.iteration.is_multiple_of(self.run.eval_every) || self.iteration == self.run.iterations;
         if self.run.eval_episodes > 0 && due {
             let t3 = Instant::now();
-            report.eval = Some(self.evaluate(self.run.eval_episodes, EvalPolicy::Deterministic)?);
+            report.eval = Some(self.evaluate(self.run.eval_episodes, self.run.eval_action.policy())?);
             report.eval_s = t3.elapsed().as_secs_f64();
         }
         Ok(Some(report))
@@ -480,6 +514,7 @@ pub fn evaluate(
     };
     let choice = match policy {
         EvalPolicy::Deterministic => Choice::Mode,
+        EvalPolicy::Expected => Choice::Expected,
         EvalPolicy::Stochastic => Choice::Sample,
         EvalPolicy::Random => Choice::Random,
     };

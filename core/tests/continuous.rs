@@ -201,3 +201,70 @@ fn max_log_std_bounds_the_policy_the_entropy_bonus_widens() {
     let bounded = widest_log_std_after_training(Some(-0.3), 4);
     assert!((-0.3 - 1e-6..=-0.3 + 1e-6).contains(&(bounded as f64)), "bounded log-std {bounded}");
 }
+
+/// Records the first step's actions of every row, then stops.
+struct FirstActions(Vec<f32>);
+
+impl macrpo_core::episode::Hooks for FirstActions {
+    fn acted(&mut self, driver: &macrpo_core::episode::Driver<'_>) -> macrpo_core::Result<()> {
+        for row in 0..driver.envs() * driver.agents() {
+            self.0.extend_from_slice(driver.action(row));
+        }
+        Ok(())
+    }
+    fn stepped(&mut self, _: &macrpo_core::episode::Driver<'_>, _: &VecEnv) -> macrpo_core::Result<bool> {
+        Ok(false)
+    }
+}
+
+/// The first actions `choice` plays on four Line envs reset from the same seeds.
+fn first_actions(learner: &Learner, choice: macrpo_core::episode::Choice) -> Vec<f32> {
+    let mut vec = VecEnv::new((0..4).map(|e| make(e).unwrap()).collect()).unwrap();
+    vec.reset_all(&[1, 2, 3, 4]).unwrap();
+    let actor = ActorRef::of(learner).unwrap();
+    let mut driver = macrpo_core::episode::Driver::new(&actor, 4).unwrap();
+    let mut hooks = FirstActions(Vec::new());
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    macrpo_core::episode::play(&mut vec, &mut driver, choice, &mut rng, &mut hooks).unwrap();
+    hooks.0
+}
+
+#[test]
+fn expected_evaluation_plays_the_mean_action_after_the_envs_clip() {
+    use macrpo_core::episode::Choice;
+    // Deviation 2 on the Line env's [-1, 1] velocity: the clipped samples average far less than
+    // the mean (E[clip] is about 0.38 mu for small mu).
+    let cfg = AlgorithmConfig { actor_hidden: 4, critic_hidden: 4, initial_log_std: 2.0f64.ln(), ..Default::default() };
+    let plan = GroupPlan::single(2, 2, ActionHead::Gaussian { dim: 1 }, 4, cfg.actor_lr);
+    let learner = Learner::new(&cfg, &plan, 5, DType::F32).unwrap();
+    let means = first_actions(&learner, Choice::Mode);
+    let expected = first_actions(&learner, Choice::Expected);
+    assert_eq!(means.len(), 8);
+    for (mu, e) in means.iter().zip(&expected) {
+        let want = macrpo_core::policy::expected_clipped(*mu as f64, 2.0, -1.0, 1.0);
+        assert!((*e as f64 - want).abs() < 1e-6, "mean {mu}: played {e}, E[clip] {want}");
+        assert!(e.abs() < 0.6 * mu.abs() && e * mu >= 0.0, "mean {mu}: played {e}");
+    }
+    // A run with run.eval_action = "expected" evaluates that way after its iterations.
+    let run = RunConfig {
+        envs: 4,
+        steps_per_iteration: 40,
+        iterations: 1,
+        eval_episodes: 8,
+        eval_action: macrpo_core::EvalAction::Expected,
+        ..Default::default()
+    };
+    let algo = AlgorithmConfig {
+        actor_hidden: 4,
+        critic_hidden: 4,
+        batch_windows: 8,
+        initial_log_std: 2.0f64.ln(),
+        ..Default::default()
+    };
+    let mut t = Trainer::new(algo, run, &make).unwrap();
+    let logged = t.iterate(&AtomicBool::new(false)).unwrap().unwrap().eval.unwrap().mean;
+    let expected = t.evaluate(8, EvalPolicy::Expected).unwrap().mean;
+    let mode = t.evaluate(8, EvalPolicy::Deterministic).unwrap().mean;
+    assert_eq!(logged, expected);
+    assert_ne!(logged, mode);
+}
