@@ -209,6 +209,8 @@ fn shipped_multiwalker_has_the_papers_settings_and_the_original_codes_data_an_it
     // multiwalker_v0, one walker each: 833 joint steps of three walkers. One evaluation of 100
     // episodes every third iteration (the original evaluated after each).
     assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 833, 3, 100));
-    // The original's initial deviation of 1, left unbounded as in the paper.
-    assert_eq!((a.initial_log_std, a.max_log_std), (0.0, None));
+    // The original's initial deviation of 1, bounded there (the paper leaves it unbounded), and
+    // evaluation of the mean torque after the env's clip (the paper's plays the raw mean).
+    assert_eq!((a.initial_log_std, a.max_log_std), (0.0, Some(0.0)));
+    assert_eq!(s.run.eval_action, macrpo_core::EvalAction::Expected);
 }
