@@ -198,7 +198,7 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
 }
 
 #[test]
-fn shipped_multiwalker_has_the_papers_settings_and_a_quarter_of_the_original_codes_iteration() {
+fn shipped_multiwalker_has_the_papers_settings_and_the_original_codes_data_an_iteration() {
     let s = common::scenario_with("multiwalker.toml", &[]);
     let a = &s.algorithm;
     // The paper's appendix A, "Multi-Walker" column.
@@ -206,12 +206,9 @@ fn shipped_multiwalker_has_the_papers_settings_and_a_quarter_of_the_original_cod
     assert_eq!((a.beta, a.gamma, a.gae_lambda, a.clip, a.entropy_coef), (1.0, 0.99, 0.95, 0.3, 0.01));
     assert_eq!((a.actor_lr, a.critic_lr, a.max_grad_norm), (1e-3, 1e-3, 1.0));
     // The original code's 2500 steps an env were turns of PettingZoo's turn-based
-    // multiwalker_v0, one walker each: 833 joint steps of three walkers. The scenario's
-    // iteration is a quarter of that, 600 of the original's iterations' data in all, and one
-    // evaluation of 100 episodes per 50,000 joint steps (the original evaluated after each).
-    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.iterations), (20, 208, 2400));
-    assert_eq!((s.run.eval_every, s.run.eval_episodes), (12, 100));
-    assert_eq!(s.run.envs * s.run.steps_per_iteration * s.run.eval_every, 49_920);
+    // multiwalker_v0, one walker each: 833 joint steps of three walkers. One evaluation of 100
+    // episodes every third iteration (the original evaluated after each).
+    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 833, 3, 100));
     // The original's initial deviation of 1, bounded there (the paper leaves it unbounded), and
     // evaluation of the mean torque after the env's clip (the paper's plays the raw mean).
     assert_eq!((a.initial_log_std, a.max_log_std), (0.0, Some(0.0)));

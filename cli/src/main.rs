@@ -473,7 +473,20 @@ fn train(
     let started = Instant::now();
     let mut first_steps: Option<u64> = None;
     let mut last_eval = String::from("eval -");
+    let mut warned_outlasting = false;
     let mut show = |r: &IterationReport, t: &Trainer| {
+        if r.outlasting_episodes > 0 && !warned_outlasting {
+            // Said once: a policy that learns to survive makes it true from then on.
+            warned_outlasting = true;
+            let steps = t.run.steps_per_iteration;
+            let text = format!(
+                "warning: iteration {}: in {} of {} envs the episode outlasted the whole iteration ({steps} steps); \
+                 every iteration starts new episodes, so what comes after step {steps} of an episode is never \
+                 trained on: set run.steps_per_iteration above the episode length",
+                r.iteration, r.outlasting_episodes, t.run.envs
+            );
+            if tty { bar.println(text) } else { eprintln!("{text}") }
+        }
         let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
         let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
         if let Some(e) = &r.eval {

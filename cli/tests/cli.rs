@@ -474,3 +474,27 @@ fn eval_action_expected_is_what_training_evaluated_and_eval_plays_it_by_default(
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be used with"), "{err}");
 }
+
+/// Navigation's episodes are 25 steps: an iteration of 20 steps (each iteration starts new
+/// episodes) never trains on their last 5, and `train` says so once; 30 steps say nothing.
+#[test]
+fn train_warns_once_when_episodes_outlast_the_iteration() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario("navigation-quick.toml");
+    for (steps, warned) in [("run.steps_per_iteration=20", true), ("run.steps_per_iteration=30", false)] {
+        let out = dir.path().join(steps);
+        let mut args = vec!["train", &sc, "--out", out.to_str().unwrap(), "--set", "run.iterations=2"];
+        for set in TINY {
+            args.extend(["--set", set]);
+        }
+        args.extend(["--set", steps]);
+        let (code, _, err) = macrpo(&args);
+        assert_eq!(code, 0, "{err}");
+        let said = err.matches("outlasted the whole iteration (20 steps)").count();
+        assert_eq!(said, usize::from(warned), "{steps}: {err}");
+        if warned {
+            assert!(err.contains("iteration 1: in 2 of 2 envs"), "{err}");
+            assert!(err.contains("set run.steps_per_iteration above the episode length"), "{err}");
+        }
+    }
+}

@@ -110,6 +110,10 @@ pub struct Rollout {
     pub agent_order: Vec<Vec<usize>>,
     /// Episodes the simulator lost (a worker died) whose steps in this rollout were dropped.
     pub discarded_episodes: usize,
+    /// Envs whose first episode (every rollout starts new ones) was still under way at the
+    /// rollout's last step: their episodes are longer than the rollout, and the steps after
+    /// it are never trained on.
+    pub outlasting_episodes: usize,
 }
 
 impl Rollout {
@@ -212,6 +216,7 @@ pub fn collect(
     if c.discarded {
         drop_discarded_steps(&mut c.r);
     }
+    c.r.outlasting_episodes = c.episode_begin.iter().filter(|b| **b == 0).count();
     Ok(c.r)
 }
 

@@ -232,6 +232,10 @@ pub struct IterationReport {
     pub train_metrics: Vec<(String, f64, usize)>,
     /// Training episodes the simulator lost (a worker died) and whose steps were discarded.
     pub discarded_episodes: usize,
+    /// Envs whose episode outlasted the whole rollout ([`rollout::Rollout::outlasting_episodes`]): each
+    /// iteration starts new episodes, so their steps after `run.steps_per_iteration` are
+    /// never trained on.
+    pub outlasting_episodes: usize,
     /// Update statistics.
     pub update: UpdateStats,
     /// Evaluation, when one ran.
@@ -368,6 +372,7 @@ impl Trainer {
         r.agent_order = order;
         report.rollout_s = t0.elapsed().as_secs_f64();
         report.discarded_episodes = r.discarded_episodes;
+        report.outlasting_episodes = r.outlasting_episodes;
         if stop.load(Ordering::SeqCst) {
             return Ok(None);
         }

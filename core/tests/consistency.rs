@@ -143,3 +143,24 @@ fn training_forward_reproduces_the_rollout_with_groups_and_joins() {
     r.critic_windows.iter().flat_map(|w| &w.steps).for_each(|&i| critic_seen[i] += 1);
     assert_eq!(critic_seen, seen, "critic windows cover the same steps once");
 }
+
+/// A rollout counts the envs whose first episode outlasted it: navigation's episodes are 25
+/// steps (`NavigationConfig::default`), so none of 3 envs in 30 steps and all of them in 20.
+#[test]
+fn a_rollout_counts_the_episodes_that_outlast_it() {
+    let cfg = AlgorithmConfig { actor_hidden: 8, critic_hidden: 8, ..Default::default() };
+    let plan = GroupPlan::single(3, 18, ActionHead::Categorical { n: 5 }, cfg.actor_hidden, cfg.actor_lr);
+    let learner = Learner::new(&cfg, &plan, 9, candle_core::DType::F32).unwrap();
+    let actor = ActorRef::of(&learner).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    for (steps, outlasting) in [(20, 3), (24, 3), (25, 0), (30, 0)] {
+        let envs: Vec<Box<dyn MultiAgentEnv>> = (0..3)
+            .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
+            .collect();
+        let mut vec = VecEnv::new(envs).unwrap();
+        vec.reset_all(&[1, 2, 3]).unwrap();
+        let r = rollout::collect(&mut vec, &actor, steps, 3, &mut rng).unwrap();
+        assert_eq!(r.outlasting_episodes, outlasting, "{steps} steps");
+        assert_eq!(r.episode_scores.len(), 3 - outlasting, "{steps} steps: episodes ended");
+    }
+}
