@@ -461,6 +461,12 @@ fn train(
         _ => bail!("give a scenario file or --resume RUN_DIR"),
     };
     let (s, _) = dir.scenario()?;
+    if resume.is_some() && s.run.carry_episodes {
+        eprintln!(
+            "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
+             new episodes"
+        );
+    }
     configure_threads(&s)?;
     on_interrupt("stopping; the newest checkpoint is kept")?;
     let total = s.run.iterations;
@@ -482,7 +488,7 @@ fn train(
             let text = format!(
                 "warning: iteration {}: in {} of {} envs the episode outlasted the whole iteration ({steps} steps); \
                  every iteration starts new episodes, so what comes after step {steps} of an episode is never \
-                 trained on: set run.steps_per_iteration above the episode length",
+                 trained on: set run.steps_per_iteration above the episode length, or run.carry_episodes = true",
                 r.iteration, r.outlasting_episodes, t.run.envs
             );
             if tty { bar.println(text) } else { eprintln!("{text}") }

@@ -481,20 +481,30 @@ fn eval_action_expected_is_what_training_evaluated_and_eval_plays_it_by_default(
 fn train_warns_once_when_episodes_outlast_the_iteration() {
     let dir = tempfile::tempdir().unwrap();
     let sc = scenario("navigation-quick.toml");
-    for (steps, warned) in [("run.steps_per_iteration=20", true), ("run.steps_per_iteration=30", false)] {
-        let out = dir.path().join(steps);
+    // Episodes carried across iterations (`run.carry_episodes`) lose nothing: no warning.
+    for (steps, carry, warned) in [
+        ("run.steps_per_iteration=20", "run.carry_episodes=false", true),
+        ("run.steps_per_iteration=30", "run.carry_episodes=false", false),
+        ("run.steps_per_iteration=20", "run.carry_episodes=true", false),
+    ] {
+        let out = dir.path().join(format!("{steps}-{carry}"));
         let mut args = vec!["train", &sc, "--out", out.to_str().unwrap(), "--set", "run.iterations=2"];
         for set in TINY {
             args.extend(["--set", set]);
         }
-        args.extend(["--set", steps]);
+        args.extend(["--set", steps, "--set", carry]);
         let (code, _, err) = macrpo(&args);
         assert_eq!(code, 0, "{err}");
         let said = err.matches("outlasted the whole iteration (20 steps)").count();
-        assert_eq!(said, usize::from(warned), "{steps}: {err}");
+        assert_eq!(said, usize::from(warned), "{steps} {carry}: {err}");
         if warned {
             assert!(err.contains("iteration 1: in 2 of 2 envs"), "{err}");
             assert!(err.contains("set run.steps_per_iteration above the episode length"), "{err}");
+            assert!(err.contains("or run.carry_episodes = true"), "{err}");
         }
+        // A resume says that the episodes under way start anew, only when they are carried.
+        let (code, _, err) = macrpo(&["train", "--resume", out.to_str().unwrap(), "--set", "run.iterations=3"]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(err.contains("the training envs start new episodes"), carry.ends_with("true"), "{carry}: {err}");
     }
 }

@@ -133,6 +133,30 @@ impl<'a> Driver<'a> {
         self.begin = true;
     }
 
+    /// The envs' episodes go on from an earlier driver's: every group's rows take `states`
+    /// (that driver's [`Driver::states`]) and the next step starts no episode unless the env
+    /// reset after its last step.
+    pub fn carry_on(&mut self, states: &[HostState]) -> Result<()> {
+        if states.len() != self.groups.len()
+            || states.iter().zip(&self.groups).any(|(s, g)| s.hidden != g.state.hidden || s.h.len() != g.state.h.len())
+        {
+            return Err(crate::CoreError::Config(macrpo_env::FieldError::new(
+                "run.carry_episodes",
+                format!("the carried actor states do not fit the {} groups' rows", self.groups.len()),
+            )));
+        }
+        for (g, s) in self.groups.iter_mut().zip(states) {
+            g.state.clone_from(s);
+        }
+        self.begin = false;
+        Ok(())
+    }
+
+    /// Every group's recurrent state of its rows, as the last step left it.
+    pub fn states(&self) -> Vec<HostState> {
+        self.groups.iter().map(|g| g.state.clone()).collect()
+    }
+
     /// Reads the envs' current observations (zeros for inactive agents) and zeroes the state of
     /// every env whose episode starts now and of every row where a life joins.
     pub fn observe(&mut self, envs: &VecEnv) {

@@ -59,7 +59,7 @@ impl<'a> ActorRef<'a> {
 }
 
 /// Actor recurrent states of every (env, agent), kept on the host between steps.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct HostState {
     /// `[rows, H]`.
     pub h: Vec<f32>,

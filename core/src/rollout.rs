@@ -44,6 +44,26 @@ pub struct ActorWindows {
     pub hidden: usize,
 }
 
+/// What the episodes under way at a rollout's end carry into the next rollout, which plays on
+/// from there instead of resetting the envs (`run.carry_episodes`): the recurrent states of the
+/// actors and the critic, the last actions (the critic's previous-action input) and the
+/// running scores.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Carry {
+    /// Per group, its actor's state of its rows after the last step (the rows of
+    /// [`Driver`]: the group's agents of every env, env-major).
+    pub actor: Vec<HostState>,
+    /// Per row `e * N + k`, its action at the last step, `action_stride` numbers (zeros when
+    /// it was not active).
+    pub actions: Vec<f32>,
+    /// Per env, the running score of its episode.
+    pub scores: Vec<f32>,
+    /// Per critic sequence (per env over the meta-trajectory, else per env and agent slot),
+    /// the critic's state after its last training step; `None` for a feed-forward critic, or
+    /// before the critic pass has run.
+    pub critic: Option<HostState>,
+}
+
 /// One iteration's data.
 #[derive(Debug, Clone, Default)]
 pub struct Rollout {
@@ -112,8 +132,14 @@ pub struct Rollout {
     pub discarded_episodes: usize,
     /// Envs whose first episode (every rollout starts new ones) was still under way at the
     /// rollout's last step: their episodes are longer than the rollout, and the steps after
-    /// it are never trained on.
+    /// it are never trained on. Always 0 for a rollout that carries its episodes on.
     pub outlasting_episodes: usize,
+    /// What this rollout continued from (the previous rollout's [`Rollout::carry`]), `None`
+    /// when it started new episodes in every env.
+    pub carried: Option<Carry>,
+    /// What the next rollout continues from: filled by [`collect_from`] (actors, actions,
+    /// scores) and [`evaluate_critic_and_advantages`] (the critic).
+    pub carry: Carry,
 }
 
 impl Rollout {
@@ -144,8 +170,16 @@ impl Rollout {
     pub fn critic_row(&self, i: usize, layout: &CriticLayout, out: &mut [f32]) {
         let t = (i / self.agents) % self.steps;
         let e = i / (self.agents * self.steps);
-        let first = t == 0 || self.episode_start[e * self.steps + t] || self.life_start[i];
-        let prev = (!first).then(|| self.action_of(i - self.agents));
+        let first = self.episode_start[e * self.steps + t] || self.life_start[i];
+        let prev = match (first, t, &self.carried) {
+            (true, _, _) | (false, 0, None) => None,
+            (false, 0, Some(carry)) => {
+                let (row, w) =
+                    (e * self.agents + i % self.agents, self.plan.groups[self.group_of_step(i)].head.action_width());
+                Some(&carry.actions[row * self.action_stride..row * self.action_stride + w])
+            }
+            _ => Some(self.action_of(i - self.agents)),
+        };
         layout.write(self.group_of_step(i), self.obs_of(i), prev, out);
     }
 
@@ -163,6 +197,21 @@ pub fn collect(
     steps: usize,
     seq_len: usize,
     rng: &mut ChaCha8Rng,
+) -> Result<Rollout> {
+    collect_from(vec, actor, steps, seq_len, rng, None)
+}
+
+/// [`collect`], or with `carried` (the previous rollout's [`Rollout::carry`], of the same envs
+/// and not reset since) the episodes under way go on: the actors step on from their carried
+/// states and the scores keep adding up. Together with the carried critic state
+/// ([`evaluate_critic_and_advantages`]) a run of rollouts plays what one long rollout would.
+pub fn collect_from(
+    vec: &mut VecEnv,
+    actor: &ActorRef<'_>,
+    steps: usize,
+    seq_len: usize,
+    rng: &mut ChaCha8Rng,
+    carried: Option<Carry>,
 ) -> Result<Rollout> {
     let plan = actor.plan.clone();
     let n = plan.agents();
@@ -212,11 +261,28 @@ pub fn collect(
         return Ok(c.r);
     }
     let mut driver = Driver::new(actor, e_count)?;
+    if let Some(carry) = &carried {
+        if carry.scores.len() != e_count || carry.actions.len() != rows * aw {
+            return Err(CoreError::Config(macrpo_env::FieldError::new(
+                "run.carry_episodes",
+                format!("the carried episodes are of {} envs, the rollout has {e_count}", carry.scores.len()),
+            )));
+        }
+        driver.carry_on(&carry.actor)?;
+        c.scores.copy_from_slice(&carry.scores);
+    }
     play(vec, &mut driver, Choice::Sample, rng, &mut c)?;
     if c.discarded {
         drop_discarded_steps(&mut c.r);
     }
-    c.r.outlasting_episodes = c.episode_begin.iter().filter(|b| **b == 0).count();
+    c.r.outlasting_episodes = match carried {
+        Some(_) => 0,
+        None => c.episode_begin.iter().filter(|b| **b == 0).count(),
+    };
+    let last = |row: usize| c.r.index(row / n, steps - 1, row % n);
+    let actions = (0..rows).flat_map(|row| c.r.actions[last(row) * aw..(last(row) + 1) * aw].iter().copied()).collect();
+    c.r.carry = Carry { actor: driver.states(), actions, scores: c.scores.clone(), critic: None };
+    c.r.carried = carried;
     Ok(c.r)
 }
 
@@ -559,7 +625,21 @@ fn recurrent_values(
 ) -> Result<()> {
     let b = seqs.len();
     let len = seqs.iter().map(Vec::len).max().unwrap_or(0);
-    let mut main = HostState::zeros(b, hd);
+    // A carried sequence goes on from where the previous rollout's ended.
+    let mut main = match r.carried.as_ref().and_then(|c| c.critic.clone()) {
+        Some(state) if state.h.len() == b * hd && state.hidden == hd => state,
+        Some(state) => {
+            return Err(CoreError::Config(macrpo_env::FieldError::new(
+                "run.carry_episodes",
+                format!(
+                    "the carried critic state has {} sequences of width {}, the rollout {b} of {hd}",
+                    state.h.len() / state.hidden.max(1),
+                    state.hidden
+                ),
+            )));
+        }
+        None => HostState::zeros(b, hd),
+    };
     let mut peek_state = HostState::zeros(b, hd);
     let mut input = HostState::zeros(b, hd);
     let mut x = vec![0.0f32; b * cw];
@@ -607,6 +687,7 @@ fn recurrent_values(
             }
         }
     }
+    r.carry.critic = Some(main);
     Ok(())
 }
 

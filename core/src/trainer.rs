@@ -3,7 +3,9 @@
 //!
 //! Every iteration starts all training envs from a fresh reset with seeds drawn from the run's
 //! RNG, so the run's whole state is the networks, the optimizers, the iteration counter and that
-//! RNG: a resumed run continues exactly as an uninterrupted one.
+//! RNG: a resumed run continues exactly as an uninterrupted one. With `run.carry_episodes` an
+//! iteration plays on from the previous one's episodes instead ([`rollout::Carry`]), which a
+//! checkpoint does not hold: a resumed run starts new episodes.
 
 use crate::checkpoint::{self, CheckpointMeta, CurriculumState, FORMAT_VERSION, GroupMeta};
 use crate::config::AlgorithmConfig;
@@ -57,6 +59,15 @@ pub struct RunConfig {
     /// and deviation 1 in [-1, 1] the mean applies 0.8 where the samples apply 0.51 on average
     /// (reports/multiwalker). It picks the best checkpoint too, being what is evaluated.
     pub eval_action: EvalAction,
+    /// Whether episodes run on across iterations. `false` (the default): every iteration resets
+    /// every training env and plays `steps_per_iteration` steps from the episodes' starts, so
+    /// a resumed run repeats an uninterrupted one bit for bit, but what comes after step
+    /// `steps_per_iteration` of a longer episode is never trained on. `true`: an iteration plays
+    /// on from where the previous one stopped (the envs, the actors' and the critic's recurrent
+    /// states, the scores), as cleanrl's recurrent PPO does; the first iteration of a run, and
+    /// of a resumed run or a new curriculum stage, starts new episodes (a Python simulator's
+    /// state cannot go into a checkpoint), so a resume restarts the episodes under way.
+    pub carry_episodes: bool,
 }
 
 /// Which deterministic action evaluation plays (`run.eval_action`).
@@ -93,6 +104,7 @@ impl Default for RunConfig {
             tensor_threads: 0,
             non_finite: NonFinitePolicy::Discard,
             eval_action: EvalAction::Mode,
+            carry_episodes: false,
         }
     }
 }
@@ -234,7 +246,7 @@ pub struct IterationReport {
     pub discarded_episodes: usize,
     /// Envs whose episode outlasted the whole rollout ([`rollout::Rollout::outlasting_episodes`]): each
     /// iteration starts new episodes, so their steps after `run.steps_per_iteration` are
-    /// never trained on.
+    /// never trained on. Always 0 with `run.carry_episodes`.
     pub outlasting_episodes: usize,
     /// Update statistics.
     pub update: UpdateStats,
@@ -263,6 +275,9 @@ pub struct Trainer {
     /// Text files kept in step with the checkpoints, by name (kept by whoever drives the run:
     /// [`CheckpointMeta::records`]).
     pub records: std::collections::BTreeMap<String, String>,
+    /// The episodes under way that the next iteration plays on (`run.carry_episodes`); `None`:
+    /// it resets every env.
+    carry: Option<rollout::Carry>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -323,6 +338,7 @@ impl Trainer {
             env_steps: 0,
             curriculum: CurriculumState::default(),
             records: Default::default(),
+            carry: None,
         })
     }
 
@@ -340,6 +356,7 @@ impl Trainer {
         }
         self.envs = envs;
         self.eval_envs = eval_envs;
+        self.carry = None;
         Ok(())
     }
 
@@ -358,8 +375,12 @@ impl Trainer {
             ..Default::default()
         };
         let t0 = Instant::now();
-        let seeds: Vec<u64> = (0..self.envs.len()).map(|_| self.rng.random()).collect();
-        self.envs.reset_all(&seeds)?;
+        // Episodes go on from the previous iteration (`run.carry_episodes`), or start anew.
+        let carried = if self.run.carry_episodes { self.carry.take() } else { None };
+        if carried.is_none() {
+            let seeds: Vec<u64> = (0..self.envs.len()).map(|_| self.rng.random()).collect();
+            self.envs.reset_all(&seeds)?;
+        }
         let order = rollout::agent_orders(
             self.envs.len(),
             self.envs.spec().num_agents(),
@@ -367,12 +388,13 @@ impl Trainer {
             &mut self.rng,
         );
         let actor = ActorRef::of(&self.learner)?;
-        let mut r =
-            rollout::collect(&mut self.envs, &actor, self.run.steps_per_iteration, cfg.sequence_length, &mut self.rng)?;
+        let (steps, l) = (self.run.steps_per_iteration, cfg.sequence_length);
+        let mut r = rollout::collect_from(&mut self.envs, &actor, steps, l, &mut self.rng, carried)?;
         r.agent_order = order;
         report.rollout_s = t0.elapsed().as_secs_f64();
         report.discarded_episodes = r.discarded_episodes;
-        report.outlasting_episodes = r.outlasting_episodes;
+        // Carried on, an outlasting episode loses nothing.
+        report.outlasting_episodes = if self.run.carry_episodes { 0 } else { r.outlasting_episodes };
         if stop.load(Ordering::SeqCst) {
             return Ok(None);
         }
@@ -392,6 +414,9 @@ impl Trainer {
             r.episode_scores.iter().map(|s| *s as f64).sum::<f64>() / r.episode_scores.len() as f64
         };
         report.train_metrics = episode_metric_means(&r.episode_metrics);
+        if self.run.carry_episodes {
+            self.carry = Some(std::mem::take(&mut r.carry));
+        }
         self.iteration += 1;
         self.env_steps += (self.run.steps_per_iteration * self.envs.len()) as u64;
         report.iteration = self.iteration;

@@ -164,3 +164,121 @@ fn a_rollout_counts_the_episodes_that_outlast_it() {
         assert_eq!(r.episode_scores.len(), 3 - outlasting, "{steps} steps: episodes ended");
     }
 }
+
+/// Rollouts that carry their episodes on (`run.carry_episodes`) play what one long rollout
+/// plays: six rollouts of 10 steps, each continuing the previous one's envs, actor and critic
+/// states, previous actions and scores, give the observations, actions, log-probabilities,
+/// rewards, episode starts and critic values of one 60-step rollout from the same RNG, across
+/// navigation's 25-step episodes (which start at steps 0, 25 and 50, so two of them span
+/// rollouts). Meta-trajectory and per-agent critics, with the previous action as critic input.
+#[test]
+fn carried_rollouts_play_what_one_long_rollout_plays() {
+    for variant in [Variant::LstmIcf, Variant::LstmNic] {
+        let cfg = AlgorithmConfig {
+            variant,
+            actor_hidden: 8,
+            critic_hidden: 8,
+            sequence_length: 4,
+            critic_input: macrpo_core::config::CriticInput::ObservationAndPreviousAction,
+            ..Default::default()
+        };
+        let plan = GroupPlan::single(3, 18, ActionHead::Categorical { n: 5 }, cfg.actor_hidden, cfg.actor_lr);
+        let learner = Learner::new(&cfg, &plan, 9, candle_core::DType::F32).unwrap();
+        let actor = ActorRef::of(&learner).unwrap();
+        let fresh = || {
+            let envs: Vec<Box<dyn MultiAgentEnv>> = (0..3)
+                .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
+                .collect();
+            let mut vec = VecEnv::new(envs).unwrap();
+            vec.reset_all(&[1, 2, 3]).unwrap();
+            vec
+        };
+        let orders = vec![vec![0, 1, 2]; 3];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut long = rollout::collect(&mut fresh(), &actor, 60, 4, &mut rng).unwrap();
+        long.agent_order = orders.clone();
+        rollout::evaluate_critic_and_advantages(&mut long, &learner.critic, &learner.layout, &cfg).unwrap();
+        assert!(long.carried.is_none());
+
+        let mut vec = fresh();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut carry = None;
+        let mut scores = Vec::new();
+        for part in 0..6 {
+            let mut r = rollout::collect_from(&mut vec, &actor, 10, 4, &mut rng, carry.take()).unwrap();
+            assert_eq!(r.carried.is_some(), part > 0);
+            // The first rollout begins new episodes, all of which outlast it; a carried one
+            // does not count them (their steps after it are played on).
+            assert_eq!(r.outlasting_episodes, if part == 0 { 3 } else { 0 });
+            r.agent_order = orders.clone();
+            rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
+            scores.extend_from_slice(&r.episode_scores);
+            for (e, t, k) in (0..3).flat_map(|e| (0..10).flat_map(move |t| (0..3).map(move |k| (e, t, k)))) {
+                let (i, j) = (r.index(e, t, k), long.index(e, part * 10 + t, k));
+                let at = format!("{variant:?} env {e} step {} agent {k}", part * 10 + t);
+                assert_eq!(r.episode_start[e * 10 + t], long.episode_start[e * 60 + part * 10 + t], "{at}");
+                assert_eq!((r.active[i], r.life_start[i]), (long.active[j], long.life_start[j]), "{at}");
+                assert_eq!(r.obs_of(i), long.obs_of(j), "{at}: observation");
+                assert_eq!(r.action_of(i), long.action_of(j), "{at}: action");
+                assert_eq!(r.rewards[i], long.rewards[j], "{at}: reward");
+                assert!((r.log_probs[i] - long.log_probs[j]).abs() < 1e-6, "{at}: log-prob (the actor state)");
+                assert!(
+                    (r.values[i] - long.values[j]).abs() < 1e-5,
+                    "{at}: value {} against {}",
+                    r.values[i],
+                    long.values[j]
+                );
+            }
+            carry = Some(r.carry.clone());
+        }
+        // Episodes end at steps 25 and 50 of every env: six, the same scores.
+        assert_eq!(scores.len(), 6);
+        assert_eq!(scores, long.episode_scores, "episode scores add up across rollouts");
+        // Without the carry, the second rollout's envs start new episodes.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut vec = fresh();
+        rollout::collect(&mut vec, &actor, 10, 4, &mut rng).unwrap();
+        vec.reset_all(&[4, 5, 6]).unwrap();
+        let r = rollout::collect(&mut vec, &actor, 10, 4, &mut rng).unwrap();
+        assert!((0..3).all(|e| r.episode_start[e * 10]));
+    }
+}
+
+/// Through the trainer: with iterations of 10 steps and navigation's 25-step episodes, no
+/// training episode ever ends when every iteration starts new ones (each outlasts its
+/// iteration), and with `run.carry_episodes` the third iteration sees every env's first episode
+/// end, with its whole score.
+#[test]
+fn trainer_carries_episodes_across_iterations_when_asked() {
+    use macrpo_core::trainer::{RunConfig, Trainer};
+    let make = |_: usize| -> macrpo_env::Result<Box<dyn MultiAgentEnv>> {
+        Ok(Box::new(Navigation::new(NavigationConfig::default()).unwrap()))
+    };
+    let algo = AlgorithmConfig { actor_hidden: 8, critic_hidden: 8, sequence_length: 4, ..Default::default() };
+    for carry in [false, true] {
+        let run = RunConfig {
+            envs: 3,
+            steps_per_iteration: 10,
+            iterations: 3,
+            eval_episodes: 0,
+            carry_episodes: carry,
+            ..Default::default()
+        };
+        let mut t = Trainer::new(algo.clone(), run, &make).unwrap();
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let reports: Vec<_> = (0..3).map(|_| t.iterate(&stop).unwrap().unwrap()).collect();
+        let ended: Vec<bool> = reports.iter().map(|r| r.train_score.is_finite()).collect();
+        let outlasting: Vec<usize> = reports.iter().map(|r| r.outlasting_episodes).collect();
+        if carry {
+            assert_eq!(ended, [false, false, true], "episodes end at step 25, in the third iteration");
+            assert_eq!(outlasting, [0, 0, 0]);
+            // The whole episode's score: its self-collision term alone is -1 per agent and step
+            // (`count_self_collision`, on by default), -75 over 25 steps of three agents, where
+            // the episode's 5 steps inside the third iteration would hold -15 of it.
+            assert!(reports[2].train_score <= -75.0, "score {}", reports[2].train_score);
+        } else {
+            assert_eq!(ended, [false, false, false], "every episode is cut at step 10");
+            assert_eq!(outlasting, [3, 3, 3]);
+        }
+    }
+}
