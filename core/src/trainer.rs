@@ -51,10 +51,11 @@ pub struct RunConfig {
     /// counted in `metrics.csv`'s `discarded_episodes`; `stop` stops the run with that message.
     pub non_finite: NonFinitePolicy,
     /// The action the evaluations after training iterations play (and `macrpo eval` and
-    /// `record` by default): `mode`, the argmax or the Gaussian's mean (the paper's); or
+    /// `record` by default): `mode`, the argmax or the Gaussian's mean (the paper's);
     /// `expected`, for a Gaussian head the mean of its samples after the env clips them to the
     /// action space, `E[clip(a, low, high)]` per dimension, the torque or steering a sampling
-    /// policy applies on average (a categorical head still takes its argmax). A wide Gaussian
+    /// policy applies on average (a categorical head still takes its argmax); or `sample`, the
+    /// policy as trained, sampling from the evaluation's own seeded RNG. A wide Gaussian
     /// trained against a clipping env plays a different controller with `mode`: at mean 0.8
     /// and deviation 1 in [-1, 1] the mean applies 0.8 where the samples apply 0.51 on average
     /// (reports/multiwalker). It picks the best checkpoint too, being what is evaluated.
@@ -70,7 +71,7 @@ pub struct RunConfig {
     pub carry_episodes: bool,
 }
 
-/// Which deterministic action evaluation plays (`run.eval_action`).
+/// Which action evaluation plays (`run.eval_action`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum EvalAction {
@@ -79,6 +80,10 @@ pub enum EvalAction {
     Mode,
     /// The argmax, or the Gaussian's expected action after the env's clip.
     Expected,
+    /// Actions sampled from the policy, the policy PPO trains and the training episodes play,
+    /// from the evaluation's own seeded RNG (the same seed every evaluation, so evaluations
+    /// stay reproducible and training does not depend on it).
+    Sample,
 }
 
 impl EvalAction {
@@ -87,6 +92,7 @@ impl EvalAction {
         match self {
             EvalAction::Mode => EvalPolicy::Deterministic,
             EvalAction::Expected => EvalPolicy::Expected,
+            EvalAction::Sample => EvalPolicy::Stochastic,
         }
     }
 }
