@@ -245,35 +245,12 @@ fn expected_evaluation_plays_the_mean_action_after_the_envs_clip() {
         assert!((*e as f64 - want).abs() < 1e-6, "mean {mu}: played {e}, E[clip] {want}");
         assert!(e.abs() < 0.6 * mu.abs() && e * mu >= 0.0, "mean {mu}: played {e}");
     }
-    // A run with run.eval_action = "expected" evaluates that way after its iterations.
-    let run = RunConfig {
-        envs: 4,
-        steps_per_iteration: 40,
-        iterations: 1,
-        eval_episodes: 8,
-        eval_action: macrpo_core::EvalAction::Expected,
-        ..Default::default()
-    };
-    let algo = AlgorithmConfig {
-        actor_hidden: 4,
-        critic_hidden: 4,
-        batch_windows: 8,
-        initial_log_std: 2.0f64.ln(),
-        ..Default::default()
-    };
-    let mut t = Trainer::new(algo, run, &make).unwrap();
-    let logged = t.iterate(&AtomicBool::new(false)).unwrap().unwrap().eval.unwrap().mean;
-    let expected = t.evaluate(8, EvalPolicy::Expected).unwrap().mean;
-    let mode = t.evaluate(8, EvalPolicy::Deterministic).unwrap().mean;
-    assert_eq!(logged, expected);
-    assert_ne!(logged, mode);
-    // And with run.eval_action = "sample" the policy as trained, from the evaluation's own
-    // seeded RNG: the same score at every call, and the training after it unchanged.
-    let sampled_run = |eval_action| {
+    // A small run of `iterations` that evaluates with `eval_action` after each: its reports.
+    let trained = |eval_action, iterations| {
         let run = RunConfig {
             envs: 4,
             steps_per_iteration: 40,
-            iterations: 2,
+            iterations,
             eval_episodes: 8,
             eval_action,
             ..Default::default()
@@ -287,15 +264,24 @@ fn expected_evaluation_plays_the_mean_action_after_the_envs_clip() {
         };
         let mut t = Trainer::new(algo, run, &make).unwrap();
         let stop = AtomicBool::new(false);
-        let reports: Vec<_> = (0..2).map(|_| t.iterate(&stop).unwrap().unwrap()).collect();
+        let reports: Vec<_> = (0..iterations).map(|_| t.iterate(&stop).unwrap().unwrap()).collect();
         (reports, t)
     };
-    let (sampled, mut t) = sampled_run(macrpo_core::EvalAction::Sample);
+    // A run with run.eval_action = "expected" evaluates that way after its iterations.
+    let (reports, mut t) = trained(macrpo_core::EvalAction::Expected, 1);
+    let logged = reports[0].eval.as_ref().unwrap().mean;
+    let expected = t.evaluate(8, EvalPolicy::Expected).unwrap().mean;
+    let mode = t.evaluate(8, EvalPolicy::Deterministic).unwrap().mean;
+    assert_eq!(logged, expected);
+    assert_ne!(logged, mode);
+    // And with run.eval_action = "sample" the policy as trained, from the evaluation's own
+    // seeded RNG: the same score at every call, and the training after it unchanged.
+    let (sampled, mut t) = trained(macrpo_core::EvalAction::Sample, 2);
     let logged = sampled[1].eval.as_ref().unwrap().mean;
     assert_eq!(logged, t.evaluate(8, EvalPolicy::Stochastic).unwrap().mean);
     assert_eq!(logged, t.evaluate(8, EvalPolicy::Stochastic).unwrap().mean, "seeded: the same at every call");
     assert_ne!(logged, t.evaluate(8, EvalPolicy::Deterministic).unwrap().mean);
-    let (by_mode, _) = sampled_run(macrpo_core::EvalAction::Mode);
+    let (by_mode, _) = trained(macrpo_core::EvalAction::Mode, 2);
     let train = |r: &[macrpo_core::trainer::IterationReport]| r.iter().map(|r| r.train_score).collect::<Vec<_>>();
     let losses = |r: &[macrpo_core::trainer::IterationReport]| r.iter().map(|r| r.update.clone()).collect::<Vec<_>>();
     assert_eq!(losses(&sampled), losses(&by_mode), "training does not depend on the evaluation's action");
