@@ -11,9 +11,11 @@
 # uninterrupted and once killed with SIGKILL three times and resumed (no worker kills, so the
 # simulator is deterministic): every column of metrics.csv but the wall-clock ones must be equal.
 #
-# Settings: multiwalker as shipped but 4 envs x 500 steps an iteration (shorter iterations,
-# so more of them are cut), 4 evaluation episodes every 5th iteration, 2 workers, and up to 100
-# restarts per worker (the default 10 is too few for a kill a minute).
+# Settings: multiwalker as shipped but 4 envs x 500 steps an iteration with every iteration
+# starting new episodes (the scenario carries them across iterations, and a resume cannot
+# carry a simulator's state, so phase 2 could not be bit for bit), 4 evaluation episodes every
+# 5th iteration, 2 workers, and up to 100 restarts per worker (the default 10 is too few for a
+# kill a minute).
 # Needs `scripts/setup-python.sh` and a release build (`cargo build --release`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,7 +26,8 @@ check_iterations="${SOAK_CHECK_ITERATIONS:-40}"
 worker_kill_s="${SOAK_WORKER_KILL_S:-60}"
 [[ -x "$bin" ]] || { echo "soak: $bin not found; run cargo build --release first" >&2; exit 1; }
 mkdir -p "$out"
-size=(--set run.envs=4 --set run.steps_per_iteration=500 --set run.eval_episodes=4 --set run.eval_every=5
+size=(--set run.envs=4 --set run.steps_per_iteration=500 --set run.carry_episodes=false
+      --set run.eval_episodes=4 --set run.eval_every=5
       --set env.pettingzoo.workers=2 --set env.pettingzoo.max_restarts=100)
 log="$out/soak.log"
 say() { echo "soak: $*" | tee -a "$log" >&2; }

@@ -198,21 +198,21 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
 }
 
 #[test]
-fn shipped_multiwalker_has_the_papers_settings_and_one_episodes_length_an_iteration() {
+fn shipped_multiwalker_has_the_papers_settings_and_carries_episodes_across_iterations() {
     let s = common::scenario_with("multiwalker.toml", &[]);
     let a = &s.algorithm;
     // The paper's appendix A, "Multi-Walker" column.
     assert_eq!((a.actor_hidden, a.critic_hidden, a.batch_windows, a.epochs, a.sequence_length), (32, 32, 32, 4, 40));
     assert_eq!((a.beta, a.gamma, a.gae_lambda, a.clip, a.entropy_coef), (1.0, 0.99, 0.95, 0.3, 0.01));
     assert_eq!((a.actor_lr, a.critic_lr, a.max_grad_norm), (1e-3, 1e-3, 1.0));
-    // One episode's length (500 frames) an iteration, where the original code's 2500 walker
-    // turns were 833 joint steps (reports/multiwalker/steps-833 has that run). One evaluation
-    // of 100 episodes every fifth iteration, every 50,000 joint steps (the original evaluated
-    // after each). Episodes are not carried across iterations.
-    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 500, 5, 100));
-    assert!(!s.run.carry_episodes);
+    // 250 joint steps an iteration with episodes carried across iterations, where the
+    // original code's 2500 walker turns were 833 joint steps (reports/multiwalker/steps-833
+    // has that run, with resets). One evaluation of 100 episodes every tenth iteration, every
+    // 50,000 joint steps (the original evaluated after each).
+    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.run.eval_every, s.run.eval_episodes), (20, 250, 10, 100));
+    assert!(s.run.carry_episodes);
     // The original's initial deviation of 1, bounded there (the paper leaves it unbounded), and
-    // evaluation of the mean torque after the env's clip (the paper's plays the raw mean).
+    // evaluation of the policy as trained, sampling its actions (the paper's plays the raw mean).
     assert_eq!((a.initial_log_std, a.max_log_std), (0.0, Some(0.0)));
-    assert_eq!(s.run.eval_action, macrpo_core::EvalAction::Expected);
+    assert_eq!(s.run.eval_action, macrpo_core::EvalAction::Sample);
 }

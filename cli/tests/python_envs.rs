@@ -54,7 +54,8 @@ fn multiwalker_trains_two_iterations_through_workers_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("mw");
     let sc = repo().join("scenarios/multiwalker.toml");
-    // Every iteration evaluated (the scenario evaluates every third).
+    // Every iteration evaluated (the scenario evaluates every tenth); episodes are carried
+    // across iterations as the scenario ships, and a resume starts new ones.
     let small = [
         "--set",
         "run.envs=4",
@@ -170,6 +171,22 @@ fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
     let out = dir.path().join("run");
     let err = kill_a_worker_mid_run(&["train", &sc, "--out", out.to_str().unwrap()], &out, iterations, 1, 0);
     assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
+    // The same with episodes carried across iterations shorter than an episode (the shipped
+    // multiwalker scenario's way): the restarted worker's envs start new episodes and the run
+    // goes on carrying them.
+    let out = dir.path().join("carried");
+    let args = [
+        "train",
+        &sc,
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "run.carry_episodes=true",
+        "--set",
+        "run.steps_per_iteration=15",
+    ];
+    let err = kill_a_worker_mid_run(&args, &out, iterations, 1, 0);
+    assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
 }
 
 /// Runs `macrpo args` (a training into `out` of `iterations`), kills worker `victim` of its
@@ -269,6 +286,26 @@ fn a_nan_reward_from_a_python_env_discards_its_episode_or_stops_the_run() {
     assert!(err.contains("agent agent_0: reward is NaN at step 15 of its episode"), "{err}");
     assert_eq!(metric_rows(&out), 0);
     assert_eq!(checkpoints(&out), ["iter-000000.safetensors"], "the run's start is kept");
+}
+
+#[test]
+fn a_nan_reward_discards_an_episode_carried_across_iterations() {
+    // Episodes of 20 steps in iterations of 15, carried on (`run.carry_episodes`, as the shipped
+    // multiwalker scenario trains): the NaN comes at step 18 of each env's first episode, three
+    // steps into the second iteration. That episode is discarded, the env starts a new one and
+    // the third iteration plays on from it.
+    let dir = tempfile::tempdir().unwrap();
+    let sc = faulty_scenario(dir.path(), "nan_at = 18", 3);
+    let out = dir.path().join("carried");
+    let carry = ["--set", "run.carry_episodes=true", "--set", "run.steps_per_iteration=15"];
+    let mut args = vec!["train", sc.as_str(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(&carry);
+    let (code, _, err) = run(&args, &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("agent agent_0: reward is NaN at step 18 of its episode; the episode is discarded"), "{err}");
+    assert!(!err.contains("outlast"), "carried episodes lose nothing to warn of: {err}");
+    assert_eq!(metric_rows(&out), 3);
+    assert_eq!(column_sum(&out, "discarded_episodes"), 2.0, "one episode of each training env");
 }
 
 #[test]
