@@ -163,6 +163,10 @@ fn children(pid: u32) -> Vec<u32> {
         .collect()
 }
 
+/// The faulty scenario's 20-step episodes carried across iterations of 15 steps, as the shipped
+/// multiwalker scenario carries its episodes.
+const CARRIED: [&str; 4] = ["--set", "run.carry_episodes=true", "--set", "run.steps_per_iteration=15"];
+
 #[test]
 fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
     let dir = tempfile::tempdir().unwrap();
@@ -175,16 +179,8 @@ fn a_worker_killed_mid_run_is_restarted_and_training_goes_on() {
     // multiwalker scenario's way): the restarted worker's envs start new episodes and the run
     // goes on carrying them.
     let out = dir.path().join("carried");
-    let args = [
-        "train",
-        &sc,
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "run.carry_episodes=true",
-        "--set",
-        "run.steps_per_iteration=15",
-    ];
+    let mut args = vec!["train", sc.as_str(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(&CARRIED);
     let err = kill_a_worker_mid_run(&args, &out, iterations, 1, 0);
     assert!(err.contains("env worker 0 killed by signal 9 (SIGKILL); restarting it"), "{err}");
 }
@@ -297,9 +293,8 @@ fn a_nan_reward_discards_an_episode_carried_across_iterations() {
     let dir = tempfile::tempdir().unwrap();
     let sc = faulty_scenario(dir.path(), "nan_at = 18", 3);
     let out = dir.path().join("carried");
-    let carry = ["--set", "run.carry_episodes=true", "--set", "run.steps_per_iteration=15"];
     let mut args = vec!["train", sc.as_str(), "--out", out.to_str().unwrap()];
-    args.extend_from_slice(&carry);
+    args.extend_from_slice(&CARRIED);
     let (code, _, err) = run(&args, &[]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("agent agent_0: reward is NaN at step 18 of its episode; the episode is discarded"), "{err}");
