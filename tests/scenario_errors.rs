@@ -184,12 +184,12 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
         assert!(!nav.observe_agent_id && nav.own_landmark_first && nav.count_self_collision, "{f}");
     }
     // The shipped default: eq. 3-6 in their consistent forms at beta 0 and iterations of a
-    // tenth of the original code's size, what comes closest to the paper's score in 60 minutes
-    // (README, "Results").
+    // twentieth of the original code's size with the cosine over as many env steps, what comes
+    // closest to the paper's score in 60 minutes (README, "Results").
     let s = common::scenario_with("navigation.toml", &[]);
     assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (0.0, DeltaForm::Normalised));
     assert_eq!(s.algorithm.return_target, ReturnTarget::DiscountedOwn);
-    assert_eq!((s.run.envs, s.run.steps_per_iteration), (20, 250));
+    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.algorithm.lr_horizon), (20, 125, 1800));
     // The paper's estimators and beta, the original code's iteration size.
     let s = common::scenario_with("navigation-paper.toml", &[]);
     assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (1.0, DeltaForm::Paper));
