@@ -85,6 +85,21 @@ fn train_then_eval_then_resume() {
     let (code, other_seed, err) = macrpo(&args);
     assert_eq!(code, 0, "{err}");
     assert!(!score_row(&other_seed).ends_with(&row[2]), "{other_seed}");
+    // The navigation env's own planner (`--baseline planner`) on the same episodes, its
+    // metrics beside the policy's and the random policy's; a planner of -96 or so against
+    // random's -164 (README, "Results"), so far above random even over 5 episodes.
+    let (code, out, err) = macrpo(&["eval", run_s, "--episodes", "5", "--random-baseline", "--baseline", "planner"]);
+    assert_eq!(code, 0, "{err}");
+    let means: Vec<f64> = score_row(&out)
+        .split("  ")
+        .filter(|c| !c.trim().is_empty())
+        .skip(1)
+        .map(|c| c.split_whitespace().next().unwrap().parse().unwrap())
+        .collect();
+    assert!(out.lines().any(|l| l.contains("random") && l.trim_end().ends_with("planner")), "{out}");
+    assert_eq!(means.len(), 3, "{out}");
+    assert!(means[2] > means[1] + 30.0, "planner {} against random {}:\n{out}", means[2], means[1]);
+    assert!(out.lines().any(|l| l.starts_with("contacts")), "{out}");
     let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "run.iterations=2"]);
     assert_eq!(code, 0, "{err}");
     assert!(run.join("checkpoints/iter-000002.safetensors").exists());

@@ -1,5 +1,6 @@
 //! The native envs as env kinds scenario files name: `navigation` and `left-turn`.
 
+use crate::navigation::NavigationControl;
 use crate::{LeftTurn, LeftTurnConfig, NativeError, Navigation, NavigationConfig};
 use macrpo_env::{EnvError, EnvFactory, EnvKind, EnvPlan, FieldError, MultiAgentEnv};
 
@@ -34,6 +35,16 @@ impl EnvKind for NavigationKind {
 
     fn factory(config: &NavigationConfig, _plan: EnvPlan) -> macrpo_env::Result<EnvFactory> {
         Ok(factory_of(Self::KIND, config, Navigation::new))
+    }
+
+    fn baselines() -> &'static [&'static str] {
+        &["planner"]
+    }
+
+    /// `planner`: the env's dynamics-aware planner moves every agent
+    /// ([`crate::navigation::planned_action`], at `planner_depth`).
+    fn with_baseline(config: &NavigationConfig, name: &str) -> Option<NavigationConfig> {
+        (name == "planner").then(|| NavigationConfig { control: NavigationControl::Planner, ..config.clone() })
     }
 }
 

@@ -5,6 +5,10 @@
 //! `-|p_i - l_i| - #{a : |p_a - p_i| < 2r}`, where the count includes agent i itself unless
 //! `count_self_collision` is off. Episodes are truncated after `max_steps` steps.
 
+mod planner;
+
+pub use planner::{MAX_PLANNER_DEPTH, planned_action};
+
 use crate::Result;
 use macrpo_env::{AgentStep, EnvSpec, FieldError, MultiAgentEnv, Space, Transition};
 use rand::{Rng, SeedableRng};
@@ -45,6 +49,25 @@ pub struct NavigationConfig {
     pub contact_force: f32,
     /// Softness of the contact force (world units).
     pub contact_margin: f32,
+    /// Who moves the agents: `agents` (the actions given; training and evaluation) or
+    /// `planner` (the env's own dynamics-aware planner, blind to the other agents; the actions
+    /// given are ignored). `macrpo eval --baseline planner` sets it.
+    pub control: NavigationControl,
+    /// Lookahead of the `planner` control (steps, 1 to 7; each agent searches 5^depth action
+    /// sequences a step).
+    pub planner_depth: usize,
+}
+
+/// Who chooses the agents' actions in the navigation env.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum NavigationControl {
+    /// The actions given to `step`.
+    #[default]
+    Agents,
+    /// [`planned_action`] for every agent, at `planner_depth`; the actions given are checked
+    /// and then ignored.
+    Planner,
 }
 
 impl Default for NavigationConfig {
@@ -62,6 +85,8 @@ impl Default for NavigationConfig {
             damping: 0.25,
             contact_force: 100.0,
             contact_margin: 1e-3,
+            control: NavigationControl::Agents,
+            planner_depth: 5,
         }
     }
 }
@@ -93,6 +118,9 @@ impl NavigationConfig {
         }
         if !non_negative(self.sensitivity) || !non_negative(self.contact_force) {
             return bad("sensitivity", "sensitivity and contact_force must be >= 0");
+        }
+        if !(1..=MAX_PLANNER_DEPTH).contains(&self.planner_depth) {
+            return bad("planner_depth", "must be between 1 and 7");
         }
         Ok(())
     }
@@ -129,6 +157,18 @@ pub struct Navigation {
     spec: EnvSpec,
     rng: ChaCha8Rng,
     state: NavigationState,
+    totals: EpisodeTotals,
+}
+
+/// Sums over the current episode, for [`MultiAgentEnv::episode_metrics`].
+#[derive(Debug, Clone, Copy, Default)]
+struct EpisodeTotals {
+    /// The landmark-distance reward term, summed over steps and agents.
+    distance: f64,
+    /// The collision reward term, summed over steps and agents (the self term included).
+    collisions: f64,
+    /// Agent-steps within collision distance of another agent, one per (agent, other) pair.
+    contacts: u64,
 }
 
 impl Navigation {
@@ -155,6 +195,7 @@ impl Navigation {
             config,
             spec,
             rng: ChaCha8Rng::seed_from_u64(0),
+            totals: EpisodeTotals::default(),
         })
     }
 
@@ -198,14 +239,15 @@ impl Navigation {
     /// number of agents within collision distance (itself included when configured).
     pub fn reward(&self, i: usize) -> f32 {
         let s = &self.state;
+        let own = usize::from(self.config.count_self_collision);
+        -dist(s.pos[i], s.landmarks[i]) - (self.contacts(i) + own) as f32
+    }
+
+    /// How many other agents are within collision distance of agent `i`.
+    pub fn contacts(&self, i: usize) -> usize {
+        let s = &self.state;
         let collide = 2.0 * self.config.agent_radius;
-        let collisions = s
-            .pos
-            .iter()
-            .enumerate()
-            .filter(|(j, q)| (*j != i || self.config.count_self_collision) && dist(**q, s.pos[i]) < collide)
-            .count();
-        -dist(s.pos[i], s.landmarks[i]) - collisions as f32
+        s.pos.iter().enumerate().filter(|(j, q)| *j != i && dist(**q, s.pos[i]) < collide).count()
     }
 
     /// Advances the physics one step with the agents' discrete actions.
@@ -359,6 +401,7 @@ impl MultiAgentEnv for Navigation {
         self.state.landmarks = (0..n).map(|_| draw(&mut self.rng)).collect();
         self.state.vel = vec![[0.0; 2]; n];
         self.state.t = 0;
+        self.totals = EpisodeTotals::default();
         out.agents.resize(n, AgentStep::default());
         for (i, a) in out.agents.iter_mut().enumerate() {
             a.active = true;
@@ -383,11 +426,20 @@ impl MultiAgentEnv for Navigation {
             }
             discrete[i] = *a as usize;
         }
+        if self.config.control == NavigationControl::Planner {
+            for (i, a) in discrete.iter_mut().take(n).enumerate() {
+                *a = planned_action(&self.state, i, self.config.planner_depth, &self.config);
+            }
+        }
         self.advance(&discrete[..n]);
         let truncated = self.state.t >= self.config.max_steps;
         out.agents.resize(n, AgentStep::default());
         for i in 0..n {
             let reward = self.reward(i);
+            let contacts = self.contacts(i);
+            self.totals.distance -= dist(self.state.pos[i], self.state.landmarks[i]) as f64;
+            self.totals.collisions -= (contacts + usize::from(self.config.count_self_collision)) as f64;
+            self.totals.contacts += contacts as u64;
             let a = &mut out.agents[i];
             a.active = true;
             a.reward = reward;
@@ -399,6 +451,24 @@ impl MultiAgentEnv for Navigation {
             out.agents[i].obs = obs;
         }
         Ok(())
+    }
+
+    /// `reward_landmark_distance` and `reward_collisions`: the two reward terms summed over the
+    /// episode and its agents (they add up to the episode's score); `contacts`: agent-steps
+    /// within collision distance of another agent, one per (agent, other) pair, so a step two
+    /// agents touch counts 2 (the collision term is minus this, minus one per agent-step when
+    /// `count_self_collision` is on); `final_distance`: the agents' mean distance to their
+    /// landmarks after the last step.
+    fn episode_metrics(&self) -> Vec<(String, f64)> {
+        let s = &self.state;
+        let n = s.pos.len().max(1) as f64;
+        let final_distance = s.pos.iter().zip(&s.landmarks).map(|(p, l)| dist(*p, *l) as f64).sum::<f64>() / n;
+        vec![
+            ("reward_landmark_distance".into(), self.totals.distance),
+            ("reward_collisions".into(), self.totals.collisions),
+            ("contacts".into(), self.totals.contacts as f64),
+            ("final_distance".into(), final_distance),
+        ]
     }
 }
 
@@ -560,51 +630,32 @@ mod tests {
         assert!(random < -140.0 && random > -175.0, "random {random}");
     }
 
-    /// One agent's best first action over `depth` steps of the env's own dynamics
-    /// ([`action_force`], [`integrate`]), minimising the summed distance to its landmark; other agents ignored.
-    fn plan(p: [f32; 2], v: [f32; 2], l: [f32; 2], depth: usize, c: &NavigationConfig) -> (f32, usize) {
-        let mut best = (f32::INFINITY, 0);
-        if depth == 0 {
-            return (0.0, 0);
-        }
-        for a in 0..5 {
-            let (mut p2, mut v2) = (p, v);
-            integrate(&mut v2, &mut p2, action_force(a, c), c);
-            let cost = dist(p2, l) + plan(p2, v2, l, depth - 1, c).0;
-            if cost < best.0 {
-                best = (cost, a);
-            }
-        }
-        best
-    }
-
-    /// A planner that knows the dynamics (3-step lookahead per agent, blind to the others)
-    /// scores about -95.6: the paper's -95.8 for MACRPO is the level of such a controller, and
-    /// the greedy one is about 2 below it. Measured (2026-12-17): these 100 episodes -94.8
-    /// (greedy -97.0); episodes 0-299 -95.6 at depths 3, 5 and 6 alike; the 100 evaluation
-    /// episodes of a seed-1 run -96.0 (depth 5). Which 100 episodes moves the mean by about 1.
-    /// Collisions with the others cost the planner about 1.8 an episode.
+    /// The env's own planner (`control = "planner"`, depth 3: each agent looks 3 steps ahead
+    /// over its own force, damping and dt, blind to the others) scores about -95.6 over many
+    /// episodes: the paper's -95.8 for MACRPO is the level of such a controller, and the greedy
+    /// one is about 2 below it. Measured (2026-12-17): these 100 episodes (seeds 0-99) -94.8,
+    /// greedy -97.0; seeds 0-299 -95.6 at depths 3, 5 and 6 alike. Which 100 episodes are
+    /// played moves the mean by about 1 (`macrpo eval RUN --baseline planner` scores it on a
+    /// run's own evaluation episodes). The planner's actions replace the ones given, which
+    /// must still be valid.
     #[test]
-    fn a_dynamics_aware_planner_reaches_the_papers_score() {
+    fn the_planner_control_reaches_the_papers_score() {
         let c = NavigationConfig::default();
-        let mut e = Navigation::new(c.clone()).unwrap();
+        let mut planner =
+            Navigation::new(NavigationConfig { control: NavigationControl::Planner, planner_depth: 3, ..c.clone() })
+                .unwrap();
+        let mut greedy_env = Navigation::new(c).unwrap();
         let mut out = Transition::default();
         let episodes = 100;
         let (mut planned, mut greedy) = (0.0, 0.0);
         for ep in 0..episodes as u64 {
-            for (use_plan, total) in [(true, &mut planned), (false, &mut greedy)] {
+            for (e, total) in [(&mut planner, &mut planned), (&mut greedy_env, &mut greedy)] {
                 e.reset(Some(ep), &mut out).unwrap();
-                for t in 0..25 {
+                let plans = e.config.control == NavigationControl::Planner;
+                for _ in 0..25 {
                     let s = e.state().clone();
-                    let actions: Vec<f32> = (0..3)
-                        .map(|i| {
-                            if use_plan {
-                                plan(s.pos[i], s.vel[i], s.landmarks[i], 3.min(25 - t), &c).1 as f32
-                            } else {
-                                greedy_action(&s, i)
-                            }
-                        })
-                        .collect();
+                    // The planner env ignores these: the greedy ones, or no-ops.
+                    let actions: Vec<f32> = (0..3).map(|i| if plans { 0.0 } else { greedy_action(&s, i) }).collect();
                     e.step(&actions, &mut out).unwrap();
                     *total += out.agents.iter().map(|a| a.reward as f64).sum::<f64>() / episodes as f64;
                 }
@@ -613,5 +664,43 @@ mod tests {
         eprintln!("planner {planned:.2} greedy {greedy:.2}");
         assert!(planned > -97.0 && planned < -93.5, "planner {planned}");
         assert!(planned > greedy + 1.0, "planner {planned}, greedy {greedy}");
+        assert!(planner.step(&[5.0, 0.0, 0.0], &mut out).is_err(), "an invalid action is still an error");
+    }
+
+    /// The episode metrics on a hand-made episode: agents 0 and 1 start 0.1 apart (within
+    /// 2 x 0.07) at rest and push toward each other (force 5 each), which the contact force
+    /// balances at a penetration of 0.05 (100 x 0.05 = 5): they stay in contact, 2 contacts a
+    /// step, 8 in 4 steps. Agent 2 sits on its landmark. The sums are checked against the
+    /// per-step rewards the env returned.
+    #[test]
+    fn episode_metrics_add_up_to_the_score() {
+        let mut e = Navigation::new(NavigationConfig { max_steps: 4, ..Default::default() }).unwrap();
+        let mut out = Transition::default();
+        e.reset(Some(3), &mut out).unwrap();
+        e.set_state(NavigationState {
+            pos: vec![[0.0, 0.0], [0.1, 0.0], [0.5, 0.5]],
+            vel: vec![[0.0, 0.0]; 3],
+            landmarks: vec![[0.3, 0.4], [1.0, 0.0], [0.5, 0.5]],
+            t: 0,
+        });
+        let mut score = 0.0f64;
+        let mut contacts = 0u64;
+        for _ in 0..4 {
+            e.step(&[2.0, 1.0, 0.0], &mut out).unwrap();
+            score += out.agents.iter().map(|a| a.reward as f64).sum::<f64>();
+            contacts += (0..3).map(|i| e.contacts(i) as u64).sum::<u64>();
+        }
+        let m: std::collections::HashMap<String, f64> = e.episode_metrics().into_iter().collect();
+        assert!((m["reward_landmark_distance"] + m["reward_collisions"] - score).abs() < 1e-4, "{m:?} score {score}");
+        assert_eq!(m["contacts"], contacts as f64);
+        assert_eq!(contacts, 8, "agents 0 and 1 in contact after every step");
+        // 12 agent-steps of the self term, and one more per contact.
+        assert_eq!(m["reward_collisions"], -(12.0 + contacts as f64));
+        let s = e.state();
+        let mean = (0..3).map(|i| dist(s.pos[i], s.landmarks[i]) as f64).sum::<f64>() / 3.0;
+        assert!((m["final_distance"] - mean).abs() < 1e-9);
+        e.reset(None, &mut out).unwrap();
+        let m: std::collections::HashMap<String, f64> = e.episode_metrics().into_iter().collect();
+        assert_eq!((m["reward_collisions"], m["contacts"]), (0.0, 0.0), "a reset starts the sums again");
     }
 }
