@@ -368,7 +368,10 @@ fn baselines_are_deterministic_and_differ() {
     );
     let nav = common::tiny(&[]);
     let e = macrpo::run::evaluate_baseline(&nav, "fixed-time", 2).unwrap_err().to_string();
-    assert!(e.contains("`fixed-time` is not a baseline of env kind `navigation` (it has: planner)"), "{e}");
+    assert!(
+        e.contains("`fixed-time` is not a baseline of env kind `navigation` (it has: planner, avoiding-planner)"),
+        "{e}"
+    );
     let left = common::scenario_with("unprotected-left.toml", &[]);
     let e = macrpo::run::evaluate_baseline(&left, "fixed-time", 2).unwrap_err().to_string();
     assert!(e.contains("env kind `left-turn` has no baseline controllers"), "{e}");

@@ -38,13 +38,19 @@ impl EnvKind for NavigationKind {
     }
 
     fn baselines() -> &'static [&'static str] {
-        &["planner"]
+        &["planner", "avoiding-planner"]
     }
 
     /// `planner`: the env's dynamics-aware planner moves every agent
-    /// ([`crate::navigation::planned_action`], at `planner_depth`).
+    /// ([`crate::navigation::planned_action`], at `planner_depth`), blind to the others;
+    /// `avoiding-planner` also steers clear of them ([`crate::navigation::avoiding_actions`]).
     fn with_baseline(config: &NavigationConfig, name: &str) -> Option<NavigationConfig> {
-        (name == "planner").then(|| NavigationConfig { control: NavigationControl::Planner, ..config.clone() })
+        let control = match name {
+            "planner" => NavigationControl::Planner,
+            "avoiding-planner" => NavigationControl::AvoidingPlanner,
+            _ => return None,
+        };
+        Some(NavigationConfig { control, ..config.clone() })
     }
 }
 

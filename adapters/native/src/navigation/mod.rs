@@ -7,7 +7,7 @@
 
 mod planner;
 
-pub use planner::{MAX_PLANNER_DEPTH, planned_action};
+pub use planner::{CONTACT_COST, MAX_PLANNER_DEPTH, avoiding_actions, planned_action};
 
 use crate::Result;
 use macrpo_env::{AgentStep, EnvSpec, FieldError, MultiAgentEnv, Space, Transition};
@@ -49,11 +49,12 @@ pub struct NavigationConfig {
     pub contact_force: f32,
     /// Softness of the contact force (world units).
     pub contact_margin: f32,
-    /// Who moves the agents: `agents` (the actions given; training and evaluation) or
-    /// `planner` (the env's own dynamics-aware planner, blind to the other agents; the actions
-    /// given are ignored). `macrpo eval --baseline planner` sets it.
+    /// Who moves the agents: `agents` (the actions given; training and evaluation), `planner`
+    /// (the env's own dynamics-aware planner, blind to the other agents) or `avoiding-planner`
+    /// (the same, steering clear of where it predicts the others); with a planner the actions
+    /// given are ignored. `macrpo eval --baseline planner` (or `avoiding-planner`) sets it.
     pub control: NavigationControl,
-    /// Lookahead of the `planner` control (steps, 1 to 7; each agent searches 5^depth action
+    /// Lookahead of the planner controls (steps, 1 to 7; each agent searches 5^depth action
     /// sequences a step).
     pub planner_depth: usize,
 }
@@ -68,6 +69,8 @@ pub enum NavigationControl {
     /// [`planned_action`] for every agent, at `planner_depth`; the actions given are checked
     /// and then ignored.
     Planner,
+    /// [`avoiding_actions`], at `planner_depth`; the actions given are checked and ignored.
+    AvoidingPlanner,
 }
 
 impl Default for NavigationConfig {
@@ -426,9 +429,15 @@ impl MultiAgentEnv for Navigation {
             }
             discrete[i] = *a as usize;
         }
-        if self.config.control == NavigationControl::Planner {
-            for (i, a) in discrete.iter_mut().take(n).enumerate() {
-                *a = planned_action(&self.state, i, self.config.planner_depth, &self.config);
+        match self.config.control {
+            NavigationControl::Agents => {}
+            NavigationControl::Planner => {
+                for (i, a) in discrete.iter_mut().take(n).enumerate() {
+                    *a = planned_action(&self.state, i, self.config.planner_depth, &self.config);
+                }
+            }
+            NavigationControl::AvoidingPlanner => {
+                discrete[..n].copy_from_slice(&avoiding_actions(&self.state, self.config.planner_depth, &self.config));
             }
         }
         self.advance(&discrete[..n]);
