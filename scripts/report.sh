@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates a benchmark's report in reports/<benchmark>/ from nothing: builds the release
 # binary, trains the shipped scenario for a wall-clock budget, evaluates the newest and the best
-# checkpoint (100 episodes each, beside a uniformly random policy on the same episodes), plots
+# checkpoint (100 episodes each, beside a uniformly random policy and the env's own controllers
+# on the same episodes; navigation also over 2000 of the evaluation's episodes), plots
 # the evaluation curve and writes README.md with the table, the exact scenario, package versions,
 # the machine and the budget. The discussion (reports/<benchmark>/discussion.md) is written by
 # hand and kept; the script puts it into the README under the numbers.
@@ -20,9 +21,11 @@ bench=${1:?usage: scripts/report.sh navigation|unprotected-left|multiwalker|abla
 [[ $bench == ablations ]] && exec scripts/report-ablations.sh
 scenario=scenarios/$bench.toml
 [[ -f $scenario ]] || { echo "no scenario $scenario" >&2; exit 2; }
+# The env's own controllers played beside the policy (`macrpo eval --baseline`), and how many
+# episodes the wider evaluation plays (0: none).
 case $bench in
-  navigation) minutes=${MINUTES:-60} ;;
-  *) minutes=${MINUTES:-90} ;;
+  navigation) minutes=${MINUTES:-60}; baselines=(--baseline planner --baseline avoiding-planner); wide=${WIDE_EPISODES:-2000} ;;
+  *) minutes=${MINUTES:-90}; baselines=(); wide=0 ;;
 esac
 episodes=${EPISODES:-100}
 out=reports/$bench
@@ -63,11 +66,20 @@ if [[ -f $run/train_metrics.csv ]]; then
   train_file=", \`train_metrics.csv\`"
 fi
 "$macrpo" plot "$run" --out "$out/curve.png"
-"$macrpo" eval "$run" --episodes "$episodes" --random-baseline >"$out/eval-final.txt" 2>&1
+"$macrpo" eval "$run" --episodes "$episodes" --random-baseline "${baselines[@]}" >"$out/eval-final.txt" 2>&1
+if ((wide > 0)); then
+  "$macrpo" eval "$run" --episodes "$wide" "${baselines[@]}" >"$out/eval-wide.txt" 2>&1
+else
+  rm -f "$out/eval-wide.txt"
+fi
 best=$run/checkpoints/best.safetensors
 if [[ -f $best ]]; then
   "$macrpo" eval "$best" --episodes "$episodes" >"$out/eval-best.txt" 2>&1
 fi
+
+wide_file="" controllers=""
+[[ -f $out/eval-wide.txt ]] && wide_file=', `eval-wide.txt`'
+((${#baselines[@]} > 0)) && controllers=" and the env's own controllers (\`${baselines[*]}\`)"
 
 # The learning curve's summary from metrics.csv (rows with an evaluation).
 summary=$(awk -F, '
@@ -89,7 +101,7 @@ summary=$(awk -F, '
   echo "Regenerate from nothing: \`MINUTES=$minutes scripts/report.sh $bench\` (trains \`$scenario\` as shipped;"
   echo "\`RUN=DIR scripts/report.sh $bench\` reports an existing run instead). Files: \`scenario.toml\` (the"
   echo "run's resolved scenario, every default written out), \`metrics.csv\`, \`eval_metrics.csv\`$train_file, \`curve.png\`,"
-  echo "\`eval-final.txt\` and \`eval-best.txt\` (the evaluations below, in full)."
+  echo "\`eval-final.txt\`, \`eval-best.txt\`$wide_file (the evaluations below, in full)."
   echo
   [[ -f $out/budget.txt ]] && { echo "Budget: $(cat "$out/budget.txt")."; echo; }
   echo "## Learning curve (evaluation after each iteration, as the run logged it)"
@@ -105,7 +117,7 @@ summary=$(awk -F, '
   echo
   echo "## Evaluation of the trained weights ($episodes episodes)"
   echo
-  echo "The newest checkpoint, with a uniformly random policy on the same episodes:"
+  echo "The newest checkpoint, with a uniformly random policy$controllers on the same episodes:"
   echo
   echo '```'
   grep -v '^\s*$' "$out/eval-final.txt" | grep -vi 'warning' || true
@@ -116,6 +128,15 @@ summary=$(awk -F, '
     echo
     echo '```'
     grep -v '^\s*$' "$out/eval-best.txt" | grep -vi 'warning' || true
+    echo '```'
+  fi
+  if [[ -f $out/eval-wide.txt ]]; then
+    echo
+    echo "The newest checkpoint and the env's controllers over $wide of the evaluation's episodes (the $episodes"
+    echo "above and the next ones of each evaluation env): a mean to within about 0.2 (standard error)."
+    echo
+    echo '```'
+    grep -v '^\s*$' "$out/eval-wide.txt" | grep -vi 'warning' || true
     echo '```'
   fi
   echo
