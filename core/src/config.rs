@@ -168,6 +168,14 @@ pub struct AlgorithmConfig {
     pub return_target: ReturnTarget,
     /// Normalise advantages per minibatch (off in the paper).
     pub normalize_advantages: bool,
+    /// Added to every active agent's reward before eq. 3-6, for learning only (reward units
+    /// per agent-step; 0, the paper's, leaves the rewards as they are). Evaluation scores and
+    /// training scores keep the env's rewards. Where episodes only end by truncation, as in
+    /// navigation, a constant per agent-step changes no policy's rank, only where the critic's
+    /// targets sit: navigation's paper reward has a constant -1 per agent-step (each agent
+    /// counts itself as a collision), and 1 here cancels it. Where agents can end an episode
+    /// early, an offset rewards or penalises ending it: keep 0 there.
+    pub reward_offset: f64,
     /// Clip the value update like PPO2 does, with this epsilon (0 = off, the paper's choice).
     pub value_clip: f64,
     /// Initial log standard deviation of a Gaussian policy (natural log of action units).
@@ -212,6 +220,7 @@ impl Default for AlgorithmConfig {
             critic_input: CriticInput::Observation,
             return_target: ReturnTarget::Discounted,
             normalize_advantages: false,
+            reward_offset: 0.0,
             value_clip: 0.0,
             initial_log_std: 0.0,
             max_log_std: None,
@@ -257,6 +266,9 @@ impl AlgorithmConfig {
         positive("lr_final", self.lr_final)?;
         if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
             return Err(FieldError::new("entropy_coef", format!("must be >= 0, got {}", self.entropy_coef)));
+        }
+        if !self.reward_offset.is_finite() {
+            return Err(FieldError::new("reward_offset", format!("must be finite, got {}", self.reward_offset)));
         }
         if !(self.value_clip >= 0.0 && self.value_clip.is_finite()) {
             return Err(FieldError::new("value_clip", format!("must be >= 0, got {}", self.value_clip)));

@@ -581,12 +581,13 @@ pub fn evaluate_critic_and_advantages(
     });
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
+    let rewards = learning_rewards(&r.rewards, &r.active, cfg.reward_offset);
     let per_env = r.steps * n;
     for e in 0..r.envs {
         let span = e * per_env..(e + 1) * per_env;
         let steps = EnvSteps {
             agents: n,
-            rewards: &r.rewards[span.clone()],
+            rewards: &rewards[span.clone()],
             values: &r.values[span.clone()],
             next_values: &r.next_values[span.clone()],
             active: &r.active[span.clone()],
@@ -607,6 +608,16 @@ pub fn evaluate_critic_and_advantages(
         }
     }
     Ok(())
+}
+
+/// The rewards eq. 3-6 learn from: the env's, with `offset` added to every active agent-step
+/// (`algorithm.reward_offset`); borrowed unchanged when it is 0.
+fn learning_rewards<'a>(rewards: &'a [f32], active: &[bool], offset: f64) -> std::borrow::Cow<'a, [f32]> {
+    if offset == 0.0 {
+        return std::borrow::Cow::Borrowed(rewards);
+    }
+    let offset = offset as f32;
+    rewards.iter().zip(active).map(|(r, a)| if *a { r + offset } else { *r }).collect()
 }
 
 /// The recurrent critic's pass: all sequences side by side, one batched step per item. Real
@@ -833,6 +844,14 @@ mod tests {
         assert_eq!(r.next_values[1], 0.0);
         // A continuing agent's next value is its value at the next step.
         assert_eq!(r.next_values[0], r.values[3]);
+    }
+
+    #[test]
+    fn the_reward_offset_shifts_active_steps_only() {
+        let rewards = [-1.5, 0.0, -2.0, 3.0];
+        let active = [true, false, true, true];
+        assert!(matches!(learning_rewards(&rewards, &active, 0.0), std::borrow::Cow::Borrowed(_)));
+        assert_eq!(&*learning_rewards(&rewards, &active, 1.0), &[-0.5, 0.0, -1.0, 4.0]);
     }
 
     #[test]
