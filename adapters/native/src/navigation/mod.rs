@@ -242,8 +242,13 @@ impl Navigation {
     /// number of agents within collision distance (itself included when configured).
     pub fn reward(&self, i: usize) -> f32 {
         let s = &self.state;
-        let own = usize::from(self.config.count_self_collision);
-        -dist(s.pos[i], s.landmarks[i]) - (self.contacts(i) + own) as f32
+        self.reward_of(dist(s.pos[i], s.landmarks[i]), self.contacts(i))
+    }
+
+    /// The reward of an agent at `distance` from its landmark with `contacts` others within
+    /// collision distance.
+    fn reward_of(&self, distance: f32, contacts: usize) -> f32 {
+        -distance - (contacts + usize::from(self.config.count_self_collision)) as f32
     }
 
     /// How many other agents are within collision distance of agent `i`.
@@ -444,9 +449,9 @@ impl MultiAgentEnv for Navigation {
         let truncated = self.state.t >= self.config.max_steps;
         out.agents.resize(n, AgentStep::default());
         for i in 0..n {
-            let reward = self.reward(i);
-            let contacts = self.contacts(i);
-            self.totals.distance -= dist(self.state.pos[i], self.state.landmarks[i]) as f64;
+            let (distance, contacts) = (dist(self.state.pos[i], self.state.landmarks[i]), self.contacts(i));
+            let reward = self.reward_of(distance, contacts);
+            self.totals.distance -= distance as f64;
             self.totals.collisions -= (contacts + usize::from(self.config.count_self_collision)) as f64;
             self.totals.contacts += contacts as u64;
             let a = &mut out.agents[i];
