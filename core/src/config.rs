@@ -158,8 +158,14 @@ pub struct AlgorithmConfig {
     pub lr_final: f64,
     /// Iterations the cosine schedule spans (the original code: 601 for navigation).
     pub lr_horizon: usize,
-    /// Length of a truncated-BPTT training window, in steps (the critic's: meta-steps).
+    /// Length of a truncated-BPTT training window, in steps (the critic's: meta-steps, unless
+    /// `critic_sequence_length` is set).
     pub sequence_length: usize,
+    /// Length of the critic's training windows, in meta-steps (one agent's observation each,
+    /// so N of them make one time step); unset: `sequence_length`, as in the paper. The critic's
+    /// windows are cut into as many minibatches as the actor's, so longer ones make fewer,
+    /// longer windows per minibatch and the same meta-steps.
+    pub critic_sequence_length: Option<usize>,
     /// Randomise the agent order of the meta-trajectory once per rollout (only when N > 2).
     pub randomize_agent_order: bool,
     /// What the critic reads.
@@ -216,6 +222,7 @@ impl Default for AlgorithmConfig {
             lr_final: 1e-5,
             lr_horizon: 601,
             sequence_length: 3,
+            critic_sequence_length: None,
             randomize_agent_order: true,
             critic_input: CriticInput::Observation,
             return_target: ReturnTarget::Discounted,
@@ -258,6 +265,9 @@ impl AlgorithmConfig {
         at_least_one("batch_windows", self.batch_windows)?;
         at_least_one("epochs", self.epochs)?;
         at_least_one("sequence_length", self.sequence_length)?;
+        if let Some(l) = self.critic_sequence_length {
+            at_least_one("critic_sequence_length", l)?;
+        }
         at_least_one("lr_horizon", self.lr_horizon)?;
         positive("clip", self.clip)?;
         positive("max_grad_norm", self.max_grad_norm)?;
@@ -289,6 +299,11 @@ impl AlgorithmConfig {
         }
         self.groups.validate().map_err(|e| e.within("groups"))?;
         Ok(())
+    }
+
+    /// Length of the critic's training windows, in meta-steps.
+    pub fn critic_window(&self) -> usize {
+        self.critic_sequence_length.unwrap_or(self.sequence_length)
     }
 
     /// The learning-rate multiplier-free value at `iteration` (0-based) for an initial `lr`.

@@ -502,7 +502,7 @@ pub fn evaluate_critic_and_advantages(
     r.values = vec![0.0; total];
     let mut peek_values = vec![0.0f32; r.peeks.len()];
     // Windows: L consecutive real items inside an episode segment.
-    let l = cfg.sequence_length;
+    let l = cfg.critic_window();
     let mut window_at: Vec<Vec<Option<usize>>> = Vec::with_capacity(seqs.len());
     r.critic_windows.clear();
     for items in &seqs {
@@ -844,6 +844,28 @@ mod tests {
         assert_eq!(r.next_values[1], 0.0);
         // A continuing agent's next value is its value at the next step.
         assert_eq!(r.next_values[0], r.values[3]);
+    }
+
+    #[test]
+    fn the_critic_windows_take_their_own_length() {
+        // The same rollout as above, with actor windows of 2 and critic windows of 3 meta-steps.
+        let mut r = tiny_rollout();
+        let steps = |r: &Rollout| -> Vec<Vec<usize>> {
+            r.actor.iter().flat_map(|g| g.windows.iter().map(|w| w.steps.clone())).collect()
+        };
+        let actor_windows = steps(&r);
+        let critic = Net::new(0, 1, 4, 1, true, 1.0, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
+        let cfg = AlgorithmConfig { sequence_length: 2, critic_sequence_length: Some(3), ..Default::default() };
+        let layout = r.plan.critic_layout(cfg.critic_input);
+        evaluate_critic_and_advantages(&mut r, &critic, &layout, &cfg).unwrap();
+        let w: Vec<Vec<usize>> = r.critic_windows.iter().map(|w| w.steps.clone()).collect();
+        assert_eq!(w, vec![vec![2, 0, 1], vec![5, 3], vec![8, 6, 7], vec![11, 9, 10]]);
+        assert_eq!(steps(&r), actor_windows, "the actor's windows keep sequence_length");
+        // Each window starts from the state the critic pass carried to it.
+        let hd = 4;
+        assert!(r.critic_states[..2 * hd].iter().all(|v| *v == 0.0));
+        assert!(r.critic_states[2 * hd..2 * 2 * hd].iter().any(|v| *v != 0.0));
+        assert!(r.critic_states[2 * 2 * hd..3 * 2 * hd].iter().all(|v| *v == 0.0));
     }
 
     #[test]

@@ -143,7 +143,7 @@ pub(super) fn critic_inputs(
     layout: &CriticLayout,
     hidden: usize,
 ) -> CriticInputs {
-    let l = cfg.sequence_length;
+    let l = cfg.critic_window();
     let batch = batch_common(&r.critic_windows, &r.critic_states, windows, l, layout.width, hidden, &mut |i, out| {
         r.critic_row(i, layout, out)
     });
