@@ -172,6 +172,9 @@ struct EpisodeTotals {
     collisions: f64,
     /// Agent-steps within collision distance of another agent, one per (agent, other) pair.
     contacts: u64,
+    /// The part of `contacts` where both agents are parked: each within collision distance
+    /// of its own landmark.
+    contacts_parked: u64,
 }
 
 impl Navigation {
@@ -256,6 +259,19 @@ impl Navigation {
         let s = &self.state;
         let collide = 2.0 * self.config.agent_radius;
         s.pos.iter().enumerate().filter(|(j, q)| *j != i && dist(**q, s.pos[i]) < collide).count()
+    }
+
+    /// How many of agent `i`'s [`contacts`](Self::contacts) are with an agent while both are
+    /// parked: each within collision distance of its own landmark (two agents whose landmarks
+    /// lie closer than that cannot both sit on theirs untouched).
+    pub fn parked_contacts(&self, i: usize) -> usize {
+        let s = &self.state;
+        let collide = 2.0 * self.config.agent_radius;
+        let parked = |k: usize| dist(s.pos[k], s.landmarks[k]) < collide;
+        if !parked(i) {
+            return 0;
+        }
+        (0..s.pos.len()).filter(|&j| j != i && dist(s.pos[j], s.pos[i]) < collide && parked(j)).count()
     }
 
     /// Advances the physics one step with the agents' discrete actions.
@@ -454,6 +470,9 @@ impl MultiAgentEnv for Navigation {
             self.totals.distance -= distance as f64;
             self.totals.collisions -= (contacts + usize::from(self.config.count_self_collision)) as f64;
             self.totals.contacts += contacts as u64;
+            if contacts > 0 {
+                self.totals.contacts_parked += self.parked_contacts(i) as u64;
+            }
             let a = &mut out.agents[i];
             a.active = true;
             a.reward = reward;
@@ -471,8 +490,10 @@ impl MultiAgentEnv for Navigation {
     /// episode and its agents (they add up to the episode's score); `contacts`: agent-steps
     /// within collision distance of another agent, one per (agent, other) pair, so a step two
     /// agents touch counts 2 (the collision term is minus this, minus one per agent-step when
-    /// `count_self_collision` is on); `final_distance`: the agents' mean distance to their
-    /// landmarks after the last step.
+    /// `count_self_collision` is on); `contacts_parked`: the part of `contacts` where both
+    /// agents were parked, each within collision distance of its own landmark (the rest happen
+    /// on the way); `final_distance`: the agents' mean distance to their landmarks after the
+    /// last step.
     fn episode_metrics(&self) -> Vec<(String, f64)> {
         let s = &self.state;
         let n = s.pos.len().max(1) as f64;
@@ -481,6 +502,7 @@ impl MultiAgentEnv for Navigation {
             ("reward_landmark_distance".into(), self.totals.distance),
             ("reward_collisions".into(), self.totals.collisions),
             ("contacts".into(), self.totals.contacts as f64),
+            ("contacts_parked".into(), self.totals.contacts_parked as f64),
             ("final_distance".into(), final_distance),
         ]
     }
@@ -710,11 +732,49 @@ mod tests {
         assert_eq!(contacts, 8, "agents 0 and 1 in contact after every step");
         // 12 agent-steps of the self term, and one more per contact.
         assert_eq!(m["reward_collisions"], -(12.0 + contacts as f64));
+        assert_eq!(m["contacts_parked"], 0.0, "agents 0 and 1 are far from their landmarks");
         let s = e.state();
         let mean = (0..3).map(|i| dist(s.pos[i], s.landmarks[i]) as f64).sum::<f64>() / 3.0;
         assert!((m["final_distance"] - mean).abs() < 1e-9);
         e.reset(None, &mut out).unwrap();
         let m: std::collections::HashMap<String, f64> = e.episode_metrics().into_iter().collect();
         assert_eq!((m["reward_collisions"], m["contacts"]), (0.0, 0.0), "a reset starts the sums again");
+    }
+
+    /// Agents 0 and 1 on their own landmarks 0.1 apart, pressing toward each other: they stay
+    /// within collision distance of each other and of their landmarks (the contact force holds
+    /// them about 0.09 apart), so every contact is a parked one. Agent 2 heads for its landmark
+    /// through agent 1: that contact is not parked.
+    #[test]
+    fn parked_contacts_are_counted_apart() {
+        let mut e = Navigation::new(NavigationConfig { max_steps: 4, ..Default::default() }).unwrap();
+        let mut out = Transition::default();
+        e.reset(Some(3), &mut out).unwrap();
+        e.set_state(NavigationState {
+            pos: vec![[0.0, 0.0], [0.1, 0.0], [0.1, 0.5]],
+            vel: vec![[0.0, 0.0], [0.0, 0.0], [0.0, -1.5]],
+            landmarks: vec![[0.0, 0.0], [0.1, 0.0], [0.1, -1.0]],
+            t: 0,
+        });
+        e.step(&[2.0, 1.0, 3.0], &mut out).unwrap();
+        assert_eq!((e.contacts(0), e.parked_contacts(0), e.parked_contacts(1)), (1, 1, 1));
+        // Agent 2 comes down onto agent 1 (-y, from 0.5 at speed 1.5), the others keep pressing.
+        let (mut contacts, mut parked, mut passing) = (0, 0, 0);
+        for _ in 0..3 {
+            e.step(&[2.0, 1.0, 3.0], &mut out).unwrap();
+            contacts += (0..3).map(|i| e.contacts(i)).sum::<usize>();
+            parked += (0..3).map(|i| e.parked_contacts(i)).sum::<usize>();
+            passing += e.contacts(2);
+            assert_eq!(e.parked_contacts(2), 0, "agent 2 is far from its landmark");
+            assert!(
+                e.parked_contacts(1) <= e.contacts(1) && e.parked_contacts(1) <= 1,
+                "only agent 0 is parked beside 1"
+            );
+        }
+        assert!(passing > 0, "agent 2 touches on its way");
+        assert_eq!(contacts, parked + 2 * passing, "every contact is parked or agent 2's");
+        let m: std::collections::HashMap<String, f64> = e.episode_metrics().into_iter().collect();
+        assert_eq!(m["contacts"], (2 + contacts) as f64);
+        assert_eq!(m["contacts_parked"], (2 + parked) as f64);
     }
 }
