@@ -703,6 +703,15 @@ mod tests {
         assert!(planner.step(&[5.0, 0.0, 0.0], &mut out).is_err(), "an invalid action is still an error");
     }
 
+    /// A 4-step episode of the default env, reset and then set to `state`.
+    fn four_step_episode_from(state: NavigationState) -> (Navigation, Transition) {
+        let mut e = Navigation::new(NavigationConfig { max_steps: 4, ..Default::default() }).unwrap();
+        let mut out = Transition::default();
+        e.reset(Some(3), &mut out).unwrap();
+        e.set_state(state);
+        (e, out)
+    }
+
     /// The episode metrics on a hand-made episode: agents 0 and 1 start 0.1 apart (within
     /// 2 x 0.07) at rest and push toward each other (force 5 each), which the contact force
     /// balances at a penetration of 0.05 (100 x 0.05 = 5): they stay in contact, 2 contacts a
@@ -710,10 +719,7 @@ mod tests {
     /// per-step rewards the env returned.
     #[test]
     fn episode_metrics_add_up_to_the_score() {
-        let mut e = Navigation::new(NavigationConfig { max_steps: 4, ..Default::default() }).unwrap();
-        let mut out = Transition::default();
-        e.reset(Some(3), &mut out).unwrap();
-        e.set_state(NavigationState {
+        let (mut e, mut out) = four_step_episode_from(NavigationState {
             pos: vec![[0.0, 0.0], [0.1, 0.0], [0.5, 0.5]],
             vel: vec![[0.0, 0.0]; 3],
             landmarks: vec![[0.3, 0.4], [1.0, 0.0], [0.5, 0.5]],
@@ -747,10 +753,7 @@ mod tests {
     /// through agent 1: that contact is not parked.
     #[test]
     fn parked_contacts_are_counted_apart() {
-        let mut e = Navigation::new(NavigationConfig { max_steps: 4, ..Default::default() }).unwrap();
-        let mut out = Transition::default();
-        e.reset(Some(3), &mut out).unwrap();
-        e.set_state(NavigationState {
+        let (mut e, mut out) = four_step_episode_from(NavigationState {
             pos: vec![[0.0, 0.0], [0.1, 0.0], [0.1, 0.5]],
             vel: vec![[0.0, 0.0], [0.0, 0.0], [0.0, -1.5]],
             landmarks: vec![[0.0, 0.0], [0.1, 0.0], [0.1, -1.0]],
