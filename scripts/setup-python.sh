@@ -12,9 +12,12 @@ command -v "$python" >/dev/null || { echo "setup-python: $python not found; inst
 "$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else 1)' \
   || { echo "setup-python: $("$python" --version 2>&1) is too old; Python 3.10 or newer is needed" >&2; exit 1; }
 # SUMO (eclipse-sumo's binaries and libsumo) needs these X and GL libraries even headless.
+# The cache is read once: `ldconfig -p | grep -q` under pipefail fails when grep quits at its first
+# match and ldconfig dies of the closed pipe, and then reported present libraries as missing.
+cache="$(ldconfig -p 2>/dev/null || true)"
 missing=()
 for lib in libX11.so.6 libXext.so.6 libXrender.so.1 libGL.so.1; do
-  ldconfig -p 2>/dev/null | grep -q "$lib" || missing+=("$lib")
+  grep -qF "$lib" <<<"$cache" || missing+=("$lib")
 done
 if (( ${#missing[@]} )); then
   echo "setup-python: warning: SUMO needs ${missing[*]}, not found; install them (Debian: apt install libx11-6 libxext6 libxrender1 libgl1). Other envs work without." >&2
