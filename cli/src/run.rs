@@ -48,6 +48,12 @@ pub const METRIC_COLUMNS: [&str; 24] = [
     "skipped_steps",
 ];
 
+/// How often training rewrites `metrics.mcap` (wall clock; and always when it stops). Each
+/// rewrite converts the whole table, which grows with the run, so it is not done every
+/// iteration: the navigation scenario's 0.4-second iterations would spend more on it than on
+/// learning by iteration 4,000.
+pub const METRICS_MCAP_REFRESH: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// The file name of the metrics table.
 pub const METRICS_FILE: &str = "metrics.csv";
 /// File name, in `checkpoints/`, of the checkpoint of the best evaluation so far.
@@ -208,32 +214,13 @@ impl RunDir {
     }
 
     /// Keeps [`RunDir::best_checkpoint_path`] a copy of the checkpoint of the iteration whose
-    /// evaluation mean is the highest among those of the newest row's curriculum stage (scores
-    /// of different stages are not comparable; the first of equal scores wins), from the
-    /// metrics rows of `records` (the trainer's `metrics.csv` text). `known`: the iteration the
-    /// file holds, if this process has seen it (None: read it from the file). Does nothing
-    /// when the newest row has no evaluation.
-    fn keep_best(&self, records: &str, known: &mut Option<usize>) -> Result<()> {
-        let rows = parse_metrics(records.as_bytes(), &self.metrics_path())?;
-        let Some(last) = rows.last() else { return Ok(()) };
-        let col = |r: &std::collections::BTreeMap<String, f64>, k: &str| r.get(k).copied().unwrap_or(f64::NAN);
-        let evaluated = |r: &std::collections::BTreeMap<String, f64>| col(r, "eval_episodes") > 0.0;
-        if !evaluated(last) {
-            return Ok(());
-        }
-        // Runs from before the `stage` column have one stage.
-        let stage_of = |r: &std::collections::BTreeMap<String, f64>| {
-            r.get("stage").copied().filter(|v| v.is_finite()).unwrap_or(0.0)
-        };
-        let stage = stage_of(last);
-        let mut best: Option<(f64, usize)> = None;
-        for r in rows.iter().filter(|r| evaluated(r) && stage_of(r) == stage) {
-            let (score, iteration) = (col(r, "eval_mean"), col(r, "iteration") as usize);
-            if score.is_finite() && best.is_none_or(|(b, _)| score > b) {
-                best = Some((score, iteration));
-            }
-        }
-        let Some((score, iteration)) = best else { return Ok(()) };
+    /// evaluation mean is the highest among those of the newest evaluated row's curriculum stage
+    /// (scores of different stages are not comparable; the first of equal scores wins), as
+    /// `best` has tracked it over the metrics rows. `known`: the iteration the file holds, if
+    /// this process has seen it (None: read it from the file). Does nothing before any
+    /// evaluation.
+    fn keep_best(&self, best: &BestEvaluations, known: &mut Option<usize>) -> Result<()> {
+        let Some((score, iteration)) = best.current() else { return Ok(()) };
         let path = self.best_checkpoint_path();
         if known.is_none() && path.is_file() {
             *known = checkpoint::load(&path).ok().map(|l| l.meta.iteration);
@@ -357,6 +344,55 @@ fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     }
     moved.base_dir = dir.to_path_buf();
     Ok(moved)
+}
+
+/// The best evaluation of each curriculum stage over a run's metrics rows, kept up to date one
+/// row at a time, so that an iteration does not parse the whole table again (it grows with the
+/// run: at 6,000 iterations that cost more than the iteration's own compute).
+#[derive(Debug, Default)]
+struct BestEvaluations {
+    /// (stage, best mean, its iteration) of each stage seen, the first of equal means kept.
+    stages: Vec<(f64, f64, usize)>,
+    /// The stage of the newest evaluated row.
+    newest_stage: Option<f64>,
+}
+
+impl BestEvaluations {
+    /// From metrics CSV text (header and rows).
+    fn of(records: &str, origin: &Path) -> Result<Self> {
+        let mut best = Self::default();
+        for row in parse_metrics(records.as_bytes(), origin)? {
+            best.add(&row);
+        }
+        Ok(best)
+    }
+
+    /// Takes in the next row; rows without an evaluation change nothing.
+    fn add(&mut self, row: &std::collections::BTreeMap<String, f64>) {
+        let col = |k: &str| row.get(k).copied().unwrap_or(f64::NAN);
+        let evaluated = col("eval_episodes") > 0.0;
+        if !evaluated {
+            return;
+        }
+        // Runs from before the `stage` column have one stage.
+        let stage = Some(col("stage")).filter(|v| v.is_finite()).unwrap_or(0.0);
+        self.newest_stage = Some(stage);
+        let (score, iteration) = (col("eval_mean"), col("iteration") as usize);
+        if !score.is_finite() {
+            return;
+        }
+        match self.stages.iter_mut().find(|(s, _, _)| *s == stage) {
+            Some(entry) if score > entry.1 => *entry = (stage, score, iteration),
+            Some(_) => {}
+            None => self.stages.push((stage, score, iteration)),
+        }
+    }
+
+    /// The best (mean, iteration) of the newest evaluated row's stage.
+    fn current(&self) -> Option<(f64, usize)> {
+        let stage = self.newest_stage?;
+        self.stages.iter().find(|(s, _, _)| *s == stage).map(|&(_, score, iteration)| (score, iteration))
+    }
 }
 
 /// One CSV record as a line (quoted where needed, ending in a newline).
@@ -826,7 +862,8 @@ pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
 ///
 /// Every iteration, in this order: its rows go into the trainer's records, the checkpoint is
 /// written (atomically) and read back, the rows are appended to the CSV files and synced, then
-/// older checkpoints are pruned. A kill anywhere leaves a checkpoint whose records hold every
+/// `metrics.mcap` is rewritten if [`METRICS_MCAP_REFRESH`] has passed, the best checkpoint is
+/// kept, and older checkpoints are pruned (`metrics.mcap` again when the loop ends). A kill anywhere leaves a checkpoint whose records hold every
 /// row up to it; the resume puts the files back in step with it. `on_iteration` sees every
 /// report (progress display).
 pub fn train(
@@ -902,57 +939,76 @@ pub fn train(
     let mut interrupted = false;
     // A kill between a checkpoint and its copy as the best one is repaired here.
     let mut best_at = None;
-    dir.keep_best(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &mut best_at)?;
-    while trainer.iteration < s.run.iterations {
-        match trainer.iterate(stop)? {
-            Some(report) => {
-                let trained_in = trainer.curriculum.stage;
-                let mut state = trainer.curriculum.clone();
-                if curriculum.after_iteration(&mut state, &report, trainer.iteration) {
-                    trainer.curriculum = state;
-                    curriculum.enter(&mut trainer)?;
-                    eprintln!("curriculum: iteration {} moves to {}", trainer.iteration, trainer.curriculum.label);
-                } else {
-                    let ramping = curriculum.ramps_after(&state, trainer.iteration);
-                    trainer.curriculum = state;
-                    if ramping {
+    let mut best =
+        BestEvaluations::of(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &dir.metrics_path())?;
+    dir.keep_best(&best, &mut best_at)?;
+    let mut mcap_written = std::time::Instant::now();
+    // The loop's errors come out after metrics.mcap has caught up with the CSV.
+    let mut run = || -> Result<()> {
+        while trainer.iteration < s.run.iterations {
+            match trainer.iterate(stop)? {
+                Some(report) => {
+                    let trained_in = trainer.curriculum.stage;
+                    let mut state = trainer.curriculum.clone();
+                    if curriculum.after_iteration(&mut state, &report, trainer.iteration) {
+                        trainer.curriculum = state;
                         curriculum.enter(&mut trainer)?;
+                        eprintln!("curriculum: iteration {} moves to {}", trainer.iteration, trainer.curriculum.label);
+                    } else {
+                        let ramping = curriculum.ramps_after(&state, trainer.iteration);
+                        trainer.curriculum = state;
+                        if ramping {
+                            curriculum.enter(&mut trainer)?;
+                        }
                     }
-                }
-                let skipped = report.update.skipped_steps();
-                if skipped > 0 {
-                    eprintln!(
-                        "warning: iteration {}: {skipped} of the update's optimizer steps skipped: their loss or \
-                         gradients were not finite (actor {}, critic {})",
-                        report.iteration, report.update.skipped_actor_steps, report.update.skipped_critic_steps
-                    );
-                }
-                let rows = dir.rows_of(&trainer, &report, trained_in)?;
-                for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
-                    trainer.records.entry(name.to_string()).or_default().push_str(row);
-                }
-                save_checked(dir, &trainer, &resolved)?;
-                for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
-                    if !row.is_empty() {
-                        append_synced(&dir.path.join(name), row)?;
+                    let skipped = report.update.skipped_steps();
+                    if skipped > 0 {
+                        eprintln!(
+                            "warning: iteration {}: {skipped} of the update's optimizer steps skipped: their loss or \
+                             gradients were not finite (actor {}, critic {})",
+                            report.iteration, report.update.skipped_actor_steps, report.update.skipped_critic_steps
+                        );
                     }
+                    let rows = dir.rows_of(&trainer, &report, trained_in)?;
+                    for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
+                        trainer.records.entry(name.to_string()).or_default().push_str(row);
+                    }
+                    save_checked(dir, &trainer, &resolved)?;
+                    for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
+                        if !row.is_empty() {
+                            append_synced(&dir.path.join(name), row)?;
+                        }
+                    }
+                    if mcap_written.elapsed() >= METRICS_MCAP_REFRESH {
+                        dir.write_metrics_mcap()?;
+                        mcap_written = std::time::Instant::now();
+                    }
+                    let header =
+                        trainer.records.get(METRICS_FILE).and_then(|t| t.split_inclusive('\n').next()).unwrap_or("");
+                    for row in parse_metrics(format!("{header}{}", rows[0]).as_bytes(), &dir.metrics_path())? {
+                        best.add(&row);
+                    }
+                    dir.keep_best(&best, &mut best_at)?;
+                    dir.prune(s.output.keep_checkpoints)?;
+                    on_iteration(&report, &trainer);
+                    reports.push(report);
                 }
-                dir.write_metrics_mcap()?;
-                dir.keep_best(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &mut best_at)?;
-                dir.prune(s.output.keep_checkpoints)?;
-                on_iteration(&report, &trainer);
-                reports.push(report);
+                None => {
+                    interrupted = true;
+                    break;
+                }
             }
-            None => {
-                interrupted = true;
+            if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                interrupted = trainer.iteration < s.run.iterations;
                 break;
             }
         }
-        if stop.load(std::sync::atomic::Ordering::SeqCst) {
-            interrupted = trainer.iteration < s.run.iterations;
-            break;
-        }
-    }
+        Ok(())
+    };
+    let result = run();
+    let written = if reports.is_empty() { Ok(()) } else { dir.write_metrics_mcap() };
+    result?;
+    written?;
     Ok(TrainOutcome {
         iteration: trainer.iteration,
         interrupted,
@@ -1167,4 +1223,35 @@ pub fn load_run(target: &Path) -> Result<LoadedRun> {
         curriculum: loaded.meta.curriculum.clone(),
         agents,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn best_evaluations_follow_the_newest_stage_row_by_row() {
+        // Hand-made rows: iteration, eval_episodes, eval_mean, stage.
+        let text = "iteration,eval_episodes,eval_mean,stage\n\
+                    1,4,-10,0\n2,0,,0\n3,4,-5,0\n4,4,-5,0\n5,4,-20,1\n6,4,NaN,1\n7,0,,1\n";
+        let best = BestEvaluations::of(text, Path::new("metrics.csv")).unwrap();
+        // Stage 1 is the newest evaluated one: its best is iteration 5, not stage 0's -5.
+        assert_eq!(best.current(), Some((-20.0, 5)));
+        let mut best = BestEvaluations::of(&text[..text.find("5,4").unwrap()], Path::new("m")).unwrap();
+        // The first of equal means wins.
+        assert_eq!(best.current(), Some((-5.0, 3)));
+        let row = |it: f64, n: f64, mean: f64, stage: f64| {
+            std::collections::BTreeMap::from([
+                ("iteration".to_string(), it),
+                ("eval_episodes".to_string(), n),
+                ("eval_mean".to_string(), mean),
+                ("stage".to_string(), stage),
+            ])
+        };
+        best.add(&row(5.0, 0.0, f64::NAN, 0.0));
+        assert_eq!(best.current(), Some((-5.0, 3)), "a row without evaluation changes nothing");
+        best.add(&row(6.0, 4.0, -4.0, 0.0));
+        assert_eq!(best.current(), Some((-4.0, 6)));
+        assert_eq!(BestEvaluations::of("iteration,eval_episodes\n1,0\n", Path::new("m")).unwrap().current(), None);
+    }
 }

@@ -18,10 +18,17 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Format version written into every checkpoint. Format 3 names the actors by group; format 2
-/// (one shared actor) is read as one group; format 1 (before the networks' shapes and the typed
-/// curriculum state) is still read: it resumes, but cannot be evaluated on its own.
-pub const FORMAT_VERSION: u32 = 3;
+/// Format version written into every checkpoint. Format 4 stores [`CheckpointMeta::records`]
+/// as raw bytes, one `U8` tensor `records/<file name>` each, where format 3 kept them as
+/// strings in the JSON metadata: the records grow with the run (4.3 MB after 6,000 navigation
+/// iterations), and escaping and parsing them twice per checkpoint took longer than the
+/// rest of writing and reading it back. Format 3 names the actors by group; format 2 (one shared
+/// actor) is read as one group; format 1 (before the networks' shapes and the typed curriculum
+/// state) is still read: it resumes, but cannot be evaluated on its own.
+pub const FORMAT_VERSION: u32 = 4;
+
+/// Name prefix of the tensors that hold [`CheckpointMeta::records`] (format 4).
+const RECORDS_PREFIX: &str = "records/";
 
 /// Everything a checkpoint holds besides tensors.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -323,6 +330,7 @@ impl Loaded {
 pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) -> Result<()> {
     let io = |e: std::io::Error| CoreError::Checkpoint(format!("{}: {e}", path.display()));
     let mut bytes: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::with_capacity(tensors.len());
+    let mut dtypes = Vec::with_capacity(tensors.len() + meta.records.len());
     for (name, t) in tensors {
         let v: Vec<f32> = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
         if v.iter().any(|x| !x.is_finite()) {
@@ -331,15 +339,25 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
         }
         let raw: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
         bytes.push((name.clone(), raw, t.dims().to_vec()));
+        dtypes.push(safetensors::Dtype::F32);
+    }
+    for (file, text) in &meta.records {
+        bytes.push((format!("{RECORDS_PREFIX}{file}"), text.as_bytes().to_vec(), vec![text.len()]));
+        dtypes.push(safetensors::Dtype::U8);
     }
     let views = bytes
         .iter()
-        .map(|(n, raw, shape)| {
-            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), raw).map(|v| (n.clone(), v))
+        .zip(dtypes)
+        .map(|((n, raw, shape), dtype)| {
+            safetensors::tensor::TensorView::new(dtype, shape.clone(), raw).map(|v| (n.clone(), v))
         })
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
-    let json = serde_json::to_string(meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?;
+    let json = {
+        // The records travel as tensors; the metadata keeps the small fields only.
+        let header_meta = CheckpointMeta { records: Default::default(), ..meta.clone() };
+        serde_json::to_string(&header_meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?
+    };
     let header = HashMap::from([("macrpo".to_string(), json)]);
     let data = safetensors::serialize(views, Some(header))
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
@@ -380,7 +398,7 @@ pub fn load(path: &Path) -> Result<Loaded> {
     let mut meta: CheckpointMeta =
         serde_json::from_str(json).map_err(|e| err(format!("metadata `macrpo` (JSON): {e}")))?;
     match meta.format {
-        FORMAT_VERSION | 2 => {}
+        FORMAT_VERSION | 3 | 2 => {}
         1 => meta.curriculum = legacy_curriculum(json),
         other => {
             return Err(err(format!(
@@ -393,6 +411,15 @@ pub fn load(path: &Path) -> Result<Loaded> {
     let mut tensors = HashMap::new();
     for name in st.names() {
         let view = st.tensor(name).map_err(|e| err(format!("tensor `{name}`: {e}")))?;
+        if let Some(file) = name.strip_prefix(RECORDS_PREFIX) {
+            if view.dtype() != safetensors::Dtype::U8 {
+                return Err(err(format!("tensor `{name}` (a record file's text) is not u8")));
+            }
+            let text = std::str::from_utf8(view.data())
+                .map_err(|e| err(format!("tensor `{name}` (a record file's text) is not UTF-8: {e}")))?;
+            meta.records.insert(file.to_string(), text.to_string());
+            continue;
+        }
         if view.dtype() != safetensors::Dtype::F32 {
             return Err(err(format!("tensor `{name}` is not f32")));
         }
@@ -438,11 +465,28 @@ mod tests {
                 recent: vec![0.5],
                 label: "stage 3/3 x".into(),
             },
-            records: [("metrics.csv".to_string(), "iteration\n1\n".to_string())].into(),
+            records: [
+                ("metrics.csv".to_string(), "iteration\n1\n".to_string()),
+                ("eval_metrics.csv".to_string(), String::new()),
+                ("n\u{e4}me \"quoted\".csv".to_string(), "a,\"b\"\n\u{e9}\\\n".to_string()),
+            ]
+            .into(),
         };
-        save(&p, &[("actor.w".into(), t)], &meta).unwrap();
+        save(&p, &[("actor.w".into(), t.clone())], &meta).unwrap();
         let l = load(&p).unwrap();
         assert_eq!(l.meta, meta);
+        // Format 4 keeps the records out of the JSON header, as raw bytes.
+        let data = std::fs::read(&p).unwrap();
+        let (_, header) = safetensors::SafeTensors::read_metadata(&data).unwrap();
+        assert!(!header.metadata().as_ref().unwrap()["macrpo"].contains("iteration\\n1"));
+        // Format 3 (the records in the JSON metadata) still reads.
+        let v3 = CheckpointMeta { format: 3, ..meta.clone() };
+        let raw: Vec<u8> = [1.0f32, 2.0, 3.0, 4.0].iter().flat_map(|x| x.to_le_bytes()).collect();
+        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2, 2], &raw).unwrap();
+        let header = HashMap::from([("macrpo".to_string(), serde_json::to_string(&v3).unwrap())]);
+        let old = dir.path().join("v3.safetensors");
+        std::fs::write(&old, safetensors::serialize([("actor.w", view)], Some(header)).unwrap()).unwrap();
+        assert_eq!(load(&old).unwrap().meta, v3);
         assert_eq!(l.get("actor.w").unwrap().to_vec2::<f32>().unwrap(), vec![vec![1.0, 2.0], vec![3.0, 4.0]]);
         assert!(l.get("nope").unwrap_err().to_string().contains("nope"));
         let data = std::fs::read(&p).unwrap();
