@@ -167,10 +167,13 @@ fn the_scenario_parser_never_panics_and_every_error_is_located() {
     assert!(errors.get() > cases() as usize / 2, "only {} of {} mutated scenarios were errors", errors.get(), cases());
 }
 
-/// A real checkpoint: a tiny navigation run's first, as bytes.
+/// A real checkpoint: a tiny navigation run's first, as bytes, with records (the `U8` tensors
+/// of format 4) as a run keeps them.
 fn checkpoint_seed(dir: &Path) -> (macrpo::scenario::Scenario, Vec<u8>) {
     let s = common::tiny(&[]);
-    let trainer = macrpo::run::trainer_for(&s).unwrap();
+    let mut trainer = macrpo::run::trainer_for(&s).unwrap();
+    trainer.records.insert("metrics.csv".into(), "iteration,env_steps\n1,40\n".into());
+    trainer.records.insert("eval_metrics.csv".into(), "iteration,name,mean,episodes\n".into());
     let path = dir.join("seed.safetensors");
     trainer.save(&path, &s.to_toml()).unwrap();
     (s, std::fs::read(&path).unwrap())
