@@ -985,6 +985,7 @@ pub fn train(
                     }
                     let header =
                         trainer.records.get(METRICS_FILE).and_then(|t| t.split_inclusive('\n').next()).unwrap_or("");
+                    // rows[0] is metrics.csv's (RECORD_FILES[0]).
                     for row in parse_metrics(format!("{header}{}", rows[0]).as_bytes(), &dir.metrics_path())? {
                         best.add(&row);
                     }
