@@ -50,8 +50,9 @@ pub const METRIC_COLUMNS: [&str; 24] = [
 
 /// How often training rewrites `metrics.mcap` (wall clock; and always when it stops). Each
 /// rewrite converts the whole table, which grows with the run, so it is not done every
-/// iteration: the navigation scenario's 0.4-second iterations would spend more on it than on
-/// learning by iteration 4,000.
+/// iteration: after 6,000 of the navigation scenario's short iterations, the rewrite and the
+/// rest of the bookkeeping took longer than the iteration's learning (BENCHMARKS.md, "Run
+/// bookkeeping").
 pub const METRICS_MCAP_REFRESH: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The file name of the metrics table.
@@ -863,9 +864,10 @@ pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
 /// Every iteration, in this order: its rows go into the trainer's records, the checkpoint is
 /// written (atomically) and read back, the rows are appended to the CSV files and synced, then
 /// `metrics.mcap` is rewritten if [`METRICS_MCAP_REFRESH`] has passed, the best checkpoint is
-/// kept, and older checkpoints are pruned (`metrics.mcap` again when the loop ends). A kill anywhere leaves a checkpoint whose records hold every
-/// row up to it; the resume puts the files back in step with it. `on_iteration` sees every
-/// report (progress display).
+/// kept, and older checkpoints are pruned (`metrics.mcap` again when the loop ends, errors
+/// included). A kill anywhere leaves a checkpoint whose records hold every row up to it; the
+/// resume puts the files back in step with it. `on_iteration` sees every report (progress
+/// display).
 pub fn train(
     dir: &RunDir,
     stop: &AtomicBool,
