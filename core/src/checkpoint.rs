@@ -330,7 +330,6 @@ impl Loaded {
 pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) -> Result<()> {
     let io = |e: std::io::Error| CoreError::Checkpoint(format!("{}: {e}", path.display()));
     let mut bytes: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::with_capacity(tensors.len());
-    let mut dtypes = Vec::with_capacity(tensors.len() + meta.records.len());
     for (name, t) in tensors {
         let v: Vec<f32> = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
         if v.iter().any(|x| !x.is_finite()) {
@@ -339,25 +338,30 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
         }
         let raw: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
         bytes.push((name.clone(), raw, t.dims().to_vec()));
-        dtypes.push(safetensors::Dtype::F32);
     }
-    for (file, text) in &meta.records {
-        bytes.push((format!("{RECORDS_PREFIX}{file}"), text.as_bytes().to_vec(), vec![text.len()]));
-        dtypes.push(safetensors::Dtype::U8);
-    }
+    // The records travel as tensors, borrowed as they are (no copy of the growing text).
+    let records = meta.records.iter().map(|(file, text)| (format!("{RECORDS_PREFIX}{file}"), text.as_bytes()));
     let views = bytes
         .iter()
-        .zip(dtypes)
-        .map(|((n, raw, shape), dtype)| {
-            safetensors::tensor::TensorView::new(dtype, shape.clone(), raw).map(|v| (n.clone(), v))
-        })
+        .map(|(n, raw, shape)| (n.clone(), safetensors::Dtype::F32, shape.clone(), raw.as_slice()))
+        .chain(records.map(|(n, text)| (n, safetensors::Dtype::U8, vec![text.len()], text)))
+        .map(|(n, dtype, shape, raw)| safetensors::tensor::TensorView::new(dtype, shape, raw).map(|v| (n, v)))
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
-    let json = {
-        // The records travel as tensors; the metadata keeps the small fields only.
-        let header_meta = CheckpointMeta { records: Default::default(), ..meta.clone() };
-        serde_json::to_string(&header_meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?
+    // The metadata keeps the small fields only (every field named, so a new one is not missed).
+    let header_meta = CheckpointMeta {
+        format: meta.format,
+        iteration: meta.iteration,
+        env_steps: meta.env_steps,
+        rng: meta.rng.clone(),
+        actor_adam_step: meta.actor_adam_step,
+        critic_adam_step: meta.critic_adam_step,
+        scenario: meta.scenario.clone(),
+        groups: meta.groups.clone(),
+        curriculum: meta.curriculum.clone(),
+        records: Default::default(),
     };
+    let json = serde_json::to_string(&header_meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?;
     let header = HashMap::from([("macrpo".to_string(), json)]);
     let data = safetensors::serialize(views, Some(header))
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
