@@ -35,6 +35,12 @@ pub struct NavigationConfig {
     /// can tell which landmark is its own, and every agent's experience trains the same
     /// function (see `scenarios/navigation.toml`). Same width either way.
     pub own_landmark_first: bool,
+    /// Fill the communication slots (2 numbers per other agent, always zero in the paper,
+    /// whose agents are silent) with each other agent's velocity minus the agent's own, in the
+    /// order of the other agents' positions. Off in the paper; the same width either way. The
+    /// actor could difference positions over steps; this gives it what a controller needs to
+    /// extrapolate the others' paths in one observation.
+    pub observe_others_velocity: bool,
     /// Agent radius (world units). Two agents collide when closer than twice this.
     pub agent_radius: f32,
     /// Half-width of the square agents and landmarks start in (world units).
@@ -81,6 +87,7 @@ impl Default for NavigationConfig {
             count_self_collision: true,
             observe_agent_id: false,
             own_landmark_first: false,
+            observe_others_velocity: false,
             agent_radius: 0.07,
             spawn_half_width: 1.0,
             sensitivity: 5.0,
@@ -217,7 +224,8 @@ impl Navigation {
 
     /// Agent `i`'s observation (width `4 + 2N + 4(N-1)`, plus N with `observe_agent_id`): own velocity, own position, each
     /// landmark minus own position (own landmark first with `own_landmark_first`), each other agent's position minus own, each other agent's
-    /// communication channel (2 numbers, always zero: agents are silent).
+    /// communication channel (2 numbers, always zero: agents are silent; with
+    /// `observe_others_velocity` that agent's velocity minus own).
     pub fn observe(&self, i: usize, out: &mut Vec<f32>) {
         let s = &self.state;
         let p = s.pos[i];
@@ -235,7 +243,16 @@ impl Navigation {
                 out.extend_from_slice(&[q[0] - p[0], q[1] - p[1]]);
             }
         }
-        out.extend(std::iter::repeat_n(0.0, 2 * (s.pos.len() - 1)));
+        if self.config.observe_others_velocity {
+            let v = s.vel[i];
+            for (j, w) in s.vel.iter().enumerate() {
+                if j != i {
+                    out.extend_from_slice(&[w[0] - v[0], w[1] - v[1]]);
+                }
+            }
+        } else {
+            out.extend(std::iter::repeat_n(0.0, 2 * (s.pos.len() - 1)));
+        }
         if self.config.observe_agent_id {
             out.extend((0..s.pos.len()).map(|j| if j == i { 1.0 } else { 0.0 }));
         }
@@ -546,6 +563,35 @@ mod tests {
         }
         e.observe(0, &mut o);
         assert_eq!(&o[..4], &[0.2, -0.1, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn others_velocity_fills_the_silent_channels_in_the_other_agents_order() {
+        let mut e = Navigation::new(NavigationConfig { observe_others_velocity: true, ..Default::default() }).unwrap();
+        let mut state = hand_state();
+        state.vel[2] = [-0.3, 0.5];
+        e.set_state(state.clone());
+        let mut o = Vec::new();
+        // Agent 1 (at rest): agent 0's velocity (0.2, -0.1), then agent 2's (-0.3, 0.5).
+        e.observe(1, &mut o);
+        assert_eq!(o.len(), 18);
+        let want = [0.2, -0.1, -0.3, 0.5];
+        for (a, b) in o[14..].iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{o:?}");
+        }
+        // Agent 0 moves at (0.2, -0.1): the others relative to it.
+        e.observe(0, &mut o);
+        let want = [-0.2, 0.1, -0.5, 0.6];
+        for (a, b) in o[14..].iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{o:?}");
+        }
+        // Everything before the channels is the paper's observation.
+        let mut paper = Vec::new();
+        let mut plain = Navigation::new(NavigationConfig::default()).unwrap();
+        plain.set_state(state);
+        plain.observe(0, &mut paper);
+        assert_eq!(o[..14], paper[..14]);
+        assert!(paper[14..].iter().all(|v| *v == 0.0));
     }
 
     #[test]
