@@ -61,3 +61,55 @@ fn two_groups_beat_random_by_30_on_speaker_listener() {
     }
     panic!("no two evaluations 30 above random {random:.1} in {} iterations: {scores:.1?}", s.run.iterations);
 }
+
+/// `algorithm.entropy_final` reaches the update: at the end of its schedule an entropy factor
+/// annealed from 0.01 to 0 trains exactly as a constant 0 does, and not as the constant 0.01.
+#[test]
+fn the_update_uses_the_scheduled_entropy_coefficient() {
+    use macrpo_core::AlgorithmConfig;
+    use macrpo_core::groups::GroupPlan;
+    use macrpo_core::ppo::Learner;
+    use macrpo_core::rollout::{self, ActorRef};
+    use macrpo_env::{MultiAgentEnv, VecEnv};
+    use macrpo_native::Navigation;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    let base = AlgorithmConfig {
+        actor_hidden: 8,
+        critic_hidden: 8,
+        sequence_length: 3,
+        epochs: 2,
+        lr_horizon: 10,
+        ..Default::default()
+    };
+    let mut vec = VecEnv::new(vec![
+        Box::new(Navigation::new(Default::default()).unwrap()) as Box<dyn MultiAgentEnv>,
+        Box::new(Navigation::new(Default::default()).unwrap()),
+    ])
+    .unwrap();
+    vec.reset_all(&[1, 2]).unwrap();
+    let plan = GroupPlan::resolve(vec.spec(), &base).unwrap();
+    let fresh = || Learner::new(&base, &plan, 3, candle_core::DType::F32).unwrap();
+    let first = fresh();
+    let mut r =
+        rollout::collect(&mut vec, &ActorRef::of(&first).unwrap(), 30, 3, &mut ChaCha8Rng::seed_from_u64(9)).unwrap();
+    r.agent_order = vec![(0..r.agents).collect(); 2];
+    rollout::evaluate_critic_and_advantages(&mut r, &first.critic, &first.layout, &base).unwrap();
+    let actor_after = |algo: &AlgorithmConfig| -> Vec<Vec<f32>> {
+        let mut l = fresh();
+        let stop = AtomicBool::new(false);
+        l.update(&r, algo, &mut ChaCha8Rng::seed_from_u64(5), 10, &stop).unwrap().unwrap();
+        macrpo_core::checkpoint::learner_tensors(&l)
+            .unwrap()
+            .iter()
+            .filter(|(n, _)| n.starts_with("actors."))
+            .map(|(_, t)| t.flatten_all().unwrap().to_vec1().unwrap())
+            .collect()
+    };
+    let annealed = actor_after(&AlgorithmConfig { entropy_coef: 0.01, entropy_final: Some(0.0), ..base.clone() });
+    let zero = actor_after(&AlgorithmConfig { entropy_coef: 0.0, ..base.clone() });
+    let constant = actor_after(&AlgorithmConfig { entropy_coef: 0.01, ..base.clone() });
+    assert_eq!(annealed, zero, "at the schedule's end the annealed factor is 0");
+    assert_ne!(annealed, constant, "the entropy factor changes the actor's update");
+}

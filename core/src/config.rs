@@ -146,8 +146,13 @@ pub struct AlgorithmConfig {
     pub epochs: usize,
     /// Global gradient-norm limit of each network (L2 norm), > 0.
     pub max_grad_norm: f64,
-    /// Entropy bonus coefficient c in eq. 7.
+    /// Entropy bonus coefficient c in eq. 7 (at the first iteration, with `entropy_final`).
     pub entropy_coef: f64,
+    /// The entropy coefficient at the end of the learning-rate schedule: unset (the paper),
+    /// `entropy_coef` throughout; set, it follows `lr_schedule` from `entropy_coef` to this
+    /// value over `lr_horizon` iterations, as the learning rates do (with a constant schedule
+    /// it stays at `entropy_coef`). >= 0.
+    pub entropy_final: Option<f64>,
     /// Initial Adam learning rate of the actor.
     pub actor_lr: f64,
     /// Initial Adam learning rate of the critic.
@@ -216,6 +221,7 @@ impl Default for AlgorithmConfig {
             epochs: 10,
             max_grad_norm: 1.0,
             entropy_coef: 0.01,
+            entropy_final: None,
             actor_lr: 5e-3,
             critic_lr: 5e-3,
             lr_schedule: LrSchedule::Cosine,
@@ -277,6 +283,11 @@ impl AlgorithmConfig {
         if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
             return Err(FieldError::new("entropy_coef", format!("must be >= 0, got {}", self.entropy_coef)));
         }
+        if let Some(e) = self.entropy_final
+            && !(e >= 0.0 && e.is_finite())
+        {
+            return Err(FieldError::new("entropy_final", format!("must be >= 0, got {e}")));
+        }
         if !self.reward_offset.is_finite() {
             return Err(FieldError::new("reward_offset", format!("must be finite, got {}", self.reward_offset)));
         }
@@ -308,11 +319,25 @@ impl AlgorithmConfig {
 
     /// The learning-rate multiplier-free value at `iteration` (0-based) for an initial `lr`.
     pub fn learning_rate(&self, lr: f64, iteration: usize) -> f64 {
+        self.scheduled(lr, self.lr_final, iteration)
+    }
+
+    /// The entropy coefficient of eq. 7 at `iteration` (0-based): `entropy_coef`, or with
+    /// `entropy_final` set the schedule of the learning rates from one to the other.
+    pub fn entropy_coef_at(&self, iteration: usize) -> f64 {
+        match self.entropy_final {
+            None => self.entropy_coef,
+            Some(last) => self.scheduled(self.entropy_coef, last, iteration),
+        }
+    }
+
+    /// `lr_schedule` from `first` to `last` over `lr_horizon` iterations, at `iteration`.
+    fn scheduled(&self, first: f64, last: f64, iteration: usize) -> f64 {
         match self.lr_schedule {
-            LrSchedule::Constant => lr,
+            LrSchedule::Constant => first,
             LrSchedule::Cosine => {
                 let progress = (iteration as f64 / self.lr_horizon as f64).min(1.0);
-                self.lr_final + 0.5 * (lr - self.lr_final) * (1.0 + (std::f64::consts::PI * progress).cos())
+                last + 0.5 * (first - last) * (1.0 + (std::f64::consts::PI * progress).cos())
             }
         }
     }
@@ -330,6 +355,23 @@ mod tests {
         assert!((c.learning_rate(5e-3, 10_000) - 1e-5).abs() < 1e-12);
         let mid = c.learning_rate(5e-3, 300);
         assert!(mid < 2.6e-3 && mid > 2.4e-3);
+    }
+
+    #[test]
+    fn entropy_follows_the_learning_rate_schedule_only_when_asked() {
+        let c = AlgorithmConfig { entropy_coef: 0.01, lr_horizon: 1800, ..Default::default() };
+        assert_eq!(c.entropy_coef_at(0), 0.01);
+        assert_eq!(c.entropy_coef_at(1799), 0.01);
+        let c = AlgorithmConfig { entropy_final: Some(0.001), ..c };
+        assert!((c.entropy_coef_at(0) - 0.01).abs() < 1e-12);
+        // Halfway along the cosine: the mean of the two, 0.0055.
+        assert!((c.entropy_coef_at(900) - 0.0055).abs() < 1e-12);
+        assert!((c.entropy_coef_at(1800) - 0.001).abs() < 1e-12);
+        assert!((c.entropy_coef_at(5000) - 0.001).abs() < 1e-12);
+        let flat = AlgorithmConfig { lr_schedule: LrSchedule::Constant, ..c.clone() };
+        assert_eq!(flat.entropy_coef_at(1800), 0.01);
+        let bad = AlgorithmConfig { entropy_final: Some(-1.0), ..c };
+        assert_eq!(bad.validate().unwrap_err().field, "entropy_final");
     }
 
     #[test]
