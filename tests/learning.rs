@@ -94,7 +94,7 @@ fn the_update_uses_the_scheduled_entropy_coefficient() {
     let first = fresh();
     let mut r =
         rollout::collect(&mut vec, &ActorRef::of(&first).unwrap(), 30, 3, &mut ChaCha8Rng::seed_from_u64(9)).unwrap();
-    r.agent_order = vec![(0..r.agents).collect(); 2];
+    r.agent_order = rollout::agent_orders(r.envs, r.agents, false, &mut ChaCha8Rng::seed_from_u64(1));
     rollout::evaluate_critic_and_advantages(&mut r, &first.critic, &first.layout, &base).unwrap();
     let actor_after = |algo: &AlgorithmConfig| -> Vec<Vec<f32>> {
         let mut l = fresh();

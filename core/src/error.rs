@@ -43,6 +43,15 @@ pub enum CoreError {
     /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
     #[error("fused kernel: {0}")]
     Kernel(String),
+    /// The critic's meta-trajectory needs an agent order per env (`Rollout::agent_order`,
+    /// from [`crate::rollout::agent_orders`]) and the rollout has another number of them.
+    #[error("rollout has {got} agent orders for {envs} envs: set Rollout::agent_order (rollout::agent_orders)")]
+    AgentOrders {
+        /// Orders present.
+        got: usize,
+        /// Envs of the rollout.
+        envs: usize,
+    },
 }
 
 /// Result alias of the core.

@@ -495,6 +495,9 @@ pub fn evaluate_critic_and_advantages(
     cfg: &AlgorithmConfig,
 ) -> Result<()> {
     let meta = cfg.variant.meta_trajectory();
+    if meta && r.agent_order.len() != r.envs {
+        return Err(CoreError::AgentOrders { got: r.agent_order.len(), envs: r.envs });
+    }
     let cw = layout.width;
     let seqs = critic_sequences(r, meta);
     let hd = critic.hidden();
@@ -844,6 +847,17 @@ mod tests {
         assert_eq!(r.next_values[1], 0.0);
         // A continuing agent's next value is its value at the next step.
         assert_eq!(r.next_values[0], r.values[3]);
+    }
+
+    #[test]
+    fn a_rollout_without_agent_orders_is_an_error_not_a_panic() {
+        let mut r = tiny_rollout();
+        r.agent_order.clear();
+        let critic = Net::new(0, 1, 4, 1, true, 1.0, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
+        let cfg = AlgorithmConfig { sequence_length: 2, ..Default::default() };
+        let layout = r.plan.critic_layout(cfg.critic_input);
+        let e = evaluate_critic_and_advantages(&mut r, &critic, &layout, &cfg).unwrap_err();
+        assert!(matches!(e, CoreError::AgentOrders { got: 0, envs: 1 }), "{e}");
     }
 
     #[test]
