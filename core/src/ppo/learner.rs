@@ -801,13 +801,8 @@ impl Learner {
             a.opt.lr = cfg.learning_rate(a.lr, iteration);
         }
         self.critic_opt.lr = cfg.learning_rate(cfg.critic_lr, iteration);
-        let scheduled;
-        let cfg = if cfg.entropy_final.is_some() {
-            scheduled = AlgorithmConfig { entropy_coef: cfg.entropy_coef_at(iteration), ..cfg.clone() };
-            &scheduled
-        } else {
-            cfg
-        };
+        // The entropy factor of this iteration (`algorithm.entropy_final`), for every loss below.
+        let cfg = &AlgorithmConfig { entropy_coef: cfg.entropy_coef_at(iteration), ..cfg.clone() };
         let batches = r.actor_window_count().div_ceil(cfg.batch_windows).max(1);
         let mut s = UpdateStats::default();
         let mut session = self.session();
