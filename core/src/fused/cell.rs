@@ -1,23 +1,25 @@
 //! The LSTM cell passes on one row (portable, vectorised by the compiler), the choice between
-//! them and the AVX-512 ones of [`super::simd`], and the small row helpers the passes share.
+//! them and the AVX-512 and AVX2 ones of [`super::simd`], and the small row helpers the passes
+//! share.
 
 use super::math;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
 
-/// Which cell passes run: the AVX-512 ones of [`simd`] where the CPU has AVX-512 and the
-/// hidden width is a multiple of 16, else the portable ones.
+/// Which cell passes run: those of [`simd`] for the widest instruction set the CPU has
+/// (AVX-512, else AVX2 with FMA) where the hidden width is a whole number of its vectors, else
+/// the portable ones.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Accel {
     #[cfg(target_arch = "x86_64")]
-    v4: Option<pulp::x86::V4>,
+    isa: Option<simd::Isa>,
 }
 
 impl Accel {
     pub(super) fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            Accel { v4: pulp::x86::V4::try_new() }
+            Accel { isa: simd::Isa::detect() }
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
@@ -28,8 +30,8 @@ impl Accel {
     #[inline(always)]
     pub(super) fn tanh_slice(self, xs: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4 {
-            return simd::tanh_slice(v4, xs);
+        if let Some(isa) = self.isa {
+            return simd::tanh_slice(isa, xs);
         }
         math::tanh_slice(xs)
     }
@@ -45,8 +47,8 @@ impl Accel {
         h: &mut [f32],
     ) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_forward(v4, gates, bias, c_prev, c, tanh_c, h)
+        if let Some(isa) = self.isa
+            && simd::cell_forward(isa, gates, bias, c_prev, c, tanh_c, h)
         {
             return;
         }
@@ -56,8 +58,8 @@ impl Accel {
     #[inline(always)]
     pub(super) fn cell_step(self, gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_step(v4, gates, c, h)
+        if let Some(isa) = self.isa
+            && simd::cell_step(isa, gates, c, h)
         {
             return;
         }
@@ -67,8 +69,8 @@ impl Accel {
     #[inline(always)]
     pub(super) fn cell_backward(self, gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = self.v4
-            && simd::cell_backward(v4, gates, c_prev, tanh_c, dh, dc)
+        if let Some(isa) = self.isa
+            && simd::cell_backward(isa, gates, c_prev, tanh_c, dh, dc)
         {
             return;
         }
@@ -93,7 +95,14 @@ fn activate_gates(gates: &mut [f32], n: usize) {
 /// The LSTM cell on one row: `gates` holds the pre-activations i, f, g, o and receives their
 /// activations; writes the new `c`, `tanh(c)` and `h`.
 #[inline(always)]
-fn cell_forward(gates: &mut [f32], bias: &[f32], c_prev: &[f32], c: &mut [f32], tanh_c: &mut [f32], h: &mut [f32]) {
+pub(super) fn cell_forward(
+    gates: &mut [f32],
+    bias: &[f32],
+    c_prev: &[f32],
+    c: &mut [f32],
+    tanh_c: &mut [f32],
+    h: &mut [f32],
+) {
     let n = c.len();
     // The bias is added here, where the row is in cache, rather than in a pass over all rows
     // before the input product.
@@ -115,7 +124,7 @@ fn cell_forward(gates: &mut [f32], bias: &[f32], c_prev: &[f32], c: &mut [f32], 
 
 /// The LSTM cell for inference: pre-activations in (activated in place), `c` and `h` updated.
 #[inline(always)]
-fn cell_step(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+pub(super) fn cell_step(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
     let n = c.len();
     activate_gates(gates, n);
     let (gi, gf, gg, go) = (&gates[..n], &gates[n..2 * n], &gates[2 * n..3 * n], &gates[3 * n..4 * n]);
@@ -132,7 +141,7 @@ fn cell_step(gates: &mut [f32], c: &mut [f32], h: &mut [f32]) {
 /// of h) and the carried `dc`, which becomes the gradient of the previous cell state. Each
 /// gate's slot is overwritten only after its last read.
 #[inline(always)]
-fn cell_backward(gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) {
+pub(super) fn cell_backward(gates: &mut [f32], c_prev: &[f32], tanh_c: &[f32], dh: &[f32], dc: &mut [f32]) {
     let n = dc.len();
     let (gi, rest) = gates.split_at_mut(n);
     let (gf, rest) = rest.split_at_mut(n);
