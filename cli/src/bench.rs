@@ -67,7 +67,11 @@ pub fn run_all(
         None => "fresh weights".to_string(),
     };
     let flushing = if macrpo_core::float_mode::flushing_subnormals() { "flushed" } else { "kept" };
-    println!("macrpo bench: scenario {} (tensor threads {threads}), {weights}, subnormals {flushing}", s.name);
+    println!(
+        "macrpo bench: scenario {} (tensor threads {threads}), {weights}, subnormals {flushing}, vector passes {}",
+        s.name,
+        macrpo_core::fused::vector_isa()
+    );
     let rate = median((0..3).map(|_| env_agent_steps_per_s(s, 200_000)).collect::<Result<Vec<_>>>()?);
     println!("env: {:.0} agent-steps/s on one core", rate);
 
@@ -203,7 +207,10 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
         other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
     };
     let ceiling = macrpo_core::bench::gemm_ceiling_gflops()?;
-    println!("macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20)");
+    println!(
+        "macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20; vector passes {})",
+        macrpo_core::fused::vector_isa()
+    );
     let loaded = match from {
         Some(target) => {
             let ckpt = crate::run::checkpoint_of(target)?;

@@ -24,8 +24,8 @@
 //! The code: `host_net.rs` (the host copy of a net's weights and the transposes derived from
 //! them), `cell.rs` (the LSTM cell passes on one row and the choice of their implementation),
 //! `step.rs` (one-step inference), `window.rs` (the training windows' forward and backward);
-//! [`gemm`] (the checked matrix product), [`math`] and [`simd`] (the portable and the AVX-512
-//! elementwise maths) and [`objective`] (eq. 7 and 8 with their gradients, on the host).
+//! [`gemm`] (the checked matrix product), [`math`] and [`simd`] (the portable and the AVX-512 or
+//! AVX2 elementwise maths) and [`objective`] (eq. 7 and 8 with their gradients, on the host).
 
 pub mod gemm;
 pub mod math;
@@ -35,6 +35,19 @@ pub mod simd;
 
 mod cell;
 mod host_net;
+
+/// The widest vector instruction set this CPU gives the fused kernels' cell passes: `"AVX-512"`,
+/// `"AVX2"` (with FMA) or `"portable"`; `gemm` chooses its own kernels from the same features.
+/// Speeds, and the rounding of a run, differ between them (BENCHMARKS.md, "On an AVX2 CPU").
+pub fn vector_isa() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    match simd::Isa::detect() {
+        Some(simd::Isa::Avx512(_)) => return "AVX-512",
+        Some(simd::Isa::Avx2(_)) => return "AVX2",
+        None => {}
+    }
+    "portable"
+}
 mod step;
 mod window;
 

@@ -43,8 +43,8 @@ impl Isa {
     /// Floats per vector.
     fn width(self) -> usize {
         match self {
-            Isa::Avx512(_) => 16,
-            Isa::Avx2(_) => 8,
+            Isa::Avx512(_) => K512::LANES,
+            Isa::Avx2(_) => K256::LANES,
         }
     }
 }
@@ -53,8 +53,10 @@ impl Isa {
 trait Lanes: Copy {
     /// A vector of floats.
     type V: Copy;
-    /// The floats of one vector in memory, `[f32; lanes]`.
+    /// The floats of one vector in memory, `[f32; LANES]`.
     type Chunk: Copy;
+    /// Floats per vector.
+    const LANES: usize;
     fn chunks(s: &[f32]) -> &[Self::Chunk];
     fn chunks_mut(s: &mut [f32]) -> &mut [Self::Chunk];
     fn load(a: &Self::Chunk) -> Self::V;
@@ -129,6 +131,7 @@ struct K512(V4);
 impl Lanes for K512 {
     type V = __m512;
     type Chunk = [f32; 16];
+    const LANES: usize = 16;
     #[inline(always)]
     fn chunks(s: &[f32]) -> &[[f32; 16]] {
         s.as_chunks::<16>().0
@@ -199,6 +202,7 @@ struct K256(V3);
 impl Lanes for K256 {
     type V = __m256;
     type Chunk = [f32; 8];
+    const LANES: usize = 8;
     #[inline(always)]
     fn chunks(s: &[f32]) -> &[[f32; 8]] {
         s.as_chunks::<8>().0
@@ -299,9 +303,8 @@ impl<K: Lanes> pulp::WithSimd for TanhSlice<'_, K> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
-        let body = K::chunks_mut(self.xs);
-        let whole = body.len() * (core::mem::size_of::<K::Chunk>() / 4);
-        for v in body {
+        let whole = self.xs.len() / K::LANES * K::LANES;
+        for v in K::chunks_mut(self.xs) {
             K::store(v, self.k.tanh(K::load(v)));
         }
         super::math::tanh_slice(&mut self.xs[whole..]);
