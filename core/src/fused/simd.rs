@@ -1,5 +1,5 @@
 //! The LSTM cell passes written with explicit vector operations, for AVX-512 (16 lanes) and for
-//! AVX2 with FMA (8 lanes): one generic body per pass over the [`Lanes`] of either instruction set.
+//! AVX2 with FMA (8 lanes): one generic body per pass over the `Lanes` of either instruction set.
 //!
 //! Why: the portable passes (`fused::math`, vectorised by the compiler) spend most of their time
 //! in the five divisions per unit and step (`1 / (1 + e^-x)` and `1 - 2 / (e^2x + 1)`): a vector
