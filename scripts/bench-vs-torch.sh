@@ -4,6 +4,9 @@
 # at 1 and 2 threads, with the ratio of the two best thread settings. The two alternate for
 # ROUNDS rounds (default 3) and each case keeps its best median over the rounds: this VM's cores
 # change speed from one minute to the next, and alternating gives both sides the same luck.
+# The summary also gives what 2x asks (half of torch's best) and each case's floor: its matrix
+# products (`gflops` counts them) timed at this CPU's FMA peak on the most threads, which no
+# kernel goes below (BENCHMARKS.md, "How far 2x is").
 #
 #   scripts/bench-vs-torch.sh            # torch from $TORCH_PYTHON, else ../torch-venv, else python3
 #   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
@@ -67,11 +70,22 @@ def best(text):
             if name not in out or ms < out[name][1]:
                 out[name] = (th, ms)
     return out
-ours, theirs = best(sys.argv[1]), best(sys.argv[2])
+def floors(text):
+    # Each case's products timed at the FMA peak on the most threads: no kernel goes below it.
+    out = {}
+    for line in text.splitlines():
+        m = re.search(r" (\S+) threads=(\d+) .*products_at_peak_ms=([\d.]+)", line)
+        if m:
+            name, th, ms = m.group(1), int(m.group(2)), float(m.group(3))
+            if name not in out or th > out[name][0] or (th == out[name][0] and ms < out[name][1]):
+                out[name] = (th, ms)
+    return out
+ours, theirs, floor = best(sys.argv[1]), best(sys.argv[2]), floors(sys.argv[1])
 print(f"best of the rounds, each side's best thread count" + (" (and torch's best flush_denormal)" if "flush_denormal" in sys.argv[2] else "") + ":")
-print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9}")
+print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9} {'2x needs':>10} {'products at FMA peak':>22}")
 for name, (th, ms) in ours.items():
     if name in theirs:
         tth, tms = theirs[name]
-        print(f"{name:28} {ms:9.2f} ms ({th}t) {tms:9.2f} ms ({tth}t) {tms / ms:8.2f}x")
+        fl = f"{floor[name][1]:9.2f} ms ({floor[name][0]}t)" if name in floor else ""
+        print(f"{name:28} {ms:9.2f} ms ({th}t) {tms:9.2f} ms ({tth}t) {tms / ms:8.2f}x {tms / 2:7.2f} ms {fl:>22}")
 PY

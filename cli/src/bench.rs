@@ -211,6 +211,8 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
         "macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20; vector passes {})",
         macrpo_core::fused::vector_isa()
     );
+    let peak = macrpo_core::bench::fma_peak_gflops();
+    println!("macrpo FMA peak: {peak:.1} GFLOP/s on one core (fused multiply-adds in registers, no loads)");
     let loaded = match from {
         Some(target) => {
             let ckpt = crate::run::checkpoint_of(target)?;
@@ -244,10 +246,13 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
             };
             let gflops = case.flops() / ms / 1e6;
             println!(
-                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}%{from}",
+                "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}% of_peak={:.0}% \
+                 products_at_peak_ms={:.2}{from}",
                 kernels_name(kernels),
                 case.name,
-                100.0 * gflops / (ceiling * th as f64)
+                100.0 * gflops / (ceiling * th as f64),
+                100.0 * gflops / (peak * th as f64),
+                case.min_flops() / (peak * th as f64) / 1e6
             );
         }
     }

@@ -84,6 +84,28 @@ impl TorchCase {
         3.0 * rows * (net(self.obs, self.actor_hidden, self.head.outputs()) + net(critic_in, self.critic_hidden, 1))
     }
 
+    /// The products an update cannot do without, multiply-adds times two: the forward of both
+    /// nets as in [`TorchCase::flops`], and of the backward only what a gradient needs: no
+    /// gradient for the observations (nothing is below them) and none for the state entering a
+    /// window's first step (rollout states are not trained). The floor a case's products set:
+    /// `min_flops / (FMA peak * cores)`.
+    pub fn min_flops(&self) -> f64 {
+        let rows = (self.batch * self.len) as f64;
+        let first_steps = self.batch as f64;
+        let net = |n_in: usize, h: usize, n_out: usize| {
+            let (n_in, h, n_out) = (n_in as f64, h as f64, n_out as f64);
+            let forward = 2.0 * (n_in * h + 8.0 * h * h + h * n_out) * rows;
+            // Output layer: its weights and d_y; the LSTM's two weights and the input layer's
+            // d_z (d_gates W_ih); the recurrent d_h after every step but the first; the input
+            // layer's weights.
+            let backward = 2.0 * (2.0 * h * n_out + 8.0 * h * h + 4.0 * h * h + n_in * h) * rows
+                + 2.0 * 4.0 * h * h * (rows - first_steps);
+            forward + backward
+        };
+        let critic_in = self.obs + if self.continuous() { self.head.outputs() } else { 0 };
+        net(self.obs, self.actor_hidden, self.head.outputs()) + net(critic_in, self.critic_hidden, 1)
+    }
+
     fn continuous(&self) -> bool {
         matches!(self.head, ActionHead::Gaussian { .. })
     }
@@ -333,9 +355,71 @@ pub fn gemm_ceiling_gflops() -> Result<f64> {
     Ok(2.0 * (n * n * n) as f64 / best / 1e9)
 }
 
+/// GFLOP/s of one core's fused multiply-adds with nothing to load or store: 12 independent
+/// accumulators of the widest vectors this CPU has (`pulp`'s dispatch: AVX-512, AVX2+FMA or
+/// scalar), best of 5 runs of about 4 GFLOP. This is the hardware's peak for f32 products,
+/// above [`gemm_ceiling_gflops`] by what even a large product spends on loads and packing: a
+/// case whose products count `flops` cannot take less than `flops / (peak * cores)`, whatever
+/// the kernels (BENCHMARKS.md, "How far 2x is").
+pub fn fma_peak_gflops() -> f64 {
+    const ACCUMULATORS: usize = 12;
+    struct Peak {
+        iterations: usize,
+    }
+    impl pulp::WithSimd for Peak {
+        /// (the accumulators' sum, so the loop cannot be dropped; flops done)
+        type Output = (f32, f64);
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, simd: S) -> Self::Output {
+            let (a, b) = (simd.splat_f32s(0.999_999), simd.splat_f32s(1e-7));
+            let mut acc = [simd.splat_f32s(1.0); ACCUMULATORS];
+            for _ in 0..self.iterations {
+                for r in acc.iter_mut() {
+                    *r = simd.mul_add_e_f32s(*r, a, b);
+                }
+            }
+            let sum = acc.iter().fold(simd.splat_f32s(0.0), |s, &r| simd.add_f32s(s, r));
+            let lanes = std::mem::size_of::<S::f32s>() / std::mem::size_of::<f32>();
+            (simd.reduce_sum_f32s(sum), (2 * ACCUMULATORS * lanes * self.iterations) as f64)
+        }
+    }
+    let arch = pulp::Arch::new();
+    let mut best = 0.0f64;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let (sum, flops) = arch.dispatch(Peak { iterations: 10_000_000 });
+        let secs = t.elapsed().as_secs_f64();
+        std::hint::black_box(sum);
+        best = best.max(flops / secs / 1e9);
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A case of 2 sequences x 3 steps, observation 1, hidden 1, one output, counted by hand.
+    /// Per row and net, forward: input layer 1 x 1, the LSTM's W_ih and W_hh 4 x 1 each,
+    /// output 1 x 1: 10 multiply-adds. Backward: output weights and d_y 2, the LSTM's weights 8,
+    /// d_z 4, input weights 1: 15; and the recurrent d_h, 4, on the 4 rows after a first step.
+    /// Both nets: 2 x 2 x (6 x (10 + 15) + 4 x 4) = 664 flops.
+    #[test]
+    fn min_flops_counts_what_a_gradient_needs() {
+        let case = TorchCase {
+            name: "tiny",
+            batch: 2,
+            len: 3,
+            obs: 1,
+            head: ActionHead::Categorical { n: 1 },
+            actor_hidden: 1,
+            critic_hidden: 1,
+            lr: 1e-3,
+        };
+        assert_eq!(case.min_flops(), 664.0);
+        // `flops` counts the backward as twice the forward: 2 x 2 x 6 x 30 = 720.
+        assert_eq!(case.flops(), 720.0);
+    }
     use crate::checkpoint::{self, CheckpointMeta, CurriculumState, GroupMeta};
 
     /// The navigation case trained for a few minibatches, saved as a checkpoint, then loaded
