@@ -216,7 +216,8 @@ impl RunDir {
 
     /// Keeps [`RunDir::best_checkpoint_path`] a copy of the checkpoint of the iteration whose
     /// evaluation mean is the highest among those of the newest evaluated row's curriculum stage
-    /// (scores of different stages are not comparable; the first of equal scores wins), as
+    /// at that stage's own settings (scores of different stages are not comparable, nor are
+    /// those evaluated part of the way through a stage's ramp; the first of equal scores wins), as
     /// `best` has tracked it over the metrics rows. `known`: the iteration the file holds, if
     /// this process has seen it (None: read it from the file). Does nothing before any
     /// evaluation.
@@ -349,37 +350,56 @@ fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
 
 /// The best evaluation of each curriculum stage over a run's metrics rows, kept up to date one
 /// row at a time, so that an iteration does not parse the whole table again (it grows with the
-/// run: at 6,000 iterations that cost more than the iteration's own compute).
+/// run: at 6,000 iterations that cost more than the iteration's own compute). Only evaluations
+/// on a stage's own settings count: those made part of the way through its ramp
+/// (`Stage::ramp_iterations`) ran on settings between the previous stage's and its own, often
+/// easier ones, and would keep a checkpoint of the ramp as the stage's best.
 #[derive(Debug, Default)]
 struct BestEvaluations {
     /// (stage, best mean, its iteration) of each stage seen, the first of equal means kept.
     stages: Vec<(f64, f64, usize)>,
     /// The stage of the newest evaluated row.
     newest_stage: Option<f64>,
+    /// Each stage's ramp, in iterations, by stage index (none: no ramps).
+    ramps: Vec<usize>,
+    /// (stage, the iteration of its first row) of each stage seen.
+    first_rows: Vec<(f64, usize)>,
 }
 
 impl BestEvaluations {
-    /// From metrics CSV text (header and rows).
-    fn of(records: &str, origin: &Path) -> Result<Self> {
-        let mut best = Self::default();
+    /// From metrics CSV text (header and rows) and each curriculum stage's ramp in iterations.
+    fn of(records: &str, origin: &Path, ramps: &[usize]) -> Result<Self> {
+        let mut best = Self { ramps: ramps.to_vec(), ..Self::default() };
         for row in parse_metrics(records.as_bytes(), origin)? {
             best.add(&row);
         }
         Ok(best)
     }
 
-    /// Takes in the next row; rows without an evaluation change nothing.
+    /// Takes in the next row; rows without an evaluation, and those evaluated part of the way
+    /// through their stage's ramp, change no best score.
     fn add(&mut self, row: &std::collections::BTreeMap<String, f64>) {
         let col = |k: &str| row.get(k).copied().unwrap_or(f64::NAN);
+        // Runs from before the `stage` column have one stage.
+        let stage = Some(col("stage")).filter(|v| v.is_finite()).unwrap_or(0.0);
+        let iteration = col("iteration") as usize;
+        let first = match self.first_rows.iter().find(|(s, _)| *s == stage) {
+            Some(&(_, first)) => first,
+            None => {
+                self.first_rows.push((stage, iteration));
+                iteration
+            }
+        };
         let evaluated = col("eval_episodes") > 0.0;
         if !evaluated {
             return;
         }
-        // Runs from before the `stage` column have one stage.
-        let stage = Some(col("stage")).filter(|v| v.is_finite()).unwrap_or(0.0);
         self.newest_stage = Some(stage);
-        let (score, iteration) = (col("eval_mean"), col("iteration") as usize);
-        if !score.is_finite() {
+        // A stage entered after iteration `first - 1` trains iteration i at `Stage::ramp_fraction`
+        // (i - first + 1) / ramp: its own settings from i = first - 1 + ramp on.
+        let ramp = self.ramps.get(stage as usize).copied().unwrap_or(0);
+        let score = col("eval_mean");
+        if !score.is_finite() || iteration + 1 < first + ramp {
             return;
         }
         match self.stages.iter_mut().find(|(s, _, _)| *s == stage) {
@@ -941,8 +961,9 @@ pub fn train(
     let mut interrupted = false;
     // A kill between a checkpoint and its copy as the best one is repaired here.
     let mut best_at = None;
+    let ramps: Vec<usize> = s.curriculum.iter().map(|stage| stage.ramp_iterations).collect();
     let mut best =
-        BestEvaluations::of(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &dir.metrics_path())?;
+        BestEvaluations::of(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &dir.metrics_path(), &ramps)?;
     dir.keep_best(&best, &mut best_at)?;
     let mut mcap_written = std::time::Instant::now();
     // The loop's errors come out after metrics.mcap has caught up with the CSV.
@@ -1237,10 +1258,10 @@ mod tests {
         // Hand-made rows: iteration, eval_episodes, eval_mean, stage.
         let text = "iteration,eval_episodes,eval_mean,stage\n\
                     1,4,-10,0\n2,0,,0\n3,4,-5,0\n4,4,-5,0\n5,4,-20,1\n6,4,NaN,1\n7,0,,1\n";
-        let best = BestEvaluations::of(text, Path::new("metrics.csv")).unwrap();
+        let best = BestEvaluations::of(text, Path::new("metrics.csv"), &[]).unwrap();
         // Stage 1 is the newest evaluated one: its best is iteration 5, not stage 0's -5.
         assert_eq!(best.current(), Some((-20.0, 5)));
-        let mut best = BestEvaluations::of(&text[..text.find("5,4").unwrap()], Path::new("m")).unwrap();
+        let mut best = BestEvaluations::of(&text[..text.find("5,4").unwrap()], Path::new("m"), &[]).unwrap();
         // The first of equal means wins.
         assert_eq!(best.current(), Some((-5.0, 3)));
         let row = |it: f64, n: f64, mean: f64, stage: f64| {
@@ -1255,6 +1276,22 @@ mod tests {
         assert_eq!(best.current(), Some((-5.0, 3)), "a row without evaluation changes nothing");
         best.add(&row(6.0, 4.0, -4.0, 0.0));
         assert_eq!(best.current(), Some((-4.0, 6)));
-        assert_eq!(BestEvaluations::of("iteration,eval_episodes\n1,0\n", Path::new("m")).unwrap().current(), None);
+        assert_eq!(BestEvaluations::of("iteration,eval_episodes\n1,0\n", Path::new("m"), &[]).unwrap().current(), None);
+    }
+
+    /// A stage that ramps over 3 iterations, entered after iteration 2, trains iterations 3 and
+    /// 4 at 1/3 and 2/3 of the way and 5 on at its own settings (`Stage::ramp_fraction`): only
+    /// evaluations from 5 on can be its best, however high the ramp's; until then the stage
+    /// has none.
+    #[test]
+    fn evaluations_in_a_ramp_are_not_a_stages_best() {
+        let text = "iteration,eval_episodes,eval_mean,stage\n\
+                    1,4,-10,0\n2,4,-8,0\n3,4,-1,1\n4,4,-2,1\n";
+        let best = BestEvaluations::of(text, Path::new("m"), &[0, 3]).unwrap();
+        assert_eq!(best.current(), None, "the newest stage has no evaluation at its own settings yet");
+        let text = format!("{text}5,4,-6,1\n6,4,-7,1\n7,0,,1\n8,4,-5,1\n");
+        assert_eq!(BestEvaluations::of(&text, Path::new("m"), &[0, 3]).unwrap().current(), Some((-5.0, 8)));
+        // Without the ramp the ramp's -1 would be the stage's best.
+        assert_eq!(BestEvaluations::of(&text, Path::new("m"), &[0, 0]).unwrap().current(), Some((-1.0, 3)));
     }
 }
