@@ -61,26 +61,21 @@ done
 [[ $have_torch == 1 ]] || exit 0
 python3 - "$ours" "$theirs" <<'PY'
 import re, sys
-def best(text):
+def pick(text, field, better):
+    # Per case, the (threads, value) of `field` that `better` prefers among the rounds' lines.
     out = {}
     for line in text.splitlines():
-        m = re.search(r" (\S+) threads=(\d+) median_ms=([\d.]+)", line)
+        m = re.search(r" (\S+) threads=(\d+) .*?" + field + r"=([\d.]+)", line)
         if m:
-            name, th, ms = m.group(1), int(m.group(2)), float(m.group(3))
-            if name not in out or ms < out[name][1]:
-                out[name] = (th, ms)
+            name, th, value = m.group(1), int(m.group(2)), float(m.group(3))
+            if name not in out or better((th, value), out[name]):
+                out[name] = (th, value)
     return out
-def floors(text):
-    # Each case's products timed at the FMA peak on the most threads: no kernel goes below it.
-    out = {}
-    for line in text.splitlines():
-        m = re.search(r" (\S+) threads=(\d+) .*products_at_peak_ms=([\d.]+)", line)
-        if m:
-            name, th, ms = m.group(1), int(m.group(2)), float(m.group(3))
-            if name not in out or th > out[name][0] or (th == out[name][0] and ms < out[name][1]):
-                out[name] = (th, ms)
-    return out
-ours, theirs, floor = best(sys.argv[1]), best(sys.argv[2]), floors(sys.argv[1])
+fastest = lambda a, b: a[1] < b[1]
+ours, theirs = pick(sys.argv[1], "median_ms", fastest), pick(sys.argv[2], "median_ms", fastest)
+# Each case's products at the FMA peak on the most threads, at the fastest round's peak: no
+# kernel goes below it.
+floor = pick(sys.argv[1], "products_at_peak_ms", lambda a, b: (a[0], -a[1]) > (b[0], -b[1]))
 print(f"best of the rounds, each side's best thread count" + (" (and torch's best flush_denormal)" if "flush_denormal" in sys.argv[2] else "") + ":")
 print(f"{'case':28} {'macrpo best':>16} {'torch best':>16} {'speed-up':>9} {'2x needs':>10} {'products at FMA peak':>22}")
 for name, (th, ms) in ours.items():
