@@ -357,10 +357,10 @@ pub fn gemm_ceiling_gflops() -> Result<f64> {
 
 /// GFLOP/s of one core's fused multiply-adds with nothing to load or store: 12 independent
 /// accumulators of the widest vectors this CPU has (`pulp`'s dispatch: AVX-512, AVX2+FMA or
-/// scalar), best of 5 runs of about 4 GFLOP. This is the hardware's peak for f32 products,
-/// above [`gemm_ceiling_gflops`] by what even a large product spends on loads and packing: a
-/// case whose products count `flops` cannot take less than `flops / (peak * cores)`, whatever
-/// the kernels (BENCHMARKS.md, "How far 2x is").
+/// scalar), best of 5 runs of 10 million steps (1.9 GFLOP on AVX2). The hardware's peak for
+/// f32 products, above [`gemm_ceiling_gflops`] by what even a large product spends on loads and
+/// packing: a case whose products count `flops` cannot take less than `flops / (peak * cores)`,
+/// whatever the kernels (BENCHMARKS.md, "How far 2x is").
 pub fn fma_peak_gflops() -> f64 {
     const ACCUMULATORS: usize = 12;
     struct Peak {
