@@ -81,12 +81,18 @@ wide_file="" controllers=""
 [[ -f $out/eval-wide.txt ]] && wide_file=', `eval-wide.txt`'
 ((${#baselines[@]} > 0)) && controllers=" and the env's own controllers (\`${baselines[*]}\`)"
 
-# The learning curve's summary from metrics.csv (rows with an evaluation).
-summary=$(awk -F, '
+# The learning curve's summary from metrics.csv (rows with an evaluation). With a curriculum,
+# the best evaluation is the last stage's from the end of its ramp on (the scenario's own
+# settings; earlier stages score other settings), as `checkpoints/best` keeps it.
+ramp=$(awk '/^ramp_iterations *=/ { r = $3 } END { print r + 0 }' "$out/scenario.toml")
+stages=$(grep -c '^\[\[curriculum\]\]' "$out/scenario.toml" || true)
+summary=$(awk -F, -v ramp="$ramp" -v laststage="$((stages - 1))" '
   NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
+  { stage = ("stage" in c) ? $c["stage"] + 0 : 0
+    if (NR == 2 || stage != last) { last = stage; first = $c["iteration"]; fresh = 1 } }
   $c["eval_episodes"] > 0 {
     n++; v[n] = $c["eval_mean"]; it[n] = $c["iteration"]
-    if (n == 1 || v[n] > best) { best = v[n]; bi = it[n] }
+    if ($c["iteration"] + 1 >= first + ramp * (stage == laststage) && (fresh || v[n] > best)) { best = v[n]; bi = it[n]; fresh = 0 }
   }
   { steps = $c["env_steps"]; iters = $c["iteration"]
     secs += $c["rollout_s"] + $c["advantage_s"] + $c["update_s"] + $c["eval_s"] }
@@ -106,7 +112,9 @@ summary=$(awk -F, '
   [[ -f $out/budget.txt ]] && { echo "Budget: $(cat "$out/budget.txt")."; echo; }
   echo "## Learning curve (evaluation after each iteration, as the run logged it)"
   echo
-  echo "| iterations | env steps | mean of the last 10 evaluations | best evaluation | final evaluation | compute minutes |"
+  best_of="best evaluation"
+  ((stages > 0)) && best_of="best evaluation (last stage, from its ramp's end)"
+  echo "| iterations | env steps | mean of the last 10 evaluations | $best_of | final evaluation | compute minutes |"
   echo "|---|---|---|---|---|---|"
   echo "$summary"
   echo

@@ -71,7 +71,7 @@ fn a_run_directory_made_where_the_scenario_lies_leaves_its_hooks_intact() {
 
 #[test]
 fn an_override_of_the_kind_switches_kinds() {
-    let s = common::scenario_with("navigation.toml", &["env.kind=left-turn", "env.left_turn.timeout_s=5.0"]);
+    let s = common::scenario_with("navigation-paper.toml", &["env.kind=left-turn", "env.left_turn.timeout_s=5.0"]);
     assert_eq!(s.env.name(), "left-turn");
     assert_eq!(s.env.config::<macrpo_native::LeftTurnKind>().unwrap().timeout_s, 5.0);
     assert!(!s.to_toml().contains("[env.navigation]"));

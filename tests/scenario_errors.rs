@@ -190,6 +190,20 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
     assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (0.0, DeltaForm::Normalised));
     assert_eq!(s.algorithm.return_target, ReturnTarget::DiscountedOwn);
     assert_eq!((s.run.envs, s.run.steps_per_iteration, s.algorithm.lr_horizon), (20, 125, 1800));
+    // A curriculum of close quarters (reports/navigation): agents and landmarks start in a
+    // smaller square first, and the last stage trains on the paper's env exactly, so the
+    // evaluations from its ramp's end on are the paper's benchmark.
+    let path = common::repo().join("scenarios/navigation.toml");
+    let nav = |s: &scenario::Scenario| s.env.config::<macrpo_native::NavigationKind>().unwrap().clone();
+    let first = scenario::stage_scenario(&path, &s, 0).unwrap();
+    assert_eq!(nav(&first).spawn_half_width, 0.5);
+    assert_eq!(s.curriculum[0].promote.as_ref().map(|p| p.after_iterations), Some(600));
+    let last = scenario::stage_scenario(&path, &s, s.curriculum.len() - 1).unwrap();
+    assert_eq!(s.curriculum.last().map(|st| st.ramp_iterations), Some(300));
+    let without = common::scenario_with("navigation.toml", &["curriculum=[]"]);
+    assert!(without.curriculum.is_empty());
+    assert_eq!(nav(&last), nav(&without));
+    assert_eq!(nav(&without).spawn_half_width, 1.0);
     // The paper's estimators and beta, the original code's iteration size.
     let s = common::scenario_with("navigation-paper.toml", &[]);
     assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (1.0, DeltaForm::Paper));
