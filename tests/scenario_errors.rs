@@ -160,6 +160,23 @@ fn bad_overrides_name_the_override() {
 }
 
 #[test]
+fn switching_the_kind_of_a_file_with_stages_names_the_stage_and_the_way_out() {
+    // navigation.toml's curriculum sets `env.navigation.spawn_half_width`, which a left turn
+    // does not have: the error names the stage's key and how to drop the stages.
+    let path = common::repo().join("scenarios/navigation.toml");
+    let (_, text) = scenario::load(&path).unwrap();
+    let e = scenario::apply_overrides(&path, &text, &["env.kind=left-turn".into()]).unwrap_err();
+    assert_eq!(e.file, Path::new("--set env.kind=left-turn"), "{e}");
+    assert_eq!(e.field, "curriculum[0].set.env.navigation.spawn_half_width", "{e}");
+    assert!(e.message.contains("stage `close quarters`") && e.message.contains("--set curriculum=[]"), "{e}");
+    for order in [["env.kind=left-turn", "curriculum=[]"], ["curriculum=[]", "env.kind=left-turn"]] {
+        let ov: Vec<String> = order.iter().map(|s| s.to_string()).collect();
+        let (s, _) = scenario::apply_overrides(&path, &text, &ov).unwrap();
+        assert_eq!((s.env.name(), s.curriculum.len()), ("left-turn", 0), "{order:?}");
+    }
+}
+
+#[test]
 fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
     use macrpo_core::{advantage::DeltaForm, config::ReturnTarget};
     for f in ["navigation.toml", "navigation-paper.toml", "navigation-quick.toml"] {

@@ -640,7 +640,38 @@ fn overrides_in(
         })?;
         text = new_text;
     }
+    if let Some(ov) = overrides.iter().find(|ov| ov.split_once('=').is_some_and(|(k, _)| k.trim() == "env.kind")) {
+        stages_fit_the_kind(&PathBuf::from(format!("--set {ov}")), &scenario)?;
+    }
     Ok((scenario, text))
+}
+
+/// After `--set env.kind=...`: a curriculum stage of the file that sets another kind's fields
+/// (written for the file's own kind) is an error naming the stage, the key and how to drop the
+/// stages, rather than a kind mismatch inside a stage the user never wrote for the new kind.
+fn stages_fit_the_kind(origin: &Path, s: &Scenario) -> Result<(), ScenarioError> {
+    let kind = s.env.kind();
+    for (k, stage) in s.curriculum.iter().enumerate() {
+        let foreign = stage.set.keys().find_map(|key| {
+            let mut parts = key.split('.');
+            let table = (parts.next() == Some("env")).then(|| parts.next()).flatten()?;
+            Kind::with_table(table).filter(|other| other.table != kind.table).map(|other| (key, other))
+        });
+        if let Some((key, other)) = foreign {
+            return Err(ScenarioError {
+                file: origin.to_path_buf(),
+                line: 0,
+                column: 0,
+                field: format!("curriculum[{k}].set.{key}"),
+                message: format!(
+                    "curriculum stage `{}` sets `{key}`, a setting of kind `{}`, but the kind is now `{}`; \
+                     drop the file's stages with --set curriculum=[] (or write a scenario with stages for `{}`)",
+                    stage.name, other.kind, kind.kind, kind.kind
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The scenario of curriculum stage `stage`: `base` (the run's resolved scenario text) with the
