@@ -413,7 +413,11 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
             })
             .collect();
         if !points.is_empty() {
-            curves.push(Curve { label: format!("{variant}, beta {beta} ({n} seeds)"), points });
+            curves.push(Curve {
+                label: format!("{variant}, beta {beta} ({n} seeds)"),
+                points,
+                stage_starts: Vec::new(),
+            });
         }
     }
     crate::run::write_atomic(&g.out.join("results.csv"), csv.as_bytes())?;

@@ -1,6 +1,8 @@
 //! `macrpo plot`: learning curves of one or more runs from their `metrics.csv`: the evaluation
 //! mean with a band of one standard deviation, one colour and legend entry per run, x in
-//! iterations or env steps. PNG or SVG by the output's extension, drawn with `plotters`.
+//! iterations or env steps, and a thin vertical line in the run's colour where a curriculum
+//! stage begins (its evaluations score that stage's settings, often not the file's own). PNG or
+//! SVG by the output's extension, drawn with `plotters`.
 
 use crate::run::read_metrics;
 use anyhow::{Context, Result, bail};
@@ -23,6 +25,8 @@ pub struct Curve {
     pub label: String,
     /// (x, mean, std) per evaluated iteration.
     pub points: Vec<(f64, f64, f64)>,
+    /// x of the first row of each curriculum stage after the first (none: one stage).
+    pub stage_starts: Vec<f64>,
 }
 
 /// Reads the evaluated iterations of `run_dir/metrics.csv`.
@@ -43,8 +47,18 @@ pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
     if points.is_empty() {
         bail!("{}: no evaluated iteration in metrics.csv", run_dir.display());
     }
+    // Runs from before the `stage` column have one stage.
+    let mut stage_starts = Vec::new();
+    let mut stage = None;
+    for r in &rows {
+        let (Some(&xv), Some(&st)) = (r.get(col), r.get("stage")) else { continue };
+        if stage.is_some_and(|s| s != st) {
+            stage_starts.push(xv);
+        }
+        stage = Some(st);
+    }
     let label = run_dir.file_name().and_then(|n| n.to_str()).unwrap_or("run").to_string();
-    Ok(Curve { label, points })
+    Ok(Curve { label, points, stage_starts })
 }
 
 /// Loads a TrueType font for labels (plotters draws text with `ab_glyph` and has no font of its
@@ -126,6 +140,10 @@ where
         let band: Vec<(f64, f64)> =
             c.points.iter().map(|p| (p.0, p.1 + p.2)).chain(c.points.iter().rev().map(|p| (p.0, p.1 - p.2))).collect();
         chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled()))).map_err(|e| err(&e))?;
+        for &sx in &c.stage_starts {
+            let line = PathElement::new(vec![(sx, y0 - pad), (sx, y1 + pad)], colour.mix(0.6).stroke_width(1));
+            chart.draw_series(std::iter::once(line)).map_err(|e| err(&e))?;
+        }
         chart
             .draw_series(LineSeries::new(c.points.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
             .map_err(|e| err(&e))?
@@ -161,4 +179,26 @@ pub fn draw_curves(curves: &[Curve], out: &Path, x: XAxis, size: (u32, u32), cap
         _ => bail!("{}: the output must end in .png or .svg", out.display()),
     }
     .with_context(|| format!("writing {}", out.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_curve_marks_where_each_curriculum_stage_begins() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows = "iteration,env_steps,eval_episodes,eval_mean,eval_std,stage\n\
+                    1,10,4,-5,1,0\n2,20,4,-4,1,0\n3,30,0,,,1\n4,40,4,-3,1,1\n5,50,4,-2,1,2\n";
+        std::fs::write(dir.path().join("metrics.csv"), rows).unwrap();
+        let c = curve(dir.path(), XAxis::Iterations).unwrap();
+        // Stage 1 begins at iteration 3 (a row without an evaluation), stage 2 at 5.
+        assert_eq!(c.stage_starts, vec![3.0, 5.0]);
+        assert_eq!(c.points.len(), 4);
+        assert_eq!(curve(dir.path(), XAxis::EnvSteps).unwrap().stage_starts, vec![30.0, 50.0]);
+        let out = dir.path().join("c.svg");
+        draw_curves(&[c], &out, XAxis::Iterations, (400, 300), "test").unwrap();
+        assert!(std::fs::read_to_string(&out).unwrap().contains("<polyline"));
+    }
 }
