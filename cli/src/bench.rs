@@ -67,13 +67,13 @@ pub fn run_all(
         None => "fresh weights".to_string(),
     };
     let flushing = if macrpo_core::float_mode::flushing_subnormals() { "flushed" } else { "kept" };
-    println!(
+    crate::outln!(
         "macrpo bench: scenario {} (tensor threads {threads}), {weights}, subnormals {flushing}, vector passes {}",
         s.name,
         macrpo_core::fused::vector_isa()
     );
     let rate = median((0..3).map(|_| env_agent_steps_per_s(s, 200_000)).collect::<Result<Vec<_>>>()?);
-    println!("env: {:.0} agent-steps/s on one core", rate);
+    crate::outln!("env: {:.0} agent-steps/s on one core", rate);
 
     let mut trainer = make_trainer()?;
     let make = s.env_factory()?;
@@ -93,7 +93,7 @@ pub fn run_all(
         times.push(t.elapsed().as_secs_f64());
     }
     let n = vec.spec().num_agents();
-    println!(
+    crate::outln!(
         "rollout with actor inference: {:.0} env-steps/s ({} envs x {n} agents, {steps} steps)",
         (steps * s.run.envs) as f64 / median(times),
         s.run.envs
@@ -111,7 +111,11 @@ pub fn run_all(
     r.agent_order = rollout::agent_orders(r.envs, n, s.algorithm.randomize_agent_order, &mut rng);
     let t = Instant::now();
     rollout::evaluate_critic_and_advantages(&mut r, &l.critic, &l.layout, &s.algorithm)?;
-    println!("critic pass + eq. 3-6 over {} agent-steps: {:.3} s", r.envs * r.steps * n, t.elapsed().as_secs_f64());
+    crate::outln!(
+        "critic pass + eq. 3-6 over {} agent-steps: {:.3} s",
+        r.envs * r.steps * n,
+        t.elapsed().as_secs_f64()
+    );
     // The first batch_windows actor windows of all groups, group by group.
     let b = s.algorithm.batch_windows.min(r.actor_window_count());
     let mut left = b;
@@ -134,7 +138,7 @@ pub fn run_all(
         session.minibatch(&r, &a_ids, &c_ids, &s.algorithm, &mut stats)?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    println!(
+    crate::outln!(
         "PPO minibatch update ({b} windows x {} steps, actor {} / critic {} hidden): {:.1} ms (median of 7)",
         s.algorithm.sequence_length,
         s.algorithm.actor_hidden,
@@ -151,7 +155,7 @@ pub fn run_all(
         let stop = AtomicBool::new(false);
         let t = Instant::now();
         if let Some(rep) = trainer.iterate(&stop)? {
-            println!(
+            crate::outln!(
                 "full iteration ({} envs x {} steps, {} epochs, {} minibatches): {:.1} s = rollout {:.1} + advantage {:.1} + update {:.1} + eval {:.1}",
                 s.run.envs,
                 s.run.steps_per_iteration,
@@ -172,7 +176,7 @@ pub fn run_all(
 fn print_census(l: &macrpo_core::ppo::Learner) -> Result<()> {
     let mut rows = l.subnormal_census()?;
     let (sub, all) = rows.iter().fold((0, 0), |(s, a), r| (s + r.subnormal, a + r.total));
-    println!(
+    crate::outln!(
         "subnormal census (threads {}): {sub} of {all} numbers",
         if macrpo_core::float_mode::flushing_subnormals() {
             "flush them: run with MACRPO_KEEP_SUBNORMALS=1 to count"
@@ -183,7 +187,7 @@ fn print_census(l: &macrpo_core::ppo::Learner) -> Result<()> {
     rows.retain(|r| r.subnormal > 0);
     rows.sort_by_key(|r| std::cmp::Reverse(r.subnormal));
     for r in rows {
-        println!(
+        crate::outln!(
             "  {:>9} of {:>9} ({:6.3} %)  {}: {}",
             r.subnormal,
             r.total,
@@ -207,12 +211,12 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
         other => anyhow::bail!("--kernels must be `fused` or `stock`, not `{other}`"),
     };
     let ceiling = macrpo_core::bench::gemm_ceiling_gflops()?;
-    println!(
+    crate::outln!(
         "macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20; vector passes {})",
         macrpo_core::fused::vector_isa()
     );
     let peak = macrpo_core::bench::fma_peak_gflops();
-    println!("macrpo FMA peak: {peak:.1} GFLOP/s on one core (fused multiply-adds in registers, no loads)");
+    crate::outln!("macrpo FMA peak: {peak:.1} GFLOP/s on one core (fused multiply-adds in registers, no loads)");
     let loaded = match from {
         Some(target) => {
             let ckpt = crate::run::checkpoint_of(target)?;
@@ -222,13 +226,14 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
     };
     let mut cases: Vec<&macrpo_core::bench::TorchCase> = TORCH_CASES.iter().filter(|c| c.name.contains(only)).collect();
     if let Some(loaded) = &loaded {
-        cases.retain(|c| match c.setup(kernels, 1, 0).and_then(|(_, mut l, _)| c.load_weights(&mut l, loaded)) {
-            Ok(()) => true,
-            Err(e) => {
-                println!("macrpo {}: skipped, {e}", c.name);
-                false
+        let mut fitting = Vec::with_capacity(cases.len());
+        for c in cases {
+            match c.setup(kernels, 1, 0).and_then(|(_, mut l, _)| c.load_weights(&mut l, loaded)) {
+                Ok(()) => fitting.push(c),
+                Err(e) => crate::outln!("macrpo {}: skipped, {e}", c.name),
             }
-        });
+        }
+        cases = fitting;
         anyhow::ensure!(
             !cases.is_empty(),
             "{}: no reference case has this checkpoint's network shapes",
@@ -245,7 +250,7 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
                 None => case.time_ms(kernels, th, 10, 50)?,
             };
             let gflops = case.flops() / ms / 1e6;
-            println!(
+            crate::outln!(
                 "macrpo {} {} threads={th} median_ms={ms:.2} gflops={gflops:.1} of_ceiling={:.0}% of_peak={:.0}% \
                  products_at_peak_ms={:.2}{from}",
                 kernels_name(kernels),
@@ -275,7 +280,7 @@ pub fn groups_against_one(threads: &[usize], kernels: &str, only: &str, groups: 
                 many.push(case.time_ms_groups(kernels, th, 5, 21, groups)?);
             }
             let (a, b) = (median(one.clone()), median(many.clone()));
-            println!(
+            crate::outln!(
                 "macrpo {} {} threads={th} one_group_ms={a:.2} groups={groups} groups_ms={b:.2} ratio={:.3} (median of 5 alternating rounds, each a median of 21)",
                 kernels_name(kernels),
                 case.name,
@@ -374,9 +379,11 @@ pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         .env
         .config::<PettingZooKind>()
         .context("--bridge times a Python env: the scenario's env.kind must be `pettingzoo` or `sumo`")?;
-    println!(
+    crate::outln!(
         "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
-        pz.module, steps, pz.pin_cpus
+        pz.module,
+        steps,
+        pz.pin_cpus
     );
     if pz.pin_cpus {
         // As in training: the thread stepping worker 0's env shares worker 0's CPU.
@@ -386,7 +393,7 @@ pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
     for round in 0..rounds {
         let p = python_steps_per_s(s, steps)?;
         let w = worker_steps_per_s(s, steps)?;
-        println!(
+        crate::outln!(
             "round {round}: python loop {p:.0} joint steps/s, through the worker {w:.0} ({:+.1} %)",
             100.0 * (w / p - 1.0)
         );
@@ -394,14 +401,14 @@ pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         worker.push(w);
     }
     let (p, w) = (median(python), median(worker));
-    println!(
+    crate::outln!(
         "median: python loop {p:.0}, through the worker {w:.0} joint steps/s: the bridge costs {:.1} %",
         100.0 * (1.0 - w / p)
     );
     let per_env = (steps / s.run.envs.max(1)).max(50);
     for workers in [1, 2] {
         let rate = median((0..rounds).map(|_| vec_steps_per_s(s, workers, per_env)).collect::<Result<Vec<_>>>()?);
-        println!("{} envs on {workers} worker(s): {rate:.0} joint steps/s", s.run.envs);
+        crate::outln!("{} envs on {workers} worker(s): {rate:.0} joint steps/s", s.run.envs);
     }
     Ok(())
 }
@@ -433,7 +440,7 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         })
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let per_decision = (config.signals.decision_interval / config.simulation.step_length).round();
-    println!(
+    crate::outln!(
         "macrpo bench --bridge: sumo {} ({steps} decisions a round of {per_decision} SUMO steps, random allowed phases, pin_cpus {})",
         config.display_name(),
         config.pin_cpus
@@ -446,7 +453,7 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
     for round in 0..rounds {
         let p = sumo_python_steps_per_s(&config, steps)?;
         let w = sumo_worker_steps_per_s(s, steps)?;
-        println!(
+        crate::outln!(
             "round {round}: python loop {p:.0} decisions/s, through the worker {w:.0} ({:+.1} %)",
             100.0 * (w / p - 1.0)
         );
@@ -454,7 +461,7 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
         worker.push(w);
     }
     let (p, w) = (median(python), median(worker));
-    println!(
+    crate::outln!(
         "median: python loop {p:.0}, through the worker {w:.0} decisions/s ({:.0} against {:.0} SUMO steps/s): the bridge costs {:.1} %",
         p * per_decision,
         w * per_decision,
@@ -466,14 +473,14 @@ fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
     }
     let (start, load) = sumo_start_and_reset_ms(&quick, 5)?;
     let (_, reset) = sumo_start_and_reset_ms(s, 5)?;
-    println!(
+    crate::outln!(
         "start (worker, SUMO, network checks, trial load) {start:.0} ms; reset without warm-up (simulation.load) {load:.1} ms; with the {:.0} s warm-up {reset:.1} ms",
         config.simulation.warmup
     );
     for envs in [1, 2] {
         let rate =
             median((0..rounds).map(|_| sumo_vec_steps_per_s(s, envs, steps / envs)).collect::<Result<Vec<_>>>()?);
-        println!(
+        crate::outln!(
             "{envs} simulation(s) on {envs} worker(s): {rate:.0} decisions/s together ({:.0} SUMO steps/s)",
             rate * per_decision
         );

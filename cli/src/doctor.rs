@@ -28,22 +28,22 @@ pub fn run() -> Result<i32> {
             } else {
                 "found above the current directory or this program"
             };
-            println!("venv:        {} ({how})", v.display());
+            crate::outln!("venv:        {} ({how})", v.display());
             Some(v)
         }
         Err(e) => {
-            println!("venv:        missing: {e}");
+            crate::outln!("venv:        missing: {e}");
             problems.push("venv".to_string());
             None
         }
     };
     let worker = match macrpo_python::locate::find_worker() {
         Ok(w) => {
-            println!("env worker:  {}", w.display());
+            crate::outln!("env worker:  {}", w.display());
             Some(w)
         }
         Err(e) => {
-            println!("env worker:  missing: {e}");
+            crate::outln!("env worker:  missing: {e}");
             problems.push("env worker".to_string());
             None
         }
@@ -51,7 +51,7 @@ pub fn run() -> Result<i32> {
     if let (Some(venv), Some(worker)) = (&venv, &worker) {
         let out = std::process::Command::new(worker).arg("--venv").arg(venv).arg("--doctor").output()?;
         if !out.status.success() {
-            println!(
+            crate::outln!(
                 "python:      the env worker cannot start Python: {}",
                 String::from_utf8_lossy(&out.stderr).trim()
             );
@@ -59,32 +59,37 @@ pub fn run() -> Result<i32> {
         } else {
             let r: serde_json::Value = serde_json::from_slice(&out.stdout)?;
             let text = |k: &str| r[k].as_str().unwrap_or("?").to_string();
-            println!("python:      {} (sys.prefix {}, base {})", text("python"), text("prefix"), text("base_prefix"));
+            crate::outln!(
+                "python:      {} (sys.prefix {}, base {})",
+                text("python"),
+                text("prefix"),
+                text("base_prefix")
+            );
             if text("prefix") == text("base_prefix") {
-                println!("             warning: the interpreter does not see the venv; rebuild the worker");
+                crate::outln!("             warning: the interpreter does not see the venv; rebuild the worker");
                 problems.push("venv not active".into());
             }
             for (name, what) in PACKAGES {
                 match r["packages"][name].as_str() {
-                    Some(v) => println!("  {name:<14} {v:<10} {what}"),
+                    Some(v) => crate::outln!("  {name:<14} {v:<10} {what}"),
                     None => {
-                        println!("  {name:<14} {:<10} {what}: run scripts/setup-python.sh", "missing");
+                        crate::outln!("  {name:<14} {:<10} {what}: run scripts/setup-python.sh", "missing");
                         problems.push(name.to_string());
                     }
                 }
             }
             match r["sumo_home"].as_str() {
-                Some(h) => println!("SUMO_HOME:   {h}"),
-                None => println!("SUMO_HOME:   not set and no `sumo` package (SUMO scenarios need eclipse-sumo)"),
+                Some(h) => crate::outln!("SUMO_HOME:   {h}"),
+                None => crate::outln!("SUMO_HOME:   not set and no `sumo` package (SUMO scenarios need eclipse-sumo)"),
             }
             let missing: Vec<&str> = ["X11", "Xext", "Xrender", "GL"]
                 .into_iter()
                 .filter(|l| r["libraries"][*l].as_str().is_none())
                 .collect();
             if missing.is_empty() {
-                println!("SUMO's system libraries: libX11 libXext libXrender libGL present");
+                crate::outln!("SUMO's system libraries: libX11 libXext libXrender libGL present");
             } else {
-                println!(
+                crate::outln!(
                     "SUMO's system libraries: missing {}; install: apt install libx11-6 libxext6 libxrender1 libgl1",
                     missing.iter().map(|l| format!("lib{l}")).collect::<Vec<_>>().join(" ")
                 );
@@ -93,10 +98,10 @@ pub fn run() -> Result<i32> {
         }
     }
     if problems.is_empty() {
-        println!("ok: everything the Python envs need is here");
+        crate::outln!("ok: everything the Python envs need is here");
         Ok(0)
     } else {
-        println!("missing: {}", problems.join(", "));
+        crate::outln!("missing: {}", problems.join(", "));
         Ok(1)
     }
 }

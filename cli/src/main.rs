@@ -227,6 +227,8 @@ fn main() {
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => std::process::exit(code),
+        // `macrpo ... | head`: the reader has what it wanted (macrpo::StdoutClosed).
+        Err(e) if macrpo::StdoutClosed::is_in(&e) => std::process::exit(0),
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::exit(1);
@@ -274,7 +276,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 other => bail!("--x must be `iterations` or `env-steps`, not `{other}`"),
             };
             macrpo::plot::plot(&runs, &out, axis, (width, height))?;
-            println!("wrote {}", out.display());
+            macrpo::outln!("wrote {}", out.display());
             Ok(0)
         }
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
@@ -287,7 +289,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             // The groups need the env's agents and spaces: checked here, not only at training.
             let plan = macrpo_core::groups::GroupPlan::resolve(spec, &s.algorithm)
                 .with_context(|| file.display().to_string())?;
-            println!(
+            macrpo::outln!(
                 "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
                 file.display(),
                 s.env.name(),
@@ -297,13 +299,13 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 s.run.envs,
                 s.run.steps_per_iteration
             );
-            println!("groups: {}", plan.describe(&spec.agents));
+            macrpo::outln!("groups: {}", plan.describe(&spec.agents));
             if !s.curriculum.is_empty() {
                 run::Curriculum { scenario: &s, file: &file }.check_stages(spec, &plan)?;
-                println!("curriculum: {} stages, each with the same agents and spaces", s.curriculum.len());
+                macrpo::outln!("curriculum: {} stages, each with the same agents and spaces", s.curriculum.len());
             }
             if print {
-                print!("{}", s.to_toml());
+                macrpo::out!("{}", s.to_toml());
             }
             Ok(0)
         }
@@ -314,7 +316,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
                     std::fs::write(&path, schema).with_context(|| format!("writing {}", path.display()))?;
                     eprintln!("wrote {}", path.display());
                 }
-                None => print!("{schema}"),
+                None => macrpo::out!("{schema}"),
             }
             Ok(0)
         }
@@ -535,7 +537,7 @@ fn train(
     }
     eprintln!("done: {} iterations; checkpoint {}", outcome.iteration, outcome.checkpoint.display());
     if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval.as_ref()) {
-        println!(
+        macrpo::outln!(
             "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}{}",
             e.episodes,
             e.mean,
@@ -607,7 +609,7 @@ fn record(target: PathBuf, episodes: usize, out: PathBuf, action: Option<ActionA
     let opts = macrpo::record::RecordOptions { episodes, policy, seed };
     let report = macrpo::record::record(&run.learner, &run.scenario.algorithm, env, opts, &out, &STOP)?;
     let mean = report.scores.iter().sum::<f64>() / report.scores.len().max(1) as f64;
-    println!(
+    macrpo::outln!(
         "{}: recorded {} episodes ({} steps) of {} (iteration {}) to {}; mean score {mean:.2}",
         if report.interrupted { "interrupted" } else { "done" },
         report.episodes,
@@ -705,7 +707,7 @@ fn eval(
         }
         let mut envs = run.eval_envs()?;
         let r = run.evaluate(&mut envs, episodes, policy)?;
-        println!(
+        macrpo::outln!(
             "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
             run.checkpoint.display(),
             run.iteration,
@@ -719,9 +721,13 @@ fn eval(
         columns.push((format!("learned (it {})", run.iteration), r));
         if random_baseline {
             let b = run.evaluate(&mut envs, episodes, EvalPolicy::Random)?;
-            println!(
+            macrpo::outln!(
                 "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
-                b.episodes, b.mean, b.std, b.min, b.max
+                b.episodes,
+                b.mean,
+                b.std,
+                b.min,
+                b.max
             );
             columns.push(("random".into(), b));
         }
@@ -746,7 +752,7 @@ fn eval(
 /// Prints the columns side by side when there is more than one (or only baselines).
 fn finish_eval(columns: &[(String, macrpo_core::EvalReport)], scenario_only: bool) -> Result<i32> {
     if columns.len() > 1 || scenario_only {
-        print!("{}", side_by_side(columns));
+        macrpo::out!("{}", side_by_side(columns));
     }
     Ok(0)
 }

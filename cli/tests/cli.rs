@@ -523,3 +523,25 @@ fn train_warns_once_when_episodes_outlast_the_iteration() {
         assert_eq!(err.contains("the training envs start new episodes"), carry.ends_with("true"), "{carry}: {err}");
     }
 }
+
+#[test]
+fn a_reader_that_stops_early_ends_the_command_quietly() {
+    // `macrpo scenario schema | head -1`: the schema is larger than a pipe's buffer (64 KiB on
+    // Linux), so with the reading end closed unread the writer must see EPIPE. It used to panic
+    // in `println!` ("failed printing to stdout: Broken pipe", exit 101).
+    let mut child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["scenario", "schema"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(err.is_empty(), "nothing to say to the user: {err}");
+    // The schema really is larger than the pipe, so the test above cannot pass by the writes fitting.
+    let (code, schema, _) = macrpo(&["scenario", "schema"]);
+    assert_eq!(code, 0);
+    assert!(schema.len() > 64 * 1024, "{} bytes", schema.len());
+}
