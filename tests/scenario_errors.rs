@@ -201,12 +201,12 @@ fn shipped_scenarios_are_valid_and_navigation_has_the_papers_settings() {
         assert!(!nav.observe_agent_id && nav.own_landmark_first && nav.count_self_collision, "{f}");
     }
     // The shipped default: eq. 3-6 in their consistent forms at beta 0 and iterations of a
-    // twentieth of the original code's size with the cosine over as many env steps, what comes
+    // twentieth of the original code's size, 2700 of them with the cosine over as many, what comes
     // closest to the paper's score in 60 minutes (README, "Results").
     let s = common::scenario_with("navigation.toml", &[]);
     assert_eq!((s.algorithm.beta, s.algorithm.delta_form), (0.0, DeltaForm::Normalised));
     assert_eq!(s.algorithm.return_target, ReturnTarget::DiscountedOwn);
-    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.algorithm.lr_horizon), (20, 125, 1800));
+    assert_eq!((s.run.envs, s.run.steps_per_iteration, s.algorithm.lr_horizon), (20, 125, 2700));
     // A curriculum of close quarters (reports/navigation): agents and landmarks start in a
     // smaller square first, and the last stage trains on the paper's env exactly, so the
     // evaluations from its ramp's end on are the paper's benchmark.
