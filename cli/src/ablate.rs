@@ -417,6 +417,7 @@ fn write_results(g: &Grid, cells: &[Cell]) -> Result<()> {
                 label: format!("{variant}, beta {beta} ({n} seeds)"),
                 points,
                 stage_starts: Vec::new(),
+                ramp_ends: Vec::new(),
             });
         }
     }

@@ -1,8 +1,9 @@
 //! `macrpo plot`: learning curves of one or more runs from their `metrics.csv`: the evaluation
 //! mean with a band of one standard deviation, one colour and legend entry per run, x in
 //! iterations or env steps, and a thin vertical line in the run's colour where a curriculum
-//! stage begins (its evaluations score that stage's settings, often not the file's own). PNG or
-//! SVG by the output's extension, drawn with `plotters`.
+//! stage begins (its evaluations score that stage's settings, often not the file's own), dashed
+//! where a ramped stage reaches its own settings. PNG or SVG by the output's extension, drawn
+//! with `plotters`.
 
 use crate::run::read_metrics;
 use anyhow::{Context, Result, bail};
@@ -27,6 +28,27 @@ pub struct Curve {
     pub points: Vec<(f64, f64, f64)>,
     /// x of the first row of each curriculum stage after the first (none: one stage).
     pub stage_starts: Vec<f64>,
+    /// x of the first row of each ramped stage (`ramp_iterations` in the run's `scenario.toml`)
+    /// on the stage's own settings: the evaluations from its start to here scored settings on
+    /// the way to them. `checkpoints/best` counts a stage's evaluations from here on.
+    pub ramp_ends: Vec<f64>,
+}
+
+/// Each curriculum stage's `ramp_iterations` in the run's `scenario.toml` (0: not ramped).
+/// Runs without the file (older ones) have none; a file that does not parse is an error.
+fn stage_ramps(run_dir: &Path) -> Result<Vec<usize>> {
+    let path = run_dir.join("scenario.toml");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let doc: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", path.display()))?;
+    let stages = doc.get("curriculum").and_then(toml::Value::as_array).map_or(&[][..], Vec::as_slice);
+    Ok(stages
+        .iter()
+        .map(|st| st.get("ramp_iterations").and_then(toml::Value::as_integer).unwrap_or(0).max(0) as usize)
+        .collect())
 }
 
 /// Reads the evaluated iterations of `run_dir/metrics.csv`.
@@ -47,18 +69,26 @@ pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
     if points.is_empty() {
         bail!("{}: no evaluated iteration in metrics.csv", run_dir.display());
     }
-    // Runs from before the `stage` column have one stage.
-    let mut stage_starts = Vec::new();
-    let mut stage = None;
+    // Runs from before the `stage` column have one stage. A ramped stage reaches its own
+    // settings at the row of iteration `first + ramp - 1`, as `checkpoints/best` counts it.
+    let ramps = stage_ramps(run_dir)?;
+    let (mut stage_starts, mut ramp_ends) = (Vec::new(), Vec::new());
+    let (mut stage, mut first) = (None, 0.0);
     for r in &rows {
-        let (Some(&xv), Some(&st)) = (r.get(col), r.get("stage")) else { continue };
-        if stage.is_some_and(|s| s != st) {
-            stage_starts.push(xv);
+        let (Some(&xv), Some(&st), Some(&it)) = (r.get(col), r.get("stage"), r.get("iteration")) else { continue };
+        if stage != Some(st) {
+            if stage.is_some() {
+                stage_starts.push(xv);
+            }
+            (stage, first) = (Some(st), it);
         }
-        stage = Some(st);
+        let ramp = ramps.get(st as usize).copied().unwrap_or(0);
+        if ramp > 0 && it == first + ramp as f64 - 1.0 {
+            ramp_ends.push(xv);
+        }
     }
     let label = run_dir.file_name().and_then(|n| n.to_str()).unwrap_or("run").to_string();
-    Ok(Curve { label, points, stage_starts })
+    Ok(Curve { label, points, stage_starts, ramp_ends })
 }
 
 /// Loads a TrueType font for labels (plotters draws text with `ab_glyph` and has no font of its
@@ -144,6 +174,11 @@ where
             let line = PathElement::new(vec![(sx, y0 - pad), (sx, y1 + pad)], colour.mix(0.6).stroke_width(1));
             chart.draw_series(std::iter::once(line)).map_err(|e| err(&e))?;
         }
+        for &rx in &c.ramp_ends {
+            let ends = [(rx, y0 - pad), (rx, y1 + pad)];
+            let line = plotters::element::DashedPathElement::new(ends, 6, 4, colour.mix(0.6).stroke_width(1));
+            chart.draw_series(std::iter::once(line)).map_err(|e| err(&e))?;
+        }
         chart
             .draw_series(LineSeries::new(c.points.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
             .map_err(|e| err(&e))?
@@ -197,8 +232,35 @@ mod tests {
         assert_eq!(c.stage_starts, vec![3.0, 5.0]);
         assert_eq!(c.points.len(), 4);
         assert_eq!(curve(dir.path(), XAxis::EnvSteps).unwrap().stage_starts, vec![30.0, 50.0]);
+        // Without the run's scenario.toml (older runs), no stage is known to ramp.
+        assert!(c.ramp_ends.is_empty());
         let out = dir.path().join("c.svg");
         draw_curves(&[c], &out, XAxis::Iterations, (400, 300), "test").unwrap();
         assert!(std::fs::read_to_string(&out).unwrap().contains("<polyline"));
+    }
+
+    #[test]
+    fn a_curve_marks_where_a_ramped_stage_reaches_its_own_settings() {
+        let dir = tempfile::tempdir().unwrap();
+        // Stage 1 begins at iteration 3 and ramps over 3 iterations (3, 4, 5): its own
+        // settings from iteration 5 on, the first evaluation `checkpoints/best` counts. Stage 2
+        // ramps over 4 but ends after 2 iterations, so it never gets there.
+        let rows = "iteration,env_steps,eval_episodes,eval_mean,eval_std,stage\n\
+                    1,10,4,-5,1,0\n2,20,4,-4,1,0\n3,30,4,-4,1,1\n4,40,4,-3,1,1\n5,50,4,-2,1,1\n\
+                    6,60,4,-2,1,1\n7,70,4,-2,1,2\n8,80,4,-2,1,2\n";
+        std::fs::write(dir.path().join("metrics.csv"), rows).unwrap();
+        let scenario = "[[curriculum]]\nname = \"a\"\n[[curriculum]]\nname = \"b\"\nramp_iterations = 3\n\
+                        [[curriculum]]\nname = \"c\"\nramp_iterations = 4\n";
+        std::fs::write(dir.path().join("scenario.toml"), scenario).unwrap();
+        let c = curve(dir.path(), XAxis::Iterations).unwrap();
+        assert_eq!((c.stage_starts.clone(), c.ramp_ends.clone()), (vec![3.0, 7.0], vec![5.0]));
+        assert_eq!(curve(dir.path(), XAxis::EnvSteps).unwrap().ramp_ends, vec![50.0]);
+        let out = dir.path().join("c.svg");
+        draw_curves(&[c], &out, XAxis::Iterations, (400, 300), "test").unwrap();
+        assert!(std::fs::read_to_string(&out).unwrap().contains("<polyline"));
+        // A scenario.toml that does not parse is named.
+        std::fs::write(dir.path().join("scenario.toml"), "[[curriculum]\n").unwrap();
+        let e = format!("{:#}", curve(dir.path(), XAxis::Iterations).unwrap_err());
+        assert!(e.contains("scenario.toml: not TOML"), "{e}");
     }
 }
