@@ -28,27 +28,20 @@ pub struct Curve {
     pub points: Vec<(f64, f64, f64)>,
     /// x of the first row of each curriculum stage after the first (none: one stage).
     pub stage_starts: Vec<f64>,
-    /// x of the first row of each ramped stage (`ramp_iterations` in the run's `scenario.toml`)
+    /// x of the first row of each ramped stage (`ramp_iterations` in the run's scenario.toml)
     /// on the stage's own settings: the evaluations from its start to here scored settings on
     /// the way to them. `checkpoints/best` counts a stage's evaluations from here on.
     pub ramp_ends: Vec<f64>,
 }
 
-/// Each curriculum stage's `ramp_iterations` in the run's `scenario.toml` (0: not ramped).
-/// Runs without the file (older ones) have none; a file that does not parse is an error.
+/// Each curriculum stage's `ramp_iterations` in the run's resolved scenario (0: not ramped).
+/// Directories without `scenario.toml` (a bare `metrics.csv`) have none.
 fn stage_ramps(run_dir: &Path) -> Result<Vec<usize>> {
-    let path = run_dir.join("scenario.toml");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
-    };
-    let doc: toml::Table = toml::from_str(&text).with_context(|| format!("{}: not TOML", path.display()))?;
-    let stages = doc.get("curriculum").and_then(toml::Value::as_array).map_or(&[][..], Vec::as_slice);
-    Ok(stages
-        .iter()
-        .map(|st| st.get("ramp_iterations").and_then(toml::Value::as_integer).unwrap_or(0).max(0) as usize)
-        .collect())
+    if !run_dir.join("scenario.toml").is_file() {
+        return Ok(Vec::new());
+    }
+    let (s, _) = crate::run::RunDir::open(run_dir)?.scenario()?;
+    Ok(s.curriculum.iter().map(|stage| stage.ramp_iterations).collect())
 }
 
 /// Reads the evaluated iterations of `run_dir/metrics.csv`.
@@ -249,7 +242,8 @@ mod tests {
                     1,10,4,-5,1,0\n2,20,4,-4,1,0\n3,30,4,-4,1,1\n4,40,4,-3,1,1\n5,50,4,-2,1,1\n\
                     6,60,4,-2,1,1\n7,70,4,-2,1,2\n8,80,4,-2,1,2\n";
         std::fs::write(dir.path().join("metrics.csv"), rows).unwrap();
-        let scenario = "[[curriculum]]\nname = \"a\"\n[[curriculum]]\nname = \"b\"\nramp_iterations = 3\n\
+        let scenario = "[env]\nkind = \"navigation\"\n[[curriculum]]\nname = \"a\"\npromote = { after_iterations = 2 }\n\
+                        [[curriculum]]\nname = \"b\"\nramp_iterations = 3\npromote = { after_iterations = 4 }\n\
                         [[curriculum]]\nname = \"c\"\nramp_iterations = 4\n";
         std::fs::write(dir.path().join("scenario.toml"), scenario).unwrap();
         let c = curve(dir.path(), XAxis::Iterations).unwrap();
@@ -261,6 +255,6 @@ mod tests {
         // A scenario.toml that does not parse is named.
         std::fs::write(dir.path().join("scenario.toml"), "[[curriculum]\n").unwrap();
         let e = format!("{:#}", curve(dir.path(), XAxis::Iterations).unwrap_err());
-        assert!(e.contains("scenario.toml: not TOML"), "{e}");
+        assert!(e.contains("scenario.toml:1"), "{e}");
     }
 }
