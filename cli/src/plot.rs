@@ -62,8 +62,7 @@ pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
     if points.is_empty() {
         bail!("{}: no evaluated iteration in metrics.csv", run_dir.display());
     }
-    // Runs from before the `stage` column have one stage. A ramped stage reaches its own
-    // settings at the row of iteration `first + ramp - 1`, as `checkpoints/best` counts it.
+    // Runs from before the `stage` column have one stage.
     let ramps = stage_ramps(run_dir)?;
     let (mut stage_starts, mut ramp_ends) = (Vec::new(), Vec::new());
     let (mut stage, mut first) = (None, 0.0);
@@ -76,7 +75,7 @@ pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
             (stage, first) = (Some(st), it);
         }
         let ramp = ramps.get(st as usize).copied().unwrap_or(0);
-        if ramp > 0 && it == first + ramp as f64 - 1.0 {
+        if ramp > 0 && it as usize == crate::scenario::first_iteration_on_own_settings(first as usize, ramp) {
             ramp_ends.push(xv);
         }
     }

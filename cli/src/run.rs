@@ -399,7 +399,7 @@ impl BestEvaluations {
         // (i - first + 1) / ramp: its own settings from i = first - 1 + ramp on.
         let ramp = self.ramps.get(stage as usize).copied().unwrap_or(0);
         let score = col("eval_mean");
-        if !score.is_finite() || iteration + 1 < first + ramp {
+        if !score.is_finite() || iteration < scenario::first_iteration_on_own_settings(first, ramp) {
             return;
         }
         match self.stages.iter_mut().find(|(s, _, _)| *s == stage) {

@@ -148,6 +148,14 @@ impl Stage {
     }
 }
 
+/// The first iteration on a stage's own settings when its first iteration is `first` and it
+/// ramps over `ramp_iterations` (where [`Stage::ramp_fraction`] reaches 1): `first +
+/// ramp_iterations - 1`, or `first` without a ramp. `checkpoints/best` counts a stage's
+/// evaluations from here on, and `macrpo plot` marks it.
+pub fn first_iteration_on_own_settings(first: usize, ramp_iterations: usize) -> usize {
+    first + ramp_iterations.saturating_sub(1)
+}
+
 /// When a stage hands over to the next one: after `after_iterations` iterations in the stage,
 /// or once the evaluation `metric` was at least `at_least` and at most `at_most` (either or
 /// both) in each of the last `window` evaluations, whichever comes first.
