@@ -2,7 +2,9 @@
 # Sets up the Python test venv (.venv, from python/requirements.lock; fast when already done),
 # builds everything and runs every check and test: formatting, clippy, unit and integration
 # tests (the learning test trains MACRPO for a few seconds; the recording tests read MCAP files
-# back with Python's `mcap` and `foxglove-sdk`).
+# back with Python's `mcap` and `foxglove-sdk`). Then the tests whose numbers go through the
+# kernels' vector passes run again under every other instruction set this CPU runs
+# (MACRPO_ISA=avx2, portable, ...; see core/src/fused/isa.rs), so one machine checks each path.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
@@ -13,7 +15,32 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 # `cargo test` alone does not build.
 cargo build --workspace --locked
 log=$(mktemp)
-trap 'rm -f "$log"' EXIT
-cargo test --workspace --locked 2>&1 | tee "$log"
-# One closing line over all test binaries (cargo prints one per binary).
-awk '/^test result:/ { p += $4; f += $6; s += $8 } END { printf "%d passed, %d failed, %d skipped\n", p, f, s }' "$log"
+isa_log=$(mktemp)
+trap 'rm -f "$log" "$isa_log"' EXIT
+# `test result:` lines of a log: passed, failed and skipped summed over its test binaries.
+count() { awk '/^test result:/ { p += $4; f += $6; s += $8 } END { printf "%d passed, %d failed, %d skipped\n", p, f, s }' "$1"; }
+
+# The ISA-dependent tests: the core's (kernels, fused against stock candle, the PyTorch
+# fixture, finite differences, the learner) and a short learning run.
+isa_tests() {
+  cargo test --locked -p macrpo-core && cargo test --locked -p macrpo-tests --test learning
+}
+
+isas=$(target/debug/macrpo doctor --isas)
+widest=$(head -n 1 <<<"$isas")
+echo "instruction sets this CPU runs: $(tr '\n' ' ' <<<"$isas")(the full run takes $widest)"
+status=0
+cargo test --workspace --locked 2>&1 | tee "$log" || status=1
+summary="$(count "$log")"
+per_isa="$widest: the full run, $summary"
+for isa in $(tail -n +2 <<<"$isas"); do
+  echo "== the ISA-dependent tests with MACRPO_ISA=$isa"
+  : >"$isa_log"
+  MACRPO_ISA=$isa isa_tests 2>&1 | tee "$isa_log" || status=1
+  cat "$isa_log" >>"$log"
+  per_isa+="; $isa: $(count "$isa_log")"
+done
+echo "per instruction set: $per_isa"
+# One closing line over every test binary and every instruction set (cargo prints one per binary).
+count "$log"
+[[ $status -eq 0 ]] || { echo "tests failed (full run: $summary)" >&2; exit 1; }

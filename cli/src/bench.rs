@@ -70,7 +70,7 @@ pub fn run_all(
     crate::outln!(
         "macrpo bench: scenario {} (tensor threads {threads}), {weights}, subnormals {flushing}, vector passes {}",
         s.name,
-        macrpo_core::fused::vector_isa()
+        macrpo_core::fused::vector_isa()?
     );
     let rate = median((0..3).map(|_| env_agent_steps_per_s(s, 200_000)).collect::<Result<Vec<_>>>()?);
     crate::outln!("env: {:.0} agent-steps/s on one core", rate);
@@ -213,7 +213,7 @@ pub fn torch_cases(threads: &[usize], kernels: &str, only: &str, from: Option<&s
     let ceiling = macrpo_core::bench::gemm_ceiling_gflops()?;
     crate::outln!(
         "macrpo gemm ceiling: {ceiling:.1} GFLOP/s on one core (512^3 f32 product, best of 20; vector passes {})",
-        macrpo_core::fused::vector_isa()
+        macrpo_core::fused::vector_isa()?
     );
     let peak = macrpo_core::bench::fma_peak_gflops();
     crate::outln!("macrpo FMA peak: {peak:.1} GFLOP/s on one core (fused multiply-adds in registers, no loads)");

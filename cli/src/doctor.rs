@@ -1,4 +1,5 @@
-//! `macrpo doctor`: what the Python side of this machine has, and what is missing with the fix.
+//! `macrpo doctor`: the kernels' instruction set, what the Python side of this machine has, and
+//! what is missing with the fix.
 //! The trainer does not link Python; the env worker reports on its interpreter (`--doctor`).
 
 use anyhow::Result;
@@ -21,6 +22,14 @@ const PACKAGES: &[(&str, &str)] = &[
 /// Prints the report; returns the exit code (0: nothing missing, 1: something is).
 pub fn run() -> Result<i32> {
     let mut problems = Vec::new();
+    let here: Vec<&str> = macrpo_core::fused::isa::InstructionSet::available().iter().map(|i| i.name()).collect();
+    match macrpo_core::fused::isa::selected() {
+        Ok(isa) => crate::outln!("kernels:     {isa} (this CPU runs {}; MACRPO_ISA forces one)", here.join(", ")),
+        Err(e) => {
+            crate::outln!("kernels:     {e}");
+            problems.push("MACRPO_ISA".to_string());
+        }
+    }
     let venv = match macrpo_python::locate::find_venv() {
         Ok(v) => {
             let how = if std::env::var_os("VIRTUAL_ENV").is_some_and(|v| !v.is_empty()) {

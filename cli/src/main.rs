@@ -158,7 +158,7 @@ enum Command {
         /// MACRPO_KEEP_SUBNORMALS=1: flushing threads make none.
         #[arg(long)]
         subnormals: bool,
-        /// Instead, time the three cases of shared/bench/torch_reference.py (one PPO minibatch
+        /// Instead, time the three cases of scripts/torch_reference.py (one PPO minibatch
         /// update each) at each thread count of --threads.
         #[arg(long)]
         torch_cases: bool,
@@ -190,9 +190,15 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
-    /// Check the Python side: the venv, its interpreter, the simulator packages, SUMO_HOME, the
-    /// system libraries SUMO needs, and the env worker binary.
-    Doctor,
+    /// Check this machine: the kernels' instruction set, and the Python side (the venv, its
+    /// interpreter, the simulator packages, SUMO_HOME, the system libraries SUMO needs, and the
+    /// env worker binary).
+    Doctor {
+        /// Print only the instruction sets this CPU runs, one a line, widest first: the values
+        /// MACRPO_ISA takes here (`portable` always; `avx2`, `avx512` where the CPU has them).
+        #[arg(long)]
+        isas: bool,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -237,6 +243,18 @@ fn main() {
 }
 
 fn dispatch(cli: Cli) -> Result<i32> {
+    // The commands that run networks refuse an unusable MACRPO_ISA before they read or write
+    // anything (`macrpo_core::fused::isa`).
+    if matches!(
+        cli.command,
+        Command::Train { .. }
+            | Command::Eval { .. }
+            | Command::Record { .. }
+            | Command::Ablate { .. }
+            | Command::Bench { .. }
+    ) {
+        macrpo_core::fused::isa::selected()?;
+    }
     match cli.command {
         Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
         Command::Eval { target, episodes, stochastic, action, random_baseline, untrained, baselines, overrides } => {
@@ -352,7 +370,13 @@ fn dispatch(cli: Cli) -> Result<i32> {
             macrpo::bench::bridge(&s, steps, rounds)?;
             Ok(0)
         }
-        Command::Doctor => macrpo::doctor::run(),
+        Command::Doctor { isas: true } => {
+            for isa in macrpo_core::fused::isa::InstructionSet::available() {
+                macrpo::outln!("{isa}");
+            }
+            Ok(0)
+        }
+        Command::Doctor { isas: false } => macrpo::doctor::run(),
         Command::Bench { scenario: Some(file), from: Some(from), .. } => bail!(
             "bench takes a scenario ({}) or --from {}, not both: a checkpoint's scenario is the one it was trained with",
             file.display(),

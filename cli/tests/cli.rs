@@ -527,8 +527,8 @@ fn train_warns_once_when_episodes_outlast_the_iteration() {
 #[test]
 fn a_reader_that_stops_early_ends_the_command_quietly() {
     // `macrpo scenario schema | head -1`: the schema is larger than a pipe's buffer (64 KiB on
-    // Linux), so with the reading end closed unread the writer must see EPIPE. It used to panic
-    // in `println!` ("failed printing to stdout: Broken pipe", exit 101).
+    // Linux), so with the reading end closed unread the writer must see EPIPE. Unhandled, that
+    // panics in `println!` ("failed printing to stdout: Broken pipe", exit 101).
     let mut child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
         .args(["scenario", "schema"])
         .stdout(std::process::Stdio::piped())
@@ -544,4 +544,43 @@ fn a_reader_that_stops_early_ends_the_command_quietly() {
     let (code, schema, _) = macrpo(&["scenario", "schema"]);
     assert_eq!(code, 0);
     assert!(schema.len() > 64 * 1024, "{} bytes", schema.len());
+}
+
+#[test]
+fn macrpo_isa_forces_each_instruction_set_the_cpu_runs_and_refuses_others() {
+    let isas = |env: &[(&str, &str)], args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_macrpo")).envs(env.iter().copied()).args(args).output().unwrap();
+        let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+        (out.status.code().unwrap_or(-1), text(&out.stdout), text(&out.stderr))
+    };
+    let (code, listed, err) = isas(&[], &["doctor", "--isas"]);
+    assert_eq!(code, 0, "{err}");
+    let listed: Vec<&str> = listed.lines().collect();
+    assert_eq!(listed.last(), Some(&"portable"), "{listed:?}");
+    assert!(listed.iter().all(|i| ["avx512", "avx2", "portable"].contains(i)), "{listed:?}");
+    let dir = tempfile::tempdir().unwrap();
+    for isa in &listed {
+        let (_, report, _) = isas(&[("MACRPO_ISA", isa)], &["doctor"]);
+        assert!(report.lines().any(|l| l.starts_with(&format!("kernels:     {isa} ("))), "{isa}: {report}");
+        let run = dir.path().join(isa);
+        let sc = scenario("navigation-quick.toml");
+        let args = ["train", &sc, "--out", run.to_str().unwrap(), "--set", "run.iterations=1", "--set", "run.envs=2"];
+        let (code, _, err) =
+            isas(&[("MACRPO_ISA", isa)], &[&args[..], &["--set", "run.steps_per_iteration=30"]].concat());
+        assert_eq!(code, 0, "MACRPO_ISA={isa}: {err}");
+    }
+    // A name that is no instruction set, and one this CPU lacks (where it lacks one), stop
+    // training before it writes anything, with an error that says what the CPU runs.
+    let mut refused = vec![("sse9", "names no instruction set".to_string())];
+    for isa in ["avx512", "avx2"].into_iter().filter(|i| !listed.contains(i)) {
+        refused.push((isa, format!("MACRPO_ISA={isa}: this CPU lacks")));
+    }
+    for (isa, want) in refused {
+        let run = dir.path().join(format!("refused-{isa}"));
+        let sc = scenario("navigation-quick.toml");
+        let (code, _, err) = isas(&[("MACRPO_ISA", isa)], &["train", &sc, "--out", run.to_str().unwrap()]);
+        assert_eq!(code, 1, "{err}");
+        assert!(err.contains(&want) && err.contains(&format!("runs {}", listed.join(", "))), "{err}");
+        assert!(!run.exists(), "MACRPO_ISA={isa} wrote {}", run.display());
+    }
 }

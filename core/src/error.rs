@@ -40,6 +40,9 @@ pub enum CoreError {
         /// Episodes lost in a row.
         count: usize,
     },
+    /// `MACRPO_ISA` names an instruction set that is unknown or that this CPU cannot run.
+    #[error("{0}")]
+    InstructionSet(String),
     /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
     #[error("fused kernel: {0}")]
     Kernel(String),

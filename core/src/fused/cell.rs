@@ -6,9 +6,9 @@ use super::math;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
 
-/// Which cell passes run: those of [`simd`] for the widest instruction set the CPU has
-/// (AVX-512, else AVX2 with FMA) where the hidden width is a whole number of its vectors, else
-/// the portable ones.
+/// Which cell passes run: those of [`simd`] for the process's instruction set
+/// ([`super::isa::selected`]: the widest the CPU has unless `MACRPO_ISA` forces one) where the
+/// hidden width is a whole number of its vectors, else the portable ones.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Accel {
     #[cfg(target_arch = "x86_64")]
@@ -16,14 +16,17 @@ pub(super) struct Accel {
 }
 
 impl Accel {
-    pub(super) fn detect() -> Self {
+    /// The passes of the process's instruction set; an error when `MACRPO_ISA` is unusable.
+    pub(super) fn selected() -> crate::Result<Self> {
+        let isa = super::isa::selected()?;
         #[cfg(target_arch = "x86_64")]
         {
-            Accel { isa: simd::Isa::detect() }
+            Ok(Accel { isa: simd::Isa::of(isa) })
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            Accel {}
+            let _ = isa;
+            Ok(Accel {})
         }
     }
 

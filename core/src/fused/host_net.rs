@@ -74,7 +74,7 @@ impl HostNet {
         };
         let (n_in, n_out) = (params[0].len() / hidden, params[params.len() - 1].len());
         let mut host = HostNet {
-            accel: Accel::detect(),
+            accel: Accel::selected()?,
             n_in,
             hidden,
             n_out,

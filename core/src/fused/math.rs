@@ -1,6 +1,6 @@
 //! Branch-free `exp`, `sigmoid` and `tanh` that the compiler vectorises (the libm calls do not
-//! vectorise, and they took a large share of a hand-written LSTM's time: `shared/spec/candle.md`,
-//! the figure in BENCHMARKS.md).
+//! vectorise, and they took about a third of a hand-written LSTM's time: the figure is in
+//! BENCHMARKS.md).
 //! Accurate to a few f32 ulps: relative error below 1e-6 against f64 on the whole range.
 
 const LOG2E: f32 = std::f32::consts::LOG2_E;

@@ -4,9 +4,8 @@
 //! step for rollout inference.
 //!
 //! Why by hand: candle's stock ops run this workload several times slower than PyTorch
-//! (`shared/spec/candle.md`; the figure is in BENCHMARKS.md, "Figures formerly in doc
-//! comments") because every gate, slice and activation is a separate tensor op
-//! with its own allocation and pass over memory. Here every time step is one `gemm` call for the
+//! (BENCHMARKS.md has the figures) because every gate, slice and activation is a separate
+//! tensor op with its own allocation and pass over memory. Here every time step is one `gemm` call for the
 //! recurrent product (the input products of all steps are one call up front), the gate
 //! activations and the cell update are one vectorised pass, and the weight gradients of all
 //! steps are one `gemm` call each. The batch is cut into one chunk per rayon thread; chunks
@@ -25,9 +24,11 @@
 //! them), `cell.rs` (the LSTM cell passes on one row and the choice of their implementation),
 //! `step.rs` (one-step inference), `window.rs` (the training windows' forward and backward);
 //! [`gemm`] (the checked matrix product), [`math`] and [`simd`] (the portable and the AVX-512 or
-//! AVX2 elementwise maths) and [`objective`] (eq. 7 and 8 with their gradients, on the host).
+//! AVX2 elementwise maths), [`isa`] (which of them the process runs, `MACRPO_ISA`) and
+//! [`objective`] (eq. 7 and 8 with their gradients, on the host).
 
 pub mod gemm;
+pub mod isa;
 pub mod math;
 pub mod objective;
 #[cfg(target_arch = "x86_64")]
@@ -36,17 +37,12 @@ pub mod simd;
 mod cell;
 mod host_net;
 
-/// The widest vector instruction set this CPU gives the fused kernels' cell passes: `"AVX-512"`,
-/// `"AVX2"` (with FMA) or `"portable"`; `gemm` chooses its own kernels from the same features.
-/// Speeds, and the rounding of a run, differ between them (BENCHMARKS.md, "On an AVX2 CPU").
-pub fn vector_isa() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    match simd::Isa::detect() {
-        Some(simd::Isa::Avx512(_)) => return "AVX-512",
-        Some(simd::Isa::Avx2(_)) => return "AVX2",
-        None => {}
-    }
-    "portable"
+/// The instruction set of the fused kernels' cell passes in this process ([`isa::selected`]),
+/// for reports: `"avx512"`, `"avx2"` or `"portable"`, or the error when `MACRPO_ISA` is
+/// unusable. `gemm` chooses its own kernels from the CPU. Speeds, and the rounding of a run,
+/// differ between them (BENCHMARKS.md, "Instruction sets").
+pub fn vector_isa() -> crate::Result<&'static str> {
+    isa::selected().map(isa::InstructionSet::name)
 }
 mod step;
 mod window;

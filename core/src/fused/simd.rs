@@ -19,7 +19,7 @@ const LOG2E: f32 = std::f32::consts::LOG2_E;
 const ROUND: f32 = 12_582_912.0;
 const ROUND_BITS: i32 = 0x4B40_0000;
 
-/// The instruction set a pass runs on: the best the CPU has, AVX-512 over AVX2.
+/// The instruction set a pass runs on, with the token that proves the CPU has it.
 #[derive(Debug, Clone, Copy)]
 pub enum Isa {
     /// 16 lanes (`avx512f`).
@@ -29,9 +29,14 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The widest instruction set this CPU has, or `None` without AVX2 and FMA.
-    pub fn detect() -> Option<Isa> {
-        V4::try_new().map(Isa::Avx512).or_else(|| V3::try_new().map(Isa::Avx2))
+    /// The vector passes of `isa`, or `None` for the portable ones or a CPU that lacks it.
+    pub fn of(isa: super::isa::InstructionSet) -> Option<Isa> {
+        use super::isa::InstructionSet;
+        match isa {
+            InstructionSet::Avx512 => V4::try_new().map(Isa::Avx512),
+            InstructionSet::Avx2 => V3::try_new().map(Isa::Avx2),
+            InstructionSet::Portable => None,
+        }
     }
 
     /// Every instruction set this CPU has, widest first (the tests check each).
@@ -487,9 +492,14 @@ mod tests {
                 assert!(((*a as f64) - want).abs() <= 1e-6 * want, "{isa:?}: sigmoid({x}) = {a}, want {want}");
             }
             // A width that is no whole number of vectors is left to the portable pass.
+            // Sized from the vector width, so the check holds for 8 and 16 lanes alike.
             let w = isa.width() + 2;
-            let (g, b) = (&mut gates[..4 * w], &[0.0; 64][..4 * w]);
-            assert!(!cell_forward(isa, g, b, &cp[..w], &mut c[..w], &mut tc[..w], &mut h[..w]));
+            let (mut g, b, cp) = (vec![0.1f32; 4 * w], vec![0.0f32; 4 * w], vec![0.5f32; w]);
+            let (mut c, mut tc, mut h, mut dc) = (vec![0.0f32; w], vec![0.0f32; w], vec![0.0f32; w], vec![0.0f32; w]);
+            assert!(!cell_forward(isa, &mut g, &b, &cp, &mut c, &mut tc, &mut h), "{isa:?}: forward of width {w}");
+            assert!(!cell_step(isa, &g, &mut c, &mut h), "{isa:?}: step of width {w}");
+            assert!(!cell_backward(isa, &mut g, &cp, &tc, &h, &mut dc), "{isa:?}: backward of width {w}");
+            assert!(g.iter().all(|v| *v == 0.1) && c.iter().all(|v| *v == 0.0), "{isa:?}: a refused pass wrote");
         }
     }
 

@@ -26,7 +26,7 @@ impl HostNet {
         out: &mut [f32],
         scratch: &mut StepScratch,
     ) -> Result<()> {
-        pulp::Arch::new().dispatch(Step { net: self, x, rows, h, c, out, scratch })
+        crate::fused::isa::arch().dispatch(Step { net: self, x, rows, h, c, out, scratch })
     }
 
     #[inline(always)]

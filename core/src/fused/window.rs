@@ -232,7 +232,7 @@ impl HostNet {
     }
 
     fn forward_chunk(&self, b: &WindowBatch<'_>, c: &mut ChunkCache) -> Result<()> {
-        pulp::Arch::new().dispatch(ForwardChunk { net: self, b, c })
+        crate::fused::isa::arch().dispatch(ForwardChunk { net: self, b, c })
     }
 
     #[inline(always)]
@@ -374,7 +374,7 @@ impl HostNet {
     }
 
     fn backward_chunk(&self, b: &WindowBatch<'_>, c: &mut ChunkCache, d_out: &[f32]) -> Result<()> {
-        pulp::Arch::new().dispatch(BackwardChunk { net: self, b, c, d_out })
+        crate::fused::isa::arch().dispatch(BackwardChunk { net: self, b, c, d_out })
     }
 
     #[inline(always)]
@@ -524,8 +524,8 @@ impl HostNet {
 }
 
 // The two window passes as `pulp` operations (and the step, in `step.rs`): `dispatch` runs
-// `with_simd` inside a function compiled for the best instruction set this CPU has (AVX-512,
-// AVX2+FMA, ...), and everything inlined into it, the passes' bodies and their elementwise
+// `with_simd` inside a function compiled for the process's instruction set ([`super::isa::arch`]:
+// AVX-512, AVX2+FMA or the baseline), and everything inlined into it, the passes' bodies and their elementwise
 // loops, is vectorised for that set. A closure would not do: its body is a separate function
 // compiled for the baseline.
 

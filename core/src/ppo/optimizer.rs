@@ -10,10 +10,10 @@ use rayon::prelude::*;
 /// rather than taken from candle because candle's optimizer keeps its moments private, and a
 /// checkpoint must hold them. The moments live on the host at the parameters' precision (as
 /// PyTorch computes them), and each step is one host loop per parameter, the parameters in
-/// parallel: cheaper than the dozen candle ops per parameter it replaces, and, with the moments
-/// kept on the host, one copy of each weight in and out instead of four tensors built and read
-/// back per parameter (what the candle ops cost: BENCHMARKS.md, "Figures formerly in doc
-/// comments").
+/// parallel: cheaper than the dozen candle ops per parameter of the same step in candle, and,
+/// with the moments kept on the host, one copy of each weight in and out instead of four
+/// tensors built and read back per parameter (what the candle ops cost: BENCHMARKS.md,
+/// "Figures behind the code's comments").
 #[derive(Debug)]
 pub struct Adam {
     params: Vec<Param>,
@@ -78,7 +78,7 @@ macro_rules! adam_float {
     ($t:ty) => {
         impl AdamFloat for $t {
             fn adam(w: &mut [$t], g: &[$t], m: &mut [$t], v: &mut [$t], k: AdamStep) {
-                pulp::Arch::new().dispatch(AdamLoop { w, g, m, v, k });
+                crate::fused::isa::arch().dispatch(AdamLoop { w, g, m, v, k });
             }
         }
 
