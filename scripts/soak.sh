@@ -16,7 +16,8 @@
 # carry a simulator's state, so phase 2 could not be bit for bit), 4 evaluation episodes every
 # 5th iteration, 2 workers, and up to 100 restarts per worker (the default 10 is too few for a
 # kill a minute).
-# Needs `scripts/setup-python.sh` and a release build (`cargo build --release`).
+# Needs `scripts/setup-python.sh` and a release build of the trainer and the env worker
+# (`cargo build --release --workspace`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${MACRPO:-target/release/macrpo}"
@@ -24,7 +25,7 @@ out="${SOAK_OUT:-runs/soak-$(date +%Y%m%d-%H%M%S)}"
 iterations="${SOAK_ITERATIONS:-700}"
 check_iterations="${SOAK_CHECK_ITERATIONS:-40}"
 worker_kill_s="${SOAK_WORKER_KILL_S:-60}"
-[[ -x "$bin" ]] || { echo "soak: $bin not found; run cargo build --release first" >&2; exit 1; }
+[[ -x "$bin" ]] || { echo "soak: $bin not found; run scripts/setup-python.sh && cargo build --release --workspace first" >&2; exit 1; }
 mkdir -p "$out"
 size=(--set run.envs=4 --set run.steps_per_iteration=500 --set run.carry_episodes=false
       --set run.eval_episodes=4 --set run.eval_every=5

@@ -53,7 +53,7 @@ pub fn find_worker() -> Result<PathBuf> {
     let candidates = [dir.join(WORKER_BINARY), dir.parent().map(|p| p.join(WORKER_BINARY)).unwrap_or_default()];
     candidates.iter().find(|c| c.is_file()).cloned().ok_or_else(|| {
         BridgeError::Setup(format!(
-            "the env worker `{WORKER_BINARY}` is not built (looked in {}); build it: cargo build --release -p {WORKER_BINARY}",
+            "the env worker `{WORKER_BINARY}` is not built (looked in {}); build it: scripts/setup-python.sh && cargo build --release -p {WORKER_BINARY}",
             dir.display()
         ))
     })
