@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The learner's minibatch update against PyTorch, same machine, same run: the three cases of
-# shared/bench/torch_reference.py (fixed; not tuned here) and ours (`macrpo bench --torch-cases`),
+# scripts/torch_reference.py (fixed; not tuned here) and ours (`macrpo bench --torch-cases`),
 # at 1 and 2 threads, with the ratio of the two best thread settings. The two alternate for
 # ROUNDS rounds (default 3) and each case keeps its best median over the rounds: this VM's cores
 # change speed from one minute to the next, and alternating gives both sides the same luck.
@@ -10,6 +10,7 @@
 #
 #   scripts/bench-vs-torch.sh            # torch from $TORCH_PYTHON, else ../torch-venv, else python3
 #   TORCH_PYTHON=/path/to/python scripts/bench-vs-torch.sh
+#   TORCH_REFERENCE=/path/to/reference.py scripts/bench-vs-torch.sh   # another reference script
 #   FROM=runs/navigation-... scripts/bench-vs-torch.sh   # on trained weights (below)
 #
 # FROM (a run directory of scenarios/navigation.toml or navigation-paper.toml, or a checkpoint) compares on
@@ -18,16 +19,17 @@
 # reference's navigation case (its maths unchanged) and times it with subnormals kept and
 # flushed (torch.set_flush_denormal); only that case has a navigation checkpoint's shapes.
 #
-# torch is not a project dependency. Install it in a separate venv, for example:
+# torch is not a project dependency (not in python/requirements.lock or .venv). Install it in a
+# separate venv, for example beside the checkout:
 #   python3 -m venv ../torch-venv && ../torch-venv/bin/pip install torch
-# Without torch the script says so and prints our numbers alone.
+# Without torch the script says so, with that command, and prints our numbers alone.
 set -euo pipefail
 # FROM and TORCH_REFERENCE may be relative to where the script was started.
 [[ -n "${FROM:-}" ]] && FROM="$(realpath "$FROM")"
 [[ -n "${TORCH_REFERENCE:-}" ]] && TORCH_REFERENCE="$(realpath "$TORCH_REFERENCE")"
 cd "$(dirname "$0")/.."
 threads="${THREADS:-1,2}"
-reference="${TORCH_REFERENCE:-../shared/bench/torch_reference.py}"
+reference="${TORCH_REFERENCE:-scripts/torch_reference.py}"
 python="${TORCH_PYTHON:-}"
 if [[ -z "$python" ]]; then
   for p in ../torch-venv/bin/python .torch-venv/bin/python python3; do
@@ -37,8 +39,14 @@ fi
 rounds="${ROUNDS:-3}"
 cargo build --release --locked -q -p macrpo
 have_torch=1
-if [[ -z "$python" || ! -f "$reference" ]]; then
-  echo "torch not found (set TORCH_PYTHON, or install torch in ../torch-venv) or $reference missing: our numbers only."
+if [[ ! -f "$reference" ]]; then
+  echo "$reference missing (TORCH_REFERENCE names the reference script): our numbers only."
+  have_torch=0
+elif [[ -z "$python" ]] || ! "$python" -c 'import torch' >/dev/null 2>&1; then
+  echo "torch not found${python:+ by $python}: our numbers only. torch is not a project dependency; install it in a"
+  echo "separate venv, which this script then finds by itself:"
+  echo "  python3 -m venv ../torch-venv && ../torch-venv/bin/pip install torch"
+  echo "(a venv elsewhere: TORCH_PYTHON=/path/to/venv/bin/python scripts/bench-vs-torch.sh)"
   have_torch=0
 fi
 ours=""

@@ -1,25 +1,44 @@
-#!/usr/bin/env python3
-"""The PyTorch reference on trained weights: shared/bench/torch_reference.py's navigation case,
+"""The PyTorch reference on trained weights: scripts/torch_reference.py's navigation case,
 its maths and timing unchanged, with its actor, critic and both Adams set from a checkpoint of
 ours (a run of scenarios/navigation.toml: one actor group, hidden 128, observation 18, 5 actions).
 
     python3 scripts/torch_from_checkpoint.py RUN_OR_CHECKPOINT [--threads 1,2] [--reference PATH]
 
-The reference script is imported, not copied: its `Net` and `torch.optim.Adam` are wrapped only
-to find the networks and optimizers the case builds, whose weights (same PyTorch names as ours:
-fc, lstm.*_l0, out), Adam moments (exp_avg, exp_avg_sq) and step counts are then loaded. The
-inputs stay the reference's random ones. Each thread count is timed with subnormals kept (torch's
-default) and flushed (`torch.set_flush_denormal(True)`); lines are the reference's format, with
-flush_denormal=0/1 after the time (scripts/bench-vs-torch.sh takes each case's best).
+The reference script is imported, not copied: its `build` gives the case's actor, critic and their
+Adam optimizers, whose weights (same PyTorch names as ours: fc, lstm.*_l0, out), Adam moments
+(exp_avg, exp_avg_sq) and step counts are then loaded. The inputs stay the reference's random
+ones. `--reference` may also name an older reference without `build` (a `Net` class and a
+`case_navigation()` returning the update): its `Net` and `torch.optim.Adam` are then wrapped only
+to find the networks and optimizers the case builds. Each thread count is timed with subnormals
+kept (torch's default) and flushed (`torch.set_flush_denormal(True)`); lines are the reference's
+format, with flush_denormal=0/1 after the time (scripts/bench-vs-torch.sh takes each case's best).
 """
-import argparse, importlib.util, json, os, struct, sys
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import struct
+import sys
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
 
 import torch
+from torch import Tensor, nn
 
 CASE = "navigation_1500x3_h128"
 
 
-def checkpoint_file(target):
+Update = Callable[[], object]
+# What the timing needs of a built case: its update, the actor, the critic and their optimizers.
+Built = tuple[Update, nn.Module, nn.Module, torch.optim.Optimizer, torch.optim.Optimizer]
+
+
+def checkpoint_file(target: str) -> str:
+    """The checkpoint file itself, or a run directory's latest `checkpoints/iter-*.safetensors`."""
     if os.path.isdir(target):
         d = os.path.join(target, "checkpoints")
         if not os.path.isdir(d):
@@ -31,14 +50,14 @@ def checkpoint_file(target):
     return target
 
 
-def read_safetensors(path):
+def read_safetensors(path: str) -> tuple[dict[str, Tensor], dict[str, Any]]:
     """The F32 tensors and the `macrpo` metadata of a safetensors file (the format is a
     little-endian u64 header length, a JSON header, then the raw data)."""
     with open(path, "rb") as f:
         n = struct.unpack("<Q", f.read(8))[0]
         header = json.loads(f.read(n))
         data = f.read()
-    meta = json.loads(header.pop("__metadata__")["macrpo"])
+    meta: dict[str, Any] = json.loads(header.pop("__metadata__")["macrpo"])
     tensors = {}
     for name, t in header.items():
         if t["dtype"] != "F32":
@@ -48,7 +67,8 @@ def read_safetensors(path):
     return tensors, meta
 
 
-def load(net, opt, tensors, prefix, step):
+def load(net: nn.Module, opt: torch.optim.Optimizer, tensors: dict[str, Tensor], prefix: str, step: int) -> None:
+    """Sets `net`'s weights and `opt`'s Adam state for them from the checkpoint's `prefix.*`."""
     missing = [f"{prefix}.{k}" for k, _ in net.named_parameters() if f"{prefix}.{k}" not in tensors]
     if missing:
         sys.exit(f"checkpoint lacks {', '.join(missing)}: not a navigation checkpoint of ours")
@@ -62,12 +82,57 @@ def load(net, opt, tensors, prefix, step):
         }
 
 
-def main():
+def import_reference(path: str) -> ModuleType:
+    """The reference script at `path`, imported as a module (its command line does not run)."""
+    spec = importlib.util.spec_from_file_location("torch_reference", path)
+    if spec is None or spec.loader is None:
+        sys.exit(f"{path}: cannot be imported as a Python module")
+    ref = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = ref  # its dataclasses look their module up while being built
+    spec.loader.exec_module(ref)
+    return ref
+
+
+def build_navigation(ref: Any) -> Built:
+    """The reference's navigation case (of the module `ref`), freshly built from its seed."""
+    if hasattr(ref, "build"):
+        case = ref.build(CASE)
+        return case.update, case.actor, case.critic, case.actor_optimizer, case.critic_optimizer
+    # An older reference: `case_navigation()` returns only the update, so the nets and optimizers
+    # it makes (actor first, then critic) are caught by wrapping their classes while it runs.
+    nets: list[nn.Module] = []
+    opts: list[torch.optim.Optimizer] = []
+    net_class, adam_class = ref.Net, torch.optim.Adam
+
+    class Net(net_class):  # type: ignore[misc, valid-type]
+        def __init__(self, *a: Any, **k: Any) -> None:
+            super().__init__(*a, **k)
+            nets.append(self)
+
+    class Adam(adam_class):  # type: ignore[misc, valid-type]
+        def __init__(self, *a: Any, **k: Any) -> None:
+            super().__init__(*a, **k)
+            opts.append(self)
+
+    ref.Net = Net
+    torch.optim.Adam = Adam  # type: ignore[misc]
+    try:
+        torch.manual_seed(0)
+        update = ref.case_navigation()
+    finally:
+        ref.Net = net_class
+        torch.optim.Adam = adam_class  # type: ignore[misc]
+    (actor, critic), (oa, oc) = nets, opts
+    return update, actor, critic, oa, oc
+
+
+def main() -> None:
+    """Command line: one timing line per thread count and subnormal setting."""
     here = os.path.dirname(os.path.abspath(__file__))
     p = argparse.ArgumentParser()
     p.add_argument("checkpoint")
     p.add_argument("--threads", default="1,2")
-    p.add_argument("--reference", default=os.path.join(here, "..", "..", "shared", "bench", "torch_reference.py"))
+    p.add_argument("--reference", default=os.path.join(here, "torch_reference.py"))
     args = p.parse_args()
     path = checkpoint_file(args.checkpoint)
     if not os.path.isfile(path):
@@ -82,35 +147,15 @@ def main():
     else:
         sys.exit(f"{path}: {len(groups)} actor groups; the reference's navigation case has one actor")
 
-    spec = importlib.util.spec_from_file_location("torch_reference", args.reference)
-    ref = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ref)
-    nets, opts = [], []
-
-    class Net(ref.Net):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            nets.append(self)
-
-    class Adam(torch.optim.Adam):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            opts.append(self)
-
-    ref.Net = Net
-    torch.optim.Adam = Adam
+    ref = import_reference(args.reference)
     for th in [int(s) for s in args.threads.split(",")]:
         torch.set_num_threads(th)
         for flush in (False, True):
             torch.set_flush_denormal(flush)
-            torch.manual_seed(0)
-            nets.clear()
-            opts.clear()
-            step = ref.case_navigation()
-            (actor, critic), (oa, oc) = nets, opts
+            update, actor, critic, oa, oc = build_navigation(ref)
             load(actor, oa, tensors, actor_prefix, actor_step)
             load(critic, oc, tensors, "critic", meta["critic_adam_step"])
-            ms = ref.median_ms(step)
+            ms = ref.median_ms(update)
             print(
                 f"torch {torch.__version__} {CASE} threads={th} median_ms={ms:.2f} flush_denormal={int(flush)} "
                 f"from={path} iteration={meta['iteration']}",

@@ -1,5 +1,5 @@
 //! The learner's side of the PyTorch comparison: the three cases of
-//! `shared/bench/torch_reference.py` with the same shapes, losses, clipping and optimizers, as
+//! `scripts/torch_reference.py` (the project's PyTorch reference) with the same shapes, losses, clipping and optimizers, as
 //! one PPO minibatch update on a synthetic rollout. Used by `macrpo bench --torch-cases` and the
 //! criterion benches; nothing here asserts a time.
 
