@@ -4,7 +4,7 @@
 # iterations, and prints the wall-clock time against the iterations' own compute (the sum of
 # metrics.csv's rollout_s, advantage_s, update_s and eval_s). The difference is the checkpoint,
 # its read-back, the synced CSV rows, metrics.mcap and the best checkpoint: what grows with a
-# run of many short iterations (issue 19; BENCHMARKS.md, "Run bookkeeping"). A benchmark, not a
+# run of many short iterations (BENCHMARKS.md, "Run bookkeeping"). A benchmark, not a
 # test. The original run is not touched.
 #
 #   scripts/bench-bookkeeping.sh RUN_DIR [N]        # N iterations past the run's last (default 60)

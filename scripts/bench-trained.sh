@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Does the update keep its speed as the networks train? (The guard of issue 19: subnormal
-# floats once made a trained navigation update 2.5x slower than a fresh one.) Trains a scenario
-# from scratch in a temporary directory and prints the median update time of its first and last
-# 5 iterations, their ratio, and the subnormal census of its last checkpoint (counted with
-# subnormals kept, so it shows what flushing them saves). A benchmark, not a test: nothing
-# asserts a time.
+# Does the update keep its speed as the networks train? (Kept, the subnormal floats of trained
+# weights can make a navigation update 2.5x slower than a fresh one; the trainer flushes them
+# to zero.) Trains a scenario from scratch in a temporary directory and prints the median
+# update time of its first and last 5 iterations, their ratio, and the subnormal census of its
+# last checkpoint (counted with subnormals kept, so it shows what flushing them saves). A
+# benchmark, not a test: nothing asserts a time.
 #
 #   scripts/bench-trained.sh                                 # the quick scenario, 150 iterations (~1 min)
 #   ITERATIONS=60 scripts/bench-trained.sh scenarios/navigation-paper.toml   # the paper's sizes (~20 min)

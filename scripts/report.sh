@@ -7,7 +7,7 @@
 # the machine and the budget. The discussion (reports/<benchmark>/discussion.md) is written by
 # hand and kept; the script puts it into the README under the numbers.
 #
-#   scripts/report.sh navigation            # 60 minutes (the results issue's budget)
+#   scripts/report.sh navigation            # 60 minutes
 #   scripts/report.sh unprotected-left      # 90 minutes
 #   scripts/report.sh multiwalker           # 90 minutes (sets up .venv for PettingZoo)
 #   MINUTES=30 scripts/report.sh navigation # another budget
@@ -59,7 +59,7 @@ fi
 cp "$run/scenario.toml" "$out/scenario.toml"
 cp "$run/metrics.csv" "$out/metrics.csv"
 [[ -f $run/eval_metrics.csv ]] && cp "$run/eval_metrics.csv" "$out/eval_metrics.csv"
-# The same env metrics over the training episodes (runs from session 24 on).
+# The same env metrics over the training episodes, where the run has them.
 train_file=""
 if [[ -f $run/train_metrics.csv ]]; then
   cp "$run/train_metrics.csv" "$out/train_metrics.csv"

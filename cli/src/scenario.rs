@@ -561,7 +561,7 @@ pub fn upgrade_resolved(text: &str) -> String {
         }
     }
     // Resolved before agent groups and the N_t divisor existed: one shared actor and the fixed
-    // divisor, as the run was trained (a resolved scenario writes both out since).
+    // divisor, as the run was trained (a resolved scenario in today's form writes both out).
     if let Some(algo) = doc.get_mut("algorithm").and_then(|a| a.as_table_like_mut()) {
         if algo.get("groups").is_none() {
             let mut groups = toml_edit::InlineTable::new();

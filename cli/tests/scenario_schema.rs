@@ -4,7 +4,7 @@
 //!
 //! The validator is [`validate`] below, for the keywords the generated schema uses (any other
 //! keyword fails the tests, so it cannot pass a rule it does not check). The `jsonschema` crate
-//! was left out: it takes minutes to build and turns on a serde_json feature, so that test
+//! is not used: it takes minutes to build and turns on a serde_json feature, so that test
 //! builds would no longer share candle and the rest with `cargo build`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 

@@ -3,8 +3,8 @@
 //! The recurrent part is the [`Lstm`] module alone (one gate matmul pair per step, PyTorch's
 //! layout and gate order i, f, g, o, PyTorch's parameter names), so a fused kernel can replace
 //! it without touching the rest. Inputs of a training window arrive as one *untracked* tensor
-//! per step: slicing a tracked tensor per step makes candle's backward grow with T^2
-//! (`shared/spec/candle.md`, trap 1).
+//! per step: candle's backward of `narrow` pads zeros out to the full tensor, so slicing a
+//! tracked tensor at every step makes the backward grow with T^2.
 
 use crate::Result;
 use candle_core::{DType, Device, Tensor, Var};

@@ -28,7 +28,7 @@ to be rebuilt or re-indexed at every switch; setting the state each time it chan
 (SUMO shows precisely the string we set until we set another) and costs one call per change.
 With control = "fixed-time" nothing is set: the network's own programs run.
 
-Choices where the spec is silent (each also said where it is made):
+Choices the adapter makes where SUMO leaves the behaviour open (each also said where it is made):
 - A switch in which no link loses its green (protected left -> through with permissive left)
   needs nothing cleared: the target green starts at once, with no yellow or all-red.
 - Yellow keeps links that are green in both phases green; so does the all-red (the other
@@ -94,8 +94,9 @@ EMERGENCY_MARGIN = 1e-3
 
 # Per-step vehicle data: (speed m/s, lane id) read with two getters per vehicle. Measured on the
 # 2x2 grid (~60 vehicles live): per-vehicle getters cost ~25 % of a bare SUMO step, libsumo
-# subscriptions of the same variables ~70 % (shared/spec/simulators.md's table agrees: they are
-# the slower path in libsumo). Acceleration is the speed change over the step (SUMO defines
+# subscriptions of the same variables ~70 % (on a 1-junction grid with ~42 vehicles live too:
+# 9.6k steps/s bare, 6.7k with getters, 5.2k with subscriptions; in libsumo subscriptions are
+# the slower path). Acceleration is the speed change over the step (SUMO defines
 # it so), which saves a third getter.
 _SPEED, _LANE = 0, 1
 

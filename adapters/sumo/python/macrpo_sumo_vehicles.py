@@ -52,7 +52,7 @@ Actions, each for one action interval (a multiple of the step length):
 - `control = "sumo"` (the `sumo-driver` baseline): the picked vehicles are agents as usual
   (observed, rewarded, measured) but SUMO's own driver model drives them; actions are ignored.
 
-Choices where the issue is silent:
+Choices the adapter makes where SUMO leaves the behaviour open:
 - A collision is the learner's when it is the collider or the victim (SUMO's getCollisions);
   both vehicles' lives end, whatever `simulation.collision_action` then does to the vehicles.
 - SUMO's junction check (`--collision.check-junctions`) misses some crossings: two vehicles

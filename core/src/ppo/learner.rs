@@ -50,7 +50,8 @@ fn forward(net: &Net, kernels: Kernels, batch: &Batch, slot: &CacheSlot) -> Resu
     }
     let dev = net.device();
     let x = Tensor::from_slice(&batch.x, (b, l, batch.width), dev)?.to_dtype(net.dtype())?;
-    // Untracked inputs may be sliced per step (`shared/spec/candle.md`, trap 1).
+    // Untracked inputs may be sliced per step: only a tracked tensor's `narrow` costs the
+    // backward a zero-padded copy of the full tensor per slice.
     let inputs = (0..l).map(|t| Ok(x.narrow(1, t, 1)?.squeeze(1)?)).collect::<Result<Vec<_>>>()?;
     let h = net.hidden();
     let state = LstmState {

@@ -40,7 +40,8 @@ pub struct LeftTurnRewards {
 }
 
 impl Default for LeftTurnRewards {
-    /// The weights of `shared/spec/environments.md` section 3.
+    /// The weights of the original code's env (DeepDrive-Zero's `intersection_2_agents` as
+    /// the MACRPO authors' code, kargarisaac/macrpo, sets it up).
     fn default() -> Self {
         LeftTurnRewards {
             progress: 0.5,

@@ -1,5 +1,6 @@
 //! The paper's first benchmark, an unprotected left turn at an intersection (DeepDrive-Zero's
-//! `intersection_2_agents`), ported natively from `shared/spec/environments.md` section 3.
+//! `intersection_2_agents`, MACRPO paper section 5.1), ported natively from
+//! deepdrive/deepdrive-zero's physics, map, observation and reward.
 //!
 //! Car 0 comes from the south and turns left across the path of car 1, which comes from the
 //! north and drives straight south. Both cars act **simultaneously** every 0.1 s (the original

@@ -1,5 +1,6 @@
 //! The paper's cooperative navigation (a variant of the multi-agent particle env's
-//! `simple_spread`), exactly as `shared/spec/environments.md` section 1 describes it.
+//! `simple_spread`): the env of the MACRPO paper, section 5.1, with the constants (agent
+//! radius, world, 25 steps) of the authors' code (kargarisaac/macrpo).
 //!
 //! N agents and N landmarks; agent i owns landmark i. Reward of agent i per step:
 //! `-|p_i - l_i| - #{a : |p_a - p_i| < 2r}`, where the count includes agent i itself unless
@@ -715,7 +716,7 @@ mod tests {
     /// The env's own planner (`control = "planner"`, depth 3: each agent looks 3 steps ahead
     /// over its own force, damping and dt, blind to the others) scores about -95.6 over many
     /// episodes: the paper's -95.8 for MACRPO is the level of such a controller, and the greedy
-    /// one is about 2 below it. Measured (2026-12-17): these 100 episodes (seeds 0-99) -94.8,
+    /// one is about 2 below it. Measured: these 100 episodes (seeds 0-99) -94.8,
     /// greedy -97.0; seeds 0-299 -95.6 at depths 3, 5 and 6 alike. Which 100 episodes are
     /// played moves the mean by about 1 (`macrpo eval RUN --baseline planner` scores it on a
     /// run's own evaluation episodes). The planner's actions replace the ones given, which
