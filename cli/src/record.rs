@@ -401,7 +401,7 @@ impl<W: Write + Seek> Scribe<'_, W> {
 }
 
 /// Topics of `metrics.mcap`: (topic, CSV column).
-pub const METRIC_TOPICS: [(&str, &str); 12] = [
+pub const METRIC_TOPICS: [(&str, &str); 13] = [
     ("/train/score", "train_score"),
     ("/train/loss/actor", "actor_loss"),
     ("/train/loss/critic", "critic_loss"),
@@ -410,6 +410,7 @@ pub const METRIC_TOPICS: [(&str, &str); 12] = [
     ("/train/clip_fraction", "clip_fraction"),
     ("/train/grad_norm/actor", "actor_grad_norm"),
     ("/train/grad_norm/critic", "critic_grad_norm"),
+    ("/train/explained_variance", "explained_variance"),
     ("/train/lr/actor", "actor_lr"),
     ("/train/lr/critic", "critic_lr"),
     ("/time/rollout_s", "rollout_s"),

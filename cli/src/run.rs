@@ -21,7 +21,7 @@ use std::sync::atomic::AtomicBool;
 
 /// Columns of `metrics.csv`. The `*_s` columns are wall-clock times; every other column is a
 /// deterministic function of the scenario, the seed and the thread counts.
-pub const METRIC_COLUMNS: [&str; 24] = [
+pub const METRIC_COLUMNS: [&str; 25] = [
     "iteration",
     "env_steps",
     "eval_episodes",
@@ -46,6 +46,7 @@ pub const METRIC_COLUMNS: [&str; 24] = [
     "stage",
     "discarded_episodes",
     "skipped_steps",
+    "explained_variance",
 ];
 
 /// How often training rewrites `metrics.mcap` (wall clock; and always when it stops). Each
@@ -484,13 +485,18 @@ fn damage(found: &str, want: &str, k: usize) -> Option<String> {
 }
 
 /// Checks a record file of a run resumed from a checkpoint that kept no copy of it (written
-/// by a version before records): the header, and for `metrics.csv` one row per iteration
-/// `1..=iteration` in order.
+/// by a version before records): the header, a last line that is not cut short, and for
+/// `metrics.csv` one row per iteration `1..=iteration` in order.
 fn check_legacy_record(name: &str, text: &str, header: &[&str], iteration: usize) -> std::result::Result<(), String> {
     let mut lines = text.lines();
     let first = lines.next().unwrap_or("");
     if !first.starts_with("iteration,") {
         return Err(if text.is_empty() { "it is empty".into() } else { format!("its header `{first}` is missing") });
+    }
+    // Every row a writer finished ends its line: a last line without one was cut short, even
+    // where what is left of it still has every field (a number cut in its digits).
+    if !text.ends_with('\n') {
+        return Err(format!("its last line `{}` is cut short", text.lines().last().unwrap_or("")));
     }
     if name == METRICS_FILE {
         let columns: Vec<&str> = first.split(',').collect();
@@ -669,6 +675,7 @@ fn metric_values(r: &IterationReport, stage: usize) -> Vec<(&'static str, f64)> 
         stage as f64,
         r.discarded_episodes as f64,
         r.update.skipped_steps() as f64,
+        r.explained_variance,
     ];
     METRIC_COLUMNS.into_iter().zip(values).collect()
 }

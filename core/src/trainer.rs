@@ -254,6 +254,12 @@ pub struct IterationReport {
     /// iteration starts new episodes, so their steps after `run.steps_per_iteration` are
     /// never trained on. Always 0 with `run.carry_episodes`.
     pub outlasting_episodes: usize,
+    /// The critic's explained variance on this iteration's rollout, before the update
+    /// ([`crate::ppo::explained_variance`] of its values and returns over the agents' active
+    /// steps): 1 when the values predict the returns, 0 or below when they predict no better
+    /// than their mean; NaN when the returns do not vary.
+    #[serde(default)]
+    pub explained_variance: f64,
     /// Update statistics.
     pub update: UpdateStats,
     /// Evaluation, when one ran.
@@ -408,6 +414,7 @@ impl Trainer {
         rollout::evaluate_critic_and_advantages(&mut r, &self.learner.critic, &self.learner.layout, cfg)?;
         rollout::ensure_trainable(&r)?;
         report.advantage_s = t1.elapsed().as_secs_f64();
+        report.explained_variance = crate::ppo::explained_variance(&r.values, &r.returns, &r.active);
         let t2 = Instant::now();
         match self.learner.update(&r, cfg, &mut self.rng, self.iteration, stop)? {
             Some(stats) => report.update = stats,

@@ -33,8 +33,8 @@ fn check(variant: Variant, seq_len: usize) {
     rollout::evaluate_critic_and_advantages(&mut r, &learner.critic, &learner.layout, &cfg).unwrap();
     let all: Vec<usize> = (0..r.actor[0].windows.len()).collect();
     let (_, stats) = learner.actor_loss(&r, 0, &all, &cfg).unwrap();
-    assert!(stats[2].abs() < 1e-5, "approx kl before any update: {}", stats[2]);
-    assert_eq!(stats[3], 0.0, "clip fraction before any update");
+    assert!(stats.approx_kl.abs() < 1e-5, "approx kl before any update: {}", stats.approx_kl);
+    assert_eq!(stats.clip_fraction, 0.0, "clip fraction before any update");
     // Critic: with targets = values the loss is 0 when windows reproduce the rollout's values.
     let mut r2 = r.clone();
     r2.returns = r2.values.clone();
@@ -110,8 +110,8 @@ fn training_forward_reproduces_the_rollout_with_groups_and_joins() {
     for g in 0..2 {
         let all: Vec<usize> = (0..r.actor[g].windows.len()).collect();
         let (_, stats) = learner.actor_loss(&r, g, &all, &cfg).unwrap();
-        assert!(stats[2].abs() < 1e-5, "group {g}: approx kl before any update: {}", stats[2]);
-        assert_eq!(stats[3], 0.0, "group {g}: clip fraction before any update");
+        assert!(stats.approx_kl.abs() < 1e-5, "group {g}: approx kl before any update: {}", stats.approx_kl);
+        assert_eq!(stats.clip_fraction, 0.0, "group {g}: clip fraction before any update");
     }
     let mut r2 = r.clone();
     r2.returns = r2.values.clone();

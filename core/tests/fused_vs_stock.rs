@@ -167,7 +167,11 @@ fn learner_gradients_fused_equal_stock_on_the_reference_cases() {
         let s = stock.minibatch_gradients(&r, &[&ids], &ids, &cfg_s).unwrap();
         let (fa, fc, fs, fv) = (f.actor[0].clone().unwrap(), f.critic, f.actor_stats, f.critic_loss);
         let (sa, sc, ss, sv) = (s.actor[0].clone().unwrap(), s.critic, s.actor_stats, s.critic_loss);
-        assert!((fs[0] - ss[0]).abs() <= 1e-5 * ss[0].abs().max(1.0), "{}: actor loss {fs:?} vs {ss:?}", case.name);
+        assert!(
+            (fs.loss - ss.loss).abs() <= 1e-5 * ss.loss.abs().max(1.0),
+            "{}: actor loss {fs:?} vs {ss:?}",
+            case.name
+        );
         assert!((fv - sv).abs() <= 1e-5 * sv.abs().max(1.0), "{}: critic loss {fv} vs {sv}", case.name);
         let names: Vec<String> =
             fused.actors[0].opt.params().iter().chain(fused.critic_opt.params()).map(|p| p.name.clone()).collect();
@@ -271,8 +275,11 @@ fn two_groups_with_masks_fused_equal_stock() {
     let c_ids: Vec<usize> = (0..r.critic_windows.len()).collect();
     let f = fused.minibatch_gradients(&r, &a_ids, &c_ids, &cfg).unwrap();
     let s = stock.minibatch_gradients(&r, &a_ids, &c_ids, &cfg_s).unwrap();
-    for (k, (x, y)) in f.actor_stats.iter().zip(&s.actor_stats).enumerate() {
-        assert!((x - y).abs() <= 1e-5 * y.abs().max(1.0), "actor stat {k}: {x} vs {y}");
+    let named = |st: &macrpo_core::ppo::ActorStats| {
+        [("loss", st.loss), ("entropy", st.entropy), ("approx_kl", st.approx_kl), ("clip_fraction", st.clip_fraction)]
+    };
+    for ((k, x), (_, y)) in named(&f.actor_stats).into_iter().zip(named(&s.actor_stats)) {
+        assert!((x - y).abs() <= 1e-5 * y.abs().max(1.0), "actor {k}: {x} vs {y}");
     }
     assert!((f.critic_loss - s.critic_loss).abs() <= 1e-5 * s.critic_loss.abs().max(1.0));
     let mut compared = 0;

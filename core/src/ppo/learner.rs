@@ -3,6 +3,7 @@
 //! epochs over the rollout's windows.
 
 use super::batching::{ActorInputs, Batch, CriticInputs, actor_inputs, critic_inputs, part};
+use super::diagnostics::ActorStats;
 use super::losses::{eq7_actor_loss, eq8_critic_loss, kl_and_clip_fraction};
 use super::optimizer::{Adam, Grad, clip_coefficient, global_norm_of, gradients};
 use crate::config::{AlgorithmConfig, Kernels};
@@ -69,9 +70,9 @@ pub struct MinibatchGradients {
     pub actor: Vec<Option<Vec<Tensor>>>,
     /// Critic parameters, in the critic optimizer's order.
     pub critic: Vec<Tensor>,
-    /// `[loss, entropy, approx KL, clip fraction]` of the actors (with several groups, their
-    /// means weighted by the groups' steps in the minibatch).
-    pub actor_stats: [f64; 4],
+    /// The actors' diagnostics (with several groups, their means weighted by the groups' steps
+    /// in the minibatch).
+    pub actor_stats: ActorStats,
     /// The critic loss (eq. 8).
     pub critic_loss: f64,
 }
@@ -169,9 +170,8 @@ impl Actor {
         Ok(())
     }
 
-    /// The actor loss (eq. 7) of the actor's outputs `out` on `inputs`, and its diagnostics
-    /// `[loss, entropy, approx KL, clip fraction]`.
-    fn objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, [f64; 4])> {
+    /// The actor loss (eq. 7) of the actor's outputs `out` on `inputs`, and its diagnostics.
+    fn objective(&self, inputs: &ActorInputs, out: &Tensor, cfg: &AlgorithmConfig) -> Result<(Tensor, ActorStats)> {
         let dev = self.net.device();
         let dt = self.net.dtype();
         let n = inputs.old.len();
@@ -194,38 +194,22 @@ impl Actor {
         // Diagnostics on the host.
         let lp: Vec<f32> = logp.to_dtype(DType::F32)?.to_vec1()?;
         let (kl, clipped) = kl_and_clip_fraction(&inputs.batch.mask, &lp, &inputs.old, cfg.clip);
-        let stats = [
-            loss.to_dtype(DType::F64)?.to_scalar::<f64>()?,
-            entropy.to_dtype(DType::F64)?.to_scalar::<f64>()?,
-            kl,
-            clipped,
-        ];
+        let stats = ActorStats {
+            loss: loss.to_dtype(DType::F64)?.to_scalar::<f64>()?,
+            entropy: entropy.to_dtype(DType::F64)?.to_scalar::<f64>()?,
+            approx_kl: kl,
+            clip_fraction: clipped,
+        };
         Ok((loss, stats))
     }
 }
 
 /// One group's gradients, diagnostics and steps in a minibatch.
-type GroupGradients = (Vec<Tensor>, [f64; 4], f64);
+type GroupGradients = (Vec<Tensor>, ActorStats, f64);
 
 /// Steps of a batch (its mask's sum), the weight of its group's diagnostics.
 fn steps_of(inputs: &ActorInputs) -> f64 {
     inputs.batch.mask.iter().map(|m| *m as f64).sum()
-}
-
-/// The groups' diagnostics `(stats, steps)` as one: with one group its own, else the means
-/// weighted by steps.
-fn combined_stats(parts: &[([f64; 4], f64)]) -> [f64; 4] {
-    if let [(one, _)] = parts {
-        return *one;
-    }
-    let total: f64 = parts.iter().map(|(_, w)| w).sum::<f64>().max(1.0);
-    let mut out = [0.0; 4];
-    for (st, w) in parts {
-        for (o, v) in out.iter_mut().zip(st) {
-            *o += v * w / total;
-        }
-    }
-    out
 }
 
 /// A fused minibatch's results before the optimizer steps: the nets' caches, holding their
@@ -237,7 +221,7 @@ struct FusedStep {
     a_caches: Vec<Option<WindowCache>>,
     c_cache: WindowCache,
     a_extra: Vec<Vec<Vec<f32>>>,
-    actor_stats: [f64; 4],
+    actor_stats: ActorStats,
     critic_loss: f64,
 }
 
@@ -414,14 +398,14 @@ impl Learner {
     }
 
     /// Group `g`'s actor loss on its actor windows `windows` (building the batch from the
-    /// rollout) and its diagnostics `[loss, entropy, approx KL, clip fraction]`.
+    /// rollout) and its diagnostics.
     pub fn actor_loss(
         &self,
         r: &Rollout,
         g: usize,
         windows: &[usize],
         cfg: &AlgorithmConfig,
-    ) -> Result<(Tensor, [f64; 4])> {
+    ) -> Result<(Tensor, ActorStats)> {
         let a = &self.actors[g];
         let inputs = actor_inputs(r, g, windows, cfg);
         let out = forward(&a.net, self.kernels, &inputs.batch, &a.cache)?;
@@ -514,8 +498,8 @@ impl Learner {
             },
         );
         let (actors, (critic, critic_loss)) = (actors?, critic?);
-        let parts: Vec<([f64; 4], f64)> = actors.iter().flatten().map(|(_, st, w)| (*st, *w)).collect();
-        let actor_stats = combined_stats(&parts);
+        let parts: Vec<(ActorStats, f64)> = actors.iter().flatten().map(|(_, st, w)| (*st, *w)).collect();
+        let actor_stats = ActorStats::combined(&parts);
         let actor = actors.into_iter().map(|a| a.map(|(g, _, _)| g)).collect();
         Ok(MinibatchGradients { actor, critic, actor_stats, critic_loss })
     }
@@ -604,7 +588,8 @@ impl Learner {
         for (&g, actor) in present.iter().zip(&objectives) {
             let inp = a_in[g].as_ref().ok_or_else(|| CoreError::Kernel("a group lost its inputs".into()))?;
             let (kl, clipped) = kl_and_clip_fraction(&inp.batch.mask, &actor.log_probs, &inp.old, cfg.clip);
-            parts.push(([actor.loss, actor.entropy, kl, clipped], steps_of(inp)));
+            let stats = ActorStats { loss: actor.loss, entropy: actor.entropy, approx_kl: kl, clip_fraction: clipped };
+            parts.push((stats, steps_of(inp)));
             // The actor optimizer's parameters after the net's: the log-std of a Gaussian head.
             let a = &self.actors[g];
             let extra = a.opt.params().len() - a.net.params().len();
@@ -629,7 +614,7 @@ impl Learner {
             }
             HostNet::backward_all(&mut passes, &d_outs)?;
         }
-        Ok(FusedStep { a_caches, c_cache, a_extra, actor_stats: combined_stats(&parts), critic_loss })
+        Ok(FusedStep { a_caches, c_cache, a_extra, actor_stats: ActorStats::combined(&parts), critic_loss })
     }
 
     /// A fused step's gradients as tensors, in the optimizers' orders.
@@ -713,7 +698,7 @@ impl Learner {
             let fused = self.fused_step(r, a_ids, c_ids, cfg, &a_nets, &c_net)?;
             let ga = (0..self.actors.len()).map(|g| fused.actor_grads(g)).collect::<Result<Vec<_>>>()?;
             let gc = fused.critic_grads()?;
-            let (a_loss, c_loss) = (fused.actor_stats[0], fused.critic_loss);
+            let (a_loss, c_loss) = (fused.actor_stats.loss, fused.critic_loss);
             let (actors, critic_opt) = (&mut self.actors, &mut self.critic_opt);
             let norms = rayon::join(
                 || -> Result<Vec<(f64, bool)>> {
@@ -752,7 +737,7 @@ impl Learner {
                     let mut norms = Vec::new();
                     for (a, g) in actors.iter_mut().zip(&ga) {
                         if let Some(g) = g {
-                            norms.push(step(&mut a.opt, g, &mut [], actor_stats[0])?);
+                            norms.push(step(&mut a.opt, g, &mut [], actor_stats.loss)?);
                             a.project_log_std(cfg.max_log_std)?;
                         }
                     }
@@ -770,10 +755,10 @@ impl Learner {
             s.skipped_actor_batches += 1;
         } else {
             s.actor_grad_norm += actor_norms.iter().map(|(n, _)| n).sum::<f64>() / actor_norms.len().max(1) as f64;
-            s.actor_loss += st[0];
-            s.entropy += st[1];
-            s.approx_kl += st[2];
-            s.clip_fraction += st[3];
+            s.actor_loss += st.loss;
+            s.entropy += st.entropy;
+            s.approx_kl += st.approx_kl;
+            s.clip_fraction += st.clip_fraction;
         }
         if critic_applied {
             s.critic_grad_norm += critic_norm;
