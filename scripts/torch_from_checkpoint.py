@@ -7,9 +7,7 @@ ours (a run of scenarios/navigation.toml: one actor group, hidden 128, observati
 The reference script is imported, not copied: its `build` gives the case's actor, critic and their
 Adam optimizers, whose weights (same PyTorch names as ours: fc, lstm.*_l0, out), Adam moments
 (exp_avg, exp_avg_sq) and step counts are then loaded. The inputs stay the reference's random
-ones. `--reference` may also name an older reference without `build` (a `Net` class and a
-`case_navigation()` returning the update): its `Net` and `torch.optim.Adam` are then wrapped only
-to find the networks and optimizers the case builds. Each thread count is timed with subnormals
+ones. Each thread count is timed with subnormals
 kept (torch's default) and flushed (`torch.set_flush_denormal(True)`); lines are the reference's
 format, with flush_denormal=0/1 after the time (scripts/bench-vs-torch.sh takes each case's best).
 """
@@ -95,35 +93,8 @@ def import_reference(path: str) -> ModuleType:
 
 def build_navigation(ref: Any) -> Built:
     """The reference's navigation case (of the module `ref`), freshly built from its seed."""
-    if hasattr(ref, "build"):
-        case = ref.build(CASE)
-        return case.update, case.actor, case.critic, case.actor_optimizer, case.critic_optimizer
-    # An older reference: `case_navigation()` returns only the update, so the nets and optimizers
-    # it makes (actor first, then critic) are caught by wrapping their classes while it runs.
-    nets: list[nn.Module] = []
-    opts: list[torch.optim.Optimizer] = []
-    net_class, adam_class = ref.Net, torch.optim.Adam
-
-    class Net(net_class):  # type: ignore[misc, valid-type]
-        def __init__(self, *a: Any, **k: Any) -> None:
-            super().__init__(*a, **k)
-            nets.append(self)
-
-    class Adam(adam_class):  # type: ignore[misc, valid-type]
-        def __init__(self, *a: Any, **k: Any) -> None:
-            super().__init__(*a, **k)
-            opts.append(self)
-
-    ref.Net = Net
-    torch.optim.Adam = Adam  # type: ignore[misc]
-    try:
-        torch.manual_seed(0)
-        update = ref.case_navigation()
-    finally:
-        ref.Net = net_class
-        torch.optim.Adam = adam_class  # type: ignore[misc]
-    (actor, critic), (oa, oc) = nets, opts
-    return update, actor, critic, oa, oc
+    case = ref.build(CASE)
+    return case.update, case.actor, case.critic, case.actor_optimizer, case.critic_optimizer
 
 
 def main() -> None:
