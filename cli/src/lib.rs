@@ -6,6 +6,7 @@ pub mod ablate;
 pub mod bench;
 pub mod doctor;
 pub mod envs;
+pub mod logging;
 pub mod plot;
 pub mod record;
 pub mod run;

@@ -230,6 +230,10 @@ fn main() {
     // Before any thread starts (threads made later start with this thread's float flags, and
     // every pool's start handler sets them again): see `macrpo_core::float_mode`.
     macrpo_core::float_mode::flush_subnormals();
+    if let Err(e) = macrpo::logging::init() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => std::process::exit(code),

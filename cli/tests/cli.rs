@@ -584,3 +584,13 @@ fn macrpo_isa_forces_each_instruction_set_the_cpu_runs_and_refuses_others() {
         assert!(!run.exists(), "MACRPO_ISA={isa} wrote {}", run.display());
     }
 }
+
+#[test]
+fn rust_log_that_names_no_level_is_refused() {
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_macrpo")).env("RUST_LOG", "loud").args(["doctor", "--isas"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("RUST_LOG=\"loud\" is no log level"), "{err}");
+    assert!(out.stdout.is_empty(), "ran anyway: {}", String::from_utf8_lossy(&out.stdout));
+}

@@ -636,7 +636,7 @@ impl VecEnv {
                     if policy == NonFinitePolicy::Stop {
                         return Err(fault);
                     }
-                    eprintln!("warning: {fault}; the episode is discarded");
+                    log::warn!("{fault}; the episode is discarded");
                     slot.last.agents.iter_mut().for_each(|a| *a = AgentStep::default());
                     slot.last.aborted = true;
                 }
@@ -690,7 +690,7 @@ fn checked_reset(
         match non_finite(spec, index, 0, out) {
             None => return Ok(()),
             Some(fault) if policy == NonFinitePolicy::Stop || attempt == TRIES => return Err(fault),
-            Some(fault) => eprintln!("warning: {fault}; resetting again"),
+            Some(fault) => log::warn!("{fault}; resetting again"),
         }
     }
     Ok(())

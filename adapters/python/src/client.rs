@@ -403,8 +403,8 @@ impl Worker {
                 self.index, self.restarts, self.table, self.max_restarts
             )));
         }
-        eprintln!(
-            "warning: env worker {} {how}; restarting it (restart {} of at most {}), its {} envs' episodes are discarded",
+        log::warn!(
+            "env worker {} {how}; restarting it (restart {} of at most {}), its {} envs' episodes are discarded",
             self.index,
             self.restarts,
             self.max_restarts,
@@ -833,7 +833,7 @@ impl MultiAgentEnv for PythonEnv {
             Err(Failure::Died(how)) => format!("the worker {how}"),
         };
         // scene() cannot fail by its signature: say why once here, the recorder then stops.
-        eprintln!("warning: {}: no scene: {problem}", self.label(&w));
+        log::warn!("{}: no scene: {problem}", self.label(&w));
         None
     }
 }
