@@ -30,12 +30,12 @@ esac
 episodes=${EPISODES:-100}
 out=reports/$bench
 mkdir -p "$out"
-if grep -qE '^kind *= *"(pettingzoo|sumo|highway)"' "$scenario"; then
+cargo build --release --locked -q -p macrpo
+macrpo=target/release/macrpo
+if "$macrpo" scenario needs "$scenario" 2>/dev/null | grep -qx env-worker; then
   scripts/setup-python.sh
   cargo build --release --locked -q -p macrpo-env-worker
 fi
-cargo build --release --locked -q -p macrpo
-macrpo=target/release/macrpo
 
 run=${RUN:-}
 if [[ -z $run ]]; then

@@ -27,6 +27,8 @@ pub struct Kind {
     pub kind: &'static str,
     /// The table under `[env]`.
     pub table: &'static str,
+    /// Its envs run in env worker processes ([`EnvKind::ENV_WORKERS`]).
+    pub env_workers: bool,
     parse: fn(&str) -> Result<Box<dyn EnvConfig>, toml::de::Error>,
     default: fn() -> Box<dyn EnvConfig>,
     schema: fn(&mut SchemaGenerator) -> Schema,
@@ -35,7 +37,14 @@ pub struct Kind {
 impl Kind {
     /// The registration of kind `K`.
     pub const fn of<K: EnvKind>() -> Kind {
-        Kind { kind: K::KIND, table: K::TABLE, parse: parse_as::<K>, default: default_of::<K>, schema: schema_of::<K> }
+        Kind {
+            kind: K::KIND,
+            table: K::TABLE,
+            env_workers: K::ENV_WORKERS,
+            parse: parse_as::<K>,
+            default: default_of::<K>,
+            schema: schema_of::<K>,
+        }
     }
 
     /// The kind named `name`, if one is registered.

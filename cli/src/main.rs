@@ -214,6 +214,13 @@ enum ScenarioAction {
         #[arg(long)]
         print: bool,
     },
+    /// Print what running the scenario needs besides the `macrpo` binary, one a line:
+    /// `env-worker` (the Python venv of scripts/setup-python.sh and the env worker binary) for
+    /// the simulators hosted by Python; nothing for the native envs. The scripts ask this.
+    Needs {
+        /// The scenario file.
+        file: PathBuf,
+    },
     /// Print the JSON Schema of scenario files (for editors: a `#:schema ./scenario.schema.json`
     /// first line lets TOML language servers such as Taplo complete and check a file).
     Schema {
@@ -328,6 +335,13 @@ fn dispatch(cli: Cli) -> Result<i32> {
             }
             if print {
                 macrpo::out!("{}", s.to_toml());
+            }
+            Ok(0)
+        }
+        Command::Scenario { action: ScenarioAction::Needs { file } } => {
+            let (s, _) = load_with(&file, &[])?;
+            if s.env.kind().env_workers {
+                macrpo::outln!("env-worker");
             }
             Ok(0)
         }

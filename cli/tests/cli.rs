@@ -594,3 +594,22 @@ fn rust_log_that_names_no_level_is_refused() {
     assert!(err.contains("RUST_LOG=\"loud\" is no log level"), "{err}");
     assert!(out.stdout.is_empty(), "ran anyway: {}", String::from_utf8_lossy(&out.stdout));
 }
+
+#[test]
+fn scenario_needs_names_the_env_worker_for_python_hosted_kinds_only() {
+    for (file, want) in [
+        ("navigation.toml", ""),
+        ("unprotected-left.toml", ""),
+        ("multiwalker.toml", "env-worker\n"),
+        ("sumo-grid2x2.toml", "env-worker\n"),
+        ("highway-intersection.toml", "env-worker\n"),
+    ] {
+        let out =
+            Command::new(env!("CARGO_BIN_EXE_macrpo")).args(["scenario", "needs", &scenario(file)]).output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{file}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(String::from_utf8_lossy(&out.stdout), want, "{file}");
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_macrpo")).args(["scenario", "needs", "no-such.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such.toml"));
+}

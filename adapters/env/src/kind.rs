@@ -84,6 +84,10 @@ pub trait EnvKind: 'static {
     const KIND: &'static str;
     /// The table under `[env]` holding the settings, e.g. `left_turn` for `[env.left_turn]`.
     const TABLE: &'static str;
+    /// Whether its envs run in env worker processes (simulators hosted by Python): a run then
+    /// needs the venv of `scripts/setup-python.sh` and the env worker binary
+    /// (`macrpo scenario needs` says so to the scripts). Native kinds keep the default.
+    const ENV_WORKERS: bool = false;
     /// The settings (`deny_unknown_fields`, a `Default`, units in the doc comments). Its JSON
     /// Schema (derived with `schemars`, the doc comments becoming descriptions) is the schema of
     /// the kind's table in `macrpo scenario schema`, so the derive must follow the serde

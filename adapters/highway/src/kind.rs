@@ -40,6 +40,7 @@ impl HighwayKind {
 impl EnvKind for HighwayKind {
     const KIND: &'static str = "highway";
     const TABLE: &'static str = "highway";
+    const ENV_WORKERS: bool = true;
     type Config = HighwayConfig;
 
     fn validate(config: &HighwayConfig) -> Result<(), FieldError> {

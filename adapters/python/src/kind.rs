@@ -22,6 +22,7 @@ pub fn worker_of(plan: EnvPlan, workers: usize, index: usize) -> usize {
 impl EnvKind for PettingZooKind {
     const KIND: &'static str = "pettingzoo";
     const TABLE: &'static str = "pettingzoo";
+    const ENV_WORKERS: bool = true;
     type Config = PettingZooConfig;
 
     fn validate(config: &PettingZooConfig) -> Result<(), FieldError> {

@@ -41,6 +41,7 @@ impl SumoKind {
 impl EnvKind for SumoKind {
     const KIND: &'static str = "sumo";
     const TABLE: &'static str = "sumo";
+    const ENV_WORKERS: bool = true;
     type Config = SumoConfig;
 
     fn validate(config: &SumoConfig) -> Result<(), FieldError> {
