@@ -17,6 +17,8 @@ use std::ffi::CString;
 use std::path::PathBuf;
 
 const WORKER_PY: &str = include_str!("worker.py");
+/// The contract every adapter implements and imports as `macrpo_adapter`.
+const ADAPTER_PY: &str = include_str!("macrpo_adapter.py");
 
 fn usage() -> ! {
     eprintln!("usage: macrpo-env-worker --venv DIR [--cpu N] [--doctor]   (started by the macrpo trainer)");
@@ -46,13 +48,16 @@ fn main() {
         std::process::exit(3);
     }
     let code = Python::attach(|py| -> PyResult<i32> {
-        let source = CString::new(WORKER_PY).map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
-        let module = PyModule::from_code(py, source.as_c_str(), c"macrpo_env_worker.py", c"macrpo_env_worker")?;
+        let code = |text: &str| CString::new(text).map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()));
+        let module =
+            PyModule::from_code(py, code(WORKER_PY)?.as_c_str(), c"macrpo_env_worker.py", c"macrpo_env_worker")?;
         if doctor {
             let report: String = module.getattr("doctor")?.call0()?.extract()?;
             println!("{report}");
             Ok(0)
         } else {
+            // Registered in sys.modules under its name, where `import macrpo_adapter` finds it.
+            PyModule::from_code(py, code(ADAPTER_PY)?.as_c_str(), c"macrpo_adapter.py", c"macrpo_adapter")?;
             module.getattr("main")?.call1((cpu,))?.extract()
         }
     });

@@ -2,14 +2,13 @@
 //! [`PythonEnv`] is one env hosted by a worker.
 
 use crate::config::PettingZooConfig;
-use crate::groups::group_of_name;
 use crate::locate;
 use crate::protocol::{
     self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
 };
+use crate::watchdog::Watchdog;
 use crate::{BridgeError, Result};
-use macrpo_env::{EnvSpec, MultiAgentEnv, Scene, Space, Transition};
-use serde::Deserialize;
+use macrpo_env::{EnvSpec, MultiAgentEnv, Scene, Transition};
 use std::io::{BufReader, BufWriter};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -58,185 +57,6 @@ struct Worker {
     create_timeout: Option<Duration>,
     /// The tag of the request in flight or last sent (what a watchdog kill interrupted).
     pending: u8,
-}
-
-/// A thread that kills a worker whose reply is overdue (a simulator stuck in a loop): the
-/// read then ends, and the worker is restarted like one that crashed.
-struct Watchdog {
-    state: Arc<(Mutex<WatchState>, std::sync::Condvar)>,
-}
-
-#[derive(Default)]
-struct WatchState {
-    /// The request in flight: its deadline, the process to kill after it and the time it had.
-    armed: Option<(Instant, u32, Duration)>,
-    /// The time the request had when the watchdog killed the process (read and cleared when
-    /// the dead process is reaped, and cleared when a new one starts).
-    fired: Option<Duration>,
-    /// The worker is gone: the thread ends.
-    stop: bool,
-}
-
-impl Watchdog {
-    fn start() -> Self {
-        let state: Arc<(Mutex<WatchState>, std::sync::Condvar)> = Arc::default();
-        let shared = Arc::clone(&state);
-        std::thread::spawn(move || {
-            let (lock, wake) = &*shared;
-            let mut st = lock.lock().unwrap_or_else(|e| e.into_inner());
-            while !st.stop {
-                match st.armed {
-                    None => st = wake.wait(st).unwrap_or_else(|e| e.into_inner()),
-                    Some((deadline, pid, timeout)) => {
-                        let now = Instant::now();
-                        if now >= deadline {
-                            st.armed = None;
-                            st.fired = Some(timeout);
-                            // The pid is this worker's live child (disarmed before it is reaped),
-                            // the leader of its own process group (`process_group(0)`): the
-                            // group goes, with any tool the simulator had started.
-                            let _ = Command::new("kill").arg("-KILL").arg("--").arg(format!("-{pid}")).status();
-                        } else {
-                            st = wake.wait_timeout(st, deadline - now).unwrap_or_else(|e| e.into_inner()).0;
-                        }
-                    }
-                }
-            }
-        });
-        Watchdog { state }
-    }
-
-    /// Kills process `pid` unless it is disarmed within `timeout`.
-    fn arm(&self, pid: u32, timeout: Duration) {
-        let (lock, wake) = &*self.state;
-        lock.lock().unwrap_or_else(|e| e.into_inner()).armed = Some((Instant::now() + timeout, pid, timeout));
-        wake.notify_one();
-    }
-
-    fn disarm(&self) {
-        self.state.0.lock().unwrap_or_else(|e| e.into_inner()).armed = None;
-    }
-
-    /// Forgets a kill (a new process starts).
-    fn reset(&self) {
-        self.state.0.lock().unwrap_or_else(|e| e.into_inner()).fired = None;
-    }
-
-    /// The time the request had, when it killed the process since the last call (and forgets it).
-    fn take_fired(&self) -> Option<Duration> {
-        self.state.0.lock().unwrap_or_else(|e| e.into_inner()).fired.take()
-    }
-}
-
-impl Drop for Watchdog {
-    fn drop(&mut self) {
-        let (lock, wake) = &*self.state;
-        lock.lock().unwrap_or_else(|e| e.into_inner()).stop = true;
-        wake.notify_one();
-    }
-}
-
-#[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-enum WireSpace {
-    Box { low: Vec<WireBound>, high: Vec<WireBound> },
-    Discrete { n: usize },
-}
-
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum WireBound {
-    Number(f64),
-    Text(String),
-}
-
-#[derive(Deserialize)]
-struct WireSpec {
-    name: String,
-    agents: Vec<String>,
-    observation_spaces: Vec<WireSpace>,
-    action_spaces: Vec<WireSpace>,
-    /// Each agent's group, when the adapter declares them (else the names' prefixes).
-    #[serde(default)]
-    groups: Option<Vec<String>>,
-    /// Steps with no active agent belong to the episode ([`EnvSpec::idle_steps`]).
-    #[serde(default)]
-    idle_steps: bool,
-}
-
-#[derive(Deserialize)]
-struct WireError {
-    phase: String,
-    exception: String,
-    message: String,
-    traceback: String,
-    agent: Option<String>,
-    missing_module: Option<String>,
-    #[serde(default)]
-    field: Option<String>,
-}
-
-fn bound(b: &WireBound) -> Result<f32> {
-    match b {
-        WireBound::Number(v) => Ok(*v as f32),
-        WireBound::Text(t) if t == "inf" => Ok(f32::INFINITY),
-        WireBound::Text(t) if t == "-inf" => Ok(f32::NEG_INFINITY),
-        WireBound::Text(t) => Err(BridgeError::Protocol(format!("bad space bound `{t}`"))),
-    }
-}
-
-fn space(s: &WireSpace) -> Result<Space> {
-    Ok(match s {
-        WireSpace::Box { low, high } => Space::Box {
-            low: low.iter().map(bound).collect::<Result<_>>()?,
-            high: high.iter().map(bound).collect::<Result<_>>()?,
-        },
-        WireSpace::Discrete { n } => Space::Discrete { n: *n },
-    })
-}
-
-/// The env's spec from a SPEC body; the groups are the declared ones, else the agent names'
-/// prefixes ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
-/// groups are resolved (a scenario may regroup them: `macrpo_core::groups`).
-fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
-    let w: WireSpec =
-        serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
-    let mut spec = EnvSpec {
-        name: w.name,
-        agents: w.agents,
-        observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
-        action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
-        groups: Vec::new(),
-        idle_steps: w.idle_steps,
-    };
-    spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
-    spec.groups = match w.groups {
-        Some(groups) if groups.len() == spec.agents.len() => groups,
-        Some(groups) => {
-            return Err(BridgeError::Protocol(format!(
-                "bad SPEC message: {} groups for {} agents",
-                groups.len(),
-                spec.agents.len()
-            )));
-        }
-        None => spec.agents.iter().map(|a| group_of_name(a).to_string()).collect(),
-    };
-    Ok(spec)
-}
-
-fn python_error(body: &[u8]) -> BridgeError {
-    match serde_json::from_slice::<WireError>(body) {
-        Ok(e) => BridgeError::Python(Box::new(crate::PythonException {
-            phase: e.phase,
-            exception: e.exception,
-            message: e.message,
-            traceback: e.traceback,
-            agent: e.agent,
-            missing_module: e.missing_module,
-            field: e.field,
-        })),
-        Err(e) => BridgeError::Protocol(format!("bad ERROR message: {e}")),
-    }
 }
 
 impl Worker {
@@ -318,7 +138,7 @@ impl Worker {
             w.disarm();
         }
         match got {
-            Ok(Some(ERROR)) => Err(Failure::Error(python_error(&self.reply))),
+            Ok(Some(ERROR)) => Err(Failure::Error(protocol::python_error(&self.reply))),
             Ok(Some(t)) => Ok(t),
             Ok(None) => Err(Failure::Died(self.reap())),
             Err(e) if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof) => {
@@ -465,20 +285,21 @@ pub struct Hosted {
 }
 
 impl Hosted {
-    /// A PettingZoo Parallel env, hosted by `worker.py`'s own adapter.
+    /// A PettingZoo Parallel env, hosted by this crate's adapter ([`PETTINGZOO_ADAPTER`]).
     pub fn pettingzoo(config: &PettingZooConfig) -> Result<Self> {
-        Ok(Hosted {
-            create_json: serde_json::to_string(config).map_err(|e| BridgeError::Protocol(e.to_string()))?,
-            label: config.kind_label(),
-            table: "env.pettingzoo".into(),
-            has_scene: !config.scene.is_empty(),
-            supervision: Supervision {
+        Self::adapter(
+            PETTINGZOO_ADAPTER,
+            config,
+            config.kind_label(),
+            "env.pettingzoo".into(),
+            Supervision {
                 pin_cpus: config.pin_cpus,
                 max_restarts: config.max_restarts,
                 reply_timeout_s: config.reply_timeout_s,
                 create_timeout_s: config.create_timeout_s,
             },
-        })
+        )
+        .map(|hosted| Hosted { has_scene: !config.scene.is_empty(), ..hosted })
     }
 
     /// An env of an adapter written in Python that ships with its kind's crate: the worker runs
@@ -519,7 +340,18 @@ pub struct Supervision {
     pub create_timeout_s: f64,
 }
 
-/// A Python adapter that a kind's crate carries as source text (`include_str!`).
+/// The adapter of `kind = "pettingzoo"`: any PettingZoo Parallel env.
+pub const PETTINGZOO_ADAPTER: PythonAdapter = PythonAdapter {
+    module: "macrpo_pettingzoo",
+    class: "PettingZooAdapter",
+    source: include_str!("../python/macrpo_pettingzoo.py"),
+    modules: &[],
+    has_scene: false,
+};
+
+/// A Python adapter that a kind's crate carries as source text (`include_str!`); it implements
+/// the contract of `adapters/python-worker/src/macrpo_adapter.py`, which every worker provides
+/// as module `macrpo_adapter`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PythonAdapter {
     /// The module name it runs as, e.g. `macrpo_sumo`.
@@ -637,7 +469,7 @@ impl WorkerPool {
         w.request.clear();
         w.request.extend_from_slice(self.hosted.create_json.as_bytes());
         let spec = match w.call(CREATE) {
-            Ok(SPEC) => parse_spec(&w.reply).map_err(fail)?,
+            Ok(SPEC) => protocol::parse_spec(&w.reply).map_err(fail)?,
             Ok(t) => return Err(fail(BridgeError::Protocol(format!("CREATE answered with {t:#x}")))),
             Err(Failure::Died(how)) => {
                 return Err(fail(BridgeError::Died(format!(

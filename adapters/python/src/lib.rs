@@ -21,6 +21,7 @@ pub mod groups;
 pub mod kind;
 pub mod locate;
 pub mod protocol;
+mod watchdog;
 
 pub use client::{Hosted, PythonAdapter, PythonEnv, Supervision, WorkerPool};
 pub use config::PettingZooConfig;

@@ -11,7 +11,7 @@
 //!
 //! | tag  | name   | body                                             | reply      |
 //! |------|--------|--------------------------------------------------|------------|
-//! | 0x01 | CREATE | UTF-8 JSON of the env's [`crate::WorkerEnvConfig`] | SPEC       |
+//! | 0x01 | CREATE | UTF-8 JSON `{adapter: {module, class, source, modules}, config}` ([`crate::Hosted::adapter`]) | SPEC |
 //! | 0x02 | RESET  | slot:u32 has_seed:u8 seed:u64                    | TRANSITION |
 //! | 0x03 | STEP   | slot:u32 then f32 actions, `stride` per possible agent (below) | TRANSITION |
 //! | 0x04 | CLOSE  | empty                                            | none; the worker exits |
@@ -40,14 +40,16 @@
 //!
 //! Versions: 1 had no joined flag and no masks (every agent started at a reset); 2 adds them;
 //! 3 adds the `ended` byte, `idle_steps` (episodes with steps where no agent acts) and life
-//! names.
+//! names; 4 makes every env an adapter shipped in its CREATE (PettingZoo's too).
 
+use crate::groups::group_of_name;
 use crate::{BridgeError, Result};
-use macrpo_env::Transition;
+use macrpo_env::{EnvSpec, Space, Transition};
+use serde::Deserialize;
 use std::io::{Read, Write};
 
 /// Version of this protocol; the worker's HELLO must carry the same.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 /// The bytes a HELLO body starts with.
 pub const MAGIC: &[u8; 18] = b"MACRPO-ENV-WORKER\0";
 
@@ -268,6 +270,111 @@ pub fn encode_transition(t: &Transition, metrics: &[(String, f64)]) -> Vec<u8> {
     }
     out.push(u8::from(t.ended));
     out
+}
+
+// The JSON bodies of SPEC and ERROR.
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum WireSpace {
+    Box { low: Vec<WireBound>, high: Vec<WireBound> },
+    Discrete { n: usize },
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum WireBound {
+    Number(f64),
+    Text(String),
+}
+
+#[derive(Deserialize)]
+struct WireSpec {
+    name: String,
+    agents: Vec<String>,
+    observation_spaces: Vec<WireSpace>,
+    action_spaces: Vec<WireSpace>,
+    /// Each agent's group, when the adapter declares them (else the names' prefixes).
+    #[serde(default)]
+    groups: Option<Vec<String>>,
+    /// Steps with no active agent belong to the episode ([`EnvSpec::idle_steps`]).
+    #[serde(default)]
+    idle_steps: bool,
+}
+
+#[derive(Deserialize)]
+struct WireError {
+    phase: String,
+    exception: String,
+    message: String,
+    traceback: String,
+    agent: Option<String>,
+    missing_module: Option<String>,
+    #[serde(default)]
+    field: Option<String>,
+}
+
+fn bound(b: &WireBound) -> Result<f32> {
+    match b {
+        WireBound::Number(v) => Ok(*v as f32),
+        WireBound::Text(t) if t == "inf" => Ok(f32::INFINITY),
+        WireBound::Text(t) if t == "-inf" => Ok(f32::NEG_INFINITY),
+        WireBound::Text(t) => Err(BridgeError::Protocol(format!("bad space bound `{t}`"))),
+    }
+}
+
+fn space(s: &WireSpace) -> Result<Space> {
+    Ok(match s {
+        WireSpace::Box { low, high } => Space::Box {
+            low: low.iter().map(bound).collect::<Result<_>>()?,
+            high: high.iter().map(bound).collect::<Result<_>>()?,
+        },
+        WireSpace::Discrete { n } => Space::Discrete { n: *n },
+    })
+}
+
+/// The env's spec from a SPEC body; the groups are the declared ones, else the agent names'
+/// prefixes ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
+/// groups are resolved (a scenario may regroup them: `macrpo_core::groups`).
+pub(crate) fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
+    let w: WireSpec =
+        serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
+    let mut spec = EnvSpec {
+        name: w.name,
+        agents: w.agents,
+        observation_spaces: w.observation_spaces.iter().map(space).collect::<Result<_>>()?,
+        action_spaces: w.action_spaces.iter().map(space).collect::<Result<_>>()?,
+        groups: Vec::new(),
+        idle_steps: w.idle_steps,
+    };
+    spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
+    spec.groups = match w.groups {
+        Some(groups) if groups.len() == spec.agents.len() => groups,
+        Some(groups) => {
+            return Err(BridgeError::Protocol(format!(
+                "bad SPEC message: {} groups for {} agents",
+                groups.len(),
+                spec.agents.len()
+            )));
+        }
+        None => spec.agents.iter().map(|a| group_of_name(a).to_string()).collect(),
+    };
+    Ok(spec)
+}
+
+pub(crate) fn python_error(body: &[u8]) -> BridgeError {
+    match serde_json::from_slice::<WireError>(body) {
+        Ok(e) => BridgeError::Python(Box::new(crate::PythonException {
+            phase: e.phase,
+            exception: e.exception,
+            message: e.message,
+            traceback: e.traceback,
+            agent: e.agent,
+            missing_module: e.missing_module,
+            field: e.field,
+        })),
+        Err(e) => BridgeError::Protocol(format!("bad ERROR message: {e}")),
+    }
 }
 
 #[cfg(test)]
