@@ -81,25 +81,10 @@ wide_file="" controllers=""
 [[ -f $out/eval-wide.txt ]] && wide_file=', `eval-wide.txt`'
 ((${#baselines[@]} > 0)) && controllers=" and the env's own controllers (\`${baselines[*]}\`)"
 
-# The learning curve's summary from metrics.csv (rows with an evaluation). With a curriculum,
-# the best evaluation is the last stage's from the end of its ramp on (the scenario's own
-# settings; earlier stages score other settings), as `checkpoints/best` keeps it.
-ramp=$(awk '/^ramp_iterations *=/ { r = $3 } END { print r + 0 }' "$out/scenario.toml")
+# The learning curve's summary from metrics.csv; its best evaluation is the one
+# `checkpoints/best` keeps (with a curriculum, the newest stage's from the end of its ramp on).
+summary=$("$macrpo" summary "$run" --markdown)
 stages=$(grep -c '^\[\[curriculum\]\]' "$out/scenario.toml" || true)
-summary=$(awk -F, -v ramp="$ramp" -v laststage="$((stages - 1))" '
-  NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
-  { stage = ("stage" in c) ? $c["stage"] + 0 : 0
-    if (NR == 2 || stage != last) { last = stage; first = $c["iteration"]; fresh = 1 } }
-  $c["eval_episodes"] > 0 {
-    n++; v[n] = $c["eval_mean"]; it[n] = $c["iteration"]
-    if ($c["iteration"] + 1 >= first + ramp * (stage == laststage) && (fresh || v[n] > best)) { best = v[n]; bi = it[n]; fresh = 0 }
-  }
-  { steps = $c["env_steps"]; iters = $c["iteration"]
-    secs += $c["rollout_s"] + $c["advantage_s"] + $c["update_s"] + $c["eval_s"] }
-  END {
-    k = n < 10 ? n : 10; s = 0; for (i = n - k + 1; i <= n; i++) s += v[i]
-    printf "| %d | %d | %.1f | %.1f (iteration %d) | %.1f | %.1f |\n", iters, steps, s / k, best, bi, v[n], secs / 60
-  }' "$out/metrics.csv")
 
 {
   echo "# $bench: the report"

@@ -1,13 +1,9 @@
 //! `macrpo`: train, evaluate and benchmark MACRPO on the scenarios of `scenarios/`.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
-use macrpo::run::{self, RunDir};
-use macrpo::scenario;
-use macrpo_core::{EvalPolicy, IterationReport, Trainer};
+use macrpo::run::{self};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Instant;
 
 #[derive(Parser, Debug)]
 #[command(name = "macrpo", version, about = "Multi-Agent Cooperative Recurrent Policy Optimization")]
@@ -106,6 +102,18 @@ enum Command {
         /// Image height in pixels.
         #[arg(long, default_value_t = 540)]
         height: u32,
+    },
+    /// A run's learning curve in a few numbers, from its metrics.csv: iterations, env steps,
+    /// the mean of the last 10 evaluations, the best evaluation (the one `checkpoints/best`
+    /// keeps: the newest curriculum stage's, from its ramp's end on), the newest evaluation and
+    /// the compute minutes.
+    Summary {
+        /// The run directory.
+        run: PathBuf,
+        /// One Markdown table row instead: `| iterations | env steps | mean of the last 10 |
+        /// best (iteration N) | newest | compute minutes |` (the reports' table).
+        #[arg(long)]
+        markdown: bool,
     },
     /// Run the ablation grid of a scenario (variants x betas x seeds), as many runs at once as
     /// the cores allow, and write results.csv, results.md and curves.png. Resumable: run the
@@ -230,8 +238,10 @@ enum ScenarioAction {
     },
 }
 
-static STOP: AtomicBool = AtomicBool::new(false);
-static SIGNALS: AtomicUsize = AtomicUsize::new(0);
+mod cmd;
+
+use cmd::eval::{ActionArg, Compare};
+use cmd::{configure_threads, default_bench_scenario, load_with};
 
 fn main() {
     // Before any thread starts (threads made later start with this thread's float flags, and
@@ -267,94 +277,25 @@ fn dispatch(cli: Cli) -> Result<i32> {
         macrpo_core::fused::isa::selected()?;
     }
     match cli.command {
-        Command::Train { scenario, resume, overrides, out } => train(scenario, resume, &overrides, out),
+        Command::Train { scenario, resume, overrides, out } => cmd::train::train(scenario, resume, &overrides, out),
         Command::Eval { target, episodes, stochastic, action, random_baseline, untrained, baselines, overrides } => {
             let compare = Compare { random: random_baseline, untrained, baselines };
             let action = if stochastic { Some(ActionArg::Sample) } else { action };
-            eval(target, episodes, action, &compare, &overrides)
-        }
-        Command::Record { target, episodes, out, stochastic, action, seed } => {
-            let action = if stochastic { Some(ActionArg::Sample) } else { action };
-            record(target, episodes, out, action, seed)
+            cmd::eval::eval(target, episodes, action, &compare, &overrides)
         }
         Command::Ablate { scenario, variants, betas, seeds, jobs, out, overrides } => {
-            let (s, _) = load_with(&scenario, &overrides)?;
-            let out = out.unwrap_or_else(|| macrpo::ablate::default_out(&s));
-            let grid = macrpo::ablate::Grid { scenario, variants, betas, seeds, jobs, out, overrides };
-            // Every Ctrl-C is passed on to the running trainers (the first stops them after
-            // their iteration, a second at once); this process waits for them either way.
-            ctrlc::set_handler(|| {
-                if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
-                    eprintln!(
-                        "\ninterrupt: the grid's runs stop after their current iteration (Ctrl-C again: at once)"
-                    );
-                }
-            })
-            .context("installing the Ctrl-C handler")?;
-            if macrpo::ablate::ablate(&grid, &SIGNALS)? {
-                Ok(0)
-            } else {
-                eprintln!("ablate: stopped before the grid finished; run the same command again to continue");
-                Ok(130)
-            }
+            cmd::ablate::run(scenario, variants, betas, seeds, jobs, out, overrides)
         }
-        Command::Plot { runs, out, x, width, height } => {
-            let axis = match x.as_str() {
-                "iterations" => macrpo::plot::XAxis::Iterations,
-                "env-steps" => macrpo::plot::XAxis::EnvSteps,
-                other => bail!("--x must be `iterations` or `env-steps`, not `{other}`"),
-            };
-            macrpo::plot::plot(&runs, &out, axis, (width, height))?;
-            macrpo::outln!("wrote {}", out.display());
-            Ok(0)
-        }
+        Command::Plot { runs, out, x, width, height } => cmd::plot::plot(&runs, &out, &x, width, height),
+        Command::Summary { run, markdown } => cmd::plot::summary(&run, markdown),
         Command::Scenario { action: ScenarioAction::Check { file, overrides, print } } => {
-            let (s, _) = load_with(&file, &overrides)?;
-            // Making an env loads what only the simulator can check (SUMO: the network, routes,
-            // signal ids, hooks).
-            let env = s.env_factory().and_then(|make| make(0)).with_context(|| format!("{}", file.display()))?;
-            let spec = env.spec();
-            let n = spec.num_agents();
-            // The groups need the env's agents and spaces: checked here, not only at training.
-            let plan = macrpo_core::groups::GroupPlan::resolve(spec, &s.algorithm)
-                .with_context(|| file.display().to_string())?;
-            macrpo::outln!(
-                "ok: {} (env {} with {n} agents, variant {}, beta {}, {} iterations x {} envs x {} steps)",
-                file.display(),
-                s.env.name(),
-                s.algorithm.variant.name(),
-                s.algorithm.beta,
-                s.run.iterations,
-                s.run.envs,
-                s.run.steps_per_iteration
-            );
-            macrpo::outln!("groups: {}", plan.describe(&spec.agents));
-            if !s.curriculum.is_empty() {
-                run::Curriculum { scenario: &s, file: &file }.check_stages(spec, &plan)?;
-                macrpo::outln!("curriculum: {} stages, each with the same agents and spaces", s.curriculum.len());
-            }
-            if print {
-                macrpo::out!("{}", s.to_toml());
-            }
-            Ok(0)
+            cmd::scenario::check(&file, &overrides, print)
         }
-        Command::Scenario { action: ScenarioAction::Needs { file } } => {
-            let (s, _) = load_with(&file, &[])?;
-            if s.env.kind().env_workers {
-                macrpo::outln!("env-worker");
-            }
-            Ok(0)
-        }
-        Command::Scenario { action: ScenarioAction::Schema { out } } => {
-            let schema = macrpo::schema::scenario_schema();
-            match out {
-                Some(path) => {
-                    std::fs::write(&path, schema).with_context(|| format!("writing {}", path.display()))?;
-                    eprintln!("wrote {}", path.display());
-                }
-                None => macrpo::out!("{schema}"),
-            }
-            Ok(0)
+        Command::Scenario { action: ScenarioAction::Needs { file } } => cmd::scenario::needs(&file),
+        Command::Scenario { action: ScenarioAction::Schema { out } } => cmd::scenario::schema(out),
+        Command::Record { target, episodes, out, stochastic, action, seed } => {
+            let action = if stochastic { Some(ActionArg::Sample) } else { action };
+            cmd::record::record(target, episodes, out, action, seed)
         }
         Command::Bench { torch_cases, bridge, from, subnormals, groups, scenario, .. }
             if (torch_cases || bridge)
@@ -419,422 +360,4 @@ fn dispatch(cli: Cli) -> Result<i32> {
             Ok(0)
         }
     }
-}
-
-fn default_bench_scenario() -> PathBuf {
-    PathBuf::from("scenarios/navigation-paper.toml")
-}
-
-fn load_with(file: &std::path::Path, overrides: &[String]) -> Result<(scenario::Scenario, String)> {
-    let (_, text) = scenario::load(file)?;
-    Ok(scenario::apply_overrides(file, &text, overrides)?)
-}
-
-/// Sets env and tensor thread counts once, before any thread pool starts; every env thread
-/// runs the env kind's start hook (Python envs with `pin_cpus` pin env thread k to the CPU of
-/// worker k).
-fn configure_threads(s: &scenario::Scenario) -> Result<()> {
-    let run = &s.run;
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let env_threads = if run.threads == 0 { cores } else { run.threads };
-    let tensor_threads = if run.tensor_threads == 0 { cores } else { run.tensor_threads };
-    // candle reads RAYON_NUM_THREADS to decide how many tasks a matmul uses; both it and the
-    // env runner share the global rayon pool.
-    #[allow(unsafe_code)]
-    // SAFETY: called from `main`'s thread before any other thread of this process exists.
-    unsafe {
-        std::env::set_var("RAYON_NUM_THREADS", tensor_threads.to_string());
-    }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(env_threads.max(tensor_threads));
-    let start = s.env.thread_start();
-    let pool = pool.start_handler(move |k| {
-        macrpo_core::float_mode::flush_subnormals();
-        if let Some(start) = &start {
-            start(k);
-        }
-    });
-    pool.build_global().context("starting the thread pool")?;
-    Ok(())
-}
-
-fn train(
-    scenario_file: Option<PathBuf>,
-    resume: Option<PathBuf>,
-    overrides: &[String],
-    out: Option<PathBuf>,
-) -> Result<i32> {
-    let dir = match (&scenario_file, &resume) {
-        (Some(file), None) => {
-            let (s, _) = load_with(file, overrides)?;
-            let dir = RunDir::create(&s, out.as_deref())?;
-            eprintln!("run directory: {}", dir.path.display());
-            dir
-        }
-        (None, Some(path)) => {
-            let dir = RunDir::open(path)?;
-            // Refused overrides first: a refused resume changes nothing in the directory.
-            let (resolved, text) = dir.scenario()?;
-            for o in overrides {
-                let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
-                if let Some(why) = resume_refusal(key, &resolved) {
-                    bail!("--set {o}: {key} cannot change when a run resumes: {why}");
-                }
-            }
-            if dir.usable_checkpoint()?.is_none() {
-                let rows = run::metric_rows(&dir.path);
-                let aside = match run::damaged_files(&dir.path.join("checkpoints")) {
-                    0 => String::new(),
-                    n => format!(", {n} set aside as .damaged"),
-                };
-                bail!(
-                    "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but no \
-                     iter-*.safetensors in {}{aside}); start the run again with `macrpo train {} --out NEW_DIR`",
-                    dir.path.display(),
-                    dir.path.join("checkpoints").display(),
-                    dir.path.join("scenario.toml").display()
-                );
-            }
-            if !overrides.is_empty() {
-                let file = dir.path.join("scenario.toml");
-                let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
-                run::write_atomic(&file, s.to_toml().as_bytes())?;
-            }
-            eprintln!("resuming {}", dir.path.display());
-            dir
-        }
-        _ => bail!("give a scenario file or --resume RUN_DIR"),
-    };
-    let (s, _) = dir.scenario()?;
-    if resume.is_some() && s.run.carry_episodes {
-        eprintln!(
-            "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
-             new episodes"
-        );
-    }
-    configure_threads(&s)?;
-    on_interrupt("stopping; the newest checkpoint is kept")?;
-    let total = s.run.iterations;
-    let bar = indicatif::ProgressBar::new(total as u64);
-    let tty = !bar.is_hidden();
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:24.cyan/blue} it {pos}/{len} {msg} | ETA {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let started = Instant::now();
-    let mut first_steps: Option<u64> = None;
-    let mut last_eval = String::from("eval -");
-    let mut warned_outlasting = false;
-    let mut show = |r: &IterationReport, t: &Trainer| {
-        if r.outlasting_episodes > 0 && !warned_outlasting {
-            // Said once: a policy that learns to survive makes it true from then on.
-            warned_outlasting = true;
-            let steps = t.run.steps_per_iteration;
-            let text = format!(
-                "warning: iteration {}: in {} of {} envs the episode outlasted the whole iteration ({steps} steps); \
-                 every iteration starts new episodes, so what comes after step {steps} of an episode is never \
-                 trained on: set run.steps_per_iteration above the episode length, or run.carry_episodes = true",
-                r.iteration, r.outlasting_episodes, t.run.envs
-            );
-            if tty { bar.println(text) } else { eprintln!("{text}") }
-        }
-        let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
-        let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-        if let Some(e) = &r.eval {
-            last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
-        }
-        // The curriculum stage the next iteration trains in, when the scenario has stages.
-        let stage = t.curriculum.label.as_str();
-        let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
-        let lost = if r.discarded_episodes == 0 {
-            String::new()
-        } else {
-            format!(" | {} lost episodes discarded", r.discarded_episodes)
-        };
-        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}{lost}", rate);
-        if tty {
-            let resumed_here = bar.position() == 0 && r.iteration > 1;
-            bar.set_position(r.iteration as u64);
-            if resumed_here {
-                // A resumed run jumps ahead: estimate the remaining time from here on.
-                bar.reset_eta();
-            }
-            bar.set_message(msg);
-        } else {
-            eprintln!(
-                "iteration {}/{total} env_steps {} {msg} | rollout {:.1}s advantage {:.1}s update {:.1}s",
-                r.iteration, r.env_steps, r.rollout_s, r.advantage_s, r.update_s
-            );
-        }
-    };
-    let outcome = run::train(&dir, &STOP, &mut show)?;
-    bar.finish_and_clear();
-    if outcome.interrupted {
-        eprintln!(
-            "stopped after iteration {}; checkpoint {}; continue with: macrpo train --resume {}",
-            outcome.iteration,
-            outcome.checkpoint.display(),
-            dir.path.display()
-        );
-        return Ok(130);
-    }
-    eprintln!("done: {} iterations; checkpoint {}", outcome.iteration, outcome.checkpoint.display());
-    if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval.as_ref()) {
-        macrpo::outln!(
-            "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}{}",
-            e.episodes,
-            e.mean,
-            e.std,
-            e.min,
-            e.max,
-            metrics_text(e)
-        );
-    }
-    Ok(0)
-}
-
-/// Why `key` may not be overridden when `s`'s run resumes (`None`: it may). Only fields that
-/// cannot change the run's outcome may: how long it goes on, how it is evaluated and watched,
-/// how many threads step its envs, how many checkpoints are kept.
-fn resume_refusal(key: &str, s: &scenario::Scenario) -> Option<String> {
-    let metric_promotion = s.curriculum.iter().any(|st| st.promote.as_ref().is_some_and(|p| !p.metric.is_empty()));
-    match key {
-        "run.iterations" | "run.threads" | "run.non_finite" | "output.keep_checkpoints" => None,
-        "run.eval_episodes" | "run.eval_every" | "run.eval_action" if metric_promotion => Some(
-            "the scenario's curriculum promotes on an evaluation metric, so evaluations decide the run's stages".into(),
-        ),
-        "run.eval_episodes" | "run.eval_every" | "run.eval_action" => None,
-        "run.seed" => {
-            Some("the seed fixes the evaluation episodes and began the run's random stream; start a new run".into())
-        }
-        "run.envs" | "run.steps_per_iteration" => Some(
-            "it changes what every later iteration collects, so the run would differ from the uninterrupted one".into(),
-        ),
-        "run.tensor_threads" => Some(
-            "the learner splits its sums by thread, so later numbers would differ from the uninterrupted run".into(),
-        ),
-        "output.dir" | "output.name" => {
-            Some("the run directory is where the run is; move the directory instead".into())
-        }
-        k if k.starts_with("env.") || k.starts_with("algorithm.") || k.starts_with("curriculum") => {
-            Some("it changes what is learned; start a new run (or add a curriculum stage)".into())
-        }
-        _ => Some(
-            "only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite \
-             and output.keep_checkpoints can change on resume"
-                .into(),
-        ),
-    }
-}
-
-/// The first Ctrl-C raises `STOP` (the work in progress ends cleanly, saying `what`); a second
-/// one exits at once with 130.
-fn on_interrupt(what: &'static str) -> Result<()> {
-    ctrlc::set_handler(move || {
-        if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
-            eprintln!("\ninterrupt: {what} (press Ctrl-C again to quit at once)");
-            STOP.store(true, Ordering::SeqCst);
-        } else {
-            std::process::exit(130);
-        }
-    })
-    .context("installing the Ctrl-C handler")
-}
-
-fn record(target: PathBuf, episodes: usize, out: PathBuf, action: Option<ActionArg>, seed: u64) -> Result<i32> {
-    if episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let run = run::load_run(&target)?;
-    on_interrupt("finishing the recording")?;
-    let env = run.env()?;
-    let policy = ActionArg::policy(action, &run.scenario);
-    let opts = macrpo::record::RecordOptions { episodes, policy, seed };
-    let report = macrpo::record::record(&run.learner, &run.scenario.algorithm, env, opts, &out, &STOP)?;
-    let mean = report.scores.iter().sum::<f64>() / report.scores.len().max(1) as f64;
-    macrpo::outln!(
-        "{}: recorded {} episodes ({} steps) of {} (iteration {}) to {}; mean score {mean:.2}",
-        if report.interrupted { "interrupted" } else { "done" },
-        report.episodes,
-        report.steps,
-        run.checkpoint.display(),
-        run.iteration,
-        out.display()
-    );
-    Ok(if report.interrupted { 130 } else { 0 })
-}
-
-/// The env's episode metrics of an evaluation, e.g. ` | success 0.82 collision 0.03`.
-fn metrics_text(e: &macrpo_core::EvalReport) -> String {
-    if e.metrics.is_empty() {
-        return String::new();
-    }
-    let parts: Vec<String> = e.metrics.iter().map(|(n, v, _)| format!("{n} {v:.2}")).collect();
-    format!(" | {}", parts.join(" "))
-}
-
-/// What `macrpo eval` plays beside the policy: `--random-baseline`, `--untrained`, `--baseline`.
-struct Compare {
-    random: bool,
-    untrained: bool,
-    baselines: Vec<String>,
-}
-
-/// `--action` of `eval` and `record`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum ActionArg {
-    /// The argmax or the Gaussian's mean (the paper's evaluation).
-    Mode,
-    /// The argmax, or a Gaussian's mean action after the env's clip, in expectation.
-    Expected,
-    /// Sampled from the policy.
-    Sample,
-}
-
-impl ActionArg {
-    /// The policy `arg` names, or the one `scenario` evaluates with (`run.eval_action`).
-    fn policy(arg: Option<ActionArg>, scenario: &scenario::Scenario) -> EvalPolicy {
-        match arg {
-            Some(ActionArg::Mode) => EvalPolicy::Deterministic,
-            Some(ActionArg::Expected) => EvalPolicy::Expected,
-            Some(ActionArg::Sample) => EvalPolicy::Stochastic,
-            None => scenario.run.eval_action.policy(),
-        }
-    }
-}
-
-fn eval(
-    target: PathBuf,
-    episodes: usize,
-    action: Option<ActionArg>,
-    compare: &Compare,
-    overrides: &[String],
-) -> Result<i32> {
-    let (random_baseline, baselines) = (compare.random, &compare.baselines);
-    if episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let scenario_only = target.extension().is_some_and(|e| e == "toml");
-    if !scenario_only && !overrides.is_empty() {
-        bail!("--set applies only to a scenario file as the target (a checkpoint keeps its settings)");
-    }
-    let mut columns: Vec<(String, macrpo_core::EvalReport)> = Vec::new();
-    let scenario = if scenario_only {
-        if baselines.is_empty() && !random_baseline && !compare.untrained {
-            bail!(
-                "{}: a scenario file has no policy to evaluate; give --baseline NAME, --random-baseline or --untrained, or a run directory",
-                target.display()
-            );
-        }
-        let (s, _) = load_with(&target, overrides)?;
-        configure_threads(&s)?;
-        let policy = ActionArg::policy(action, &s);
-        if random_baseline {
-            let make = s.env_factory()?;
-            let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
-            let r = macrpo_core::trainer::evaluate_random(&mut envs, &s.algorithm, episodes, s.run.seed)?;
-            columns.push(("random".into(), r));
-        }
-        if compare.untrained {
-            let make = s.env_factory()?;
-            let mut envs = macrpo_core::trainer::eval_envs(&s.run, &*make)?;
-            columns.push(("untrained".into(), run::evaluate_untrained(&s, &mut envs, episodes, policy)?));
-        }
-        s
-    } else {
-        let run = run::load_run(&target)?;
-        configure_threads(&run.scenario)?;
-        let policy = ActionArg::policy(action, &run.scenario);
-        if policy == EvalPolicy::Expected {
-            eprintln!("playing the expected action after the env's clip (run.eval_action or --action expected)");
-        }
-        let mut envs = run.eval_envs()?;
-        let r = run.evaluate(&mut envs, episodes, policy)?;
-        macrpo::outln!(
-            "{} (iteration {}): episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}{}",
-            run.checkpoint.display(),
-            run.iteration,
-            r.episodes,
-            r.mean,
-            r.std,
-            r.min,
-            r.max,
-            metrics_text(&r)
-        );
-        columns.push((format!("learned (it {})", run.iteration), r));
-        if random_baseline {
-            let b = run.evaluate(&mut envs, episodes, EvalPolicy::Random)?;
-            macrpo::outln!(
-                "random policy: episodes {} mean {:.2} std {:.2} min {:.2} max {:.2}",
-                b.episodes,
-                b.mean,
-                b.std,
-                b.min,
-                b.max
-            );
-            columns.push(("random".into(), b));
-        }
-        if compare.untrained {
-            columns.push(("untrained".into(), run::evaluate_untrained(&run.scenario, &mut envs, episodes, policy)?));
-        }
-        drop(envs);
-        // A baseline drives what it controls; the trained policy plays the rest.
-        for name in baselines {
-            let r = run.evaluate_baseline(name, episodes, policy).with_context(|| format!("--baseline {name}"))?;
-            columns.push((name.clone(), r));
-        }
-        return finish_eval(&columns, scenario_only);
-    };
-    for name in baselines {
-        let r = run::evaluate_baseline(&scenario, name, episodes).with_context(|| format!("--baseline {name}"))?;
-        columns.push((name.clone(), r));
-    }
-    finish_eval(&columns, scenario_only)
-}
-
-/// Prints the columns side by side when there is more than one (or only baselines).
-fn finish_eval(columns: &[(String, macrpo_core::EvalReport)], scenario_only: bool) -> Result<i32> {
-    if columns.len() > 1 || scenario_only {
-        macrpo::out!("{}", side_by_side(columns));
-    }
-    Ok(0)
-}
-
-/// Evaluations as a table: one column each, the score and every episode metric as rows.
-fn side_by_side(columns: &[(String, macrpo_core::EvalReport)]) -> String {
-    let mut rows: Vec<(String, Vec<String>)> = vec![
-        ("episodes".into(), columns.iter().map(|(_, r)| r.episodes.to_string()).collect()),
-        ("score".into(), columns.iter().map(|(_, r)| format!("{:.2} ± {:.2}", r.mean, r.std)).collect()),
-    ];
-    let mut names: Vec<&str> = Vec::new();
-    for (_, r) in columns {
-        for (n, _, _) in &r.metrics {
-            if !names.contains(&n.as_str()) {
-                names.push(n);
-            }
-        }
-    }
-    for n in names {
-        let cells = columns
-            .iter()
-            .map(|(_, r)| r.metrics.iter().find(|(m, _, _)| m == n).map_or("-".into(), |(_, v, _)| format!("{v:.2}")))
-            .collect();
-        rows.push((n.to_string(), cells));
-    }
-    let first = rows.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
-    let widths: Vec<usize> = (0..columns.len())
-        .map(|c| rows.iter().map(|(_, v)| v[c].chars().count()).chain([columns[c].0.len()]).max().unwrap_or(0))
-        .collect();
-    let mut out = format!("{:first$}", "");
-    for (c, (name, _)) in columns.iter().enumerate() {
-        out += &format!("  {name:>w$}", w = widths[c]);
-    }
-    out.push('\n');
-    for (n, cells) in rows {
-        out += &format!("{n:first$}");
-        for (c, v) in cells.iter().enumerate() {
-            out += &format!("  {v:>w$}", w = widths[c]);
-        }
-        out.push('\n');
-    }
-    out
 }

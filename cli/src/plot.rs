@@ -5,7 +5,7 @@
 //! where a ramped stage reaches its own settings. PNG or SVG by the output's extension, drawn
 //! with `plotters`.
 
-use crate::run::read_metrics;
+use crate::run::{StageTracker, read_metrics};
 use anyhow::{Context, Result, bail};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -34,16 +34,6 @@ pub struct Curve {
     pub ramp_ends: Vec<f64>,
 }
 
-/// Each curriculum stage's `ramp_iterations` in the run's resolved scenario (0: not ramped).
-/// Directories without `scenario.toml` (a bare `metrics.csv`) have none.
-fn stage_ramps(run_dir: &Path) -> Result<Vec<usize>> {
-    if !run_dir.join("scenario.toml").is_file() {
-        return Ok(Vec::new());
-    }
-    let (s, _) = crate::run::RunDir::open(run_dir)?.scenario()?;
-    Ok(s.curriculum.iter().map(|stage| stage.ramp_iterations).collect())
-}
-
 /// Reads the evaluated iterations of `run_dir/metrics.csv`.
 pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
     let rows = read_metrics(&run_dir.join("metrics.csv"))?;
@@ -62,20 +52,15 @@ pub fn curve(run_dir: &Path, x: XAxis) -> Result<Curve> {
     if points.is_empty() {
         bail!("{}: no evaluated iteration in metrics.csv", run_dir.display());
     }
-    // Runs from before the `stage` column have one stage.
-    let ramps = stage_ramps(run_dir)?;
+    let mut stages = StageTracker::of_run(run_dir)?;
     let (mut stage_starts, mut ramp_ends) = (Vec::new(), Vec::new());
-    let (mut stage, mut first) = (None, 0.0);
     for r in &rows {
-        let (Some(&xv), Some(&st), Some(&it)) = (r.get(col), r.get("stage"), r.get("iteration")) else { continue };
-        if stage != Some(st) {
-            if stage.is_some() {
-                stage_starts.push(xv);
-            }
-            (stage, first) = (Some(st), it);
+        let at = stages.place(r);
+        let Some(&xv) = r.get(col) else { continue };
+        if at.starts_stage {
+            stage_starts.push(xv);
         }
-        let ramp = ramps.get(st as usize).copied().unwrap_or(0);
-        if ramp > 0 && it as usize == crate::scenario::first_iteration_on_own_settings(first as usize, ramp) {
+        if at.ends_ramp {
             ramp_ends.push(xv);
         }
     }

@@ -251,6 +251,13 @@ fn the_best_evaluation_keeps_its_checkpoint_beside_the_newest() {
     let (code, _, err) = macrpo(&["train", "--resume", run_s, "--set", "run.iterations=9"]);
     assert_eq!(code, 0, "{err}");
     assert_eq!(stored(&best), best_iteration(&run));
+    // `macrpo summary` names the same best iteration as `checkpoints/best` holds.
+    let (code, out, err) = macrpo(&["summary", run_s, "--markdown"]);
+    assert_eq!(code, 0, "{err}");
+    let cells: Vec<&str> = out.trim().trim_matches('|').split('|').map(str::trim).collect();
+    assert_eq!(cells.len(), 6, "{out}");
+    assert_eq!(cells[0], "9", "{out}");
+    assert!(cells[3].ends_with(&format!("(iteration {})", stored(&best))), "{out}");
 }
 
 #[test]

@@ -1,0 +1,179 @@
+//! `macrpo train`: a new run or a resumed one, with progress and Ctrl-C.
+
+use super::eval::metrics_text;
+use super::{STOP, configure_threads, load_with, on_interrupt};
+use anyhow::{Result, bail};
+use macrpo::run::{self, RunDir};
+use macrpo::scenario;
+use macrpo_core::{IterationReport, Trainer};
+use std::path::PathBuf;
+use std::time::Instant;
+
+pub fn train(
+    scenario_file: Option<PathBuf>,
+    resume: Option<PathBuf>,
+    overrides: &[String],
+    out: Option<PathBuf>,
+) -> Result<i32> {
+    let dir = match (&scenario_file, &resume) {
+        (Some(file), None) => {
+            let (s, _) = load_with(file, overrides)?;
+            let dir = RunDir::create(&s, out.as_deref())?;
+            eprintln!("run directory: {}", dir.path.display());
+            dir
+        }
+        (None, Some(path)) => {
+            let dir = RunDir::open(path)?;
+            // Refused overrides first: a refused resume changes nothing in the directory.
+            let (resolved, text) = dir.scenario()?;
+            for o in overrides {
+                let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
+                if let Some(why) = resume_refusal(key, &resolved) {
+                    bail!("--set {o}: {key} cannot change when a run resumes: {why}");
+                }
+            }
+            if dir.usable_checkpoint()?.is_none() {
+                let rows = run::metric_rows(&dir.path);
+                let aside = match run::damaged_files(&dir.path.join("checkpoints")) {
+                    0 => String::new(),
+                    n => format!(", {n} set aside as .damaged"),
+                };
+                bail!(
+                    "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but no \
+                     iter-*.safetensors in {}{aside}); start the run again with `macrpo train {} --out NEW_DIR`",
+                    dir.path.display(),
+                    dir.path.join("checkpoints").display(),
+                    dir.path.join("scenario.toml").display()
+                );
+            }
+            if !overrides.is_empty() {
+                let file = dir.path.join("scenario.toml");
+                let (s, _) = scenario::apply_overrides(&file, &text, overrides)?;
+                run::write_atomic(&file, s.to_toml().as_bytes())?;
+            }
+            eprintln!("resuming {}", dir.path.display());
+            dir
+        }
+        _ => bail!("give a scenario file or --resume RUN_DIR"),
+    };
+    let (s, _) = dir.scenario()?;
+    if resume.is_some() && s.run.carry_episodes {
+        eprintln!(
+            "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
+             new episodes"
+        );
+    }
+    configure_threads(&s)?;
+    on_interrupt("stopping; the newest checkpoint is kept")?;
+    let total = s.run.iterations;
+    let bar = indicatif::ProgressBar::new(total as u64);
+    let tty = !bar.is_hidden();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:24.cyan/blue} it {pos}/{len} {msg} | ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let mut first_steps: Option<u64> = None;
+    let mut last_eval = String::from("eval -");
+    let mut warned_outlasting = false;
+    let mut show = |r: &IterationReport, t: &Trainer| {
+        if r.outlasting_episodes > 0 && !warned_outlasting {
+            // Said once: a policy that learns to survive makes it true from then on.
+            warned_outlasting = true;
+            let steps = t.run.steps_per_iteration;
+            let text = format!(
+                "warning: iteration {}: in {} of {} envs the episode outlasted the whole iteration ({steps} steps); \
+                 every iteration starts new episodes, so what comes after step {steps} of an episode is never \
+                 trained on: set run.steps_per_iteration above the episode length, or run.carry_episodes = true",
+                r.iteration, r.outlasting_episodes, t.run.envs
+            );
+            if tty { bar.println(text) } else { eprintln!("{text}") }
+        }
+        let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
+        let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        if let Some(e) = &r.eval {
+            last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
+        }
+        // The curriculum stage the next iteration trains in, when the scenario has stages.
+        let stage = t.curriculum.label.as_str();
+        let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
+        let lost = if r.discarded_episodes == 0 {
+            String::new()
+        } else {
+            format!(" | {} lost episodes discarded", r.discarded_episodes)
+        };
+        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}{lost}", rate);
+        if tty {
+            let resumed_here = bar.position() == 0 && r.iteration > 1;
+            bar.set_position(r.iteration as u64);
+            if resumed_here {
+                // A resumed run jumps ahead: estimate the remaining time from here on.
+                bar.reset_eta();
+            }
+            bar.set_message(msg);
+        } else {
+            eprintln!(
+                "iteration {}/{total} env_steps {} {msg} | rollout {:.1}s advantage {:.1}s update {:.1}s",
+                r.iteration, r.env_steps, r.rollout_s, r.advantage_s, r.update_s
+            );
+        }
+    };
+    let outcome = run::train(&dir, &STOP, &mut show)?;
+    bar.finish_and_clear();
+    if outcome.interrupted {
+        eprintln!(
+            "stopped after iteration {}; checkpoint {}; continue with: macrpo train --resume {}",
+            outcome.iteration,
+            outcome.checkpoint.display(),
+            dir.path.display()
+        );
+        return Ok(130);
+    }
+    eprintln!("done: {} iterations; checkpoint {}", outcome.iteration, outcome.checkpoint.display());
+    if let Some(e) = outcome.reports.iter().rev().find_map(|r| r.eval.as_ref()) {
+        macrpo::outln!(
+            "final eval over {} episodes: mean {:.2} std {:.2} min {:.2} max {:.2}{}",
+            e.episodes,
+            e.mean,
+            e.std,
+            e.min,
+            e.max,
+            metrics_text(e)
+        );
+    }
+    Ok(0)
+}
+
+/// Why `key` may not be overridden when `s`'s run resumes (`None`: it may). Only fields that
+/// cannot change the run's outcome may: how long it goes on, how it is evaluated and watched,
+/// how many threads step its envs, how many checkpoints are kept.
+fn resume_refusal(key: &str, s: &macrpo::scenario::Scenario) -> Option<String> {
+    let metric_promotion = s.curriculum.iter().any(|st| st.promote.as_ref().is_some_and(|p| !p.metric.is_empty()));
+    match key {
+        "run.iterations" | "run.threads" | "run.non_finite" | "output.keep_checkpoints" => None,
+        "run.eval_episodes" | "run.eval_every" | "run.eval_action" if metric_promotion => Some(
+            "the scenario's curriculum promotes on an evaluation metric, so evaluations decide the run's stages".into(),
+        ),
+        "run.eval_episodes" | "run.eval_every" | "run.eval_action" => None,
+        "run.seed" => {
+            Some("the seed fixes the evaluation episodes and began the run's random stream; start a new run".into())
+        }
+        "run.envs" | "run.steps_per_iteration" => Some(
+            "it changes what every later iteration collects, so the run would differ from the uninterrupted one".into(),
+        ),
+        "run.tensor_threads" => Some(
+            "the learner splits its sums by thread, so later numbers would differ from the uninterrupted run".into(),
+        ),
+        "output.dir" | "output.name" => {
+            Some("the run directory is where the run is; move the directory instead".into())
+        }
+        k if k.starts_with("env.") || k.starts_with("algorithm.") || k.starts_with("curriculum") => {
+            Some("it changes what is learned; start a new run (or add a curriculum stage)".into())
+        }
+        _ => Some(
+            "only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite \
+             and output.keep_checkpoints can change on resume"
+                .into(),
+        ),
+    }
+}

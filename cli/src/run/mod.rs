@@ -1,0 +1,27 @@
+//! Run directories: the resolved scenario, the records, and checkpoints; the training loop
+//! that ties them together and resumes; policies loaded back from them.
+//!
+//! ```text
+//! runs/NAME/
+//!   scenario.toml                    resolved scenario (every default written out)
+//!   metrics.csv                      one row per iteration
+//!   checkpoints/iter-000012.safetensors   the newest `output.keep_checkpoints` checkpoints
+//!   hooks/...                        copies of the files the scenario names
+//! ```
+
+mod curriculum;
+mod dir;
+mod loaded;
+mod records;
+mod training;
+
+pub use curriculum::{BestEvaluations, Curriculum, RowStage, StageTracker, Summary};
+pub use dir::{RunDir, damaged_files, write_atomic};
+pub use loaded::{
+    LoadedRun, checkpoint_of, checkpoint_scenario, evaluate_baseline, evaluate_untrained, load_run, restored_trainer,
+};
+pub use records::{
+    BEST_CHECKPOINT, EVAL_METRIC_COLUMNS, EVAL_METRICS_FILE, METRIC_COLUMNS, METRICS_FILE, METRICS_MCAP_REFRESH,
+    TRAIN_METRICS_FILE, metric_rows, read_eval_metrics, read_metrics,
+};
+pub use training::{TrainOutcome, train, trainer_for};
