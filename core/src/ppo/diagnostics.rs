@@ -1,5 +1,8 @@
-//! What the update reports besides the gradients: the actors' diagnostics of a minibatch
-//! ([`ActorStats`]) and the critic's explained variance on a rollout.
+//! What the update reports: a minibatch's gradients with the actors' diagnostics
+//! ([`MinibatchGradients`], [`ActorStats`]), an update's means ([`UpdateStats`]) and the
+//! critic's explained variance on a rollout.
+
+use candle_core::Tensor;
 
 /// The actors' diagnostics of one minibatch (with several groups, their means weighted by the
 /// groups' steps in the minibatch: [`ActorStats::combined`]).
@@ -52,6 +55,75 @@ pub fn explained_variance(values: &[f32], returns: &[f32], active: &[bool]) -> f
     let (ss_r, ss_e) =
         steps().fold((0.0, 0.0), |(sr, se), (r, e)| (sr + (r - mean_r).powi(2), se + (e - mean_e).powi(2)));
     if ss_r <= 0.0 { f64::NAN } else { 1.0 - ss_e / ss_r }
+}
+
+/// The unclipped gradients of one minibatch and its losses.
+#[derive(Debug)]
+pub struct MinibatchGradients {
+    /// Per group with windows in the minibatch (None: none), its actor's parameters then the
+    /// log-std, in its optimizer's order.
+    pub actor: Vec<Option<Vec<Tensor>>>,
+    /// Critic parameters, in the critic optimizer's order.
+    pub critic: Vec<Tensor>,
+    /// The actors' diagnostics (with several groups, their means weighted by the groups' steps
+    /// in the minibatch).
+    pub actor_stats: ActorStats,
+    /// The critic loss (eq. 8).
+    pub critic_loss: f64,
+}
+
+/// Averages of one iteration's update.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpdateStats {
+    /// Mean actor loss.
+    pub actor_loss: f64,
+    /// Mean critic loss.
+    pub critic_loss: f64,
+    /// Mean policy entropy.
+    pub entropy: f64,
+    /// Mean approximate KL, `E[old_logp - logp]`.
+    pub approx_kl: f64,
+    /// Fraction of steps whose ratio was clipped.
+    pub clip_fraction: f64,
+    /// Mean actor gradient norm before clipping (with several groups: the mean of theirs).
+    pub actor_grad_norm: f64,
+    /// Mean critic gradient norm before clipping.
+    pub critic_grad_norm: f64,
+    /// Minibatch updates done.
+    pub minibatches: usize,
+    /// Actor optimizer steps skipped because the actor loss or its gradients were not finite
+    /// (one per group and minibatch: a group's step is skipped when its gradient norm is not
+    /// finite, or when the groups' combined loss is not); the actor means above leave their
+    /// minibatches out.
+    pub skipped_actor_steps: usize,
+    /// Critic optimizer steps skipped because the critic loss or its gradients were not
+    /// finite; the critic means above leave their minibatches out.
+    pub skipped_critic_steps: usize,
+    /// Minibatches in which an actor step was skipped (the actor means leave them out).
+    #[serde(skip)]
+    pub(super) skipped_actor_batches: usize,
+}
+
+impl UpdateStats {
+    /// Turns the sums of [`Learner::update`](super::Learner::update)'s minibatches into means over the minibatches
+    /// whose steps were taken (NaN when every one was skipped).
+    pub(super) fn finish(&mut self) {
+        let actor_batches = self.minibatches.saturating_sub(self.skipped_actor_batches);
+        let critic_batches = self.minibatches.saturating_sub(self.skipped_critic_steps);
+        let all = self.minibatches;
+        let mean = |sum: &mut f64, n: usize| *sum = if n == 0 && all > 0 { f64::NAN } else { *sum / n.max(1) as f64 };
+        for v in [&mut self.actor_loss, &mut self.entropy, &mut self.approx_kl, &mut self.clip_fraction] {
+            mean(v, actor_batches);
+        }
+        mean(&mut self.actor_grad_norm, actor_batches);
+        mean(&mut self.critic_loss, critic_batches);
+        mean(&mut self.critic_grad_norm, critic_batches);
+    }
+
+    /// Optimizer steps skipped for non-finite losses or gradients, actors' and critic's.
+    pub fn skipped_steps(&self) -> usize {
+        self.skipped_actor_steps + self.skipped_critic_steps
+    }
 }
 
 #[cfg(test)]
