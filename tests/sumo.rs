@@ -1,8 +1,9 @@
 //! SUMO scenarios (`kind = "sumo"`): bad files are errors naming the file, line, field and
 //! what is wrong, before any simulator starts; what only SUMO can tell (edges, signal ids,
 //! hooks) is reported by `macrpo scenario check`, which loads the network and routes with
-//! SUMO itself. The adapter's own checks (signal constraints, masks, metrics against SUMO's
-//! tripinfo and summary, flows, hooks) are `tests/python/sumo_checks.py`, run here.
+//! SUMO itself. The adapter's own tests (signal constraints, masks, metrics against SUMO's
+//! tripinfo and summary, flows, hooks, learning vehicles) are pytest's,
+//! `tests/python/test_sumo_*.py`, run by `scripts/test.sh`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
 mod common;
@@ -171,6 +172,45 @@ fn bad_vehicle_settings_are_located() {
 }
 
 #[test]
+fn vehicle_settings_of_unknown_names_or_out_of_range() {
+    let e = err("[env.sumo.vehicles]\nmax_agents = -1\n");
+    expect(&e, 2, "env.sumo.vehicles.max_agents", "invalid value");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 1\naction = \"teleport\"\n");
+    expect(&e, 3, "env.sumo.vehicles.action", "unknown variant `teleport`");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 1\nobservation = [\"colour\"]\n");
+    expect(&e, 3, "env.sumo.vehicles.observation", "unknown variant `colour`");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 1\n[env.sumo.vehicles.select]\ntype = [\"cav\"]\n");
+    expect(&e, 4, "env.sumo.vehicles.select.type", "unknown field `type`");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 1\nsafety = \"shield\"\nshield_gap = -1.0\n");
+    expect(&e, 4, "env.sumo.vehicles.shield_gap", "must be >= 0 s");
+    let e = err("[env.sumo.vehicles]\nmax_agents = 1\n[env.sumo.vehicles.reward]\nshield = 1.0\n");
+    expect(&e, 4, "env.sumo.vehicles.reward.shield", "needs safety = \"shield\"");
+}
+
+#[test]
+fn yellow_time_not_a_multiple_of_the_step() {
+    let e = err(concat!(
+        "[env.sumo.simulation]\nstep_length = 2.0\nhorizon = 1000.0\n",
+        "[env.sumo.signals]\ndecision_interval = 10.0\nyellow_time = 3.0\n",
+    ));
+    expect(&e, 6, "env.sumo.signals.yellow_time", "not a multiple of simulation.step_length");
+}
+
+#[test]
+fn signal_ids_while_signals_do_not_learn() {
+    let e = err("[env.sumo.signals]\nlearn = false\nids = [\"A0\"]\n[env.sumo.vehicles]\nmax_agents = 2\n");
+    expect(&e, 3, "env.sumo.signals.ids", "signals.learn is false");
+}
+
+#[test]
+fn flow_with_an_empty_depart_lane() {
+    let e = err(
+        "[[env.sumo.demand.flows]]\nid = \"x\"\nfrom = \"a\"\nto = \"b\"\nvehicles_per_hour = 10\ndepart_lane = \"\"\n",
+    );
+    expect(&e, 6, "env.sumo.demand.flows[1].depart_lane", "is empty");
+}
+
+#[test]
 fn no_learning_signals_and_no_vehicles_is_an_error() {
     expect(&err("[env.sumo.signals]\nlearn = false\n"), 2, "env.sumo.signals.learn", "the env would have no agents");
 }
@@ -208,15 +248,6 @@ fn a_resolved_sumo_scenario_reads_back_the_same() {
 
 // ---- With SUMO: these start env workers (target/debug/macrpo-env-worker) on the venv. ----
 
-/// The adapter's own checks (tests/python/sumo_checks.py): signal constraints against what
-/// SUMO shows over long random-action runs, masks against the program, metrics against SUMO's
-/// tripinfo and summary output, flows to route XML, hooks, 27 bad configs, the baselines,
-/// determinism.
-#[test]
-fn adapter_checks_pass() {
-    common::python_checks_pass("sumo_checks.py", 10);
-}
-
 /// What only SUMO can tell, reported when the env is made (as `macrpo scenario check` does),
 /// as a config error naming the field under `[env.sumo]`.
 #[test]
@@ -227,7 +258,7 @@ fn sumo_load_errors_name_the_field() {
         (
             format!(
                 "{HEAD}[env.sumo.hooks]\nreward = \"{}:no_such_function\"\n",
-                common::repo().join("tests/python/sumo_checks.py").display()
+                common::repo().join("tests/python/macrpo_config.py").display()
             ),
             "`env.sumo.hooks.reward`",
             "no_such_function",
@@ -264,17 +295,6 @@ fn each_shipped_sumo_scenario_trains_two_iterations() {
         assert!(value("mean_delay_s") > 0.0 && value("mean_travel_time_s") > 0.0, "{file}");
         assert!(value("mean_queue") >= 0.0 && value("reward_diff_waiting_time").is_finite(), "{file}");
     }
-}
-
-/// The vehicle adapter's own checks (tests/python/sumo_vehicle_checks.py): a scripted
-/// three-vehicle case (slots, joins, leaves and reuse as SUMO alone reports its departures and
-/// arrivals), picks by share and unslotted vehicles, actions applied (speed after one step),
-/// lane-change masks, collisions (terminated, with the term; SUMO's and the box test's, counted
-/// once, SUMO's removed vehicles not counted as arrived) and teleports (truncated), no join in
-/// the last step, rewards as their weighted terms, config errors naming their field.
-#[test]
-fn vehicle_checks_pass() {
-    common::python_checks_pass("sumo_vehicle_checks.py", 9);
 }
 
 /// Each shipped scenario with learning vehicles trains two short iterations, evaluates and

@@ -1,13 +1,19 @@
-//! `[env.sumo]`: a SUMO network, its demand, how the simulation runs, which signals and which
-//! vehicles (`vehicles.rs`) learn and what they see and are rewarded for. Every field has a default; `scenarios/README.md` is the
-//! guide to this format for traffic engineers.
+//! `[env.sumo]`: a SUMO network (`network.rs`), its demand (`demand.rs`), how the simulation
+//! runs, which signals and which vehicles (`vehicles.rs`) learn and what they see and are
+//! rewarded for. Every field has a default; `scenarios/README.md` is the guide to this format
+//! for traffic engineers.
 //!
-//! The range checks here need no simulator; what only SUMO can tell (an edge a flow names, a
-//! signal id, whether a route file loads) is checked when the env is made, by SUMO itself, and
-//! reported with the same dotted field names.
+//! These types are the one definition of every setting: the adapter's Python half receives
+//! them resolved (every default written out) and has no defaults, ranges or term lists of its
+//! own. The range checks here need no simulator; what only SUMO can tell (an edge a flow names,
+//! a signal id, whether a route file loads, a program's yellow) is checked when the env is
+//! made, by the adapter with SUMO, and reported with the same dotted field names.
 
+pub use crate::demand::{Demand, Flow, Number, Parameter, RandomTrips};
+pub use crate::network::Network;
 use crate::vehicles::Vehicles;
 use macrpo_env::{FieldError, PathUse};
+use macrpo_python::Supervision;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -67,136 +73,11 @@ impl Default for SumoConfig {
             parameters: BTreeMap::new(),
             hooks: Hooks::default(),
             workers: 0,
-            pin_cpus: true,
-            max_restarts: 10,
-            reply_timeout_s: 300.0,
-            create_timeout_s: 600.0,
+            pin_cpus: Supervision::default().pin_cpus,
+            max_restarts: Supervision::default().max_restarts,
+            reply_timeout_s: Supervision::default().reply_timeout_s,
+            create_timeout_s: Supervision::default().create_timeout_s,
         }
-    }
-}
-
-/// Where the network comes from: exactly one of `net_file`, `sumocfg`, `netgenerate`, or
-/// `nodes` with `edges`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct Network {
-    /// A SUMO network (`.net.xml`), relative to the scenario file.
-    pub net_file: PathBuf,
-    /// A SUMO configuration (`.sumocfg`) as you bring it: its network, route files and other
-    /// options are used (the files it names are relative to it; `demand` adds to its routes).
-    pub sumocfg: PathBuf,
-    /// Options of SUMO's `netgenerate`, which makes the network when the env starts, e.g.
-    /// `["--grid", "--grid.number=2", "--grid.length=200", "--grid.attach-length=200", "--tls.guess"]`.
-    pub netgenerate: Vec<String>,
-    /// Plain nodes (`.nod.xml`) for `netconvert`, with `edges`.
-    pub nodes: PathBuf,
-    /// Plain edges (`.edg.xml`) for `netconvert`, with `nodes`.
-    pub edges: PathBuf,
-    /// Plain connections (`.con.xml`) for `netconvert` (optional).
-    pub connections: PathBuf,
-    /// Further `netconvert` options with `nodes` and `edges`, e.g. `["--tls.guess"]`.
-    pub netconvert: Vec<String>,
-}
-
-/// A number, or the name of a [`Parameter`] drawn per episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(untagged)]
-pub enum Number {
-    /// This value.
-    Value(f64),
-    /// The value of `[env.sumo.parameters.<name>]` in this episode.
-    Parameter(String),
-}
-
-impl Default for Number {
-    fn default() -> Self {
-        Number::Value(1.0)
-    }
-}
-
-/// The traffic: route files, flows declared here, or random trips; any mix.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct Demand {
-    /// SUMO route files (`.rou.xml`, sorted by departure time), relative to the scenario file.
-    pub route_files: Vec<PathBuf>,
-    /// Flows, written to a route file when the env starts (sorted by `begin`).
-    pub flows: Vec<Flow>,
-    /// Random trips from SUMO's `randomTrips.py`, new ones every episode (seeded by it).
-    pub random_trips: Option<RandomTrips>,
-    /// Multiplies all demand (SUMO's `--scale`): a number > 0 or a parameter's name.
-    pub scale: Number,
-}
-
-impl Default for Demand {
-    fn default() -> Self {
-        Demand { route_files: Vec::new(), flows: Vec::new(), random_trips: None, scale: Number::Value(1.0) }
-    }
-}
-
-/// A flow of vehicles, SUMO's `<flow>` with `vehsPerHour`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct Flow {
-    /// Its id (vehicles are `<id>.<n>`); unique.
-    pub id: String,
-    /// Edge it starts on (with `to`; or give `route`).
-    pub from: String,
-    /// Edge it ends on.
-    pub to: String,
-    /// Edges it must pass between `from` and `to`.
-    pub via: Vec<String>,
-    /// The whole route as edge ids, instead of `from`/`to`.
-    pub route: Vec<String>,
-    /// Vehicles per hour (a number > 0 or a parameter's name).
-    pub vehicles_per_hour: Number,
-    /// A vehicle type defined in a route file (empty: SUMO's default car).
-    pub vehicle_type: String,
-    /// First departure, seconds of simulated time from the start (warm-up included).
-    pub begin: f64,
-    /// Last departure, seconds (0: until the episode ends).
-    pub end: f64,
-    /// SUMO's `departLane` (`best`, `random`, `free`, or a lane index).
-    pub depart_lane: String,
-    /// SUMO's `departSpeed` (`max`, `desired`, `random`, or m/s).
-    pub depart_speed: String,
-}
-
-impl Default for Flow {
-    fn default() -> Self {
-        Flow {
-            id: String::new(),
-            from: String::new(),
-            to: String::new(),
-            via: Vec::new(),
-            route: Vec::new(),
-            vehicles_per_hour: Number::Value(0.0),
-            vehicle_type: String::new(),
-            begin: 0.0,
-            end: 0.0,
-            depart_lane: "best".into(),
-            depart_speed: "max".into(),
-        }
-    }
-}
-
-/// SUMO's `randomTrips.py`, run for every episode with a seed of that episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct RandomTrips {
-    /// Seconds between departures (`--period`; smaller is more traffic).
-    pub period: f64,
-    /// How much likelier trips start and end at the network's fringe (`--fringe-factor`).
-    pub fringe_factor: f64,
-    /// Shortest straight-line trip, metres (`--min-distance`).
-    pub min_distance: f64,
-    /// Further `randomTrips.py` options.
-    pub args: Vec<String>,
-}
-
-impl Default for RandomTrips {
-    fn default() -> Self {
-        RandomTrips { period: 2.0, fringe_factor: 5.0, min_distance: 100.0, args: Vec::new() }
     }
 }
 
@@ -408,16 +289,6 @@ pub(crate) fn weights_schema<T: JsonSchema>(generator: &mut schemars::SchemaGene
     })
 }
 
-/// A number drawn uniformly at every reset: from `range`, or one of `choice`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct Parameter {
-    /// `[low, high]`, drawn uniformly.
-    pub range: Option<[f64; 2]>,
-    /// Values, one drawn with equal chance.
-    pub choice: Vec<f64>,
-}
-
 /// Python hooks, each `FILE.py:FUNCTION` relative to the scenario file (empty: none). They
 /// receive read-only state in SI units (`scenarios/README.md`, "Hooks").
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
@@ -435,11 +306,11 @@ pub struct Hooks {
     pub reset: String,
 }
 
-fn positive(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
+pub(crate) fn positive(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
     if v.is_finite() && v > 0.0 { Ok(()) } else { Err(FieldError::new(field, format!("must be > 0 {unit} (got {v})"))) }
 }
 
-fn non_negative(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
+pub(crate) fn non_negative(field: &str, v: f64, unit: &str) -> Result<(), FieldError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
@@ -462,10 +333,21 @@ fn multiple_of(x: f64, step: f64) -> bool {
 }
 
 impl SumoConfig {
+    /// How the workers are placed and watched (the four fields of the same names).
+    pub fn supervision(&self) -> Supervision {
+        Supervision {
+            pin_cpus: self.pin_cpus,
+            max_restarts: self.max_restarts,
+            reply_timeout_s: self.reply_timeout_s,
+            create_timeout_s: self.create_timeout_s,
+        }
+    }
+
     /// Range checks; the field is relative to `[env.sumo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        self.validate_network().map_err(|e| e.within("network"))?;
-        self.validate_demand().map_err(|e| e.within("demand"))?;
+        self.network.validate().map_err(|e| e.within("network"))?;
+        let has_sumocfg = !self.network.sumocfg.as_os_str().is_empty();
+        self.demand.validate(&self.parameters, has_sumocfg).map_err(|e| e.within("demand"))?;
         self.validate_simulation().map_err(|e| e.within("simulation"))?;
         self.validate_signals()?;
         self.vehicles.validate().map_err(|e| e.within("vehicles"))?;
@@ -516,150 +398,12 @@ impl SumoConfig {
             }
         }
         self.validate_hooks().map_err(|e| e.within("hooks"))?;
-        if !(0.0..=1e7).contains(&self.reply_timeout_s) {
-            return Err(FieldError::new("reply_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
-        if !(0.0..=1e7).contains(&self.create_timeout_s) {
-            return Err(FieldError::new("create_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
+        self.supervision().validate()?;
         if self.workers != 0 {
             return Err(FieldError::new(
                 "workers",
                 "must be 0: each SUMO simulation needs its own worker process (libsumo allows one per process)",
             ));
-        }
-        Ok(())
-    }
-
-    fn validate_network(&self) -> Result<(), FieldError> {
-        let n = &self.network;
-        let given: Vec<&str> = [
-            ("net_file", !n.net_file.as_os_str().is_empty()),
-            ("sumocfg", !n.sumocfg.as_os_str().is_empty()),
-            ("netgenerate", !n.netgenerate.is_empty()),
-            ("nodes", !n.nodes.as_os_str().is_empty() || !n.edges.as_os_str().is_empty()),
-        ]
-        .into_iter()
-        .filter_map(|(name, set)| set.then_some(name))
-        .collect();
-        match given.as_slice() {
-            [] => {
-                return Err(FieldError::new(
-                    "",
-                    "names no network: give `net_file`, `sumocfg`, `netgenerate` options, or `nodes` and `edges`",
-                ));
-            }
-            [_] => {}
-            many => {
-                return Err(FieldError::new(
-                    "",
-                    format!("gives {} networks ({}); give exactly one", many.len(), many.join(", ")),
-                ));
-            }
-        }
-        if given[0] == "nodes" {
-            for (field, p) in [("nodes", &n.nodes), ("edges", &n.edges)] {
-                if p.as_os_str().is_empty() {
-                    return Err(FieldError::new(field, "is needed with `nodes` and `edges` (netconvert reads both)"));
-                }
-            }
-        } else if !n.connections.as_os_str().is_empty() || !n.netconvert.is_empty() {
-            return Err(FieldError::new(
-                if n.netconvert.is_empty() { "connections" } else { "netconvert" },
-                "applies only to a network made from `nodes` and `edges`",
-            ));
-        }
-        for (field, path, ext) in [
-            ("net_file", &n.net_file, ".net.xml"),
-            ("sumocfg", &n.sumocfg, ".sumocfg"),
-            ("nodes", &n.nodes, ".nod.xml"),
-        ] {
-            let s = path.to_string_lossy();
-            if !s.is_empty() && !s.ends_with(ext) && !s.ends_with(&format!("{ext}.gz")) {
-                return Err(FieldError::new(field, format!("`{s}` is not a {ext} file")));
-            }
-        }
-        Ok(())
-    }
-
-    fn parameter(&self, field: &str, n: &Number) -> Result<(), FieldError> {
-        match n {
-            Number::Value(v) => positive(field, *v, ""),
-            Number::Parameter(name) if self.parameters.contains_key(name) => {
-                let p = &self.parameters[name];
-                let lowest = p.range.map_or_else(|| p.choice.iter().copied().fold(f64::INFINITY, f64::min), |r| r[0]);
-                if lowest > 0.0 {
-                    Ok(())
-                } else {
-                    Err(FieldError::new(
-                        field,
-                        format!("names the parameter `{name}`, which can be {lowest}; this field needs a number > 0"),
-                    ))
-                }
-            }
-            Number::Parameter(name) => {
-                let known: Vec<&str> = self.parameters.keys().map(String::as_str).collect();
-                Err(FieldError::new(
-                    field,
-                    format!(
-                        "names the parameter `{name}`, which [env.sumo.parameters] does not define (it has: {})",
-                        if known.is_empty() { "none".to_string() } else { known.join(", ") }
-                    ),
-                ))
-            }
-        }
-    }
-
-    fn validate_demand(&self) -> Result<(), FieldError> {
-        let d = &self.demand;
-        if d.route_files.is_empty()
-            && d.flows.is_empty()
-            && d.random_trips.is_none()
-            && self.network.sumocfg.as_os_str().is_empty()
-        {
-            return Err(FieldError::new(
-                "",
-                "has no traffic: give `route_files`, `[[env.sumo.demand.flows]]` or `[env.sumo.demand.random_trips]`",
-            ));
-        }
-        self.parameter("scale", &d.scale)?;
-        let mut ids = std::collections::BTreeSet::new();
-        for (k, f) in d.flows.iter().enumerate() {
-            let at = |field: &str| format!("flows[{k}].{field}");
-            let id_ok = !f.id.is_empty() && !f.id.contains(|c: char| c.is_whitespace() || "<>&\"'".contains(c));
-            if !id_ok {
-                return Err(FieldError::new(at("id"), format!("`{}` is not a usable flow id", f.id)));
-            }
-            if !ids.insert(f.id.as_str()) {
-                return Err(FieldError::new(at("id"), format!("`{}` is the id of an earlier flow too", f.id)));
-            }
-            match (f.route.is_empty(), f.from.is_empty(), f.to.is_empty()) {
-                (true, false, false) => {}
-                (false, true, true) if f.via.is_empty() => {}
-                (false, _, _) => {
-                    return Err(FieldError::new(
-                        at("route"),
-                        "gives the whole route: leave `from`, `to` and `via` out",
-                    ));
-                }
-                (true, true, _) => return Err(FieldError::new(at("from"), "is needed (or give `route`)")),
-                (true, false, true) => return Err(FieldError::new(at("to"), "is needed with `from`")),
-            }
-            self.parameter(&at("vehicles_per_hour"), &f.vehicles_per_hour)?;
-            non_negative(&at("begin"), f.begin, "seconds")?;
-            if f.end != 0.0 && !(f.end.is_finite() && f.end > f.begin) {
-                return Err(FieldError::new(
-                    at("end"),
-                    format!("must be 0 (the episode's end) or > begin ({})", f.begin),
-                ));
-            }
-        }
-        if let Some(r) = &d.random_trips {
-            positive("random_trips.period", r.period, "seconds")?;
-            if !(r.fringe_factor.is_finite() && r.fringe_factor >= 1.0) {
-                return Err(FieldError::new("random_trips.fringe_factor", "must be >= 1"));
-            }
-            non_negative("random_trips.min_distance", r.min_distance, "metres")?;
         }
         Ok(())
     }
@@ -701,6 +445,12 @@ impl SumoConfig {
             ));
         }
         non_negative(&at("yellow_time"), g.yellow_time, "seconds")?;
+        if g.yellow_time > 0.0 && !multiple_of(g.yellow_time, step) {
+            return Err(FieldError::new(
+                at("yellow_time"),
+                format!("{} s is not a multiple of simulation.step_length ({step} s)", g.yellow_time),
+            ));
+        }
         if g.yellow_time > 0.0 && g.yellow_time >= g.decision_interval {
             return Err(FieldError::new(
                 at("decision_interval"),
@@ -740,6 +490,9 @@ impl SumoConfig {
                     format!("weight {w} is not finite"),
                 ));
             }
+        }
+        if !g.learn && !g.ids.is_empty() {
+            return Err(FieldError::new(at("ids"), "names signals, but signals.learn is false (no signal learns)"));
         }
         for (k, id) in g.ids.iter().enumerate() {
             if id.is_empty() || g.ids[..k].contains(id) {
@@ -857,6 +610,20 @@ mod tests {
         let mut c = grid();
         c.signals.yellow_time = 5.0;
         assert_eq!(field_of(&c), "signals.decision_interval");
+        let mut c = grid();
+        c.signals.yellow_time = 2.5;
+        c.simulation.step_length = 2.0;
+        c.simulation.horizon = 1000.0;
+        c.signals.decision_interval = 10.0;
+        assert_eq!(field_of(&c), "signals.yellow_time");
+        let mut c = grid();
+        c.signals.learn = false;
+        c.vehicles.max_agents = 2;
+        c.signals.ids = vec!["A0".into()];
+        assert_eq!(field_of(&c), "signals.ids");
+        let mut c = grid();
+        c.demand.flows[0].depart_lane = String::new();
+        assert_eq!(field_of(&c), "demand.flows[0].depart_lane");
         let mut c = grid();
         c.signals.max_green = 4.0;
         assert_eq!(field_of(&c), "signals.max_green");

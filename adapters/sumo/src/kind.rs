@@ -4,7 +4,7 @@ use crate::config::{Control, SumoConfig};
 use crate::vehicles::VehicleControl;
 use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
 use macrpo_python::kind::{pinned_env_threads, pool_factory, worker_of};
-use macrpo_python::{Hosted, PythonAdapter, Supervision};
+use macrpo_python::{Hosted, PythonAdapter};
 use std::path::PathBuf;
 
 /// The adapter's Python half, run by every worker that hosts a SUMO env.
@@ -12,7 +12,21 @@ pub const ADAPTER: PythonAdapter = PythonAdapter {
     module: "macrpo_sumo",
     class: "SumoAdapter",
     source: include_str!("../python/macrpo_sumo.py"),
-    modules: &[("macrpo_sumo_vehicles", include_str!("../python/macrpo_sumo_vehicles.py"))],
+    // In import order: each imports only those before it.
+    modules: &[
+        ("macrpo_sumo_common", include_str!("../python/macrpo_sumo_common.py")),
+        ("macrpo_sumo_network", include_str!("../python/macrpo_sumo_network.py")),
+        ("macrpo_sumo_demand", include_str!("../python/macrpo_sumo_demand.py")),
+        ("macrpo_sumo_signals", include_str!("../python/macrpo_sumo_signals.py")),
+        ("macrpo_sumo_lanes", include_str!("../python/macrpo_sumo_lanes.py")),
+        ("macrpo_sumo_observations", include_str!("../python/macrpo_sumo_observations.py")),
+        ("macrpo_sumo_rewards", include_str!("../python/macrpo_sumo_rewards.py")),
+        ("macrpo_sumo_metrics", include_str!("../python/macrpo_sumo_metrics.py")),
+        ("macrpo_sumo_shield", include_str!("../python/macrpo_sumo_shield.py")),
+        ("macrpo_sumo_collisions", include_str!("../python/macrpo_sumo_collisions.py")),
+        ("macrpo_sumo_vehicle_observations", include_str!("../python/macrpo_sumo_vehicle_observations.py")),
+        ("macrpo_sumo_vehicles", include_str!("../python/macrpo_sumo_vehicles.py")),
+    ],
     has_scene: true,
 };
 
@@ -28,12 +42,7 @@ impl SumoKind {
             config,
             if config.name.is_empty() { "sumo".into() } else { format!("sumo {}", config.name) },
             "env.sumo".into(),
-            Supervision {
-                pin_cpus: config.pin_cpus,
-                max_restarts: config.max_restarts,
-                reply_timeout_s: config.reply_timeout_s,
-                create_timeout_s: config.create_timeout_s,
-            },
+            config.supervision(),
         )
     }
 }
@@ -89,5 +98,33 @@ impl EnvKind for SumoKind {
             _ => return None,
         }
         Some(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ADAPTER;
+
+    /// Each module imports only the SUMO modules before it (the worker runs them in this
+    /// order, so a later one is not there yet): no import cycle.
+    #[test]
+    fn each_module_imports_only_those_before_it() {
+        let mut modules: Vec<(&str, &str)> = ADAPTER.modules.to_vec();
+        modules.push((ADAPTER.module, ADAPTER.source));
+        for (k, (name, source)) in modules.iter().enumerate() {
+            for line in source.lines() {
+                let imported = line
+                    .strip_prefix("from ")
+                    .or_else(|| line.strip_prefix("import "))
+                    .and_then(|rest| rest.split([' ', ',', '.']).next())
+                    .filter(|m| m.starts_with("macrpo_sumo"));
+                if let Some(m) = imported {
+                    assert!(
+                        modules[..k].iter().any(|(before, _)| *before == m),
+                        "{name} imports {m}, which is not before it in ADAPTER.modules"
+                    );
+                }
+            }
+        }
     }
 }

@@ -1,0 +1,203 @@
+"""The traffic of the SUMO adapter (`[env.sumo.demand]`, `[env.sumo.parameters]`): route files
+checked against the network, flows written as a route file, random trips from SUMO's
+randomTrips.py, and the parameters drawn anew for every episode.
+
+Time line: flow `begin`/`end` are on the simulation clock (they include the warm-up).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import libsumo
+import numpy as np
+
+from macrpo_adapter import ConfigError
+from macrpo_sumo_common import Config, fmt, python_tool, read_xml, resolve, run_tool
+from macrpo_sumo_network import Network
+
+#: SUMO's own vehicle types, which every route file may name.
+SUMO_VTYPES = frozenset({"DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE", "DEFAULT_TAXITYPE",
+                         "DEFAULT_RAILTYPE", "DEFAULT_CONTAINERTYPE"})
+#: randomTrips.py options the adapter sets (the seed from the episode, the rest from fields).
+_RANDOM_TRIPS_OWNED = ("--seed", "-s", "-o", "--output-trip-file", "-n", "--net-file", "-b", "--begin", "-e", "--end",
+                       "-p", "--period", "--fringe-factor", "--min-distance", "--prefix")
+
+
+def flows_to_routes(flows: Sequence[Config], params: Mapping[str, float], horizon_end: float) -> str:
+    """The SUMO route-file XML of `flows` (the config's `demand.flows` entries).
+
+    params: {parameter name: value} of the episode, for number-or-param fields.
+    horizon_end: the simulation clock (s) where the episode ends; a flow `end` of 0 means it.
+    Flows are sorted by `begin` (SUMO needs sorted route files); a flow whose [begin, end) is
+    empty (it would begin after the episode) is left out. A flow with `route` gets an embedded
+    `<route edges=...>`; one with from/to (and `via`) is routed by SUMO at insertion.
+    """
+    items = []
+    for i, f in enumerate(flows):
+        vph = resolve(f["vehicles_per_hour"], params)
+        begin = resolve(f["begin"], params)
+        end = resolve(f["end"], params) or float(horizon_end)
+        if end <= begin:
+            continue
+        attrs: list[tuple[str, Any]] = [("id", f["id"]), ("begin", fmt(begin)), ("end", fmt(end)),
+                                        ("vehsPerHour", repr(float(vph)))]
+        if f["vehicle_type"]:
+            attrs.append(("type", f["vehicle_type"]))
+        attrs += [("departLane", str(f["depart_lane"])), ("departSpeed", str(f["depart_speed"]))]
+        body = None
+        if f["route"]:
+            body = f'        <route edges={quoteattr(" ".join(f["route"]))}/>\n'
+        else:
+            attrs += [("from", f["from"]), ("to", f["to"])]
+            if f["via"]:
+                attrs.append(("via", " ".join(f["via"])))
+        head = "    <flow " + " ".join(f"{k}={quoteattr(str(v))}" for k, v in attrs)
+        text = head + (">\n" + body + "    </flow>\n" if body else "/>\n")
+        items.append((begin, i, text))
+    items.sort(key=lambda x: (x[0], x[1]))
+    return '<?xml version="1.0" encoding="UTF-8"?>\n<routes>\n' + "".join(t for _, _, t in items) + "</routes>\n"
+
+
+def route_file_facts(path: str, field: str) -> tuple[set[str], list[tuple[str, str]]]:
+    """(vType ids, [(edge, what uses it)]) of a route or additional file; errors name `field`."""
+    root = read_xml(path, field)
+    vtypes: set[str] = set()
+    used: list[tuple[str, str]] = []
+    # SUMO reads route files in one pass and drops a vehicle that departs before the one above
+    # it (with a warning at run time): an unsorted file is an error here.
+    last: tuple[float, str] | None = None
+    for el in root:
+        if el.tag not in ("vehicle", "trip", "flow", "person", "container"):
+            continue
+        depart = el.get("depart") if el.tag != "flow" else el.get("begin")
+        try:
+            t = float(depart) if depart is not None else None
+        except ValueError:
+            t = None  # "triggered" and the like: not ordered by time
+        if t is not None:
+            if last is not None and t < last[0]:
+                raise ConfigError(field,
+                                  f"{path} is not sorted by departure time: {el.tag} `{el.get('id')}` "
+                                  f"departs at {t:g} s after {last[1]} at {last[0]:g} s (SUMO would drop it); "
+                                  "sort it, e.g. with SUMO's tools/route/sort_routes.py")
+            last = (t, f"{el.tag} `{el.get('id')}`")
+    for el in root.iter():
+        el_id = el.get("id")
+        if el.tag in ("vType", "vTypeDistribution") and el_id:
+            vtypes.add(el_id)
+        edges = el.get("edges")
+        if el.tag == "route" and edges:
+            used += [(e, f"route `{el_id or '(embedded)'}`") for e in edges.split()]
+        if el.tag in ("trip", "flow", "vehicle"):
+            for key in ("from", "to"):
+                edge = el.get(key)
+                if edge:
+                    used.append((edge, f"{el.tag} `{el_id}` {key}"))
+            for e in (el.get("via") or "").split():
+                used.append((e, f"{el.tag} `{el_id}` via"))
+    return vtypes, used
+
+
+class Demand:
+    """The demand of one adapter: its route files, flows, random trips and parameters."""
+
+    def __init__(self, cfg: Config, parameters: Config) -> None:
+        self.route_files: list[str] = [str(p) for p in cfg["route_files"]]
+        self.flows: list[Config] = list(cfg["flows"])
+        self.random_trips: Config | None = cfg.get("random_trips")
+        self.scale: float | str = cfg["scale"]
+        self._params = {name: parameters[name] for name in sorted(parameters)}
+        self.vtypes = set(SUMO_VTYPES)
+        """Vehicle types the route files define, and SUMO's own."""
+        if self.random_trips is not None:
+            for a in self.random_trips["args"]:
+                if str(a).split("=", 1)[0] in _RANDOM_TRIPS_OWNED:
+                    raise ConfigError("demand.random_trips.args",
+                                      f"{a} is set by the adapter (the seed from the episode, the rest from the "
+                                      "random_trips fields); leave it out")
+
+    def check(self, net: Network) -> None:
+        """What only the network can tell: the edges and vehicle types the demand names exist,
+        and a flow's edges lead from one to the next (libsumo runs the network)."""
+        for i, p in enumerate(self.route_files):
+            field = f"demand.route_files[{i}]"
+            vt, used = route_file_facts(p, field)
+            self.vtypes |= vt
+            for e, what in used:
+                if e not in net.edges:
+                    raise ConfigError(field, f"{os.path.basename(p)}: {what} uses edge `{e}`, which the network "
+                                             "does not have")
+        for p in net.cfg_routes + net.cfg_additionals:
+            if os.path.isfile(p):
+                self.vtypes |= route_file_facts(p, "network.sumocfg")[0]
+        for i, f in enumerate(self.flows):
+            where = f"demand.flows[{i}]"
+            if f["vehicle_type"] and f["vehicle_type"] not in self.vtypes:
+                raise ConfigError(f"{where}.vehicle_type", f"no vType `{f['vehicle_type']}` in the route files")
+            if f["route"]:
+                for e in f["route"]:
+                    if e not in net.edges:
+                        raise ConfigError(f"{where}.route", f"no edge `{e}` in the network")
+                for a, b in itertools.pairwise(f["route"]):
+                    if b not in net.successors(a):
+                        raise ConfigError(f"{where}.route", f"edge `{a}` does not lead to `{b}`")
+                continue
+            chain = [("from", f["from"]), *((f"via[{k}]", e) for k, e in enumerate(f["via"])), ("to", f["to"])]
+            for key, e in chain:
+                if e not in net.edges:
+                    raise ConfigError(f"{where}.{key}", f"no edge `{e}` in the network")
+            for (_, a), (kb, b) in itertools.pairwise(chain):
+                if not libsumo.simulation.findRoute(a, b).edges:
+                    raise ConfigError(f"{where}.{kb}", f"no route from `{a}` to `{b}` in the network")
+
+    def draw(self, rng: np.random.Generator) -> tuple[dict[str, float], int]:
+        """An episode's parameters ({name: value}, drawn in name order) and its random trips'
+        seed (0 without random trips), from `rng`."""
+        out: dict[str, float] = {}
+        for name, p in self._params.items():
+            rng_range = p.get("range")
+            if rng_range is not None:
+                out[name] = float(rng.uniform(rng_range[0], rng_range[1]))
+            else:
+                choice = p["choice"]
+                out[name] = choice[int(rng.integers(len(choice)))]
+        rt_seed = int(rng.integers(0, 2**31)) if self.random_trips else 0
+        return out, rt_seed
+
+    def files(self, net: Network, tmp: str, params: Mapping[str, float], rt_seed: int, begin: float,
+              horizon_end: float) -> list[str]:
+        """The route files of one episode (the sumocfg's, the scenario's, then the flows and
+        random trips written into `tmp`)."""
+        routes = list(net.cfg_routes) + list(self.route_files)
+        if self.flows:
+            path = os.path.join(tmp, "flows.rou.xml")
+            with open(path, "w") as fh:
+                fh.write(flows_to_routes(self.flows, params, horizon_end))
+            routes.append(path)
+        if self.random_trips:
+            routes.append(self._random_trips_file(net, tmp, rt_seed, begin, horizon_end))
+        return routes
+
+    def scale_of(self, params: Mapping[str, float]) -> float:
+        """`demand.scale` in an episode."""
+        return resolve(self.scale, params)
+
+    def _random_trips_file(self, net: Network, tmp: str, seed: int, begin: float, horizon_end: float) -> str:
+        rt = self.random_trips
+        assert rt is not None
+        out = os.path.join(tmp, "random.trips.xml")
+        cmd = [*python_tool("randomTrips.py"), "-n", net.net_file, "-o", out, "--seed", str(seed),
+               "-b", fmt(begin), "-e", fmt(horizon_end), "-p", repr(float(rt["period"])),
+               "--fringe-factor", repr(float(rt["fringe_factor"])),
+               "--min-distance", repr(float(rt["min_distance"])),
+               "--prefix", "rt"]
+        extra = [str(a) for a in rt["args"]]
+        if "--validate" not in extra:
+            cmd.append("--validate")  # drops trips without a route (SUMO would stop on them)
+        run_tool(cmd + extra, "demand.random_trips", tmp)
+        return out

@@ -1,0 +1,247 @@
+"""The traffic as the SUMO adapter measures it: every vehicle's type facts and trip, read after
+each SUMO step together with the step's counts (teleports, collisions, halting, emergency
+braking, and per signal the vehicles that crossed its stop lines or braked hard on its lanes),
+and the episode metrics made of them.
+
+Choices made here where SUMO leaves the behaviour open:
+- Emergency braking: a speed drop over one step beyond the vType's decel (SUMO defines the
+  acceleration so; its getAcceleration reports 0 for an instant "emergency stop" at a red
+  light, which this counts). The metric counts onsets (a vehicle entering hard braking), the
+  signals' reward term distinct vehicles per interval.
+- Metrics are over the vehicles whose intended departure lies in agent time [0, horizon):
+  mean_waiting_s averages over the inserted ones; throughput_per_h = arrived vehicles per hour
+  of horizon; vehicles SUMO drops after --max-depart-delay are not counted (SUMO gives no list
+  of them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import libsumo
+import numpy as np
+
+from macrpo_sumo_common import EMERGENCY_MARGIN, HALTING_SPEED, VehicleMap
+from macrpo_sumo_signals import Signal
+
+VehicleInfo = tuple[float, float, float, float, float]
+"""A vehicle type's (decel m/s^2, max speed m/s, length m, width m, height m)."""
+
+
+@dataclass(slots=True)
+class Trip:
+    """A vehicle whose intended departure lies in the episode's window."""
+
+    depart: float
+    """Seconds on the simulation clock when it departed."""
+    delay: float
+    """Seconds its insertion was delayed."""
+    arrival: float | None = None
+    """Seconds when its trip ended (it arrived, or a collision removed it), else None."""
+    time_loss: float = 0.0
+    """Seconds lost below its ideal speed, at the end of its trip."""
+    waiting: float = 0.0
+    """Seconds of accumulated waiting, at the end of its trip."""
+    removed: bool = False
+    """A collision took it off the road (SUMO lists it as arrived)."""
+
+
+class StepEvents(NamedTuple):
+    """What one SUMO step did, as the learning vehicles need it."""
+
+    prev: VehicleMap
+    """The vehicles before the step."""
+    res: VehicleMap
+    """The vehicles after it."""
+    arrived: Sequence[str]
+    teleported: Sequence[str]
+    """Vehicles that started a teleport in the step."""
+    collisions: Sequence[Any]
+    """SUMO's collisions of the step (libsumo Collision objects)."""
+
+
+def read_vehicles() -> VehicleMap:
+    """Every vehicle's (speed, lane) now."""
+    get_speed, get_lane = libsumo.vehicle.getSpeed, libsumo.vehicle.getLaneID
+    return {v: (get_speed(v), get_lane(v)) for v in libsumo.vehicle.getIDList()}
+
+
+class Traffic:
+    """The vehicles of one episode and its counts."""
+
+    def __init__(self, step_length: float) -> None:
+        self.step_length = step_length
+        self.res: VehicleMap = {}
+        """The vehicles after the last SUMO step."""
+        self.vinfo: dict[str, VehicleInfo] = {}
+        """vid -> its type's facts, for the vehicles on the road."""
+        self.trips: dict[str, Trip] = {}
+        """The window's vehicles (intended departure in [t0, t_end)) by id."""
+        self._types: dict[str, VehicleInfo] = {}
+        self._braking: set[str] = set()
+        self._counts = {"teleports": 0, "collisions": 0, "emergency_braking": 0, "halting_sum": 0, "steps": 0}
+        self._t0 = self._t_end = 0.0
+
+    def reset(self, t0: float, t_end: float) -> None:
+        """A new episode whose window is [t0, t_end) on the simulation clock; the vehicles on
+        the road after the warm-up are known but not in the window."""
+        self._t0, self._t_end = t0, t_end
+        self._types = {}
+        self.vinfo = {}
+        self.trips = {}
+        self._braking = set()
+        self._counts = {"teleports": 0, "collisions": 0, "emergency_braking": 0, "halting_sum": 0, "steps": 0}
+        self.track_new()
+
+    def track_new(self) -> None:
+        """Knows every vehicle now on the road (not in the window) and reads their data (after
+        the warm-up, and after a reset hook that may have added, moved or removed vehicles)."""
+        for v in libsumo.vehicle.getIDList():
+            if v not in self.vinfo:
+                self._track(v, in_window=False)
+        self.res = read_vehicles()
+
+    def _track(self, v: str, in_window: bool = True) -> None:
+        """Records a vehicle's type facts (just departed) and, when its intended departure lies
+        in the episode's window, its departure."""
+        tid = libsumo.vehicle.getTypeID(v)
+        info = self._types.get(tid)
+        if info is None:
+            vt = libsumo.vehicletype
+            info = (vt.getDecel(tid), vt.getMaxSpeed(tid), vt.getLength(tid), vt.getWidth(tid), vt.getHeight(tid))
+            self._types[tid] = info
+        self.vinfo[v] = info
+        if in_window:
+            dep = libsumo.vehicle.getDeparture(v)
+            delay = libsumo.vehicle.getDepartDelay(v)
+            intended = dep - delay
+            if self._t0 - 1e-6 <= intended < self._t_end - 1e-6:
+                self.trips[v] = Trip(dep, delay)
+
+    def departures(self) -> Sequence[str]:
+        """After a SUMO step: the vehicles that departed in it, tracked."""
+        departed: Sequence[str] = libsumo.simulation.getDepartedIDList()
+        for v in departed:
+            self._track(v)
+        return departed
+
+    def count_step(self, now: float, signals: Sequence[Signal], owner: Mapping[str, int]) -> StepEvents:
+        """After a SUMO step (and `departures`): arrivals, teleports, collisions, halting and
+        emergency braking, and per signal (`owner`: incoming lane -> signal index) the
+        vehicles that left its incoming lanes into the junction or braked hard on them."""
+        sim = libsumo.simulation
+        arrived = sim.getArrivedIDList()
+        col = sim.getCollisions()
+        dt = self.step_length
+        if arrived:
+            # SUMO lists the vehicles its collision action `remove` took off the road as arrived:
+            # their trip ends there, but they did not arrive.
+            crashed = {v for x in col for v in (x.collider, x.victim)} if col else set()
+            for v in arrived:
+                self.vinfo.pop(v, None)
+                rec = self.trips.get(v)
+                if rec is not None and rec.arrival is None:
+                    rec.arrival = now - dt
+                    try:  # kept one step after arrival (--keep-after-arrival)
+                        rec.time_loss = libsumo.vehicle.getTimeLoss(v)
+                        rec.waiting = libsumo.vehicle.getAccumulatedWaitingTime(v)
+                    except libsumo.TraCIException:
+                        rec.time_loss, rec.waiting = 0.0, 0.0
+                    if v in crashed:
+                        rec.removed = True
+        c = self._counts
+        jumped = starting_teleports = sim.getStartingTeleportIDList()
+        c["teleports"] += len(jumped)
+        ended = sim.getEndingTeleportIDList()
+        if ended:
+            jumped = set(jumped) | set(ended)
+        if col:
+            c["collisions"] += len(col)
+        prev = self.res
+        res: VehicleMap = {}
+        self.res = res
+        halting = 0
+        braking = set()
+        vinfo = self.vinfo
+        get_speed, get_lane = libsumo.vehicle.getSpeed, libsumo.vehicle.getLaneID
+        for v in libsumo.vehicle.getIDList():
+            sp = get_speed(v)
+            lane = get_lane(v)
+            res[v] = (sp, lane)
+            if sp < HALTING_SPEED:
+                halting += 1
+            p = prev.get(v)
+            if p is None or not lane or (jumped and v in jumped):  # just departed, teleporting
+                continue
+            drop = p[0] - sp
+            if drop > 0.0:
+                info = vinfo.get(v)
+                if info is not None and drop > (info[0] + EMERGENCY_MARGIN) * dt:
+                    braking.add(v)
+                    a = owner.get(lane)
+                    if a is None:
+                        a = owner.get(p[1])
+                    if a is not None:
+                        signals[a].emergency.add(v)
+            if p[1] != lane:
+                a = owner.get(p[1])
+                if a is not None and owner.get(lane) != a:
+                    signals[a].throughput += 1
+        c["emergency_braking"] += len(braking - self._braking)
+        self._braking = braking
+        c["halting_sum"] += halting
+        c["steps"] += 1
+        return StepEvents(prev, res, arrived, starting_teleports, col)
+
+    def episode_metrics(self, now: float, horizon: float,
+                        more_collisions: int = 0) -> tuple[dict[str, float], dict[str, float]]:
+        """(The episode's traffic metrics, {window vid: time loss s}) over the vehicles whose
+        intended departure lies in agent time [0, horizon): delays and waits in s, throughput
+        in veh/h, counts in vehicles. `more_collisions`: collisions SUMO did not report (the
+        learning vehicles' box check)."""
+        delays, waits, travel = [], [], []
+        time_loss: dict[str, float] = {}  # window vid -> time loss (s), at arrival or now
+        arrived = departed = 0
+        for v, rec in self.trips.items():
+            departed += 1
+            if rec.arrival is not None:
+                if not rec.removed:  # arrived; else a collision removed it (its time loss then)
+                    arrived += 1
+                    travel.append(rec.arrival - rec.depart)
+                delays.append(rec.time_loss + rec.delay)
+                waits.append(rec.waiting)
+                time_loss[v] = rec.time_loss
+            else:
+                try:
+                    tl = libsumo.vehicle.getTimeLoss(v)
+                    wt = libsumo.vehicle.getAccumulatedWaitingTime(v)
+                except libsumo.TraCIException:  # removed without arriving (a hook)
+                    tl, wt = 0.0, 0.0
+                delays.append(tl + rec.delay)
+                waits.append(wt)
+                time_loss[v] = tl
+        not_inserted = 0
+        for v in libsumo.simulation.getPendingVehicles():
+            d = libsumo.vehicle.getDepartDelay(v)
+            intended = now - d
+            if self._t0 - 1e-6 <= intended < self._t_end - 1e-6:
+                not_inserted += 1
+                delays.append(d)
+        c = self._counts
+        m = {
+            "mean_delay_s": float(np.mean(delays)) if delays else 0.0,
+            "mean_waiting_s": float(np.mean(waits)) if waits else 0.0,
+            "mean_travel_time_s": float(np.mean(travel)) if travel else 0.0,
+            "throughput_per_h": arrived * 3600.0 / horizon,
+            "mean_queue": c["halting_sum"] / c["steps"] if c["steps"] else 0.0,
+            "teleports": float(c["teleports"]),
+            "collisions": float(c["collisions"]) + float(more_collisions),
+            "emergency_braking": float(c["emergency_braking"]),
+            "arrived": float(arrived),
+            "departed": float(departed),
+            "not_inserted": float(not_inserted),
+        }
+        m["collisions_per_1000_vehicles"] = 1000.0 * m["collisions"] / departed if departed else 0.0
+        return m, time_loss
