@@ -1,9 +1,8 @@
 //! highway-env scenarios (`kind = "highway"`): bad settings are errors naming the file, line
 //! and field before any worker starts, and what only highway-env can tell names the field when
-//! the env is made. The adapter's own checks (equality with highway-env run directly, a
-//! scripted crash, an off-road vehicle, determinism, clipping, errors) are
-//! `tests/python/highway_checks.py`, run here; the conformance suite runs it in
-//! `tests/conformance.rs`.
+//! the env is made. The adapter's own tests (equality with highway-env run directly, a scripted
+//! crash, an off-road vehicle, determinism, clipping, errors) are pytest's
+//! (`tests/python/test_highway.py`); the conformance suite runs the kind in `tests/conformance.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // helpers of a test crate panic on failure by design
 
 mod common;
@@ -34,6 +33,7 @@ fn bad_settings_name_the_file_line_and_field() {
             "env.highway.config.observation.type",
             "MultiAgentObservation",
         ),
+        ("[env.highway.config]\nduration = -1\n", 6, "env.highway.config.duration", "must be a positive number"),
     ];
     for (body, line, field, words) in cases {
         let e = err(body);
@@ -54,12 +54,6 @@ fn highway_env_errors_name_the_field() {
     ] {
         common::expect_load_error(&format!("{HEAD}{body}"), field, words);
     }
-}
-
-/// The adapter's checks against highway-env itself (tests/python/highway_checks.py).
-#[test]
-fn adapter_checks_pass() {
-    common::python_checks_pass("highway_checks.py", 8);
 }
 
 /// The shipped scenario trains an iteration through the workers, evaluates with its driving

@@ -7,6 +7,7 @@
 //! dotted field names.
 
 use macrpo_env::FieldError;
+use macrpo_python::Supervision;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -79,10 +80,10 @@ impl Default for HighwayConfig {
             remove_on_leave: true,
             config: BTreeMap::new(),
             workers: 0,
-            pin_cpus: true,
-            max_restarts: 10,
-            reply_timeout_s: 300.0,
-            create_timeout_s: 600.0,
+            pin_cpus: Supervision::default().pin_cpus,
+            max_restarts: Supervision::default().max_restarts,
+            reply_timeout_s: Supervision::default().reply_timeout_s,
+            create_timeout_s: Supervision::default().create_timeout_s,
         }
     }
 }
@@ -92,6 +93,16 @@ impl Default for HighwayConfig {
 pub const MAX_VEHICLES: usize = 4;
 
 impl HighwayConfig {
+    /// How the workers are placed and watched (the four fields of the same names).
+    pub fn supervision(&self) -> Supervision {
+        Supervision {
+            pin_cpus: self.pin_cpus,
+            max_restarts: self.max_restarts,
+            reply_timeout_s: self.reply_timeout_s,
+            create_timeout_s: self.create_timeout_s,
+        }
+    }
+
     /// Range checks; the field is relative to `[env.highway]`.
     pub fn validate(&self) -> Result<(), FieldError> {
         let id_chars = |c: char| c.is_ascii_alphanumeric() || "-_./:".contains(c);
@@ -110,12 +121,7 @@ impl HighwayConfig {
                 ),
             ));
         }
-        if !(0.0..=1e7).contains(&self.reply_timeout_s) {
-            return Err(FieldError::new("reply_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
-        if !(0.0..=1e7).contains(&self.create_timeout_s) {
-            return Err(FieldError::new("create_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
+        self.supervision().validate()?;
         let owned: [(&[&str], &str); 4] = [
             (&["controlled_vehicles"], "set by `vehicles`, the number of learning vehicles"),
             (
@@ -135,6 +141,13 @@ impl HighwayConfig {
             }
             if at.is_some() {
                 return Err(FieldError::new(format!("config.{}", path.join(".")), why));
+            }
+        }
+        // highway-env's timing: the episode's length (s), decisions and simulation steps a second.
+        for key in ["duration", "policy_frequency", "simulation_frequency"] {
+            let Some(v) = self.config.get(key) else { continue };
+            if !v.as_f64().is_some_and(|x| x > 0.0 && x.is_finite()) {
+                return Err(FieldError::new(format!("config.{key}"), format!("must be a positive number, not {v}")));
             }
         }
         for key in ["action", "observation"] {
@@ -214,5 +227,21 @@ mod tests {
         assert_eq!(parse("env_id = \"a b\"\n").validate().unwrap_err().field, "env_id");
         assert_eq!(parse("reply_timeout_s = -1.0\n").validate().unwrap_err().field, "reply_timeout_s");
         assert!(toml::from_str::<HighwayConfig>("action = \"steer\"\n").is_err());
+    }
+
+    #[test]
+    fn timing_settings_are_positive_numbers() {
+        for (text, field) in [
+            ("[config]\nduration = -1\n", "config.duration"),
+            ("[config]\nduration = 0.0\n", "config.duration"),
+            ("[config]\npolicy_frequency = 0\n", "config.policy_frequency"),
+            ("[config]\nsimulation_frequency = \"15\"\n", "config.simulation_frequency"),
+            ("[config]\nsimulation_frequency = true\n", "config.simulation_frequency"),
+        ] {
+            let e = parse(text).validate().unwrap_err();
+            assert_eq!(e.field, field, "{text}: {e:?}");
+            assert!(e.message.starts_with("must be a positive number, not "), "{text}: {e:?}");
+        }
+        parse("[config]\nduration = 13\npolicy_frequency = 2.5\nsimulation_frequency = 15\n").validate().unwrap();
     }
 }

@@ -3,7 +3,7 @@
 use crate::config::HighwayConfig;
 use macrpo_env::{EnvFactory, EnvKind, EnvPlan, FieldError, ThreadStart};
 use macrpo_python::kind::{pinned_env_threads, pool_factory, worker_of};
-use macrpo_python::{Hosted, PythonAdapter, Supervision};
+use macrpo_python::{Hosted, PythonAdapter};
 use std::path::PathBuf;
 
 /// The adapter's Python half, run by every worker that hosts a highway-env env.
@@ -11,7 +11,7 @@ pub const ADAPTER: PythonAdapter = PythonAdapter {
     module: "macrpo_highway",
     class: "HighwayAdapter",
     source: include_str!("../python/macrpo_highway.py"),
-    modules: &[],
+    modules: &[("macrpo_highway_config", include_str!("../python/macrpo_highway_config.py"))],
     has_scene: true,
 };
 
@@ -22,18 +22,7 @@ pub struct HighwayKind;
 impl HighwayKind {
     /// What the pool's workers host for `config`.
     pub fn hosted(config: &HighwayConfig) -> macrpo_python::Result<Hosted> {
-        Hosted::adapter(
-            ADAPTER,
-            config,
-            config.label(),
-            "env.highway".into(),
-            Supervision {
-                pin_cpus: config.pin_cpus,
-                max_restarts: config.max_restarts,
-                reply_timeout_s: config.reply_timeout_s,
-                create_timeout_s: config.create_timeout_s,
-            },
-        )
+        Hosted::adapter(ADAPTER, config, config.label(), "env.highway".into(), config.supervision())
     }
 }
 
