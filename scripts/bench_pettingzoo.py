@@ -13,10 +13,10 @@ import time
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 
-def main():
+def main() -> None:
     cfg = json.load(sys.stdin)
     module = importlib.import_module(cfg["module"])
     env = getattr(module, cfg["constructor"])(**cfg["kwargs"])

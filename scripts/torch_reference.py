@@ -58,7 +58,7 @@ RUNS = 50
 SEED = 0
 
 
-class RecurrentNet(nn.Module):
+class RecurrentNet(nn.Module):  # type: ignore[misc] # nn.Module is Any: the venv has no torch
     """Linear -> tanh -> LSTM -> Linear over `(batch, steps, features)` inputs.
 
     The parameter names (`fc`, `lstm.*_l0`, `out`) are those of the learner's checkpoints.

@@ -107,13 +107,6 @@ pub fn eval_metric(run: &Path, iteration: usize, metric: &str) -> f64 {
     row.split(',').nth(2).unwrap().parse().unwrap()
 }
 
-/// Runs a Python check script of `tests/python/` and asserts that all `n` of its checks passed.
-#[allow(dead_code)]
-pub fn python_checks_pass(script: &str, n: usize) {
-    let stdout = python_script(script, &[]);
-    assert!(stdout.contains(&format!("all {n} checks passed")), "{stdout}");
-}
-
 /// Every message of an MCAP recording as (topic, JSON).
 #[allow(dead_code)]
 pub fn mcap_json(file: &Path) -> Vec<(String, serde_json::Value)> {

@@ -561,7 +561,7 @@ fn sumo_vehicles_conform() {
             // Under the shipped shield, random actions keep the three slots busy for all 150 s
             // (the shield holds them at the line), so no step would have nobody on the road;
             // the trait's idle steps are what this test checks, and the shield has its own
-            // check (tests/python/sumo_vehicle_checks.py, `shield`).
+            // test (tests/python/test_sumo_vehicles.py, `test_the_shield_stops_an_unsafe_entry`).
             "env.sumo.vehicles.reward={time_loss = 1.0, arrival = 1.0, collision = 100.0}",
             "env.sumo.vehicles.safety=\"junction\"",
             "run.envs=1",

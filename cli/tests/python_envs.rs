@@ -143,7 +143,9 @@ fn a_python_exception_stops_training_with_its_traceback_and_keeps_the_checkpoint
     let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
     assert_ne!(code, 0);
     assert!(err.contains("ValueError in step: the simulator lost track of agent_1's vehicle"), "{err}");
-    assert!(err.contains("(agent agent_1)"), "the agent is named: {err}");
+    // A simulator's own exception names no agent (only an adapter's AgentError does): the
+    // worker does not guess one from the message text.
+    assert!(!err.contains("(agent "), "no agent is guessed: {err}");
     assert!(err.contains("pettingzoo macrpo_test_envs (worker 0 pid"), "the env kind and worker: {err}");
     assert!(err.contains("Python traceback:") && err.contains("macrpo_test_envs.py"), "{err}");
     assert!(!err.contains("panicked"), "{err}");

@@ -4,10 +4,12 @@ The reward alone misleads: three walkers that stand still and let the package re
 about +6 each, so evaluation also reports how far the package moved.
 """
 
+from typing import Any
+
 import numpy as np
 
 
-def episode_metrics(env):
+def episode_metrics(env: Any) -> dict[str, float]:
     """Called by the env worker when an episode ends, with the PettingZoo env."""
     base = env.unwrapped.env  # pettingzoo.sisl.multiwalker.multiwalker_base.MultiWalkerEnv
     start = float(np.mean(base.start_x))  # the package starts centred over the walkers
@@ -26,7 +28,8 @@ FPS = 50  # multiwalker_base.FPS: one step is 1/50 s
 SCALE = 30.0  # multiwalker_base.SCALE
 
 
-def _box(id_, body, length, width, color, label=None):
+def _box(id_: str, body: Any, length: float, width: float, color: list[float],
+         label: str | None = None) -> dict[str, Any]:
     return {
         "id": id_,
         "shape": {"Box": {"length": length, "width": width, "height": 0.05}},
@@ -37,12 +40,13 @@ def _box(id_, body, length, width, color, label=None):
     }
 
 
-def scene(env):
+def scene(env: Any) -> dict[str, Any]:
     """The side view as a scene for `macrpo record`: x along the terrain, y up."""
     base = env.unwrapped.env
     objects = [{
         "id": "terrain",
-        "shape": {"Line": {"points": [[float(x), float(y), 0.0] for x, y in zip(base.terrain_x, base.terrain_y)],
+        "shape": {"Line": {"points": [[float(x), float(y), 0.0]
+                                      for x, y in zip(base.terrain_x, base.terrain_y, strict=True)],
                            "thickness": 0.05, "closed": False}},
         "position": [0.0, 0.0, 0.0],
         "yaw": 0.0,
@@ -56,5 +60,6 @@ def scene(env):
         objects.append(_box(f"walker_{i}/hull", walker.hull, 64 / SCALE, 17 / SCALE, color, f"walker_{i}"))
         for j, leg in enumerate(walker.legs):
             objects.append(_box(f"walker_{i}/leg_{j}", leg, 8 / SCALE, 34 / SCALE, [0.3, 0.3, 0.5, 1.0]))
-    objects.append(_box("package", base.package, 240 / SCALE * base.package_scale, 10 / SCALE, [0.5, 0.4, 0.9, 1.0], "package"))
+    objects.append(_box("package", base.package, 240 / SCALE * base.package_scale, 10 / SCALE, [0.5, 0.4, 0.9, 1.0],
+                        "package"))
     return {"time_s": base.frames / FPS, "objects": objects}

@@ -8,41 +8,43 @@ stdout: JSON {"reset": [flat observation per vehicle], "steps": [[per vehicle {"
 observations, `info["agents_rewards"]`, `info["agents_terminated"]` and the episode's
 truncation, stepped for as many steps as there are actions (a vehicle that does not act is
 sent IDLE, or zeros). The config is the adapter's (`build_config`: the env's defaults, the
-vehicles, meta-action and the scenario's settings merged); tests/python/highway_checks.py
+vehicles, meta-action and the scenario's settings merged); tests/python/test_highway.py
 checks that one against highway-env's own defaults.
 """
 
 import json
 import os
 import sys
-
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-
-import numpy as np  # noqa: E402
+from typing import Any
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "..", "adapters", "highway", "python"))
+ROOT = os.path.join(HERE, "..", "..")
+sys.path[:0] = [os.path.join(ROOT, "adapters", "python-worker", "src"),
+                os.path.join(ROOT, "adapters", "highway", "python")]
 
 import gymnasium as gym  # noqa: E402
-import macrpo_highway as mh  # noqa: E402
+import numpy as np  # noqa: E402
+
+from macrpo_highway_config import build_config  # noqa: E402
 
 
-def main():
+def main() -> None:
     request = json.load(sys.stdin)
     cfg = request["adapter_config"]
-    _, config = mh.build_config(cfg)
+    _, config = build_config(cfg)
     env = gym.make(cfg["env_id"], config=config)
     obs, _ = env.reset(seed=request["seed"])
-    out = {"reset": [np.asarray(o, np.float32).ravel().tolist() for o in obs], "steps": []}
+    steps: list[list[dict[str, Any]]] = []
+    out = {"reset": [np.asarray(o, np.float32).ravel().tolist() for o in obs], "steps": steps}
     continuous = cfg["action"] == "continuous"
     for step in request["actions"]:
         acts = tuple((np.asarray(a, np.float32) if continuous else int(a[0])) if a is not None
                      else (np.zeros(2, np.float32) if continuous else 1) for a in step)
         obs, _, _, truncated, info = env.step(acts)
-        out["steps"].append([{"obs": np.asarray(o, np.float32).ravel().tolist(),
-                              "reward": float(info["agents_rewards"][k]),
-                              "terminated": bool(info["agents_terminated"][k]), "truncated": bool(truncated)}
-                             for k, o in enumerate(obs)])
+        steps.append([{"obs": np.asarray(o, np.float32).ravel().tolist(),
+                       "reward": float(info["agents_rewards"][k]),
+                       "terminated": bool(info["agents_terminated"][k]), "truncated": bool(truncated)}
+                      for k, o in enumerate(obs)])
     json.dump(out, sys.stdout)
 
 

@@ -17,29 +17,37 @@ that are no frame of the worker protocol, as a simulator writing to the wrong de
 the observation dict and in the infos. Both are deterministic from the reset's seed.
 """
 
+import os
+import sys
 import time
+from typing import Any, ClassVar, cast
 
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+Obs = dict[str, Any]
+Infos = dict[str, dict[str, Any]]
+StepResult = tuple[Obs, dict[str, float], dict[str, bool], dict[str, bool], Infos]
 
-class Faulty(ParallelEnv):
-    metadata = {"name": "faulty_v0"}
+
+class Faulty(ParallelEnv):  # type: ignore[misc] # pettingzoo has no type information
+    metadata: ClassVar[dict[str, Any]] = {"name": "faulty_v0"}
 
     def __init__(
         self,
-        raise_at=1_000_000,
-        episode_length=20,
-        sleep_s=0.0,
-        created_log="",
-        hang_at=0,
-        hang_flag="",
-        nan_at=0,
-        corrupt_at=0,
-        corrupt_flag="",
-        create_sleep_s=0.0,
-    ):
+        raise_at: int = 1_000_000,
+        episode_length: int = 20,
+        sleep_s: float = 0.0,
+        created_log: str = "",
+        hang_at: int = 0,
+        hang_flag: str = "",
+        nan_at: int = 0,
+        corrupt_at: int = 0,
+        corrupt_flag: str = "",
+        create_sleep_s: float = 0.0,
+    ) -> None:
         if create_sleep_s:
             time.sleep(create_sleep_s)
         self.nan_at = nan_at
@@ -56,23 +64,23 @@ class Faulty(ParallelEnv):
         self.episode_length = episode_length
         self.steps = 0
         self.t = 0
-        self.agents = []
+        self.agents: list[str] = []
 
-    def observation_space(self, agent):
+    def observation_space(self, agent: str) -> spaces.Box:
         return spaces.Box(-10.0, 10.0, shape=(2,), dtype=np.float32)
 
-    def action_space(self, agent):
+    def action_space(self, agent: str) -> spaces.Box:
         return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
-    def _obs(self):
+    def _obs(self) -> Obs:
         return {a: np.array([self.t / self.episode_length, k], dtype=np.float32) for k, a in enumerate(self.agents)}
 
-    def reset(self, seed=None, options=None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Obs, Infos]:
         self.agents = self.possible_agents[:]
         self.t = 0
         return self._obs(), {a: {} for a in self.agents}
 
-    def step(self, actions):
+    def step(self, actions: dict[str, npt.NDArray[np.float32]]) -> StepResult:
         self.steps += 1
         self.t += 1
         if self.sleep_s:
@@ -80,8 +88,6 @@ class Faulty(ParallelEnv):
         if self.steps >= self.raise_at:
             raise ValueError("the simulator lost track of agent_1's vehicle")
         if self.hang_flag and self.steps == self.hang_at:
-            import os
-
             try:
                 fd = os.open(self.hang_flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             except FileExistsError:
@@ -103,10 +109,8 @@ class Faulty(ParallelEnv):
         return obs, rewards, terminations, truncations, {a: {} for a in obs}
 
 
-def _first(flag):
+def _first(flag: str) -> bool:
     """True for the first caller, in any process, to create the file `flag`."""
-    import os
-
     try:
         os.close(os.open(flag, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         return True
@@ -114,26 +118,23 @@ def _first(flag):
         return False
 
 
-def _corrupt_next_frame():
+def _corrupt_next_frame() -> None:
     """Makes the worker's next frame garbage (a length no frame can have), once."""
-    import os
-    import sys
-
-    worker = sys.modules["macrpo_env_worker"]
+    worker = cast(Any, sys.modules["macrpo_env_worker"])
     real = worker._write_frame
 
-    def garbage(fd, tag, body):
+    def garbage(fd: int, tag: int, body: bytes) -> None:
         worker._write_frame = real
         os.write(fd, b"\xff\xff\xff\xff" + bytes([tag]) + b"not a frame")
 
     worker._write_frame = garbage
 
 
-def parallel_env(**kwargs):
+def parallel_env(**kwargs: Any) -> Faulty:
     return Faulty(**kwargs)
 
 
-class Joining(ParallelEnv):
+class Joining(ParallelEnv):  # type: ignore[misc] # pettingzoo has no type information
     """Agents come and go on a fixed script; discrete actions with masks in the observations.
 
     possible_agents are fixed (PettingZoo's rule), so a slot reused by a new life is the same
@@ -154,35 +155,36 @@ class Joining(ParallelEnv):
     `odd_spaces` gives car_1 a wider observation than the other cars.
     """
 
-    metadata = {"name": "joining_v0"}
-    joins = {2: ["car_2"], 4: ["car_3"], 5: ["car_1"]}
-    leaves = {3: ["car_1"], 6: ["car_3"]}
+    metadata: ClassVar[dict[str, Any]] = {"name": "joining_v0"}
+    joins: ClassVar[dict[int, list[str]]] = {2: ["car_2"], 4: ["car_3"], 5: ["car_1"]}
+    leaves: ClassVar[dict[int, list[str]]] = {3: ["car_1"], 6: ["car_3"]}
 
-    def __init__(self, episode_length=8, bad_mask="", odd_spaces=False):
+    def __init__(self, episode_length: int = 8, bad_mask: str = "", odd_spaces: bool = False) -> None:
         self.possible_agents = ["car_0", "car_1", "car_2", "car_3"]
         self.episode_length = episode_length
         self.bad_mask = bad_mask
         self.odd_spaces = odd_spaces
         self.observation_spaces = {
             a: spaces.Dict({
-                "observation": spaces.Box(-1.0, 1.0, shape=(4 if odd_spaces and a == "car_1" else 3,), dtype=np.float32),
+                "observation": spaces.Box(-1.0, 1.0, shape=(4 if odd_spaces and a == "car_1" else 3,),
+                                          dtype=np.float32),
                 "action_mask": spaces.Box(0, 1, shape=(4,), dtype=np.int8),
             })
             for a in self.possible_agents
         }
         self.action_spaces = {a: spaces.Discrete(4) for a in self.possible_agents}
         self.rng = np.random.default_rng(0)
-        self.agents = []
-        self.masks = {}
+        self.agents: list[str] = []
+        self.masks: dict[str, npt.NDArray[Any]] = {}
         self.t = 0
 
-    def observation_space(self, agent):
+    def observation_space(self, agent: str) -> spaces.Dict:
         return self.observation_spaces[agent]
 
-    def action_space(self, agent):
+    def action_space(self, agent: str) -> spaces.Discrete:
         return self.action_spaces[agent]
 
-    def _observe(self, agent):
+    def _observe(self, agent: str) -> dict[str, npt.NDArray[Any]]:
         k = self.possible_agents.index(agent)
         mask = self.rng.integers(0, 2, size=4).astype(np.int8)
         if not mask.any():
@@ -195,17 +197,17 @@ class Joining(ParallelEnv):
             values.append(0.0)
         return {"observation": np.array(values, dtype=np.float32), "action_mask": mask}
 
-    def reset(self, seed=None, options=None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Obs, Infos]:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self.t = 0
         self.agents = ["car_0", "car_1"]
         return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
 
-    def step(self, actions):
+    def step(self, actions: dict[str, int]) -> StepResult:
         if set(actions) != set(self.agents):
             raise ValueError(f"actions for {sorted(actions)}, the agents are {self.agents}")
-        rewards = {}
+        rewards: dict[str, float] = {}
         for agent, action in actions.items():
             if not self.masks[agent][int(action)]:
                 raise ValueError(f"{agent} took the masked action {action}")
@@ -224,7 +226,7 @@ class Joining(ParallelEnv):
         return obs, rewards, terminations, truncations, {a: {} for a in present}
 
 
-class InfoMasks(ParallelEnv):
+class InfoMasks(ParallelEnv):  # type: ignore[misc] # pettingzoo has no type information
     """Two discrete pilots with masks in `infos[agent]["action_mask"]` and a drone with a Box
     action of two numbers (so the trainer's action stride, 2, is wider than a pilot's action).
 
@@ -234,35 +236,36 @@ class InfoMasks(ParallelEnv):
     `0.5 * action`, the drone `-(a0 - 0.5)^2 - (a1 + 0.5)^2`, from its action as sent.
     """
 
-    metadata = {"name": "info_masks_v0"}
+    metadata: ClassVar[dict[str, Any]] = {"name": "info_masks_v0"}
 
-    def __init__(self, episode_length=6):
+    def __init__(self, episode_length: int = 6) -> None:
         self.possible_agents = ["pilot_0", "pilot_1", "drone_0"]
         self.episode_length = episode_length
         self.observation_spaces = {
-            a: spaces.Box(-1.0, 1.0, shape=(3 if a == "drone_0" else 2,), dtype=np.float32) for a in self.possible_agents
+            a: spaces.Box(-1.0, 1.0, shape=(3 if a == "drone_0" else 2,), dtype=np.float32)
+            for a in self.possible_agents
         }
-        self.action_spaces = {
+        self.action_spaces: dict[str, spaces.Space[Any]] = {
             "pilot_0": spaces.Discrete(3),
             "pilot_1": spaces.Discrete(3),
             "drone_0": spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32),
         }
         self.rng = np.random.default_rng(0)
-        self.agents = []
-        self.masks = {}
+        self.agents: list[str] = []
+        self.masks: dict[str, npt.NDArray[np.int8]] = {}
         self.t = 0
 
-    def observation_space(self, agent):
+    def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
 
-    def action_space(self, agent):
+    def action_space(self, agent: str) -> spaces.Space[Any]:
         return self.action_spaces[agent]
 
-    def _observe(self, agent):
-        values = [self.t / self.episode_length] + list(self.rng.uniform(-1.0, 1.0, size=2 if agent == "drone_0" else 1))
+    def _observe(self, agent: str) -> npt.NDArray[np.float32]:
+        values = [self.t / self.episode_length, *self.rng.uniform(-1.0, 1.0, size=2 if agent == "drone_0" else 1)]
         return np.array(values, dtype=np.float32)
 
-    def _info(self, agent, finished):
+    def _info(self, agent: str, finished: bool) -> dict[str, Any]:
         if agent == "drone_0":
             return {}
         mask = np.zeros(3, np.int8) if finished else self.rng.integers(0, 2, size=3).astype(np.int8)
@@ -271,15 +274,15 @@ class InfoMasks(ParallelEnv):
         self.masks[agent] = mask
         return {"action_mask": mask}
 
-    def reset(self, seed=None, options=None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Obs, Infos]:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self.t = 0
         self.agents = self.possible_agents[:]
         return {a: self._observe(a) for a in self.agents}, {a: self._info(a, False) for a in self.agents}
 
-    def step(self, actions):
-        rewards = {}
+    def step(self, actions: dict[str, Any]) -> StepResult:
+        rewards: dict[str, float] = {}
         for agent, action in actions.items():
             if agent == "drone_0":
                 a = np.asarray(action, dtype=np.float64).ravel()
@@ -299,9 +302,9 @@ class InfoMasks(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
 
-def joining_env(**kwargs):
+def joining_env(**kwargs: Any) -> Joining:
     return Joining(**kwargs)
 
 
-def info_masks_env(**kwargs):
+def info_masks_env(**kwargs: Any) -> InfoMasks:
     return InfoMasks(**kwargs)

@@ -13,24 +13,26 @@ step. "obs" is the flat observation (of a `{"observation", "action_mask"}` dict 
 import importlib
 import json
 import sys
+from typing import Any
 
 import numpy as np
 
 
-def observation(o):
+def observation(o: Any) -> list[float]:
     if isinstance(o, dict):
         o = o["observation"]
-    return np.asarray(o, dtype=np.float32).ravel().tolist()
+    values: list[float] = np.asarray(o, dtype=np.float32).ravel().tolist()
+    return values
 
 
-def mask(o, info):
+def mask(o: Any, info: Any) -> list[int] | None:
     m = o.get("action_mask") if isinstance(o, dict) else None
     if m is None and isinstance(info, dict):
         m = info.get("action_mask")
     return None if m is None else [int(v) for v in np.asarray(m).ravel()]
 
 
-def main():
+def main() -> None:
     request = json.load(sys.stdin)
     sys.path[:0] = request.get("python_path", [])
     module = importlib.import_module(request["module"])
@@ -38,10 +40,11 @@ def main():
     agents = list(env.possible_agents)
     obs, infos = env.reset(seed=request["seed"])
     reset = {a: {"obs": observation(o), "mask": mask(o, infos.get(a))} for a, o in obs.items()}
-    out = {"agents": agents, "reset": reset, "steps": []}
+    steps: list[dict[str, dict[str, Any]]] = []
+    out = {"agents": agents, "reset": reset, "steps": steps}
     for step in request["actions"]:
-        actions = {}
-        for agent, a in zip(agents, step):
+        actions: dict[str, Any] = {}
+        for agent, a in zip(agents, step, strict=True):
             if a is None:
                 continue
             space = env.action_space(agent)
@@ -50,7 +53,7 @@ def main():
             else:
                 actions[agent] = np.asarray(a, dtype=np.float32).reshape(space.shape)
         obs, rewards, terminations, truncations, infos = env.step(actions)
-        record = {}
+        record: dict[str, dict[str, Any]] = {}
         for agent in set(obs) | set(rewards) | set(terminations) | set(truncations):
             record[agent] = {
                 "obs": observation(obs[agent]) if agent in obs else None,
@@ -59,7 +62,7 @@ def main():
                 "terminated": bool(terminations.get(agent, False)),
                 "truncated": bool(truncations.get(agent, False)),
             }
-        out["steps"].append(record)
+        steps.append(record)
         if not env.agents:
             break
     json.dump(out, sys.stdout)

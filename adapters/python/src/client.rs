@@ -287,19 +287,8 @@ pub struct Hosted {
 impl Hosted {
     /// A PettingZoo Parallel env, hosted by this crate's adapter ([`PETTINGZOO_ADAPTER`]).
     pub fn pettingzoo(config: &PettingZooConfig) -> Result<Self> {
-        Self::adapter(
-            PETTINGZOO_ADAPTER,
-            config,
-            config.kind_label(),
-            "env.pettingzoo".into(),
-            Supervision {
-                pin_cpus: config.pin_cpus,
-                max_restarts: config.max_restarts,
-                reply_timeout_s: config.reply_timeout_s,
-                create_timeout_s: config.create_timeout_s,
-            },
-        )
-        .map(|hosted| Hosted { has_scene: !config.scene.is_empty(), ..hosted })
+        Self::adapter(PETTINGZOO_ADAPTER, config, config.kind_label(), "env.pettingzoo".into(), config.supervision())
+            .map(|hosted| Hosted { has_scene: !config.scene.is_empty(), ..hosted })
     }
 
     /// An env of an adapter written in Python that ships with its kind's crate: the worker runs
@@ -338,6 +327,27 @@ pub struct Supervision {
     pub reply_timeout_s: f64,
     /// Seconds making one env may take (0: no limit).
     pub create_timeout_s: f64,
+}
+
+impl Default for Supervision {
+    /// What every Python-hosted kind's table defaults to.
+    fn default() -> Self {
+        Supervision { pin_cpus: true, max_restarts: 10, reply_timeout_s: 300.0, create_timeout_s: 600.0 }
+    }
+}
+
+impl Supervision {
+    /// The range checks of the four fields, named as every Python-hosted kind's table names
+    /// them (`reply_timeout_s`, ...), relative to that table.
+    pub fn validate(&self) -> std::result::Result<(), macrpo_env::FieldError> {
+        for (field, seconds) in [("reply_timeout_s", self.reply_timeout_s), ("create_timeout_s", self.create_timeout_s)]
+        {
+            if !(0.0..=1e7).contains(&seconds) {
+                return Err(macrpo_env::FieldError::new(field, "must be 0 (no limit) to 1e7 seconds"));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The adapter of `kind = "pettingzoo"`: any PettingZoo Parallel env.

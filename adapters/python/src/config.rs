@@ -1,5 +1,6 @@
 //! `[env.pettingzoo]`: which PettingZoo Parallel env to run and how.
 
+use crate::Supervision;
 use macrpo_env::{FieldError, PathUse};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -65,10 +66,10 @@ impl Default for PettingZooConfig {
             name: String::new(),
             append_agent_index: false,
             workers: 0,
-            pin_cpus: true,
-            max_restarts: 10,
-            reply_timeout_s: 300.0,
-            create_timeout_s: 600.0,
+            pin_cpus: Supervision::default().pin_cpus,
+            max_restarts: Supervision::default().max_restarts,
+            reply_timeout_s: Supervision::default().reply_timeout_s,
+            create_timeout_s: Supervision::default().create_timeout_s,
         }
     }
 }
@@ -76,12 +77,7 @@ impl Default for PettingZooConfig {
 impl PettingZooConfig {
     /// Range checks; the field is relative to `[env.pettingzoo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        if !(0.0..=1e7).contains(&self.reply_timeout_s) {
-            return Err(FieldError::new("reply_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
-        if !(0.0..=1e7).contains(&self.create_timeout_s) {
-            return Err(FieldError::new("create_timeout_s", "must be 0 (no limit) to 1e7 seconds"));
-        }
+        self.supervision().validate()?;
         let dotted = |s: &str| {
             !s.is_empty() && s.split('.').all(|p| !p.is_empty() && p.chars().all(|c| c.is_alphanumeric() || c == '_'))
         };
@@ -122,6 +118,16 @@ impl PettingZooConfig {
             }
         }
         Ok(())
+    }
+
+    /// How the workers are placed and watched (the four fields of the same names).
+    pub fn supervision(&self) -> Supervision {
+        Supervision {
+            pin_cpus: self.pin_cpus,
+            max_restarts: self.max_restarts,
+            reply_timeout_s: self.reply_timeout_s,
+            create_timeout_s: self.create_timeout_s,
+        }
     }
 
     /// The kind shown in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
