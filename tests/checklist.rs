@@ -129,12 +129,18 @@ fn apply(copy: &Path, edit: &Edit) {
     std::fs::write(&path, text.replacen(edit.anchor, &format!("{}{}", edit.anchor, edit.insert), 1)).unwrap();
 }
 
-/// A target directory whose files are hard links to `target/debug`'s: the dependencies are
-/// fresh there, and cargo writes new files rather than into old ones.
+/// A target directory whose files are hard links to `target/debug`'s (copies where links
+/// cannot be made): the dependencies are fresh there, and cargo writes new files rather than
+/// into old ones.
 fn linked_target(repo: &Path, to: &Path) -> PathBuf {
     let target = to.join("target");
     std::fs::create_dir_all(&target).unwrap();
-    run(Command::new("cp").arg("-al").arg(repo.join("target/debug")).arg(&target), "cp -al target/debug");
+    let linked = Command::new("cp").arg("-al").arg(repo.join("target/debug")).arg(&target).status();
+    if !linked.is_ok_and(|s| s.success()) {
+        // Another file system than the repository's: a plain copy (slower, the same result).
+        let _ = std::fs::remove_dir_all(target.join("debug"));
+        run(Command::new("cp").arg("-a").arg(repo.join("target/debug")).arg(&target), "cp -a target/debug");
+    }
     let _ = std::fs::remove_file(target.join("debug/.cargo-lock"));
     target
 }

@@ -1,8 +1,11 @@
-//! `macrpo`: train, evaluate and benchmark MACRPO on the scenarios of `scenarios/`.
+//! `macrpo`: train, evaluate and benchmark MACRPO on the scenarios of `scenarios/`. This file
+//! is the command line and its dispatch; each subcommand's body is a module of `cmd/`.
 
-use anyhow::{Result, bail};
+mod cmd;
+
+use anyhow::Result;
 use clap::{Parser, Subcommand};
-use macrpo::run::{self};
+use cmd::eval::{ActionArg, Compare};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -146,58 +149,7 @@ enum Command {
         action: ScenarioAction,
     },
     /// Time the env, rollout inference, the PPO update and a full iteration.
-    Bench {
-        /// Scenario whose sizes to use (default scenarios/navigation-paper.toml: the paper-sized
-        /// iteration of 20 envs x 2500 steps).
-        scenario: Option<PathBuf>,
-        /// Time on trained weights: a run directory (its newest checkpoint) or a checkpoint
-        /// file, instead of a scenario's fresh networks. The scenario is the checkpoint's (--set
-        /// still applies); rollout and minibatch start from its weights and Adam state, and
-        /// --full-iteration from all of its state (RNG and curriculum stage too), as a resumed
-        /// run would. With --torch-cases: the cases whose nets have the checkpoint's shapes, on
-        /// its weights and Adam state.
-        #[arg(long, value_name = "RUN_OR_CHECKPOINT")]
-        from: Option<PathBuf>,
-        /// Also time one full paper-sized iteration (takes a while).
-        #[arg(long)]
-        full_iteration: bool,
-        /// After the minibatches, count where the learner's numbers are subnormal (weights,
-        /// Adam moments, the kernels' activations and gradients). Run with
-        /// MACRPO_KEEP_SUBNORMALS=1: flushing threads make none.
-        #[arg(long)]
-        subnormals: bool,
-        /// Instead, time the three cases of scripts/torch_reference.py (one PPO minibatch
-        /// update each) at each thread count of --threads.
-        #[arg(long)]
-        torch_cases: bool,
-        /// Thread counts for --torch-cases, comma-separated.
-        #[arg(long, default_value = "1,2", value_delimiter = ',')]
-        threads: Vec<usize>,
-        /// Kernels for --torch-cases: fused or stock.
-        #[arg(long, default_value = "fused")]
-        kernels: String,
-        /// Only the --torch-cases whose name contains this.
-        #[arg(long, default_value = "")]
-        case: String,
-        /// With --torch-cases: also time each case with its windows shared among this many agent
-        /// groups (one actor each, the same total size), alternating with one group, and print
-        /// the ratio (1: off).
-        #[arg(long, default_value_t = 1)]
-        groups: usize,
-        /// Instead, for a Python (pettingzoo) scenario: the env's joint steps/s in plain Python
-        /// against through the env worker, and its envs on 1 and 2 workers.
-        #[arg(long)]
-        bridge: bool,
-        /// Joint steps a round for --bridge.
-        #[arg(long, default_value_t = 20_000)]
-        steps: usize,
-        /// Rounds for --bridge (alternating; medians reported).
-        #[arg(long, default_value_t = 3)]
-        rounds: usize,
-        /// Override a field, e.g. --set run.tensor_threads=1.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-    },
+    Bench(cmd::bench::BenchArgs),
     /// Check this machine: the kernels' instruction set, and the Python side (the venv, its
     /// interpreter, the simulator packages, SUMO_HOME, the system libraries SUMO needs, and the
     /// env worker binary).
@@ -238,11 +190,6 @@ enum ScenarioAction {
     },
 }
 
-mod cmd;
-
-use cmd::eval::{ActionArg, Compare};
-use cmd::{configure_threads, default_bench_scenario, load_with};
-
 fn main() {
     // Before any thread starts (threads made later start with this thread's float flags, and
     // every pool's start handler sets them again): see `macrpo_core::float_mode`.
@@ -272,7 +219,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             | Command::Eval { .. }
             | Command::Record { .. }
             | Command::Ablate { .. }
-            | Command::Bench { .. }
+            | Command::Bench(_)
     ) {
         macrpo_core::fused::isa::selected()?;
     }
@@ -297,38 +244,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             let action = if stochastic { Some(ActionArg::Sample) } else { action };
             cmd::record::record(target, episodes, out, action, seed)
         }
-        Command::Bench { torch_cases, bridge, from, subnormals, groups, scenario, .. }
-            if (torch_cases || bridge)
-                && (subnormals || scenario.is_some() && torch_cases || from.is_some() && (bridge || groups > 1)) =>
-        {
-            bail!(
-                "bench: {} does not go with {}",
-                if torch_cases { "--torch-cases" } else { "--bridge" },
-                if subnormals {
-                    "--subnormals (it counts a scenario's learner: `macrpo bench [SCENARIO | --from RUN] --subnormals`)"
-                } else if scenario.is_some() {
-                    "a scenario (the reference cases have their own sizes)"
-                } else if bridge {
-                    "--from (it times a Python env, not the networks)"
-                } else {
-                    "--from with --groups"
-                }
-            )
-        }
-        Command::Bench { torch_cases: true, threads, kernels, case, groups, from, .. } => {
-            if groups > 1 {
-                macrpo::bench::groups_against_one(&threads, &kernels, &case, groups)?;
-            } else {
-                macrpo::bench::torch_cases(&threads, &kernels, &case, from.as_deref())?;
-            }
-            Ok(0)
-        }
-        Command::Bench { scenario, bridge: true, steps, rounds, overrides, .. } => {
-            let (s, _) = load_with(&scenario.unwrap_or_else(default_bench_scenario), &overrides)?;
-            configure_threads(&s)?;
-            macrpo::bench::bridge(&s, steps, rounds)?;
-            Ok(0)
-        }
+        Command::Bench(args) => cmd::bench::run(args),
         Command::Doctor { isas: true } => {
             for isa in macrpo_core::fused::isa::InstructionSet::available() {
                 macrpo::outln!("{isa}");
@@ -336,28 +252,5 @@ fn dispatch(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Doctor { isas: false } => macrpo::doctor::run(),
-        Command::Bench { scenario: Some(file), from: Some(from), .. } => bail!(
-            "bench takes a scenario ({}) or --from {}, not both: a checkpoint's scenario is the one it was trained with",
-            file.display(),
-            from.display()
-        ),
-        Command::Bench { scenario, from, full_iteration, subnormals, overrides, .. } => {
-            let (s, trained) = match from {
-                Some(from) => {
-                    let ckpt = run::checkpoint_of(&from)?;
-                    let loaded = macrpo_core::checkpoint::load(&ckpt)?;
-                    (run::checkpoint_scenario(&ckpt, &loaded, &overrides)?, Some(loaded))
-                }
-                None => (load_with(&scenario.unwrap_or_else(default_bench_scenario), &overrides)?.0, None),
-            };
-            configure_threads(&s)?;
-            let make = || match &trained {
-                Some(loaded) => run::restored_trainer(&s, loaded),
-                None => run::trainer_for(&s),
-            };
-            let origin = trained.as_ref().map(|l| (l.path(), l.meta.iteration));
-            macrpo::bench::run_all(&s, &make, origin, full_iteration, subnormals)?;
-            Ok(0)
-        }
     }
 }

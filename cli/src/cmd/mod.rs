@@ -3,6 +3,7 @@
 //! thread counts, Ctrl-C) is below.
 
 pub mod ablate;
+pub mod bench;
 pub mod eval;
 pub mod plot;
 pub mod record;
