@@ -98,7 +98,7 @@ stages=$(grep -c '^\[\[curriculum\]\]' "$out/scenario.toml" || true)
   echo "## Learning curve (evaluation after each iteration, as the run logged it)"
   echo
   best_of="best evaluation"
-  ((stages > 0)) && best_of="best evaluation (last stage, from its ramp's end)"
+  ((stages > 0)) && best_of="best evaluation (newest stage, from its ramp's end)"
   echo "| iterations | env steps | mean of the last 10 evaluations | $best_of | final evaluation | compute minutes |"
   echo "|---|---|---|---|---|---|"
   echo "$summary"

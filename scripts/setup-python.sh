@@ -8,9 +8,9 @@ cd "$(dirname "$0")/.."
 lock=python/requirements.lock
 venv=.venv
 python="${PYTHON:-python3}"
-command -v "$python" >/dev/null || { echo "setup-python: $python not found; install Python 3.10 or newer (Debian: apt install python3 python3-venv)" >&2; exit 1; }
-"$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else 1)' \
-  || { echo "setup-python: $("$python" --version 2>&1) is too old; Python 3.10 or newer is needed" >&2; exit 1; }
+command -v "$python" >/dev/null || { echo "setup-python: $python not found; install Python 3.11 or newer (Debian: apt install python3 python3-venv)" >&2; exit 1; }
+"$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' \
+  || { echo "setup-python: $("$python" --version 2>&1) is too old; Python 3.11 or newer is needed (the lock pins numpy 2.4, which needs it)" >&2; exit 1; }
 # SUMO (eclipse-sumo's binaries and libsumo) needs these X and GL libraries even headless.
 # The cache is read once: `ldconfig -p | grep -q` under pipefail fails when grep quits at its first
 # match and ldconfig dies of the closed pipe, and then reported present libraries as missing.

@@ -23,7 +23,7 @@ struct Edit {
     insert: &'static str,
 }
 
-/// The checklist's one-line edits for the toy kind (steps 1, 4 and 5; steps 2 and 3 are the
+/// The checklist's one-line edits for the toy kind (steps 1, 5 and 6; steps 2 to 4 are the
 /// crate; `members` and `default-members`, and the conformance case, are below).
 const EDITS: &[Edit] = &[
     Edit {
@@ -44,7 +44,7 @@ const EDITS: &[Edit] = &[
     },
 ];
 
-/// The conformance case the checklist's step 5 adds.
+/// The conformance case the checklist's step 6 adds.
 const CONFORMANCE_CASE: &str = r#"
 /// The toy kind: two walkers, truncated together after 10 steps.
 #[test]
@@ -156,7 +156,8 @@ fn checklist_paths(repo: &Path) -> String {
 #[test]
 fn a_python_hosted_kind_needs_only_what_the_checklist_names() {
     let repo = common::repo();
-    let tmp = tempfile::tempdir().unwrap();
+    // Inside target/, on the file system of target/debug, whose files the copy links to.
+    let tmp = tempfile::tempdir_in(repo.join("target")).unwrap();
     let copy = tmp.path().join("repo");
     copy_repository(repo, &copy);
     let added = copy_fixture(&repo.join("tests/fixtures/toy-kind"), Path::new(""), &copy);
@@ -170,7 +171,7 @@ fn a_python_hosted_kind_needs_only_what_the_checklist_names() {
     for edit in EDITS {
         apply(&copy, edit);
     }
-    // Step 5: the conformance case.
+    // Step 6: the conformance case.
     let conformance = copy.join("tests/conformance.rs");
     let mut text = std::fs::read_to_string(&conformance).unwrap();
     text.push_str(CONFORMANCE_CASE);
@@ -191,7 +192,7 @@ fn a_python_hosted_kind_needs_only_what_the_checklist_names() {
         run(&mut c, &format!("cargo {} in the copy", args.join(" ")))
     };
     cargo_in_copy(&["build", "--offline", "-p", "macrpo"]);
-    // Step 4: the committed schema regenerated; then the schema tests and the new conformance case.
+    // Step 5: the committed schema regenerated; then the schema tests and the new conformance case.
     let macrpo = target.join("debug/macrpo");
     run(
         Command::new(&macrpo)

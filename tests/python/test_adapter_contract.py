@@ -218,7 +218,9 @@ def test_the_worker_speaks_the_protocol_with_a_shipped_adapter() -> None:
         frame(worker.CLOSE, b""),
     ])
     env = dict(os.environ, PYTHONPATH=str(root / "adapters/python-worker/src"))
-    done = subprocess.run([sys.executable, "-c", "import sys, worker; sys.exit(worker.main())"], input=requests,
+    done = subprocess.run([sys.executable, "-c", "import pathlib, sys, worker; "
+                           "sys.exit(worker.main(None, pathlib.Path(sys.argv[1]).read_text()))",
+                           str(root / "adapters/python-worker/src/macrpo_adapter.py")], input=requests,
                           capture_output=True, env=env, timeout=120, check=True)
     out, replies = done.stdout, []
     while out:

@@ -3,6 +3,7 @@ macrpo_test_envs.py and on one of PettingZoo's MPE envs, against the same envs s
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 from typing import Any
 
@@ -217,7 +218,7 @@ def test_a_hook_file_that_is_missing_is_an_error_of_its_setting(tmp_path: Path) 
 def test_an_mpe_env_matches_pettingzoo() -> None:
     """mpe2's simple_spread with continuous actions: Box spaces, and the observations and
     rewards of the env stepped directly."""
-    simple_spread = pytest.importorskip("mpe2.simple_spread_v4")
+    simple_spread = importlib.import_module("mpe2.simple_spread_v4")
     kwargs = {"N": 2, "max_cycles": 5, "continuous_actions": True}
     ad = PettingZooAdapter(macrpo_config.resolved("pettingzoo", {"module": "mpe2.simple_spread_v4",
                                                                  "kwargs": kwargs}))

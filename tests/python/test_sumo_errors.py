@@ -16,7 +16,7 @@ import pytest
 from sumo_support import GRID_ARGS, GRID_FLOWS, grid_cfg
 
 import macrpo_sumo as ms
-from macrpo_adapter import ConfigError, ConfigFileError
+from macrpo_adapter import ACTIVE, ConfigError, ConfigFileError
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,11 @@ def test_a_good_adapter_runs_after_errors(files: Callable[[str], str]) -> None:
         ms.SumoAdapter(grid_cfg(network={"net_file": files("nolane.net.xml")}))
     ad = ms.SumoAdapter(grid_cfg(simulation={"warmup": 0.0, "horizon": 10.0}))
     try:
-        ad.reset(0)
-        ad.step(np.zeros(4, dtype=np.float32))
+        first = ad.reset(0)
+        assert libsumo.isLoaded()
+        assert [a.flags for a in first.agents] == [ACTIVE] * 4
+        after = ad.step(np.zeros(4, dtype=np.float32))
+        assert [a.flags for a in after.agents] == [ACTIVE] * 4 and not after.ended
+        assert all(a.obs is not None and np.isfinite(a.obs).all() for a in after.agents)
     finally:
         ad.close()

@@ -114,8 +114,7 @@ class HighwayAdapter:
             elif isinstance(a, spaces.Box):
                 low = np.broadcast_to(a.low, a.shape).astype(np.float64).ravel()
                 high = np.broadcast_to(a.high, a.shape).astype(np.float64).ravel()
-                self._act_spaces.append({"kind": "box", "shape": [int(np.prod(a.shape))],
-                                         "low": [float(v) for v in low], "high": [float(v) for v in high]})
+                self._act_spaces.append(box(low, high))
                 self._idle.append(np.zeros(a.shape, dtype=np.float32))
                 self._act_width.append(int(low.size))
                 self._act_low.append(low)

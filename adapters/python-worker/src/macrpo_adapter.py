@@ -135,14 +135,9 @@ class ConfigError(ValueError):
         self.agent = agent
 
 
-class ConfigFileError(FileNotFoundError):
+class ConfigFileError(ConfigError, FileNotFoundError):
     """A setting names a file that does not exist or cannot be used (`field` as for
     `ConfigError`)."""
-
-    def __init__(self, field: str, message: str, agent: str | None = None) -> None:
-        super().__init__(message)
-        self.field = field
-        self.agent = agent
 
 
 class AgentError(Exception):

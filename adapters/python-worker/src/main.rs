@@ -56,9 +56,7 @@ fn main() {
             println!("{report}");
             Ok(0)
         } else {
-            // Registered in sys.modules under its name, where `import macrpo_adapter` finds it.
-            PyModule::from_code(py, code(ADAPTER_PY)?.as_c_str(), c"macrpo_adapter.py", c"macrpo_adapter")?;
-            module.getattr("main")?.call1((cpu,))?.extract()
+            module.getattr("main")?.call1((cpu, ADAPTER_PY))?.extract()
         }
     });
     match code {

@@ -93,14 +93,19 @@ def create(cfg: dict[str, Any]) -> macrpo_adapter.Adapter:
 
 def _error(phase: str, exc: BaseException) -> bytes:
     """An ERROR body; a `ConfigError`'s field and an `AgentError`'s agent go as data."""
+    contract = sys.modules.get("macrpo_adapter")
+    config_errors = (contract.ConfigError, contract.ConfigFileError) if contract is not None else ()
+    agent_errors = (contract.AgentError,) if contract is not None else ()
     info = {
         "phase": phase,
         "exception": type(exc).__name__,
         "message": str(exc),
         "traceback": "".join(traceback.format_exception(exc)),
-        "agent": getattr(exc, "agent", None),
+        # Only the contract's errors name an agent or a setting; a simulator's exception with
+        # attributes of those names does not.
+        "agent": exc.agent if isinstance(exc, config_errors + agent_errors) else None,
         "missing_module": exc.name if isinstance(exc, ModuleNotFoundError) else None,
-        "field": getattr(exc, "field", None),
+        "field": exc.field if isinstance(exc, config_errors) else None,
     }
     return json.dumps(info).encode()
 
@@ -137,7 +142,10 @@ def doctor() -> str:
     })
 
 
-def main(cpu: int | None = None) -> int:
+def main(cpu: int | None, contract: str) -> int:
+    """Serves the trainer until it closes the pipe; `contract` is the source of
+    `macrpo_adapter.py`, loaded (as module `macrpo_adapter`) once this process is pinned and
+    fd 1 is moved away, so that numpy's threads start on the pinned CPU."""
     if cpu is not None:
         # Share a core with the trainer thread that steps this worker's envs: a round trip
         # between processes on one core costs a few microseconds, across cores of a VM tens.
@@ -149,10 +157,10 @@ def main(cpu: int | None = None) -> int:
     in_fd = 0
     info = json.dumps({"python": sys.version.split()[0], "prefix": sys.prefix, "pid": os.getpid()}).encode()
     _write_frame(out_fd, HELLO, MAGIC + struct.pack("<I", PROTOCOL_VERSION) + info)
-    # Imported here, not at the top, so that `doctor` reports on a venv without numpy.
+    # Here, not at the top: `doctor` reports on a venv without numpy, and numpy's threads
+    # start after the pinning above.
+    encode_step = _adapter_module("macrpo_adapter", contract).encode_step
     import numpy as np
-
-    import macrpo_adapter
 
     envs: list[macrpo_adapter.Adapter] = []
     while True:
@@ -172,11 +180,11 @@ def main(cpu: int | None = None) -> int:
             elif tag == RESET:
                 slot, has_seed, seed = struct.unpack("<IBQ", body)
                 step = envs[slot].reset(seed if has_seed else None)
-                _write_frame(out_fd, TRANSITION, macrpo_adapter.encode_step(step))
+                _write_frame(out_fd, TRANSITION, encode_step(step))
             elif tag == STEP:
                 (slot,) = struct.unpack_from("<I", body)
                 step = envs[slot].step(np.frombuffer(body, dtype="<f4", offset=4))
-                _write_frame(out_fd, TRANSITION, macrpo_adapter.encode_step(step))
+                _write_frame(out_fd, TRANSITION, encode_step(step))
             elif tag == SCENE_REQUEST:
                 (slot,) = struct.unpack("<I", body)
                 _write_frame(out_fd, SCENE, json.dumps(envs[slot].scene()).encode())

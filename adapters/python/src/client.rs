@@ -293,8 +293,8 @@ impl Hosted {
 
     /// An env of an adapter written in Python that ships with its kind's crate: the worker runs
     /// `source` as module `module` (once per process) and makes each env as
-    /// `module.class(config)`, `config` being the serde form of `config` (see
-    /// `adapters/python-worker/src/worker.py`, "Adapters of other crates").
+    /// `module.class(config)`, `config` being the serde form of `config`; the class implements
+    /// the contract of `adapters/python-worker/src/macrpo_adapter.py`.
     pub fn adapter(
         adapter: PythonAdapter,
         config: &impl serde::Serialize,

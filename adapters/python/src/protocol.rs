@@ -24,7 +24,7 @@
 //! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
 //! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?, idle_steps?}` (`groups`: each agent's group, optional; `idle_steps`: [`macrpo_env::EnvSpec::idle_steps`], default false), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
 //! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n] [len:u32 life:utf8]` (flags below; an inactive agent has width 0; the mask only with flag 16, the life name only with flag 32), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode), then ended:u8 (1: the env ended the episode at this step, [`macrpo_env::Transition::ended`]) |
-//! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the env's scene hook, or `null` |
+//! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the adapter's `scene()`, or `null` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module, field}` (`field`: the setting a config error concerns, relative to the env's table) |
 //!
 //! A TRANSITION's flags: 1 active, 2 terminated, 4 truncated, 8 joined (a new life starts in
@@ -38,9 +38,8 @@
 //! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
 //! be answered by ERROR. A closed pipe is a dead worker.
 //!
-//! Versions: 1 had no joined flag and no masks (every agent started at a reset); 2 adds them;
-//! 3 adds the `ended` byte, `idle_steps` (episodes with steps where no agent acts) and life
-//! names; 4 makes every env an adapter shipped in its CREATE (PettingZoo's too).
+//! This is version 4 ([`PROTOCOL_VERSION`]); a worker of another version is refused at its
+//! HELLO with the command that rebuilds both.
 
 use crate::groups::group_of_name;
 use crate::{BridgeError, Result};

@@ -45,20 +45,25 @@ impl StageTracker {
         Self { ramps: ramps.to_vec(), first_rows: Vec::new() }
     }
 
-    /// Each stage's ramp in a run directory's resolved scenario; none for a directory without
-    /// `scenario.toml` (a bare `metrics.csv`).
+    /// A tracker of the stages of scenario `s`.
+    pub fn of_scenario(s: &Scenario) -> Self {
+        Self::new(&s.curriculum.iter().map(|stage| stage.ramp_iterations).collect::<Vec<_>>())
+    }
+
+    /// A tracker of a run directory's resolved scenario; one of no stages for a directory
+    /// without `scenario.toml` (a bare `metrics.csv`).
     pub fn of_run(run_dir: &Path) -> Result<Self> {
         if !run_dir.join("scenario.toml").is_file() {
             return Ok(Self::default());
         }
         let (s, _) = super::RunDir::open(run_dir)?.scenario()?;
-        Ok(Self::new(&s.curriculum.iter().map(|stage| stage.ramp_iterations).collect::<Vec<_>>()))
+        Ok(Self::of_scenario(&s))
     }
 
     /// Takes in the next row.
     pub fn place(&mut self, row: &std::collections::BTreeMap<String, f64>) -> RowStage {
         let col = |k: &str| row.get(k).copied().unwrap_or(f64::NAN);
-        // Runs from before the `stage` column have one stage.
+        // A row without a `stage` value is in stage 0.
         let stage = Some(col("stage")).filter(|v| v.is_finite()).unwrap_or(0.0) as usize;
         let iteration = col("iteration") as usize;
         let (first_iteration, starts_stage) = match self.first_rows.iter().find(|(s, _)| *s == stage) {

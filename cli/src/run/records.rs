@@ -188,11 +188,11 @@ impl RunDir {
     /// restored from (`checkpoint`): rows after its iteration are dropped (their work is
     /// redone), and a file that is missing rows, cut short, emptied or otherwise changed is
     /// rewritten from the checkpoint's copy, the damaged one kept beside it as
-    /// `<name>.damaged`. A checkpoint from before copies were kept adopts the files after
-    /// checking them; a damaged one then stops the resume, saying what is wrong. Returns false
-    /// (and changes nothing) when such a checkpoint's `metrics.csv` ends one iteration before
-    /// it (that version appended the row after the checkpoint, and was killed in between):
-    /// the run must resume from the checkpoint before.
+    /// `<name>.damaged`. A checkpoint that holds no copy adopts the files after checking them;
+    /// a damaged one then stops the resume, saying what is wrong. Returns false (and changes
+    /// nothing) when such a checkpoint's `metrics.csv` ends one iteration before it (such
+    /// checkpoints were written before their row was appended, so a kill in between leaves
+    /// the row missing): the run must resume from the checkpoint before.
     pub(super) fn reconcile_records(&self, trainer: &mut Trainer, checkpoint: &Path) -> Result<bool> {
         let k = trainer.iteration;
         if k > 0 && !trainer.records.contains_key(METRICS_FILE) {

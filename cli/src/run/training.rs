@@ -119,7 +119,7 @@ pub fn train(
     let mut interrupted = false;
     // A kill between a checkpoint and its copy as the best one is repaired here.
     let mut best_at = None;
-    let stages = StageTracker::new(&s.curriculum.iter().map(|stage| stage.ramp_iterations).collect::<Vec<_>>());
+    let stages = StageTracker::of_scenario(&s);
     let mut best =
         BestEvaluations::of(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &dir.metrics_path(), stages)?;
     dir.keep_best(&best, &mut best_at)?;
