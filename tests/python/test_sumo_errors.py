@@ -30,6 +30,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], str]:
         "notanet.net.xml": "<routes/>",
         "bad.rou.xml": '<routes><route id="r1" edges="left0A0 A0B0 E9"/>'
                        '<vehicle id="v" route="r1" depart="0"/></routes>',
+        "late.rou.xml": '<routes><route id="r1" edges="left0A0 A0B0"/>'
+                        '<vehicle id="a" route="r1" depart="25300"/><vehicle id="b" route="r1" depart="25400"/>'
+                        '<flow id="f" route="r1" begin="25500" end="26100" vehsPerHour="360"/></routes>',
         "unsorted.rou.xml": '<routes><route id="r1" edges="left0A0 A0B0"/>'
                             '<vehicle id="a" route="r1" depart="10"/><vehicle id="b" route="r1" depart="5"/></routes>',
         "nonet.sumocfg": '<configuration><input><route-files value="x.rou.xml"/></input></configuration>',
@@ -91,8 +94,9 @@ CASES: dict[str, tuple[Callable[[Callable[[str], str]], dict[str, Any]], str, st
                                               "signals.decision_interval", "A0"),
     "bad sumo_args": (lambda f: {"simulation": {"sumo_args": ["--no-such-sumo-option", "1"]}}, "simulation.sumo_args",
                       None),
-    "sumo_args sets an owned option": (lambda f: {"simulation": {"sumo_args": ["--step-length", "0.5"]}},
-                                       "simulation.sumo_args", None),
+    "no departure in the window": (lambda f: {"simulation": {"begin": 5000.0},
+                                              "demand": {"flows": [flow(**{"from": "left0A0", "to": "B0right0"}, begin=0.0, end=600.0)]}},
+                                   "simulation.begin", None),
 }
 
 
@@ -127,3 +131,29 @@ def test_a_good_adapter_runs_after_errors(files: Callable[[str], str]) -> None:
         assert all(a.obs is not None and np.isfinite(a.obs).all() for a in after.agents)
     finally:
         ad.close()
+
+
+def test_the_window_starts_at_simulation_begin_and_counts_its_departures(files: Callable[[str], str]) -> None:
+    """Route files that depart late in the day: outside the default window they are an error
+    naming simulation.begin and the departures' span; from simulation.begin on they run, and
+    the notes count them (2 vehicles and a flow of 360 veh/h over 600 s: 62)."""
+    late = {"demand": {"route_files": [files("late.rou.xml")], "flows": []}}
+    with pytest.raises(ConfigError) as err:
+        ms.SumoAdapter(grid_cfg(**late))
+    assert err.value.field == "simulation.begin"
+    assert "0-360 s" in str(err.value) and "25300-26100 s" in str(err.value), str(err.value)
+    assert not libsumo.isLoaded()
+    ad = ms.SumoAdapter(grid_cfg(simulation={"begin": 25200.0, "warmup": 0.0, "horizon": 1000.0}, **late))
+    try:
+        notes = ad.spec()["notes"]
+        assert notes[0].startswith("simulated window: 25200-26200 s of SUMO's clock"), notes
+        assert "about 62 vehicles" in notes[1], notes
+        step = ad.reset(0)
+        assert libsumo.simulation.getTime() == 25200.0
+        for _ in range(50):  # 250 s: both vehicles have departed
+            allowed = [int(np.flatnonzero(a.mask)[0]) for a in step.agents if a.mask is not None]
+            step = ad.step(np.array(allowed, dtype=np.float32))
+        assert ad._traffic.trips.keys() >= {"a", "b"}
+    finally:
+        ad.close()
+

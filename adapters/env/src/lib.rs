@@ -378,6 +378,13 @@ pub trait MultiAgentEnv: Send {
     fn episode_metrics(&self) -> Vec<(String, f64)> {
         Vec::new()
     }
+
+    /// Facts about this env that someone checking a scenario wants to see, one sentence each
+    /// (SUMO: the simulated window and how many vehicles depart in it); `macrpo scenario
+    /// check` prints them. None by default.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Checks a reset's result against the rules of the trait: no agent joins (every agent of a

@@ -99,6 +99,9 @@ class Spec(TypedDict):
     spaces (without: the groups of the agent names, as PettingZoo names them)."""
     idle_steps: NotRequired[bool]
     """Steps with no active agent may happen (vehicles not yet on the road)."""
+    notes: NotRequired[list[str]]
+    """Facts for someone checking a scenario, one sentence each (`macrpo scenario check`
+    prints them)."""
 
 
 class Adapter(Protocol):

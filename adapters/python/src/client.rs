@@ -478,7 +478,7 @@ impl WorkerPool {
         }
         w.request.clear();
         w.request.extend_from_slice(self.hosted.create_json.as_bytes());
-        let spec = match w.call(CREATE) {
+        let (spec, notes) = match w.call(CREATE) {
             Ok(SPEC) => protocol::parse_spec(&w.reply).map_err(fail)?,
             Ok(t) => return Err(fail(BridgeError::Protocol(format!("CREATE answered with {t:#x}")))),
             Err(Failure::Died(how)) => {
@@ -498,6 +498,7 @@ impl WorkerPool {
             worker: handle,
             slot,
             spec,
+            notes,
             kind,
             venv: self.venv.clone(),
             metrics: Vec::new(),
@@ -530,6 +531,8 @@ pub struct PythonEnv {
     worker: Arc<Mutex<Worker>>,
     slot: usize,
     spec: EnvSpec,
+    /// What the adapter's SPEC said for `macrpo scenario check`.
+    notes: Vec<String>,
     kind: String,
     venv: PathBuf,
     metrics: Vec<(String, f64)>,
@@ -677,5 +680,9 @@ impl MultiAgentEnv for PythonEnv {
         // scene() cannot fail by its signature: say why once here, the recorder then stops.
         log::warn!("{}: no scene: {problem}", self.label(&w));
         None
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.notes.clone()
     }
 }

@@ -22,7 +22,7 @@
 //! | tag  | name       | body |
 //! |------|------------|------|
 //! | 0x81 | HELLO      | the 18 bytes `MACRPO-ENV-WORKER\0`, version:u32, UTF-8 JSON `{python, prefix, pid}`; sent once, first |
-//! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?, idle_steps?}` (`groups`: each agent's group, optional; `idle_steps`: [`macrpo_env::EnvSpec::idle_steps`], default false), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
+//! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?, idle_steps?, notes?}` (`groups`: each agent's group, optional; `idle_steps`: [`macrpo_env::EnvSpec::idle_steps`], default false; `notes`: sentences for `macrpo scenario check`, [`macrpo_env::MultiAgentEnv::notes`]), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
 //! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n] [len:u32 life:utf8]` (flags below; an inactive agent has width 0; the mask only with flag 16, the life name only with flag 32), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode), then ended:u8 (1: the env ended the episode at this step, [`macrpo_env::Transition::ended`]) |
 //! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the adapter's `scene()`, or `null` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module, field}` (`field`: the setting a config error concerns, relative to the env's table) |
@@ -299,6 +299,9 @@ struct WireSpec {
     /// Steps with no active agent belong to the episode ([`EnvSpec::idle_steps`]).
     #[serde(default)]
     idle_steps: bool,
+    /// Facts for `macrpo scenario check` ([`macrpo_env::MultiAgentEnv::notes`]).
+    #[serde(default)]
+    notes: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -335,7 +338,7 @@ fn space(s: &WireSpace) -> Result<Space> {
 /// The env's spec from a SPEC body; the groups are the declared ones, else the agent names'
 /// prefixes ([`group_of_name`]). Whether a group's agents share their spaces is checked where the
 /// groups are resolved (a scenario may regroup them: `macrpo_core::groups`).
-pub(crate) fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
+pub(crate) fn parse_spec(body: &[u8]) -> Result<(EnvSpec, Vec<String>)> {
     let w: WireSpec =
         serde_json::from_slice(body).map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
     let mut spec = EnvSpec {
@@ -358,7 +361,7 @@ pub(crate) fn parse_spec(body: &[u8]) -> Result<EnvSpec> {
         }
         None => spec.agents.iter().map(|a| group_of_name(a).to_string()).collect(),
     };
-    Ok(spec)
+    Ok((spec, w.notes))
 }
 
 pub(crate) fn python_error(body: &[u8]) -> BridgeError {

@@ -70,6 +70,7 @@ from macrpo_sumo_common import (
     SPEED,
     Config,
     Stderr,
+    fmt,
     freeze,
     make_temp_dir,
     steps_of,
@@ -77,10 +78,10 @@ from macrpo_sumo_common import (
     sumo_seed,
     user_options,
 )
-from macrpo_sumo_demand import Demand
+from macrpo_sumo_demand import Demand, departures
 from macrpo_sumo_lanes import WAIT, LaneCounter, LaneStats
 from macrpo_sumo_metrics import Traffic
-from macrpo_sumo_network import Network, check_sumo_args, simulation_options
+from macrpo_sumo_network import Network, simulation_options
 from macrpo_sumo_observations import SignalObserver
 from macrpo_sumo_rewards import SignalRewarder
 from macrpo_sumo_signals import (
@@ -136,7 +137,8 @@ class SumoAdapter:
         self.step_length = float(sim["step_length"])
         self.warmup = float(sim["warmup"])
         self.horizon = float(sim["horizon"])
-        check_sumo_args(sim["sumo_args"])
+        # The options the adapter sets itself are refused in sumo_args by the Rust config.
+        self._begin: float | None = None if sim.get("begin") is None else float(sim["begin"])
         self._warmup_steps = steps_of(self.warmup, self.step_length)
         self._veh = Vehicles(cfg["vehicles"], self.step_length) if cfg["vehicles"]["max_agents"] > 0 else None
         sig = cfg["signals"]
@@ -156,7 +158,7 @@ class SumoAdapter:
         self.net = Network(cfg["network"], tmp)
         self.net.start()
         self._started = True
-        self.begin = libsumo.simulation.getTime()
+        self.begin = libsumo.simulation.getTime() if self._begin is None else self._begin
         self.demand.check(self.net)
         self._signals = read_signals(sig, self.settings, self._veh is not None, self.net.field)
         self._signal_ids = [s.id for s in self._signals]
@@ -179,8 +181,34 @@ class SumoAdapter:
         # The trial load reads every route at once (--route-steps 0: SUMO otherwise reads them
         # 200 s ahead, and a bad vehicle late in a file would fail in the middle of training).
         self._load_episode(np.random.default_rng(0), 0, extra=["--route-steps", "0"])
-        # The run's begin time (s): the sumocfg's, or sumo_args' --begin.
+        # The run's begin time (s): simulation.begin, else the sumocfg's.
         self.begin = libsumo.simulation.getTime()
+        self._notes = self._check_window()
+
+    def _check_window(self) -> list[str]:
+        """The simulated window and the vehicles departing in it (the first episode's demand,
+        before `demand.scale`), as notes for `macrpo scenario check`; a window in which no
+        vehicle departs is a config error."""
+        t0, t_act = self.begin, self.begin + self.warmup
+        t1 = t_act + self.horizon
+        routes = self._episode_routes
+        warm, acting = departures(routes, t0, t_act), departures(routes, t_act, t1)
+        begin_from = ("simulation.begin" if self._begin is not None
+                      else "the .sumocfg's begin" if self.net.sumocfg else "SUMO's default 0")
+        if warm.vehicles + acting.vehicles <= 0.0:
+            span = (f"the demand's departures lie in {acting.first:g}-{acting.last:g} s"
+                    if acting.first is not None and acting.last is not None else "the demand has no departures")
+            raise ConfigError("simulation.begin",
+                              f"no vehicle departs in the simulated window {t0:g}-{t1:g} s of SUMO's clock "
+                              f"(begin {t0:g} s from {begin_from}, simulation.warmup {self.warmup:g} s, "
+                              f"simulation.horizon {self.horizon:g} s), and {span}: set simulation.begin (or "
+                              "the .sumocfg's begin) and simulation.horizon to cover them")
+        notes = [f"simulated window: {t0:g}-{t1:g} s of SUMO's clock (begin from {begin_from}; "
+                 f"{self.warmup:g} s of warm-up, then {self.horizon:g} s of decisions)",
+                 f"departures in it: about {round(warm.vehicles + acting.vehicles)} vehicles "
+                 f"({round(warm.vehicles)} in the warm-up, {round(acting.vehicles)} while the agents act"
+                 + (", before demand.scale" if self.demand.scale != 1.0 else "") + ")"]
+        return notes
 
     def _setup_timing(self) -> None:
         """SUMO steps per env step: one signal decision, or with learning vehicles one vehicle
@@ -225,7 +253,7 @@ class SumoAdapter:
         return {"name": self.name, "agents": list(self.agents), "observation_spaces": self._obs_spaces,
                 "action_spaces": self._act_spaces, "groups": list(self._groups),
                 # Vehicles come and go: steps with no vehicle on the road belong to the episode.
-                "idle_steps": self._veh is not None}
+                "idle_steps": self._veh is not None, "notes": list(self._notes)}
 
     def _episode_args(self, seed: int, params: dict[str, float], rt_seed: int) -> list[str]:
         """SUMO's load arguments of one episode (writes its demand files into the temp dir)."""
@@ -234,11 +262,16 @@ class SumoAdapter:
         routes = self.demand.files(self.net, self._tmp, params, rt_seed, self.begin, horizon_end)
         user = list(self._sim["sumo_args"])
         have = user_options(user)
-        opts = [("--seed", str(seed)),
+        # The window is the scenario's: SUMO starts at its begin and runs one step past its end
+        # (a .sumocfg's own begin and end do not cut it short).
+        window = [("--begin", fmt(self._begin))] if self._begin is not None else []
+        window.append(("--end", fmt(horizon_end + self.step_length)))
+        opts = [("--seed", str(seed)), *window,
                 *simulation_options(self._sim, self.step_length, self.warmup + self.horizon, self._veh is not None)]
         scale = self.demand.scale_of(params)
         if scale != 1.0:
             opts.append(("--scale", repr(scale)))
+        self._episode_routes = routes
         args = self.net.base_args()
         if routes:
             args += ["--route-files", ",".join(routes)]

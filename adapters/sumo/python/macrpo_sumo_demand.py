@@ -8,9 +8,11 @@ Time line: flow `begin`/`end` are on the simulation clock (they include the warm
 from __future__ import annotations
 
 import itertools
+import math
 import os
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 from xml.sax.saxutils import quoteattr
 
 import libsumo
@@ -61,6 +63,68 @@ def flows_to_routes(flows: Sequence[Config], params: Mapping[str, float], horizo
         items.append((begin, i, text))
     items.sort(key=lambda x: (x[0], x[1]))
     return '<?xml version="1.0" encoding="UTF-8"?>\n<routes>\n' + "".join(t for _, _, t in items) + "</routes>\n"
+
+
+class Departures(NamedTuple):
+    """How many vehicles the route files make depart in a window of SUMO's clock."""
+
+    vehicles: float
+    """Vehicles departing in the window (flows counted by their rate over its overlap)."""
+    first: float | None
+    """The earliest departure of any vehicle or flow in the files, s (None: none)."""
+    last: float | None
+    """The latest departure (a flow's end), s (None: none)."""
+
+
+def _flow_rate(el: ET.Element) -> float:
+    """Vehicles per second of a `<flow>` (its `vehsPerHour`, `period`, `probability` per
+    second, or `number` over [begin, end)); 0 when it says none of these."""
+    get = el.get
+    try:
+        if get("vehsPerHour") is not None:
+            return float(get("vehsPerHour") or 0) / 3600.0
+        if get("period") is not None:
+            period = str(get("period"))
+            period = period[len("exp("):-1] if period.startswith("exp(") else period
+            return 1.0 / float(period) if float(period) > 0 else 0.0
+        if get("probability") is not None:
+            return float(get("probability") or 0)
+        if get("number") is not None:
+            span = float(get("end") or 0) - float(get("begin") or 0)
+            return float(get("number") or 0) / span if span > 0 else 0.0
+    except ValueError:
+        return 0.0
+    return 0.0
+
+
+def departures(paths: Sequence[str], t0: float, t1: float) -> Departures:
+    """The vehicles (`<vehicle>`, `<trip>`, `<flow>`) of route files `paths` departing in
+    [t0, t1) of SUMO's clock; departures that are not times (`triggered`) are left out."""
+    count = 0.0
+    first: float | None = None
+    last: float | None = None
+    for path in paths:
+        for _, el in ET.iterparse(path):
+            if el.tag in ("vehicle", "trip"):
+                try:
+                    t = float(el.get("depart") or "nan")
+                except ValueError:
+                    t = math.nan
+                if math.isfinite(t):
+                    count += 1.0 if t0 <= t < t1 else 0.0
+                    first = t if first is None else min(first, t)
+                    last = t if last is None else max(last, t)
+            elif el.tag == "flow":
+                try:
+                    b, e = float(el.get("begin") or 0), float(el.get("end") or math.inf)
+                except ValueError:
+                    continue
+                count += _flow_rate(el) * max(0.0, min(e, t1) - max(b, t0))
+                first = b if first is None else min(first, b)
+                last = e if last is None else max(last, e)
+            if el.tag in ("vehicle", "trip", "flow", "person", "container"):
+                el.clear()
+    return Departures(count, first, last)
 
 
 def route_file_facts(path: str, field: str) -> tuple[set[str], list[tuple[str, str]]]:

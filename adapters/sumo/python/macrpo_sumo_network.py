@@ -30,25 +30,7 @@ from macrpo_sumo_common import (
     user_options,
 )
 
-# SUMO options the adapter sets itself, and the field that says them instead.
-OWNED_OPTIONS = {
-    "-n": "network", "--net-file": "network", "-c": "network", "--configuration-file": "network",
-    "-r": "demand.route_files", "--route-files": "demand.route_files", "--scale": "demand.scale",
-    "--step-length": "simulation.step_length", "--time-to-teleport": "simulation.time_to_teleport",
-    "--collision.action": "simulation.collision_action",
-    "--collision.check-junctions": "simulation.collision_check_junctions",
-    "--max-depart-delay": "simulation.max_depart_delay",
-    "--seed": "the episode seed", "--random": "the episode seed",
-    "--keep-after-arrival": "the adapter (exact time loss of arrived vehicles)",
-}
 _OUTPUT_OPTIONS = {"-o", "--output-file", "--output"}
-
-
-def check_sumo_args(args: list[str]) -> None:
-    """`simulation.sumo_args` leaves out the options the adapter sets."""
-    for opt in sorted(user_options(args)):
-        if opt in OWNED_OPTIONS:
-            raise ConfigError("simulation.sumo_args", f"{opt} is set by {OWNED_OPTIONS[opt]}; leave it out here")
 
 
 def simulation_options(sim: Config, step_length: float, episode_s: float, quiet: bool) -> list[tuple[str, str]]:

@@ -99,6 +99,11 @@ pub enum CollisionAction {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Simulation {
+    /// SUMO's clock, in seconds, when an episode starts (its warm-up first); route files'
+    /// departures and flows' `begin`/`end` are on this clock. Unset: the `.sumocfg`'s `begin`,
+    /// else 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub begin: Option<f64>,
     /// SUMO's time step, seconds.
     pub step_length: f64,
     /// Seconds simulated with the network's own signal programs before the agents act (so
@@ -125,6 +130,7 @@ pub struct Simulation {
 impl Default for Simulation {
     fn default() -> Self {
         Simulation {
+            begin: None,
             step_length: 1.0,
             warmup: 0.0,
             horizon: 3600.0,
@@ -326,6 +332,33 @@ fn off_or_non_negative(field: &str, v: f64) -> Result<(), FieldError> {
     }
 }
 
+/// SUMO options the adapter sets itself, and the setting that says them instead.
+pub const OWNED_SUMO_OPTIONS: &[(&[&str], &str)] = &[
+    (&["-n", "--net-file", "-c", "--configuration-file"], "`network`"),
+    (&["-r", "--route-files"], "`demand.route_files`"),
+    (&["--scale"], "`demand.scale`"),
+    (&["-b", "--begin"], "`simulation.begin`"),
+    (&["-e", "--end"], "`simulation.warmup` and `simulation.horizon` (the episode ends at begin + warmup + horizon)"),
+    (&["--step-length"], "`simulation.step_length`"),
+    (&["--time-to-teleport"], "`simulation.time_to_teleport`"),
+    (&["--collision.action"], "`simulation.collision_action`"),
+    (&["--collision.check-junctions"], "`simulation.collision_check_junctions`"),
+    (&["--max-depart-delay"], "`simulation.max_depart_delay`"),
+    (&["--seed", "--random"], "the episode's seed"),
+    (&["--keep-after-arrival"], "the adapter (the exact time loss of arrived vehicles)"),
+];
+
+/// `simulation.sumo_args` leaves out the options the adapter sets ([`OWNED_SUMO_OPTIONS`]).
+fn check_sumo_args(args: &[String]) -> Result<(), FieldError> {
+    for arg in args.iter().filter(|a| a.starts_with('-')) {
+        let option = arg.split_once('=').map_or(arg.as_str(), |(o, _)| o);
+        if let Some((_, by)) = OWNED_SUMO_OPTIONS.iter().find(|(names, _)| names.contains(&option)) {
+            return Err(FieldError::new("sumo_args", format!("{option} is set by {by}; leave it out here")));
+        }
+    }
+    Ok(())
+}
+
 /// Whether `x` is a whole multiple of `step` (to a millionth of a step).
 fn multiple_of(x: f64, step: f64) -> bool {
     let k = (x / step).round();
@@ -421,7 +454,10 @@ impl SumoConfig {
         }
         off_or_non_negative("time_to_teleport", s.time_to_teleport)?;
         off_or_non_negative("max_depart_delay", s.max_depart_delay)?;
-        Ok(())
+        if let Some(begin) = s.begin {
+            non_negative("begin", begin, "seconds")?;
+        }
+        check_sumo_args(&s.sumo_args)
     }
 
     fn validate_signals(&self) -> Result<(), FieldError> {
@@ -588,6 +624,33 @@ mod tests {
     #[test]
     fn a_grid_with_a_flow_is_valid() {
         assert_eq!(grid().validate(), Ok(()));
+    }
+
+    /// Every option the adapter sets is refused in `sumo_args`, naming the setting to use
+    /// instead, in both spellings (`--begin 100`, `--begin=100`); `simulation.begin` is seconds
+    /// of SUMO's clock, from 0.
+    #[test]
+    fn sumo_args_leave_out_the_options_the_adapter_sets_and_begin_is_seconds() {
+        for (names, by) in OWNED_SUMO_OPTIONS {
+            for name in *names {
+                for args in [vec![name.to_string(), "1".into()], vec![format!("{name}=1")]] {
+                    let mut c = grid();
+                    c.simulation.sumo_args = args;
+                    let e = c.validate().unwrap_err();
+                    assert_eq!(e.field, "simulation.sumo_args");
+                    assert!(e.message.contains(by), "{name}: {}", e.message);
+                }
+            }
+        }
+        let mut c = grid();
+        c.simulation.sumo_args = vec!["--lateral-resolution".into(), "0.8".into(), "--no-warnings".into()];
+        assert_eq!(c.validate(), Ok(()));
+        c.simulation.begin = Some(25200.0);
+        assert_eq!(c.validate(), Ok(()));
+        for bad in [-1.0, f64::NAN] {
+            c.simulation.begin = Some(bad);
+            assert_eq!(c.validate().unwrap_err().field, "simulation.begin");
+        }
     }
 
     #[test]

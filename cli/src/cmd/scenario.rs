@@ -27,6 +27,9 @@ pub fn check(file: &Path, overrides: &[String], print: bool) -> Result<i32> {
         s.run.steps_per_iteration
     );
     macrpo::outln!("groups: {}", plan.describe(&spec.agents));
+    for note in env.notes() {
+        macrpo::outln!("{note}");
+    }
     if !s.curriculum.is_empty() {
         run::Curriculum { scenario: &s, file }.check_stages(spec, &plan)?;
         macrpo::outln!("curriculum: {} stages, each with the same agents and spaces", s.curriculum.len());

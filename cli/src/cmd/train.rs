@@ -72,9 +72,11 @@ pub fn train(
         indicatif::ProgressStyle::with_template("{bar:24.cyan/blue} it {pos}/{len} {msg} | ETA {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let started = Instant::now();
-    let mut first_steps: Option<u64> = None;
-    let mut last_eval = String::from("eval -");
+    // The rate is the last iteration's (env steps over the wall time since the one before),
+    // bookkeeping included; an evaluation shown on a later iteration says which it was.
+    let mut since = Instant::now();
+    let mut steps_before: Option<u64> = None;
+    let mut last_eval: Option<(String, usize)> = None;
     let mut warned_outlasting = false;
     let mut show = |r: &IterationReport, t: &Trainer| {
         if r.outlasting_episodes > 0 && !warned_outlasting {
@@ -89,11 +91,17 @@ pub fn train(
             );
             if tty { bar.println(text) } else { eprintln!("{text}") }
         }
-        let base = *first_steps.get_or_insert(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
-        let rate = (r.env_steps - base) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let before = steps_before.unwrap_or(r.env_steps - (t.run.steps_per_iteration * t.run.envs) as u64);
+        let rate = (r.env_steps - before) as f64 / since.elapsed().as_secs_f64().max(1e-9);
+        (steps_before, since) = (Some(r.env_steps), Instant::now());
         if let Some(e) = &r.eval {
-            last_eval = format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e));
+            last_eval = Some((format!("eval {:.1} ± {:.1}{}", e.mean, e.std, metrics_text(e)), r.iteration));
         }
+        let eval = match &last_eval {
+            None => "eval -".to_string(),
+            Some((text, at)) if *at == r.iteration => text.clone(),
+            Some((text, at)) => format!("{text} (iteration {at})"),
+        };
         // The curriculum stage the next iteration trains in, when the scenario has stages.
         let stage = t.curriculum.label.as_str();
         let stage = if stage.is_empty() { String::new() } else { format!(" | {stage}") };
@@ -102,7 +110,7 @@ pub fn train(
         } else {
             format!(" | {} lost episodes discarded", r.discarded_episodes)
         };
-        let msg = format!("| {:.0} env-steps/s | {last_eval}{stage}{lost}", rate);
+        let msg = format!("| {rate:.0} env-steps/s | {eval}{stage}{lost}");
         if tty {
             let resumed_here = bar.position() == 0 && r.iteration > 1;
             bar.set_position(r.iteration as u64);
