@@ -94,8 +94,8 @@ CASES: dict[str, tuple[Callable[[Callable[[str], str]], dict[str, Any]], str, st
                                               "signals.decision_interval", "A0"),
     "bad sumo_args": (lambda f: {"simulation": {"sumo_args": ["--no-such-sumo-option", "1"]}}, "simulation.sumo_args",
                       None),
-    "no departure in the window": (lambda f: {"simulation": {"begin": 5000.0},
-                                              "demand": {"flows": [flow(**{"from": "left0A0", "to": "B0right0"}, begin=0.0, end=600.0)]}},
+    "no departure in the window": (lambda f: {"simulation": {"begin": 5000.0}, "demand": {"flows": [
+        flow(**{"from": "left0A0", "to": "B0right0"}, begin=0.0, end=600.0)]}},
                                    "simulation.begin", None),
 }
 
