@@ -1,5 +1,6 @@
-"""SUMO steps per second of the SUMO adapter against a bare libsumo loop on the same load
-arguments, for a SUMO scenario with learning signals (default: scenarios/sumo-grid2x2.toml).
+"""Seconds per simulated hour of the SUMO adapter against a bare libsumo loop and the `sumo`
+binary on the same load arguments, for a SUMO scenario with learning signals (default:
+scenarios/sumo-grid2x2.toml).
 
 Run: .venv/bin/python scripts/bench_sumo_overhead.py [SCENARIO.toml] [--horizon SECONDS]
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import time
 import tomllib
@@ -29,6 +31,7 @@ import libsumo  # noqa: E402
 
 import macrpo_config  # noqa: E402
 import macrpo_sumo  # noqa: E402
+from macrpo_sumo_common import SUMO_HOME, binary  # noqa: E402
 
 
 def scenario_config(path: str, horizon: float | None) -> dict[str, Any]:
@@ -56,28 +59,37 @@ def scenario_config(path: str, horizon: float | None) -> dict[str, Any]:
 
 
 def bench(cfg: dict[str, Any], control: str) -> str:
+    """One episode (warm-up and horizon) three ways on the same load arguments: the adapter
+    (its reset and every step), a bare libsumo loop, and the `sumo` binary in a process of
+    its own (start-up included); in seconds per simulated hour."""
     cfg = dict(cfg, signals=dict(cfg["signals"], control=control))
     ad = macrpo_sumo.SumoAdapter(cfg)
     try:
         rng = np.random.default_rng(0)
-        step = ad.reset(1)
         t = time.perf_counter()
+        step = ad.reset(1)
         n = 0
         while not step.ended:
             step = ad.step(np.array([rng.choice(np.flatnonzero(a.mask)) if a.mask is not None else 0.0
                                      for a in step.agents], dtype=np.float32))
             n += 1
         adapter_s = time.perf_counter() - t
-        steps = round(ad.horizon / ad.step_length)
-        libsumo.simulation.load(ad._last_args)
+        args = list(ad._last_args)
+        steps = round((ad.warmup + ad.horizon) / ad.step_length)
         t = time.perf_counter()
+        libsumo.simulation.load(args)
         for _ in range(steps):
             libsumo.simulationStep()
         bare_s = time.perf_counter() - t
+        t = time.perf_counter()
+        subprocess.run([binary("sumo"), *args], check=True, capture_output=True,
+                       env=dict(os.environ, SUMO_HOME=SUMO_HOME))
+        binary_s = time.perf_counter() - t
+        hours = (ad.warmup + ad.horizon) / 3600.0
         m = step.metrics
-        return (f"control {control:<10}: adapter {steps / adapter_s:7.0f} SUMO steps/s ({n / adapter_s:5.0f} env "
-                f"steps/s), bare libsumo {steps / bare_s:7.0f} steps/s (the network's programs); "
-                f"{m['departed']:.0f} departed, {m['mean_queue']:.1f} halting on average")
+        return (f"control {control:<10}: s per simulated hour: adapter {adapter_s / hours:6.2f} ({n} env steps), "
+                f"bare libsumo {bare_s / hours:6.2f}, sumo binary {binary_s / hours:6.2f} (the network's "
+                f"programs; start-up included); {m['departed']:.0f} departed, {m['mean_queue']:.1f} halting")
     finally:
         ad.close()
 

@@ -299,8 +299,9 @@ impl std::fmt::Debug for Trainer {
 }
 
 /// Makes env `index` of a run: training env `index` below `run.envs`, evaluation env
-/// `index - run.envs` above (a [`macrpo_env::EnvFactory`] fits).
-pub type EnvFactory<'a> = &'a dyn Fn(usize) -> macrpo_env::Result<Box<dyn MultiAgentEnv>>;
+/// `index - run.envs` above (a [`macrpo_env::EnvFactory`] fits). Called from several threads
+/// at once: envs are made in parallel (a Python simulator's start takes most of a second).
+pub type EnvFactory<'a> = &'a (dyn Fn(usize) -> macrpo_env::Result<Box<dyn MultiAgentEnv>> + Sync);
 
 /// The evaluation envs of `run` from `make_env`: indices `run.envs..run.envs + run.eval_envs()`.
 pub fn eval_envs(run: &RunConfig, make_env: EnvFactory<'_>) -> Result<VecEnv> {
@@ -308,7 +309,8 @@ pub fn eval_envs(run: &RunConfig, make_env: EnvFactory<'_>) -> Result<VecEnv> {
 }
 
 fn envs_in(indices: std::ops::Range<usize>, make_env: EnvFactory<'_>) -> Result<VecEnv> {
-    let envs = indices.map(make_env).collect::<macrpo_env::Result<Vec<_>>>()?;
+    use rayon::prelude::*;
+    let envs = indices.into_par_iter().with_max_len(1).map(make_env).collect::<macrpo_env::Result<Vec<_>>>()?;
     Ok(VecEnv::new(envs)?)
 }
 

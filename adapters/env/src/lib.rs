@@ -385,6 +385,14 @@ pub trait MultiAgentEnv: Send {
     fn notes(&self) -> Vec<String> {
         Vec::new()
     }
+
+    /// The env runs in another process (an env worker) and the thread that steps it only
+    /// waits for the reply: [`VecEnv`] then gives each env a task of its own, so that the
+    /// processes run at once, instead of stepping envs in batches of
+    /// [`VecEnv::ENVS_PER_TASK`] on one thread. False by default.
+    fn in_another_process(&self) -> bool {
+        false
+    }
 }
 
 /// Checks a reset's result against the rules of the trait: no agent joins (every agent of a
@@ -525,6 +533,9 @@ pub struct VecEnv {
     action_stride: usize,
     auto_reset: bool,
     non_finite: NonFinitePolicy,
+    /// Envs one thread steps in turn: [`VecEnv::ENVS_PER_TASK`], or 1 for envs in other
+    /// processes ([`MultiAgentEnv::in_another_process`]).
+    per_task: usize,
 }
 
 impl std::fmt::Debug for VecEnv {
@@ -534,6 +545,10 @@ impl std::fmt::Debug for VecEnv {
 }
 
 impl VecEnv {
+    /// Envs stepped in turn by one thread, for envs in this process: a step of a native env
+    /// takes microseconds, less than handing it to another thread.
+    pub const ENVS_PER_TASK: usize = 4;
+
     /// Wraps environments that must all have the same spec.
     pub fn new(envs: Vec<Box<dyn MultiAgentEnv>>) -> Result<Self> {
         let first = envs
@@ -549,7 +564,16 @@ impl VecEnv {
         spec.validate()?;
         let action_stride = spec.action_stride();
         let slots = vec![EnvSlot::default(); envs.len()];
-        Ok(VecEnv { envs, slots, spec, action_stride, auto_reset: true, non_finite: NonFinitePolicy::Discard })
+        let per_task = if first.in_another_process() { 1 } else { Self::ENVS_PER_TASK };
+        Ok(VecEnv {
+            envs,
+            slots,
+            spec,
+            action_stride,
+            auto_reset: true,
+            non_finite: NonFinitePolicy::Discard,
+            per_task,
+        })
     }
 
     /// With `false`, an env whose episode ended is left as it ended (its scene shows the end)
@@ -603,7 +627,7 @@ impl VecEnv {
             .zip(self.slots.par_iter_mut())
             .zip(seeds.par_iter())
             .enumerate()
-            .with_min_len(4)
+            .with_min_len(self.per_task)
             .try_for_each(|(e, ((env, slot), seed))| reset_slot(spec, e, policy, env.as_mut(), slot, Some(*seed)))
     }
 
@@ -631,7 +655,7 @@ impl VecEnv {
             .zip(self.slots.par_iter_mut())
             .zip(actions.par_chunks(per_env))
             .enumerate()
-            .with_min_len(4)
+            .with_min_len(self.per_task)
             .try_for_each(|(e, ((env, slot), act))| {
                 // Envs that never lose episodes do not touch the flag.
                 slot.last.aborted = false;
@@ -810,6 +834,75 @@ mod tests {
             }
             Ok(())
         }
+    }
+
+    /// An env "in another process" whose step waits (up to 10 s) until all `n` of its kind are
+    /// in their steps at once: only envs stepped on threads of their own get past it.
+    struct Rendezvous {
+        spec: EnvSpec,
+        meeting: std::sync::Arc<(std::sync::Mutex<usize>, std::sync::Condvar)>,
+        n: usize,
+        met: bool,
+    }
+
+    impl MultiAgentEnv for Rendezvous {
+        fn spec(&self) -> &EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, _seed: Option<u64>, out: &mut Transition) -> Result<()> {
+            *out = Transition::with_agents(1);
+            out.agents[0] = AgentStep { active: true, obs: vec![0.0], ..Default::default() };
+            Ok(())
+        }
+        fn step(&mut self, _actions: &[f32], out: &mut Transition) -> Result<()> {
+            let (count, all_here) = &*self.meeting;
+            let mut here = count.lock().unwrap();
+            *here += 1;
+            all_here.notify_all();
+            let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+            while *here < self.n && std::time::Instant::now() < deadline {
+                here = all_here.wait_timeout(here, std::time::Duration::from_millis(50)).unwrap().0;
+            }
+            self.met = *here >= self.n;
+            *out = Transition::with_agents(1);
+            out.agents[0] =
+                AgentStep { active: true, obs: vec![if self.met { 1.0 } else { 0.0 }], ..Default::default() };
+            Ok(())
+        }
+        fn in_another_process(&self) -> bool {
+            true
+        }
+    }
+
+    /// Envs in other processes are each stepped on a thread of their own: four of them on a
+    /// pool of four threads all wait in their steps at the same time (in batches of
+    /// `ENVS_PER_TASK` on one thread, the first would wait for the others in vain).
+    #[test]
+    fn envs_in_other_processes_step_at_the_same_time() {
+        let meeting = std::sync::Arc::new((std::sync::Mutex::new(0), std::sync::Condvar::new()));
+        let envs = (0..4)
+            .map(|_| {
+                Box::new(Rendezvous {
+                    spec: EnvSpec {
+                        name: "rendezvous".into(),
+                        agents: vec!["a".into()],
+                        observation_spaces: vec![Space::uniform_box(1, -10.0, 10.0)],
+                        action_spaces: vec![Space::Discrete { n: 2 }],
+                        groups: Vec::new(),
+                        idle_steps: false,
+                    },
+                    meeting: meeting.clone(),
+                    n: 4,
+                    met: false,
+                }) as Box<dyn MultiAgentEnv>
+            })
+            .collect();
+        let mut v = VecEnv::new(envs).unwrap();
+        v.reset_all(&[1, 2, 3, 4]).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        pool.install(|| v.step(&[0.0; 4])).unwrap();
+        let met: Vec<f32> = v.slots().iter().map(|s| s.last.agents[0].obs[0]).collect();
+        assert_eq!(met, vec![1.0; 4], "every env met the others inside its step");
     }
 
     #[test]

@@ -685,4 +685,8 @@ impl MultiAgentEnv for PythonEnv {
     fn notes(&self) -> Vec<String> {
         self.notes.clone()
     }
+
+    fn in_another_process(&self) -> bool {
+        true
+    }
 }
