@@ -93,16 +93,6 @@ impl Default for HighwayConfig {
 pub const MAX_VEHICLES: usize = 4;
 
 impl HighwayConfig {
-    /// How the workers are placed and watched (the four fields of the same names).
-    pub fn supervision(&self) -> Supervision {
-        Supervision {
-            pin_cpus: self.pin_cpus,
-            max_restarts: self.max_restarts,
-            reply_timeout_s: self.reply_timeout_s,
-            create_timeout_s: self.create_timeout_s,
-        }
-    }
-
     /// Range checks; the field is relative to `[env.highway]`.
     pub fn validate(&self) -> Result<(), FieldError> {
         let id_chars = |c: char| c.is_ascii_alphanumeric() || "-_./:".contains(c);
@@ -184,6 +174,8 @@ impl HighwayConfig {
         w.clamp(1, train_envs.max(1))
     }
 }
+
+macrpo_python::supervision_of!(HighwayConfig);
 
 #[cfg(test)]
 mod tests {

@@ -329,6 +329,27 @@ pub struct Supervision {
     pub create_timeout_s: f64,
 }
 
+/// Gives a Python-hosted kind's config (a struct with the fields `pin_cpus`,
+/// `max_restarts`, `reply_timeout_s` and `create_timeout_s`) its
+/// `fn supervision(&self) -> Supervision`. The fields stay the config's own: serde's
+/// `flatten` does not go with `deny_unknown_fields`.
+#[macro_export]
+macro_rules! supervision_of {
+    ($config:ty) => {
+        impl $config {
+            /// How the workers are placed and watched (the four fields of the same names).
+            pub fn supervision(&self) -> $crate::Supervision {
+                $crate::Supervision {
+                    pin_cpus: self.pin_cpus,
+                    max_restarts: self.max_restarts,
+                    reply_timeout_s: self.reply_timeout_s,
+                    create_timeout_s: self.create_timeout_s,
+                }
+            }
+        }
+    };
+}
+
 impl Default for Supervision {
     /// What every Python-hosted kind's table defaults to.
     fn default() -> Self {

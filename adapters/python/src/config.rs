@@ -120,16 +120,6 @@ impl PettingZooConfig {
         Ok(())
     }
 
-    /// How the workers are placed and watched (the four fields of the same names).
-    pub fn supervision(&self) -> Supervision {
-        Supervision {
-            pin_cpus: self.pin_cpus,
-            max_restarts: self.max_restarts,
-            reply_timeout_s: self.reply_timeout_s,
-            create_timeout_s: self.create_timeout_s,
-        }
-    }
-
     /// The kind shown in messages, e.g. `pettingzoo pettingzoo.sisl.multiwalker_v10`.
     pub fn kind_label(&self) -> String {
         format!("pettingzoo {}", self.module)
@@ -143,3 +133,5 @@ impl PettingZooConfig {
         w.clamp(1, train_envs.max(1))
     }
 }
+
+crate::supervision_of!(PettingZooConfig);

@@ -366,16 +366,6 @@ fn multiple_of(x: f64, step: f64) -> bool {
 }
 
 impl SumoConfig {
-    /// How the workers are placed and watched (the four fields of the same names).
-    pub fn supervision(&self) -> Supervision {
-        Supervision {
-            pin_cpus: self.pin_cpus,
-            max_restarts: self.max_restarts,
-            reply_timeout_s: self.reply_timeout_s,
-            create_timeout_s: self.create_timeout_s,
-        }
-    }
-
     /// Range checks; the field is relative to `[env.sumo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
         self.network.validate().map_err(|e| e.within("network"))?;
@@ -595,6 +585,8 @@ impl SumoConfig {
         if self.name.is_empty() { "sumo" } else { &self.name }
     }
 }
+
+macrpo_python::supervision_of!(SumoConfig);
 
 #[cfg(test)]
 mod tests {
