@@ -158,11 +158,23 @@ fn a_python_exception_stops_training_with_its_traceback_and_keeps_the_checkpoint
 
 /// The macrpo process's child processes (its env workers).
 fn children(pid: u32) -> Vec<u32> {
-    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
-        .unwrap_or_default()
-        .split_whitespace()
-        .filter_map(|p| p.parse().ok())
-        .collect()
+    // Each thread's own children: the workers are started by the threads that make the envs.
+    let mut found: Vec<u32> = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .map(|tasks| {
+            tasks
+                .flatten()
+                .flat_map(|t| {
+                    std::fs::read_to_string(t.path().join("children"))
+                        .unwrap_or_default()
+                        .split_whitespace()
+                        .filter_map(|p| p.parse().ok())
+                        .collect::<Vec<u32>>()
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    found.sort_unstable();
+    found
 }
 
 /// The faulty scenario's 20-step episodes carried across iterations of 15 steps, as the shipped
@@ -437,7 +449,10 @@ fn a_sumo_worker_killed_mid_run_is_restarted_and_training_goes_on() {
         "--set",
         "run.iterations=8",
     ];
-    // One worker per simulation: the two training envs', then the evaluation env's.
+    // One worker per simulation (the two training envs' and the evaluation env's), started at
+    // once: which of them has the second pid is not fixed.
     let err = kill_a_worker_mid_run(&args, &out, iterations, 3, 1);
-    assert!(err.contains("env worker 1 killed by signal 9 (SIGKILL); restarting it"), "{err}");
+    let restarted =
+        (0..3).filter(|w| err.contains(&format!("env worker {w} killed by signal 9 (SIGKILL); restarting it")));
+    assert_eq!(restarted.count(), 1, "{err}");
 }
