@@ -37,6 +37,8 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], str]:
                             '<vehicle id="a" route="r1" depart="10"/><vehicle id="b" route="r1" depart="5"/></routes>',
         "nonet.sumocfg": '<configuration><input><route-files value="x.rou.xml"/></input></configuration>',
         "h.py": "def reward(state):\n    return {}\n",
+        "add.py": "def reset(sumo, episode):\n    sumo.route.add('hr', ['left0A0', 'A0B0'])\n"
+                  "    sumo.vehicle.add('hooked', 'hr')\n",
     }
     for name, text in texts.items():
         with open(os.path.join(d, name), "w") as f:
@@ -154,6 +156,22 @@ def test_the_window_starts_at_simulation_begin_and_counts_its_departures(files: 
             allowed = [int(np.flatnonzero(a.mask)[0]) for a in step.agents if a.mask is not None]
             step = ad.step(np.array(allowed, dtype=np.float32))
         assert ad._traffic.trips.keys() >= {"a", "b"}
+    finally:
+        ad.close()
+
+
+def test_a_reset_hook_may_fill_an_empty_window(files: Callable[[str], str]) -> None:
+    """No departure from the demand in the window is no error when hooks.reset may add the
+    vehicles: the notes say so, and the hook's vehicle runs."""
+    late = {"demand": {"route_files": [files("late.rou.xml")], "flows": []},
+            "hooks": {"reset": f"{files('add.py')}:reset"}}
+    ad = ms.SumoAdapter(grid_cfg(**late))
+    try:
+        assert "hooks.reset may add vehicles" in ad.spec()["notes"][1], ad.spec()["notes"]
+        step = ad.reset(0)
+        allowed = [int(np.flatnonzero(a.mask)[0]) for a in step.agents if a.mask is not None]
+        ad.step(np.array(allowed, dtype=np.float32))
+        assert "hooked" in libsumo.vehicle.getIDList()
     finally:
         ad.close()
 

@@ -188,7 +188,7 @@ class SumoAdapter:
     def _check_window(self) -> list[str]:
         """The simulated window and the vehicles departing in it (the first episode's demand,
         before `demand.scale`), as notes for `macrpo scenario check`; a window in which no
-        vehicle departs is a config error."""
+        vehicle departs is a config error, unless a reset hook may add them."""
         t0, t_act = self.begin, self.begin + self.warmup
         t1 = t_act + self.horizon
         routes = self._episode_routes
@@ -198,6 +198,10 @@ class SumoAdapter:
         if warm.vehicles + acting.vehicles <= 0.0:
             span = (f"the demand's departures lie in {acting.first:g}-{acting.last:g} s"
                     if acting.first is not None and acting.last is not None else "the demand has no departures")
+            if self._hook_reset is not None:
+                # The reset hook may put the vehicles on the road itself.
+                return [f"simulated window: {t0:g}-{t1:g} s of SUMO's clock (begin from {begin_from})",
+                        f"departures in it: none from the demand ({span}); hooks.reset may add vehicles"]
             raise ConfigError("simulation.begin",
                               f"no vehicle departs in the simulated window {t0:g}-{t1:g} s of SUMO's clock "
                               f"(begin {t0:g} s from {begin_from}, simulation.warmup {self.warmup:g} s, "
