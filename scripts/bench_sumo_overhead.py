@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -58,38 +59,73 @@ def scenario_config(path: str, horizon: float | None) -> dict[str, Any]:
     return macrpo_config.resolved("sumo", table)
 
 
+class Clock:
+    """Wall and CPU seconds (this process and its finished children: SUMO's tools, the `sumo`
+    binary) since it was made. CPU time leaves out what a busy host steals from this machine."""
+
+    def __init__(self) -> None:
+        self.wall = time.perf_counter()
+        self.cpu = self._cpu()
+
+    @staticmethod
+    def _cpu() -> float:
+        me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+    def lap(self) -> tuple[float, float]:
+        """(wall s, CPU s) since the last lap, or since it was made."""
+        wall, cpu = time.perf_counter(), self._cpu()
+        out = (wall - self.wall, cpu - self.cpu)
+        self.wall, self.cpu = wall, cpu
+        return out
+
+
 def bench(cfg: dict[str, Any], control: str) -> str:
     """One episode (warm-up and horizon) three ways on the same load arguments: the adapter
-    (its reset and every step), a bare libsumo loop, and the `sumo` binary in a process of
-    its own (start-up included); in seconds per simulated hour."""
+    (the episode's demand, its reset and every step), a bare libsumo loop, and the `sumo`
+    binary in a process of its own (start-up included); in CPU seconds per simulated hour."""
     cfg = dict(cfg, signals=dict(cfg["signals"], control=control))
     ad = macrpo_sumo.SumoAdapter(cfg)
     try:
+        demand_cpu = [0.0]
+        files = ad.demand.files
+
+        def timed_files(*args: Any) -> list[str]:
+            c = Clock()
+            out = files(*args)
+            demand_cpu[0] += c.lap()[1]
+            return out
+
+        ad.demand.files = timed_files  # type: ignore[method-assign,assignment]
         rng = np.random.default_rng(0)
-        t = time.perf_counter()
+        clock = Clock()
         step = ad.reset(1)
+        reset_cpu = clock.lap()[1] - demand_cpu[0]
         n = 0
         while not step.ended:
             step = ad.step(np.array([rng.choice(np.flatnonzero(a.mask)) if a.mask is not None else 0.0
                                      for a in step.agents], dtype=np.float32))
             n += 1
-        adapter_s = time.perf_counter() - t
+        steps_wall, steps_cpu = clock.lap()
         args = list(ad._last_args)
         steps = round((ad.warmup + ad.horizon) / ad.step_length)
-        t = time.perf_counter()
         libsumo.simulation.load(args)
         for _ in range(steps):
             libsumo.simulationStep()
-        bare_s = time.perf_counter() - t
-        t = time.perf_counter()
+        bare_cpu = clock.lap()[1]
         subprocess.run([binary("sumo"), *args], check=True, capture_output=True,
                        env=dict(os.environ, SUMO_HOME=SUMO_HOME))
-        binary_s = time.perf_counter() - t
+        binary_cpu = clock.lap()[1]
         hours = (ad.warmup + ad.horizon) / 3600.0
         m = step.metrics
-        return (f"control {control:<10}: s per simulated hour: adapter {adapter_s / hours:6.2f} ({n} env steps), "
-                f"bare libsumo {bare_s / hours:6.2f}, sumo binary {binary_s / hours:6.2f} (the network's "
-                f"programs; start-up included); {m['departed']:.0f} departed, {m['mean_queue']:.1f} halting")
+        adapter = (demand_cpu[0] + reset_cpu + steps_cpu) / hours
+        return (f"control {control:<10}: CPU s per simulated hour: adapter {adapter:6.2f} = demand "
+                f"{demand_cpu[0] / hours:.2f} + load and warm-up {reset_cpu / hours:.2f} + {n} env steps "
+                f"{steps_cpu / hours:.2f} (wall {steps_wall / hours:.2f}); bare libsumo {bare_cpu / hours:6.2f}, "
+                f"sumo binary {binary_cpu / hours:6.2f} (the network's programs, the adapter's demand; "
+                f"load included); adapter / binary {adapter / binary_cpu * hours:.2f}, without the demand "
+                f"{(adapter - demand_cpu[0] / hours) / binary_cpu * hours:.2f}; {m['departed']:.0f} departed, "
+                f"{m['mean_queue']:.1f} halting")
     finally:
         ad.close()
 

@@ -147,6 +147,40 @@ FLOWS = [
 ]
 
 
+def test_metrics_from_speeds_alone_equal_those_from_every_lane(adapters: Make, tmp_path: Path) -> None:
+    """Without a term that counts per signal every step, the SUMO steps inside a decision
+    interval read speeds alone (lanes at its last step): the episode's metrics, observations
+    and rewards equal those of a run that reads every vehicle's lane every step (a step
+    listener forces that), on a run with hard braking, teleports and insertion backlog."""
+    flows = [dict(f) for f in GRID_FLOWS]
+    flows[0]["vehicles_per_hour"] = 2400
+    vtypes = os.path.join(tmp_path, "types.rou.xml")
+    with open(vtypes, "w") as f:
+        f.write('<routes><vType id="soft" decel="1.5" emergencyDecel="9"/></routes>')
+    for fl in flows[:4]:
+        fl["vehicle_type"] = "soft"
+    cfg = grid_cfg(demand={"flows": flows, "route_files": [vtypes]},
+                   simulation={"warmup": 60.0, "horizon": 300.0, "time_to_teleport": 25.0},
+                   signals={"reward": {"queue": 1.0, "diff_waiting_time": 1.0}, "yellow_time": 1.0,
+                            "observation": ["phase", "density", "queue", "approaching", "waiting_time"]})
+    runs = []
+    for listener in (None, lambda _ad: None):
+        ad = adapters(cfg)
+        ad.sumo_step_listener = listener
+        rng = np.random.default_rng(3)
+        step = ad.reset(11)
+        seen = []
+        while not step.ended:
+            step = ad.step(random_allowed(rng, step.agents))
+            seen.append([(a.reward, None if a.obs is None else a.obs.tolist()) for a in step.agents])
+        runs.append((step.metrics, seen))
+        ad.close()
+    (fast, fast_seen), (every, every_seen) = runs
+    assert fast["emergency_braking"] > 0 and fast["teleports"] > 0 and fast["not_inserted"] > 0, fast
+    assert fast == every
+    assert fast_seen == every_seen
+
+
 def test_flows_to_routes_writes_sorted_route_xml() -> None:
     """flows_to_routes: valid route XML, sorted by begin, rates and parameters resolved, a
     flow that would begin after the episode left out."""

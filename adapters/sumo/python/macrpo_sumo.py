@@ -79,7 +79,7 @@ from macrpo_sumo_common import (
     user_options,
 )
 from macrpo_sumo_demand import Demand, departures
-from macrpo_sumo_lanes import WAIT, LaneCounter, LaneStats
+from macrpo_sumo_lanes import JUNCTION_EVENTS, WAIT, LaneCounter, LaneStats
 from macrpo_sumo_metrics import Traffic
 from macrpo_sumo_network import Network, simulation_options
 from macrpo_sumo_observations import SignalObserver
@@ -171,7 +171,7 @@ class SumoAdapter:
         if self._hook_reward is not None or self._hook_obs is not None:
             needs.add(WAIT)  # the hooks' state has each lane's waiting time
         self._lane_counter = LaneCounter(self._lane_index, self.settings.approach_distance, needs)
-        self._traffic = Traffic(self.step_length)
+        self._traffic = Traffic(self.step_length, JUNCTION_EVENTS in needs)
         self._setup_timing()
         self._setup_spaces(layout)
         self._setup_scene()
@@ -357,9 +357,11 @@ class SumoAdapter:
             out += [EMPTY] * len(self._veh.slots)
         return Step(out, {})
 
-    def _sumo_step(self) -> None:
+    def _sumo_step(self, last: bool) -> None:
         """One SUMO step of agent time with the per-step bookkeeping (departures, arrivals,
-        teleports, collisions, halting, emergency braking, junction throughput)."""
+        teleports, collisions, halting, emergency braking, junction throughput). `last`: the
+        env step's last, after which observations and rewards read the vehicles' lanes (the
+        learning vehicles and a step listener read them every step)."""
         veh, traffic = self._veh, self._traffic
         if veh is not None:
             veh.before_sumo_step(traffic.res)
@@ -369,7 +371,8 @@ class SumoAdapter:
         if veh is not None:
             for v in departed:
                 veh.departed(v, now)
-        ev = traffic.count_step(now, self._signals, self._lane_index.owner)
+        with_lanes = last or veh is not None or self.sumo_step_listener is not None
+        ev = traffic.count_step(now, self._signals, self._lane_index.owner, with_lanes)
         if veh is not None:
             veh.after_sumo_step(ev.prev, ev.res, ev.arrived, ev.teleported, ev.collisions)
         if self.sumo_step_listener is not None:
@@ -438,7 +441,7 @@ class SumoAdapter:
                     if st != s.shown:
                         libsumo.trafficlight.setRedYellowGreenState(s.id, st)
                         s.shown = st
-            self._sumo_step()
+            self._sumo_step(k == n_env - 1)
         for s in self._signals:
             if s.plan is None:
                 follow_program(s)

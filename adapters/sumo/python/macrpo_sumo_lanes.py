@@ -18,6 +18,9 @@ from macrpo_sumo_signals import FloatArray, LaneIndex, Signal
 APPROACHING = "approaching"
 WAIT = "wait"
 SPEED_RATIO = "speed_ratio"
+#: Not of the lanes: per signal the vehicles that braked hard on its incoming lanes or left them
+#: into the junction, counted every SUMO step (macrpo_sumo_metrics.Traffic.per_signal).
+JUNCTION_EVENTS = "junction_events"
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,7 +16,8 @@ Choices made here where SUMO leaves the behaviour open:
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -71,15 +72,22 @@ def read_vehicles() -> VehicleMap:
 class Traffic:
     """The vehicles of one episode and its counts."""
 
-    def __init__(self, step_length: float) -> None:
+    def __init__(self, step_length: float, per_signal: bool) -> None:
         self.step_length = step_length
+        self.per_signal = per_signal
+        """Count per signal the vehicles that braked hard on its lanes or left them into the
+        junction (every step then reads every vehicle's lane)."""
         self.res: VehicleMap = {}
-        """The vehicles after the last SUMO step."""
+        """The vehicles (speed, lane) after the last SUMO step that read lanes."""
+        self.speed: dict[str, float] = {}
+        """Every vehicle's speed (m/s) after the last SUMO step."""
         self.vinfo: dict[str, VehicleInfo] = {}
         """vid -> its type's facts, for the vehicles on the road."""
         self.trips: dict[str, Trip] = {}
         """The window's vehicles (intended departure in [t0, t_end)) by id."""
         self._types: dict[str, VehicleInfo] = {}
+        self._hard_drop: dict[str, float] = {}
+        """vid -> the speed drop over one step (m/s) beyond which it brakes hard."""
         self._braking: set[str] = set()
         self._counts = {"teleports": 0, "collisions": 0, "emergency_braking": 0, "halting_sum": 0, "steps": 0}
         self._t0 = self._t_end = 0.0
@@ -91,6 +99,7 @@ class Traffic:
         self._types = {}
         self.vinfo = {}
         self.trips = {}
+        self._hard_drop = {}
         self._braking = set()
         self._counts = {"teleports": 0, "collisions": 0, "emergency_braking": 0, "halting_sum": 0, "steps": 0}
         self.track_new()
@@ -102,6 +111,7 @@ class Traffic:
             if v not in self.vinfo:
                 self._track(v, in_window=False)
         self.res = read_vehicles()
+        self.speed = {v: r[0] for v, r in self.res.items()}
 
     def _track(self, v: str, in_window: bool = True) -> None:
         """Records a vehicle's type facts (just departed) and, when its intended departure lies
@@ -113,6 +123,7 @@ class Traffic:
             info = (vt.getDecel(tid), vt.getMaxSpeed(tid), vt.getLength(tid), vt.getWidth(tid), vt.getHeight(tid))
             self._types[tid] = info
         self.vinfo[v] = info
+        self._hard_drop[v] = (info[0] + EMERGENCY_MARGIN) * self.step_length
         if in_window:
             dep = libsumo.vehicle.getDeparture(v)
             delay = libsumo.vehicle.getDepartDelay(v)
@@ -127,30 +138,19 @@ class Traffic:
             self._track(v)
         return departed
 
-    def count_step(self, now: float, signals: Sequence[Signal], owner: Mapping[str, int]) -> StepEvents:
+    def count_step(self, now: float, signals: Sequence[Signal], owner: Mapping[str, int],
+                   with_lanes: bool) -> StepEvents:
         """After a SUMO step (and `departures`): arrivals, teleports, collisions, halting and
-        emergency braking, and per signal (`owner`: incoming lane -> signal index) the
-        vehicles that left its incoming lanes into the junction or braked hard on them."""
+        emergency braking. `with_lanes`: also every vehicle's lane (`res`), and per signal
+        (`owner`: incoming lane -> signal index) the vehicles that left its incoming lanes into
+        the junction or braked hard on them; else only speeds are read (the metrics need no
+        more) and `res` keeps the last step that read lanes. Every step reads lanes when
+        `per_signal`."""
         sim = libsumo.simulation
         arrived = sim.getArrivedIDList()
         col = sim.getCollisions()
-        dt = self.step_length
         if arrived:
-            # SUMO lists the vehicles its collision action `remove` took off the road as arrived:
-            # their trip ends there, but they did not arrive.
-            crashed = {v for x in col for v in (x.collider, x.victim)} if col else set()
-            for v in arrived:
-                self.vinfo.pop(v, None)
-                rec = self.trips.get(v)
-                if rec is not None and rec.arrival is None:
-                    rec.arrival = now - dt
-                    try:  # kept one step after arrival (--keep-after-arrival)
-                        rec.time_loss = libsumo.vehicle.getTimeLoss(v)
-                        rec.waiting = libsumo.vehicle.getAccumulatedWaitingTime(v)
-                    except libsumo.TraCIException:
-                        rec.time_loss, rec.waiting = 0.0, 0.0
-                    if v in crashed:
-                        rec.removed = True
+            self._arrivals(now, arrived, col)
         c = self._counts
         jumped = starting_teleports = sim.getStartingTeleportIDList()
         c["teleports"] += len(jumped)
@@ -160,40 +160,93 @@ class Traffic:
         if col:
             c["collisions"] += len(col)
         prev = self.res
-        res: VehicleMap = {}
-        self.res = res
-        halting = 0
-        braking = set()
-        vinfo = self.vinfo
-        get_speed, get_lane = libsumo.vehicle.getSpeed, libsumo.vehicle.getLaneID
-        for v in libsumo.vehicle.getIDList():
-            sp = get_speed(v)
-            lane = get_lane(v)
-            res[v] = (sp, lane)
-            if sp < HALTING_SPEED:
-                halting += 1
-            p = prev.get(v)
-            if p is None or not lane or (jumped and v in jumped):  # just departed, teleporting
-                continue
-            drop = p[0] - sp
-            if drop > 0.0:
-                info = vinfo.get(v)
-                if info is not None and drop > (info[0] + EMERGENCY_MARGIN) * dt:
-                    braking.add(v)
-                    a = owner.get(lane)
-                    if a is None:
-                        a = owner.get(p[1])
-                    if a is not None:
-                        signals[a].emergency.add(v)
-            if p[1] != lane:
-                a = owner.get(p[1])
-                if a is not None and owner.get(lane) != a:
-                    signals[a].throughput += 1
+        if with_lanes or self.per_signal:
+            halting, braking = self._read_with_lanes(jumped, signals, owner)
+        else:
+            halting, braking = self._read_speeds(jumped)
         c["emergency_braking"] += len(braking - self._braking)
         self._braking = braking
         c["halting_sum"] += halting
         c["steps"] += 1
-        return StepEvents(prev, res, arrived, starting_teleports, col)
+        return StepEvents(prev, self.res, arrived, starting_teleports, col)
+
+    def _arrivals(self, now: float, arrived: Sequence[str], col: Sequence[Any]) -> None:
+        """Ends the trips of the vehicles that arrived in the step."""
+        # SUMO lists the vehicles its collision action `remove` took off the road as arrived:
+        # their trip ends there, but they did not arrive.
+        crashed = {v for x in col for v in (x.collider, x.victim)} if col else set()
+        for v in arrived:
+            self.vinfo.pop(v, None)
+            self._hard_drop.pop(v, None)
+            rec = self.trips.get(v)
+            if rec is not None and rec.arrival is None:
+                rec.arrival = now - self.step_length
+                try:  # kept one step after arrival (--keep-after-arrival)
+                    rec.time_loss = libsumo.vehicle.getTimeLoss(v)
+                    rec.waiting = libsumo.vehicle.getAccumulatedWaitingTime(v)
+                except libsumo.TraCIException:
+                    rec.time_loss, rec.waiting = 0.0, 0.0
+                if v in crashed:
+                    rec.removed = True
+
+    def _read_speeds(self, jumped: Collection[str]) -> tuple[int, set[str]]:
+        """Every vehicle's speed: (halting vehicles, vehicles braking hard)."""
+        prev = self.speed
+        speed: dict[str, float] = {}
+        self.speed = speed
+        halting = 0
+        braking = set()
+        hard_drop = self._hard_drop
+        get_speed = libsumo.vehicle.getSpeed
+        for v in libsumo.vehicle.getIDList():
+            sp = speed[v] = get_speed(v)
+            if sp < HALTING_SPEED:
+                halting += 1
+            p = prev.get(v)
+            if p is not None and p - sp > hard_drop.get(v, math.inf) and not (jumped and v in jumped):
+                braking.add(v)
+        return halting, braking
+
+    def _read_with_lanes(self, jumped: Collection[str], signals: Sequence[Signal],
+                         owner: Mapping[str, int]) -> tuple[int, set[str]]:
+        """Every vehicle's speed and lane (`res`), and per signal its vehicles that braked
+        hard or left into the junction when `per_signal` (the step before read lanes too):
+        (halting vehicles, vehicles braking hard)."""
+        prev, prev_speed = self.res, self.speed
+        res: VehicleMap = {}
+        speed: dict[str, float] = {}
+        self.res, self.speed = res, speed
+        halting = 0
+        braking = set()
+        hard_drop = self._hard_drop
+        per_signal = self.per_signal
+        get_speed, get_lane = libsumo.vehicle.getSpeed, libsumo.vehicle.getLaneID
+        for v in libsumo.vehicle.getIDList():
+            sp = speed[v] = get_speed(v)
+            lane = get_lane(v)
+            res[v] = (sp, lane)
+            if sp < HALTING_SPEED:
+                halting += 1
+            if not lane or (jumped and v in jumped):  # teleporting
+                continue
+            p = prev_speed.get(v)
+            hard = p is not None and p - sp > hard_drop.get(v, math.inf)
+            if hard:
+                braking.add(v)
+            r = prev.get(v) if per_signal else None
+            if r is None:  # just departed, or no per-signal counts
+                continue
+            if hard:
+                a = owner.get(lane)
+                if a is None:
+                    a = owner.get(r[1])
+                if a is not None:
+                    signals[a].emergency.add(v)
+            if r[1] != lane:
+                a = owner.get(r[1])
+                if a is not None and owner.get(lane) != a:
+                    signals[a].throughput += 1
+        return halting, braking
 
     def episode_metrics(self, now: float, horizon: float,
                         more_collisions: int = 0) -> tuple[dict[str, float], dict[str, float]]:

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 from macrpo_adapter import AgentError
-from macrpo_sumo_lanes import SPEED_RATIO, WAIT, LaneStats
+from macrpo_sumo_lanes import JUNCTION_EVENTS, SPEED_RATIO, WAIT, LaneStats
 from macrpo_sumo_signals import Signal
 
 
@@ -67,8 +67,8 @@ TERMS: dict[str, Term] = {
     "queue": Term(queue),
     "pressure": Term(pressure),
     "average_speed": Term(average_speed, frozenset({SPEED_RATIO})),
-    "throughput": Term(throughput),
-    "emergency_stops": Term(emergency_stops),
+    "throughput": Term(throughput, frozenset({JUNCTION_EVENTS})),
+    "emergency_stops": Term(emergency_stops, frozenset({JUNCTION_EVENTS})),
 }
 """Reward term name (as in `signals.reward`) -> its Term."""
 
