@@ -3,7 +3,7 @@
 
 mod common;
 use macrpo::scenario::{self, ScenarioError};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const HEAD: &str = "name = \"t\"\n[env]\nkind = \"navigation\"\n";
 
@@ -157,6 +157,21 @@ fn bad_overrides_name_the_override() {
             .unwrap();
     assert_eq!(s.run.iterations, 3);
     assert_eq!(s.algorithm.variant, macrpo_core::Variant::FfNic);
+    // Fields that go together are checked once all overrides are in, in either order; an error
+    // among several names the override that sets its field.
+    let metric = ["output.best_metric=mean_delay_s".to_string(), "output.best_direction=lower".to_string()];
+    for order in [[0, 1], [1, 0]] {
+        let ov: Vec<String> = order.iter().map(|&k| metric[k].clone()).collect();
+        let (s, _) = scenario::apply_overrides(&path, &text, &ov).unwrap();
+        assert_eq!(
+            (s.output.best_metric.as_str(), s.output.best_direction),
+            ("mean_delay_s", Some(macrpo::scenario::BestDirection::Lower))
+        );
+    }
+    let e = scenario::apply_overrides(&path, &text, &["run.iterations=0".into(), "run.seed=4".into()]).unwrap_err();
+    assert_eq!((e.file.as_path(), e.field.as_str()), (Path::new("--set run.iterations=0"), "run.iterations"), "{e}");
+    let e = scenario::apply_overrides(&path, &text, &[metric[0].clone(), "run.seed=4".into()]).unwrap_err();
+    assert_eq!((e.file, e.field.as_str()), (PathBuf::from(format!("--set {}", metric[0])), "output.best_direction"));
 }
 
 #[test]

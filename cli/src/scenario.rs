@@ -35,13 +35,42 @@ pub struct OutputConfig {
     pub dir: String,
     /// Name of the run directory; empty = scenario name plus a timestamp.
     pub name: String,
-    /// Checkpoints kept in the run directory (the newest ones; at least 1).
+    /// Checkpoints kept in the run directory (the newest ones; at least 1), besides
+    /// `checkpoints/best.safetensors`.
     pub keep_checkpoints: usize,
+    /// What `checkpoints/best.safetensors` is the best by: `score` (the evaluation's mean
+    /// score, `eval_mean`) or one of the env's evaluation metrics as `eval_metrics.csv` names
+    /// it (e.g. `mean_delay_s`), with `best_direction`. An evaluation whose `gridlock` metric
+    /// is above 0 is never the best.
+    pub best_metric: String,
+    /// Whether a `higher` or a `lower` value of `best_metric` is better; unset: `higher` for
+    /// `score`, and required for a metric.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best_direction: Option<BestDirection>,
 }
+
+/// Which way a metric is better.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum BestDirection {
+    /// Higher values are better (a score, a success rate, throughput).
+    Higher,
+    /// Lower values are better (delay, waiting, collisions).
+    Lower,
+}
+
+/// The score as `output.best_metric` names it.
+pub const SCORE: &str = "score";
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        OutputConfig { dir: "runs".into(), name: String::new(), keep_checkpoints: 3 }
+        OutputConfig {
+            dir: "runs".into(),
+            name: String::new(),
+            keep_checkpoints: 3,
+            best_metric: SCORE.into(),
+            best_direction: None,
+        }
     }
 }
 
@@ -54,7 +83,22 @@ impl OutputConfig {
         if self.keep_checkpoints == 0 {
             return Err(FieldError::new("keep_checkpoints", "must be at least 1"));
         }
-        Ok(())
+        if self.best_metric.trim().is_empty() {
+            return Err(FieldError::new("best_metric", "must be `score` or an evaluation metric's name"));
+        }
+        match (self.best_metric.as_str(), self.best_direction) {
+            (SCORE, Some(BestDirection::Lower)) => Err(FieldError::new(
+                "best_direction",
+                "a higher score is better: leave best_direction unset (or `higher`) for best_metric = \"score\"",
+            )),
+            (SCORE, _) | (_, Some(_)) => Ok(()),
+            (metric, None) => Err(FieldError::new(
+                "best_direction",
+                format!(
+                    "best_metric = \"{metric}\" needs best_direction = \"lower\" or \"higher\" (which values are better)"
+                ),
+            )),
+        }
     }
 }
 
@@ -639,14 +683,25 @@ fn overrides_in(
             // Switching the kind drops the tables of the others (the old kind's settings).
             drop_other_kinds(&mut doc);
         }
-        let new_text = doc.to_string();
-        scenario = parse_in(&origin, base, &new_text).map_err(|mut e| {
-            // Positions in the rewritten text mean nothing to the user: the override is the place.
+        text = doc.to_string();
+    }
+    // Checked once all are in, so that fields that go together (`output.best_metric` and
+    // `output.best_direction`) can be set in any order.
+    if !overrides.is_empty() {
+        scenario = parse_in(Path::new(""), base, &text).map_err(|mut e| {
+            // Positions in the rewritten text mean nothing to the user: the override whose key
+            // shares the most of the field's dotted path is the place (the one that sets it, or
+            // one of its section), the last of equals.
             e.line = 0;
             e.column = 0;
+            let shared = |ov: &String| {
+                let key = ov.split_once('=').map_or("", |(k, _)| k.trim());
+                key.split('.').zip(e.field.split(['.', '['])).take_while(|(a, b)| a == b).count()
+            };
+            let ov = overrides.iter().max_by_key(|ov| shared(ov)).cloned().unwrap_or_default();
+            e.file = PathBuf::from(format!("--set {ov}"));
             e
         })?;
-        text = new_text;
     }
     if let Some(ov) = overrides.iter().find(|ov| ov.split_once('=').is_some_and(|(k, _)| k.trim() == "env.kind")) {
         stages_fit_the_kind(&PathBuf::from(format!("--set {ov}")), &scenario)?;

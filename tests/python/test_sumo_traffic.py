@@ -361,7 +361,11 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
     def wait_of(t: str) -> float:
         return sum(lane_wait[l] for l in lanes_in[t])
 
+    def read_time_loss() -> dict[str, float]:
+        return {v: libsumo.vehicle.getTimeLoss(v) for t in ad.agents for l in lanes_in[t] for v in on_lanes(l)}
+
     step = ad.reset(3)
+    time_loss_seen = read_time_loss()
     update_lane_wait()
     for t in ad.agents:
         on_in[t] = {v for l in lanes_in[t] for v in on_lanes(l)}
@@ -377,6 +381,7 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
         assert scene is not None
         terms = scene["reward_terms"]
         update_lane_wait()
+        time_loss_now = read_time_loss()
         for a, t in enumerate(ad.agents):
             L = lanes_in[t]
             cap = np.array([libsumo.lane.getLength(l) / 7.5 for l in L])
@@ -401,12 +406,15 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
                 "pressure": sum(libsumo.lane.getLastStepVehicleNumber(l) for l in lanes_out[t]) - veh.sum(),
                 "average_speed": float(np.mean(speeds)) if speeds else 1.0,
                 "throughput": float(through[t]),
+                "delay": -min(sum(time_loss_now[v] - time_loss_seen.get(v, 0.0) for l in L for v in on_lanes(l))
+                              / (ad.settings.decision_interval * cap.sum()), 1.0),
             }
             prev_wait[t] = cur_wait
             got = dict(terms[a])
             for k, v in exp.items():
                 assert abs(got[k] - v) < 1e-6, f"{t} step {n}: {k} = {got[k]}, libsumo says {v}"
             assert abs(step.agents[a].reward - sum(got.values())) < 1e-6, f"{t}: reward is not the weighted sum"
+        time_loss_seen = time_loss_now
     assert n == 50
     assert all(f"reward_{k}" in step.metrics for k in REWARD_TERMS)
 

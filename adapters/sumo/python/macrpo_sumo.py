@@ -54,6 +54,7 @@ import numpy as np
 from macrpo_adapter import (
     ACTIVE,
     EMPTY,
+    TERMINATED,
     TRUNCATED,
     Actions,
     Agent,
@@ -140,9 +141,13 @@ class SumoAdapter:
         # The options the adapter sets itself are refused in sumo_args by the Rust config.
         self._begin: float | None = None if sim.get("begin") is None else float(sim["begin"])
         self._warmup_steps = steps_of(self.warmup, self.step_length)
+        self._gridlock_after = float(sim["gridlock_after"])
+        self._gridlock_at: float | None = None
+        """Agent time (s) at which a gridlock ended the episode, else None."""
         self._veh = Vehicles(cfg["vehicles"], self.step_length) if cfg["vehicles"]["max_agents"] > 0 else None
         sig = cfg["signals"]
         self.settings = SignalSettings.of(sig, self.step_length)
+        self._gridlock_penalty = float(sig["gridlock_penalty"])
         # An env step is one signal decision, or with learning vehicles one vehicle action interval.
         step_s = self.settings.decision_interval if self._veh is None else self._veh.action_interval
         self._episode_decisions = steps_of(self.horizon, step_s)
@@ -333,6 +338,7 @@ class SumoAdapter:
         self._t_end = self._t0 + self.horizon
         self._now = libsumo.simulation.getTime()
         self._decisions = 0
+        self._gridlock_at = None
         self._traffic.reset(self._t0, self._t_end)
         self._lane_counter.reset()
         for s in self._signals:
@@ -379,7 +385,7 @@ class SumoAdapter:
             self.sumo_step_listener(self)
 
     def _lane_stats(self) -> LaneStats:
-        return self._lane_counter.stats(self._traffic.res, self._signals)
+        return self._lane_counter.stats(self._now, self._traffic.res, self._signals)
 
     def _hook_state(self, lanes: LaneStats) -> Any:
         """The read-only state the reward and observation hooks receive."""
@@ -462,6 +468,13 @@ class SumoAdapter:
         obs = self._observations(lanes, state)
         done = self._decisions >= self._episode_decisions
         flags = ACTIVE | (TRUNCATED if done else 0)
+        if not done and self._gridlock_after > 0.0 and self._traffic.standing_still(self._gridlock_after):
+            # A gridlock ends the episode: the signals' last reward is the penalty's (the rest
+            # of a jammed episode would be at least as bad), their episode terminated.
+            self._gridlock_at = self._now - self._t0
+            done = True
+            flags = ACTIVE | TERMINATED
+            rewards = [r + self._gridlock_penalty for r in rewards]
         out = []
         for a, s in enumerate(self._signals):
             s.mask = mask(s, self._n_actions[a], settings, next_decides)
@@ -486,6 +499,9 @@ class SumoAdapter:
         if self._signals:
             for t in self._rewarder.names():
                 m[f"reward_{t}"] = float(np.mean([s.sums.get(t, 0.0) for s in self._signals]))
+            m["reward_gridlock"] = self._gridlock_penalty if self._gridlock_at is not None else 0.0
+        m["gridlock"] = 1.0 if self._gridlock_at is not None else 0.0
+        m["gridlock_at_s"] = self._gridlock_at if self._gridlock_at is not None else self.horizon
         if veh is not None:
             m.update(veh.metrics(time_loss))
         return m

@@ -1,6 +1,8 @@
 """What the signals' observations and rewards read of their lanes after a SUMO step: per indexed
-lane, vehicles, halting vehicles, approaching vehicles, speeds against the allowed speed and
-accumulated waiting time, from the step's vehicle data (each read only when a term needs it).
+lane, vehicles, halting vehicles, approaching vehicles, speeds against the allowed speed,
+accumulated waiting time and the time loss accrued since the last decision, from the step's
+vehicle data (each read only when a term needs it). Read once per simulation time: a second read
+at the same time (a baseline's decision after the step's rewards) returns the same stats.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from macrpo_sumo_signals import FloatArray, LaneIndex, Signal
 APPROACHING = "approaching"
 WAIT = "wait"
 SPEED_RATIO = "speed_ratio"
+TIME_LOSS = "time_loss"
 #: Not of the lanes: per signal the vehicles that braked hard on its incoming lanes or left them
 #: into the junction, counted every SUMO step (macrpo_sumo_metrics.Traffic.per_signal).
 JUNCTION_EVENTS = "junction_events"
@@ -40,6 +43,13 @@ class LaneStats:
     """Accumulated waiting time (s) spent on the lane (incoming lanes; zeros unless needed)."""
     wait_per_signal: list[float]
     """Per signal, `wait` summed over its incoming lanes."""
+    time_loss: FloatArray
+    """Time loss (s) the lane's vehicles accrued since the read before (at the last decision),
+    each vehicle's counted from its own previous read, or from 0 when it was not on an indexed
+    lane then (it departed since, or came from an unindexed lane; incoming lanes; zeros unless
+    needed)."""
+    since: float
+    """Seconds since the read before (0 at an episode's first)."""
 
 
 class LaneCounter:
@@ -52,13 +62,29 @@ class LaneCounter:
         self.need_pos = APPROACHING in needs
         self.need_wait = WAIT in needs
         self.need_allowed = SPEED_RATIO in needs
+        self.need_time_loss = TIME_LOSS in needs
         self.wait_split: dict[str, dict[str, float]] = {}
         """vid -> {lane: the part of its accumulated waiting time spent on that lane (s)}."""
+        self.time_loss_seen: dict[str, float] = {}
+        """vid -> its time loss (s) at the last read, for the vehicles on incoming lanes then."""
+        self._last: tuple[float, LaneStats] | None = None
 
     def reset(self) -> None:
         self.wait_split = {}
+        self.time_loss_seen = {}
+        self._last = None
 
-    def stats(self, res: VehicleMap, signals: Sequence[Signal]) -> LaneStats:
+    def stats(self, now: float, res: VehicleMap, signals: Sequence[Signal]) -> LaneStats:
+        """The lanes at simulation time `now` (s), from the vehicle data `res` of its SUMO step;
+        the same object for a second read at the same time."""
+        if self._last is not None and self._last[0] == now:
+            return self._last[1]
+        since = now - self._last[0] if self._last is not None else 0.0
+        out = self._read(res, signals, since)
+        self._last = (now, out)
+        return out
+
+    def _read(self, res: VehicleMap, signals: Sequence[Signal], since: float) -> LaneStats:
         """The lanes after the last step, from its vehicle data `res` (lane positions and waiting
         times read here, for the vehicles on these lanes only, when a term needs them)."""
         n = len(self.index.lanes)
@@ -67,6 +93,11 @@ class LaneCounter:
         approaching = np.zeros(n)
         speed_ratio = np.zeros(n)
         wait = np.zeros(n)
+        time_loss = np.zeros(n)
+        need_time_loss = self.need_time_loss
+        get_time_loss = libsumo.vehicle.getTimeLoss
+        seen = self.time_loss_seen
+        seen_now: dict[str, float] = {}
         index = self.index.index
         length = self.index.length
         incoming = self.index.is_in
@@ -91,6 +122,9 @@ class LaneCounter:
             elif need_pos and incoming[i] and length[i] - get_pos(v) <= dist:
                 approaching[i] += 1
             if incoming[i]:
+                if need_time_loss:
+                    tl = seen_now[v] = get_time_loss(v)
+                    time_loss[i] += tl - seen.get(v, 0.0)
                 if need_allowed:
                     allowed = get_allowed(v)
                     speed_ratio[i] += sp / allowed if allowed > 0 else 1.0
@@ -108,5 +142,7 @@ class LaneCounter:
         if need_wait and len(wait_split) > 2 * len(res) + 64:
             for v in [v for v in wait_split if v not in res]:
                 del wait_split[v]
+        if need_time_loss:
+            self.time_loss_seen = seen_now
         wps = [float(wait[s.in_idx].sum()) for s in signals]
-        return LaneStats(count, halting, approaching, speed_ratio, wait, wps)
+        return LaneStats(count, halting, approaching, speed_ratio, wait, wps, time_loss, since)

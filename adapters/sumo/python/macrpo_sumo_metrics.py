@@ -248,6 +248,16 @@ class Traffic:
                     signals[a].throughput += 1
         return halting, braking
 
+    def standing_still(self, at_least: float) -> str | None:
+        """A vehicle on the road that has stood still (SUMO's waiting time) at least `at_least`
+        seconds, not at a planned stop; None when there is none. Reads only the vehicles
+        halting at the last step."""
+        get_wait, stopped = libsumo.vehicle.getWaitingTime, libsumo.vehicle.isStopped
+        for v, sp in self.speed.items():
+            if sp < HALTING_SPEED and get_wait(v) >= at_least and not stopped(v):
+                return v
+        return None
+
     def episode_metrics(self, now: float, horizon: float,
                         more_collisions: int = 0) -> tuple[dict[str, float], dict[str, float]]:
         """(The episode's traffic metrics, {window vid: time loss s}) over the vehicles whose

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 from macrpo_adapter import AgentError
-from macrpo_sumo_lanes import JUNCTION_EVENTS, SPEED_RATIO, WAIT, LaneStats
+from macrpo_sumo_lanes import JUNCTION_EVENTS, SPEED_RATIO, TIME_LOSS, WAIT, LaneStats
 from macrpo_sumo_signals import Signal
 
 
@@ -52,6 +52,18 @@ def average_speed(s: Signal, a: int, lanes: LaneStats) -> float:
     return float(lanes.speed_ratio[s.in_idx].sum() / n) if n > 0 else 1.0
 
 
+def delay(s: Signal, a: int, lanes: LaneStats) -> float:
+    """Minus the time loss the vehicles on the incoming lanes accrued over the interval, / (the
+    interval x the lanes' capacity in vehicles, length / 7.5 m): in [-1, 0], -1 when every
+    place on the lanes holds a vehicle that stood still the whole interval. Proportional to
+    the delay an engineer measures (the sum of the vehicles' time loss), bounded as a jam
+    grows."""
+    if lanes.since <= 0.0:
+        return 0.0
+    lost = float(lanes.time_loss[s.in_idx].sum())
+    return -min(max(lost / (lanes.since * float(s.capacity.sum())), 0.0), 1.0)
+
+
 def throughput(s: Signal, a: int, lanes: LaneStats) -> float:
     """Vehicles that left the incoming lanes into the junction."""
     return float(s.throughput)
@@ -67,6 +79,7 @@ TERMS: dict[str, Term] = {
     "queue": Term(queue),
     "pressure": Term(pressure),
     "average_speed": Term(average_speed, frozenset({SPEED_RATIO})),
+    "delay": Term(delay, frozenset({TIME_LOSS})),
     "throughput": Term(throughput, frozenset({JUNCTION_EVENTS})),
     "emergency_stops": Term(emergency_stops, frozenset({JUNCTION_EVENTS})),
 }

@@ -125,6 +125,12 @@ pub struct Simulation {
     pub max_depart_delay: f64,
     /// Further SUMO options, e.g. `["--lateral-resolution", "0.8"]`.
     pub sumo_args: Vec<String>,
+    /// Seconds a vehicle on the road may stand still (SUMO's waiting time: below 0.1 m/s
+    /// since it last moved, planned stops aside) before the episode ends as a gridlock (0:
+    /// never). Checked at every decision; the signals then get `signals.gridlock_penalty` and
+    /// the episode's metrics count it (`gridlock`). Longer than any red a sane program shows;
+    /// with `time_to_teleport` at or below it SUMO clears jams first.
+    pub gridlock_after: f64,
 }
 
 impl Default for Simulation {
@@ -139,6 +145,7 @@ impl Default for Simulation {
             collision_check_junctions: false,
             max_depart_delay: -1.0,
             sumo_args: Vec::new(),
+            gridlock_after: 300.0,
         }
     }
 }
@@ -189,6 +196,10 @@ pub enum RewardTerm {
     Pressure,
     /// Mean speed / allowed speed of the vehicles on the incoming lanes (1 when empty).
     AverageSpeed,
+    /// Minus the time loss the vehicles on the incoming lanes accrued over the interval, / (the
+    /// interval x the lanes' capacity in vehicles, length / 7.5 m): in [-1, 0]. It follows the
+    /// delay an engineer measures (the vehicles' summed time loss) and stays bounded in a jam.
+    Delay,
     /// Vehicles that left the incoming lanes into the junction.
     Throughput,
     /// Minus the vehicles on the incoming lanes that braked harder than their type's `decel`
@@ -239,6 +250,11 @@ pub struct Signals {
     pub reward: BTreeMap<RewardTerm, f64>,
     /// How signals form agent groups.
     pub grouping: SignalGrouping,
+    /// Reward each signal gets once when a gridlock ends the episode (`simulation.gridlock_after`),
+    /// in reward units, <= 0. Ending early must not pay where rewards are negative: make it at
+    /// least as bad as the rest of a jammed episode would be, the worst reward per decision /
+    /// (1 - gamma), e.g. -100 for `delay` (worst -1) at gamma 0.99.
+    pub gridlock_penalty: f64,
 }
 
 impl Default for Signals {
@@ -260,6 +276,7 @@ impl Default for Signals {
             approach_distance: 100.0,
             reward: BTreeMap::from([(RewardTerm::DiffWaitingTime, 1.0)]),
             grouping: SignalGrouping::Layout,
+            gridlock_penalty: -100.0,
         }
     }
 }
@@ -447,12 +464,19 @@ impl SumoConfig {
         if let Some(begin) = s.begin {
             non_negative("begin", begin, "seconds")?;
         }
+        non_negative("gridlock_after", s.gridlock_after, "seconds")?;
         check_sumo_args(&s.sumo_args)
     }
 
     fn validate_signals(&self) -> Result<(), FieldError> {
         let g = &self.signals;
         let at = |f: &str| format!("signals.{f}");
+        if !(g.gridlock_penalty <= 0.0 && g.gridlock_penalty.is_finite()) {
+            return Err(FieldError::new(
+                at("gridlock_penalty"),
+                format!("must be a number <= 0 (reward units), got {}", g.gridlock_penalty),
+            ));
+        }
         positive(&at("decision_interval"), g.decision_interval, "seconds")?;
         let step = self.simulation.step_length;
         if !multiple_of(g.decision_interval, step) {

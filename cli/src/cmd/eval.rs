@@ -48,6 +48,24 @@ impl ActionArg {
     }
 }
 
+/// What `eval RUN` says before it plays: the checkpoint (the newest), and where the best one
+/// by the run's `output.best_metric` is when that is another.
+fn playing_note(run_dir: &std::path::Path, checkpoint: &std::path::Path, iteration: usize) -> String {
+    let mut note = format!("evaluating {} (iteration {iteration}, the newest checkpoint)", checkpoint.display());
+    if let Ok(s) = run::Summary::of_run(run_dir)
+        && let Some((value, best)) = s.best
+        && best != iteration
+    {
+        let path = run_dir.join("checkpoints").join(run::BEST_CHECKPOINT);
+        note += &format!(
+            "; the best evaluation by {} is iteration {best} ({value:.3}): evaluate {} to play it",
+            s.best_by,
+            path.display()
+        );
+    }
+    note
+}
+
 pub fn eval(
     target: PathBuf,
     episodes: usize,
@@ -92,6 +110,9 @@ pub fn eval(
         let policy = ActionArg::policy(action, &run.scenario);
         if policy == EvalPolicy::Expected {
             eprintln!("playing the expected action after the env's clip (run.eval_action or --action expected)");
+        }
+        if target.is_dir() {
+            eprintln!("{}", playing_note(&target, &run.checkpoint, run.iteration));
         }
         let mut envs = run.eval_envs()?;
         let r = run.evaluate(&mut envs, episodes, policy)?;

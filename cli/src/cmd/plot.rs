@@ -34,6 +34,7 @@ pub fn summary(run: &Path, markdown: bool) -> Result<i32> {
         macrpo::outln!("evaluations {}", s.evaluations);
         macrpo::outln!("mean_of_last_10 {:.3}", s.recent_mean);
         macrpo::outln!("best {best}");
+        macrpo::outln!("best_by {}", s.best_by);
         macrpo::outln!("newest {:.3}", s.last);
         macrpo::outln!("compute_minutes {:.2}", s.compute_minutes);
     }

@@ -2,7 +2,7 @@
 //! damaged ones set aside, the best one) and the copies of the files a scenario names.
 
 use super::{
-    curriculum::BestEvaluations,
+    best::BestEvaluations,
     records::{BEST_CHECKPOINT, EVAL_METRICS_FILE, METRICS_FILE, TRAIN_METRICS_FILE},
 };
 use crate::scenario::{self, Scenario};
@@ -168,7 +168,8 @@ impl RunDir {
         let source = self.checkpoint_path(iteration);
         if !source.is_file() {
             eprintln!(
-                "warning: the best evaluation ({score:.3} at iteration {iteration}) has no checkpoint left; {} stays {}",
+                "warning: the best evaluation by {} ({score:.3} at iteration {iteration}) has no checkpoint left; {} stays {}",
+                best.rule().label(),
                 path.display(),
                 known.map_or("absent".to_string(), |k| format!("at iteration {k}"))
             );

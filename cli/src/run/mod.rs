@@ -6,16 +6,19 @@
 //!   scenario.toml                    resolved scenario (every default written out)
 //!   metrics.csv                      one row per iteration
 //!   checkpoints/iter-000012.safetensors   the newest `output.keep_checkpoints` checkpoints
+//!   checkpoints/best.safetensors     the best evaluation's (`output.best_metric`)
 //!   hooks/...                        copies of the files the scenario names
 //! ```
 
+mod best;
 mod curriculum;
 mod dir;
 mod loaded;
 mod records;
 mod training;
 
-pub use curriculum::{BestEvaluations, Curriculum, RowStage, StageTracker, Summary};
+pub use best::{BestEvaluations, BestRule, EvalMetrics, Summary, eval_metrics_of};
+pub use curriculum::{Curriculum, RowStage, StageTracker};
 pub use dir::{RunDir, damaged_files, write_atomic};
 pub use loaded::{
     LoadedRun, checkpoint_of, checkpoint_scenario, evaluate_baseline, evaluate_untrained, load_run, restored_trainer,

@@ -333,12 +333,19 @@ pub fn read_eval_metrics(path: &Path) -> Result<Vec<(usize, String, f64, usize)>
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    parse_eval_metrics(file, path)
+}
+
+/// The rows of `eval_metrics.csv` text read from `input`: (iteration, name, mean, episodes);
+/// `origin` names it in errors.
+pub(super) fn parse_eval_metrics(input: impl std::io::Read, origin: &Path) -> Result<Vec<(usize, String, f64, usize)>> {
+    let mut r = csv::Reader::from_reader(input);
     let mut out = Vec::new();
     for (n, rec) in r.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), n + 2))?;
+        let rec = rec.with_context(|| format!("{}: row {}", origin.display(), n + 2))?;
         let field = |k: usize| rec.get(k).unwrap_or("").to_string();
-        let bad = || format!("{}: row {} is not `iteration,name,mean,episodes`", path.display(), n + 2);
+        let bad = || format!("{}: row {} is not `iteration,name,mean,episodes`", origin.display(), n + 2);
         out.push((
             field(0).parse().with_context(bad)?,
             field(1),

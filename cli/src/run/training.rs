@@ -2,11 +2,12 @@
 //! after every iteration, resumable at any point.
 
 use super::{
-    curriculum::{BestEvaluations, Curriculum, StageTracker},
+    best::{BestEvaluations, BestRule, eval_metrics_of},
+    curriculum::{Curriculum, StageTracker},
     dir::{RunDir, damaged_files, write_atomic},
     records::{
-        METRICS_FILE, METRICS_MCAP_REFRESH, RECORD_FILES, append_synced, csv_line, metric_rows, parse_metrics,
-        record_columns,
+        EVAL_METRIC_COLUMNS, EVAL_METRICS_FILE, METRICS_FILE, METRICS_MCAP_REFRESH, RECORD_FILES, append_synced,
+        csv_line, metric_rows, parse_metrics, record_columns,
     },
 };
 use crate::scenario::Scenario;
@@ -120,8 +121,15 @@ pub fn train(
     // A kill between a checkpoint and its copy as the best one is repaired here.
     let mut best_at = None;
     let stages = StageTracker::of_scenario(&s);
-    let mut best =
-        BestEvaluations::of(trainer.records.get(METRICS_FILE).map_or("", String::as_str), &dir.metrics_path(), stages)?;
+    let eval_so_far =
+        eval_metrics_of(trainer.records.get(EVAL_METRICS_FILE).map_or("", String::as_str), &dir.eval_metrics_path())?;
+    let mut best = BestEvaluations::of(
+        trainer.records.get(METRICS_FILE).map_or("", String::as_str),
+        &dir.metrics_path(),
+        &eval_so_far,
+        stages,
+        BestRule::of(&s.output),
+    )?;
     dir.keep_best(&best, &mut best_at)?;
     let mut mcap_written = std::time::Instant::now();
     // The loop's errors come out after metrics.mcap has caught up with the CSV.
@@ -166,9 +174,13 @@ pub fn train(
                     }
                     let header =
                         trainer.records.get(METRICS_FILE).and_then(|t| t.split_inclusive('\n').next()).unwrap_or("");
-                    // rows[0] is metrics.csv's (RECORD_FILES[0]).
+                    // rows[0] is metrics.csv's, rows[1] eval_metrics.csv's (RECORD_FILES).
+                    let eval = eval_metrics_of(
+                        &format!("{}{}", csv_line(EVAL_METRIC_COLUMNS)?, rows[1]),
+                        &dir.eval_metrics_path(),
+                    )?;
                     for row in parse_metrics(format!("{header}{}", rows[0]).as_bytes(), &dir.metrics_path())? {
-                        best.add(&row);
+                        best.add(&row, eval.get(&report.iteration))?;
                     }
                     dir.keep_best(&best, &mut best_at)?;
                     dir.prune(s.output.keep_checkpoints)?;
