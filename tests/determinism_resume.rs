@@ -34,11 +34,27 @@ fn same_seed_same_metrics_and_other_seed_differs() {
 #[test]
 fn resume_after_a_stop_matches_the_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
-    let s = common::tiny(&["run.iterations=3"]);
-    let full = train(&s, &tmp.path().join("full"));
+    let plain = resume_matches(&[], &tmp.path().join("plain"));
+    // Reward scaling keeps its running moments in the checkpoints; it changes what is learnt.
+    let scaled = resume_matches(&["algorithm.reward_scale=return-std"], &tmp.path().join("scaled"));
+    assert!(scaled.meta.reward_moments.is_some_and(|m| m.count > 0.0) && plain.meta.reward_moments.is_none());
+    let weights =
+        |l: &checkpoint::Loaded| l.get("critic.out.weight").unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_ne!(weights(&plain), weights(&scaled));
+    resume_matches(&["algorithm.target_kl=0.001"], &tmp.path().join("kl"));
+}
+
+/// Trains `extra` on the tiny scenario for 3 iterations straight and with a stop after the
+/// first; checks that both end equal; returns the last checkpoint.
+fn resume_matches(extra: &[&str], dir: &std::path::Path) -> checkpoint::Loaded {
+    let tmp = dir;
+    let mut overrides = vec!["run.iterations=3"];
+    overrides.extend_from_slice(extra);
+    let s = common::tiny(&overrides);
+    let full = train(&s, &tmp.join("full"));
 
     // Stop after iteration 1, as Ctrl-C does (the flag is checked between iterations).
-    let d = RunDir::create(&s, Some(&tmp.path().join("stopped"))).unwrap();
+    let d = RunDir::create(&s, Some(&tmp.join("stopped"))).unwrap();
     let stop = AtomicBool::new(false);
     let out = run::train(&d, &stop, &mut |r, _| {
         if r.iteration == 1 {
@@ -83,6 +99,7 @@ fn resume_after_a_stop_matches_the_uninterrupted_run() {
     }
     // Only the newest checkpoints are kept.
     assert!(resumed.checkpoints().unwrap().len() <= s.output.keep_checkpoints);
+    a
 }
 
 #[test]

@@ -446,6 +446,7 @@ mod tests {
             groups: GroupMeta::of_learner(&trained, &["agent_0".to_string()]),
             curriculum: CurriculumState::default(),
             records: Default::default(),
+            reward_moments: None,
         };
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("iter-000004.safetensors");

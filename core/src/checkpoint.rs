@@ -58,6 +58,11 @@ pub struct CheckpointMeta {
     /// a resume can tell a damaged one and rewrite it). Empty before it was stored.
     #[serde(default)]
     pub records: std::collections::BTreeMap<String, String>,
+    /// The running moments of the discounted returns that `algorithm.reward_scale =
+    /// "return-std"` divides the rewards by; `None` without reward scaling (or before it was
+    /// stored).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_moments: Option<crate::reward_scale::RunningMoments>,
 }
 
 /// A group of agents sharing one actor, and what its networks read and write.
@@ -360,6 +365,7 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
         groups: meta.groups.clone(),
         curriculum: meta.curriculum.clone(),
         records: Default::default(),
+        reward_moments: meta.reward_moments,
     };
     let json = serde_json::to_string(&header_meta).map_err(|e| CoreError::Checkpoint(e.to_string()))?;
     let header = HashMap::from([("macrpo".to_string(), json)]);
@@ -475,6 +481,7 @@ mod tests {
                 ("n\u{e4}me \"quoted\".csv".to_string(), "a,\"b\"\n\u{e9}\\\n".to_string()),
             ]
             .into(),
+            reward_moments: Some(crate::reward_scale::RunningMoments { count: 4.0, mean: -2.5, m2: 3.0 }),
         };
         save(&p, &[("actor.w".into(), t.clone())], &meta).unwrap();
         let l = load(&p).unwrap();

@@ -100,6 +100,19 @@ pub enum AdvantageDivisor {
     PossibleAgents,
 }
 
+/// How the rewards learning sees are scaled (`algorithm.reward_scale`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardScaleMode {
+    /// The env's rewards as they are (the paper).
+    #[default]
+    None,
+    /// Divided by the running standard deviation of the agents' discounted returns (with the
+    /// run's `gamma`), kept over the whole run and in its checkpoints: for envs whose reward
+    /// sizes are far from 1 or change as the policy learns (traffic: a jam's waiting times).
+    ReturnStd,
+}
+
 /// Which code computes the networks' forward and backward passes. Both give the same numbers
 /// (to f32 rounding; `core/tests/fused_vs_stock.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, JsonSchema)]
@@ -187,8 +200,16 @@ pub struct AlgorithmConfig {
     /// counts itself as a collision), and 1 here cancels it. Where agents can end an episode
     /// early, an offset rewards or penalises ending it: keep 0 there.
     pub reward_offset: f64,
+    /// Scale the rewards learning sees (`none`, the paper's; or `return-std`: divided by the
+    /// running standard deviation of the agents' discounted returns, `crate::reward_scale`).
+    /// Scores and evaluations keep the env's rewards.
+    pub reward_scale: RewardScaleMode,
     /// Clip the value update like PPO2 does, with this epsilon (0 = off, the paper's choice).
     pub value_clip: f64,
+    /// Stop an update's epochs once an epoch's mean approximate KL between the new policy and
+    /// the one that collected the data passes 1.5 x this (nats); unset (the paper): every
+    /// epoch runs. > 0.
+    pub target_kl: Option<f64>,
     /// Initial log standard deviation of a Gaussian policy (natural log of action units).
     pub initial_log_std: f64,
     /// Upper bound on a Gaussian policy's log standard deviation (natural log of action
@@ -234,7 +255,9 @@ impl Default for AlgorithmConfig {
             return_target: ReturnTarget::Discounted,
             normalize_advantages: false,
             reward_offset: 0.0,
+            reward_scale: RewardScaleMode::None,
             value_clip: 0.0,
+            target_kl: None,
             initial_log_std: 0.0,
             max_log_std: None,
             kernels: Kernels::Fused,
@@ -290,6 +313,9 @@ impl AlgorithmConfig {
         }
         if !self.reward_offset.is_finite() {
             return Err(FieldError::new("reward_offset", format!("must be finite, got {}", self.reward_offset)));
+        }
+        if let Some(kl) = self.target_kl {
+            positive("target_kl", kl)?;
         }
         if !(self.value_clip >= 0.0 && self.value_clip.is_finite()) {
             return Err(FieldError::new("value_clip", format!("must be >= 0, got {}", self.value_clip)));

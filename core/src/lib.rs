@@ -16,6 +16,7 @@ pub mod inference;
 pub mod nn;
 pub mod policy;
 pub mod ppo;
+pub mod reward_scale;
 pub mod rollout;
 pub mod trainer;
 

@@ -86,8 +86,11 @@ pub struct Rollout {
     pub actions: Vec<f32>,
     /// Log-probabilities of the actions under the collecting policy.
     pub log_probs: Vec<f32>,
-    /// Rewards.
+    /// Rewards (the env's).
     pub rewards: Vec<f32>,
+    /// What eq. 3-6 multiply the rewards by (after `algorithm.reward_offset`); `None`: 1
+    /// (`algorithm.reward_scale`, [`crate::reward_scale`]).
+    pub reward_factor: Option<f64>,
     /// Agent acted at this step.
     pub active: Vec<bool>,
     /// Agent terminated at this step.
@@ -584,7 +587,7 @@ pub fn evaluate_critic_and_advantages(
     });
     r.advantages = vec![0.0; total];
     r.returns = vec![0.0; total];
-    let rewards = learning_rewards(&r.rewards, &r.active, cfg.reward_offset);
+    let rewards = learning_rewards(&r.rewards, &r.active, cfg.reward_offset, r.reward_factor.unwrap_or(1.0));
     let per_env = r.steps * n;
     for e in 0..r.envs {
         let span = e * per_env..(e + 1) * per_env;
@@ -614,13 +617,14 @@ pub fn evaluate_critic_and_advantages(
 }
 
 /// The rewards eq. 3-6 learn from: the env's, with `offset` added to every active agent-step
-/// (`algorithm.reward_offset`); borrowed unchanged when it is 0.
-fn learning_rewards<'a>(rewards: &'a [f32], active: &[bool], offset: f64) -> std::borrow::Cow<'a, [f32]> {
-    if offset == 0.0 {
+/// (`algorithm.reward_offset`), then multiplied by `factor` (`algorithm.reward_scale`);
+/// borrowed unchanged when neither changes them.
+fn learning_rewards<'a>(rewards: &'a [f32], active: &[bool], offset: f64, factor: f64) -> std::borrow::Cow<'a, [f32]> {
+    if offset == 0.0 && factor == 1.0 {
         return std::borrow::Cow::Borrowed(rewards);
     }
-    let offset = offset as f32;
-    rewards.iter().zip(active).map(|(r, a)| if *a { r + offset } else { *r }).collect()
+    let (offset, factor) = (offset as f32, factor as f32);
+    rewards.iter().zip(active).map(|(r, a)| if *a { (r + offset) * factor } else { *r }).collect()
 }
 
 /// The recurrent critic's pass: all sequences side by side, one batched step per item. Real
@@ -883,11 +887,13 @@ mod tests {
     }
 
     #[test]
-    fn the_reward_offset_shifts_active_steps_only() {
+    fn the_reward_offset_and_factor_change_active_steps_only() {
         let rewards = [-1.5, 0.0, -2.0, 3.0];
         let active = [true, false, true, true];
-        assert!(matches!(learning_rewards(&rewards, &active, 0.0), std::borrow::Cow::Borrowed(_)));
-        assert_eq!(&*learning_rewards(&rewards, &active, 1.0), &[-0.5, 0.0, -1.0, 4.0]);
+        assert!(matches!(learning_rewards(&rewards, &active, 0.0, 1.0), std::borrow::Cow::Borrowed(_)));
+        assert_eq!(&*learning_rewards(&rewards, &active, 1.0, 1.0), &[-0.5, 0.0, -1.0, 4.0]);
+        // The offset first, then the factor: (-1.5 + 1) * 2 = -1, (3 + 1) * 2 = 8.
+        assert_eq!(&*learning_rewards(&rewards, &active, 1.0, 2.0), &[-1.0, 0.0, -2.0, 8.0]);
     }
 
     #[test]

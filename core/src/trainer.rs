@@ -8,10 +8,11 @@
 //! checkpoint does not hold: a resumed run starts new episodes.
 
 use crate::checkpoint::{self, CheckpointMeta, CurriculumState, FORMAT_VERSION, GroupMeta};
-use crate::config::AlgorithmConfig;
+use crate::config::{AlgorithmConfig, RewardScaleMode};
 use crate::episode::{Choice, Driver, Hooks, play};
 use crate::groups::GroupPlan;
 use crate::ppo::{Learner, UpdateStats};
+use crate::reward_scale::RewardScale;
 use crate::rollout::{self, ActorRef};
 use crate::{CoreError, Result};
 use candle_core::DType;
@@ -290,6 +291,9 @@ pub struct Trainer {
     /// The episodes under way that the next iteration plays on (`run.carry_episodes`); `None`:
     /// it resets every env.
     carry: Option<rollout::Carry>,
+    /// The running scale of the rewards learning sees (`algorithm.reward_scale`); `None`: the
+    /// env's rewards as they are.
+    reward_scale: Option<RewardScale>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -341,6 +345,7 @@ impl Trainer {
         let (envs, eval_envs) = run_envs(&run, make_env)?;
         let plan = GroupPlan::resolve(envs.spec(), &algo)?;
         let (learner, rng) = untrained_learner(&algo, &run, &plan)?;
+        let reward_scale = (algo.reward_scale == RewardScaleMode::ReturnStd).then(RewardScale::default);
         Ok(Trainer {
             algo,
             run,
@@ -353,6 +358,7 @@ impl Trainer {
             curriculum: CurriculumState::default(),
             records: Default::default(),
             carry: None,
+            reward_scale,
         })
     }
 
@@ -391,6 +397,7 @@ impl Trainer {
         let t0 = Instant::now();
         // Episodes go on from the previous iteration (`run.carry_episodes`), or start anew.
         let carried = if self.run.carry_episodes { self.carry.take() } else { None };
+        let was_carried = carried.is_some();
         if carried.is_none() {
             let seeds: Vec<u64> = (0..self.envs.len()).map(|_| self.rng.random()).collect();
             self.envs.reset_all(&seeds)?;
@@ -413,6 +420,10 @@ impl Trainer {
             return Ok(None);
         }
         let t1 = Instant::now();
+        if let Some(scale) = &mut self.reward_scale {
+            scale.observe(&r, cfg.gamma, was_carried);
+            r.reward_factor = Some(scale.factor());
+        }
         rollout::evaluate_critic_and_advantages(&mut r, &self.learner.critic, &self.learner.layout, cfg)?;
         rollout::ensure_trainable(&r)?;
         report.advantage_s = t1.elapsed().as_secs_f64();
@@ -465,6 +476,7 @@ impl Trainer {
             groups: GroupMeta::of_learner(&self.learner, &self.envs.spec().agents),
             curriculum: self.curriculum.clone(),
             records: self.records.clone(),
+            reward_moments: self.reward_scale.as_ref().map(|s| s.moments),
         };
         checkpoint::save(path, &checkpoint::learner_tensors(&self.learner)?, &meta)
     }
@@ -478,6 +490,9 @@ impl Trainer {
         self.rng = loaded.meta.rng.clone();
         self.curriculum = loaded.meta.curriculum.clone();
         self.records = loaded.meta.records.clone();
+        if self.reward_scale.is_some() {
+            self.reward_scale = Some(RewardScale::from_moments(loaded.meta.reward_moments.unwrap_or_default()));
+        }
         Ok(())
     }
 }

@@ -282,3 +282,42 @@ fn trainer_carries_episodes_across_iterations_when_asked() {
         }
     }
 }
+
+/// `algorithm.target_kl`: an update whose first epoch already moves the policy past 1.5 x the
+/// target stops there (its minibatch count is one epoch's); without a target every epoch runs.
+#[test]
+fn a_kl_target_stops_the_epochs_early() {
+    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..2)
+        .map(|_| Box::new(Navigation::new(NavigationConfig::default()).unwrap()) as Box<dyn MultiAgentEnv>)
+        .collect();
+    let mut vec = VecEnv::new(envs).unwrap();
+    vec.reset_all(&[1, 2]).unwrap();
+    let base = AlgorithmConfig {
+        actor_hidden: 16,
+        critic_hidden: 16,
+        batch_windows: 20,
+        epochs: 6,
+        actor_lr: 0.05,
+        sequence_length: 5,
+        ..Default::default()
+    };
+    let plan = GroupPlan::single(3, 18, ActionHead::Categorical { n: 5 }, base.actor_hidden, base.actor_lr);
+    let learner = || Learner::new(&base, &plan, 9, candle_core::DType::F32).unwrap();
+    let first = learner();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let actor = ActorRef::of(&first).unwrap();
+    let mut r = rollout::collect(&mut vec, &actor, 50, 5, &mut rng).unwrap();
+    r.agent_order = rollout::agent_orders(2, 3, true, &mut rng);
+    rollout::evaluate_critic_and_advantages(&mut r, &first.critic, &first.layout, &base).unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let minibatches = |cfg: &AlgorithmConfig| {
+        let mut l = learner();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        l.update(&r, cfg, &mut rng, 0, &stop).unwrap().unwrap().minibatches
+    };
+    let all = minibatches(&base);
+    let per_epoch = all / base.epochs;
+    assert!(per_epoch >= 2 && all == per_epoch * base.epochs, "{all} minibatches");
+    assert_eq!(minibatches(&AlgorithmConfig { target_kl: Some(1e-9), ..base.clone() }), per_epoch);
+    assert_eq!(minibatches(&AlgorithmConfig { target_kl: Some(1e9), ..base.clone() }), all);
+}

@@ -18,6 +18,10 @@ use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// An epoch whose mean approximate KL exceeds this many times `algorithm.target_kl` ends the
+/// update (Stable-Baselines3's rule).
+pub const KL_STOP_FACTOR: f64 = 1.5;
+
 /// Uses the fused kernels for f32 nets unless the configuration asks for the stock ops.
 fn uses_fused(net: &Net, kernels: Kernels) -> bool {
     kernels == Kernels::Fused && net.dtype() == DType::F32 && net.device().is_cpu()
@@ -493,7 +497,8 @@ impl Learner {
         Ok(())
     }
 
-    /// K epochs of minibatch updates over the rollout's windows at the learning rates of
+    /// K epochs of minibatch updates over the rollout's windows (fewer when an epoch's mean
+    /// approximate KL passes `KL_STOP_FACTOR x algorithm.target_kl`) at the learning rates of
     /// `iteration` (each actor's schedule from its group's initial rate). Every group's windows
     /// are cut into as many minibatches as the actor windows of all groups fill
     /// (`algorithm.batch_windows` each), and so are the critic's. Returns `None` when `stop`
@@ -516,6 +521,7 @@ impl Learner {
         let mut s = UpdateStats::default();
         let mut session = self.session();
         for _ in 0..cfg.epochs {
+            let (kl_before, batches_before) = (s.approx_kl, s.minibatches - s.skipped_actor_batches);
             let a_orders: Vec<Vec<usize>> = r.actor.iter().map(|g| shuffled(g.windows.len(), rng)).collect();
             let c_order = shuffled(r.critic_windows.len(), rng);
             for j in 0..batches {
@@ -528,6 +534,15 @@ impl Learner {
                     continue;
                 }
                 session.minibatch(r, &a_ids, c_ids, cfg, &mut s)?;
+            }
+            // `algorithm.target_kl`: the epoch moved the policy too far from the one that
+            // collected the data; the epochs left would move it further on stale advantages.
+            let counted = (s.minibatches - s.skipped_actor_batches).saturating_sub(batches_before);
+            if let Some(target) = cfg.target_kl
+                && counted > 0
+                && (s.approx_kl - kl_before) / counted as f64 > KL_STOP_FACTOR * target
+            {
+                break;
             }
         }
         s.finish();
