@@ -383,7 +383,7 @@ fn baselines_are_deterministic_and_differ() {
     assert_ne!(delay(&fixed), delay(&pressure));
     let e = macrpo::run::evaluate_baseline(&s, "webster", 2).unwrap_err().to_string();
     assert!(
-        e.contains("`webster` is not a baseline of env kind `sumo` (it has: fixed-time, max-pressure, sumo-driver)"),
+        e.contains("`webster` is not a baseline of env kind `sumo` (it has: fixed-time, actuated, max-pressure, max-wave, sumo-driver)"),
         "{e}"
     );
     let nav = common::tiny(&[]);

@@ -56,8 +56,9 @@ enum Command {
         #[arg(long)]
         untrained: bool,
         /// Also evaluate the env's own controller NAME on the same episodes, the actions of the
-        /// agents it drives ignored (SUMO: `fixed-time`, the network's signal programs, or
-        /// `max-pressure` for the signals; `sumo-driver`, SUMO's driver model, for the learning
+        /// agents it drives ignored (SUMO: `fixed-time`, the network's signal programs,
+        /// `actuated`, SUMO's actuated logic on them, `max-pressure` or `max-wave` for the
+        /// signals; `sumo-driver`, SUMO's driver model, for the learning
         /// vehicles; `A+B` both). With a run, the trained policy plays every agent the
         /// controller does not drive (`--baseline sumo-driver` of a joint run: the learned
         /// signals with SUMO-driven vehicles). Repeatable; prints every evaluation side by side.

@@ -203,15 +203,20 @@ fn errors(toml_text: &str) -> Vec<String> {
     errors
 }
 
-/// The shipped scenario files, `scenarios/*.toml`.
+/// The shipped scenario files, `scenarios/*.toml` and `scenarios/benchmark/*.toml`.
 fn shipped() -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(scenarios_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
+    let toml_in = |dir: PathBuf| -> Vec<PathBuf> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect()
+    };
+    let mut files = toml_in(scenarios_dir());
+    let benchmark = toml_in(scenarios_dir().join("benchmark"));
+    assert!(benchmark.len() >= 6, "the benchmark networks: {benchmark:?}");
+    files.extend(benchmark);
     files.sort();
-    assert!(files.len() >= 6, "the shipped scenarios: {files:?}");
     files
 }
 
@@ -263,8 +268,10 @@ fn the_schema_is_a_draft_2020_12_json_schema() {
 fn every_shipped_scenario_validates() {
     for file in shipped() {
         let text = std::fs::read_to_string(&file).unwrap();
+        let schema_line =
+            if file.parent() == Some(&scenarios_dir()) { "./scenario.schema.json" } else { "../scenario.schema.json" };
         assert!(
-            text.starts_with("#:schema ./scenario.schema.json\n"),
+            text.starts_with(&format!("#:schema {schema_line}\n")),
             "{}: the first line names the schema for editors",
             file.display()
         );

@@ -1,6 +1,6 @@
 """The SUMO adapter's signals against what SUMO shows: min and max green, yellow and all-red
 insertion, masks against the program, layout and shared groups, and the two baselines
-(fixed-time, max-pressure). Each test runs a few seconds of SUMO at most."""
+(fixed-time, actuated, max-pressure, max-wave). Each test runs a few seconds of SUMO at most."""
 
 from __future__ import annotations
 
@@ -33,6 +33,7 @@ from sumo_support import (
 
 from macrpo_adapter import AgentError
 from macrpo_config import resolved
+from macrpo_sumo_signals import movement_matrices
 
 
 @pytest.fixture
@@ -321,17 +322,40 @@ def test_fixed_time_shows_the_program(adapters: Make) -> None:
     assert set(step.metrics) == keys, f"metrics differ: {sorted(keys ^ set(step.metrics))}"
 
 
-def test_max_pressure_picks_the_highest_pressure(adapters: Make) -> None:
-    """Max-pressure: at each decision the adapter picks the allowed green of highest pressure
-    (sum over its green links of vehicles on the incoming lane minus on the outgoing lane,
-    counted here with libsumo lane getters), the current one on ties."""
+def test_movement_matrices_by_hand() -> None:
+    """A T junction by hand: lanes w (west in: links 0 to e, 1 to s), e (east in: link 2 to w),
+    s (south in: links 3 to w, 4 to e) and the outgoing e', w', s'. Green 0 serves links 0, 1,
+    2 (the main road), green 1 links 3, 4 (the side road). With vehicles (or queues) w 4, e 1,
+    s 6, e' 2, w' 0, s' 1: pressure of green 0 = (4 - 2) + (4 - 1) + (1 - 0) = 6 and of green
+    1 = (6 - 0) + (6 - 2) = 10; wave 4 + 1 = 5 and 6."""
+    index = {"w": 0, "e": 1, "s": 2, "e'": 3, "w'": 4, "s'": 5}
+    links = [[("w", "e'", ":c0")], [("w", "s'", ":c1")], [("e", "w'", ":c2")],
+             [("s", "w'", ":c3")], [("s", "e'", ":c4")]]
+    greens = ["GGGrr", "rrrGG"]
+    pressure, wave = movement_matrices(greens, links, index)
+    queues = np.array([4.0, 1.0, 6.0, 2.0, 0.0, 1.0])
+    assert (pressure @ queues).tolist() == [6.0, 10.0]
+    assert (wave @ queues).tolist() == [5.0, 6.0]
+    # A lane served by only some of its movements counts in each green that serves one.
+    part, part_wave = movement_matrices(["GrGrr", "rGrGG"], links, index)
+    assert (part @ queues).tolist() == [(4 - 2) + (1 - 0), (4 - 1) + (6 - 0) + (6 - 2)]
+    assert (part_wave @ queues).tolist() == [4 + 1, 4 + 6]
+
+
+@pytest.mark.parametrize("control", ["max-pressure", "max-wave"])
+def test_rule_baselines_pick_the_highest_value(adapters: Make, control: str) -> None:
+    """Max-pressure and max-wave: at each decision the adapter picks the allowed green of
+    highest value, counted here with libsumo's lane getters (max-pressure: per green link the
+    vehicles on its incoming lane minus on its outgoing lane; max-wave: the halting vehicles of
+    each incoming lane with a green link, once), the current one on ties."""
     flows = [dict(f) for f in GRID_FLOWS]
     flows[0]["vehicles_per_hour"] = 1200
     ad = adapters(grid_cfg(demand={"flows": flows}, simulation={"warmup": 60.0, "horizon": 400.0},
-                           signals={"control": "max-pressure", "min_green": 5.0, "max_green": 40.0,
+                           signals={"control": control, "min_green": 5.0, "max_green": 40.0,
                                     "observation": ["phase"]}))
     prog = {t: program_greens(t)[0] for t in ad.agents}
     links = {t: libsumo.trafficlight.getControlledLinks(t) for t in ad.agents}
+    queue = libsumo.lane.getLastStepHaltingNumber
     count = libsumo.lane.getLastStepVehicleNumber
     step = ad.reset(4)
     checked = changes = 0
@@ -340,19 +364,46 @@ def test_max_pressure_picks_the_highest_pressure(adapters: Make) -> None:
         for a, t in enumerate(ad.agents):
             mask = mask_of(step.agents[a])
             cur = int(np.argmax(obs_of(step.agents[a])[:len(prog[t])]))
-            pressures = []
+            values = []
             for st in prog[t]:
-                pressures.append(sum(count(lin) - count(lout) for i, c in enumerate(st) if c in "Gg"
-                                     for lin, lout, _via in links[t][i]))
+                green = [(lin, lout) for i, c in enumerate(st) if c in "Gg" for lin, lout, _via in links[t][i]]
+                if control == "max-pressure":
+                    values.append(sum(count(lin) - count(lout) for lin, lout in green))
+                else:
+                    values.append(sum(queue(lin) for lin in {lin for lin, _ in green}))
             allowed = [k for k in range(len(prog[t])) if mask[k]]
-            best = max(pressures[k] for k in allowed)
-            choice = cur if (mask[cur] and pressures[cur] == best) else min(k for k in allowed if pressures[k] == best)
+            best = max(values[k] for k in allowed)
+            choice = cur if (mask[cur] and values[cur] >= best - 1e-9) else \
+                min(k for k in allowed if values[k] >= best - 1e-9)
             expected.append((choice, cur))
         step = ad.step(np.zeros(4, dtype=np.float32))  # actions are ignored
         for a, t in enumerate(ad.agents):
             got = int(np.argmax(obs_of(step.agents[a])[:len(prog[t])]))
-            assert got == expected[a][0], f"{t}: max-pressure picked {got}, expected {expected[a][0]}"
+            assert got == expected[a][0], f"{t}: {control} picked {got}, expected {expected[a][0]}"
             assert libsumo.trafficlight.getRedYellowGreenState(t) == prog[t][got], f"{t}: SUMO shows another green"
             checked += 1
             changes += got != expected[a][1]
     assert changes >= 10, f"only {changes} phase changes: not a test of the choice"
+
+
+def test_actuated_runs_sumos_actuated_logic_within_min_and_max_green(adapters: Make) -> None:
+    """Actuated: after the warm-up SUMO's actuated logic runs the program's phases: each green
+    shown lasts min_green to max_green (a green whose lanes keep filling is extended, so not
+    every green lasts the same), yellows last yellow_time; the actions are ignored."""
+    flows = [dict(f) for f in GRID_FLOWS]
+    flows[0]["vehicles_per_hour"] = 1200
+    ad = adapters(grid_cfg(demand={"flows": flows}, simulation={"warmup": 30.0, "horizon": 900.0},
+                           signals={"control": "actuated", "min_green": 8.0, "max_green": 30.0,
+                                    "yellow_time": 2.0, "observation": ["phase"]}))
+    rec = Recorder(ad)
+    step = ad.reset(3)
+    while not step.ended:
+        step = ad.step(np.zeros(4, dtype=np.float32))
+    for t in ad.agents:
+        assert libsumo.trafficlight.getProgram(t) == "macrpo-actuated"
+        inner = [(st, n) for st, _first, n in runs(rec.states[t])[1:-1]]  # the first and last are cut
+        greens = [n for st, n in inner if "y" not in st.lower() and ("G" in st or "g" in st)]
+        yellows = [n for st, n in inner if "y" in st]
+        assert greens and all(8 <= n <= 30 for n in greens), f"{t}: greens last {greens} s"
+        assert yellows and all(n == 2 for n in yellows), f"{t}: yellows last {yellows} s"
+        assert len(set(greens)) > 1, f"{t}: every green lasts {greens[0]} s: nothing actuated"

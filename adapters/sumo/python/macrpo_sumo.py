@@ -94,6 +94,7 @@ from macrpo_sumo_signals import (
     link_points,
     mask,
     max_pressure_choice,
+    max_wave_choice,
     read_signals,
     start_episode,
     transition,
@@ -429,11 +430,14 @@ class SumoAdapter:
         control = settings.control
         if self._decisions % self._per_decision == 0:
             if control == "max-pressure":
-                counts = self._lane_stats().count
-                chosen = [max_pressure_choice(s, counts) for s in self._signals]
+                vehicles = self._lane_stats().count
+                chosen = [max_pressure_choice(s, vehicles) for s in self._signals]
+            elif control == "max-wave":
+                queues = self._lane_stats().halting
+                chosen = [max_wave_choice(s, queues) for s in self._signals]
             for a, s in enumerate(self._signals):
                 # The decision interval's states, shown env step by env step.
-                s.plan = None if control == "fixed-time" else transition(s, chosen[a], settings.n_sub)
+                s.plan = None if settings.program_runs else transition(s, chosen[a], settings.n_sub)
                 s.plan_at = 0
         for s in self._signals:
             s.throughput = 0

@@ -1,14 +1,18 @@
 """The traffic signals of the SUMO adapter (`[env.sumo.signals]`): each learning traffic light's
 program (its green phases, the yellow and all-red after each), the lanes it controls, what it
 may choose next (masks: min and max green), the states it shows between two greens, and the
-choice of the baselines (the network's own program for fixed-time, the max-pressure rule).
+choice of the baselines: the network's own program (fixed-time), SUMO's actuated logic on the
+program's phases (actuated), the max-pressure and max-wave rules.
 
-Signal control (control = "agents" / "max-pressure"): the adapter shows states with
+Signal control (control = "agents" / "max-pressure" / "max-wave"): the adapter shows states with
 `trafficlight.setRedYellowGreenState`. Why not an own program logic: the states to show depend on
 the action (which green follows which) and on the durations we insert, so a program would have
 to be rebuilt or re-indexed at every switch; setting the state each time it changes is exact
 (SUMO shows precisely the string we set until we set another) and costs one call per change.
-With control = "fixed-time" nothing is set: the network's own programs run.
+With control = "fixed-time" nothing is set: the network's own programs run. With "actuated"
+the program is replaced after the warm-up by SUMO's actuated logic on the same phases (each
+green between min_green and max_green, extended while its detectors see vehicles; yellows of
+yellow_time), which then runs on its own.
 
 Choices made here where SUMO leaves the behaviour open:
 - A switch in which no link loses its green (protected left -> through with permissive left)
@@ -20,15 +24,21 @@ Choices made here where SUMO leaves the behaviour open:
   shown as the program would, the green it leads to is the current one (time in green 0, so
   the first mask allows it alone); if it ends in a green, its time in green counts from the
   program's own start of it (trafficlight.getSpentDuration).
-- fixed-time: masks allow every phase (nothing is decided); max-pressure: the rule mask, the
-  current phase kept on a tie, else the lowest index. In both, actions are checked for range
-  only. Green phases also exclude states with `u` (red-yellow).
+- fixed-time and actuated: masks allow every phase (nothing is decided); max-pressure and
+  max-wave: the rule mask, the current phase kept on a tie, else the lowest index. In all,
+  actions are checked for range only. Green phases also exclude states with `u` (red-yellow).
+- max-pressure (Varaiya 2013, with lane vehicle counts as CityFlow's and PressLight's
+  implementations have it): a green's pressure is the sum over its green links (movements
+  l -> m) of the vehicles on l minus those on m. Sharing a lane's vehicles among its movements
+  (Varaiya's movement queues under equal turning) and halting vehicles instead of all were
+  both tried and lost on all six benchmark networks (scenarios/README.md, "The baselines"). max-wave: the
+  most halting vehicles on the incoming lanes the green serves (each lane once).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import libsumo
@@ -37,6 +47,9 @@ import numpy.typing as npt
 
 from macrpo_adapter import AgentError, ConfigError
 from macrpo_sumo_common import VEHICLE_SPACE, Config, steps_up
+
+#: libsumo's type code of an actuated program logic (TRAFFICLIGHT_TYPE_ACTUATED).
+ACTUATED = 3
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -50,7 +63,7 @@ class SignalSettings:
     """The settings of `[env.sumo.signals]` the signals' rules read."""
 
     control: str
-    """`agents`, `fixed-time` or `max-pressure`."""
+    """`agents`, `fixed-time`, `actuated`, `max-pressure` or `max-wave`."""
     decision_interval: float
     """Seconds between decisions."""
     n_sub: int
@@ -61,6 +74,11 @@ class SignalSettings:
     max_green: float
     approach_distance: float
     step_length: float
+
+    @property
+    def program_runs(self) -> bool:
+        """A program runs the signals (fixed-time, actuated): nothing is decided or shown."""
+        return self.control in ("fixed-time", "actuated")
 
     @staticmethod
     def of(cfg: Config, step_length: float) -> SignalSettings:
@@ -100,6 +118,8 @@ class Signal:
         self.out_idx: IntArray = np.zeros(0, dtype=np.intp)
         self.capacity: FloatArray = np.zeros(0)
         self.pressure_matrix: FloatArray = np.zeros((0, 0))
+        self.wave_matrix: FloatArray = np.zeros((0, 0))
+        """Greens x indexed lanes: 1 for each incoming lane with a link the green serves."""
         # Per episode.
         self.current = 0
         """The green shown (or the one a transition leads to)."""
@@ -243,16 +263,26 @@ class LaneIndex:
             for l in s.lanes_in:
                 self.owner[l] = a
                 self.is_in[self.index[l]] = True
-            # Pressure: per green, +1 per green link on its incoming lane, -1 on its outgoing lane.
-            m = np.zeros((len(s.greens), len(self.lanes)))
-            for k, st in enumerate(s.greens):
-                for i, c in enumerate(st):
-                    if c in "Gg" and i < len(s.links):
-                        for lin, lout, _via in s.links[i]:
-                            m[k, self.index[lin]] += 1
-                            if lout:
-                                m[k, self.index[lout]] -= 1
-            s.pressure_matrix = m
+            s.pressure_matrix, s.wave_matrix = movement_matrices(s.greens, s.links, self.index)
+
+
+def movement_matrices(greens: Sequence[str], links: Sequence[Sequence[Link]],
+                      index: Mapping[str, int]) -> tuple[FloatArray, FloatArray]:
+    """Per green and indexed lane (`index`: lane -> column), the weights whose product with the
+    lanes' vehicle counts gives max-pressure's pressure, and with their queues max-wave's wave.
+    Pressure: per green link l -> m, +1 on l and -1 on m. Wave: 1 on each incoming lane with a
+    green link."""
+    pressure = np.zeros((len(greens), len(index)))
+    wave = np.zeros((len(greens), len(index)))
+    for k, st in enumerate(greens):
+        for i, c in enumerate(st):
+            if c in "Gg" and i < len(links):
+                for lin, lout, _via in links[i]:
+                    pressure[k, index[lin]] += 1.0
+                    wave[k, index[lin]] = 1.0
+                    if lout:
+                        pressure[k, index[lout]] -= 1.0
+    return pressure, wave
 
 
 def link_points(s: Signal) -> list[list[float] | None]:
@@ -299,7 +329,9 @@ def start_episode(s: Signal, settings: SignalSettings, now: float) -> None:
     dt = settings.step_length
     p = follow_program(s)
     s.pending = []
-    if s.phase_green[p] is None and settings.control != "fixed-time":
+    if settings.control == "actuated":
+        actuate(s, settings, p)
+    if s.phase_green[p] is None and not settings.program_runs:
         # Finish the program's transition as the program would have shown it.
         rest = steps_up(libsumo.trafficlight.getNextSwitch(s.id) - now, dt)
         s.pending = [s.phase_states[p]] * max(rest, 0)
@@ -308,7 +340,7 @@ def start_episode(s: Signal, settings: SignalSettings, now: float) -> None:
             s.pending += [s.phase_states[q]] * steps_up(s.phase_durations[q], dt)
             q = (q + 1) % len(s.phase_states)
     s.shown = None
-    if settings.control != "fixed-time":
+    if not settings.program_runs:
         state = s.pending[0] if s.pending else s.greens[s.current]
         libsumo.trafficlight.setRedYellowGreenState(s.id, state)
         s.shown = state
@@ -328,7 +360,7 @@ def mask(s: Signal, n_actions: int, settings: SignalSettings, decides: bool = Tr
     than its greens when signals share one actor: those beyond are never allowed)."""
     m = np.zeros(n_actions, dtype=bool)
     P = len(s.greens)
-    if settings.control == "fixed-time":
+    if settings.program_runs:
         m[:P] = True
     elif not decides or s.pending or s.time_in_green < settings.min_green - 1e-9:
         m[s.current] = True
@@ -364,16 +396,41 @@ def transition(s: Signal, target: int, n_sub: int) -> tuple[list[str], int]:
     return plan + [s.greens[s.current]] * rest, rest
 
 
-def max_pressure_choice(s: Signal, counts: FloatArray) -> int:
-    """The max-pressure baseline's green: the allowed one of highest pressure (vehicles on the
-    incoming minus the outgoing lanes of its green links), the current one on a tie, else the
-    lowest index."""
-    pressure = s.pressure_matrix @ counts
+def max_pressure_choice(s: Signal, vehicles: FloatArray) -> int:
+    """The max-pressure baseline's green (Varaiya 2013): the allowed one of highest pressure,
+    over its green links l -> m the vehicles on l minus those on m (`vehicles` per indexed
+    lane)."""
+    return _best_allowed(s, s.pressure_matrix @ vehicles)
+
+
+def max_wave_choice(s: Signal, queues: FloatArray) -> int:
+    """The max-wave (greedy) baseline's green: the allowed one whose incoming lanes hold the
+    most halting vehicles."""
+    return _best_allowed(s, s.wave_matrix @ queues)
+
+
+def _best_allowed(s: Signal, value: FloatArray) -> int:
+    """The allowed green of highest `value`: the current one on a tie, else the lowest index."""
     allowed = np.flatnonzero(s.mask[:len(s.greens)])
-    best = max(pressure[k] for k in allowed)
-    if s.mask[s.current] and pressure[s.current] >= best - 1e-9:
+    best = max(value[k] for k in allowed)
+    if s.mask[s.current] and value[s.current] >= best - 1e-9:
         return s.current
-    return int(next(k for k in allowed if pressure[k] >= best - 1e-9))
+    return int(next(k for k in allowed if value[k] >= best - 1e-9))
+
+
+def actuate(s: Signal, settings: SignalSettings, phase: int) -> None:
+    """Replaces the signal's program by SUMO's actuated logic on its phases, from `phase` on:
+    greens last min_green to max_green (extended while vehicles keep coming), yellows
+    yellow_time (the program's when 0), other phases as in the program."""
+    tl = libsumo.trafficlight
+    phases = []
+    for k, state in enumerate(s.phase_states):
+        if s.phase_green[k] is not None:
+            phases.append(tl.Phase(settings.min_green, state, settings.min_green, settings.max_green))
+        else:
+            d = settings.yellow_time if settings.yellow_time > 0 and "y" in state.lower() else s.phase_durations[k]
+            phases.append(tl.Phase(d, state, d, d))
+    tl.setProgramLogic(s.id, tl.Logic("macrpo-actuated", ACTUATED, phase, phases))
 
 
 def check_actions(signals: Sequence[Signal], n_actions: Sequence[int], actions: npt.NDArray[np.float64],

@@ -156,11 +156,20 @@ impl Default for Simulation {
 pub enum Control {
     /// The agents (training and evaluating policies).
     Agents,
-    /// The network's own signal programs, untouched (the agents' actions are ignored).
+    /// The network's own signal programs, untouched (the agents' actions are ignored): their
+    /// own green and yellow durations, not `min_green`, `max_green` or `yellow_time`.
     FixedTime,
-    /// Max-pressure: at each decision the allowed green phase with the most queued vehicles
-    /// upstream minus downstream (the agents' actions are ignored).
+    /// SUMO's actuated logic on the programs' phases, from the warm-up's end: each green lasts
+    /// `min_green` to `max_green`, extended while its detectors see vehicles coming; yellows
+    /// last `yellow_time` (the program's when 0); the decision interval plays no part.
+    Actuated,
+    /// Max-pressure (Varaiya 2013): at each decision the allowed green of highest pressure,
+    /// over its green movements l -> m the vehicles on lane l minus those on lane m; with the
+    /// learner's masks (`min_green`, `max_green`) and transitions (`yellow_time`).
     MaxPressure,
+    /// Max-wave (greedy): at each decision the allowed green whose incoming lanes hold the most
+    /// halting vehicles; masks and transitions as for max-pressure.
+    MaxWave,
 }
 
 /// An observation term of a signal; per incoming lane unless said otherwise.

@@ -84,16 +84,18 @@ impl EnvKind for SumoKind {
     }
 
     fn baselines() -> &'static [&'static str] {
-        &["fixed-time", "max-pressure", "sumo-driver"]
+        &["fixed-time", "actuated", "max-pressure", "max-wave", "sumo-driver"]
     }
 
-    /// `fixed-time` and `max-pressure` drive the signals, `sumo-driver` the learning vehicles
+    /// `fixed-time`, `actuated`, `max-pressure` and `max-wave` drive the signals, `sumo-driver` the learning vehicles
     /// (SUMO's own driver model); the other group, if any, keeps its agents.
     fn with_baseline(config: &SumoConfig, name: &str) -> Option<SumoConfig> {
         let mut c = config.clone();
         match name {
             "fixed-time" if config.signals.learn => c.signals.control = Control::FixedTime,
+            "actuated" if config.signals.learn => c.signals.control = Control::Actuated,
             "max-pressure" if config.signals.learn => c.signals.control = Control::MaxPressure,
+            "max-wave" if config.signals.learn => c.signals.control = Control::MaxWave,
             "sumo-driver" if config.vehicles.enabled() => c.vehicles.control = VehicleControl::Sumo,
             _ => return None,
         }
