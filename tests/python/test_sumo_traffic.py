@@ -47,25 +47,29 @@ def _parse_tripinfo(path: str) -> list[dict[str, Any]]:
     return out
 
 
-def test_metrics_match_tripinfo_and_summary(adapters: Make, tmp_path: Path) -> None:
-    """The adapter's episode metrics against SUMO's own tripinfo (write-unfinished,
-    write-undeparted) and summary outputs of the same run."""
-    ti, su = os.path.join(tmp_path, "trips.xml"), os.path.join(tmp_path, "summary.xml")
+def _hard_run(tmp_path: Path, sumo_args: list[str], signals: dict[str, Any]) -> dict[str, Any]:
+    """The grid with more traffic than a lane takes (vehicles wait for insertion), drivers who
+    plan to brake at 1.5 m/s^2 at most and a 1 s yellow (so they brake harder: emergency
+    braking, as the adapter counts it, beyond the vType's decel), and teleports after 25 s."""
     flows = [dict(f) for f in GRID_FLOWS]
-    flows[0]["vehicles_per_hour"] = 2400  # more than a lane takes: vehicles wait for insertion
-    # Drivers who plan to brake at 1.5 m/s^2 at most: a short yellow makes them brake harder
-    # (emergency braking, as the adapter counts it: below -decel of the vType).
+    flows[0]["vehicles_per_hour"] = 2400
     vtypes = os.path.join(tmp_path, "types.rou.xml")
     with open(vtypes, "w") as f:
         f.write('<routes><vType id="soft" decel="1.5" emergencyDecel="9"/></routes>')
     for fl in flows[:4]:
         fl["vehicle_type"] = "soft"
-    cfg = grid_cfg(demand={"flows": flows, "route_files": [vtypes]},
-                   simulation={"warmup": 60.0, "horizon": 300.0, "time_to_teleport": 25.0,
-                               "sumo_args": ["--tripinfo-output", ti, "--tripinfo-output.write-unfinished", "true",
-                                             "--tripinfo-output.write-undeparted", "true", "--summary-output", su]},
-                   # A 1 s yellow makes vehicles near the stop line brake hard (emergency braking).
-                   signals={"reward": {"queue": 1.0, "throughput": 1.0, "emergency_stops": 1.0}, "yellow_time": 1.0})
+    return grid_cfg(demand={"flows": flows, "route_files": [vtypes]},
+                    simulation={"warmup": 60.0, "horizon": 300.0, "time_to_teleport": 25.0, "sumo_args": sumo_args},
+                    signals={"yellow_time": 1.0, **signals})
+
+
+def test_metrics_match_tripinfo_and_summary(adapters: Make, tmp_path: Path) -> None:
+    """The adapter's episode metrics against SUMO's own tripinfo (write-unfinished,
+    write-undeparted) and summary outputs of the same run."""
+    ti, su = os.path.join(tmp_path, "trips.xml"), os.path.join(tmp_path, "summary.xml")
+    cfg = _hard_run(tmp_path, ["--tripinfo-output", ti, "--tripinfo-output.write-unfinished", "true",
+                               "--tripinfo-output.write-undeparted", "true", "--summary-output", su],
+                    {"reward": {"queue": 1.0, "throughput": 1.0, "emergency_stops": 1.0}})
     ad = adapters(cfg)
     ref: dict[str, Any] = {"speed": {}, "braking": set(), "onsets": 0, "acc_braking": set(), "acc_onsets": 0,
                            "instant_stops": 0}
@@ -152,17 +156,8 @@ def test_metrics_from_speeds_alone_equal_those_from_every_lane(adapters: Make, t
     interval read speeds alone (lanes at its last step): the episode's metrics, observations
     and rewards equal those of a run that reads every vehicle's lane every step (a step
     listener forces that), on a run with hard braking, teleports and insertion backlog."""
-    flows = [dict(f) for f in GRID_FLOWS]
-    flows[0]["vehicles_per_hour"] = 2400
-    vtypes = os.path.join(tmp_path, "types.rou.xml")
-    with open(vtypes, "w") as f:
-        f.write('<routes><vType id="soft" decel="1.5" emergencyDecel="9"/></routes>')
-    for fl in flows[:4]:
-        fl["vehicle_type"] = "soft"
-    cfg = grid_cfg(demand={"flows": flows, "route_files": [vtypes]},
-                   simulation={"warmup": 60.0, "horizon": 300.0, "time_to_teleport": 25.0},
-                   signals={"reward": {"queue": 1.0, "diff_waiting_time": 1.0}, "yellow_time": 1.0,
-                            "observation": ["phase", "density", "queue", "approaching", "waiting_time"]})
+    cfg = _hard_run(tmp_path, [], {"reward": {"queue": 1.0, "diff_waiting_time": 1.0},
+                                   "observation": ["phase", "density", "queue", "approaching", "waiting_time"]})
     runs = []
     for listener in (None, lambda _ad: None):
         ad = adapters(cfg)
