@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
@@ -446,3 +447,30 @@ def test_determinism(adapters: Make) -> None:
     assert f1 == a1 and fm1 == m1, "fresh adapter's reset(42) differs"
     assert n1 == n2 and nm1 == nm2, "reset(None) after reset(42) differs between adapters"
     assert a1 != n1, "reset(None) repeated the seeded episode"
+
+
+def test_warnings_go_to_the_run_directorys_log(adapters: Make, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capfd: pytest.CaptureFixture[str]) -> None:
+    """`simulation.warnings = "log"` with a log directory (`macrpo train` sets MACRPO_LOG_DIR):
+    SUMO's warnings of every episode (teleports here) land in `sumo-<pid>.log` there, in
+    order, and none on the terminal; `show` leaves them on the terminal."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    monkeypatch.setenv("MACRPO_LOG_DIR", str(logs))
+    cfg = _hard_run(tmp_path, [], {"reward": {"queue": 1.0}})
+    ad = adapters(cfg)
+    capfd.readouterr()
+    for seed in (1, 2):
+        play(ad, seed, np.random.default_rng(seed))
+    ad.close()
+    log = (logs / f"sumo-{os.getpid()}.log").read_text()
+    teleports = [l for l in log.splitlines() if l.startswith("Warning: Teleporting vehicle")]
+    times = [float(re.search(r"time=([0-9]+(?:\.[0-9]+)?)", l).group(1)) for l in teleports]  # type: ignore[union-attr]
+    assert len(teleports) >= 4 and times != sorted(times), "two episodes' teleports, the second's after the first's"
+    assert "Warning" not in capfd.readouterr().err
+    shown = dict(cfg, simulation=dict(cfg["simulation"], warnings="show"))
+    ad = adapters(shown)
+    capfd.readouterr()
+    play(ad, 1, np.random.default_rng(1))
+    ad.close()
+    assert "Warning: Teleporting vehicle" in capfd.readouterr().err

@@ -59,6 +59,19 @@ struct Worker {
     pending: u8,
 }
 
+/// The directory the workers of this process keep their simulators' logs in (a run
+/// directory's `logs/`), set once by the driver of the run; workers see it as
+/// `MACRPO_LOG_DIR` (the SUMO adapter writes SUMO's warnings there, `simulation.warnings`).
+static LOG_DIR: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+
+/// Sets the directory of [`LOG_DIR`] (created if missing) for every worker started from now on;
+/// a second call keeps the first directory.
+pub fn set_log_dir(dir: &std::path::Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let _ = LOG_DIR.set(dir.to_path_buf());
+    Ok(())
+}
+
 impl Worker {
     fn label(&self) -> String {
         let pid = self.process.as_ref().map_or(String::new(), |p| format!(" pid {}", p.child.id()));
@@ -71,6 +84,9 @@ impl Worker {
         command.arg("--venv").arg(&self.venv);
         if let Some(cpu) = self.cpu {
             command.arg("--cpu").arg(cpu.to_string());
+        }
+        if let Some(dir) = LOG_DIR.get() {
+            command.env("MACRPO_LOG_DIR", dir);
         }
         let mut child = command
             .stdin(Stdio::piped())

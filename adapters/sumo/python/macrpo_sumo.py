@@ -143,6 +143,12 @@ class SumoAdapter:
         self._begin: float | None = None if sim.get("begin") is None else float(sim["begin"])
         self._warmup_steps = steps_of(self.warmup, self.step_length)
         self._gridlock_after = float(sim["gridlock_after"])
+        log_dir = os.environ.get("MACRPO_LOG_DIR")
+        self._warnings_log: str | None = (os.path.join(log_dir, f"sumo-{os.getpid()}.log")
+                                          if log_dir and sim["warnings"] == "log" else None)
+        """The run directory's log SUMO's warnings go to (`simulation.warnings = "log"`), or None."""
+        self._loads = self._kept = 0
+        """Loads that wrote a warnings file, and those whose file is in the log."""
         self._gridlock_at: float | None = None
         """Agent time (s) at which a gridlock ended the episode, else None."""
         self._veh = Vehicles(cfg["vehicles"], self.step_length) if cfg["vehicles"]["max_agents"] > 0 else None
@@ -278,6 +284,14 @@ class SumoAdapter:
         window.append(("--end", fmt(horizon_end + self.step_length)))
         opts = [("--seed", str(seed)), *window,
                 *simulation_options(self._sim, self.step_length, self.warmup + self.horizon, self._veh is not None)]
+        if self._warnings_log is not None:
+            # SUMO writes this episode's warnings to a file of its own in the temp dir (none to
+            # the terminal), closed by the next load: appended to the run directory's log then,
+            # and at close.
+            self._loads += 1
+            opts.append(("--error-log", os.path.join(self._tmp, f"sumo-warnings-{self._loads}.log")))
+            if ("--no-warnings", "true") not in opts:
+                opts.append(("--no-warnings", "true"))
         scale = self.demand.scale_of(params)
         if scale != 1.0:
             opts.append(("--scale", repr(scale)))
@@ -317,6 +331,7 @@ class SumoAdapter:
                 field = "network.sumocfg"
             net.restart()
             raise ConfigError(field, f"SUMO cannot load the episode: {msg}")
+        self._keep_warnings(but_last=True)
         return params
 
     def reset(self, seed: int | None = None) -> Step:
@@ -559,8 +574,24 @@ class SumoAdapter:
             terms += [[[t, float(v)] for t, v in slot_terms] for slot_terms in veh.reward_terms()]
         return {"time_s": float(self._now - self._t0), "objects": objects, "reward_terms": terms}
 
+    def _keep_warnings(self, but_last: bool = False) -> None:
+        """Appends the warnings of the loads SUMO has closed (`but_last`: all but the newest,
+        still open) to the run directory's log, in order, and removes their files."""
+        if self._warnings_log is None or self._tmp is None:
+            return
+        for n in range(self._kept + 1, self._loads + (0 if but_last else 1)):
+            path = os.path.join(self._tmp, f"sumo-warnings-{n}.log")
+            if os.path.exists(path):
+                if os.path.getsize(path) > 0:
+                    with open(path, encoding="utf-8", errors="replace") as src, \
+                            open(self._warnings_log, "a", encoding="utf-8") as dst:
+                        shutil.copyfileobj(src, dst)
+                os.remove(path)
+            self._kept = n
+
     def close(self) -> None:
-        """Ends the simulation (SUMO writes its outputs) and removes the temp files."""
+        """Ends the simulation (SUMO writes its outputs), keeps its last warnings and removes
+        the temp files."""
         atexit.unregister(self.close)
         if self._started:
             try:
@@ -568,6 +599,7 @@ class SumoAdapter:
             except Exception:  # noqa: BLE001 - closing twice or after a failed load
                 pass
             self._started = False
+        self._keep_warnings()
         self.active = []
         self._episode_open = False
         tmp = self._tmp

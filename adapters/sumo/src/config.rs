@@ -125,6 +125,10 @@ pub struct Simulation {
     pub max_depart_delay: f64,
     /// Further SUMO options, e.g. `["--lateral-resolution", "0.8"]`.
     pub sumo_args: Vec<String>,
+    /// Where SUMO's warnings go: `log` (in training, to `logs/sumo-<pid>.log` in the run
+    /// directory, the terminal showing none; elsewhere as `show`) or `show` (the terminal, as
+    /// SUMO prints them).
+    pub warnings: Warnings,
     /// Seconds a vehicle on the road may stand still (SUMO's waiting time: below 0.1 m/s
     /// since it last moved, planned stops aside) before the episode ends as a gridlock (0:
     /// never). Checked at every decision; the signals then get `signals.gridlock_penalty` and
@@ -145,9 +149,20 @@ impl Default for Simulation {
             collision_check_junctions: false,
             max_depart_delay: -1.0,
             sumo_args: Vec::new(),
+            warnings: Warnings::Log,
             gridlock_after: 300.0,
         }
     }
+}
+
+/// Where SUMO's warnings go (`simulation.warnings`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Warnings {
+    /// To the run directory's `logs/` (in training; elsewhere shown).
+    Log,
+    /// To the terminal, as SUMO prints them.
+    Show,
 }
 
 /// Who drives the signals.

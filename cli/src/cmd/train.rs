@@ -2,7 +2,7 @@
 
 use super::eval::metrics_text;
 use super::{STOP, configure_threads, load_with, on_interrupt};
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use macrpo::run::{self, RunDir};
 use macrpo::scenario;
 use macrpo_core::{IterationReport, Trainer};
@@ -57,6 +57,8 @@ pub fn train(
         _ => bail!("give a scenario file or --resume RUN_DIR"),
     };
     let (s, _) = dir.scenario()?;
+    let logs = dir.path.join("logs");
+    macrpo_python::client::set_log_dir(&logs).with_context(|| format!("creating {}", logs.display()))?;
     if resume.is_some() && s.run.carry_episodes {
         eprintln!(
             "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
