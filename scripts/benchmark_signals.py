@@ -154,7 +154,7 @@ def report_run(network: str, seed: int, run_dir: str, episodes: int) -> Run:
                [(it, d) for it, d, _g in evals])
 
 
-def write_report(runs: list[Run], path: str, episodes: int) -> None:
+def write_report(runs: list[Run], path: str, episodes: int, missing: list[str]) -> None:
     lines = [
         "# Signal-control benchmark",
         "",
@@ -173,6 +173,8 @@ def write_report(runs: list[Run], path: str, episodes: int) -> None:
         lines.append(f"| {r.network} | {r.seed} | {r.iterations} | {r.minutes:.0f} | {r.final['mean_delay_s']:.1f} | "
                      f"{r.best['mean_delay_s']:.1f} ({r.best_iteration}) | {' | '.join(cell)} | "
                      f"{r.worst_after_improvement:.1f} | {r.final.get('gridlock', 0.0):.2f} |")
+    if missing:
+        lines += ["", f"Not trained yet: {', '.join(missing)}."]
     os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -197,6 +199,7 @@ def main() -> None:
             sys.exit(f"--only: no benchmark network {sorted(unknown)} (there are {networks})")
         networks = [n for n in networks if n in args.only]
     runs = []
+    missing = []
     for n in networks:
         for seed in args.seeds:
             out = os.path.join(args.runs, f"{n}-seed{seed}")
@@ -204,7 +207,9 @@ def main() -> None:
                 train(os.path.join(bench_dir, f"{n}.toml"), seed, out, args.minutes)
             if os.path.isdir(os.path.join(out, "checkpoints")):
                 runs.append(report_run(n, seed, out, args.episodes))
-    write_report(runs, args.report, args.episodes)
+            else:
+                missing.append(f"{n} seed {seed}")
+    write_report(runs, args.report, args.episodes, missing)
 
 
 if __name__ == "__main__":
