@@ -8,6 +8,7 @@
 //!   checkpoints/iter-000012.safetensors   the newest `output.keep_checkpoints` checkpoints
 //!   checkpoints/best.safetensors     the best evaluation's (`output.best_metric`)
 //!   hooks/...                        copies of the files the scenario names
+//!   logs/                            the simulators' own logs (SUMO's warnings)
 //! ```
 
 mod best;
