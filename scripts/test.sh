@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
-scripts/setup-python.sh
+scripts/setup-python.sh --ray
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 .venv/bin/ruff check --no-cache .

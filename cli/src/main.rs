@@ -31,6 +31,10 @@ enum Command {
         /// Run directory to create (default: output.dir/output.name).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run the env workers on the Ray cluster at ADDRESS (`auto`, `HOST:PORT`,
+        /// `ray://HOST:PORT`): the same as --set run.cluster.address=ADDRESS (docs/cluster.md).
+        #[arg(long, value_name = "ADDRESS")]
+        cluster: Option<String>,
     },
     /// Evaluate a checkpoint (or a run directory's newest one), and baselines beside it.
     Eval {
@@ -225,7 +229,10 @@ fn dispatch(cli: Cli) -> Result<i32> {
         macrpo_core::fused::isa::selected()?;
     }
     match cli.command {
-        Command::Train { scenario, resume, overrides, out } => cmd::train::train(scenario, resume, &overrides, out),
+        Command::Train { scenario, resume, mut overrides, out, cluster } => {
+            overrides.extend(cluster.map(|address| format!("run.cluster.address={}", toml_string(&address))));
+            cmd::train::train(scenario, resume, &overrides, out)
+        }
         Command::Eval { target, episodes, stochastic, action, random_baseline, untrained, baselines, overrides } => {
             let compare = Compare { random: random_baseline, untrained, baselines };
             let action = if stochastic { Some(ActionArg::Sample) } else { action };
@@ -254,4 +261,9 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Doctor { isas: false } => macrpo::doctor::run(),
     }
+}
+
+/// `text` as a TOML basic string (for an override's value).
+fn toml_string(text: &str) -> String {
+    format!("\"{}\"", text.replace('\\', "\\\\").replace('"', "\\\""))
 }

@@ -70,6 +70,10 @@ pub struct RunConfig {
     /// of a resumed run or a new curriculum stage, starts new episodes (a Python simulator's
     /// state cannot go into a checkpoint), so a resume restarts the episodes under way.
     pub carry_episodes: bool,
+    /// Where the env workers of a Python-hosted kind (SUMO, PettingZoo, highway-env) run: on
+    /// this machine (the default) or as actors of a Ray cluster (`[run.cluster]`,
+    /// docs/cluster.md). The same seed gives the same run either way.
+    pub cluster: macrpo_env::ClusterConfig,
 }
 
 /// Which action evaluation plays (`run.eval_action`).
@@ -112,6 +116,7 @@ impl Default for RunConfig {
             non_finite: NonFinitePolicy::Discard,
             eval_action: EvalAction::Mode,
             carry_episodes: false,
+            cluster: macrpo_env::ClusterConfig::default(),
         }
     }
 }
@@ -132,6 +137,7 @@ impl RunConfig {
         if self.envs > 4096 {
             return Err(FieldError::new("envs", "must be at most 4096"));
         }
+        self.cluster.validate().map_err(|e| FieldError::new(format!("cluster.{}", e.field), e.message))?;
         Ok(())
     }
 

@@ -32,8 +32,10 @@
 //! This keeps the step loop free of allocation and maps directly onto the worker protocol of
 //! Python adapters.
 
+pub mod cluster;
 pub mod kind;
 pub mod scene;
+pub use cluster::ClusterConfig;
 pub use kind::{EnvFactory, EnvKind, EnvPlan, FieldError, PathUse, ThreadStart};
 pub use scene::{Scene, SceneObject, Shape};
 

@@ -142,6 +142,58 @@ def doctor() -> str:
     })
 
 
+class Host:
+    """The envs of one worker and the answer to each request: the protocol without its
+    transport. `main` serves it over stdin and stdout; a Ray actor (the trainer's cluster
+    driver, `macrpo_ray.py`) serves it over Ray calls."""
+
+    def __init__(self, contract: str) -> None:
+        # Here, not at the module's top: `doctor` reports on a venv without numpy, and numpy's
+        # threads start after the worker pinned itself.
+        self.encode_step = _adapter_module("macrpo_adapter", contract).encode_step
+        import numpy as np
+
+        self.np = np
+        self.envs: list[macrpo_adapter.Adapter] = []
+
+    def handle(self, tag: int, body: bytes) -> tuple[int, bytes] | None:
+        """The reply (tag, body) to one request; None after CLOSE (the worker then exits).
+        Every exception becomes an ERROR reply."""
+        phase = PHASES.get(tag, f"message {tag:#x}")
+        try:
+            if tag == CREATE:
+                env = create(json.loads(body))
+                self.envs.append(env)
+                return SPEC, json.dumps(env.spec()).encode()
+            if tag == RESET:
+                slot, has_seed, seed = struct.unpack("<IBQ", body)
+                return TRANSITION, self.encode_step(self.envs[slot].reset(seed if has_seed else None))
+            if tag == STEP:
+                (slot,) = struct.unpack_from("<I", body)
+                step = self.envs[slot].step(self.np.frombuffer(body, dtype="<f4", offset=4))
+                return TRANSITION, self.encode_step(step)
+            if tag == SCENE_REQUEST:
+                (slot,) = struct.unpack("<I", body)
+                return SCENE, json.dumps(self.envs[slot].scene()).encode()
+            if tag == CLOSE:
+                self.close()
+                return None
+            raise ValueError(f"unknown message tag {tag:#x}")
+        except BaseException as exc:  # noqa: BLE001 - every failure goes back to the trainer
+            return ERROR, _error(phase, exc)
+
+    def close(self) -> None:
+        """Closes every env (their simulators)."""
+        for env in self.envs:
+            env.close()
+        self.envs.clear()
+
+
+def hello(info: dict[str, Any]) -> bytes:
+    """The HELLO body: the magic, the protocol version and `info` as JSON."""
+    return MAGIC + struct.pack("<I", PROTOCOL_VERSION) + json.dumps(info).encode()
+
+
 def main(cpu: int | None, contract: str) -> int:
     """Serves the trainer until it closes the pipe; `contract` is the source of
     `macrpo_adapter.py`, loaded (as module `macrpo_adapter`) once this process is pinned and
@@ -155,14 +207,8 @@ def main(cpu: int | None, contract: str) -> int:
     out_fd = os.dup(1)
     os.dup2(2, 1)
     in_fd = 0
-    info = json.dumps({"python": sys.version.split()[0], "prefix": sys.prefix, "pid": os.getpid()}).encode()
-    _write_frame(out_fd, HELLO, MAGIC + struct.pack("<I", PROTOCOL_VERSION) + info)
-    # Here, not at the top: `doctor` reports on a venv without numpy, and numpy's threads
-    # start after the pinning above.
-    encode_step = _adapter_module("macrpo_adapter", contract).encode_step
-    import numpy as np
-
-    envs: list[macrpo_adapter.Adapter] = []
+    _write_frame(out_fd, HELLO, hello({"python": sys.version.split()[0], "prefix": sys.prefix, "pid": os.getpid()}))
+    host = Host(contract)
     while True:
         header = _read_exact(in_fd, 5)
         if header is None:
@@ -171,33 +217,10 @@ def main(cpu: int | None, contract: str) -> int:
         body = _read_exact(in_fd, length - 1) if length > 1 else b""
         if body is None:
             return 0
-        phase = PHASES.get(tag, f"message {tag:#x}")
+        reply = host.handle(tag, body)
+        if reply is None:
+            return 0
         try:
-            if tag == CREATE:
-                env = create(json.loads(body))
-                envs.append(env)
-                _write_frame(out_fd, SPEC, json.dumps(env.spec()).encode())
-            elif tag == RESET:
-                slot, has_seed, seed = struct.unpack("<IBQ", body)
-                step = envs[slot].reset(seed if has_seed else None)
-                _write_frame(out_fd, TRANSITION, encode_step(step))
-            elif tag == STEP:
-                (slot,) = struct.unpack_from("<I", body)
-                step = envs[slot].step(np.frombuffer(body, dtype="<f4", offset=4))
-                _write_frame(out_fd, TRANSITION, encode_step(step))
-            elif tag == SCENE_REQUEST:
-                (slot,) = struct.unpack("<I", body)
-                _write_frame(out_fd, SCENE, json.dumps(envs[slot].scene()).encode())
-            elif tag == CLOSE:
-                for env in envs:
-                    env.close()
-                return 0
-            else:
-                raise ValueError(f"unknown message tag {tag:#x}")
+            _write_frame(out_fd, *reply)
         except TrainerGone:
             return 0  # the trainer was killed: nobody is left to answer
-        except BaseException as exc:  # noqa: BLE001 - every failure goes back to the trainer
-            try:
-                _write_frame(out_fd, ERROR, _error(phase, exc))
-            except TrainerGone:
-                return 0

@@ -1,26 +1,80 @@
 //! The trainer's side of the workers: [`WorkerPool`] starts and restarts worker processes,
 //! [`PythonEnv`] is one env hosted by a worker.
 
+use crate::cluster::{self, Driver};
 use crate::config::PettingZooConfig;
 use crate::locate;
 use crate::protocol::{
     self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
 };
+use crate::watchdog::Target;
 use crate::watchdog::Watchdog;
 use crate::{BridgeError, Result};
 use macrpo_env::{EnvSpec, MultiAgentEnv, Scene, Transition};
-use std::io::{BufReader, BufWriter};
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::net::TcpStream;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-/// A running worker process.
+/// How the trainer reaches a running worker.
+enum Link {
+    /// A local process, the leader of its own process group.
+    Local(Child),
+    /// A Ray actor, over TCP (`[run.cluster]`): its process id on its node and the node.
+    Remote { stream: Arc<TcpStream>, pid: u32, node: String },
+}
+
+/// A running worker: its link and the two directions of the protocol.
 struct Process {
-    child: Child,
-    stdin: BufWriter<ChildStdin>,
-    stdout: BufReader<ChildStdout>,
+    link: Link,
+    stdin: BufWriter<Box<dyn Write + Send>>,
+    stdout: BufReader<Box<dyn Read + Send>>,
+}
+
+impl Process {
+    /// The worker's process id (on its node, for an actor).
+    fn pid(&self) -> u32 {
+        match &self.link {
+            Link::Local(child) => child.id(),
+            Link::Remote { pid, .. } => *pid,
+        }
+    }
+
+    /// What the watchdog ends when a reply is overdue.
+    fn target(&self) -> Target {
+        match &self.link {
+            Link::Local(child) => Target::Group(child.id()),
+            Link::Remote { stream, .. } => Target::Stream(Arc::clone(stream)),
+        }
+    }
+
+    /// Ends the worker now: kills the process, or drops the connection (the actor then exits,
+    /// and the driver replaces it at the restart).
+    fn kill(&mut self) {
+        match &mut self.link {
+            Link::Local(child) => {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+            Link::Remote { stream, .. } => {
+                let _ = stream.shutdown(std::net::Shutdown::Both);
+            }
+        }
+    }
+}
+
+/// The Ray side of a pool whose workers are actors: the cluster, the pool's size and the
+/// driver, started with the first worker.
+struct Remote {
+    cluster: macrpo_env::ClusterConfig,
+    workers: usize,
+    venv: PathBuf,
+    /// The driver once started; the reason when it could not start (every worker then fails
+    /// at once with it, rather than trying again).
+    driver: Mutex<std::result::Result<Option<Driver>, String>>,
 }
 
 /// What went wrong with a request.
@@ -57,6 +111,10 @@ struct Worker {
     create_timeout: Option<Duration>,
     /// The tag of the request in flight or last sent (what a watchdog kill interrupted).
     pending: u8,
+    /// Set when the worker is a Ray actor.
+    remote: Option<Arc<Remote>>,
+    /// The worker has been started before (a remote one is then a replacement).
+    started: bool,
 }
 
 /// The directory the workers of this process keep their simulators' logs in (a run
@@ -74,12 +132,85 @@ pub fn set_log_dir(dir: &std::path::Path) -> std::io::Result<()> {
 
 impl Worker {
     fn label(&self) -> String {
-        let pid = self.process.as_ref().map_or(String::new(), |p| format!(" pid {}", p.child.id()));
+        let pid = match self.process.as_ref().map(|p| &p.link) {
+            None => String::new(),
+            Some(Link::Local(child)) => format!(" pid {}", child.id()),
+            Some(Link::Remote { pid, node, .. }) => format!(" (Ray actor pid {pid} on node {})", short(node)),
+        };
         format!("worker {}{pid}", self.index)
     }
 
-    /// Starts the process and checks its HELLO.
+    /// Starts the process (or connects to its actor) and checks its HELLO.
     fn spawn(&mut self) -> Result<()> {
+        let again = std::mem::replace(&mut self.started, true);
+        let (link, stdin, stdout): (Link, Box<dyn Write + Send>, Box<dyn Read + Send>) = match self.remote.clone() {
+            Some(remote) => {
+                let mut guard = remote.driver.lock().unwrap_or_else(|e| e.into_inner());
+                if matches!(*guard, Ok(None)) {
+                    *guard = Driver::start(&remote.cluster, &remote.venv, remote.workers)
+                        .map(Some)
+                        .map_err(|e| e.to_string());
+                }
+                let driver = match &mut *guard {
+                    Ok(Some(d)) => d,
+                    Ok(None) => return Err(BridgeError::Cluster("the Ray driver did not start".into())),
+                    Err(why) => return Err(BridgeError::Cluster(why.clone())),
+                };
+                let endpoint = match (again, driver.endpoint(self.index)) {
+                    (false, Some(e)) => e.clone(),
+                    _ => driver.replace(self.index)?,
+                };
+                drop(guard);
+                let stream = endpoint.connect()?;
+                let reader = stream.try_clone()?;
+                let control = Arc::new(stream.try_clone()?);
+                let link = Link::Remote { stream: control, pid: endpoint.pid, node: endpoint.node.clone() };
+                (link, Box::new(stream), Box::new(reader))
+            }
+            None => {
+                let (child, stdin, stdout) = self.spawn_local()?;
+                (Link::Local(child), Box::new(stdin), Box::new(stdout))
+            }
+        };
+        let mut p = Process { link, stdin: BufWriter::new(stdin), stdout: BufReader::new(stdout) };
+        let mut body = Vec::new();
+        let what = if self.remote.is_some() {
+            "the env worker's Ray actor".to_string()
+        } else {
+            format!("the env worker {}", self.program.display())
+        };
+        match protocol::read_frame(&mut p.stdout, &mut body)? {
+            Some(HELLO) if body.starts_with(MAGIC) && body.len() >= MAGIC.len() + 4 => {
+                let v = &body[MAGIC.len()..MAGIC.len() + 4];
+                let version = u32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+                if version != PROTOCOL_VERSION {
+                    p.kill();
+                    return Err(BridgeError::Setup(format!(
+                        "{what} speaks protocol {version}, this trainer {PROTOCOL_VERSION}; rebuild both (cargo build --release -p macrpo -p macrpo-env-worker)"
+                    )));
+                }
+            }
+            Some(tag) => {
+                p.kill();
+                return Err(BridgeError::Protocol(format!("the worker greeted with message {tag:#x}, not HELLO")));
+            }
+            None => {
+                let status = match &mut p.link {
+                    Link::Local(child) => child.wait().map(|s| s.to_string()).unwrap_or_default(),
+                    Link::Remote { .. } => "closed the connection".into(),
+                };
+                return Err(BridgeError::Setup(format!("{what} exited at start ({status}); see its message above")));
+            }
+        }
+        if let Some(w) = &self.watchdog {
+            w.reset();
+        }
+        self.process = Some(p);
+        Ok(())
+    }
+
+    /// Starts a local worker process.
+    fn spawn_local(&mut self) -> Result<(Child, ChildStdin, ChildStdout)> {
         let mut command = Command::new(&self.program);
         command.arg("--venv").arg(&self.venv);
         if let Some(cpu) = self.cpu {
@@ -100,39 +231,7 @@ impl Worker {
         let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
             return Err(BridgeError::Protocol("the worker's pipes are missing".into()));
         };
-        let mut p = Process { child, stdin: BufWriter::new(stdin), stdout: BufReader::new(stdout) };
-        let mut body = Vec::new();
-        match protocol::read_frame(&mut p.stdout, &mut body)? {
-            Some(HELLO) if body.starts_with(MAGIC) && body.len() >= MAGIC.len() + 4 => {
-                let v = &body[MAGIC.len()..MAGIC.len() + 4];
-                let version = u32::from_le_bytes([v[0], v[1], v[2], v[3]]);
-                if version != PROTOCOL_VERSION {
-                    let _ = p.child.kill();
-                    let _ = p.child.wait();
-                    return Err(BridgeError::Setup(format!(
-                        "the env worker {} speaks protocol {version}, this trainer {PROTOCOL_VERSION}; rebuild both (cargo build --release -p macrpo -p macrpo-env-worker)",
-                        self.program.display()
-                    )));
-                }
-            }
-            Some(tag) => {
-                let _ = p.child.kill();
-                let _ = p.child.wait();
-                return Err(BridgeError::Protocol(format!("the worker greeted with message {tag:#x}, not HELLO")));
-            }
-            None => {
-                let status = p.child.wait().map(|s| s.to_string()).unwrap_or_default();
-                return Err(BridgeError::Setup(format!(
-                    "the env worker {} exited at start ({status}); see its message above",
-                    self.program.display()
-                )));
-            }
-        }
-        if let Some(w) = &self.watchdog {
-            w.reset();
-        }
-        self.process = Some(p);
-        Ok(())
+        Ok((child, stdin, stdout))
     }
 
     /// Sends one request and reads its reply into `self.reply`, returning the reply's tag.
@@ -143,7 +242,7 @@ impl Worker {
         self.pending = tag;
         let limit = if tag == CREATE { self.create_timeout } else { self.reply_timeout };
         if let (Some(w), Some(limit)) = (&self.watchdog, limit) {
-            w.arm(p.child.id(), limit);
+            w.arm(p.target(), limit);
         }
         let sent = protocol::write_frame(&mut p.stdin, tag, &self.request);
         let got = match sent {
@@ -157,7 +256,15 @@ impl Worker {
             Ok(Some(ERROR)) => Err(Failure::Error(protocol::python_error(&self.reply))),
             Ok(Some(t)) => Ok(t),
             Ok(None) => Err(Failure::Died(self.reap())),
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::BrokenPipe
+                        | std::io::ErrorKind::UnexpectedEof
+                        | std::io::ErrorKind::ConnectionReset
+                        | std::io::ErrorKind::ConnectionAborted
+                ) =>
+            {
                 Err(Failure::Died(self.reap()))
             }
             Err(e) if e.kind() == std::io::ErrorKind::InvalidData => Err(Failure::Died(self.corrupt(&e.to_string()))),
@@ -169,8 +276,7 @@ impl Worker {
     /// to the protocol's pipe, a torn write) and says so; it is then restarted like a crashed one.
     fn corrupt(&mut self, what: &str) -> String {
         if let Some(mut p) = self.process.take() {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
+            p.kill();
         }
         format!("sent a corrupt frame ({what}) and was killed")
     }
@@ -197,8 +303,7 @@ impl Worker {
     fn reap(&mut self) -> String {
         let Some(mut p) = self.process.take() else { return "it was not running".into() };
         if let Some(limit) = self.watchdog.as_ref().and_then(Watchdog::take_fired) {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
+            p.kill();
             let secs = limit.as_secs_f64();
             return if self.pending == CREATE {
                 format!(
@@ -209,9 +314,18 @@ impl Worker {
                 format!("did not answer within {secs} s (a hung simulator?) and was killed")
             };
         }
+        let child = match &mut p.link {
+            Link::Local(child) => child,
+            Link::Remote { pid, node, .. } => {
+                return format!(
+                    "lost its connection (its Ray actor, pid {pid} on node {}, or that node died)",
+                    short(node)
+                );
+            }
+        };
         let deadline = Instant::now() + Duration::from_secs(5);
         loop {
-            match p.child.try_wait() {
+            match child.try_wait() {
                 Ok(Some(status)) => {
                     use std::os::unix::process::ExitStatusExt;
                     return match status.signal() {
@@ -222,8 +336,7 @@ impl Worker {
                 }
                 Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
                 _ => {
-                    let _ = p.child.kill();
-                    let _ = p.child.wait();
+                    p.kill();
                     return "closed its pipe and was killed".into();
                 }
             }
@@ -268,18 +381,31 @@ impl Drop for Worker {
     fn drop(&mut self) {
         if let Some(mut p) = self.process.take() {
             let _ = protocol::write_frame(&mut p.stdin, protocol::CLOSE, &[]);
-            drop(p.stdin);
+            let _ = p.stdin.flush();
+            let child = match &mut p.link {
+                Link::Local(child) => child,
+                Link::Remote { stream, .. } => {
+                    // The actor closes its envs and exits at CLOSE; wait for that a moment.
+                    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
+                    let _ = p.stdout.read(&mut [0u8; 1]);
+                    return;
+                }
+            };
             let deadline = Instant::now() + Duration::from_secs(2);
             while Instant::now() < deadline {
-                if let Ok(Some(_)) = p.child.try_wait() {
+                if let Ok(Some(_)) = child.try_wait() {
                     return;
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }
-            let _ = p.child.kill();
-            let _ = p.child.wait();
+            p.kill();
         }
     }
+}
+
+/// The first characters of a Ray node id, enough to tell nodes apart in a message.
+fn short(node: &str) -> &str {
+    &node[..node.len().min(8)]
 }
 
 /// What the workers of a pool host: the CREATE message of each env and how the trainer names
@@ -450,8 +576,13 @@ impl WorkerPool {
 
     /// Like [`WorkerPool::new`] with the venv and worker binary given.
     pub fn with_paths(hosted: Hosted, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
-        let cpus = if hosted.supervision.pin_cpus { allowed_cpus() } else { Vec::new() };
-        let workers = (0..workers.max(1))
+        let count = workers.max(1);
+        let remote = cluster::current().map(|cluster| {
+            Arc::new(Remote { cluster, workers: count, venv: venv.clone(), driver: Mutex::new(Ok(None)) })
+        });
+        let pin = hosted.supervision.pin_cpus && remote.is_none();
+        let cpus = if pin { allowed_cpus() } else { Vec::new() };
+        let workers = (0..count)
             .map(|index| {
                 Arc::new(Mutex::new(Worker {
                     index,
@@ -473,6 +604,8 @@ impl WorkerPool {
                     pending: 0,
                     request: Vec::new(),
                     reply: Vec::new(),
+                    remote: remote.clone(),
+                    started: false,
                 }))
             })
             .collect();
@@ -494,8 +627,9 @@ impl WorkerPool {
     /// `pin_cpus`.
     pub fn place(&self, worker: usize, slot: usize) {
         let cpus = allowed_cpus();
-        if self.hosted.supervision.pin_cpus && !cpus.is_empty() {
-            lock(&self.workers[worker % self.workers.len()]).cpu = Some(cpus[slot % cpus.len()]);
+        let mut w = lock(&self.workers[worker % self.workers.len()]);
+        if self.hosted.supervision.pin_cpus && !cpus.is_empty() && w.remote.is_none() {
+            w.cpu = Some(cpus[slot % cpus.len()]);
         }
     }
 
@@ -588,7 +722,7 @@ impl std::fmt::Debug for PythonEnv {
 impl PythonEnv {
     /// The worker process's id (None while it is not running).
     pub fn worker_pid(&self) -> Option<u32> {
-        lock(&self.worker).process.as_ref().map(|p| p.child.id())
+        lock(&self.worker).process.as_ref().map(Process::pid)
     }
 
     /// Restarts of this env's worker so far.

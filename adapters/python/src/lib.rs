@@ -16,6 +16,7 @@
 //! [`macrpo_env::Transition::aborted`], and the trainer discards it.
 
 pub mod client;
+pub mod cluster;
 pub mod config;
 pub mod groups;
 pub mod kind;
@@ -61,6 +62,9 @@ pub enum BridgeError {
         /// `observation` or `action`.
         what: &'static str,
     },
+    /// The Ray cluster of `[run.cluster]` cannot run the workers; the message names the field.
+    #[error("{0}")]
+    Cluster(String),
     /// The worker died and could not be brought back.
     #[error("{0}")]
     Died(String),
@@ -135,7 +139,9 @@ impl BridgeError {
                     ),
                 },
             },
-            BridgeError::Setup(detail) => EnvError::Config { env: env.to_string(), detail },
+            BridgeError::Setup(detail) | BridgeError::Cluster(detail) => {
+                EnvError::Config { env: env.to_string(), detail }
+            }
             e @ BridgeError::GroupSpaces { .. } => EnvError::Config { env: env.to_string(), detail: e.to_string() },
             other => EnvError::Simulator { env: env.to_string(), agent: None, message: other.to_string() },
         }

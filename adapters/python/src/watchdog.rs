@@ -1,5 +1,6 @@
 //! The per-worker watchdog: a thread that kills a worker whose reply is overdue.
 
+use std::net::TcpStream;
 use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -10,10 +11,19 @@ pub(crate) struct Watchdog {
     state: Arc<(Mutex<WatchState>, std::sync::Condvar)>,
 }
 
+/// What an overdue reply ends.
+#[derive(Clone)]
+pub(crate) enum Target {
+    /// A local worker: its process group (the worker's pid leads it).
+    Group(u32),
+    /// A worker on a Ray cluster: the connection, whose end makes the actor exit.
+    Stream(Arc<TcpStream>),
+}
+
 #[derive(Default)]
 struct WatchState {
-    /// The request in flight: its deadline, the process to kill after it and the time it had.
-    armed: Option<(Instant, u32, Duration)>,
+    /// The request in flight: its deadline, what to end after it and the time it had.
+    armed: Option<(Instant, Target, Duration)>,
     /// The time the request had when the watchdog killed the process (read and cleared when
     /// the dead process is reaped, and cleared when a new one starts).
     fired: Option<Duration>,
@@ -29,17 +39,25 @@ impl Watchdog {
             let (lock, wake) = &*shared;
             let mut st = lock.lock().unwrap_or_else(|e| e.into_inner());
             while !st.stop {
-                match st.armed {
+                match st.armed.clone() {
                     None => st = wake.wait(st).unwrap_or_else(|e| e.into_inner()),
-                    Some((deadline, pid, timeout)) => {
+                    Some((deadline, target, timeout)) => {
                         let now = Instant::now();
                         if now >= deadline {
                             st.armed = None;
                             st.fired = Some(timeout);
-                            // The pid is this worker's live child (disarmed before it is reaped),
-                            // the leader of its own process group (`process_group(0)`): the
-                            // group goes, with any tool the simulator had started.
-                            let _ = Command::new("kill").arg("-KILL").arg("--").arg(format!("-{pid}")).status();
+                            match target {
+                                // The pid is this worker's live child (disarmed before it is
+                                // reaped), the leader of its own process group
+                                // (`process_group(0)`): the group goes, with any tool the
+                                // simulator had started.
+                                Target::Group(pid) => {
+                                    let _ = Command::new("kill").arg("-KILL").arg("--").arg(format!("-{pid}")).status();
+                                }
+                                Target::Stream(stream) => {
+                                    let _ = stream.shutdown(std::net::Shutdown::Both);
+                                }
+                            }
                         } else {
                             st = wake.wait_timeout(st, deadline - now).unwrap_or_else(|e| e.into_inner()).0;
                         }
@@ -50,10 +68,10 @@ impl Watchdog {
         Watchdog { state }
     }
 
-    /// Kills process `pid` unless it is disarmed within `timeout`.
-    pub(crate) fn arm(&self, pid: u32, timeout: Duration) {
+    /// Ends `target` unless it is disarmed within `timeout`.
+    pub(crate) fn arm(&self, target: Target, timeout: Duration) {
         let (lock, wake) = &*self.state;
-        lock.lock().unwrap_or_else(|e| e.into_inner()).armed = Some((Instant::now() + timeout, pid, timeout));
+        lock.lock().unwrap_or_else(|e| e.into_inner()).armed = Some((Instant::now() + timeout, target, timeout));
         wake.notify_one();
     }
 

@@ -18,6 +18,7 @@ pub fn train(
     let dir = match (&scenario_file, &resume) {
         (Some(file), None) => {
             let (s, _) = load_with(file, overrides)?;
+            cluster_of(&s)?;
             let dir = RunDir::create(&s, out.as_deref())?;
             eprintln!("run directory: {}", dir.path.display());
             dir
@@ -59,6 +60,7 @@ pub fn train(
     let (s, _) = dir.scenario()?;
     let logs = dir.path.join("logs");
     macrpo_python::client::set_log_dir(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    macrpo_python::cluster::set_cluster(cluster_of(&s)?);
     if resume.is_some() && s.run.carry_episodes {
         eprintln!(
             "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
@@ -161,6 +163,8 @@ fn resume_refusal(key: &str, s: &macrpo::scenario::Scenario) -> Option<String> {
     let metric_promotion = s.curriculum.iter().any(|st| st.promote.as_ref().is_some_and(|p| !p.metric.is_empty()));
     match key {
         "run.iterations" | "run.threads" | "run.non_finite" | "output.keep_checkpoints" => None,
+        // Where the simulations run does not change what they compute.
+        k if k == "run.cluster" || k.starts_with("run.cluster.") => None,
         "run.eval_episodes" | "run.eval_every" | "run.eval_action" if metric_promotion => Some(
             "the scenario's curriculum promotes on an evaluation metric, so evaluations decide the run's stages".into(),
         ),
@@ -181,9 +185,35 @@ fn resume_refusal(key: &str, s: &macrpo::scenario::Scenario) -> Option<String> {
             Some("it changes what is learned; start a new run (or add a curriculum stage)".into())
         }
         _ => Some(
-            "only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite \
-             and output.keep_checkpoints can change on resume"
+            "only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite, \
+             run.cluster and output.keep_checkpoints can change on resume"
                 .into(),
         ),
     }
+}
+
+/// The Ray cluster `[run.cluster]` names for the run's env workers (None: local workers), its
+/// working directory made absolute; a kind whose envs run inside the trainer is an error.
+fn cluster_of(s: &scenario::Scenario) -> Result<Option<macrpo_env::ClusterConfig>> {
+    let mut cluster = s.run.cluster.clone();
+    if !cluster.is_remote() {
+        return Ok(None);
+    }
+    let kind = s.env.kind();
+    if !kind.env_workers {
+        bail!(
+            "run.cluster.address: kind `{}` runs its envs inside the trainer, not in env workers; only the kinds \
+             with env workers ({}) run on a Ray cluster",
+            kind.kind,
+            macrpo::envs::KINDS.iter().filter(|k| k.env_workers).map(|k| k.kind).collect::<Vec<_>>().join(", ")
+        );
+    }
+    if !cluster.working_dir.is_empty() {
+        let dir = s.base_dir.join(&cluster.working_dir);
+        if !dir.is_dir() {
+            bail!("run.cluster.working_dir: {} is not a directory", dir.display());
+        }
+        cluster.working_dir = std::path::absolute(&dir).unwrap_or(dir).display().to_string();
+    }
+    Ok(Some(cluster))
 }
