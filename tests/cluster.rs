@@ -1,5 +1,5 @@
 //! Env workers as Ray actors (`[run.cluster]`, docs/cluster.md) on a two-node Ray cluster that
-//! the test starts on this machine (`tests/python/ray_local_cluster.py`: every server on
+//! the test starts on this machine (`scripts/ray_local_cluster.py`: every server on
 //! 127.0.0.1, token authentication on) and stops: a PettingZoo and a SUMO scenario train with
 //! simulations on both nodes and the same metrics as with local workers; an actor killed
 //! mid-run is replaced and the run goes on; an unreachable cluster, too large a request and a
@@ -28,7 +28,7 @@ impl LocalCluster {
         let token: String =
             (0..32).map(|i| format!("{:02x}", (std::process::id() as usize * 31 + i * 7919) % 251)).collect();
         let mut child = Command::new(&python)
-            .arg(common::repo().join("tests/python/ray_local_cluster.py"))
+            .arg(common::repo().join("scripts/ray_local_cluster.py"))
             .args(["--cpus-per-node", "2"])
             .env("RAY_AUTH_TOKEN", &token)
             .stdin(Stdio::piped())

@@ -1,4 +1,5 @@
-"""A two-node Ray cluster on this machine for the tests (`tests/cluster.rs`), on 127.0.0.1 only.
+"""A two-node Ray cluster on this machine, on 127.0.0.1 only, for the tests (`tests/cluster.rs`)
+and the benchmark (`scripts/bench_cluster.py`).
 
 Run as `python ray_local_cluster.py [--cpus-per-node N]`: it starts a head node and a second
 node (Ray's own `ray.cluster_utils.Cluster`, each node its own raylet with its own resources,
