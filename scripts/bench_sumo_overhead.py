@@ -3,6 +3,7 @@ binary on the same load arguments, for a SUMO scenario with learning signals (de
 scenarios/sumo-grid2x2.toml).
 
 Run: .venv/bin/python scripts/bench_sumo_overhead.py [SCENARIO.toml] [--horizon SECONDS]
+        [--side-by-side N]
 
 With control fixed-time both run the same traffic (the network's programs), so the difference
 is the adapter's own cost (bookkeeping, observations, rewards); with agents (random allowed
@@ -130,12 +131,51 @@ def bench(cfg: dict[str, Any], control: str) -> str:
         ad.close()
 
 
+def binary_scaling(cfg: dict[str, Any], processes: int, rounds: int = 3) -> str:
+    """The `sumo` binary's own scaling on this machine: one episode (the network's programs)
+    alone, then `processes` copies at once, alternating `rounds` times; the wall-clock
+    throughput ratio. Below `processes` x, the machine (shared caches, memory bandwidth, a
+    hypervisor's siblings) is the limit, not the env workers."""
+    cfg = dict(cfg, signals=dict(cfg["signals"], control="fixed-time"))
+    ad = macrpo_sumo.SumoAdapter(cfg)
+    try:
+        ad.reset(1)  # the episode's demand files live until the adapter closes
+        return _side_by_side([binary("sumo"), *ad._last_args], processes, rounds)
+    finally:
+        ad.close()
+
+
+def _side_by_side(command: list[str], processes: int, rounds: int) -> str:
+    env = dict(os.environ, SUMO_HOME=SUMO_HOME)
+
+    def wall(n: int) -> float:
+        start = time.perf_counter()
+        procs = [subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+                 for _ in range(n)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - start
+
+    alone, together = [], []
+    for _ in range(rounds):
+        alone.append(wall(1))
+        together.append(wall(processes))
+    one, many = float(np.median(alone)), float(np.median(together))
+    return (f"sumo binary, one episode alone {one:.2f} s, {processes} at once {many:.2f} s: "
+            f"{processes * one / many:.2f}x the throughput of one (median of {rounds})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", nargs="?", default=os.path.join(ROOT, "scenarios", "sumo-grid2x2.toml"))
     parser.add_argument("--horizon", type=float, default=None, help="seconds the agents act (default: the scenario's)")
+    parser.add_argument("--side-by-side", type=int, default=0, metavar="N",
+                        help="instead, the sumo binary alone against N copies at once")
     args = parser.parse_args()
     cfg = scenario_config(args.scenario, args.horizon)
+    if args.side_by_side:
+        print(binary_scaling(cfg, args.side_by_side), flush=True)
+        return
     if not cfg["signals"]["learn"] or cfg["vehicles"]["max_agents"] > 0:
         sys.exit(f"{args.scenario}: a scenario whose agents are signals alone is needed")
     print(f"bench {args.scenario} ({cfg['simulation']['horizon']:g} s)")
