@@ -8,8 +8,6 @@ use macrpo_core::config::Kernels;
 use macrpo_core::ppo::UpdateStats;
 use macrpo_core::rollout::{self, ActorRef};
 use macrpo_env::{MultiAgentEnv, Transition, VecEnv};
-use macrpo_python::PettingZooKind;
-use macrpo_sumo::SumoKind;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -298,216 +296,61 @@ fn kernels_name(k: Kernels) -> &'static str {
     }
 }
 
-/// Joint steps per second of one Python env stepped through its env worker from this thread,
-/// with uniform random actions in [-1, 1] (or over the choices) and resets.
-fn worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-    Ok(env_steps_per_s(s, steps, |spec, actions| fill_random(spec, &mut rng, actions))?.0)
-}
-
-fn fill_random(spec: &macrpo_env::EnvSpec, rng: &mut rand_chacha::ChaCha8Rng, actions: &mut [f32]) {
-    use rand::Rng;
-    let width = actions.len() / spec.num_agents().max(1);
-    for (k, space) in spec.action_spaces.iter().enumerate() {
-        let a = &mut actions[k * width..(k + 1) * width];
-        match space {
-            macrpo_env::Space::Discrete { n } => a[0] = rng.random_range(0..*n) as f32,
-            macrpo_env::Space::Box { .. } => a.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0)),
-        }
-    }
-}
-
-/// Joint steps per second of the same env in a plain Python loop (`scripts/bench_pettingzoo.py`).
-fn python_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    let venv = macrpo_python::locate::find_venv()?;
-    let script = std::env::current_dir()?.join("scripts/bench_pettingzoo.py");
-    let pz = s.env.config::<PettingZooKind>().context("not a PettingZoo scenario")?;
-    let request = serde_json::json!({
-        "module": pz.module, "constructor": pz.constructor, "kwargs": pz.kwargs, "steps": steps, "seed": 1,
-    });
-    python_rate(&venv, &script, &request)
-}
-
-/// Runs `script` with the venv's Python, `request` as JSON on its stdin, and returns the
-/// `steps_per_s` of the JSON it prints.
-fn python_rate(venv: &std::path::Path, script: &std::path::Path, request: &serde_json::Value) -> Result<f64> {
-    use std::io::Write;
-    let mut child = std::process::Command::new(venv.join("bin/python"))
-        .arg(script)
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .with_context(|| format!("running {} (from the repository root)", script.display()))?;
-    child.stdin.take().context("stdin")?.write_all(request.to_string().as_bytes())?;
-    let out = child.wait_with_output()?;
-    anyhow::ensure!(out.status.success(), "{} failed", script.display());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
-    v["steps_per_s"].as_f64().context("no steps_per_s")
-}
-
-/// Joint steps per second of the scenario's `run.envs` envs stepped together through a
-/// [`VecEnv`] on `workers` worker processes, random actions.
-fn vec_steps_per_s(s: &Scenario, workers: usize, steps: usize) -> Result<f64> {
-    let mut s = s.clone();
-    s.env.config_mut::<PettingZooKind>().context("not a PettingZoo scenario")?.workers = workers;
-    let make = s.env_factory()?;
-    let envs: Vec<Box<dyn MultiAgentEnv>> = (0..s.run.envs).map(&*make).collect::<macrpo_env::Result<_>>()?;
-    let mut vec = VecEnv::new(envs)?;
-    let spec = vec.spec().clone();
-    let width = vec.action_stride();
-    let per_env = spec.num_agents() * width;
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-    let mut actions = vec![0.0f32; per_env * vec.len()];
-    vec.reset_all(&(0..vec.len() as u64).collect::<Vec<_>>())?;
-    let t = Instant::now();
-    for _ in 0..steps {
-        for chunk in actions.chunks_mut(per_env) {
-            fill_random(&spec, &mut rng, chunk);
-        }
-        vec.step(&actions)?;
-    }
-    Ok((steps * vec.len()) as f64 / t.elapsed().as_secs_f64())
-}
-
-/// `macrpo bench SCENARIO --bridge`: a Python env's joint steps/s in plain Python against
-/// through the env worker (alternating, `rounds` each), then the scenario's envs on 1 and 2 workers.
+/// `macrpo bench SCENARIO --bridge`, for any kind whose envs run in env workers (SUMO,
+/// PettingZoo, highway-env): steps per second of one env stepped inside its worker with no
+/// round trip ([`MultiAgentEnv::time_steps_inside`]) against stepped from here through the
+/// protocol, random allowed actions both, alternating `rounds` each; how long a start and a
+/// reset take; then 1 against 2 envs stepped together (the scenario's worker settings).
 pub fn bridge(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
-    if s.env.config::<SumoKind>().is_some() {
-        return bridge_sumo(s, steps, rounds);
-    }
-    let pz = s
-        .env
-        .config::<PettingZooKind>()
-        .context("--bridge times a Python env: the scenario's env.kind must be `pettingzoo` or `sumo`")?;
-    crate::outln!(
-        "macrpo bench --bridge: {} ({} joint steps a round, random actions, pin_cpus {})",
-        pz.module,
-        steps,
-        pz.pin_cpus
+    let kind = s.env.kind();
+    anyhow::ensure!(
+        kind.env_workers,
+        "--bridge times the env workers' protocol; kind `{}` runs its envs inside the trainer (use `macrpo bench` alone)",
+        kind.kind
     );
-    if pz.pin_cpus {
-        // As in training: the thread stepping worker 0's env shares worker 0's CPU.
-        macrpo_python::client::pin_current_thread(0);
+    let mut env = s.env_factory()?(0)?;
+    crate::outln!(
+        "macrpo bench --bridge: {} {} ({steps} steps a round, random allowed actions)",
+        kind.kind,
+        env.spec().name
+    );
+    if let Some(start) = s.env.thread_start() {
+        // As in training: the thread stepping env 0 runs where the kind puts it (pinned to its
+        // worker's CPU by default).
+        start(0);
     }
-    let (mut python, mut worker) = (Vec::new(), Vec::new());
+    let (mut inside, mut through) = (Vec::new(), Vec::new());
     for round in 0..rounds {
-        let p = python_steps_per_s(s, steps)?;
-        let w = worker_steps_per_s(s, steps)?;
+        let i = env.time_steps_inside(steps, 1).context("the env cannot time itself inside its worker")??;
+        let t = through_steps_per_s(env.as_mut(), steps)?;
         crate::outln!(
-            "round {round}: python loop {p:.0} joint steps/s, through the worker {w:.0} ({:+.1} %)",
-            100.0 * (w / p - 1.0)
+            "round {round}: inside the worker {i:.0} steps/s, from the trainer through the protocol {t:.0} ({:+.1} %)",
+            100.0 * (t / i - 1.0)
         );
-        python.push(p);
-        worker.push(w);
+        inside.push(i);
+        through.push(t);
     }
-    let (p, w) = (median(python), median(worker));
+    drop(env);
+    let (i, t) = (median(inside), median(through));
     crate::outln!(
-        "median: python loop {p:.0}, through the worker {w:.0} joint steps/s: the bridge costs {:.1} %",
-        100.0 * (1.0 - w / p)
+        "median: inside the worker {i:.0}, through the protocol {t:.0} steps/s: the round trips cost {:.1} % \
+         ({:.0} us a step)",
+        100.0 * (1.0 - t / i),
+        1e6 * (1.0 / t - 1.0 / i)
     );
-    let per_env = (steps / s.run.envs.max(1)).max(50);
-    for workers in [1, 2] {
-        let rate = median((0..rounds).map(|_| vec_steps_per_s(s, workers, per_env)).collect::<Result<Vec<_>>>()?);
-        crate::outln!("{} envs on {workers} worker(s): {rate:.0} joint steps/s", s.run.envs);
-    }
+    let (start, reset) = start_and_reset_ms(s, 5)?;
+    crate::outln!("start (a worker, its simulator, the env) {start:.0} ms; a reset {reset:.1} ms (median of 5)");
+    let one = median((0..rounds).map(|_| vec_steps_per_s(s, 1, steps)).collect::<Result<Vec<_>>>()?);
+    let two = median((0..rounds).map(|_| vec_steps_per_s(s, 2, steps / 2)).collect::<Result<Vec<_>>>()?);
+    crate::outln!(
+        "1 env: {one:.0} steps/s; 2 envs stepped together: {two:.0} steps/s, {:.2}x one (the scenario's worker settings)",
+        two / one
+    );
     Ok(())
 }
 
-/// A random action among those `mask` allows (all of the space's when it is empty).
-fn masked_random(space: &macrpo_env::Space, mask: &[bool], rng: &mut rand_chacha::ChaCha8Rng, out: &mut [f32]) {
-    use rand::Rng;
-    match space {
-        macrpo_env::Space::Discrete { n } => {
-            let allowed: Vec<usize> = (0..*n).filter(|&a| mask.get(a).copied().unwrap_or(true)).collect();
-            out[0] = allowed[rng.random_range(0..allowed.len())] as f32;
-        }
-        macrpo_env::Space::Box { .. } => out.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0)),
-    }
-}
-
-/// `macrpo bench SCENARIO --bridge` of a SUMO scenario: the adapter's decisions per second in a
-/// plain Python loop (`scripts/bench_sumo.py`, the same adapter code without the worker)
-/// against through the env worker, random allowed phases, alternating `rounds` each; then 1
-/// against 2 simulations (one worker process each) stepped together.
-fn bridge_sumo(s: &Scenario, steps: usize, rounds: usize) -> Result<()> {
-    let mut config = s.env.config::<SumoKind>().context("not a SUMO scenario")?.clone();
-    config
-        .visit_paths(&mut |_, _, p| {
-            if p.is_relative() {
-                *p = s.base_dir.join(&*p);
-            }
-            Ok(())
-        })
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let per_decision = (config.signals.decision_interval / config.simulation.step_length).round();
-    crate::outln!(
-        "macrpo bench --bridge: sumo {} ({steps} decisions a round of {per_decision} SUMO steps, random allowed phases, pin_cpus {})",
-        config.display_name(),
-        config.pin_cpus
-    );
-    if config.pin_cpus {
-        // As in training: the thread stepping env 0 shares its worker's CPU.
-        macrpo_python::client::pin_current_thread(0);
-    }
-    let (mut python, mut worker) = (Vec::new(), Vec::new());
-    for round in 0..rounds {
-        let p = sumo_python_steps_per_s(&config, steps)?;
-        let w = sumo_worker_steps_per_s(s, steps)?;
-        crate::outln!(
-            "round {round}: python loop {p:.0} decisions/s, through the worker {w:.0} ({:+.1} %)",
-            100.0 * (w / p - 1.0)
-        );
-        python.push(p);
-        worker.push(w);
-    }
-    let (p, w) = (median(python), median(worker));
-    crate::outln!(
-        "median: python loop {p:.0}, through the worker {w:.0} decisions/s ({:.0} against {:.0} SUMO steps/s): the bridge costs {:.1} %",
-        p * per_decision,
-        w * per_decision,
-        100.0 * (1.0 - w / p)
-    );
-    let mut quick = s.clone();
-    if let Some(c) = quick.env.config_mut::<SumoKind>() {
-        c.simulation.warmup = 0.0;
-    }
-    let (start, load) = sumo_start_and_reset_ms(&quick, 5)?;
-    let (_, reset) = sumo_start_and_reset_ms(s, 5)?;
-    crate::outln!(
-        "start (worker, SUMO, network checks, trial load) {start:.0} ms; reset without warm-up (simulation.load) {load:.1} ms; with the {:.0} s warm-up {reset:.1} ms",
-        config.simulation.warmup
-    );
-    for envs in [1, 2] {
-        let rate =
-            median((0..rounds).map(|_| sumo_vec_steps_per_s(s, envs, steps / envs)).collect::<Result<Vec<_>>>()?);
-        crate::outln!(
-            "{envs} simulation(s) on {envs} worker(s): {rate:.0} decisions/s together ({:.0} SUMO steps/s)",
-            rate * per_decision
-        );
-    }
-    Ok(())
-}
-
-/// Milliseconds to make one SUMO env (a new worker: Python, SUMO, the network's checks) and
-/// the median of `resets` resets after it.
-fn sumo_start_and_reset_ms(s: &Scenario, resets: usize) -> Result<(f64, f64)> {
-    let t = Instant::now();
-    let mut env = s.env_factory()?(0)?;
-    let start = t.elapsed().as_secs_f64() * 1e3;
-    let mut out = Transition::default();
-    let times = (0..resets)
-        .map(|k| {
-            let t = Instant::now();
-            env.reset(Some(k as u64), &mut out)?;
-            Ok(t.elapsed().as_secs_f64() * 1e3)
-        })
-        .collect::<Result<Vec<f64>>>()?;
-    Ok((start, median(times)))
-}
-
-/// Decisions per second of one SUMO env through its worker, random allowed actions.
-fn sumo_worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
-    let mut env = s.env_factory()?(0)?;
+/// Steps per second of `env` stepped from this thread, random allowed actions, resets included.
+fn through_steps_per_s(env: &mut dyn MultiAgentEnv, steps: usize) -> Result<f64> {
     let spec = env.spec().clone();
     let stride = spec.action_stride();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
@@ -527,21 +370,39 @@ fn sumo_worker_steps_per_s(s: &Scenario, steps: usize) -> Result<f64> {
     Ok(steps as f64 / t.elapsed().as_secs_f64())
 }
 
-/// Decisions per second of the same adapter in a plain Python loop.
-fn sumo_python_steps_per_s(config: &macrpo_sumo::SumoConfig, steps: usize) -> Result<f64> {
-    let venv = macrpo_python::locate::find_venv()?;
-    let script = std::env::current_dir()?.join("scripts/bench_sumo.py");
-    let request = serde_json::json!({
-        "adapter": std::env::current_dir()?.join("adapters/sumo/python/macrpo_sumo.py"),
-        "config": config,
-        "steps": steps,
-        "seed": 1,
-    });
-    python_rate(&venv, &script, &request)
+/// A random action among those `mask` allows (all of the space's when it is empty).
+fn masked_random(space: &macrpo_env::Space, mask: &[bool], rng: &mut rand_chacha::ChaCha8Rng, out: &mut [f32]) {
+    use rand::Rng;
+    match space {
+        macrpo_env::Space::Discrete { n } => {
+            let allowed: Vec<usize> = (0..*n).filter(|&a| mask.get(a).copied().unwrap_or(true)).collect();
+            out[0] = allowed[rng.random_range(0..allowed.len())] as f32;
+        }
+        macrpo_env::Space::Box { .. } => out.iter_mut().for_each(|v| *v = rng.random_range(-1.0..=1.0)),
+    }
 }
 
-/// Decisions per second of `envs` SUMO simulations (one worker each) stepped together.
-fn sumo_vec_steps_per_s(s: &Scenario, envs: usize, steps: usize) -> Result<f64> {
+/// Milliseconds to make one env (a new worker, its simulator, the env) and the median of
+/// `resets` resets after it.
+fn start_and_reset_ms(s: &Scenario, resets: usize) -> Result<(f64, f64)> {
+    let t = Instant::now();
+    let mut env = s.env_factory()?(0)?;
+    let start = t.elapsed().as_secs_f64() * 1e3;
+    let mut out = Transition::default();
+    let times = (0..resets)
+        .map(|k| {
+            let t = Instant::now();
+            env.reset(Some(k as u64), &mut out)?;
+            Ok(t.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    Ok((start, median(times)))
+}
+
+/// Steps per second of `envs` envs of the scenario stepped together through a [`VecEnv`]
+/// (each of a SUMO run on a worker of its own; a PettingZoo or highway-env run's on its
+/// `workers`), random allowed actions, `steps` each.
+fn vec_steps_per_s(s: &Scenario, envs: usize, steps: usize) -> Result<f64> {
     let mut s = s.clone();
     s.run.envs = envs;
     let make = s.env_factory()?;

@@ -456,3 +456,27 @@ fn a_sumo_worker_killed_mid_run_is_restarted_and_training_goes_on() {
         (0..3).filter(|w| err.contains(&format!("env worker {w} killed by signal 9 (SIGKILL); restarting it")));
     assert_eq!(restarted.count(), 1, "{err}");
 }
+
+/// `macrpo bench --bridge` on each kind with env workers: the env timed inside its worker and
+/// through the protocol, a start and a reset, 1 and 2 envs together (rates are not checked:
+/// only that every part runs and reports); a native kind is refused.
+#[test]
+fn bench_bridge_runs_for_every_kind_with_env_workers() {
+    for (scenario, steps) in [
+        ("scenarios/speaker-listener.toml", "200"),
+        ("scenarios/sumo-intersection.toml", "20"),
+        ("scenarios/highway-intersection.toml", "4"),
+    ] {
+        let file = repo().join(scenario);
+        let (code, out, err) =
+            run(&["bench", file.to_str().unwrap(), "--bridge", "--steps", steps, "--rounds", "1"], &[]);
+        assert_eq!(code, 0, "{scenario}: {err}");
+        for part in ["inside the worker", "through the protocol", "a reset", "2 envs stepped together"] {
+            assert!(out.contains(part), "{scenario}: no `{part}` in\n{out}");
+        }
+    }
+    let (code, _, err) =
+        run(&["bench", repo().join("scenarios/navigation-quick.toml").to_str().unwrap(), "--bridge"], &[]);
+    assert_ne!(code, 0);
+    assert!(err.contains("runs its envs inside the trainer"), "{err}");
+}

@@ -230,7 +230,8 @@ def test_the_worker_speaks_the_protocol_with_a_shipped_adapter() -> None:
     assert [tag for tag, _ in replies] == [worker.HELLO, worker.SPEC, worker.TRANSITION, worker.TRANSITION,
                                            worker.ERROR], done.stderr.decode()
     hello = replies[0][1]
-    assert hello.startswith(worker.MAGIC) and struct.unpack_from("<I", hello, len(worker.MAGIC)) == (4,)
+    version = struct.unpack_from("<I", hello, len(worker.MAGIC))
+    assert hello.startswith(worker.MAGIC) and version == (worker.PROTOCOL_VERSION,)
     spec = json.loads(replies[1][1])
     assert spec["agents"] == ["pilot_0", "pilot_1", "drone_0"] and spec["name"] == "macrpo_test_envs"
     reset_obs, _ = reference.reset(seed=seed & 0xFFFFFFFF)

@@ -395,6 +395,15 @@ pub trait MultiAgentEnv: Send {
     fn in_another_process(&self) -> bool {
         false
     }
+
+    /// For an env in another process: steps per second of `steps` steps taken inside that
+    /// process with no round trip to this one (random allowed actions, a new episode whenever
+    /// one ends, the first seeded with `seed`), the baseline that the cost of the round trips
+    /// is measured against (`macrpo bench --bridge`). `None`: the env cannot time itself so.
+    fn time_steps_inside(&mut self, steps: usize, seed: u64) -> Option<Result<f64>> {
+        let _ = (steps, seed);
+        None
+    }
 }
 
 /// Checks a reset's result against the rules of the trait: no agent joins (every agent of a

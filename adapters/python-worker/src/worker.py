@@ -27,15 +27,16 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import macrpo_adapter
 
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 MAGIC = b"MACRPO-ENV-WORKER\x00"
 
 # Trainer -> worker.
-CREATE, RESET, STEP, CLOSE, SCENE_REQUEST = 0x01, 0x02, 0x03, 0x04, 0x05
+CREATE, RESET, STEP, CLOSE, SCENE_REQUEST, TIME_STEPS = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 # Worker -> trainer.
-HELLO, SPEC, TRANSITION, SCENE, ERROR = 0x81, 0x82, 0x83, 0x84, 0x8F
+HELLO, SPEC, TRANSITION, SCENE, RATE, ERROR = 0x81, 0x82, 0x83, 0x84, 0x85, 0x8F
 # What the trainer asked for, as an ERROR's `phase` names it.
-PHASES = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close", SCENE_REQUEST: "scene"}
+PHASES = {CREATE: "create", RESET: "reset", STEP: "step", CLOSE: "close", SCENE_REQUEST: "scene",
+          TIME_STEPS: "timing"}
 
 
 def _read_exact(fd: int, n: int) -> bytes | None:
@@ -151,9 +152,9 @@ class Host:
         # Here, not at the module's top: `doctor` reports on a venv without numpy, and numpy's
         # threads start after the worker pinned itself.
         self.encode_step = _adapter_module("macrpo_adapter", contract).encode_step
-        import numpy as np
+        import numpy
 
-        self.np = np
+        self.np = numpy
         self.envs: list[macrpo_adapter.Adapter] = []
 
     def handle(self, tag: int, body: bytes) -> tuple[int, bytes] | None:
@@ -175,6 +176,9 @@ class Host:
             if tag == SCENE_REQUEST:
                 (slot,) = struct.unpack("<I", body)
                 return SCENE, json.dumps(self.envs[slot].scene()).encode()
+            if tag == TIME_STEPS:
+                slot, steps, seed = struct.unpack("<IIQ", body)
+                return RATE, json.dumps({"steps_per_s": self.time_steps(self.envs[slot], steps, seed)}).encode()
             if tag == CLOSE:
                 self.close()
                 return None
@@ -182,11 +186,48 @@ class Host:
         except BaseException as exc:  # noqa: BLE001 - every failure goes back to the trainer
             return ERROR, _error(phase, exc)
 
+    def time_steps(self, env: macrpo_adapter.Adapter, steps: int, seed: int) -> float:
+        """Steps per second of `env` stepped `steps` times here, with no trainer in the loop:
+        uniformly random actions among those each agent's mask allows, a new episode (seeded
+        from `seed`, then unseeded) whenever one ends, as the trainer's episode rule has it.
+        The baseline `macrpo bench --bridge` compares the round trips with."""
+        import time
+
+        spec = env.spec()
+        spaces = spec["action_spaces"]
+        idle = bool(spec.get("idle_steps", False))
+        widths = [int(self.np.prod(sp["shape"])) if sp["kind"] == "box" else 1 for sp in spaces]
+        stride = max(widths, default=1)
+        rng = self.np.random.default_rng(seed)
+        actions = self.np.zeros(len(spaces) * stride, dtype="<f4")
+        done = TERMINATED_OR_TRUNCATED
+        step = env.reset(seed)
+        start = time.perf_counter()
+        for _ in range(steps):
+            for k, agent in enumerate(step.agents):
+                sp = spaces[k]
+                if sp["kind"] == "discrete":
+                    allowed = self.np.flatnonzero(agent.mask) if agent.mask is not None else None
+                    choice = rng.choice(allowed) if allowed is not None and len(allowed) else rng.integers(sp["n"])
+                    actions[k * stride] = float(choice)
+                else:
+                    actions[k * stride:k * stride + widths[k]] = rng.uniform(-1.0, 1.0, size=widths[k])
+            step = env.step(actions)
+            over = step.ended if idle else (step.ended or all(
+                not (a.flags & ACTIVE) or a.flags & done for a in step.agents))
+            if over:
+                step = env.reset(None)
+        return steps / (time.perf_counter() - start)
+
     def close(self) -> None:
         """Closes every env (their simulators)."""
         for env in self.envs:
             env.close()
         self.envs.clear()
+
+
+# An agent's flags (macrpo_adapter's, which loads after this module).
+ACTIVE, TERMINATED_OR_TRUNCATED = 1, 2 | 4
 
 
 def hello(info: dict[str, Any]) -> bytes:

@@ -5,7 +5,8 @@ use crate::cluster::{self, Driver};
 use crate::config::PettingZooConfig;
 use crate::locate;
 use crate::protocol::{
-    self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TRANSITION,
+    self, CREATE, ERROR, HELLO, MAGIC, PROTOCOL_VERSION, RATE, RESET, SCENE, SCENE_REQUEST, SPEC, STEP, TIME_STEPS,
+    TRANSITION,
 };
 use crate::watchdog::Target;
 use crate::watchdog::Watchdog;
@@ -859,5 +860,27 @@ impl MultiAgentEnv for PythonEnv {
 
     fn in_another_process(&self) -> bool {
         true
+    }
+
+    fn time_steps_inside(&mut self, steps: usize, seed: u64) -> Option<macrpo_env::Result<f64>> {
+        let handle = Arc::clone(&self.worker);
+        let mut w = lock(&handle);
+        w.request.clear();
+        w.request.extend_from_slice(&(self.slot as u32).to_le_bytes());
+        w.request.extend_from_slice(&u32::try_from(steps).unwrap_or(u32::MAX).to_le_bytes());
+        w.request.extend_from_slice(&seed.to_le_bytes());
+        let failed = |e: BridgeError, w: &Worker| Some(Err(self.fail(w, e)));
+        match w.call(TIME_STEPS) {
+            Ok(RATE) => match serde_json::from_slice::<serde_json::Value>(&w.reply) {
+                Ok(v) => match v["steps_per_s"].as_f64() {
+                    Some(rate) => Some(Ok(rate)),
+                    None => failed(BridgeError::Protocol("RATE without steps_per_s".into()), &w),
+                },
+                Err(e) => failed(BridgeError::Protocol(format!("RATE: {e}")), &w),
+            },
+            Ok(t) => failed(BridgeError::Protocol(format!("TIME_STEPS answered with {t:#x}")), &w),
+            Err(Failure::Error(e)) => failed(e, &w),
+            Err(Failure::Died(how)) => failed(BridgeError::Died(format!("the worker {how} while timing its env")), &w),
+        }
     }
 }

@@ -16,6 +16,7 @@
 //! | 0x03 | STEP   | slot:u32 then f32 actions, `stride` per possible agent (below) | TRANSITION |
 //! | 0x04 | CLOSE  | empty                                            | none; the worker exits |
 //! | 0x05 | SCENE  | slot:u32                                         | SCENE      |
+//! | 0x06 | TIME_STEPS | slot:u32 steps:u32 seed:u64: the worker steps the env itself, random allowed actions ([`macrpo_env::MultiAgentEnv::time_steps_inside`]) | RATE |
 //!
 //! Worker to trainer:
 //!
@@ -25,6 +26,7 @@
 //! | 0x82 | SPEC       | UTF-8 JSON `{name, agents, observation_spaces, action_spaces, groups?, idle_steps?, notes?}` (`groups`: each agent's group, optional; `idle_steps`: [`macrpo_env::EnvSpec::idle_steps`], default false; `notes`: sentences for `macrpo scenario check`, [`macrpo_env::MultiAgentEnv::notes`]), a space being `{"kind":"box","shape","low","high"}` (infinite bounds as the strings `"inf"`, `"-inf"`) or `{"kind":"discrete","n"}` |
 //! | 0x83 | TRANSITION | agents:u32, then per possible agent `flags:u8 reward:f32 width:u32 obs:f32*width [n:u32 mask:u8*n] [len:u32 life:utf8]` (flags below; an inactive agent has width 0; the mask only with flag 16, the life name only with flag 32), then metrics:u32 and per metric `len:u32 name:utf8 value:f64` (only when the step ended the episode), then ended:u8 (1: the env ended the episode at this step, [`macrpo_env::Transition::ended`]) |
 //! | 0x84 | SCENE      | UTF-8 JSON of a [`macrpo_env::Scene`] (serde form) made by the adapter's `scene()`, or `null` |
+//! | 0x85 | RATE       | UTF-8 JSON `{steps_per_s}` |
 //! | 0x8F | ERROR      | UTF-8 JSON `{phase, exception, message, traceback, agent, missing_module, field}` (`field`: the setting a config error concerns, relative to the env's table) |
 //!
 //! A TRANSITION's flags: 1 active, 2 terminated, 4 truncated, 8 joined (a new life starts in
@@ -38,7 +40,7 @@
 //! A slot is the index of an env in the order of the worker's CREATE messages. Any request may
 //! be answered by ERROR. A closed pipe is a dead worker.
 //!
-//! This is version 4 ([`PROTOCOL_VERSION`]); a worker of another version is refused at its
+//! This is version 5 ([`PROTOCOL_VERSION`]); a worker of another version is refused at its
 //! HELLO with the command that rebuilds both.
 
 use crate::groups::group_of_name;
@@ -48,7 +50,7 @@ use serde::Deserialize;
 use std::io::{Read, Write};
 
 /// Version of this protocol; the worker's HELLO must carry the same.
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 /// The bytes a HELLO body starts with.
 pub const MAGIC: &[u8; 18] = b"MACRPO-ENV-WORKER\0";
 
@@ -62,6 +64,8 @@ pub const STEP: u8 = 0x03;
 pub const CLOSE: u8 = 0x04;
 /// SCENE request.
 pub const SCENE_REQUEST: u8 = 0x05;
+/// Trainer to worker: step an env inside the worker and say how fast (a benchmark's baseline).
+pub const TIME_STEPS: u8 = 0x06;
 /// HELLO (worker to trainer).
 pub const HELLO: u8 = 0x81;
 /// SPEC.
@@ -70,6 +74,8 @@ pub const SPEC: u8 = 0x82;
 pub const TRANSITION: u8 = 0x83;
 /// SCENE reply.
 pub const SCENE: u8 = 0x84;
+/// Worker to trainer: the answer to TIME_STEPS.
+pub const RATE: u8 = 0x85;
 /// ERROR.
 pub const ERROR: u8 = 0x8F;
 

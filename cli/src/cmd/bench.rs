@@ -46,8 +46,9 @@ pub struct BenchArgs {
     /// the ratio (1: off).
     #[arg(long, default_value_t = 1)]
     pub groups: usize,
-    /// Instead, for a Python (pettingzoo) scenario: the env's joint steps/s in plain Python
-    /// against through the env worker, and its envs on 1 and 2 workers.
+    /// Instead, for a scenario whose envs run in env workers (sumo, pettingzoo, highway): one
+    /// env's steps/s stepped inside its worker against through the protocol (random allowed
+    /// actions), a start and a reset, and 1 against 2 envs stepped together.
     #[arg(long)]
     pub bridge: bool,
     /// Joint steps a round for --bridge.
