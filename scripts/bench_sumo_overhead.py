@@ -131,7 +131,7 @@ def bench(cfg: dict[str, Any], control: str) -> str:
         ad.close()
 
 
-def binary_scaling(cfg: dict[str, Any], processes: int, rounds: int = 3) -> str:
+def binary_scaling(cfg: dict[str, Any], processes: int, rounds: int = 7) -> str:
     """The `sumo` binary's own scaling on this machine: one episode (the network's programs)
     alone, then `processes` copies at once, alternating `rounds` times; the wall-clock
     throughput ratio. Below `processes` x, the machine (shared caches, memory bandwidth, a
