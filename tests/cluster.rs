@@ -1,7 +1,8 @@
 //! Env workers as Ray actors (`[run.cluster]`, docs/cluster.md) on a two-node Ray cluster that
 //! the test starts on this machine (`scripts/ray_local_cluster.py`: every server on
 //! 127.0.0.1, token authentication on) and stops: a PettingZoo and a SUMO scenario train with
-//! simulations on both nodes and the same metrics as with local workers; an actor killed
+//! simulations on both nodes and the same metrics as with local workers; a run whose files
+//! are uploaded with the job (`run.cluster.upload`) trains from the nodes' copies; an actor killed
 //! mid-run is replaced and the run goes on; an unreachable cluster, too large a request and a
 //! kind without env workers are clear errors before iteration 1. Runs the `macrpo` binary of
 //! `target/debug` (scripts/test.sh builds it), as a user would.
@@ -131,6 +132,27 @@ fn env_workers_on_a_two_node_local_ray_cluster() {
         &[&SHORT[..], &["--set", "env.pettingzoo.workers=2"]].concat(),
     );
     same_on_the_cluster(&cluster, t, "sumo-intersection.toml", &SHORT);
+
+    // `upload`: the run directory's copies of the scenario's files (tee's plain-XML network)
+    // go with the job, and the workers read them from their node's copy.
+    let up = t.join("upload");
+    let args = [
+        "--set",
+        "run.iterations=1",
+        "--set",
+        "run.envs=1",
+        "--set",
+        "run.eval_episodes=1",
+        "--set",
+        "run.steps_per_iteration=30",
+        "--cluster",
+        &cluster.address,
+        "--set",
+        "run.cluster.upload=true",
+    ];
+    let o = train(&cluster, "benchmark/tee.toml", &up, &args);
+    assert!(o.status.success(), "tee with upload: {}", stderr(&o));
+    assert_eq!(common_rows(&up), 1);
 
     // An actor killed (SIGKILL) while the run goes on is replaced and the run finishes.
     let out = t.join("killed");

@@ -20,11 +20,13 @@ pub struct ClusterConfig {
     /// Further Ray resources each simulation reserves, by name (e.g. `{ sumo = 1 }` for nodes
     /// started with `--resources '{"sumo": 8}'`).
     pub resources: BTreeMap<String, f64>,
-    /// A directory uploaded with the job (Ray's `working_dir`), relative to the scenario file;
-    /// the paths of the env's settings inside it are rewritten to the copy on each node. Empty
-    /// (the default): the workers read the trainer's paths, which then must exist on every
-    /// node (one machine, or a shared file system).
-    pub working_dir: String,
+    /// Upload the run directory's copies of the scenario's files (network, routes, hooks; not
+    /// its checkpoints, logs or metrics) with the job (Ray's `working_dir`), and have each
+    /// worker read them from its node's copy. Files the run names by an absolute path (a
+    /// `sumocfg`, directories) must still exist on every node. False (the default): the
+    /// workers read the trainer's paths, which must then exist on every node (one machine, or
+    /// a shared file system).
+    pub upload: bool,
     /// Seconds to wait for the simulations to be placed and started (the cluster may have to
     /// start a worker process per simulation, or wait for free CPUs).
     pub start_timeout_s: f64,
@@ -36,7 +38,7 @@ impl Default for ClusterConfig {
             address: String::new(),
             cpus_per_simulation: 1.0,
             resources: BTreeMap::new(),
-            working_dir: String::new(),
+            upload: false,
             start_timeout_s: 120.0,
         }
     }

@@ -69,6 +69,29 @@ def _send_frame(conn: socket.socket, tag: int, body: bytes) -> None:
     conn.sendall(struct.pack("<IB", len(body) + 1, tag) + body)
 
 
+def rewrite_paths(body: bytes, local: str, remote: str) -> bytes:
+    """A CREATE body whose config's paths under the trainer's directory `local` name the same
+    files under `remote` (this node's copy of it); other strings stay as they are."""
+    local, remote = local.rstrip("/") + "/", remote.rstrip("/") + "/"
+
+    def walk(value: Any) -> Any:
+        if isinstance(value, str) and (value.startswith(local) or value == local[:-1]):
+            return remote + value[len(local):]
+        if isinstance(value, list):
+            return [walk(v) for v in value]
+        if isinstance(value, dict):
+            return {k: walk(v) for k, v in value.items()}
+        return value
+
+    cfg = json.loads(body)
+    cfg["config"] = walk(cfg["config"])
+    return json.dumps(cfg).encode()
+
+
+# What `upload` leaves out of the run directory: only the scenario's files go with the job.
+UPLOAD_EXCLUDES = ["checkpoints/", "logs/", "*.csv", "*.mcap", "*.tmp", "*.damaged"]
+
+
 class EnvWorker:
     """One env worker: the protocol's `Host` of `worker.py` served on a TCP port of its node,
     to the one client that presents the secret."""
@@ -91,26 +114,6 @@ class EnvWorker:
         """Where the trainer connects, and the secret it presents first."""
         return {"host": self.host, "port": self.listener.getsockname()[1], "secret": self.secret,
                 "pid": os.getpid(), "node": self.node}
-
-    def _rewrite(self, body: bytes) -> bytes:
-        """A CREATE body with the trainer's paths under the uploaded working directory
-        rewritten to this node's copy of it."""
-        if not self.path_map:
-            return body
-        local, remote = self.path_map[0].rstrip("/") + "/", os.getcwd().rstrip("/") + "/"
-
-        def walk(value: Any) -> Any:
-            if isinstance(value, str) and (value.startswith(local) or value == local[:-1]):
-                return remote + value[len(local):]
-            if isinstance(value, list):
-                return [walk(v) for v in value]
-            if isinstance(value, dict):
-                return {k: walk(v) for k, v in value.items()}
-            return value
-
-        cfg = json.loads(body)
-        cfg["config"] = walk(cfg["config"])
-        return json.dumps(cfg).encode()
 
     def _accept(self) -> socket.socket:
         """The connection that presents the secret (any other is closed)."""
@@ -144,9 +147,9 @@ class EnvWorker:
                 body = _recv_exact(conn, length - 1) if length > 1 else b""
                 if body is None:
                     break
-                if tag == worker.CREATE:
+                if tag == worker.CREATE and self.path_map:
                     try:
-                        body = self._rewrite(body)
+                        body = rewrite_paths(body, self.path_map[0], os.getcwd())
                     except (ValueError, KeyError):
                         pass  # a body that does not decode: the Host reports it
                 reply = host.handle(tag, body)
@@ -190,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resources", default="{}")
     p.add_argument("--worker", required=True, help="worker.py")
     p.add_argument("--contract", required=True, help="macrpo_adapter.py")
-    p.add_argument("--working-dir", default="")
+    p.add_argument("--upload", default="", help="the run directory to upload ('' = none)")
     p.add_argument("--start-timeout", type=float, default=120.0)
     args = p.parse_args(argv)
     # Whatever Ray prints goes to stderr: stdout is the trainer's.
@@ -201,8 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     # Ray is typed loosely here: an optional extra, and its stubs do not cover these calls.
     ray: Any = importlib.import_module("ray")
     runtime_env: dict[str, Any] = {}
-    if args.working_dir:
-        runtime_env["working_dir"] = args.working_dir
+    if args.upload:
+        runtime_env["working_dir"] = args.upload
+        runtime_env["excludes"] = UPLOAD_EXCLUDES
     if os.environ.get("MACRPO_LOG_DIR"):
         runtime_env["env_vars"] = {"MACRPO_LOG_DIR": os.environ["MACRPO_LOG_DIR"]}
     joined: list[BaseException | None] = []
@@ -231,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     worker_source = open(args.worker).read()
     contract_source = open(args.contract).read()
-    path_map = [args.working_dir] if args.working_dir else None
+    path_map = [args.upload] if args.upload else None
     actor_class = ray.remote(EnvWorker).options(
         num_cpus=args.cpus, resources=json.loads(args.resources) or None, max_restarts=0,
         scheduling_strategy="SPREAD")

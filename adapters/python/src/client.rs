@@ -71,6 +71,8 @@ impl Process {
 /// driver, started with the first worker.
 struct Remote {
     cluster: macrpo_env::ClusterConfig,
+    /// The run directory (`upload` sends its copies of the scenario's files).
+    run_dir: PathBuf,
     workers: usize,
     venv: PathBuf,
     /// The driver once started; the reason when it could not start (every worker then fails
@@ -148,7 +150,7 @@ impl Worker {
             Some(remote) => {
                 let mut guard = remote.driver.lock().unwrap_or_else(|e| e.into_inner());
                 if matches!(*guard, Ok(None)) {
-                    *guard = Driver::start(&remote.cluster, &remote.venv, remote.workers)
+                    *guard = Driver::start(&remote.cluster, &remote.run_dir, &remote.venv, remote.workers)
                         .map(Some)
                         .map_err(|e| e.to_string());
                 }
@@ -578,8 +580,8 @@ impl WorkerPool {
     /// Like [`WorkerPool::new`] with the venv and worker binary given.
     pub fn with_paths(hosted: Hosted, workers: usize, venv: PathBuf, program: PathBuf) -> Result<Self> {
         let count = workers.max(1);
-        let remote = cluster::current().map(|cluster| {
-            Arc::new(Remote { cluster, workers: count, venv: venv.clone(), driver: Mutex::new(Ok(None)) })
+        let remote = cluster::current().map(|(cluster, run_dir)| {
+            Arc::new(Remote { cluster, run_dir, workers: count, venv: venv.clone(), driver: Mutex::new(Ok(None)) })
         });
         let pin = hosted.supervision.pin_cpus && remote.is_none();
         let cpus = if pin { allowed_cpus() } else { Vec::new() };

@@ -15,19 +15,20 @@ const DRIVER_PY: &str = include_str!("../python/macrpo_ray.py");
 const WORKER_PY: &str = include_str!("../../python-worker/src/worker.py");
 const CONTRACT_PY: &str = include_str!("../../python-worker/src/macrpo_adapter.py");
 
-/// The cluster the pools made from now on run their workers on, with the working directory
-/// resolved (absolute); set once by the driver of the run (`macrpo train`).
-static CLUSTER: OnceLock<Mutex<Option<ClusterConfig>>> = OnceLock::new();
+/// The cluster the pools made from now on run their workers on, and the run directory that
+/// `upload` sends; set once by the driver of the run (`macrpo train`).
+static CLUSTER: OnceLock<Mutex<Option<(ClusterConfig, PathBuf)>>> = OnceLock::new();
 
 /// Runs the workers of every pool made from now on on `cluster` (None or an empty address:
-/// local processes). `working_dir`, when set, must already be absolute.
-pub fn set_cluster(cluster: Option<ClusterConfig>) {
+/// local processes); `run_dir` is the run directory (absolute), uploaded with `upload`.
+pub fn set_cluster(cluster: Option<ClusterConfig>, run_dir: &Path) {
     let slot = CLUSTER.get_or_init(|| Mutex::new(None));
-    *slot.lock().unwrap_or_else(|e| e.into_inner()) = cluster.filter(ClusterConfig::is_remote);
+    *slot.lock().unwrap_or_else(|e| e.into_inner()) =
+        cluster.filter(ClusterConfig::is_remote).map(|c| (c, run_dir.to_path_buf()));
 }
 
-/// The cluster of [`set_cluster`], if any.
-pub(crate) fn current() -> Option<ClusterConfig> {
+/// The cluster of [`set_cluster`] and the run directory, if any.
+pub(crate) fn current() -> Option<(ClusterConfig, PathBuf)> {
     CLUSTER.get().and_then(|c| c.lock().unwrap_or_else(|e| e.into_inner()).clone())
 }
 
@@ -78,7 +79,7 @@ impl Driver {
     /// Starts the driver and its `simulations` actors; an unreachable cluster, too few
     /// resources or a start that takes longer than `start_timeout_s` is an error naming the
     /// `run.cluster` field.
-    pub(crate) fn start(cluster: &ClusterConfig, venv: &Path, simulations: usize) -> Result<Driver> {
+    pub(crate) fn start(cluster: &ClusterConfig, run_dir: &Path, venv: &Path, simulations: usize) -> Result<Driver> {
         static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
         let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let dir = std::env::temp_dir().join(format!("macrpo-ray-{}-{n}", std::process::id()));
@@ -100,7 +101,8 @@ impl Driver {
             .arg(dir.join("worker.py"))
             .arg("--contract")
             .arg(dir.join("macrpo_adapter.py"))
-            .args(["--working-dir", &cluster.working_dir])
+            .arg("--upload")
+            .arg(if cluster.upload { run_dir.as_os_str() } else { std::ffi::OsStr::new("") })
             .args(["--start-timeout", &cluster.start_timeout_s.to_string()])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())

@@ -60,7 +60,7 @@ pub fn train(
     let (s, _) = dir.scenario()?;
     let logs = dir.path.join("logs");
     macrpo_python::client::set_log_dir(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    macrpo_python::cluster::set_cluster(cluster_of(&s)?);
+    macrpo_python::cluster::set_cluster(cluster_of(&s)?, &std::path::absolute(&dir.path)?);
     if resume.is_some() && s.run.carry_episodes {
         eprintln!(
             "note: run.carry_episodes is on and a checkpoint holds no episode under way: the training envs start \
@@ -192,10 +192,10 @@ fn resume_refusal(key: &str, s: &macrpo::scenario::Scenario) -> Option<String> {
     }
 }
 
-/// The Ray cluster `[run.cluster]` names for the run's env workers (None: local workers), its
-/// working directory made absolute; a kind whose envs run inside the trainer is an error.
+/// The Ray cluster `[run.cluster]` names for the run's env workers (None: local workers); a
+/// kind whose envs run inside the trainer is an error.
 fn cluster_of(s: &scenario::Scenario) -> Result<Option<macrpo_env::ClusterConfig>> {
-    let mut cluster = s.run.cluster.clone();
+    let cluster = s.run.cluster.clone();
     if !cluster.is_remote() {
         return Ok(None);
     }
@@ -207,13 +207,6 @@ fn cluster_of(s: &scenario::Scenario) -> Result<Option<macrpo_env::ClusterConfig
             kind.kind,
             macrpo::envs::KINDS.iter().filter(|k| k.env_workers).map(|k| k.kind).collect::<Vec<_>>().join(", ")
         );
-    }
-    if !cluster.working_dir.is_empty() {
-        let dir = s.base_dir.join(&cluster.working_dir);
-        if !dir.is_dir() {
-            bail!("run.cluster.working_dir: {} is not a directory", dir.display());
-        }
-        cluster.working_dir = std::path::absolute(&dir).unwrap_or(dir).display().to_string();
     }
     Ok(Some(cluster))
 }

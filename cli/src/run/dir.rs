@@ -280,11 +280,6 @@ fn copy_scenario_files(s: &Scenario, dir: &Path) -> Result<Scenario> {
     if let Err(e) = moved.env.visit_paths(&mut copy) {
         return Err(failure.unwrap_or_else(|| anyhow::anyhow!("{}", e.within(&format!("env.{table}")))));
     }
-    if !moved.run.cluster.working_dir.is_empty() {
-        // A directory, like the env's: absolute, so the run directory's scenario names the same one.
-        let wd = s.base_dir.join(&moved.run.cluster.working_dir);
-        moved.run.cluster.working_dir = std::path::absolute(&wd).unwrap_or(wd).display().to_string();
-    }
     moved.base_dir = dir.to_path_buf();
     Ok(moved)
 }
