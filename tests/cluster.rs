@@ -73,7 +73,7 @@ fn binary() -> PathBuf {
 }
 
 /// `macrpo train SCENARIO --out OUT ARGS...` with the cluster's token.
-fn train(cluster: &LocalCluster, scenario: &str, out: &Path, args: &[&str]) -> Output {
+fn train<A: AsRef<std::ffi::OsStr>>(cluster: &LocalCluster, scenario: &str, out: &Path, args: &[A]) -> Output {
     Command::new(binary())
         .arg("train")
         .arg(common::repo().join("scenarios").join(scenario))
@@ -93,12 +93,12 @@ fn stderr(o: &Output) -> String {
 
 /// Trains `scenario` with local workers and on the cluster; both succeed, the cluster's
 /// simulations are spread over both nodes, and the metrics are equal.
-fn same_on_the_cluster(cluster: &LocalCluster, tmp: &Path, scenario: &str, args: &[&str]) {
+fn same_on_the_cluster(cluster: &LocalCluster, tmp: &Path, scenario: &str, args: &[String]) {
     let local = tmp.join(format!("{scenario}-local"));
     let remote = tmp.join(format!("{scenario}-ray"));
     let o = train(cluster, scenario, &local, args);
     assert!(o.status.success(), "{scenario} with local workers: {}", stderr(&o));
-    let with_cluster = [args, &["--cluster", &cluster.address]].concat();
+    let with_cluster = [args, &["--cluster".to_string(), cluster.address.clone()]].concat();
     let o = train(cluster, scenario, &remote, &with_cluster);
     let text = stderr(&o);
     assert!(o.status.success(), "{scenario} on the cluster: {text}");
@@ -108,16 +108,19 @@ fn same_on_the_cluster(cluster: &LocalCluster, tmp: &Path, scenario: &str, args:
     assert_eq!(eval(&local), eval(&remote), "{scenario}: evaluation metrics differ");
 }
 
-const SHORT: [&str; 8] = [
-    "--set",
-    "run.iterations=2",
-    "--set",
-    "run.envs=2",
-    "--set",
-    "run.eval_episodes=2",
-    "--set",
-    "run.steps_per_iteration=60",
-];
+/// `--set` arguments of a short run: `iterations` iterations, 2 envs of 60 decisions, 2
+/// evaluation episodes.
+fn short(iterations: usize) -> Vec<String> {
+    [
+        format!("run.iterations={iterations}"),
+        "run.envs=2".into(),
+        "run.eval_episodes=2".into(),
+        "run.steps_per_iteration=60".into(),
+    ]
+    .into_iter()
+    .flat_map(|kv| ["--set".to_string(), kv])
+    .collect()
+}
 
 #[test]
 fn env_workers_on_a_two_node_local_ray_cluster() {
@@ -129,9 +132,9 @@ fn env_workers_on_a_two_node_local_ray_cluster() {
         &cluster,
         t,
         "speaker-listener.toml",
-        &[&SHORT[..], &["--set", "env.pettingzoo.workers=2"]].concat(),
+        &[short(2), vec!["--set".into(), "env.pettingzoo.workers=2".into()]].concat(),
     );
-    same_on_the_cluster(&cluster, t, "sumo-intersection.toml", &SHORT);
+    same_on_the_cluster(&cluster, t, "sumo-intersection.toml", &short(2));
 
     // `upload`: the run directory's copies of the scenario's files (tee's plain-XML network)
     // go with the job, and the workers read them from their node's copy.
@@ -156,18 +159,8 @@ fn env_workers_on_a_two_node_local_ray_cluster() {
 
     // An actor killed (SIGKILL) while the run goes on is replaced and the run finishes.
     let out = t.join("killed");
-    let args = [
-        "--set",
-        "run.iterations=4",
-        "--set",
-        "run.envs=2",
-        "--set",
-        "run.eval_episodes=2",
-        "--set",
-        "run.steps_per_iteration=60",
-        "--cluster",
-        &cluster.address,
-    ];
+    let mut args = short(4);
+    args.extend(["--cluster".to_string(), cluster.address.clone()]);
     let mut command = Command::new(binary());
     command
         .arg("train")
@@ -203,7 +196,8 @@ fn env_workers_on_a_two_node_local_ray_cluster() {
         &cluster,
         "sumo-intersection.toml",
         &t.join("unreachable"),
-        &[&SHORT[..], &["--cluster", &nobody, "--set", "run.cluster.start_timeout_s=5"]].concat(),
+        &[short(2), vec!["--cluster".into(), nobody.clone(), "--set".into(), "run.cluster.start_timeout_s=5".into()]]
+            .concat(),
     );
     assert!(!o.status.success());
     assert!(stderr(&o).contains("run.cluster.address: cannot join the Ray cluster at"), "{}", stderr(&o));
@@ -211,7 +205,16 @@ fn env_workers_on_a_two_node_local_ray_cluster() {
         &cluster,
         "sumo-intersection.toml",
         &t.join("large"),
-        &[&SHORT[..], &["--cluster", &cluster.address, "--set", "run.cluster.cpus_per_simulation=64"]].concat(),
+        &[
+            short(2),
+            vec![
+                "--cluster".into(),
+                cluster.address.clone(),
+                "--set".into(),
+                "run.cluster.cpus_per_simulation=64".into(),
+            ],
+        ]
+        .concat(),
     );
     assert!(!o.status.success());
     assert!(
