@@ -581,7 +581,8 @@ fn drop_other_kinds(doc: &mut toml_edit::DocumentMut) -> bool {
 /// A resolved scenario written by an older macrpo (a run directory's `scenario.toml`, a
 /// checkpoint's embedded scenario) in today's form: the tables of the kinds it did not choose
 /// (older versions wrote every kind's defaults) are dropped, `run.output_dir`, `run.name`
-/// and `run.keep_checkpoints` move to `[output]`, and a scenario from before agent groups gets
+/// and `run.keep_checkpoints` move to `[output]`, `run.cluster.working_dir` becomes
+/// `run.cluster.upload` (true where it named a directory), and a scenario from before agent groups gets
 /// `algorithm.groups.by = "shared"` and `algorithm.advantage_divisor = "possible-agents"` (how
 /// it was trained, so it resumes as it would have). Text in today's form comes back unchanged.
 pub fn upgrade_resolved(text: &str) -> String {
@@ -594,6 +595,15 @@ pub fn upgrade_resolved(text: &str) -> String {
                 moved.push((new, v));
             }
         }
+    }
+    // `run.cluster.working_dir` named a directory to upload; `upload` sends the run directory.
+    if let Some(cluster) = doc.get_mut("run").and_then(|r| r.get_mut("cluster")).and_then(|c| c.as_table_like_mut())
+        && let Some(dir) = cluster.remove("working_dir")
+    {
+        if dir.as_str().is_some_and(|d| !d.is_empty()) {
+            cluster.insert("upload", toml_edit::value(true));
+        }
+        changed = true;
     }
     if !moved.is_empty() {
         changed = true;
@@ -840,6 +850,13 @@ mod tests {
         assert_eq!(s.algorithm.advantage_divisor, macrpo_core::config::AdvantageDivisor::PossibleAgents);
         let new = s.to_toml();
         assert_eq!(upgrade_resolved(&new), new, "today's resolved scenarios are left as they are");
+        // `run.cluster.working_dir`: gone, and `upload` where it named a directory.
+        let with_dir = |d: &str| new.replace("[run.cluster]\n", &format!("[run.cluster]\nworking_dir = \"{d}\"\n"));
+        assert!(with_dir("").contains("working_dir"), "the resolved scenario has a [run.cluster] table");
+        let s = parse(Path::new("old.toml"), &upgrade_resolved(&with_dir(""))).unwrap();
+        assert!(!s.run.cluster.upload);
+        let s = parse(Path::new("old.toml"), &upgrade_resolved(&with_dir("/data"))).unwrap();
+        assert!(s.run.cluster.upload);
     }
 
     #[test]
