@@ -25,7 +25,7 @@ enum Command {
         /// Continue the run in this directory from its newest checkpoint.
         #[arg(long, conflicts_with = "scenario")]
         resume: Option<PathBuf>,
-        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite and output.keep_checkpoints).
+        /// Override a field, e.g. --set run.iterations=3 (repeatable; on resume only run.iterations, run.eval_episodes, run.eval_every, run.eval_action, run.threads, run.non_finite, run.cluster and output.keep_checkpoints).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
         /// Run directory to create (default: output.dir/output.name).
