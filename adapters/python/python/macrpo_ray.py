@@ -89,7 +89,31 @@ def rewrite_paths(body: bytes, local: str, remote: str) -> bytes:
 
 
 # What `upload` leaves out of the run directory: only the scenario's files go with the job.
-UPLOAD_EXCLUDES = ["checkpoints/", "logs/", "*.csv", "*.mcap", "*.tmp", "*.damaged"]
+UPLOAD_EXCLUDES = ("checkpoints", "logs", "*.csv", "*.mcap", "*.tmp", "*.damaged")
+
+
+def snapshot(run_dir: str) -> str:
+    """A private copy of the run directory's scenario files (without UPLOAD_EXCLUDES) for Ray
+    to upload, removed when the driver exits: the trainer goes on writing the run directory
+    meanwhile, and a file that vanishes while Ray packs it would fail the upload. Tried three
+    times for the same reason."""
+    import atexit
+    import shutil
+    import tempfile
+
+    failure: BaseException | None = None
+    for _ in range(3):
+        parent = tempfile.mkdtemp(prefix="macrpo-upload-")
+        target = os.path.join(parent, "run")
+        try:
+            shutil.copytree(run_dir, target, ignore=shutil.ignore_patterns(*UPLOAD_EXCLUDES))
+        except (OSError, shutil.Error) as exc:
+            shutil.rmtree(parent, ignore_errors=True)
+            failure = exc
+            continue
+        atexit.register(shutil.rmtree, parent, True)
+        return target
+    raise RuntimeError(f"run.cluster.upload: could not copy {run_dir} for the upload: {failure}")
 
 
 class EnvWorker:
@@ -205,8 +229,11 @@ def main(argv: list[str] | None = None) -> int:
     ray: Any = importlib.import_module("ray")
     runtime_env: dict[str, Any] = {}
     if args.upload:
-        runtime_env["working_dir"] = args.upload
-        runtime_env["excludes"] = UPLOAD_EXCLUDES
+        try:
+            runtime_env["working_dir"] = snapshot(args.upload)
+        except RuntimeError as exc:
+            _print({"error": str(exc)})
+            return 1
     if os.environ.get("MACRPO_LOG_DIR"):
         runtime_env["env_vars"] = {"MACRPO_LOG_DIR": os.environ["MACRPO_LOG_DIR"]}
     joined: list[BaseException | None] = []
