@@ -32,9 +32,6 @@ import time
 import types
 from typing import Any
 
-HELLO = 0x81
-
-
 # The trainer's channel: the process's original stdout, which nothing else writes to (fd 1
 # itself is moved onto stderr at the start, for whatever Ray and the simulators print).
 _OUT: list[Any] = []
@@ -161,7 +158,7 @@ class EnvWorker:
         worker = self.worker
         with conn:
             info = {"python": sys.version.split()[0], "prefix": sys.prefix, "pid": os.getpid(), "node": self.node}
-            _send_frame(conn, HELLO, worker.hello(info))
+            _send_frame(conn, worker.HELLO, worker.hello(info))
             host = worker.Host(self.contract)
             while True:
                 header = _recv_exact(conn, 5)
