@@ -72,8 +72,10 @@ fn stages_promote_apply_their_settings_and_survive_resume() {
     assert!(out.interrupted && out.iteration == 2);
     let c = run::load_run(&d.path).unwrap().curriculum;
     assert_eq!((c.stage, c.since_iteration, c.recent.len()), (1, 1, 1));
-    run::train(&RunDir::open(&d.path).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
-    assert_eq!(common::metrics(&full.path), common::metrics(&d.path));
+    let stopped = d.path.clone();
+    drop(d); // a new process resumes: this one's lock goes first
+    run::train(&RunDir::open(&stopped).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(common::metrics(&full.path), common::metrics(&stopped));
 }
 
 /// `at_most` bounds a metric from above, alone or with `at_least`: a score that can never be
@@ -185,8 +187,10 @@ ramp_iterations = 3
         }
     })
     .unwrap();
-    run::train(&RunDir::open(&d.path).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
-    assert_eq!(common::metrics(&full.path), common::metrics(&d.path));
+    let stopped = d.path.clone();
+    drop(d); // a new process resumes: this one's lock goes first
+    run::train(&RunDir::open(&stopped).unwrap(), &AtomicBool::new(false), &mut |_, _| {}).unwrap();
+    assert_eq!(common::metrics(&full.path), common::metrics(&stopped));
 }
 
 /// A ramped value needs a number in the stage before to ramp from.

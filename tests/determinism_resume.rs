@@ -65,13 +65,16 @@ fn resume_matches(extra: &[&str], dir: &std::path::Path) -> checkpoint::Loaded {
     assert!(out.interrupted);
     assert_eq!(out.iteration, 1);
     assert_eq!(common::metrics(&d.path).len(), 1);
+    // Each resume below stands for a new process: this one's lock goes first.
+    let stopped = d.path.clone();
+    drop(d);
 
     // A stop raised in the middle of an iteration abandons it and keeps the last checkpoint.
     let early = AtomicBool::new(true);
-    let out = run::train(&RunDir::open(&d.path).unwrap(), &early, &mut |_, _| {}).unwrap();
+    let out = run::train(&RunDir::open(&stopped).unwrap(), &early, &mut |_, _| {}).unwrap();
     assert!(out.interrupted && out.iteration == 1);
 
-    let resumed = RunDir::open(&d.path).unwrap();
+    let resumed = RunDir::open(&stopped).unwrap();
     let stop = AtomicBool::new(false);
     let out = run::train(&resumed, &stop, &mut |_, _| {}).unwrap();
     assert_eq!(out.iteration, 3);
@@ -155,7 +158,9 @@ fn per_agent_actors_repeat_resume_and_evaluate_like_a_shared_one() {
     })
     .unwrap();
     assert!(out.interrupted);
-    let resumed = RunDir::open(&d.path).unwrap();
+    let stopped = d.path.clone();
+    drop(d);
+    let resumed = RunDir::open(&stopped).unwrap();
     run::train(&resumed, &AtomicBool::new(false), &mut |_, _| {}).unwrap();
     assert_eq!(common::metrics(&full.path), common::metrics(&resumed.path));
     // The checkpoint alone evaluates to the logged score.

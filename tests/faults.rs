@@ -277,7 +277,8 @@ fn trained(s: &macrpo::scenario::Scenario, dir: &Path, stop_after: usize) -> Run
         }
     })
     .unwrap();
-    d
+    // Returned as a reader, as a later process sees it: the lock goes with this one.
+    RunDir::open(&d.path).unwrap()
 }
 
 fn resume(d: &RunDir) -> anyhow::Result<run::TrainOutcome> {

@@ -237,6 +237,9 @@ fn check_resumable(g: &Grid, cell: &Cell) -> Result<()> {
     if !cell.dir.exists() {
         return Ok(());
     }
+    if let Some(held) = crate::run::RunLock::holder(&cell.dir)? {
+        bail!("{held} (the grid's run {} is still training; an earlier `ablate` of this grid?)", cell.name());
+    }
     let dir = RunDir::open(&cell.dir);
     let has_checkpoint = dir.as_ref().ok().and_then(|d| d.latest_checkpoint().ok().flatten()).is_some();
     if has_checkpoint {
@@ -270,6 +273,30 @@ fn log_path(g: &Grid, cell: &Cell) -> PathBuf {
     g.out.join(format!("{}.log", cell.name()))
 }
 
+/// The child of `cmd` gets SIGTERM when this process ends, however it ends (a SIGKILL, or a
+/// SIGTERM such as `timeout` sends, included): a grid's runs never train on unwatched, and a
+/// killed run resumes from its newest checkpoint as after any kill. The children run in process
+/// groups of their own, which a terminal's Ctrl-C does not reach, so nothing else would stop them.
+fn die_with_this_process(cmd: &mut Command) {
+    // The parent's pid before the fork: a parent that died before `prctl` took effect shows as
+    // a different parent afterwards.
+    let parent = std::process::id() as libc::pid_t;
+    #[allow(unsafe_code)]
+    // SAFETY: the closure runs in the forked child before exec and calls only async-signal-safe
+    // functions (prctl, getppid, _exit), allocating nothing.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(cmd, move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                libc::_exit(143);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// Starts a cell's `macrpo train`: afresh, or resumed from its checkpoint.
 fn start(exe: &Path, g: &Grid, cell: &Cell) -> Result<Child> {
     let log = std::fs::OpenOptions::new()
@@ -297,6 +324,7 @@ fn start(exe: &Path, g: &Grid, cell: &Cell) -> Result<Child> {
     }
     cmd.stdin(std::process::Stdio::null()).stdout(log.try_clone()?).stderr(log);
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    die_with_this_process(&mut cmd);
     cmd.spawn().with_context(|| format!("starting {} for {}", exe.display(), cell.name()))
 }
 

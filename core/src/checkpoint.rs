@@ -372,7 +372,11 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], meta: &CheckpointMeta) ->
     let data = safetensors::serialize(views, Some(header))
         .map_err(|e| CoreError::Checkpoint(format!("{}: {e}", path.display())))?;
     let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io)?;
+    // Only the checkpoint's own directory is made, never the ones above it: a run directory
+    // deleted under a training run stays deleted.
+    if !dir.is_dir() {
+        std::fs::create_dir(dir).map_err(io)?;
+    }
     let tmp = path.with_extension("safetensors.tmp");
     {
         let mut f = std::fs::File::create(&tmp).map_err(io)?;

@@ -86,7 +86,7 @@ def rewrite_paths(body: bytes, local: str, remote: str) -> bytes:
 
 
 # What `upload` leaves out of the run directory: only the scenario's files go with the job.
-UPLOAD_EXCLUDES = ("checkpoints", "logs", "*.csv", "*.mcap", "*.tmp", "*.damaged")
+UPLOAD_EXCLUDES = ("checkpoints", "logs", "*.csv", "*.mcap", "*.tmp", "*.damaged", "run.lock")
 
 
 def snapshot(run_dir: str) -> str:

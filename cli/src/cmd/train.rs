@@ -24,7 +24,7 @@ pub fn train(
             dir
         }
         (None, Some(path)) => {
-            let dir = RunDir::open(path)?;
+            let dir = RunDir::open_writer(path)?;
             // Refused overrides first: a refused resume changes nothing in the directory.
             let (resolved, text) = dir.scenario()?;
             for o in overrides {

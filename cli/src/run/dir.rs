@@ -3,6 +3,7 @@
 
 use super::{
     best::BestEvaluations,
+    lock::RunLock,
     records::{BEST_CHECKPOINT, EVAL_METRICS_FILE, METRICS_FILE, TRAIN_METRICS_FILE},
 };
 use crate::scenario::{self, Scenario};
@@ -10,19 +11,25 @@ use anyhow::{Context, Result, bail};
 use macrpo_core::checkpoint::{self};
 use macrpo_env::{FieldError, PathUse};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A run directory.
 #[derive(Debug, Clone)]
 pub struct RunDir {
     /// Its path.
     pub path: PathBuf,
+    /// This process's exclusive right to write it ([`RunDir::create`], [`RunDir::open_writer`]);
+    /// `None` for a reader ([`RunDir::open`]).
+    pub(super) lock: Option<Arc<RunLock>>,
 }
 
 impl RunDir {
     /// Creates a new run directory for `s` (under `output.dir`, named `output.name` or the
     /// scenario name with a timestamp) and writes the resolved scenario into it. The files the
     /// env settings name (hooks) are copied into the directory and the scenario names the
-    /// copies, relative to it, so a run directory moved elsewhere still loads.
+    /// copies, relative to it, so a run directory moved elsewhere still loads. The directory's
+    /// lock is taken first (another `train` writing it is an error naming that process) and held
+    /// by the value returned.
     pub fn create(s: &Scenario, explicit: Option<&Path>) -> Result<Self> {
         let path = match explicit {
             Some(p) => p.to_path_buf(),
@@ -40,25 +47,52 @@ impl RunDir {
                 Path::new(&s.output.dir).join(name)
             }
         };
-        if path.join("scenario.toml").exists() {
-            bail!(
+        let holds_run = |p: &Path| p.join("scenario.toml").exists();
+        let already = |p: &Path| {
+            anyhow::anyhow!(
                 "{} already holds a run; continue it with `macrpo train --resume {}` or pick another directory",
-                path.display(),
-                path.display()
-            );
+                p.display(),
+                p.display()
+            )
+        };
+        if holds_run(&path) {
+            return Err(already(&path));
+        }
+        std::fs::create_dir_all(&path).with_context(|| format!("creating {}", path.display()))?;
+        let lock = RunLock::acquire(&path)?;
+        // Another `train --out` of the same directory may have written its run meanwhile.
+        if holds_run(&path) {
+            return Err(already(&path));
         }
         std::fs::create_dir_all(path.join("checkpoints")).with_context(|| format!("creating {}", path.display()))?;
         let moved = copy_scenario_files(s, &path)?;
         write_atomic(&path.join("scenario.toml"), moved.to_toml().as_bytes())?;
-        Ok(RunDir { path })
+        Ok(RunDir { path, lock: Some(Arc::new(lock)) })
     }
 
-    /// Opens an existing run directory.
+    /// Opens an existing run directory to read it (`eval`, `record`, `plot`): no lock, since
+    /// every file a writer changes is replaced whole or appended by synced lines.
     pub fn open(path: &Path) -> Result<Self> {
         if !path.join("scenario.toml").is_file() {
             bail!("{} is not a run directory (no scenario.toml in it)", path.display());
         }
-        Ok(RunDir { path: path.to_path_buf() })
+        Ok(RunDir { path: path.to_path_buf(), lock: None })
+    }
+
+    /// Opens an existing run directory to write it (a resumed `train`), holding its lock;
+    /// another process holding it is an error naming that process.
+    pub fn open_writer(path: &Path) -> Result<Self> {
+        let mut dir = RunDir::open(path)?;
+        dir.lock = Some(Arc::new(RunLock::acquire(path)?));
+        Ok(dir)
+    }
+
+    /// The lock of a directory this process writes: the one it holds, or taken now.
+    pub(super) fn writer_lock(&self) -> Result<Arc<RunLock>> {
+        match &self.lock {
+            Some(lock) => Ok(lock.clone()),
+            None => Ok(Arc::new(RunLock::acquire(&self.path)?)),
+        }
     }
 
     /// The run's resolved scenario.

@@ -40,6 +40,11 @@ pub fn trainer_for(s: &Scenario) -> Result<Trainer> {
 /// checkpoint it resumes from the newest one that loads (see [`RunDir::usable_checkpoint`]);
 /// without one it starts afresh, unless the directory holds metrics of earlier iterations.
 ///
+/// The directory's lock is held throughout (the one `dir` holds, or taken here), and before
+/// and after an iteration writes, the directory is checked to be the one the run started in:
+/// one deleted, moved away or replaced stops the run (a replacement may receive at most the
+/// files of the one iteration under way when it took the directory's place).
+///
 /// Every iteration, in this order: its rows go into the trainer's records, the checkpoint is
 /// written (atomically) and read back, the rows are appended to the CSV files and synced, then
 /// `metrics.mcap` is rewritten if [`METRICS_MCAP_REFRESH`] has passed, the best checkpoint is
@@ -52,6 +57,7 @@ pub fn train(
     stop: &AtomicBool,
     on_iteration: &mut dyn FnMut(&IterationReport, &Trainer),
 ) -> Result<TrainOutcome> {
+    let lock = dir.writer_lock()?;
     let (s, _) = dir.scenario()?;
     let resolved = s.to_toml();
     let scenario_file = dir.path.join("scenario.toml");
@@ -137,6 +143,8 @@ pub fn train(
         while trainer.iteration < s.run.iterations {
             match trainer.iterate(stop)? {
                 Some(report) => {
+                    // Nothing of the iteration is written into a directory that is not the run's.
+                    lock.check()?;
                     let trained_in = trainer.curriculum.stage;
                     let mut state = trainer.curriculum.clone();
                     if curriculum.after_iteration(&mut state, &report, trainer.iteration) {
@@ -158,32 +166,48 @@ pub fn train(
                             report.iteration, report.update.skipped_actor_steps, report.update.skipped_critic_steps
                         );
                     }
-                    let rows = dir.rows_of(&trainer, &report, trained_in)?;
-                    for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
-                        trainer.records.entry(name.to_string()).or_default().push_str(row);
-                    }
-                    save_checked(dir, &trainer, &resolved)?;
-                    for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
-                        if !row.is_empty() {
-                            append_synced(&dir.path.join(name), row)?;
+                    let mut write = || -> Result<()> {
+                        let rows = dir.rows_of(&trainer, &report, trained_in)?;
+                        for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
+                            trainer.records.entry(name.to_string()).or_default().push_str(row);
                         }
+                        save_checked(dir, &trainer, &resolved)?;
+                        for (name, row) in RECORD_FILES.into_iter().zip(&rows) {
+                            if !row.is_empty() {
+                                append_synced(&dir.path.join(name), row)?;
+                            }
+                        }
+                        if mcap_written.elapsed() >= METRICS_MCAP_REFRESH {
+                            dir.write_metrics_mcap()?;
+                            mcap_written = std::time::Instant::now();
+                        }
+                        let header = trainer
+                            .records
+                            .get(METRICS_FILE)
+                            .and_then(|t| t.split_inclusive('\n').next())
+                            .unwrap_or("");
+                        // rows[0] is metrics.csv's, rows[1] eval_metrics.csv's (RECORD_FILES).
+                        let eval = eval_metrics_of(
+                            &format!("{}{}", csv_line(EVAL_METRIC_COLUMNS)?, rows[1]),
+                            &dir.eval_metrics_path(),
+                        )?;
+                        for row in parse_metrics(format!("{header}{}", rows[0]).as_bytes(), &dir.metrics_path())? {
+                            best.add(&row, eval.get(&report.iteration))?;
+                        }
+                        dir.keep_best(&best, &mut best_at)?;
+                        dir.prune(s.output.keep_checkpoints)?;
+                        Ok(())
+                    };
+                    let written = write();
+                    // A directory that vanished or was replaced meanwhile is the error, whatever the
+                    // writes met (a file that could not be created in it, or nothing). A failed
+                    // write may be the first sign of a deletion under way (`rm -r` empties the
+                    // directory before it removes it): the check then waits for it a moment.
+                    if written.is_err() {
+                        std::thread::sleep(std::time::Duration::from_millis(500));
                     }
-                    if mcap_written.elapsed() >= METRICS_MCAP_REFRESH {
-                        dir.write_metrics_mcap()?;
-                        mcap_written = std::time::Instant::now();
-                    }
-                    let header =
-                        trainer.records.get(METRICS_FILE).and_then(|t| t.split_inclusive('\n').next()).unwrap_or("");
-                    // rows[0] is metrics.csv's, rows[1] eval_metrics.csv's (RECORD_FILES).
-                    let eval = eval_metrics_of(
-                        &format!("{}{}", csv_line(EVAL_METRIC_COLUMNS)?, rows[1]),
-                        &dir.eval_metrics_path(),
-                    )?;
-                    for row in parse_metrics(format!("{header}{}", rows[0]).as_bytes(), &dir.metrics_path())? {
-                        best.add(&row, eval.get(&report.iteration))?;
-                    }
-                    dir.keep_best(&best, &mut best_at)?;
-                    dir.prune(s.output.keep_checkpoints)?;
+                    lock.check()?;
+                    written?;
                     on_iteration(&report, &trainer);
                     reports.push(report);
                 }
@@ -200,7 +224,8 @@ pub fn train(
         Ok(())
     };
     let result = run();
-    let written = if reports.is_empty() { Ok(()) } else { dir.write_metrics_mcap() };
+    // Not into a directory that is no longer the run's.
+    let written = if reports.is_empty() || lock.check().is_err() { Ok(()) } else { dir.write_metrics_mcap() };
     result?;
     written?;
     Ok(TrainOutcome {
