@@ -34,6 +34,18 @@ fn bad_settings_name_the_file_line_and_field() {
             "MultiAgentObservation",
         ),
         ("[env.highway.config]\nduration = -1\n", 6, "env.highway.config.duration", "must be a positive number"),
+        (
+            "[env.highway.config.observation.observation_config]\nvehicles_count = 0\n",
+            6,
+            "env.highway.config.observation.observation_config.vehicles_count",
+            "at least 1",
+        ),
+        (
+            "[env.highway.config.observation.observation_config]\nfeatures = []\n",
+            6,
+            "env.highway.config.observation.observation_config.features",
+            "at least one feature",
+        ),
     ];
     for (body, line, field, words) in cases {
         let e = err(body);

@@ -280,6 +280,31 @@ fn column_sum(run: &Path, column: &str) -> f64 {
     r.records().map(|rec| rec.unwrap()[k].parse::<f64>().unwrap()).sum()
 }
 
+/// An env whose settings leave an agent nothing to observe (or an action box without finite
+/// bounds) is refused by `scenario check` and by `train` before any network is built, naming the
+/// agent and the space; the directory `train` made is taken by a corrected run.
+#[test]
+fn a_space_nothing_can_be_learned_from_is_refused_before_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    for (kwargs, words) in [
+        ("obs_width = 0", "agent agent_0: its observation space has no numbers (width 0)"),
+        ("action_high = \"inf\"", "agent agent_0: its action space has an infinite bound in dimension 0"),
+    ] {
+        let sc = faulty_scenario(dir.path(), kwargs, 1);
+        let (code, _, err) = run(&["scenario", "check", &sc], &[]);
+        assert_eq!(code, 1, "{err}");
+        assert!(err.contains(words) && !err.contains("panicked"), "{err}");
+        let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+        assert_eq!(code, 1, "{err}");
+        assert!(err.contains(words) && !err.contains("panicked"), "{err}");
+    }
+    let sc = faulty_scenario(dir.path(), "obs_width = 2", 1);
+    let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(metric_rows(&out), 1);
+}
+
 #[test]
 fn a_nan_reward_from_a_python_env_discards_its_episode_or_stops_the_run() {
     let dir = tempfile::tempdir().unwrap();

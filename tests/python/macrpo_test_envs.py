@@ -47,7 +47,11 @@ class Faulty(ParallelEnv):  # type: ignore[misc] # pettingzoo has no type inform
         corrupt_at: int = 0,
         corrupt_flag: str = "",
         create_sleep_s: float = 0.0,
+        obs_width: int = 2,
+        action_high: float | str = 1.0,  # a string for what JSON cannot carry ("inf")
     ) -> None:
+        self.obs_width = obs_width
+        self.action_high = float(action_high)
         if create_sleep_s:
             time.sleep(create_sleep_s)
         self.nan_at = nan_at
@@ -67,13 +71,16 @@ class Faulty(ParallelEnv):  # type: ignore[misc] # pettingzoo has no type inform
         self.agents: list[str] = []
 
     def observation_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-10.0, 10.0, shape=(2,), dtype=np.float32)
+        return spaces.Box(-10.0, 10.0, shape=(self.obs_width,), dtype=np.float32)
 
     def action_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        return spaces.Box(-1.0, self.action_high, shape=(1,), dtype=np.float32)
 
     def _obs(self) -> Obs:
-        return {a: np.array([self.t / self.episode_length, k], dtype=np.float32) for k, a in enumerate(self.agents)}
+        return {
+            a: np.array([self.t / self.episode_length, k][: self.obs_width], dtype=np.float32)
+            for k, a in enumerate(self.agents)
+        }
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Obs, Infos]:
         self.agents = self.possible_agents[:]

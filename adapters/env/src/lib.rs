@@ -89,6 +89,19 @@ pub enum EnvError {
         /// Steps into the episode (0: its reset).
         step: usize,
     },
+    /// An agent's observation or action space cannot be learned from or acted in (no numbers,
+    /// no choices, bounds that are NaN or crossed): the env's settings made it so.
+    #[error("env {env}: agent {agent}: its {what} space {detail}")]
+    Space {
+        /// Environment name.
+        env: String,
+        /// The agent whose space it is.
+        agent: String,
+        /// `observation` or `action`.
+        what: &'static str,
+        /// What is wrong with it.
+        detail: String,
+    },
     /// Bad configuration for an env.
     #[error("env {env}: invalid configuration: {detail}")]
     Config {
@@ -215,6 +228,13 @@ impl EnvSpec {
                 return Err(protocol(format!("agent name {a} appears twice")));
             }
         }
+        for (k, agent) in self.agents.iter().enumerate() {
+            for (what, space) in [("observation", &self.observation_spaces[k]), ("action", &self.action_spaces[k])] {
+                if let Some(detail) = space_fault(space, what == "action") {
+                    return Err(EnvError::Space { env: self.name.clone(), agent: agent.clone(), what, detail });
+                }
+            }
+        }
         Ok(())
     }
 
@@ -240,6 +260,35 @@ impl EnvSpec {
             });
         }
         Ok(first)
+    }
+}
+
+/// What makes `space` unusable (`None`: nothing): no numbers to observe or act with, no choice,
+/// bounds of unequal lengths, NaN or crossed; an action box needs finite bounds too (the
+/// Gaussian's actions are clipped to them).
+fn space_fault(space: &Space, action: bool) -> Option<String> {
+    match space {
+        Space::Discrete { n: 0 } => Some("has no choices (`Discrete(0)`)".into()),
+        Space::Discrete { .. } => None,
+        Space::Box { low, high } if low.len() != high.len() => {
+            Some(format!("has {} lower but {} upper bounds", low.len(), high.len()))
+        }
+        Space::Box { low, .. } if low.is_empty() => Some(
+            "has no numbers (width 0): the env's settings give it nothing to observe or act with (a count of \
+             observed vehicles, lanes or features of 0?)"
+                .into(),
+        ),
+        Space::Box { low, high } => low.iter().zip(high).enumerate().find_map(|(i, (l, h))| {
+            if l.is_nan() || h.is_nan() {
+                Some(format!("has a NaN bound in dimension {i}"))
+            } else if l > h {
+                Some(format!("has its lower bound {l} above its upper bound {h} in dimension {i}"))
+            } else if action && !(l.is_finite() && h.is_finite()) {
+                Some(format!("has an infinite bound in dimension {i} ({l} to {h}); an action box needs finite bounds"))
+            } else {
+                None
+            }
+        }),
     }
 }
 
@@ -786,6 +835,33 @@ fn finish_reset(spec: &EnvSpec, slot: &mut EnvSlot, start: Transition) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spaces_nothing_can_be_learned_from_are_refused_naming_the_agent() {
+        let spec = |obs: Space, act: Space| EnvSpec {
+            name: "e".into(),
+            agents: vec!["a".into(), "b".into()],
+            observation_spaces: vec![Space::uniform_box(2, -1.0, 1.0), obs],
+            action_spaces: vec![Space::Discrete { n: 2 }, act],
+            groups: Vec::new(),
+            idle_steps: false,
+        };
+        let good = Space::uniform_box(1, -1.0, 1.0);
+        spec(good.clone(), good.clone()).validate().unwrap();
+        // Observations may be unbounded; actions may not.
+        spec(Space::uniform_box(1, f32::NEG_INFINITY, f32::INFINITY), good.clone()).validate().unwrap();
+        for (obs, act, words) in [
+            (Space::uniform_box(0, -1.0, 1.0), good.clone(), "agent b: its observation space has no numbers"),
+            (good.clone(), Space::Discrete { n: 0 }, "agent b: its action space has no choices"),
+            (good.clone(), Space::uniform_box(1, 1.0, -1.0), "lower bound 1 above its upper bound -1"),
+            (Space::uniform_box(1, f32::NAN, 1.0), good.clone(), "its observation space has a NaN bound"),
+            (good.clone(), Space::uniform_box(1, -1.0, f32::INFINITY), "action space has an infinite bound"),
+            (Space::Box { low: vec![0.0], high: vec![] }, good.clone(), "has 1 lower but 0 upper bounds"),
+        ] {
+            let e = spec(obs, act).validate().unwrap_err().to_string();
+            assert!(e.contains(words), "{e}");
+        }
+    }
 
     /// An env with idle steps: nobody at the reset, slot 0 joins at step 1 and terminates at
     /// step 2, nobody at step 3, slot 1 joins at step 4, the env ends the episode at step 5

@@ -158,6 +158,24 @@ impl HighwayConfig {
                 }
             }
         }
+        // What each vehicle observes must hold at least one number (what any other observation
+        // setting leaves empty is caught when the env is made, from its spaces).
+        if let Some(seen) = self.config.get("observation").and_then(|o| o.get("observation_config")) {
+            let at = |k: &str| format!("config.observation.observation_config.{k}");
+            if let Some(v) = seen.get("vehicles_count")
+                && v.as_u64().is_none_or(|n| n < 1)
+            {
+                return Err(FieldError::new(
+                    at("vehicles_count"),
+                    format!("must be a whole number of at least 1 (the vehicle itself counts), not {v}"),
+                ));
+            }
+            if let Some(v) = seen.get("features")
+                && v.as_array().is_none_or(|f| f.is_empty())
+            {
+                return Err(FieldError::new(at("features"), format!("must name at least one feature, not {v}")));
+            }
+        }
         Ok(())
     }
 

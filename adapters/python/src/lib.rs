@@ -71,6 +71,9 @@ pub enum BridgeError {
     /// The env raised a Python exception.
     #[error("{} in {}: {}", .0.exception, .0.phase, .0.message)]
     Python(Box<PythonException>),
+    /// The env's spec has a space nothing can be learned from (its settings made it so).
+    #[error("{0}")]
+    Env(EnvError),
     /// Reading or writing the pipes failed.
     #[error("worker pipe: {0}")]
     Io(#[from] std::io::Error),
@@ -143,6 +146,9 @@ impl BridgeError {
                 EnvError::Config { env: env.to_string(), detail }
             }
             e @ BridgeError::GroupSpaces { .. } => EnvError::Config { env: env.to_string(), detail: e.to_string() },
+            BridgeError::Env(EnvError::Space { agent, what, detail, .. }) => {
+                EnvError::Space { env: env.to_string(), agent, what, detail }
+            }
             other => EnvError::Simulator { env: env.to_string(), agent: None, message: other.to_string() },
         }
     }

@@ -45,7 +45,7 @@
 
 use crate::groups::group_of_name;
 use crate::{BridgeError, Result};
-use macrpo_env::{EnvSpec, Space, Transition};
+use macrpo_env::{EnvError, EnvSpec, Space, Transition};
 use serde::Deserialize;
 use std::io::{Read, Write};
 
@@ -355,7 +355,11 @@ pub(crate) fn parse_spec(body: &[u8]) -> Result<(EnvSpec, Vec<String>)> {
         groups: Vec::new(),
         idle_steps: w.idle_steps,
     };
-    spec.validate().map_err(|e| BridgeError::Protocol(format!("bad SPEC message: {e}")))?;
+    spec.validate().map_err(|e| match e {
+        // The env's settings, not the worker, made the space: said as the env says it.
+        EnvError::Space { .. } => BridgeError::Env(e),
+        e => BridgeError::Protocol(format!("bad SPEC message: {e}")),
+    })?;
     spec.groups = match w.groups {
         Some(groups) if groups.len() == spec.agents.len() => groups,
         Some(groups) => {

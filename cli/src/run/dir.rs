@@ -47,7 +47,14 @@ impl RunDir {
                 Path::new(&s.output.dir).join(name)
             }
         };
-        let holds_run = |p: &Path| p.join("scenario.toml").exists();
+        // A directory whose run never wrote a checkpoint nor a row (its envs could not be made,
+        // say) holds nothing of a run: it is started again.
+        let holds_run = |p: &Path| {
+            p.join("scenario.toml").exists()
+                && (std::fs::read_dir(p.join("checkpoints")).is_ok_and(|mut d| d.next().is_some())
+                    || super::records::metric_rows(p) > 0
+                    || !p.join("checkpoints").is_dir())
+        };
         let already = |p: &Path| {
             anyhow::anyhow!(
                 "{} already holds a run; continue it with `macrpo train --resume {}` or pick another directory",
