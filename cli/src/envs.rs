@@ -108,6 +108,8 @@ fn default_of<K: EnvKind>() -> Box<dyn EnvConfig> {
 pub trait EnvConfig: std::fmt::Debug + Send + Sync {
     /// [`EnvKind::validate`].
     fn validate(&self) -> Result<(), FieldError>;
+    /// [`EnvKind::warnings`].
+    fn warnings(&self) -> Vec<FieldError>;
     /// [`EnvKind::visit_paths`].
     fn visit_paths(
         &mut self,
@@ -143,6 +145,10 @@ impl<K: EnvKind> std::fmt::Debug for Configured<K> {
 impl<K: EnvKind> EnvConfig for Configured<K> {
     fn validate(&self) -> Result<(), FieldError> {
         K::validate(&self.0)
+    }
+
+    fn warnings(&self) -> Vec<FieldError> {
+        K::warnings(&self.0)
     }
 
     fn visit_paths(
@@ -221,6 +227,12 @@ impl EnvSection {
     /// The kind's range checks; the field is relative to `[env.<table>]`.
     pub fn validate(&self) -> Result<(), FieldError> {
         self.config.validate()
+    }
+
+    /// [`EnvKind::warnings`], the fields seen from the scenario (`env.<table>.…`).
+    pub fn warnings(&self) -> Vec<FieldError> {
+        let table = format!("env.{}", self.kind.table);
+        self.config.warnings().into_iter().map(|w| w.within(&table)).collect()
     }
 
     /// Calls `visit` with every path the settings name.

@@ -227,6 +227,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             | Command::Bench(_)
     ) {
         macrpo_core::fused::isa::selected()?;
+        macrpo_core::float_mode::keep_subnormals_setting()?;
     }
     match cli.command {
         Command::Train { scenario, resume, mut overrides, out, cluster } => {

@@ -281,6 +281,12 @@ impl Scenario {
         Ok(())
     }
 
+    /// Valid settings that cannot have an effect or most likely mean something else, as lines
+    /// to print (`warning: FILE: `field` message`); `file` is the scenario file.
+    pub fn warnings(&self, file: &Path) -> Vec<String> {
+        self.env.warnings().into_iter().map(|w| format!("warning: {}: {w}", file.display())).collect()
+    }
+
     /// The maker of this scenario's envs for a run (training envs, then evaluation envs), with
     /// relative paths resolved against the scenario's directory.
     pub fn env_factory(&self) -> Result<EnvFactory, macrpo_env::EnvError> {

@@ -592,6 +592,34 @@ fn macrpo_isa_forces_each_instruction_set_the_cpu_runs_and_refuses_others() {
     }
 }
 
+/// A `--baseline` name the env does not have is refused before any episode is played, and a
+/// `MACRPO_KEEP_SUBNORMALS` value that is neither on nor off before anything runs.
+#[test]
+fn a_wrong_baseline_or_subnormals_setting_is_refused_before_anything_is_played() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run(dir.path());
+    let (code, out, err) = macrpo(&["eval", &run, "--episodes", "100000", "--baseline", "nonsense"]);
+    assert_eq!(code, 1);
+    assert!(out.is_empty(), "no episode was played: {out}");
+    assert!(err.contains("--baseline nonsense: `nonsense` is not a baseline of env kind `navigation`"), "{err}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_macrpo"))
+        .args(["eval", &run, "--episodes", "1"])
+        .env("MACRPO_KEEP_SUBNORMALS", "off")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(out.stdout.is_empty() && err.contains("MACRPO_KEEP_SUBNORMALS=off: takes 1 or true"), "{err}");
+    for value in ["false", "0", "true"] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_macrpo"))
+            .args(["eval", &run, "--episodes", "1"])
+            .env("MACRPO_KEEP_SUBNORMALS", value)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(0), "{value}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}
+
 #[test]
 fn rust_log_that_names_no_level_is_refused() {
     let out =

@@ -43,6 +43,9 @@ pub enum CoreError {
     /// `MACRPO_ISA` names an instruction set that is unknown or that this CPU cannot run.
     #[error("{0}")]
     InstructionSet(String),
+    /// An environment variable of the process holds a value it does not take.
+    #[error("{0}")]
+    Environment(String),
     /// A fused kernel was called with inconsistent shapes (a bug, reported rather than panicking).
     #[error("fused kernel: {0}")]
     Kernel(String),

@@ -17,9 +17,34 @@
 //! and the learner's pool does so too. `MACRPO_KEEP_SUBNORMALS=1` leaves them off (to
 //! measure what they cost).
 
-/// Whether `MACRPO_KEEP_SUBNORMALS` asks to keep subnormal numbers.
+/// The environment variable that keeps subnormal numbers: `1` or `true` keeps them, `0`,
+/// `false` or unset flushes them.
+pub const KEEP_SUBNORMALS_ENV: &str = "MACRPO_KEEP_SUBNORMALS";
+
+/// What a value of [`KEEP_SUBNORMALS_ENV`] says (`None`: unset); any value but `1`, `true`,
+/// `0`, `false` (any case) or empty is an error, so that `=no` or `=off` do not mean "keep".
+pub fn parse_keep_subnormals(value: Option<&str>) -> crate::Result<bool> {
+    match value.map(|v| v.trim().to_ascii_lowercase()).as_deref() {
+        None | Some("" | "0" | "false") => Ok(false),
+        Some("1" | "true") => Ok(true),
+        Some(other) => Err(crate::CoreError::Environment(format!(
+            "{KEEP_SUBNORMALS_ENV}={other}: takes 1 or true (keep subnormal floats, for measuring) or 0 or false \
+             (flush them, the default)"
+        ))),
+    }
+}
+
+/// Whether [`KEEP_SUBNORMALS_ENV`] asks to keep subnormal numbers; an error for a value it
+/// does not take (the CLI refuses it before anything runs; [`keep_subnormals`] then flushes).
+pub fn keep_subnormals_setting() -> crate::Result<bool> {
+    let value = std::env::var_os(KEEP_SUBNORMALS_ENV).map(|v| v.to_string_lossy().into_owned());
+    parse_keep_subnormals(value.as_deref())
+}
+
+/// Whether [`KEEP_SUBNORMALS_ENV`] asks to keep subnormal numbers (a value it does not take
+/// keeps nothing: see [`keep_subnormals_setting`]).
 pub fn keep_subnormals() -> bool {
-    std::env::var_os("MACRPO_KEEP_SUBNORMALS").is_some_and(|v| !v.is_empty() && v != "0")
+    keep_subnormals_setting().unwrap_or(false)
 }
 
 /// Sets flush-to-zero and denormals-are-zero on the calling thread (unless
@@ -92,6 +117,20 @@ fn set_ftz_daz() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn keep_subnormals_takes_one_true_zero_false_and_refuses_the_rest() {
+        for (value, keep) in [(None, false), (Some(""), false), (Some("0"), false), (Some("FALSE"), false)] {
+            assert_eq!(parse_keep_subnormals(value).unwrap(), keep, "{value:?}");
+        }
+        for value in ["1", "true", "True"] {
+            assert!(parse_keep_subnormals(Some(value)).unwrap(), "{value}");
+        }
+        for value in ["no", "off", "2", "yes"] {
+            let e = parse_keep_subnormals(Some(value)).unwrap_err().to_string();
+            assert!(e.contains(&format!("MACRPO_KEEP_SUBNORMALS={value}: takes 1 or true")), "{e}");
+        }
+    }
 
     #[test]
     fn subnormals_are_counted_by_magnitude() {

@@ -106,6 +106,14 @@ pub trait EnvKind: 'static {
     /// Range checks of a parsed config; the field is relative to the kind's table.
     fn validate(config: &Self::Config) -> std::result::Result<(), FieldError>;
 
+    /// Settings of a valid config that cannot have any effect, or that very likely mean
+    /// something else than they do (`macrpo scenario check` and `train` print them as
+    /// warnings); the field is relative to the kind's table. None by default.
+    fn warnings(config: &Self::Config) -> Vec<FieldError> {
+        let _ = config;
+        Vec::new()
+    }
+
     /// Calls `visit` with every path the config names (field, what it is, the path as written,
     /// which `visit` may rewrite: relative paths are relative to the scenario file). The default
     /// names none.

@@ -407,6 +407,30 @@ fn multiple_of(x: f64, step: f64) -> bool {
 }
 
 impl SumoConfig {
+    /// Settings that are valid but cannot have an effect or most likely mean something else;
+    /// fields relative to `[env.sumo]`.
+    pub fn warnings(&self) -> Vec<FieldError> {
+        let mut out = Vec::new();
+        let idle = Vehicles { max_agents: self.vehicles.max_agents, ..Vehicles::default() };
+        if !self.vehicles.enabled() && self.vehicles != idle {
+            out.push(FieldError::new(
+                "vehicles",
+                "max_agents is 0, so no vehicle learns and the table's other settings have no effect",
+            ));
+        }
+        let s = &self.simulation;
+        if s.warmup > s.horizon {
+            out.push(FieldError::new(
+                "simulation.warmup",
+                format!(
+                    "{} s of every episode run before the agents act, longer than the {} s they act (simulation.horizon): most of each episode's simulated time is not learned from",
+                    s.warmup, s.horizon
+                ),
+            ));
+        }
+        out
+    }
+
     /// Range checks; the field is relative to `[env.sumo]`.
     pub fn validate(&self) -> Result<(), FieldError> {
         self.network.validate().map_err(|e| e.within("network"))?;
@@ -664,6 +688,28 @@ mod tests {
     #[test]
     fn a_grid_with_a_flow_is_valid() {
         assert_eq!(grid().validate(), Ok(()));
+    }
+
+    /// The vehicles' settings are checked whether vehicles learn or not, and set while none
+    /// learns they are a warning; so is a warm-up longer than the horizon.
+    #[test]
+    fn vehicle_settings_are_checked_without_learning_vehicles_and_warned_about() {
+        assert!(grid().warnings().is_empty());
+        let mut c = grid();
+        c.vehicles.share = 1.5;
+        assert_eq!(field_of(&c), "vehicles.share");
+        c.vehicles.share = 1.0;
+        c.vehicles.shield_gap = -1.0;
+        assert_eq!(field_of(&c), "vehicles.shield_gap");
+        c.vehicles.shield_gap = 2.5;
+        assert_eq!(c.validate(), Ok(()));
+        let w = c.warnings();
+        assert_eq!(w.len(), 1);
+        assert!(w[0].field == "vehicles" && w[0].message.contains("max_agents is 0"), "{w:?}");
+        let mut c = grid();
+        (c.simulation.warmup, c.simulation.horizon) = (4000.0, 600.0);
+        let w = c.warnings();
+        assert!(w.len() == 1 && w[0].field == "simulation.warmup", "{w:?}");
     }
 
     /// Every option the adapter sets is refused in `sumo_args`, naming the setting to use

@@ -57,6 +57,10 @@ impl EnvKind for SumoKind {
         config.validate()
     }
 
+    fn warnings(config: &SumoConfig) -> Vec<FieldError> {
+        config.warnings()
+    }
+
     fn visit_paths(
         config: &mut SumoConfig,
         visit: &mut dyn FnMut(&str, PathUse, &mut PathBuf) -> Result<(), FieldError>,

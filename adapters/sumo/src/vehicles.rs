@@ -221,11 +221,9 @@ impl Vehicles {
         self.max_agents > 0
     }
 
-    /// Range checks; fields relative to `[env.sumo.vehicles]`.
+    /// Range checks, whether vehicles learn or not (a wrong value is wrong either way); fields
+    /// relative to `[env.sumo.vehicles]`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        if !self.enabled() {
-            return Ok(());
-        }
         if self.max_agents > 1024 {
             return Err(FieldError::new("max_agents", format!("{} slots is more than 1024", self.max_agents)));
         }
@@ -306,7 +304,9 @@ mod tests {
     #[test]
     fn off_by_default_and_the_defaults_are_valid_when_on() {
         assert!(!Vehicles::default().enabled());
-        assert_eq!(Vehicles { share: 7.0, ..Default::default() }.validate(), Ok(()), "unchecked while off");
+        assert_eq!(Vehicles::default().validate(), Ok(()));
+        let wrong = Vehicles { share: 7.0, ..Default::default() }.validate().err().map(|e| e.field);
+        assert_eq!(wrong.as_deref(), Some("share"), "checked while off too");
         assert_eq!(on().validate(), Ok(()));
     }
 

@@ -66,6 +66,16 @@ fn playing_note(run_dir: &std::path::Path, checkpoint: &std::path::Path, iterati
     note
 }
 
+/// Every `--baseline` name applies to the scenario: checked before any episode is played.
+fn check_baselines(s: &macrpo::scenario::Scenario, baselines: &[String]) -> Result<()> {
+    for name in baselines {
+        if let Err(why) = s.env.with_baseline(name) {
+            bail!("--baseline {name}: {why}");
+        }
+    }
+    Ok(())
+}
+
 pub fn eval(
     target: PathBuf,
     episodes: usize,
@@ -90,6 +100,7 @@ pub fn eval(
             );
         }
         let (s, _) = load_with(&target, overrides)?;
+        check_baselines(&s, baselines)?;
         configure_threads(&s)?;
         let policy = ActionArg::policy(action, &s);
         if random_baseline {
@@ -106,6 +117,7 @@ pub fn eval(
         s
     } else {
         let run = run::load_run(&target)?;
+        check_baselines(&run.scenario, baselines)?;
         configure_threads(&run.scenario)?;
         let policy = ActionArg::policy(action, &run.scenario);
         if policy == EvalPolicy::Expected {

@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 /// Checks `file` with `overrides` as far as making one env; `print`: the resolved scenario too.
 pub fn check(file: &Path, overrides: &[String], print: bool) -> Result<i32> {
     let (s, _) = load_with(file, overrides)?;
+    for w in s.warnings(file) {
+        eprintln!("{w}");
+    }
     // Making an env loads what only the simulator can check (SUMO: the network, routes,
     // signal ids, hooks).
     let env = s.env_factory().and_then(|make| make(0)).with_context(|| format!("{}", file.display()))?;

@@ -18,6 +18,9 @@ pub fn train(
     let dir = match (&scenario_file, &resume) {
         (Some(file), None) => {
             let (s, _) = load_with(file, overrides)?;
+            for w in s.warnings(file) {
+                eprintln!("{w}");
+            }
             cluster_of(&s)?;
             let dir = RunDir::create(&s, out.as_deref())?;
             eprintln!("run directory: {}", dir.path.display());
