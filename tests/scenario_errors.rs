@@ -262,3 +262,14 @@ fn shipped_multiwalker_has_the_papers_settings_and_carries_episodes_across_itera
     assert_eq!((a.initial_log_std, a.max_log_std), (0.0, Some(0.0)));
     assert_eq!(s.run.eval_action, macrpo_core::EvalAction::Sample);
 }
+
+/// More stages than the cap is one error at the first stage past it; as many as the cap parse
+/// (each stage applied to the one before it, however many there are).
+#[test]
+fn curriculum_stages_past_the_cap_are_refused_where_the_first_extra_one_starts() {
+    let stages = |n: usize| (0..n).map(|k| format!("[[curriculum]]\nname = \"s{k}\"\n")).collect::<String>();
+    let e = err(&stages(scenario::MAX_STAGES + 1));
+    expect(&e, 4 + 2 * scenario::MAX_STAGES, 1, "curriculum", "has 1001 stages; at most 1000");
+    let text = format!("{HEAD}{}", stages(scenario::MAX_STAGES));
+    assert_eq!(scenario::parse(Path::new("ok.toml"), &text).unwrap().curriculum.len(), scenario::MAX_STAGES);
+}

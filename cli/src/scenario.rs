@@ -386,15 +386,44 @@ pub fn parse_relative_to(file: &Path, base: &Path, text: &str) -> Result<Scenari
     Ok(s)
 }
 
+/// Most curriculum stages a scenario may have.
+pub const MAX_STAGES: usize = 1000;
+
 /// Every curriculum stage's settings, checked when the file is read rather than when a run
-/// enters the stage: an error is located at the stage's `set` key in `text`.
+/// enters the stage: an error is located at the stage's `set` key in `text`. Each stage is
+/// applied to the one before it, so the check takes time linear in the stages.
 fn check_stages(file: &Path, text: &str, s: &Scenario) -> Result<(), ScenarioError> {
+    if s.curriculum.len() > MAX_STAGES {
+        let offset = text.match_indices("[[curriculum]]").nth(MAX_STAGES).map(|(o, _)| o);
+        let (line, column) = offset.map_or((0, 0), |o| line_col(text, o));
+        return Err(ScenarioError {
+            file: file.to_path_buf(),
+            line,
+            column,
+            field: "curriculum".into(),
+            message: format!(
+                "has {} stages; at most {MAX_STAGES} are allowed (a stage whose `set` only changes a number a \
+                 little at a time is what `ramp_iterations` does within one stage)",
+                s.curriculum.len()
+            ),
+        });
+    }
+    let mut previous = without_stages(s);
     for (k, stage) in s.curriculum.iter().enumerate() {
         // Halfway through a ramp also checks that every ramped value has one to ramp from.
-        let checked = stage_scenario(file, s, k).and_then(|_| {
-            if stage.ramp_iterations > 0 { ramped_stage_scenario(file, s, k, 0.5) } else { Ok(s.clone()) }
+        let checked = apply_stage(file, &previous, k, stage, 1.0).and_then(|own| {
+            if stage.ramp_iterations > 0 {
+                apply_stage(file, &previous, k, stage, 0.5)?;
+            }
+            Ok(own)
         });
-        let Err(e) = checked else { continue };
+        let e = match checked {
+            Ok(own) => {
+                previous = own;
+                continue;
+            }
+            Err(e) => e,
+        };
         let key = stage
             .set
             .keys()
@@ -418,6 +447,20 @@ fn check_stages(file: &Path, text: &str, s: &Scenario) -> Result<(), ScenarioErr
         });
     }
     Ok(())
+}
+
+/// `s` without its curriculum: what stages are applied to, one after another.
+fn without_stages(s: &Scenario) -> Scenario {
+    Scenario {
+        name: s.name.clone(),
+        description: s.description.clone(),
+        env: s.env.clone(),
+        algorithm: s.algorithm.clone(),
+        run: s.run.clone(),
+        output: s.output.clone(),
+        curriculum: Vec::new(),
+        base_dir: s.base_dir.clone(),
+    }
 }
 
 fn base_dir(file: &Path) -> PathBuf {
@@ -768,48 +811,72 @@ pub fn ramped_stage_scenario(
     stage: usize,
     fraction: f64,
 ) -> Result<Scenario, ScenarioError> {
-    let text = base.to_toml();
-    let mut overrides = Vec::new();
+    let mut staged = without_stages(base);
     for (k, st) in base.curriculum.iter().take(stage + 1).enumerate() {
-        let before = if k == stage && fraction < 1.0 {
-            let previous = if k == 0 { base.clone() } else { stage_scenario(file, base, k - 1)? };
-            Some(previous.to_toml().parse::<toml::Table>().unwrap_or_default())
-        } else {
-            None
+        staged = apply_stage(file, &staged, k, st, if k == stage { fraction } else { 1.0 })?;
+    }
+    staged.curriculum = base.curriculum.clone();
+    Ok(staged)
+}
+
+/// Calls `visit` with each stage's index and scenario (its own settings, wholly applied),
+/// in order, each stage applied to the one before it: time linear in the stages.
+pub fn each_stage_scenario(
+    file: &Path,
+    base: &Scenario,
+    mut visit: impl FnMut(usize, &Scenario) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut staged = without_stages(base);
+    for (k, st) in base.curriculum.iter().enumerate() {
+        staged = apply_stage(file, &staged, k, st, 1.0)?;
+        visit(k, &staged)?;
+    }
+    Ok(())
+}
+
+/// `previous` (a scenario without stages: the one before stage `k`) with stage `k`'s `set`
+/// applied `fraction` of the way (1: wholly). An invalid value names the stage.
+fn apply_stage(
+    file: &Path,
+    previous: &Scenario,
+    k: usize,
+    stage: &Stage,
+    fraction: f64,
+) -> Result<Scenario, ScenarioError> {
+    if stage.set.is_empty() {
+        return Ok(previous.clone());
+    }
+    let text = previous.to_toml();
+    let before = if fraction < 1.0 { Some(text.parse::<toml::Table>().unwrap_or_default()) } else { None };
+    let mut overrides = Vec::new();
+    for (key, value) in &stage.set {
+        let value = match (&before, value.as_float().or_else(|| value.as_integer().map(|v| v as f64))) {
+            (Some(before), Some(to)) => {
+                let from =
+                    toml_path(before, key).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|v| v as f64)));
+                let Some(from) = from else {
+                    return Err(ScenarioError {
+                        file: file.to_path_buf(),
+                        line: 0,
+                        column: 0,
+                        field: key.clone(),
+                        message: "is ramped (`ramp_iterations`) but the stage before has no number there to ramp from"
+                            .into(),
+                    });
+                };
+                let at = from + fraction * (to - from);
+                if value.is_integer() { toml::Value::Integer(at.round() as i64) } else { toml::Value::Float(at) }
+            }
+            _ => value.clone(),
         };
-        for (key, value) in &st.set {
-            let value = match (&before, value.as_float().or_else(|| value.as_integer().map(|v| v as f64))) {
-                (Some(before), Some(to)) => {
-                    let from =
-                        toml_path(before, key).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|v| v as f64)));
-                    let Some(from) = from else {
-                        return Err(ScenarioError {
-                            file: file.to_path_buf(),
-                            line: 0,
-                            column: 0,
-                            field: key.clone(),
-                            message:
-                                "is ramped (`ramp_iterations`) but the stage before has no number there to ramp from"
-                                    .into(),
-                        });
-                    };
-                    let at = from + fraction * (to - from);
-                    if value.is_integer() { toml::Value::Integer(at.round() as i64) } else { toml::Value::Float(at) }
-                }
-                _ => value.clone(),
-            };
-            overrides.push(format!("{key}={value}"));
-        }
+        overrides.push(format!("{key}={value}"));
     }
-    if overrides.is_empty() {
-        return Ok(base.clone());
-    }
-    let name = base.curriculum.get(stage).map_or("", |st| st.name.as_str());
     let origin = file.with_file_name(format!(
-        "{} (curriculum stage {stage} `{name}`)",
-        file.file_name().and_then(|n| n.to_str()).unwrap_or("scenario")
+        "{} (curriculum stage {k} `{}`)",
+        file.file_name().and_then(|n| n.to_str()).unwrap_or("scenario"),
+        stage.name
     ));
-    overrides_in(&origin, &base.base_dir, &text, &overrides).map(|(s, _)| s).map_err(|mut e| {
+    overrides_in(&origin, &previous.base_dir, &text, &overrides).map(|(s, _)| s).map_err(|mut e| {
         // Name the stage rather than the `--set` the override machinery reports.
         e.file = origin.clone();
         e

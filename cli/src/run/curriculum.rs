@@ -143,13 +143,11 @@ impl Curriculum<'_> {
     /// that no stage fails hours into a run. Builds one env per stage that changes env
     /// settings.
     pub fn check_stages(&self, run: &macrpo_env::EnvSpec, plan: &GroupPlan) -> Result<()> {
-        for (k, stage) in self.scenario.curriculum.iter().enumerate() {
-            if stage.set.is_empty() {
-                continue;
+        scenario::each_stage_scenario(self.file, self.scenario, |k, staged| {
+            if self.scenario.curriculum[k].set.is_empty() {
+                return Ok(());
             }
-            let state = CurriculumState { stage: k, ..Default::default() };
-            let label = self.label(&state);
-            let staged = self.settings(&state, usize::MAX)?;
+            let label = self.label(&CurriculumState { stage: k, ..Default::default() });
             let env = staged.env_factory()?(0).with_context(|| format!("checking curriculum {label}"))?;
             let spec = env.spec();
             let staged_plan = GroupPlan::resolve(spec, &self.scenario.algorithm)?;
@@ -162,8 +160,8 @@ impl Curriculum<'_> {
                     plan.describe(&run.agents)
                 );
             }
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
     /// Records an iteration's evaluation; true when the stage's promotion rule says to move on
