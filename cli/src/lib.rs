@@ -9,6 +9,7 @@ pub mod envs;
 pub mod logging;
 pub mod plot;
 pub mod record;
+pub mod recover;
 pub mod run;
 pub mod scenario;
 pub mod schema;

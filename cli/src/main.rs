@@ -93,6 +93,15 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Make an MCAP recording cut short (a kill, a full disk) readable by indexed readers
+    /// again: every message of its closed chunks, into a new file with a summary and an index.
+    Recover {
+        /// The cut recording (.mcap).
+        file: PathBuf,
+        /// Output file (default: FILE's name with `.recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Plot learning curves of run directories (PNG or SVG by the extension of --out).
     Plot {
         /// Run directories.
@@ -253,6 +262,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             let action = if stochastic { Some(ActionArg::Sample) } else { action };
             cmd::record::record(target, episodes, out, action, seed)
         }
+        Command::Recover { file, out } => cmd::record::recover(&file, out),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Doctor { isas: true } => {
             for isa in macrpo_core::fused::isa::InstructionSet::available() {

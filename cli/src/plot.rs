@@ -99,6 +99,9 @@ fn load_font() -> Result<()> {
     )
 }
 
+/// Curves of at most this many points get a marker on each.
+const MARKED_POINTS: usize = 30;
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     curves: &[Curve],
@@ -119,9 +122,10 @@ where
         }
     }
     if x1 <= x0 {
-        x1 = x0 + 1.0;
+        // One point (or one x): it stands in the middle of the chart.
+        (x0, x1) = (x0 - 1.0, x0 + 1.0);
     }
-    let pad = ((y1 - y0) * 0.05).max(1e-6);
+    let pad = if y1 > y0 { (y1 - y0) * 0.05 } else { (y0.abs() * 0.05).max(1.0) };
     let xlabel = match x {
         XAxis::Iterations => "iteration",
         XAxis::EnvSteps => "env steps",
@@ -161,6 +165,11 @@ where
             .map_err(|e| err(&e))?
             .label(c.label.clone())
             .legend(move |(lx, ly)| PathElement::new(vec![(lx, ly), (lx + 18, ly)], colour.stroke_width(2)));
+        // A line needs two points: few points are marked too, so that one evaluation shows.
+        if c.points.len() <= MARKED_POINTS {
+            let marks = c.points.iter().map(|p| Circle::new((p.0, p.1), 4, colour.filled()));
+            chart.draw_series(marks).map_err(|e| err(&e))?;
+        }
     }
     chart
         .configure_series_labels()
@@ -197,6 +206,24 @@ pub fn draw_curves(curves: &[Curve], out: &Path, x: XAxis, size: (u32, u32), cap
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    /// A run of one evaluated iteration draws that point as a marker (a line of one point
+    /// draws nothing), in the middle of the chart.
+    #[test]
+    fn one_evaluation_is_drawn_as_a_marker() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("metrics.csv"),
+            "iteration,env_steps,eval_episodes,eval_mean,eval_std,stage\n1,10,4,-5,0,0\n",
+        )
+        .unwrap();
+        let c = curve(dir.path(), XAxis::Iterations).unwrap();
+        assert_eq!(c.points, vec![(1.0, -5.0, 0.0)]);
+        let out = dir.path().join("one.svg");
+        draw_curves(&[c], &out, XAxis::Iterations, (400, 300), "test").unwrap();
+        let svg = std::fs::read_to_string(&out).unwrap();
+        assert_eq!(svg.matches("<circle").count(), 1, "{svg}");
+    }
 
     #[test]
     fn a_curve_marks_where_each_curriculum_stage_begins() {

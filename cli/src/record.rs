@@ -243,7 +243,7 @@ pub fn record(
     out: &Path,
     stop: &AtomicBool,
 ) -> Result<RecordReport> {
-    let RecordOptions { episodes, policy, seed } = opts;
+    let RecordOptions { policy, seed, .. } = opts;
     let spec = env.spec().clone();
     let n = spec.num_agents();
     // Some envs (Python ones) have a scene only once an episode has started.
@@ -282,6 +282,37 @@ pub fn record(
         EvalPolicy::Random => Choice::Random,
     };
     let mut report = RecordReport { episodes: 0, steps: 0, scores: Vec::new(), interrupted: false };
+    let result = record_episodes(&mut envs, &mut driver, &mut hooks, choice, &mut rng, opts, out, &mut report)
+        .and_then(|()| hooks.rec.finish());
+    result.map_err(|e| {
+        e.context(format!(
+            "the recording {} stops after {} whole episodes; `macrpo recover {}` writes what it holds into a file \
+             every MCAP reader opens",
+            out.display(),
+            report.episodes,
+            out.display()
+        ))
+    })?;
+    Ok(report)
+}
+
+/// The bytes above which `record` warns, from the first episode's size, before it goes on.
+const LARGE_RECORDING_BYTES: f64 = 1024.0 * 1024.0 * 1024.0;
+
+/// `record`'s episode loop (the file already started; `finish` is the caller's).
+#[allow(clippy::too_many_arguments)]
+fn record_episodes<W: Write + Seek>(
+    envs: &mut VecEnv,
+    driver: &mut Driver<'_>,
+    hooks: &mut Scribe<'_, W>,
+    choice: Choice,
+    rng: &mut ChaCha8Rng,
+    opts: RecordOptions,
+    out: &Path,
+    report: &mut RecordReport,
+) -> Result<()> {
+    let RecordOptions { episodes, seed, .. } = opts;
+    let stop = hooks.stop;
     for episode in 0..episodes {
         if stop.load(Ordering::SeqCst) {
             report.interrupted = true;
@@ -295,7 +326,7 @@ pub fn record(
         let start = envs.scene(0).context("the env stopped describing its scene")?;
         hooks.now = hooks.offset + start.time_s;
         hooks.rec.scene(&start, hooks.now, true)?;
-        play(&mut envs, &mut driver, choice, &mut rng, &mut hooks)?;
+        play(envs, driver, choice, rng, hooks)?;
         if let Some(e) = hooks.failed.take() {
             return Err(e.context(format!("recording episode {episode} to {}", out.display())));
         }
@@ -311,9 +342,22 @@ pub fn record(
         report.episodes += 1;
         report.scores.push(hooks.score);
         hooks.rec.flush()?;
+        if episode == 0 && episodes > 1 {
+            let first = std::fs::metadata(out).map_or(0.0, |m| m.len() as f64);
+            let estimate = first * episodes as f64;
+            if estimate > LARGE_RECORDING_BYTES {
+                eprintln!(
+                    "warning: {} episodes will take about {:.1} GB in {} (the first took {:.0} kB); Ctrl-C stops \
+                     the recording and keeps it whole",
+                    episodes,
+                    estimate / 1e9,
+                    out.display(),
+                    first / 1e3
+                );
+            }
+        }
     }
-    hooks.rec.finish()?;
-    Ok(report)
+    Ok(())
 }
 
 /// Recording's bookkeeping around the episode loop: the scene before every step, the critic's

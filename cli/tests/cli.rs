@@ -313,9 +313,11 @@ fn record_writes_an_mcap_and_a_recording_cut_by_sigkill_stays_readable() {
 
     // A long recording killed with SIGKILL once a few episodes are on disk.
     let cut = dir.path().join("cut.mcap");
+    let log = dir.path().join("cut.log");
     let mut child = Command::new(env!("CARGO_BIN_EXE_macrpo"))
         .args(["record", &run, "--episodes", "1000000", "--out", cut.to_str().unwrap()])
         .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
     let t0 = std::time::Instant::now();
@@ -325,12 +327,28 @@ fn record_writes_an_mcap_and_a_recording_cut_by_sigkill_stays_readable() {
     }
     child.kill().unwrap(); // SIGKILL on Unix
     child.wait().unwrap();
+    // A million episodes of ~18 kB: said after the first one.
+    let said = std::fs::read_to_string(&log).unwrap();
+    assert!(said.contains("warning: 1000000 episodes will take about") && said.contains(" GB in "), "{said}");
     let msgs = readable_messages(&cut);
     let scenes: Vec<u64> = msgs.iter().filter(|(t, _)| t == "/scene").map(|(_, t)| *t).collect();
     // Every chunk closed before the kill is readable: at least the first episodes, whole.
     assert!(scenes.len() >= 26, "only {} scene messages readable", scenes.len());
     assert!(scenes.windows(2).all(|w| w[0] < w[1]));
     assert_eq!(msgs.iter().filter(|(t, _)| t == "/agents/agent_0").count() % 25, 0);
+    // An indexed reader finds nothing in it; `macrpo recover` writes the same messages into a
+    // file with a summary and an index.
+    assert!(!matches!(mcap::Summary::read(&std::fs::read(&cut).unwrap()), Ok(Some(_))));
+    let (code, out, err) = macrpo(&["recover", cut.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let recovered = dir.path().join("cut.recovered.mcap");
+    assert!(out.contains(&format!("recovered {} messages on", msgs.len())), "{out}");
+    let summary = mcap::Summary::read(&std::fs::read(&recovered).unwrap()).unwrap().expect("a summary");
+    assert_eq!(summary.stats.expect("statistics").message_count, msgs.len() as u64);
+    assert_eq!(readable_messages(&recovered), msgs);
+    let (code, _, err) = macrpo(&["recover", recovered.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("is complete (it has its summary and index): nothing to recover"), "{err}");
 
     // Ctrl-C (SIGINT) finishes the file: exit 130, summary and footer written.
     let stopped = dir.path().join("stopped.mcap");

@@ -28,3 +28,18 @@ pub fn record(target: PathBuf, episodes: usize, out: PathBuf, action: Option<Act
     );
     Ok(if report.interrupted { 130 } else { 0 })
 }
+
+/// `macrpo recover`: a cut recording's closed chunks into a new, indexed file.
+pub fn recover(file: &std::path::Path, out: Option<PathBuf>) -> Result<i32> {
+    let out = out.unwrap_or_else(|| macrpo::recover::default_output(file));
+    let r = macrpo::recover::recover(file, &out)?;
+    macrpo::outln!(
+        "recovered {} messages on {} channels, up to {:.1} s of the recording (what follows is cut: {}), to {}",
+        r.messages,
+        r.channels,
+        r.last_log_time as f64 / 1e9,
+        r.stopped_by,
+        out.display()
+    );
+    Ok(0)
+}
