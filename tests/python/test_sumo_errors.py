@@ -35,6 +35,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], str]:
                         '<flow id="f" route="r1" begin="25500" end="26100" vehsPerHour="360"/></routes>',
         "unsorted.rou.xml": '<routes><route id="r1" edges="left0A0 A0B0"/>'
                             '<vehicle id="a" route="r1" depart="10"/><vehicle id="b" route="r1" depart="5"/></routes>',
+        "novtype.rou.xml": '<routes><route id="r1" edges="left0A0 A0B0"/>'
+                           '<vehicle id="v" type="bus" route="r1" depart="0"/></routes>',
+        "notgzip.net.xml.gz": "<net/> but not gzip",
         "nonet.sumocfg": '<configuration><input><route-files value="x.rou.xml"/></input></configuration>',
         "h.py": "def reward(state):\n    return {}\n",
         "add.py": "def reset(sumo, episode):\n    sumo.route.add('hr', ['left0A0', 'A0B0'])\n"
@@ -66,6 +69,12 @@ CASES: dict[str, tuple[Callable[[Callable[[str], str]], dict[str, Any]], str, st
                                   "demand.route_files[0]", None),
     "unsorted route file": (lambda f: {"demand": {"route_files": [f("unsorted.rou.xml")], "flows": []}},
                             "demand.route_files[0]", None),
+    "route file naming a missing vType": (lambda f: {"demand": {"route_files": [f("novtype.rou.xml")], "flows": []}},
+                                          "demand.route_files[0]", None),
+    "flow rate SUMO refuses": (lambda f: {"demand": {"flows": [dict(GRID_FLOWS[0], vehicles_per_hour=1e9)]}},
+                               "demand.flows[0].vehicles_per_hour", None),
+    "gzip network that is not gzip": (lambda f: {"network": {"net_file": f("notgzip.net.xml.gz")}},
+                                      "network.net_file", None),
     "missing route file": (lambda f: {"demand": {"route_files": [f("none.rou.xml")]}}, "demand.route_files[0]", None),
     "unknown signal": (lambda f: {"signals": {"ids": ["A0", "Q9"]}}, "signals.ids", "Q9"),
     "flow from missing edge": (lambda f: {"demand": {"flows": [flow(**{"from": "E9", "to": "B0right0"})]}},

@@ -18,7 +18,7 @@ import pytest
 from sumo_support import GRID_FLOWS, Make, adapter_pool, grid_cfg, mask_of, obs_of, random_allowed
 
 import macrpo_sumo as ms
-from macrpo_adapter import Step
+from macrpo_adapter import HookError, Step
 from macrpo_config import resolved
 from macrpo_sumo_common import EMERGENCY_MARGIN, sumo_seed
 from macrpo_sumo_demand import flows_to_routes
@@ -308,6 +308,28 @@ def test_hooks_are_called_and_used(adapters: Make, tmp_path: Path) -> None:
             assert int(np.argmax(obs_of(steps[k][a])[:2])) == c["greens"][t], "state green_phase = obs phase"
     assert np.allclose(obs0[-2:], obs[0]["out"]["A0"]), f"hook obs appended {obs0[-2:]} vs {obs[0]['out']['A0']}"
     assert np.allclose(obs_of(steps[-1][0])[-2:], obs[-1]["out"]["A0"]), "hook obs appended at steps"
+
+
+@pytest.mark.parametrize("hook", ["reward", "observation"])
+def test_a_hook_that_returns_no_dict_is_an_error_naming_the_hook_and_what_it_returned(
+        adapters: Make, tmp_path: Path, hook: str) -> None:
+    """A signal hook answers {traffic light id: value}: a list is named as such, not as a
+    signal it left out."""
+    path = os.path.join(tmp_path, "hooks.py")
+    with open(path, "w") as f:
+        f.write("def wrong(state):\n    return [1.0, 2.0]\n")
+    hooks: dict[str, Any] = {hook: f"{path}:wrong"}
+    if hook == "observation":
+        hooks["observation_width"] = 2
+    ad = adapters(grid_cfg(simulation={"warmup": 0.0, "horizon": 20.0}, hooks=hooks))
+    try:
+        with pytest.raises(HookError) as e:
+            step = ad.reset(1)
+            ad.step(np.zeros(len(step.agents), dtype=np.float32))
+        assert str(e.value) == (f"hooks.{hook}: returned a list ([1.0, 2.0]), not a dict "
+                                f"{{traffic light id: {'number' if hook == 'reward' else 'numbers'}}}")
+    finally:
+        ad.close()
 
 
 def test_every_term_against_libsumo(adapters: Make) -> None:

@@ -318,12 +318,11 @@ class SumoAdapter:
                 exc = e
         if exc is not None:
             msg = sumo_message(err.text, exc)
-            field = "simulation.sumo_args"
-            for i, p in enumerate(self.demand.route_files):
-                if p in msg or os.path.basename(p) in msg:
-                    field = f"demand.route_files[{i}]"
+            field = self.demand.blame(msg) or "simulation.sumo_args"
             net = self.net
-            if "flows.rou.xml" in msg:
+            if field.startswith("demand."):
+                pass
+            elif "flows.rou.xml" in msg:
                 field = "demand.flows"
             elif "random.trips.xml" in msg:
                 field = "demand.random_trips"

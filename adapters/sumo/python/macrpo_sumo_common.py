@@ -24,7 +24,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
-from macrpo_adapter import ConfigError, ConfigFileError
+from macrpo_adapter import ConfigError, ConfigFileError, HookError
 
 Config = Mapping[str, Any]
 """A table of the resolved config (the serde form of the Rust config, every default written)."""
@@ -204,3 +204,14 @@ def resolve(value: float | str, params: Mapping[str, float]) -> float:
     if isinstance(value, str):
         return float(params[value])
     return float(value)
+
+
+def per_signal(result: Any, field: str, value: str) -> Mapping[str, Any]:
+    """A signal hook's result, which must be a dict {traffic light id: `value`}; anything else is
+    a HookError naming the hook's field and what it returned."""
+    if not isinstance(result, Mapping):
+        shown = repr(result)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise HookError(f"{field}: returned a {type(result).__name__} ({shown}), not a dict "
+                        f"{{traffic light id: {value}}}")
+    return result

@@ -7,9 +7,11 @@ Time line: flow `begin`/`end` are on the simulation clock (they include the warm
 
 from __future__ import annotations
 
+import gzip
 import itertools
 import math
 import os
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
@@ -218,6 +220,30 @@ class Demand:
             for (_, a), (kb, b) in itertools.pairwise(chain):
                 if not libsumo.simulation.findRoute(a, b).edges:
                     raise ConfigError(f"{where}.{kb}", f"no route from `{a}` to `{b}` in the network")
+
+    def blame(self, message: str) -> str | None:
+        """The `[env.sumo.demand]` field a message of SUMO's that refused an episode is about
+        (None: none of them), from the file or the ids it names: a flow of `flows` (its rate when
+        SUMO says the rate is wrong), or the route file that names the file, vehicle, flow or
+        route."""
+        ids = set(re.findall(r"'([^']+)'", message))
+        for k, f in enumerate(self.flows):
+            if f["id"] in ids:
+                rate = any(w in message for w in ("repetition rate", "vehsPerHour", "period", "probability"))
+                return f"demand.flows[{k}]" + (".vehicles_per_hour" if rate else "")
+        for i, p in enumerate(self.route_files):
+            if p in message or os.path.basename(p) in message:
+                return f"demand.route_files[{i}]"
+        for i, p in enumerate(self.route_files):
+            try:
+                opener = gzip.open if p.endswith(".gz") else open
+                with opener(p, "rt", errors="replace") as fh:
+                    text = fh.read()
+            except OSError:
+                continue
+            if any(f'id="{x}"' in text or f"id='{x}'" in text for x in ids):
+                return f"demand.route_files[{i}]"
+        return None
 
     def draw(self, rng: np.random.Generator) -> tuple[dict[str, float], int]:
         """An episode's parameters ({name: value}, drawn in name order) and its random trips'

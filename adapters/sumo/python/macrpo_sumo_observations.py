@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from macrpo_adapter import AgentError, Observation, Space, box
-from macrpo_sumo_common import VEHICLE_SPACE
+from macrpo_sumo_common import VEHICLE_SPACE, per_signal
 from macrpo_sumo_lanes import APPROACHING, WAIT, LaneStats
 from macrpo_sumo_signals import Layout, Signal, SignalSettings
 
@@ -138,6 +138,8 @@ class SignalObserver:
         out = []
         cfg = self.settings
         pad = self.layout.pad
+        if hook_obs is not None:
+            hook_obs = per_signal(hook_obs, "hooks.observation", "numbers")
         for s in signals:
             parts = [t.observe(s, lanes, cfg) for t in self.terms]
             if hook_obs is not None:

@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 from macrpo_adapter import AgentError
+from macrpo_sumo_common import per_signal
 from macrpo_sumo_lanes import JUNCTION_EVENTS, SPEED_RATIO, TIME_LOSS, WAIT, LaneStats
 from macrpo_sumo_signals import Signal
 
@@ -107,6 +108,8 @@ class SignalRewarder:
         """Per signal, its reward for the interval that just ended (its terms kept in `terms`,
         added to `sums`); `hook`: what the reward hook returned ({signal id: number}), or None."""
         out = []
+        if hook is not None:
+            hook = per_signal(hook, "hooks.reward", "number")
         for a, s in enumerate(signals):
             terms = [(t, reward(s, a, lanes)) for t, reward in self.terms]
             total = sum(self.weights[t] * v for t, v in terms)
