@@ -62,6 +62,21 @@ const TOKENS: &[&str] = &[
     "99999999999",
     "[]",
     "{}",
+    "[env.sumo.vehicles]\nmax_agents = 3\n",
+    "share = 1.5\n",
+    "shield_gap = -1\n",
+    "[[env.sumo.demand.flows]]\nid = \"f\"\nfrom = \"a\"\nto = \"b\"\n",
+    "vehicles_per_hour = 1e9\n",
+    "warmup = 1e9\n",
+    "[env.sumo.parameters.demand]\nrange = [2, 1]\n",
+    "ids = [\"\"]\n",
+    "observation = []\n",
+    "sumo_args = [\"--begin\", \"5\"]\n",
+    "[env.highway.config.observation.observation_config]\n",
+    "vehicles_count = 0\n",
+    "features = []\n",
+    "controlled_vehicles = 2\n",
+    "duration = -1\n",
 ];
 
 #[derive(Debug, Clone)]
@@ -142,15 +157,26 @@ fn scenario_seeds() -> Vec<(PathBuf, String)> {
     seeds
 }
 
-#[test]
-fn the_scenario_parser_never_panics_and_every_error_is_located() {
-    let seeds = scenario_seeds();
+/// The byte range of `text`'s `[env.TABLE...]` tables: from the first to the next table header
+/// outside `[env`.
+fn env_section(text: &str, table: &str) -> std::ops::Range<usize> {
+    let start = text.find(&format!("[env.{table}")).unwrap_or(0);
+    let end = text[start..]
+        .match_indices("\n[")
+        .find(|(at, _)| !text[start + at + 1..].starts_with("[env") && !text[start + at + 1..].starts_with("[[env"))
+        .map_or(text.len(), |(at, _)| start + at + 1);
+    start..end
+}
+
+/// Mutations of `seeds` within `range_of(text)`: no panic, and every error names the file and
+/// a line or a field. Returns the errors.
+fn fuzz_scenarios(seeds: &[(PathBuf, String)], range_of: impl Fn(&str) -> std::ops::Range<usize>) -> usize {
     let strategy = (0..seeds.len(), proptest::collection::vec(mutation(), 1..5));
     let errors = std::cell::Cell::new(0usize);
     runner()
         .run(&strategy, |(k, mutations)| {
             let (path, text) = &seeds[k];
-            let bytes = mutate(text.as_bytes(), &mutations, 0..text.len());
+            let bytes = mutate(text.as_bytes(), &mutations, range_of(text));
             // The parser reads text: invalid UTF-8 is the loader's error (`scenario::load`).
             let text = String::from_utf8_lossy(&bytes);
             if let Err(e) = scenario::parse(path, &text) {
@@ -162,9 +188,60 @@ fn the_scenario_parser_never_panics_and_every_error_is_located() {
             Ok(())
         })
         .unwrap();
-    eprintln!("scenario parser: {} mutated inputs, {} errors, no panic", cases(), errors.get());
+    errors.get()
+}
+
+#[test]
+fn the_scenario_parser_never_panics_and_every_error_is_located() {
+    let errors = fuzz_scenarios(&scenario_seeds(), |text| 0..text.len());
+    eprintln!("scenario parser: {} mutated inputs, {errors} errors, no panic", cases());
     // The mutations must reach the parser's error paths, not only its happy one.
-    assert!(errors.get() > cases() as usize / 2, "only {} of {} mutated scenarios were errors", errors.get(), cases());
+    assert!(errors > cases() as usize / 2, "only {errors} of {} mutated scenarios were errors", cases());
+}
+
+/// The seeds of one kind: every shipped scenario (benchmark networks included) whose `[env]`
+/// is `kind`.
+fn kind_seeds(kind: &str) -> Vec<(PathBuf, String)> {
+    let dir = common::repo().join("scenarios");
+    let mut files: Vec<PathBuf> = Vec::new();
+    for d in [dir.clone(), dir.join("benchmark")] {
+        files.extend(std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().path()));
+    }
+    let mut seeds: Vec<(PathBuf, String)> = files
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|p| (p.clone(), std::fs::read_to_string(&p).unwrap()))
+        .filter(|(_, t)| t.contains(&format!("kind = \"{kind}\"")))
+        .collect();
+    seeds.sort();
+    seeds
+}
+
+/// The SUMO tables alone, mutated: the settings a traffic engineer writes most.
+#[test]
+fn the_sumo_tables_mutated_never_panic_and_every_error_is_located() {
+    let seeds = kind_seeds("sumo");
+    assert!(seeds.len() >= 10, "{} SUMO scenarios found", seeds.len());
+    for (path, text) in &seeds {
+        let r = env_section(text, "sumo");
+        let part = &text[r.clone()];
+        let ok = part.starts_with("[env.sumo") && !part.contains("\n[algorithm]") && !part.contains("\n[run]");
+        assert!(ok, "{}: {r:?} is not the [env.sumo] tables", path.display());
+    }
+    let errors = fuzz_scenarios(&seeds, |text| env_section(text, "sumo"));
+    eprintln!("[env.sumo] tables: {} mutated inputs, {errors} errors, no panic", cases());
+    assert!(errors > cases() as usize / 3, "only {errors} of {} mutated SUMO tables were errors", cases());
+}
+
+/// The highway-env tables alone, mutated (highway-env's own `config` is free-form: what the
+/// adapter checks of it must hold).
+#[test]
+fn the_highway_tables_mutated_never_panic_and_every_error_is_located() {
+    let seeds = kind_seeds("highway");
+    assert!(!seeds.is_empty());
+    let errors = fuzz_scenarios(&seeds, |text| env_section(text, "highway"));
+    eprintln!("[env.highway] tables: {} mutated inputs, {errors} errors, no panic", cases());
+    assert!(errors > cases() as usize / 3, "only {errors} of {} mutated highway tables were errors", cases());
 }
 
 /// A real checkpoint: a tiny navigation run's first, as bytes, with records (the `U8` tensors
