@@ -369,9 +369,9 @@ impl Worker {
             match self.call(CREATE) {
                 Ok(SPEC) => {}
                 Ok(t) => return Err(BridgeError::Protocol(format!("CREATE answered with {t:#x}"))),
-                Err(Failure::Died(how)) => {
-                    return Err(BridgeError::Died(format!("worker {} died again while restarting: {how}", self.index)));
-                }
+                // Killed again before it was back (a kill or an OOM during its start): another
+                // restart, within the same bound.
+                Err(Failure::Died(how)) => return self.restart(&format!("died again while restarting ({how})")),
                 Err(Failure::Error(e)) => return Err(e),
             }
             self.lost[slot] = true;
