@@ -10,6 +10,7 @@ lane, position, time) before making it, so the last line before the crash names 
 crashed. The parent prints the network, the SUMO version, the child's exit and that call.
 
     .venv/bin/python scripts/repro_junction_foes_crash.py [--arms 5] [--seed 1] [--end 600]
+    .venv/bin/python scripts/repro_junction_foes_crash.py --net city.net.xml --routes city.rou.xml
 
 Exit status: 0 when the child crashed (reproduced), 1 when the whole simulation ran cleanly.
 """
@@ -76,19 +77,24 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1, help="randomTrips.py's seed")
     parser.add_argument("--end", type=int, default=600, help="simulated seconds")
     parser.add_argument("--distance", type=float, default=100.0, help="getJunctionFoes' distance (m)")
+    parser.add_argument("--net", help="a network of your own instead of the spider (with --routes)")
+    parser.add_argument("--routes", help="its route file")
     parser.add_argument("--child", nargs=2, metavar=("NET", "TRIPS"), help=argparse.SUPPRESS)
     a = parser.parse_args()
     if a.child:
         child(a.child[0], a.child[1], a.end, a.distance)
         return 0
+    if bool(a.net) != bool(a.routes):
+        parser.error("--net and --routes go together")
     with tempfile.TemporaryDirectory(prefix="junction-foes-") as d:
-        net, trips = build(d, a.arms, a.seed, a.end)
+        net, trips = (os.path.abspath(a.net), os.path.abspath(a.routes)) if a.net else build(d, a.arms, a.seed, a.end)
         proc = subprocess.run([sys.executable, __file__, "--end", str(a.end), "--distance", str(a.distance),
                                "--child", net, trips], capture_output=True, text=True)
         lines = proc.stdout.strip().splitlines()
         version = lines[0] if lines else "sumo (did not start)"
-        print(f"network: netgenerate --spider --spider.arm-number={a.arms}; demand: randomTrips.py --seed {a.seed} "
-              f"-e {a.end} -p 2; {version}")
+        made = (f"netgenerate --spider --spider.arm-number={a.arms}; demand: randomTrips.py --seed {a.seed} "
+                f"-e {a.end} -p 2")
+        print(f"network: {f'{net}; routes: {trips}' if a.net else made}; {version}")
         if proc.returncode < 0:
             name = signal.Signals(-proc.returncode).name
             print(f"the simulation was killed by {name} in the last call it announced:")
