@@ -192,6 +192,21 @@ def test_an_error_sends_its_field_and_agent_as_data() -> None:
     assert "ModuleNotFoundError" in missing["traceback"]
 
 
+def test_a_hook_error_sends_the_hooks_own_traceback_or_none(hooks: Path) -> None:
+    """What a user's hook raised shows its own lines, not the adapter's around it; a hook error
+    raised for what the hook returned has no traceback at all (its message says it)."""
+    broken = load_hook(f"{hooks}/good.py:broken", "episode_metrics")
+    try:
+        broken(None)
+    except HookError as e:
+        sent = json.loads(worker._error("step", e))
+    assert sent["exception"] == "HookError" and "raised KeyError: 'speed'" in sent["message"]
+    assert sent["traceback"].startswith("Traceback") and "good.py" in sent["traceback"]
+    assert "macrpo_adapter" not in sent["traceback"].split("good.py")[-1]
+    bare = json.loads(worker._error("step", HookError("hooks.reward: returned a list ([1.0]), not a dict")))
+    assert bare["traceback"] == ""
+
+
 def test_the_worker_speaks_the_protocol_with_a_shipped_adapter() -> None:
     """worker.py run as the env worker runs it: HELLO, then CREATE of the PettingZoo adapter
     (its source shipped in the message), RESET, a STEP, a refused STEP and CLOSE."""

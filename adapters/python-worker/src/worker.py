@@ -97,11 +97,19 @@ def _error(phase: str, exc: BaseException) -> bytes:
     contract = sys.modules.get("macrpo_adapter")
     config_errors = (contract.ConfigError, contract.ConfigFileError) if contract is not None else ()
     agent_errors = (contract.AgentError,) if contract is not None else ()
+    hook_errors = (contract.HookError,) if contract is not None else ()
+    if isinstance(exc, hook_errors):
+        # A user's hook: the traceback of what it raised (its own lines), none when the hook
+        # returned something unusable (the message says what).
+        cause = exc.__cause__
+        shown = "".join(traceback.format_exception(cause)) if cause is not None else ""
+    else:
+        shown = "".join(traceback.format_exception(exc))
     info = {
         "phase": phase,
         "exception": type(exc).__name__,
         "message": str(exc),
-        "traceback": "".join(traceback.format_exception(exc)),
+        "traceback": shown,
         # Only the contract's errors name an agent or a setting; a simulator's exception with
         # attributes of those names does not.
         "agent": exc.agent if isinstance(exc, config_errors + agent_errors) else None,

@@ -130,6 +130,11 @@ impl BridgeError {
                         e.message
                     ),
                 },
+                None if e.traceback.trim().is_empty() => EnvError::Simulator {
+                    env: env.to_string(),
+                    agent: e.agent,
+                    message: format!("Python {} in {}: {}", e.exception, e.phase, e.message),
+                },
                 None => EnvError::Simulator {
                     env: env.to_string(),
                     agent: e.agent,
