@@ -299,6 +299,9 @@ fn a_space_nothing_can_be_learned_from_is_refused_before_training() {
         assert_eq!(code, 1, "{err}");
         assert!(err.contains(words) && !err.contains("panicked"), "{err}");
     }
+    let (code, _, err) = run(&["train", "--resume", out.to_str().unwrap()], &[]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--out") && err.contains("(it holds nothing of a run to lose)"), "{err}");
     let sc = faulty_scenario(dir.path(), "obs_width = 2", 1);
     let (code, _, err) = run(&["train", &sc, "--out", out.to_str().unwrap()], &[]);
     assert_eq!(code, 0, "{err}");

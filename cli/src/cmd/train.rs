@@ -42,9 +42,15 @@ pub fn train(
                     0 => String::new(),
                     n => format!(", {n} set aside as .damaged"),
                 };
+                // A run that never wrote a checkpoint nor a row may start again in its directory.
+                let again = if rows == 0 && aside.is_empty() {
+                    format!("{}` (it holds nothing of a run to lose) or another directory", dir.path.display())
+                } else {
+                    "NEW_DIR`".to_string()
+                };
                 bail!(
                     "cannot resume {}: it has no checkpoint (found scenario.toml and {rows} rows of metrics, but no \
-                     iter-*.safetensors in {}{aside}); start the run again with `macrpo train {} --out NEW_DIR`",
+                     iter-*.safetensors in {}{aside}); start the run again with `macrpo train {} --out {again}",
                     dir.path.display(),
                     dir.path.join("checkpoints").display(),
                     dir.path.join("scenario.toml").display()
