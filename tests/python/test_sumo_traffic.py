@@ -390,6 +390,7 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
     prev_wait = {t: wait_of(t) for t in ad.agents}
     rng = np.random.default_rng(5)
     n = 0
+    pending_seen = 0
     while not step.ended:
         for t in ad.agents:
             through[t] = 0
@@ -426,7 +427,11 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
                 "throughput": float(through[t]),
                 "delay": -min(sum(time_loss_now[v] - time_loss_seen.get(v, 0.0) for l in L for v in on_lanes(l))
                               / (ad.settings.decision_interval * cap.sum()), 1.0),
+                "insertion_delay": -min(sum(len(libsumo.edge.getPendingVehicles(e))
+                                            for e in dict.fromkeys(libsumo.lane.getEdgeID(l) for l in L))
+                                        / cap.sum(), 1.0),
             }
+            pending_seen += sum(len(libsumo.edge.getPendingVehicles(libsumo.lane.getEdgeID(l))) for l in L)
             prev_wait[t] = cur_wait
             got = dict(terms[a])
             for k, v in exp.items():
@@ -434,6 +439,7 @@ def test_every_term_against_libsumo(adapters: Make) -> None:
             assert abs(step.agents[a].reward - sum(got.values())) < 1e-6, f"{t}: reward is not the weighted sum"
         time_loss_seen = time_loss_now
     assert n == 50
+    assert pending_seen > 0, "no vehicle waited to be inserted: insertion_delay was only ever 0"
     assert all(f"reward_{k}" in step.metrics for k in REWARD_TERMS)
 
 

@@ -1,7 +1,8 @@
 """What the signals' observations and rewards read of their lanes after a SUMO step: per indexed
 lane, vehicles, halting vehicles, approaching vehicles, speeds against the allowed speed,
 accumulated waiting time and the time loss accrued since the last decision, from the step's
-vehicle data (each read only when a term needs it). Read once per simulation time: a second read
+vehicle data, and per signal the vehicles waiting to be inserted on its incoming edges (each
+read only when a term needs it). Read once per simulation time: a second read
 at the same time (a baseline's decision after the step's rewards) returns the same stats.
 """
 
@@ -21,6 +22,7 @@ APPROACHING = "approaching"
 WAIT = "wait"
 SPEED_RATIO = "speed_ratio"
 TIME_LOSS = "time_loss"
+PENDING = "pending"
 #: Not of the lanes: per signal the vehicles that braked hard on its incoming lanes or left them
 #: into the junction, counted every SUMO step (macrpo_sumo_metrics.Traffic.per_signal).
 JUNCTION_EVENTS = "junction_events"
@@ -50,6 +52,9 @@ class LaneStats:
     needed)."""
     since: float
     """Seconds since the read before (0 at an episode's first)."""
+    pending_per_signal: list[float]
+    """Per signal, the vehicles waiting to be inserted (SUMO's pending vehicles: departed on
+    time but with no room on their first lane) on its incoming edges; zeros unless needed."""
 
 
 class LaneCounter:
@@ -63,6 +68,9 @@ class LaneCounter:
         self.need_wait = WAIT in needs
         self.need_allowed = SPEED_RATIO in needs
         self.need_time_loss = TIME_LOSS in needs
+        self.need_pending = PENDING in needs
+        self._edges_in: dict[str, list[str]] = {}
+        """Traffic light -> the edges of its incoming lanes."""
         self.wait_split: dict[str, dict[str, float]] = {}
         """vid -> {lane: the part of its accumulated waiting time spent on that lane (s)}."""
         self.time_loss_seen: dict[str, float] = {}
@@ -145,4 +153,13 @@ class LaneCounter:
         if need_time_loss:
             self.time_loss_seen = seen_now
         wps = [float(wait[s.in_idx].sum()) for s in signals]
-        return LaneStats(count, halting, approaching, speed_ratio, wait, wps, time_loss, since)
+        pending = [self._pending(s) for s in signals] if self.need_pending else [0.0] * len(signals)
+        return LaneStats(count, halting, approaching, speed_ratio, wait, wps, time_loss, since, pending)
+
+    def _pending(self, s: Signal) -> float:
+        """The vehicles waiting to be inserted on signal `s`'s incoming edges."""
+        edges = self._edges_in.get(s.id)
+        if edges is None:
+            edges = self._edges_in[s.id] = list(dict.fromkeys(libsumo.lane.getEdgeID(l) for l in s.lanes_in))
+        get = libsumo.edge.getPendingVehicles
+        return float(sum(len(get(e)) for e in edges))

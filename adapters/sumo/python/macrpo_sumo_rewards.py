@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 from macrpo_adapter import AgentError
 from macrpo_sumo_common import per_signal
-from macrpo_sumo_lanes import JUNCTION_EVENTS, SPEED_RATIO, TIME_LOSS, WAIT, LaneStats
+from macrpo_sumo_lanes import JUNCTION_EVENTS, PENDING, SPEED_RATIO, TIME_LOSS, WAIT, LaneStats
 from macrpo_sumo_signals import Signal
 
 
@@ -65,6 +65,17 @@ def delay(s: Signal, a: int, lanes: LaneStats) -> float:
     return -min(max(lost / (lanes.since * float(s.capacity.sum())), 0.0), 1.0)
 
 
+def insertion_delay(s: Signal, a: int, lanes: LaneStats) -> float:
+    """Minus the seconds the vehicles waiting to enter the network onto the signal's incoming
+    edges waited over the interval (their number at the decision x the interval), / (the
+    interval x the incoming lanes' capacity): in [-1, 0]. What `delay` leaves out: SUMO's time
+    loss starts at insertion, so a queue that backs up past the network's edge costs `delay`
+    nothing more, while the evaluation's mean delay counts the insertion wait."""
+    if lanes.since <= 0.0:
+        return 0.0
+    return -min(lanes.pending_per_signal[a] / float(s.capacity.sum()), 1.0)
+
+
 def throughput(s: Signal, a: int, lanes: LaneStats) -> float:
     """Vehicles that left the incoming lanes into the junction."""
     return float(s.throughput)
@@ -81,6 +92,7 @@ TERMS: dict[str, Term] = {
     "pressure": Term(pressure),
     "average_speed": Term(average_speed, frozenset({SPEED_RATIO})),
     "delay": Term(delay, frozenset({TIME_LOSS})),
+    "insertion_delay": Term(insertion_delay, frozenset({PENDING})),
     "throughput": Term(throughput, frozenset({JUNCTION_EVENTS})),
     "emergency_stops": Term(emergency_stops, frozenset({JUNCTION_EVENTS})),
 }

@@ -224,6 +224,12 @@ pub enum RewardTerm {
     /// interval x the lanes' capacity in vehicles, length / 7.5 m): in [-1, 0]. It follows the
     /// delay an engineer measures (the vehicles' summed time loss) and stays bounded in a jam.
     Delay,
+    /// Minus the seconds the vehicles waiting to enter the network onto the signal's incoming
+    /// edges waited over the interval (their number at the decision x the interval), / (the
+    /// interval x the incoming lanes' capacity): in [-1, 0]. What `delay` leaves out: SUMO's
+    /// time loss starts at insertion, so a queue backed up past the network's edge costs `delay`
+    /// nothing more, while the evaluation's mean delay counts the insertion wait.
+    InsertionDelay,
     /// Vehicles that left the incoming lanes into the junction.
     Throughput,
     /// Minus the vehicles on the incoming lanes that braked harder than their type's `decel`
